@@ -1,0 +1,39 @@
+# Table 1 of Son et al. (2020), "A Novel Boat Shock Vibration Control using Momentum
+# Exchange Principle with Pre-Straining Spring Mechanism", with the corrections of
+# PHYSICS.md. ROS 2 parameter-file format: '/**' reaches every node, the named
+# sections only that node. SI units; positions in metres from the hinge.
+/**:
+  ros__parameters:
+    rho: 8400.0              # kg/m^3, beam density
+    E: 120.0e+9              # Pa, elastic modulus
+    L: 0.6                   # m, hull (beam) length, hinge to tip
+    width: 0.06              # m, b
+    thickness: 0.008         # m, h
+    damper_mass_ratio: 0.005 # m_d / m_beam (Table 1's 0.012 kg rounds 0.012096 kg)
+    m_c: 0.12e-3             # kg, damper contact mass
+    m_w: 0.1                 # kg, wave mass
+    k_cd: 5.0e+6             # N/m, damper contact stiffness
+    c_cd: 80.0               # N s/m, damper contact damping
+    k_cw: 5.0e+5             # N/m, wave contact stiffness
+    c_cw: 0.0                # N s/m, wave contact damping
+    k_w: 2000.0              # N/m, wave stiffness
+    c_w: 0.0                 # N s/m (not in Table 1)
+    k_d: 0.0                 # N/m (not in Table 1)
+    c_d: 0.0                 # N s/m (not in Table 1)
+    k_ps: auto               # N/m, Eq. 16: 0.25 m_d omega_w^2 (Table 1's 3e5 contradicts it)
+    x_ps: auto               # m, Eq. 19: 0.63 F_w / k_ps
+    F_w: auto                # N, v0 sqrt(k_cw m_w); 'measured' = no-damper first-pulse peak
+    omega0: 1.0              # rad/s, initial hull rotation toward the wave
+    g: 9.81                  # m/s^2
+    zeta: 0.0                # modal damping ratio (not given by the paper)
+    n_modes: 5               # rigid + 4 elastic, as in the paper
+    n_elements: 20           # Hermite-cubic elements
+    x_w: 0.3                 # m, wave contact point (centre)
+    x_d: 0.3                 # m, damper position (centre)
+    release_delay_factor: 0.1  # release 0.1 T_w after contact onset
+    dt: 1.0e-6               # s, fixed DP5 step
+    t_end: 0.01              # s
+    sample_rate: 100000.0    # Hz, sensor/output rate
+    peak_window: [0.0, 0.01] # s
+    damper: psmeid           # none | pmeid | psmeid
+    damper_gravity: false    # gravity on m_c, m_d too (paper: hull only)

@@ -1,0 +1,1 @@
+"""Pure analysis of runs: peak measures, summaries, spectra (no ROS import)."""

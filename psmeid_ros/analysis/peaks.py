@@ -1,0 +1,158 @@
+"""Response measures of one run: the peak table of the paper's comparisons.
+
+Works on sampled arrays (offline results and recorded bags alike). Every peak is taken
+over a stated window (default [0, 10 ms]): the hull keeps falling after the slam and
+the wave mass comes back about 10 ms later.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["RunMeasures", "Series", "first_pulse", "measure_run", "window_mask"]
+
+FloatArray = NDArray[np.float64]
+
+
+class Series(Protocol):
+    """What the measures need from a run (SimResult and bag series both provide it)."""
+
+    t: FloatArray
+    tip_displacement: FloatArray
+    tip_velocity: FloatArray
+    tip_acceleration: FloatArray
+    wave_force: FloatArray
+    damper_velocity: FloatArray
+    switch_released: NDArray[np.bool_]
+    local_error: FloatArray
+
+
+def window_mask(t: FloatArray, window: tuple[float, float]) -> NDArray[np.bool_]:
+    """Samples with t0 <= t <= t1 (with a 1 ns allowance for float stamps)."""
+    t0, t1 = window
+    return (t >= t0 - 1e-9) & (t <= t1 + 1e-9)
+
+
+def first_pulse(t: FloatArray, force: FloatArray) -> tuple[float, float, float]:
+    """Peak, duration and onset of the first contact pulse of a compression signal.
+
+    The pulse is the first run of samples with force > 0. Its ends are refined by linear
+    extrapolation of the neighbouring samples to the zero crossing (a contact force
+    is clipped at 0 when the gap opens, so the inside slope is used at both ends).
+
+    Returns:
+        (peak [N], duration [s], onset [s]); (0, 0, nan) when there is no pulse.
+    """
+    pos = np.nonzero(force > 0.0)[0]
+    if pos.size == 0:
+        return 0.0, 0.0, math.nan
+    i0 = int(pos[0])
+    gaps = np.nonzero(force[i0:] <= 0.0)[0]
+    i1 = i0 + (int(gaps[0]) - 1 if gaps.size else force.size - 1 - i0)
+    peak = float(force[i0 : i1 + 1].max())
+    dt = float(t[1] - t[0]) if t.size > 1 else 0.0
+
+    def crossing(i: int, j: int) -> float:
+        # zero crossing of the line through (t_i, f_i), (t_j, f_j), clipped to one step.
+        fi, fj = float(force[i]), float(force[j])
+        if fj == fi:
+            return float(t[i])
+        tz = float(t[i]) - fi * (float(t[j]) - float(t[i])) / (fj - fi)
+        return min(max(tz, float(t[i]) - dt), float(t[i]) + dt)
+
+    start = crossing(i0, i0 + 1) if i0 + 1 <= i1 else float(t[i0])
+    end = crossing(i1, i1 - 1) if i1 - 1 >= i0 else float(t[i1])
+    if i0 > 0:
+        start = max(start, float(t[i0 - 1]))
+    return peak, end - start, start
+
+
+@dataclass(frozen=True)
+class RunMeasures:
+    """The peak table row of one run (SI)."""
+
+    max_abs_tip_acc_m_s2: float
+    acc_ratio: float | None
+    shock_max_tip_vel_m_s: float | None
+    shock_max_tip_disp_m: float | None
+    max_abs_tip_vel_m_s: float
+    max_abs_tip_disp_m: float
+    first_pulse_peak_N: float
+    first_pulse_duration_s: float
+    first_pulse_onset_s: float
+    release_time_s: float | None
+    final_damper_velocity_m_s: float | None
+    max_local_error: float
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-ready mapping (NaN becomes None)."""
+        out: dict[str, Any] = {}
+        for key, value in self.__dict__.items():
+            out[key] = None if isinstance(value, float) and not math.isfinite(value) else value
+        return out
+
+
+def measure_run(
+    run: Series,
+    *,
+    damper: str,
+    window: tuple[float, float],
+    baseline_max_acc: float | None,
+    slam_free: Series | None,
+    release_time: float | None = None,
+) -> RunMeasures:
+    """Peak measures of one run.
+
+    Args:
+        run: the sampled run.
+        damper: its damper type (``none`` has no damper velocity).
+        window: [t0, t1] in s for every peak.
+        baseline_max_acc: max |a_tip| of the no-damper run with the same parameters
+            (m/s^2); acc_ratio = this run's peak / baseline (paper's definition).
+        slam_free: the slam-free reference motion sampled at the same instants; shock
+            velocity/displacement are peaks of (run - slam_free).
+        release_time: the exact release instant, s, when known (offline runs release on
+            an integration step inside a sample); otherwise the first sample flagged
+            ``switch_released`` (the plant node releases on sample boundaries).
+    """
+    mask = window_mask(run.t, window)
+    if not mask.any():
+        raise ValueError(f"no samples in the peak window {window}")
+    acc = float(np.max(np.abs(run.tip_acceleration[mask])))
+    ratio = acc / baseline_max_acc if baseline_max_acc else None
+    shock_v = shock_d = None
+    if slam_free is not None:
+        n = min(run.t.size, slam_free.t.size)
+        if not np.allclose(run.t[:n], slam_free.t[:n], rtol=0, atol=1e-9):
+            raise ValueError("slam-free reference is not sampled at the run's instants")
+        m = mask[:n]
+        shock_v = float(np.max(np.abs(run.tip_velocity[:n] - slam_free.tip_velocity[:n])[m]))
+        shock_d = float(
+            np.max(np.abs(run.tip_displacement[:n] - slam_free.tip_displacement[:n])[m])
+        )
+    peak, duration, onset = first_pulse(run.t, run.wave_force)
+    released = np.nonzero(run.switch_released)[0]
+    release = release_time
+    if release is None and released.size:
+        release = float(run.t[released[0]])
+    last = int(np.nonzero(mask)[0][-1])
+    final_v = None if damper == "none" else float(run.damper_velocity[last])
+    return RunMeasures(
+        max_abs_tip_acc_m_s2=acc,
+        acc_ratio=ratio,
+        shock_max_tip_vel_m_s=shock_v,
+        shock_max_tip_disp_m=shock_d,
+        max_abs_tip_vel_m_s=float(np.max(np.abs(run.tip_velocity[mask]))),
+        max_abs_tip_disp_m=float(np.max(np.abs(run.tip_displacement[mask]))),
+        first_pulse_peak_N=peak,
+        first_pulse_duration_s=duration,
+        first_pulse_onset_s=onset,
+        release_time_s=release,
+        final_damper_velocity_m_s=final_v,
+        max_local_error=float(np.max(run.local_error[mask])),
+    )

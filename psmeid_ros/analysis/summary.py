@@ -1,0 +1,110 @@
+"""The peak table of several runs of one parameter set, as JSON and as text.
+
+The JSON layout is a stable interface (issue: physics core):
+``frequencies_hz, T_w_s, release_time_s, F_w_N, k_ps_N_per_m, x_ps_m, m_beam_kg`` and
+``runs`` keyed by damper type with the :class:`~psmeid_ros.analysis.peaks.RunMeasures`
+fields. Extra keys may be added; these stay.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from typing import Any
+
+from psmeid_ros.analysis.peaks import RunMeasures, Series, measure_run
+from psmeid_ros.model.beam import modal_reduction
+from psmeid_ros.model.params import PlantParams
+from psmeid_ros.model.simulate import resolve_params, simulate, slam_free
+
+__all__ = ["format_table", "summarize"]
+
+
+def summarize(
+    params: PlantParams,
+    runs: Mapping[str, Series],
+    *,
+    release_times: Mapping[str, float | None] | None = None,
+) -> dict[str, Any]:
+    """Peak table of ``runs`` (damper type -> sampled run) for one parameter set.
+
+    ``acc_ratio`` is always against a no-damper run of the same parameters: the one in
+    ``runs`` if present, else an offline simulation. Shock measures are against the
+    offline slam-free motion sampled at the same instants.
+    """
+    modes = modal_reduction(
+        params.EI, params.rho * params.area, params.L, params.n_elements, params.n_modes
+    )
+    params = resolve_params(params, modes)
+    none_run = runs.get("none")
+    if none_run is None:
+        none_run = simulate(dataclasses.replace(params, damper="none"), modes=modes)
+    base_measure = measure_run(
+        none_run, damper="none", window=params.peak_window, baseline_max_acc=None, slam_free=None
+    )
+    free = slam_free(params, modes)
+    table: dict[str, Any] = {}
+    for damper, run in runs.items():
+        rel = (release_times or {}).get(damper)
+        m: RunMeasures = measure_run(
+            run,
+            damper=damper,
+            window=params.peak_window,
+            baseline_max_acc=base_measure.max_abs_tip_acc_m_s2,
+            slam_free=free,
+            release_time=rel,
+        )
+        table[damper] = m.as_dict()
+    return {
+        "frequencies_hz": [float(f) for f in modes.frequencies_hz],
+        "T_w_s": params.T_w,
+        "release_time_s": params.release_step * params.dt,
+        "release_delay_factor": params.release_delay_factor,
+        "F_w_N": params.F_w_eff,
+        "k_ps_N_per_m": params.k_ps_eff,
+        "x_ps_m": params.x_ps_design,
+        "m_beam_kg": params.m_beam,
+        "m_d_kg": params.m_d_eff,
+        "damper_mass_ratio": params.mass_ratio,
+        "peak_window_s": list(params.peak_window),
+        "runs": table,
+    }
+
+
+_COLUMNS: tuple[tuple[str, str, float, str], ...] = (
+    # key, header, scale, format
+    ("max_abs_tip_acc_m_s2", "max|a_tip| m/s2", 1.0, "{:.2f}"),
+    ("acc_ratio", "acc ratio", 1.0, "{:.3f}"),
+    ("shock_max_tip_vel_m_s", "shock v mm/s", 1e3, "{:.2f}"),
+    ("shock_max_tip_disp_m", "shock d um", 1e6, "{:.2f}"),
+    ("first_pulse_peak_N", "pulse peak N", 1.0, "{:.2f}"),
+    ("first_pulse_duration_s", "pulse ms", 1e3, "{:.3f}"),
+    ("release_time_s", "release ms", 1e3, "{:.3f}"),
+    ("final_damper_velocity_m_s", "v_d end m/s", 1.0, "{:.3f}"),
+    ("max_local_error", "max err m", 1.0, "{:.1e}"),
+)
+
+
+def format_table(summary: Mapping[str, Any]) -> str:
+    """Plain-text peak table of a :func:`summarize` result."""
+    head = ["damper", *(c[1] for c in _COLUMNS)]
+    rows = [head]
+    for damper, row in summary["runs"].items():
+        cells = [damper]
+        for key, _, scale, fmt in _COLUMNS:
+            value = row.get(key)
+            cells.append("-" if value is None else fmt.format(value * scale))
+        rows.append(cells)
+    widths = [max(len(r[i]) for r in rows) for i in range(len(head))]
+    lines = ["  ".join(c.rjust(w) for c, w in zip(r, widths, strict=True)) for r in rows]
+    lines.insert(1, "  ".join("-" * w for w in widths))
+    freqs = ", ".join(f"{f:.3f}" for f in summary["frequencies_hz"])
+    intro = (
+        f"modes [Hz]: {freqs}\n"
+        f"m_beam = {summary['m_beam_kg']:.4f} kg, m_d = {summary['m_d_kg'] * 1e3:.3f} g, "
+        f"T_w = {summary['T_w_s'] * 1e3:.4f} ms, release at {summary['release_time_s'] * 1e3:.3f} ms, "
+        f"F_w = {summary['F_w_N']:.2f} N, k_ps = {summary['k_ps_N_per_m']:.1f} N/m, "
+        f"x_ps = {summary['x_ps_m'] * 1e3:.4f} mm\n"
+        f"peaks over [{summary['peak_window_s'][0] * 1e3:g}, {summary['peak_window_s'][1] * 1e3:g}] ms\n"
+    )
+    return intro + "\n".join(lines)

@@ -1,0 +1,53 @@
+"""The ``psmeid`` command: one entry point, one subcommand per tool.
+
+User mistakes (bad parameters, missing files, unwritable outputs) end with one line
+``psmeid: error: ...`` on stderr and exit status 2, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+from psmeid_ros.errors import PsmeidError
+
+__all__ = ["main"]
+
+#: subcommand -> module in psmeid_ros.tools providing add_arguments(parser) and run(args).
+SUBCOMMANDS: dict[str, tuple[str, str]] = {
+    "simulate": ("simulate", "offline simulation of none / PMEID / PSMEID and the peak table"),
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser with every subcommand."""
+    parser = argparse.ArgumentParser(
+        prog="psmeid", description="Boat-slam PSMEID simulation suite (ROS 2 + offline tools)."
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for name, (module, help_text) in SUBCOMMANDS.items():
+        mod = importlib.import_module(f"psmeid_ros.tools.{module}")
+        p = sub.add_parser(name, help=help_text, description=help_text)
+        mod.add_arguments(p)
+        p.set_defaults(_module=mod)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; returns the exit status."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args._module.run(args) or 0)
+    except PsmeidError as exc:
+        print(f"psmeid: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("psmeid: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

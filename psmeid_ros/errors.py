@@ -1,0 +1,36 @@
+"""One exception hierarchy for the whole suite.
+
+Every error a user can cause derives from :class:`PsmeidError`; the command line
+prints its message on one line and exits non-zero, without a traceback.
+"""
+
+from __future__ import annotations
+
+__all__ = ["BagError", "ParameterError", "PsmeidError"]
+
+
+class PsmeidError(Exception):
+    """Root of every error raised on purpose by psmeid_ros."""
+
+
+class ParameterError(PsmeidError, ValueError):
+    """A parameter has a bad name, type or value.
+
+    Args:
+        key: the parameter name as the user wrote it.
+        value: the offending value.
+        allowed: a human-readable description of the allowed range.
+        source: where the value came from (file, ``--set``, ROS parameter), optional.
+    """
+
+    def __init__(self, key: str, value: object, allowed: str, source: str | None = None) -> None:
+        self.key = key
+        self.value = value
+        self.allowed = allowed
+        self.source = source
+        where = f" (from {source})" if source else ""
+        super().__init__(f"parameter '{key}' = {value!r}{where} is invalid: allowed {allowed}")
+
+
+class BagError(PsmeidError):
+    """A bag cannot be written, opened or read as asked."""

@@ -1,0 +1,166 @@
+"""Offline simulation of one run: the time histories the plant node would publish.
+
+Time t = 0 is the first contact (the wave gap is zero then). Samples are taken at
+k * sample_period, k = 0..n_samples (the k = 0 sample is the initial state).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from psmeid_ros.model.beam import BeamModes, modal_reduction
+from psmeid_ros.model.params import PlantParams
+from psmeid_ros.model.plant import Plant
+from psmeid_ros.model.stepper import Stepper
+
+__all__ = ["SimResult", "resolve_params", "simulate", "slam_free"]
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass
+class SimResult:
+    """Sampled time histories of one run (SI; forces as contact compressions).
+
+    Attributes:
+        params: the parameters used (F_w resolved).
+        t: sample times, s.
+        tip_displacement, tip_velocity, tip_acceleration: hull at x = L, +up.
+        wave_force: wave contact compression on the hull, N (-f_w of Eq. 5).
+        damper_force: damper contact compression on the hull, N (-f_d of Eq. 6).
+        spring_force: f_ps of Eq. 8, N.
+        damper_velocity: velocity of m_d, m/s.
+        switch_released: switch open for the step leaving each sample.
+        local_error: DP5 embedded error estimate, m (max over the sample's steps).
+        states: full state vector at each sample.
+        release_step: integration step at which the switch opened (None: never).
+    """
+
+    params: PlantParams
+    t: FloatArray
+    tip_displacement: FloatArray
+    tip_velocity: FloatArray
+    tip_acceleration: FloatArray
+    wave_force: FloatArray
+    damper_force: FloatArray
+    spring_force: FloatArray
+    damper_velocity: FloatArray
+    switch_released: NDArray[np.bool_]
+    local_error: FloatArray
+    states: FloatArray
+    release_step: int | None
+
+    @property
+    def release_time(self) -> float | None:
+        """Release instant, s (None: never released)."""
+        return None if self.release_step is None else self.release_step * self.params.dt
+
+    SERIES = (
+        "t",
+        "tip_displacement",
+        "tip_velocity",
+        "tip_acceleration",
+        "wave_force",
+        "damper_force",
+        "spring_force",
+        "damper_velocity",
+        "switch_released",
+        "local_error",
+    )
+
+    def series(self) -> dict[str, NDArray[np.generic]]:
+        """The sampled signals by name (for npz/csv export)."""
+        return {name: getattr(self, name) for name in self.SERIES}
+
+
+def resolve_params(params: PlantParams, modes: BeamModes | None = None) -> PlantParams:
+    """Resolve ``F_w = 'measured'``: the peak of the no-damper run's first wave pulse."""
+    if params.F_w != "measured":
+        return params
+    from psmeid_ros.analysis.peaks import first_pulse
+
+    base = dataclasses.replace(params, F_w=None, damper="none")
+    res = simulate(base, modes=modes)
+    peak, _, _ = first_pulse(res.t, res.wave_force)
+    return dataclasses.replace(params, F_w=float(peak))
+
+
+def _modes(params: PlantParams) -> BeamModes:
+    return modal_reduction(
+        params.EI, params.rho * params.area, params.L, params.n_elements, params.n_modes
+    )
+
+
+def simulate(
+    params: PlantParams,
+    *,
+    release_step: int | None | str = "auto",
+    fast: bool = True,
+    modes: BeamModes | None = None,
+    wave_contact: bool = True,
+) -> SimResult:
+    """Integrate one run over [0, t_end].
+
+    Args:
+        params: validated parameters.
+        release_step: integration step at which a psmeid switch opens; "auto" uses
+            ``params.release_step`` (round(release_delay_factor * T_w / dt)); None never.
+        fast: use the exact affine fast path (False: plain stage-by-stage DP5).
+        modes: precomputed beam modes (reused across runs of one beam).
+        wave_contact: False gives the slam-free reference motion.
+    """
+    modes = modes or _modes(params)
+    params = resolve_params(params, modes)
+    plant = Plant(params, modes, wave_contact=wave_contact)
+    rs = params.release_step if release_step == "auto" else release_step
+    assert not isinstance(rs, str)
+    stepper = Stepper(plant, fast=fast, release_step=rs)
+    n = params.n_samples + 1
+    cols = np.empty((n, 7))
+    released = np.zeros(n, dtype=bool)
+    err = np.zeros(n)
+    states = np.empty((n, plant.idx.size))
+    out = stepper.output()
+    for k in range(n):
+        if k:
+            out = stepper.advance_sample()
+        cols[k] = (
+            out.tip_displacement,
+            out.tip_velocity,
+            out.tip_acceleration,
+            out.wave_force,
+            out.damper_force,
+            out.spring_force,
+            out.damper_velocity,
+        )
+        released[k] = out.switch_released
+        err[k] = out.local_error
+        states[k] = stepper.state
+    rel = stepper.release_step
+    if rel is not None and rel > stepper.step_index:
+        rel = None
+    return SimResult(
+        params=params,
+        t=np.arange(n) * params.sample_period,
+        tip_displacement=cols[:, 0],
+        tip_velocity=cols[:, 1],
+        tip_acceleration=cols[:, 2],
+        wave_force=cols[:, 3],
+        damper_force=cols[:, 4],
+        spring_force=cols[:, 5],
+        damper_velocity=cols[:, 6],
+        switch_released=released,
+        local_error=err,
+        states=states,
+        release_step=rel,
+    )
+
+
+def slam_free(params: PlantParams, modes: BeamModes | None = None) -> SimResult:
+    """The slam-free reference motion: same initial state, no wave contact, no damper."""
+    base = dataclasses.replace(params, damper="none", F_w=None)
+    return simulate(base, modes=modes, wave_contact=False)

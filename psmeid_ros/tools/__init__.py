@@ -1,0 +1,1 @@
+"""Command-line tools behind ``psmeid <command>`` (thin: parse, call the core, write)."""

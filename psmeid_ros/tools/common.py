@@ -1,0 +1,56 @@
+"""Shared command-line plumbing: parameter options and output directories."""
+
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+
+from psmeid_ros.config import load_plant_params
+from psmeid_ros.errors import PsmeidError
+from psmeid_ros.model.params import PlantParams
+
+__all__ = ["DEFAULT_PARAMS", "add_param_arguments", "ensure_out_dir", "params_from_args"]
+
+#: params/paper.yaml of the checkout when run from it, else the built-in Table 1 defaults.
+DEFAULT_PARAMS = Path(__file__).resolve().parents[2] / "params" / "paper.yaml"
+
+
+def add_param_arguments(parser: argparse.ArgumentParser) -> None:
+    """--params FILE and repeatable --set key=value."""
+    parser.add_argument(
+        "--params",
+        metavar="FILE",
+        default=None,
+        help="ROS 2 parameter file (default: params/paper.yaml, Table 1 of the paper)",
+    )
+    parser.add_argument(
+        "--set",
+        dest="overrides",
+        metavar="KEY=VALUE",
+        action="append",
+        default=[],
+        help="override one parameter (repeatable), validated like the file",
+    )
+
+
+def params_from_args(args: argparse.Namespace, **extra: object) -> PlantParams:
+    """PlantParams from --params/--set plus tool options (``extra``, None = not given)."""
+    path = args.params
+    if path is None and DEFAULT_PARAMS.is_file():
+        path = DEFAULT_PARAMS
+    overrides = [*args.overrides]
+    overrides += [f"{k}={v}" for k, v in extra.items() if v is not None]
+    return load_plant_params(path, overrides)
+
+
+def ensure_out_dir(path: str | Path) -> Path:
+    """Create an output directory, or fail with one clear line."""
+    out = Path(path)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise PsmeidError(f"cannot create output directory '{out}': {exc.strerror}") from None
+    if not os.access(out, os.W_OK):
+        raise PsmeidError(f"output directory '{out}' is not writable")
+    return out

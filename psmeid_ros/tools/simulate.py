@@ -1,0 +1,70 @@
+"""``psmeid simulate``: offline runs of none / PMEID / PSMEID and their peak table."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+from pathlib import Path
+
+import numpy as np
+
+from psmeid_ros.analysis.summary import format_table, summarize
+from psmeid_ros.model.beam import modal_reduction
+from psmeid_ros.model.params import DAMPER_TYPES
+from psmeid_ros.model.simulate import SimResult, resolve_params, simulate
+from psmeid_ros.tools.common import add_param_arguments, ensure_out_dir, params_from_args
+
+__all__ = ["add_arguments", "run", "write_result"]
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    add_param_arguments(parser)
+    parser.add_argument(
+        "--damper",
+        choices=DAMPER_TYPES,
+        action="append",
+        help="damper type (repeatable; default: none, pmeid and psmeid side by side)",
+    )
+    parser.add_argument("--t-end", type=float, default=None, help="simulated time, s")
+    parser.add_argument("--out", default="results/simulate", help="output directory")
+    parser.add_argument("--json", action="store_true", help="print the peak table as JSON")
+    parser.add_argument("--no-plot", action="store_true", help="skip the PNG")
+
+
+def write_result(result: SimResult, path: Path) -> None:
+    """Write one run as ``.npz`` and ``.csv`` (columns = SimResult.SERIES, SI units)."""
+    series = result.series()
+    np.savez_compressed(path.with_suffix(".npz"), **series)
+    cols = np.column_stack([np.asarray(v, dtype=float) for v in series.values()])
+    np.savetxt(
+        path.with_suffix(".csv"), cols, delimiter=",", header=",".join(series), comments="", fmt="%.10g"
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    params = params_from_args(args, t_end=args.t_end)
+    out = ensure_out_dir(args.out)
+    dampers = list(dict.fromkeys(args.damper or DAMPER_TYPES))
+    modes = modal_reduction(
+        params.EI, params.rho * params.area, params.L, params.n_elements, params.n_modes
+    )
+    params = resolve_params(params, modes)
+    results = {d: simulate(dataclasses.replace(params, damper=d), modes=modes) for d in dampers}
+    summary = summarize(
+        params, results, release_times={d: r.release_time for d, r in results.items()}
+    )
+    for damper, result in results.items():
+        write_result(result, out / damper)
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    if not args.no_plot:
+        from psmeid_ros.analysis.plots import plot_runs
+
+        plot_runs(results, out / "response.png", title=f"m_d/m_beam = {params.mass_ratio:g}")
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        print(format_table(summary))
+        print(f"\nwrote {out}/ ({', '.join(dampers)}: .npz, .csv; summary.json"
+              f"{'' if args.no_plot else ', response.png'})")
+    return 0

@@ -1,0 +1,246 @@
+"""The slam trigger as it would run on a microcontroller: a pure, tick-based state machine.
+
+No ROS import, no allocation that grows with the run, integer tick arithmetic, and the
+detector evaluated in IEEE float32 (the arithmetic of a Cortex-M4F FPU, and what the C99
+port in ``firmware/`` does), so decisions are identical on the host and on the target.
+
+Per plant sample k (an unsigned tick count; time = k * sample period) the core gets the
+detector input and decides::
+
+    ARMED    --(|x| or x > threshold for `debounce` consecutive samples)--> DETECTED at k_det
+    DETECTED --(k - k_det >= delay_samples)--> RELEASED: one release command at that k
+    any      --(non-finite input, gap > max_gap, index backwards,
+                input frozen for stuck_samples)--> FAULT (no release is ever sent)
+    RELEASED, FAULT: terminal until reset()
+
+Inputs: ``wave_force`` compares the signed compression (N) with the threshold;
+``tip_acceleration`` compares |a| (m/s^2). A sample repeating the last index with the same
+value is a duplicate and ignored (counted in ``duplicates``); a repeated index with another
+value, or a smaller index, is ``FAULT_CLOCK_BACKWARDS``. Up to ``max_gap`` missing samples are
+tolerated (the delay counts ticks, not messages, so the release stays on time or is sent at
+the first sample received after it is due); more is ``FAULT_MISSING``.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from dataclasses import dataclass
+from typing import Any
+
+from psmeid_ros.errors import ParameterError
+
+__all__ = [
+    "ACTION_NONE",
+    "ACTION_RELEASE",
+    "DETECTOR_SIGNALS",
+    "FAULT_CLOCK_BACKWARDS",
+    "FAULT_MISSING",
+    "FAULT_NAN",
+    "FAULT_STUCK",
+    "STATE_ARMED",
+    "STATE_DETECTED",
+    "STATE_FAULT",
+    "STATE_NAMES",
+    "STATE_RELEASED",
+    "TriggerCore",
+    "TriggerParams",
+    "f32",
+]
+
+# States and fault bits: the same numbers as psmeid_msgs/TriggerStatus and firmware/trigger.h.
+STATE_ARMED = 0
+STATE_DETECTED = 1
+STATE_RELEASED = 2
+STATE_FAULT = 3
+STATE_NAMES = ("ARMED", "DETECTED", "RELEASED", "FAULT")
+
+FAULT_NAN = 1
+FAULT_MISSING = 2
+FAULT_CLOCK_BACKWARDS = 4
+FAULT_STUCK = 8
+
+ACTION_NONE = 0
+ACTION_RELEASE = 1
+
+DETECTOR_SIGNALS = ("wave_force", "tip_acceleration")
+
+_F32 = struct.Struct("<f")
+_U32_MAX = 2**32 - 1
+
+
+def f32(x: float) -> float:
+    """Round a Python float to the nearest IEEE float32 (inf beyond the range, NaN kept)."""
+    try:
+        return float(_F32.unpack(_F32.pack(x))[0])
+    except OverflowError:
+        return math.copysign(math.inf, x)
+
+
+@dataclass(frozen=True)
+class TriggerParams:
+    """Trigger configuration (the firmware's ``trigger_params_t``).
+
+    Attributes:
+        detector_signal: ``wave_force`` (N) or ``tip_acceleration`` (m/s^2).
+        threshold: detector level, in the signal's unit (> 0).
+        debounce: consecutive samples above threshold to detect (>= 1).
+        delay_samples: samples from detection to release, round(0.1 T_w / sample period).
+        max_gap: missing samples tolerated between two received ones.
+        stuck_samples: FAULT when the input stays bit-identical and nonzero for this many
+            samples while ARMED/DETECTED (0 disables; a true zero is a valid idle value).
+    """
+
+    detector_signal: str = "wave_force"
+    threshold: float = 2.0
+    debounce: int = 2
+    delay_samples: int = 28
+    max_gap: int = 2
+    stuck_samples: int = 0
+
+    def __post_init__(self) -> None:
+        if self.detector_signal not in DETECTOR_SIGNALS:
+            raise ParameterError(
+                "detector_signal", self.detector_signal, "one of " + ", ".join(DETECTOR_SIGNALS)
+            )
+        if (
+            isinstance(self.threshold, bool)
+            or not isinstance(self.threshold, (int, float))
+            or not math.isfinite(self.threshold)
+            or not 0 < self.threshold <= 1e9
+            or not math.isfinite(f32(self.threshold))
+        ):
+            raise ParameterError("threshold", self.threshold, "a finite number in (0, 1e9]")
+        for key, lo in (("debounce", 1), ("delay_samples", 0), ("max_gap", 0), ("stuck_samples", 0)):
+            value = getattr(self, key)
+            if isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= 1_000_000:
+                raise ParameterError(key, value, f"an integer in [{lo}, 1000000]")
+
+    @classmethod
+    def from_mapping(cls, values: dict[str, Any], *, default_delay: int) -> TriggerParams:
+        """Build from node parameters; ``delay_samples`` < 0 or absent means ``default_delay``."""
+        kw = {k: values[k] for k in ("detector_signal", "threshold", "debounce", "max_gap",
+                                     "stuck_samples") if k in values}
+        for key in ("debounce", "max_gap", "stuck_samples"):
+            if key in kw and isinstance(kw[key], float) and kw[key].is_integer():
+                kw[key] = int(kw[key])
+        if "threshold" in kw and isinstance(kw["threshold"], int) and not isinstance(
+            kw["threshold"], bool
+        ):
+            kw["threshold"] = float(kw["threshold"])
+        delay = values.get("delay_samples", -1)
+        if isinstance(delay, float) and delay.is_integer():
+            delay = int(delay)
+        kw["delay_samples"] = default_delay if delay == -1 else delay
+        return cls(**kw)
+
+
+class TriggerCore:
+    """Fixed-size trigger state; :meth:`step` once per received sample.
+
+    All attributes are plain ints/floats (the C struct ``trigger_state_t``):
+    ``state``, ``faults`` (bitmask), ``count`` (debounce counter), ``k_det`` (detection
+    tick), ``k_last`` (last tick seen), ``seen`` (0 before the first sample), ``last_bits``
+    (last input as float32 bits, for duplicates/stuck), ``same`` (repeat counter),
+    ``duplicates``, ``value`` (last detector value as float32), ``k_release``.
+    """
+
+    __slots__ = (
+        "_abs",
+        "_thr",
+        "count",
+        "duplicates",
+        "faults",
+        "k_det",
+        "k_last",
+        "k_release",
+        "last_bits",
+        "params",
+        "same",
+        "seen",
+        "state",
+        "value",
+    )
+
+    def __init__(self, params: TriggerParams) -> None:
+        self.params = params
+        self._thr = f32(params.threshold)
+        self._abs = params.detector_signal == "tip_acceleration"
+        self.reset()
+
+    def reset(self) -> None:
+        """Back to ARMED with no history."""
+        self.state = STATE_ARMED
+        self.faults = 0
+        self.count = 0
+        self.k_det = 0
+        self.k_last = 0
+        self.k_release = 0
+        self.seen = 0
+        self.last_bits = 0
+        self.same = 0
+        self.duplicates = 0
+        self.value = 0.0
+
+    @property
+    def delay_remaining(self) -> int:
+        """Samples left before the release while DETECTED (0 otherwise)."""
+        if self.state != STATE_DETECTED:
+            return 0
+        return max(0, self.params.delay_samples - (self.k_last - self.k_det))
+
+    def _fault(self, bit: int) -> int:
+        self.faults |= bit
+        self.state = STATE_FAULT
+        return ACTION_NONE
+
+    def step(self, k: int, x: float) -> int:
+        """Process sample tick ``k`` with detector input ``x``; return ACTION_*.
+
+        ``x`` is the wave compression in N or the tip acceleration in m/s^2, as
+        configured. Returns ACTION_RELEASE exactly once per run, on the tick at which the
+        release is due; the plant then releases from the next sample on.
+        """
+        v = f32(x)
+        bits = _bits(v)
+        p = self.params
+        if self.seen:
+            if k == self.k_last and bits == self.last_bits:
+                self.duplicates += 1
+                return ACTION_NONE
+            if k <= self.k_last:
+                return self._fault(FAULT_CLOCK_BACKWARDS)
+            if k - self.k_last - 1 > p.max_gap:
+                self.k_last = k
+                return self._fault(FAULT_MISSING)
+        same = self.same + 1 if (self.seen and bits == self.last_bits and v != 0.0) else 0
+        self.seen = 1
+        self.k_last = k
+        self.last_bits = bits
+        self.same = same
+        self.value = v
+        if self.state >= STATE_RELEASED:
+            return ACTION_NONE
+        if v != v or v in (math.inf, -math.inf):
+            return self._fault(FAULT_NAN)
+        if p.stuck_samples and same >= p.stuck_samples:
+            return self._fault(FAULT_STUCK)
+        if self.state == STATE_ARMED:
+            level = abs(v) if self._abs else v
+            if level > self._thr:
+                self.count = min(self.count + 1, _U32_MAX)
+                if self.count >= p.debounce:
+                    self.state = STATE_DETECTED
+                    self.k_det = k
+            else:
+                self.count = 0
+        if self.state == STATE_DETECTED and k - self.k_det >= p.delay_samples:
+            self.state = STATE_RELEASED
+            self.k_release = k
+            return ACTION_RELEASE
+        return ACTION_NONE
+
+
+def _bits(v: float) -> int:
+    """IEEE float32 bit pattern of v (v already float32-representable)."""
+    return int.from_bytes(_F32.pack(v), "little")
