@@ -33,7 +33,14 @@ LOGGER_NODE = "psmeid_logger"
 #: Keys owned by each node (not physics); filled by the node-config modules' specs.
 NODE_KEYS: dict[str, frozenset[str]] = {
     PLANT_NODE: frozenset(
-        {"mode", "real_time_factor", "status_timeout", "end_linger", "use_sim_time", "wait_for_peers"}
+        {
+            "mode",
+            "real_time_factor",
+            "status_timeout",
+            "end_linger",
+            "use_sim_time",
+            "wait_for_peers",
+        }
     ),
     TRIGGER_NODE: frozenset(
         {
@@ -79,11 +86,16 @@ def load_param_file(path: str | Path) -> dict[str, dict[str, Any]]:
     for name, body in data.items():
         if not isinstance(body, dict) or "ros__parameters" not in body:
             raise ParameterError(
-                str(name), body, "a node section of the form '<node>: ros__parameters: {...}'", str(p)
+                str(name),
+                body,
+                "a node section of the form '<node>: ros__parameters: {...}'",
+                str(p),
             )
         params = body["ros__parameters"] or {}
         if not isinstance(params, dict):
-            raise ParameterError(f"{name}.ros__parameters", params, "a mapping of parameters", str(p))
+            raise ParameterError(
+                f"{name}.ros__parameters", params, "a mapping of parameters", str(p)
+            )
         sections[str(name)] = _flatten(params)
     return sections
 
@@ -153,9 +165,13 @@ def load_plant_params(
             )
         physics, _ = split_physics(values, node)
         params = PlantParams.from_mapping(physics, source=str(path), check_stability=False)
-    extra = parse_set_overrides(overrides) if not isinstance(overrides, Mapping) else dict(overrides)
+    extra = (
+        parse_set_overrides(overrides) if not isinstance(overrides, Mapping) else dict(overrides)
+    )
     if extra:
         physics, _ = split_physics(extra, node)
-        params = PlantParams.from_mapping(physics, source="--set", base=params, check_stability=False)
+        params = PlantParams.from_mapping(
+            physics, source="--set", base=params, check_stability=False
+        )
     params.validate(check_stability=True)
     return params

@@ -20,16 +20,28 @@ FloatArray = NDArray[np.float64]
 
 
 class Series(Protocol):
-    """What the measures need from a run (SimResult and bag series both provide it)."""
+    """What the measures need from a run (SimResult and bag series both provide it).
 
-    t: FloatArray
-    tip_displacement: FloatArray
-    tip_velocity: FloatArray
-    tip_acceleration: FloatArray
-    wave_force: FloatArray
-    damper_velocity: FloatArray
-    switch_released: NDArray[np.bool_]
-    local_error: FloatArray
+    Arrays over samples: t [s], tip_* [m, m/s, m/s^2], wave_force [N, compression],
+    damper_velocity [m/s], switch_released [bool], local_error [m].
+    """
+
+    @property
+    def t(self) -> FloatArray: ...
+    @property
+    def tip_displacement(self) -> FloatArray: ...
+    @property
+    def tip_velocity(self) -> FloatArray: ...
+    @property
+    def tip_acceleration(self) -> FloatArray: ...
+    @property
+    def wave_force(self) -> FloatArray: ...
+    @property
+    def damper_velocity(self) -> FloatArray: ...
+    @property
+    def switch_released(self) -> NDArray[np.bool_]: ...
+    @property
+    def local_error(self) -> FloatArray: ...
 
 
 def window_mask(t: FloatArray, window: tuple[float, float]) -> NDArray[np.bool_]:

@@ -8,9 +8,9 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
+import matplotlib.pyplot as plt
 
-from psmeid_ros.analysis.peaks import Series  # noqa: E402
+from psmeid_ros.analysis.peaks import Series
 
 __all__ = ["plot_runs"]
 
@@ -27,7 +27,7 @@ def plot_runs(runs: Mapping[str, Series], path: str | Path, title: str = "") -> 
     """
     fig, axes = plt.subplots(4, 1, figsize=(8, 10), sharex=True)
     for label, run in runs.items():
-        color = COLORS.get(label.split()[0], None)
+        color = COLORS.get(label.split()[0])
         t_ms = run.t * 1e3
         axes[0].plot(t_ms, run.tip_displacement * 1e3, label=label, color=color, lw=1)
         axes[1].plot(t_ms, run.tip_velocity, label=label, color=color, lw=1)

@@ -99,12 +99,14 @@ def format_table(summary: Mapping[str, Any]) -> str:
     lines = ["  ".join(c.rjust(w) for c, w in zip(r, widths, strict=True)) for r in rows]
     lines.insert(1, "  ".join("-" * w for w in widths))
     freqs = ", ".join(f"{f:.3f}" for f in summary["frequencies_hz"])
+    t0, t1 = summary["peak_window_s"]
     intro = (
         f"modes [Hz]: {freqs}\n"
         f"m_beam = {summary['m_beam_kg']:.4f} kg, m_d = {summary['m_d_kg'] * 1e3:.3f} g, "
-        f"T_w = {summary['T_w_s'] * 1e3:.4f} ms, release at {summary['release_time_s'] * 1e3:.3f} ms, "
+        f"T_w = {summary['T_w_s'] * 1e3:.4f} ms, "
+        f"release at {summary['release_time_s'] * 1e3:.3f} ms, "
         f"F_w = {summary['F_w_N']:.2f} N, k_ps = {summary['k_ps_N_per_m']:.1f} N/m, "
         f"x_ps = {summary['x_ps_m'] * 1e3:.4f} mm\n"
-        f"peaks over [{summary['peak_window_s'][0] * 1e3:g}, {summary['peak_window_s'][1] * 1e3:g}] ms\n"
+        f"peaks over [{t0 * 1e3:g}, {t1 * 1e3:g}] ms\n"
     )
     return intro + "\n".join(lines)

@@ -12,7 +12,7 @@ from fractions import Fraction as Fr
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["A", "B", "B4", "C", "E", "N_STAGES", "dp5_step", "stability_function"]
+__all__ = ["B4", "N_STAGES", "A", "B", "C", "E", "dp5_step", "stability_function"]
 
 FloatArray = NDArray[np.float64]
 

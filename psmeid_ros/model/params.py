@@ -16,6 +16,7 @@ sample arithmetic) live in one place: the properties of :class:`PlantParams`.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import difflib
 import math
@@ -80,37 +81,59 @@ class ParamSpec:
         return f"a finite number in {rng}"
 
 
-_POS = {"lo": 0.0, "lo_open": True}
-_NONNEG = {"lo": 0.0}
-
 #: Every physical/simulation parameter with its check. Order = documentation order.
 PARAMETER_SPECS: dict[str, ParamSpec] = {
-    "rho": ParamSpec("float", hi=1e6, unit="kg/m^3", doc="beam mass density", **_POS),
-    "E": ParamSpec("float", hi=1e13, unit="Pa", doc="beam elastic modulus", **_POS),
-    "L": ParamSpec("float", hi=1e3, unit="m", doc="beam (hull) length, hinge to tip", **_POS),
-    "width": ParamSpec("float", hi=1e2, unit="m", doc="beam width b", **_POS),
-    "thickness": ParamSpec("float", hi=1e2, unit="m", doc="beam thickness h", **_POS),
+    "rho": ParamSpec("float", hi=1e6, unit="kg/m^3", doc="beam mass density", lo=0.0, lo_open=True),
+    "E": ParamSpec("float", hi=1e13, unit="Pa", doc="beam elastic modulus", lo=0.0, lo_open=True),
+    "L": ParamSpec(
+        "float", hi=1e3, unit="m", doc="beam (hull) length, hinge to tip", lo=0.0, lo_open=True
+    ),
+    "width": ParamSpec("float", hi=1e2, unit="m", doc="beam width b", lo=0.0, lo_open=True),
+    "thickness": ParamSpec("float", hi=1e2, unit="m", doc="beam thickness h", lo=0.0, lo_open=True),
     "m_d": ParamSpec(
-        "float_or_auto", hi=1e6, unit="kg", doc="damper mass (auto: damper_mass_ratio * m_beam)", **_POS
+        "float_or_auto",
+        hi=1e6,
+        unit="kg",
+        doc="damper mass (auto: damper_mass_ratio * m_beam)",
+        lo=0.0,
+        lo_open=True,
     ),
     "damper_mass_ratio": ParamSpec(
-        "float", hi=100.0, unit="", doc="m_d / m_beam, used when m_d is not given", **_POS
+        "float",
+        hi=100.0,
+        unit="",
+        doc="m_d / m_beam, used when m_d is not given",
+        lo=0.0,
+        lo_open=True,
     ),
-    "m_c": ParamSpec("float", hi=1e6, unit="kg", doc="damper contact mass", **_POS),
-    "m_w": ParamSpec("float", hi=1e6, unit="kg", doc="wave mass", **_POS),
-    "k_cd": ParamSpec("float", hi=1e12, unit="N/m", doc="damper contact stiffness", **_POS),
-    "c_cd": ParamSpec("float", hi=1e9, unit="N s/m", doc="damper contact damping", **_NONNEG),
-    "k_cw": ParamSpec("float", hi=1e12, unit="N/m", doc="wave contact stiffness", **_POS),
-    "c_cw": ParamSpec("float", hi=1e9, unit="N s/m", doc="wave contact damping", **_NONNEG),
-    "k_w": ParamSpec("float", hi=1e12, unit="N/m", doc="wave stiffness", **_NONNEG),
-    "c_w": ParamSpec("float", hi=1e9, unit="N s/m", doc="wave damping", **_NONNEG),
-    "k_d": ParamSpec("float", hi=1e12, unit="N/m", doc="damper-mass ground stiffness", **_NONNEG),
-    "c_d": ParamSpec("float", hi=1e9, unit="N s/m", doc="damper-mass ground damping", **_NONNEG),
+    "m_c": ParamSpec("float", hi=1e6, unit="kg", doc="damper contact mass", lo=0.0, lo_open=True),
+    "m_w": ParamSpec("float", hi=1e6, unit="kg", doc="wave mass", lo=0.0, lo_open=True),
+    "k_cd": ParamSpec(
+        "float", hi=1e12, unit="N/m", doc="damper contact stiffness", lo=0.0, lo_open=True
+    ),
+    "c_cd": ParamSpec("float", hi=1e9, unit="N s/m", doc="damper contact damping", lo=0.0),
+    "k_cw": ParamSpec(
+        "float", hi=1e12, unit="N/m", doc="wave contact stiffness", lo=0.0, lo_open=True
+    ),
+    "c_cw": ParamSpec("float", hi=1e9, unit="N s/m", doc="wave contact damping", lo=0.0),
+    "k_w": ParamSpec("float", hi=1e12, unit="N/m", doc="wave stiffness", lo=0.0),
+    "c_w": ParamSpec("float", hi=1e9, unit="N s/m", doc="wave damping", lo=0.0),
+    "k_d": ParamSpec("float", hi=1e12, unit="N/m", doc="damper-mass ground stiffness", lo=0.0),
+    "c_d": ParamSpec("float", hi=1e9, unit="N s/m", doc="damper-mass ground damping", lo=0.0),
     "k_ps": ParamSpec(
-        "float_or_auto", hi=1e12, unit="N/m", doc="pre-straining spring stiffness (auto: Eq. 16)", **_POS
+        "float_or_auto",
+        hi=1e12,
+        unit="N/m",
+        doc="pre-straining spring stiffness (auto: Eq. 16)",
+        lo=0.0,
+        lo_open=True,
     ),
     "x_ps": ParamSpec(
-        "float_or_auto", hi=10.0, unit="m", doc="spring initial deflection (auto: Eq. 19)", **_NONNEG
+        "float_or_auto",
+        hi=10.0,
+        unit="m",
+        doc="spring initial deflection (auto: Eq. 19)",
+        lo=0.0,
     ),
     "F_w": ParamSpec(
         "float_or_auto",
@@ -118,11 +141,16 @@ PARAMETER_SPECS: dict[str, ParamSpec] = {
         unit="N",
         choices=("measured",),
         doc="excitation amplitude for Eq. 19 (auto: v0 sqrt(k_cw m_w); measured: no-damper peak)",
-        **_POS,
+        lo=0.0,
+        lo_open=True,
     ),
-    "omega0": ParamSpec("float", hi=1e3, unit="rad/s", doc="initial hull angular velocity", **_POS),
-    "g": ParamSpec("float", hi=1e3, unit="m/s^2", doc="gravitational acceleration", **_NONNEG),
-    "zeta": ParamSpec("float", hi=0.999, unit="", doc="modal damping ratio (elastic modes)", **_NONNEG),
+    "omega0": ParamSpec(
+        "float", hi=1e3, unit="rad/s", doc="initial hull angular velocity", lo=0.0, lo_open=True
+    ),
+    "g": ParamSpec("float", hi=1e3, unit="m/s^2", doc="gravitational acceleration", lo=0.0),
+    "zeta": ParamSpec(
+        "float", hi=0.999, unit="", doc="modal damping ratio (elastic modes)", lo=0.0
+    ),
     "n_modes": ParamSpec("int", lo=1, hi=10_000, doc="modes kept (rigid + elastic)"),
     "n_elements": ParamSpec("int", lo=1, hi=2_000, doc="FEM beam elements"),
     "x_w": ParamSpec("float_or_auto", lo=0.0, unit="m", doc="wave contact position (auto: L/2)"),
@@ -130,9 +158,13 @@ PARAMETER_SPECS: dict[str, ParamSpec] = {
     "release_delay_factor": ParamSpec(
         "float", lo=0.0, hi=10.0, doc="switch release delay after contact onset, in T_w"
     ),
-    "dt": ParamSpec("float", hi=1e-2, unit="s", doc="fixed DP5 integration step", **_POS),
-    "t_end": ParamSpec("float", hi=100.0, unit="s", doc="simulated time", **_POS),
-    "sample_rate": ParamSpec("float", hi=1e9, unit="Hz", doc="sensor/output sample rate", **_POS),
+    "dt": ParamSpec(
+        "float", hi=1e-2, unit="s", doc="fixed DP5 integration step", lo=0.0, lo_open=True
+    ),
+    "t_end": ParamSpec("float", hi=100.0, unit="s", doc="simulated time", lo=0.0, lo_open=True),
+    "sample_rate": ParamSpec(
+        "float", hi=1e9, unit="Hz", doc="sensor/output sample rate", lo=0.0, lo_open=True
+    ),
     "peak_window": ParamSpec("window", unit="s", doc="[t0, t1] window for peak measures"),
     "damper": ParamSpec("str", choices=DAMPER_TYPES, doc="damper type"),
     "damper_gravity": ParamSpec("bool", doc="also apply gravity to m_c and m_d"),
@@ -233,6 +265,9 @@ def parse_set_overrides(items: Iterable[str]) -> dict[str, Any]:
             value = yaml.safe_load(text) if text.strip() else None
         except yaml.YAMLError:
             value = text
+        if isinstance(value, str):  # YAML 1.1 reads 1e-6 (no dot) as a string
+            with contextlib.suppress(ValueError):
+                value = float(value)
         out[key] = value
     return out
 
@@ -384,7 +419,9 @@ class PlantParams:
 
     def as_mapping(self) -> dict[str, Any]:
         """All parameters as plain values (what a parameter file would hold)."""
-        out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "source"}
+        out = {
+            f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "source"
+        }
         out["peak_window"] = list(self.peak_window)
         if self.m_d is None:
             del out["m_d"]
@@ -480,7 +517,7 @@ class PlantParams:
     @property
     def release_step(self) -> int:
         """Integration step index at which the offline release happens (round to a step)."""
-        return int(round(self.release_time / self.dt))
+        return round(self.release_time / self.dt)
 
     @property
     def sample_period(self) -> float:
@@ -490,7 +527,7 @@ class PlantParams:
     @property
     def steps_per_sample(self) -> int:
         """Whole DP5 steps per output sample."""
-        return int(round(self.sample_period / self.dt))
+        return round(self.sample_period / self.dt)
 
     @property
     def n_samples(self) -> int:
@@ -500,9 +537,9 @@ class PlantParams:
     @property
     def release_delay_samples(self) -> int:
         """Trigger delay in whole samples, round(release_delay_factor*T_w / sample period)."""
-        return int(round(self.release_time / self.sample_period))
+        return round(self.release_time / self.sample_period)
 
     @property
     def sample_period_ns(self) -> int:
         """Sample period in integer nanoseconds (stamps are k * this)."""
-        return int(round(self.sample_period * 1e9))
+        return round(self.sample_period * 1e9)

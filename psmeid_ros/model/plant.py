@@ -202,7 +202,9 @@ class Plant:
             G[1, i.y] = 1.0
         return G
 
-    def affine(self, wave: bool, damper: bool, switch_closed: bool) -> tuple[FloatArray, FloatArray]:
+    def affine(
+        self, wave: bool, damper: bool, switch_closed: bool
+    ) -> tuple[FloatArray, FloatArray]:
         """(A, b) with ds/dt = A s + b in the given contact configuration."""
         p, i = self.p, self.idx
         n = i.n

@@ -98,7 +98,7 @@ def _modes(params: PlantParams) -> BeamModes:
 def simulate(
     params: PlantParams,
     *,
-    release_step: int | None | str = "auto",
+    release_step: int | str | None = "auto",
     fast: bool = True,
     modes: BeamModes | None = None,
     wave_contact: bool = True,
@@ -145,7 +145,7 @@ def simulate(
         rel = None
     return SimResult(
         params=params,
-        t=np.arange(n) * params.sample_period,
+        t=np.arange(n, dtype=np.float64) * params.sample_period,
         tip_displacement=cols[:, 0],
         tip_velocity=cols[:, 1],
         tip_acceleration=cols[:, 2],

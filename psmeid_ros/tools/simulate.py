@@ -35,10 +35,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def write_result(result: SimResult, path: Path) -> None:
     """Write one run as ``.npz`` and ``.csv`` (columns = SimResult.SERIES, SI units)."""
     series = result.series()
-    np.savez_compressed(path.with_suffix(".npz"), **series)
+    np.savez_compressed(path.with_suffix(".npz"), allow_pickle=False, **series)
     cols = np.column_stack([np.asarray(v, dtype=float) for v in series.values()])
     np.savetxt(
-        path.with_suffix(".csv"), cols, delimiter=",", header=",".join(series), comments="", fmt="%.10g"
+        path.with_suffix(".csv"),
+        cols,
+        delimiter=",",
+        header=",".join(series),
+        comments="",
+        fmt="%.10g",
     )
 
 
@@ -65,6 +70,8 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps(summary, indent=2))
     else:
         print(format_table(summary))
-        print(f"\nwrote {out}/ ({', '.join(dampers)}: .npz, .csv; summary.json"
-              f"{'' if args.no_plot else ', response.png'})")
+        print(
+            f"\nwrote {out}/ ({', '.join(dampers)}: .npz, .csv; summary.json"
+            f"{'' if args.no_plot else ', response.png'})"
+        )
     return 0

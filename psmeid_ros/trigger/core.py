@@ -108,24 +108,38 @@ class TriggerParams:
             or not isinstance(self.threshold, (int, float))
             or not math.isfinite(self.threshold)
             or not 0 < self.threshold <= 1e9
-            or not math.isfinite(f32(self.threshold))
+            or not f32(self.threshold) > 0.0
         ):
             raise ParameterError("threshold", self.threshold, "a finite number in (0, 1e9]")
-        for key, lo in (("debounce", 1), ("delay_samples", 0), ("max_gap", 0), ("stuck_samples", 0)):
+        for key, lo in (
+            ("debounce", 1),
+            ("delay_samples", 0),
+            ("max_gap", 0),
+            ("stuck_samples", 0),
+        ):
             value = getattr(self, key)
-            if isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= 1_000_000:
+            if (
+                isinstance(value, bool)
+                or not isinstance(value, int)
+                or not lo <= value <= 1_000_000
+            ):
                 raise ParameterError(key, value, f"an integer in [{lo}, 1000000]")
 
     @classmethod
     def from_mapping(cls, values: dict[str, Any], *, default_delay: int) -> TriggerParams:
         """Build from node parameters; ``delay_samples`` < 0 or absent means ``default_delay``."""
-        kw = {k: values[k] for k in ("detector_signal", "threshold", "debounce", "max_gap",
-                                     "stuck_samples") if k in values}
+        kw: dict[str, Any] = {
+            k: values[k]
+            for k in ("detector_signal", "threshold", "debounce", "max_gap", "stuck_samples")
+            if k in values
+        }
         for key in ("debounce", "max_gap", "stuck_samples"):
             if key in kw and isinstance(kw[key], float) and kw[key].is_integer():
                 kw[key] = int(kw[key])
-        if "threshold" in kw and isinstance(kw["threshold"], int) and not isinstance(
-            kw["threshold"], bool
+        if (
+            "threshold" in kw
+            and isinstance(kw["threshold"], int)
+            and not isinstance(kw["threshold"], bool)
         ):
             kw["threshold"] = float(kw["threshold"])
         delay = values.get("delay_samples", -1)
@@ -141,8 +155,8 @@ class TriggerCore:
     All attributes are plain ints/floats (the C struct ``trigger_state_t``):
     ``state``, ``faults`` (bitmask), ``count`` (debounce counter), ``k_det`` (detection
     tick), ``k_last`` (last tick seen), ``seen`` (0 before the first sample), ``last_bits``
-    (last input as float32 bits, for duplicates/stuck), ``same`` (repeat counter),
-    ``duplicates``, ``value`` (last detector value as float32), ``k_release``.
+    (last input as float32 bits, any NaN as 0x7fc00000, for duplicates/stuck), ``same``
+    (repeat counter), ``duplicates``, ``value`` (last detector value as float32), ``k_release``.
     """
 
     __slots__ = (
@@ -241,6 +255,16 @@ class TriggerCore:
         return ACTION_NONE
 
 
+_NAN_BITS = 0x7FC00000
+
+
 def _bits(v: float) -> int:
-    """IEEE float32 bit pattern of v (v already float32-representable)."""
+    """IEEE float32 bit pattern of v (v already float32-representable).
+
+    Every NaN gives the canonical quiet NaN's bits: whether a double->float conversion keeps
+    a NaN's sign and payload differs by platform (x86 keeps them, ARM soft-float does not), so
+    they must not decide duplicates/stuck (firmware/trigger.h does the same).
+    """
+    if v != v:
+        return _NAN_BITS
     return int.from_bytes(_F32.pack(v), "little")

@@ -1,0 +1,94 @@
+"""FEM beam against the analytic pinned–free solution (PHYSICS.md)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from psmeid_ros.model.beam import (
+    analytic_frequencies,
+    analytic_mode_shape,
+    hermite_row,
+    modal_reduction,
+    pinned_free_roots,
+)
+from psmeid_ros.model.params import PlantParams
+
+P = PlantParams()
+RHO_A = P.rho * P.area
+
+
+def test_roots_of_tan_equals_tanh():
+    roots = pinned_free_roots(4)
+    np.testing.assert_allclose(
+        roots, [3.926602312, 7.068582746, 10.210176123, 13.351768778], atol=1e-8
+    )
+    np.testing.assert_allclose(np.tan(roots), np.tanh(roots), atol=1e-9)
+
+
+def test_analytic_frequencies_match_physics_md():
+    f = analytic_frequencies(P.EI, RHO_A, P.L, 5)
+    np.testing.assert_allclose(f, [0.0, 59.498, 192.811, 402.286, 687.932], atol=1e-3)
+
+
+def test_fem_default_matches_analytic_to_0p1_percent():
+    modes = modal_reduction(P.EI, RHO_A, P.L, P.n_elements, 5)
+    f = modes.frequencies_hz
+    fa = analytic_frequencies(P.EI, RHO_A, P.L, 5)
+    assert f[0] == 0.0
+    rel = np.abs(f[1:] - fa[1:]) / fa[1:]
+    assert np.all(rel <= 1e-3), rel
+    # and Table 2 of the paper, rounded to its digits
+    np.testing.assert_allclose(f, [0, 59.5, 192.8, 402.3, 688.0], atol=0.06)
+
+
+def test_fem_converges_at_fourth_order():
+    fa = analytic_frequencies(P.EI, RHO_A, P.L, 5)[1:]
+    errors = []
+    for n_el in (4, 8, 16, 32):
+        f = modal_reduction(P.EI, RHO_A, P.L, n_el, 5).frequencies_hz[1:]
+        errors.append(np.abs(f - fa) / fa)
+    errors = np.array(errors)
+    # Hermite cubics: frequency error ~ h^4, so halving h divides it by ~16.
+    ratios = errors[:-1, -1] / errors[1:, -1]
+    assert np.all(ratios > 12), ratios
+    assert np.all(np.diff(errors, axis=0) < 0)
+
+
+def test_modes_mass_normalised_and_orthogonal():
+    modes = modal_reduction(P.EI, RHO_A, P.L, P.n_elements, 5)
+    np.testing.assert_allclose(modes.phi.T @ modes.M @ modes.phi, np.eye(5), atol=1e-10)
+    kk = modes.phi.T @ modes.K @ modes.phi
+    np.testing.assert_allclose(kk, np.diag(modes.omega**2), atol=1e-6 * modes.omega.max() ** 2)
+
+
+def test_rigid_mode_is_rotation_about_hinge():
+    modes = modal_reduction(P.EI, RHO_A, P.L, P.n_elements, 5)
+    xs = np.linspace(0, P.L, 13)
+    shape = modes.shapes_on(xs)[:, 0]
+    # mass-normalised rotation: phi0(x) = x * sqrt(3 / (rho A L^3))
+    np.testing.assert_allclose(shape, xs * np.sqrt(3 / (RHO_A * P.L**3)), rtol=1e-9, atol=1e-12)
+
+
+@pytest.mark.parametrize("k", [1, 2, 3, 4])
+def test_elastic_mode_shapes_match_analytic(k):
+    modes = modal_reduction(P.EI, RHO_A, P.L, P.n_elements, 5)
+    xs = np.linspace(0, P.L, 61)
+    fem = modes.shapes_on(xs)[:, k]
+    ana = analytic_mode_shape(k, P.L, xs)
+    mac = (fem @ ana) ** 2 / ((fem @ fem) * (ana @ ana))
+    assert mac > 0.99999
+    assert fem[-1] > 0  # sign convention: tip displacement positive
+
+
+def test_hermite_row_interpolates_cubic_exactly():
+    # w(x) = x^3 - 0.2 x^2 + 0.1 x: nodal values and slopes reproduce it anywhere.
+    n_el, L = 7, P.L
+    xs = np.linspace(0, L, n_el + 1)
+    u = np.empty(2 * (n_el + 1))
+    u[0::2] = xs**3 - 0.2 * xs**2 + 0.1 * xs
+    u[1::2] = 3 * xs**2 - 0.4 * xs + 0.1
+    for x in (0.0, 0.013, 0.3, 0.41, L):
+        assert hermite_row(x, L, n_el) @ u[1:] == pytest.approx(x**3 - 0.2 * x**2 + 0.1 * x)
+    with pytest.raises(ValueError):
+        hermite_row(L * 1.01, L, n_el)

@@ -1,0 +1,153 @@
+"""Offline simulation: fast path vs plain DP5, an independent solver, analytic limits."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from psmeid_ros.analysis.peaks import first_pulse
+from psmeid_ros.model.params import PlantParams
+from psmeid_ros.model.plant import Plant
+from psmeid_ros.model.simulate import simulate, slam_free
+
+SIGNALS = (
+    "tip_displacement",
+    "tip_velocity",
+    "tip_acceleration",
+    "wave_force",
+    "damper_force",
+    "spring_force",
+    "damper_velocity",
+)
+
+
+@pytest.mark.parametrize("damper", ["none", "pmeid", "psmeid"])
+def test_fast_path_equals_plain_stage_by_stage(damper):
+    # 0.6 ms covers contact onset at t = 0 and the release at step 281 (inside sample 28)
+    p = dataclasses.replace(PlantParams(), damper=damper, t_end=0.6e-3)
+    fast = simulate(p)
+    plain = simulate(p, fast=False)
+    for name in SIGNALS:
+        a, b = getattr(fast, name), getattr(plain, name)
+        scale = max(np.max(np.abs(b)), 1e-30)
+        assert np.max(np.abs(a - b)) <= 1e-9 * scale, name
+    np.testing.assert_array_equal(fast.switch_released, plain.switch_released)
+    np.testing.assert_allclose(fast.local_error, plain.local_error, rtol=1e-6, atol=1e-20)
+
+
+def _dop853(p: PlantParams, t_eval: np.ndarray) -> dict[str, np.ndarray]:
+    """The same model integrated by scipy's adaptive DOP853 (release handled by restart)."""
+    plant = Plant(p)
+    t_rel = p.release_step * p.dt if p.damper == "psmeid" else np.inf
+    y0 = plant.initial_state()
+    out = []
+    segments = [(0.0, min(t_rel, p.t_end), True), (t_rel, p.t_end, False)]
+    for t0, t1, closed in segments:
+        if t0 >= t1:
+            continue
+        ts = t_eval[(t_eval >= t0) & (t_eval <= t1)]
+        sol = solve_ivp(
+            lambda _t, y, c=closed: plant.rhs(y, c),
+            (t0, t1),
+            y0,
+            method="DOP853",
+            rtol=1e-11,
+            atol=1e-14,
+            t_eval=ts,
+            dense_output=True,
+        )
+        assert sol.success
+        y0 = sol.sol(t1)
+        for k, t in enumerate(sol.t):
+            if out and t <= out[-1][0]:
+                continue
+            out.append((t, sol.y[:, k], closed))
+    i = plant.idx
+    acc = np.array([plant.phi_tip @ plant.rhs(y, c)[i.n : 2 * i.n] for _, y, c in out])
+    ys = np.array([y for _, y, _ in out])
+    return {
+        "tip_acceleration": acc,
+        "tip_velocity": ys[:, i.n : 2 * i.n] @ plant.phi_tip,
+        "tip_displacement": ys[:, : i.n] @ plant.phi_tip,
+        "wave_force": np.array([-plant.forces(y, c)[0] for _, y, c in out]),
+    }
+
+
+@pytest.mark.parametrize("damper", ["none", "pmeid", "psmeid"])
+def test_peaks_agree_with_solve_ivp_dop853(damper):
+    p = dataclasses.replace(PlantParams(), damper=damper)
+    ours = simulate(p)
+    ref = _dop853(p, ours.t)
+    for name in ("tip_acceleration", "tip_velocity", "tip_displacement", "wave_force"):
+        mine = np.max(np.abs(getattr(ours, name)))
+        theirs = np.max(np.abs(ref[name]))
+        assert mine == pytest.approx(theirs, rel=1e-3), name
+    # and the whole acceleration history, not only its peak
+    err = np.max(np.abs(ours.tip_acceleration - ref["tip_acceleration"]))
+    assert err < 2e-3 * np.max(np.abs(ref["tip_acceleration"]))
+
+
+def test_slam_free_rigid_motion_is_analytic():
+    p = PlantParams()
+    free = slam_free(p)
+    plant = Plant(p)
+    q0 = free.states[:, 0]
+    # rigid mode: q0'' = -phi0(L/2) m_beam g exactly (no coupling without contacts)
+    qd0 = plant.initial_state()[p.n_modes]
+    expected = qd0 * free.t - 0.5 * plant.phi_g[0] * p.m_beam * p.g * free.t**2
+    np.testing.assert_allclose(q0, expected, rtol=1e-10, atol=1e-15)
+    assert np.all(free.wave_force == 0.0)
+    # elastic modes: undamped oscillators under gravity's step load from rest,
+    # q_k = -(phi_k(L/2) m g / w_k^2) (1 - cos w_k t)
+    for k in range(1, p.n_modes):
+        w = plant.omega[k]
+        qk = -(plant.phi_g[k] * p.m_beam * p.g / w**2) * (1 - np.cos(w * free.t))
+        amp = np.max(np.abs(qk))
+        np.testing.assert_allclose(free.states[:, k], qk, rtol=0, atol=1e-7 * amp)
+
+
+def test_heavy_hull_wave_pulse_is_half_sine_of_T_w():
+    # A hull 1000x heavier (and stiffer, same frequencies) barely slows down: the wave
+    # pulse tends to F_w sin(omega_w t) over T_w / 2 (PHYSICS.md's F_w formula).
+    p = dataclasses.replace(
+        PlantParams(), rho=8.4e6, E=1.2e14, damper="none", g=0.0, k_w=0.0, sample_rate=1e6
+    )
+    res = simulate(p)
+    peak, duration, onset = first_pulse(res.t, res.wave_force)
+    assert peak == pytest.approx(p.F_w_formula, rel=2e-3)
+    assert duration == pytest.approx(p.T_w / 2, rel=2e-3)
+    assert onset == pytest.approx(0.0, abs=2e-6)
+    t = res.t[res.t < p.T_w / 2 * 0.98]
+    half_sine = p.F_w_formula * np.sin(p.omega_w * t)
+    np.testing.assert_allclose(res.wave_force[: t.size], half_sine, atol=5e-3 * p.F_w_formula)
+
+
+def test_psmeid_release_throws_the_damper_mass_up():
+    p = PlantParams()
+    res = simulate(p)
+    assert res.release_step == 281
+    assert res.release_time == pytest.approx(0.281e-3)
+    first = int(np.argmax(res.switch_released))
+    assert res.t[first] == pytest.approx(0.29e-3)  # first sample after the release step
+    assert not res.switch_released[:first].any()
+    # before release the spring holds: no damper contact change of the spring force
+    np.testing.assert_allclose(res.spring_force[:first], -p.k_ps_eff * p.x_ps_eff, rtol=1e-9)
+    # after it, m_d leaves at a roughly constant upward speed (paper: 2.4 m/s)
+    tail = res.damper_velocity[res.t > 5e-3]
+    assert 2.0 < tail.mean() < 3.5
+    assert np.ptp(tail) < 0.1 * tail.mean()
+    none = simulate(dataclasses.replace(p, damper="none"))
+    assert np.max(np.abs(res.tip_acceleration)) < 0.8 * np.max(np.abs(none.tip_acceleration))
+
+
+def test_release_never_and_custom():
+    p = dataclasses.replace(PlantParams(), t_end=1e-3)
+    held = simulate(p, release_step=None)
+    assert held.release_step is None and not held.switch_released.any()
+    late = simulate(p, release_step=500)
+    assert late.release_time == pytest.approx(0.5e-3)
+    # the sample at the release step already reports the open switch (step leaving it)
+    assert late.switch_released[50] and not late.switch_released[49]
