@@ -40,6 +40,7 @@ NODE_KEYS: dict[str, frozenset[str]] = {
             "end_linger",
             "use_sim_time",
             "wait_for_peers",
+            "peer_timeout",
         }
     ),
     TRIGGER_NODE: frozenset(
@@ -51,6 +52,7 @@ NODE_KEYS: dict[str, frozenset[str]] = {
             "max_gap",
             "stuck_samples",
             "use_sim_time",
+            "wait_for_peers",
         }
     ),
     LOGGER_NODE: frozenset({"bag_path", "chunk_size", "topics", "use_sim_time", "overwrite"}),
