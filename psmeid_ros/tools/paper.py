@@ -1,0 +1,103 @@
+"""``psmeid paper``: regenerate Table 2 and Figures 4–10 of the paper, plus a report."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from psmeid_ros.errors import ParameterError
+from psmeid_ros.tools.common import add_param_arguments, ensure_out_dir, params_from_args
+
+__all__ = ["add_arguments", "run"]
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    add_param_arguments(parser)
+    parser.add_argument("--out", default="results/paper", help="output directory")
+    parser.add_argument(
+        "--points",
+        type=int,
+        default=None,
+        metavar="N",
+        help="points per sweep (default: the full grids, 50 / 39 / 51; N >= 2 for a quick look)",
+    )
+    parser.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        metavar="N",
+        help="local processes (default: one per core; 1 = no pool)",
+    )
+    parser.add_argument("--no-progress", action="store_true", help="never show a progress bar")
+
+
+def _json_ready(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {str(k): _json_ready(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_ready(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def run(args: argparse.Namespace) -> int:
+    from psmeid_ros.analysis.figures import write_paper_figures
+    from psmeid_ros.analysis.paper import PaperPlan, compute, render_report
+
+    if args.points is not None and args.points < 2:
+        raise ParameterError("--points", args.points, "an integer >= 2", "command line")
+    if args.workers is not None and args.workers < 1:
+        raise ParameterError("--workers", args.workers, "an integer >= 1", "command line")
+    params = params_from_args(args)
+    out = ensure_out_dir(args.out)
+    plan = PaperPlan() if args.points is None else PaperPlan.coarse(args.points)
+    start = time.perf_counter()
+    res = compute(params, plan, workers=args.workers, progress=False if args.no_progress else None)
+    figures = write_paper_figures(res, out)
+    for sweep in (res.mass_sweep, *res.position_sweeps, res.delay_sweep):
+        sweep.write_csv(out / f"{sweep.name}.csv")
+    elapsed = time.perf_counter() - start
+    command = f"psmeid paper --out {args.out}" + (
+        f" --points {args.points}" if args.points is not None else ""
+    )
+    report = render_report(res, figures, command=command, elapsed_s=elapsed)
+    (out / "report.md").write_text(report, encoding="utf-8")
+    numbers = {
+        "table2": {
+            "fem_hz": res.table2.fem_hz,
+            "analytic_hz": res.table2.analytic_hz,
+            "paper_hz": res.table2.paper_hz,
+        },
+        "frf_peaks_hz": res.frf.peaks_hz,
+        "fig7": res.fig7.__dict__,
+        "findings": res.findings,
+        "n_runs": res.n_runs,
+    }
+    (out / "paper.json").write_text(
+        json.dumps(_json_ready(numbers), indent=2, default=float) + "\n", encoding="utf-8"
+    )
+    dl = res.findings["delay"]
+    print(f"Table 2 FEM [Hz]: {', '.join(f'{f:.3f}' for f in res.table2.fem_hz)}")
+    rel = res.fig7.release_time_s
+    print(
+        f"T_w = {res.fig7.T_w_s * 1e3:.4f} ms, "
+        f"release {'-' if rel is None else format(rel * 1e3, '.3f')} ms, "
+        f"final damper velocity {res.fig7.final_damper_velocity_m_s:.3f} m/s (paper 2.4)"
+    )
+    print(
+        f"PSMEID beats PMEID up to a release delay of "
+        f"{'-' if dl['latest_vs_pmeid'] is None else format(dl['latest_vs_pmeid'], '.3f')} T_w"
+    )
+    print(f"wrote {Path(out) / 'report.md'} ({res.n_runs} runs, {elapsed:.1f} s)")
+    return 0

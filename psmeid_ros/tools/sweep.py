@@ -1,0 +1,152 @@
+"""``psmeid sweep``: one parameter over a grid for one or more damper types; CSV + PNG."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+from typing import Any
+
+import numpy as np
+
+from psmeid_ros.errors import ParameterError
+from psmeid_ros.model.params import DAMPER_TYPES
+from psmeid_ros.tools.common import add_param_arguments, ensure_out_dir, params_from_args
+
+__all__ = ["add_arguments", "parse_values", "run"]
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    add_param_arguments(parser)
+    parser.add_argument(
+        "--param",
+        required=True,
+        metavar="NAME",
+        help="parameter to vary: any parameter-file key except 'damper' (e.g. damper_mass_ratio, "
+        "x_d, k_ps, x_ps, release_delay_factor)",
+    )
+    grid = parser.add_mutually_exclusive_group(required=True)
+    grid.add_argument("--values", nargs="+", metavar="V", help="the values (SI units)")
+    grid.add_argument(
+        "--range",
+        nargs=3,
+        metavar=("A", "B", "N"),
+        help="N evenly spaced values from A to B inclusive",
+    )
+    parser.add_argument(
+        "--damper",
+        choices=DAMPER_TYPES,
+        action="append",
+        help="damper type (repeatable; default: pmeid and psmeid)",
+    )
+    parser.add_argument("--out", default="results/sweep", help="output directory")
+    parser.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        metavar="N",
+        help="local processes (default: one per core; 1 = no pool)",
+    )
+    parser.add_argument("--no-progress", action="store_true", help="never show a progress bar")
+    parser.add_argument("--no-plot", action="store_true", help="skip the PNG")
+
+
+def parse_values(values: list[str] | None, rng: list[str] | None) -> list[Any]:
+    """The grid from ``--values`` (YAML scalars) or ``--range A B N``.
+
+    Raises:
+        ParameterError: a malformed range.
+    """
+    import yaml
+
+    if rng is not None:
+        try:
+            a, b = float(rng[0]), float(rng[1])
+        except ValueError:
+            raise ParameterError("--range", rng, "three numbers A B N", "command line") from None
+        try:
+            n = int(rng[2])
+        except ValueError:
+            n = 0
+        if n < 1 or not (math.isfinite(a) and math.isfinite(b)):
+            raise ParameterError(
+                "--range", " ".join(rng), "finite A, B and an integer N >= 1", "command line"
+            )
+        return [float(v) for v in np.round(np.linspace(a, b, n), 12)]
+    out: list[Any] = []
+    for text in values or []:
+        try:
+            out.append(yaml.safe_load(text))
+        except yaml.YAMLError:
+            out.append(text)
+    return out
+
+
+def _cell(value: Any) -> str:
+    if value is None:
+        return "-"
+    return f"{value:.4g}" if isinstance(value, float) else str(value)
+
+
+def run(args: argparse.Namespace) -> int:
+    from psmeid_ros.analysis.sweep import latest_beneficial, run_sweep, sweepable_parameters
+
+    if args.param not in sweepable_parameters():
+        raise ParameterError(
+            "--param", args.param, "one of " + ", ".join(sweepable_parameters()), "command line"
+        )
+    if args.workers is not None and args.workers < 1:
+        raise ParameterError("--workers", args.workers, "an integer >= 1", "command line")
+    values = parse_values(args.values, args.range)
+    params = params_from_args(args)
+    out = ensure_out_dir(args.out)
+    dampers = list(dict.fromkeys(args.damper or ("pmeid", "psmeid")))
+    start = time.perf_counter()
+    res = run_sweep(
+        params,
+        args.param,
+        values,
+        dampers,
+        workers=args.workers,
+        progress=False if args.no_progress else None,
+    )
+    csv_path = res.write_csv(out / f"{args.param}.csv")
+    written = [csv_path.name]
+    if not args.no_plot:
+        from psmeid_ros.analysis.figures import plot_sweep
+
+        png = plot_sweep(
+            [res],
+            out / f"{args.param}.png",
+            title=f"Sweep of {args.param}",
+            references={"no damper": 1.0},
+        )
+        written.append(png.name)
+    elapsed = time.perf_counter() - start
+    head = [args.param, *(f"{d} ratio" for d in dampers)]
+    cols = [[_cell(v) for v in res.values]]
+    cols += [[_cell(float(v)) for v in res.column("acc_ratio", d)] for d in dampers]
+    widths = [max(len(h), *(len(c) for c in col)) for h, col in zip(head, cols, strict=True)]
+    print("  ".join(h.rjust(w) for h, w in zip(head, widths, strict=True)))
+    print("  ".join("-" * w for w in widths))
+    for i in range(len(res.values)):
+        print("  ".join(col[i].rjust(w) for col, w in zip(cols, widths, strict=True)))
+    if "psmeid" in dampers and all(isinstance(v, (int, float)) for v in res.values):
+        x = res.x()
+        ps = res.column("acc_ratio", "psmeid")
+        refs: dict[str, float | np.ndarray] = {"no damper": 1.0}
+        if "pmeid" in dampers:
+            refs = {"PMEID": res.column("acc_ratio", "pmeid"), **refs}
+        for name, ref in refs.items():
+            c = latest_beneficial(x, ps, ref)
+            if c.x is None:
+                print(f"PSMEID does not beat {name} at {args.param} = {_cell(res.values[0])}")
+            elif c.crossed:
+                print(
+                    f"PSMEID beats {name} from {args.param} = {_cell(res.values[0])} "
+                    f"up to {c.x:.4g}"
+                )
+            else:
+                print(f"PSMEID beats {name} over the whole grid")
+    print(f"\nwrote {out}/ ({', '.join(written)}; {len(res.rows)} rows, {elapsed:.1f} s)")
+    return 0
