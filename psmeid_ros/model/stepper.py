@@ -3,24 +3,41 @@
 The plain path is :func:`~psmeid_ros.model.dp5.dp5_step` on :meth:`Plant.rhs`, stage by
 stage. Between contact changes the plant is affine, so one DP5 step in a fixed contact
 configuration c is itself affine, ``s+ = P_c s + p_c``, and so is a block of the m steps
-of one output sample. The fast path precomputes, per configuration and switch state, one
-matrix W whose product with the state gives at once the contact gaps at every stage of
-every step of the block, the steps' local-error estimates and the end state. When every
-stage gap has the sign of the assumed configuration with a margin of ``GAP_MARGIN``, the
-block result is the plain result up to rounding; otherwise the sample falls back to
-single affine steps checked the same way, and those to the plain step.
+of one output sample.
+
+The fast path works on the augmented state ``[s; 1; f]``: the constant 1 carries the
+affine part and ``f`` (1 while the psmeid switch holds, else 0) carries the switch force,
+which is the only thing the switch changes, so one set of maps per contact configuration
+serves both switch states. Per configuration it precomputes one matrix whose product with
+the augmented state gives at once the contact gaps at every stage of every step of the
+block (signed so that the assumed configuration needs them positive), the steps'
+local-error estimates (as +e and -e), the end state and the outputs at the end state. One
+``np.minimum.reduceat`` then yields the smallest signed gap, minus the largest error and
+the outputs, so a sample costs one matrix-vector product and one reduction.
+
+When every stage gap has the sign of the assumed configuration with a margin of
+``GAP_MARGIN``, the block result is the plain result up to rounding; otherwise the sample
+falls back to single affine steps checked the same way, and those to a stage-by-stage
+step whose every stage takes the affine derivative of the configuration its own stage
+state is in (the plain step, with Plant.rhs evaluated in matrix form). A release inside a
+sample sends that sample to single steps.
+
+Profile (pyinstrument, docs/performance.md): with the block map the time per sample is
+Python/numpy call overhead (about 1-2 us per call on the reference machine), not
+arithmetic; the layout above keeps it to two numpy calls per sample.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
+from psmeid_ros.model.dp5 import N_STAGES, dp5_step
 from psmeid_ros.model.dp5 import A as DP_A
 from psmeid_ros.model.dp5 import E as DP_E
-from psmeid_ros.model.dp5 import N_STAGES, dp5_step
 from psmeid_ros.model.plant import Plant
 
 __all__ = ["GAP_MARGIN", "SampleOutput", "Stepper"]
@@ -41,6 +58,14 @@ OUTPUT_FIELDS: tuple[tuple[str, str], ...] = (
     ("damper_velocity", "m/s"),
 )
 
+#: Contact configurations (wave in contact, damper in contact), in map order.
+CONFIGS: tuple[tuple[bool, bool], ...] = (
+    (False, False),
+    (False, True),
+    (True, False),
+    (True, True),
+)
+
 
 @dataclass(frozen=True)
 class SampleOutput:
@@ -57,61 +82,40 @@ class SampleOutput:
     local_error: float
 
 
-class _Affine:
-    """Precomputed affine maps for one (configuration, switch) pair."""
-
-    def __init__(self, plant: Plant, wave: bool, damper: bool, closed: bool, h: float, m: int):
-        size = plant.idx.size
-        Amat, b = plant.affine(wave, damper, closed)
-        # Stage maps Y_j = S_j s + sig_j, K_j = A Y_j + b.
-        S = [np.eye(size)]
-        sig = [np.zeros(size)]
-        KS, Ks = [Amat], [b.copy()]
-        for j in range(1, N_STAGES):
-            Sj = np.eye(size) + h * sum(DP_A[j, l] * KS[l] for l in range(j))
-            sj = h * sum(DP_A[j, l] * Ks[l] for l in range(j))
-            S.append(Sj)
-            sig.append(sj)
-            KS.append(Amat @ Sj)
-            Ks.append(Amat @ sj + b)
-        P, p = S[-1], sig[-1]
-        Eerr = h * sum(DP_E[j] * KS[j] for j in range(N_STAGES))
-        eerr = h * sum(DP_E[j] * Ks[j] for j in range(N_STAGES))
-        G = plant.gap_rows
-        D = _displacement_rows(plant)
-        ncheck = 2 if plant.has_damper else 1
-        G = G[:ncheck]
-        # Single step: rows = stage gaps (7*ncheck), errors (4), end state.
-        stage_gap = np.vstack([G @ Sj for Sj in S])
-        g0 = plant.gap_offset[:ncheck]
-        stage_off = np.concatenate([G @ sj + g0 for sj in sig])
-        self.single_W = np.vstack([stage_gap, D @ Eerr, P])
-        self.single_w = np.concatenate([stage_off, D @ eerr, p])
-        # Block of m steps from s_k: s_{k+j} = Pj s + pj.
-        rows, offs = [], []
-        err_rows, err_offs = [], []
-        Pj, pj = np.eye(size), np.zeros(size)
-        for _ in range(m):
-            rows.append(stage_gap @ Pj)
-            offs.append(stage_gap @ pj + stage_off)
-            err_rows.append(D @ Eerr @ Pj)
-            err_offs.append(D @ (Eerr @ pj + eerr))
-            Pj, pj = P @ Pj, P @ pj + p
-        self.block_W = np.vstack([*rows, *err_rows, Pj])
-        self.block_w = np.concatenate([*offs, *err_offs, pj])
-        self.n_gap_single = stage_gap.shape[0]
-        self.n_gap_block = self.n_gap_single * m
-        self.n_err_block = 4 * m
-        self.ncheck = ncheck
-        want = [wave, damper][:ncheck]
-        self.sign = np.tile(np.where(want, -1.0, 1.0), N_STAGES * m)
-        self.sign_single = self.sign[: self.n_gap_single]
-        # Outputs at a state in this configuration: rows for the SampleOutput fields.
-        self.out_W, self.out_w = _output_rows(plant, Amat, b, wave, damper)
+_NEW = object.__new__
+_REDUCE = np.minimum.reduceat
 
 
-def _displacement_rows(plant: Plant) -> FloatArray:
-    """Rows giving (tip displacement, x, y, z) from a state-like vector."""
+def _make_output(values: list[float], released: bool, error: float) -> SampleOutput:
+    """A SampleOutput from the 7 output values, built without the frozen ``__init__``.
+
+    Equal to ``SampleOutput(*values, released, error)`` (tests check it); the frozen
+    dataclass ``__init__`` goes through ``object.__setattr__`` once per field, which was a
+    fifth of the per-sample cost of the fast path.
+    """
+    out = _NEW(SampleOutput)
+    d = out.__dict__
+    (
+        d["tip_displacement"],
+        d["tip_velocity"],
+        d["tip_acceleration"],
+        d["wave_force"],
+        d["damper_force"],
+        d["spring_force"],
+        d["damper_velocity"],
+    ) = values
+    d["switch_released"] = released
+    d["local_error"] = error
+    return out
+
+
+# --------------------------------------------------------------------------- maps
+# The helpers below are shared with psmeid_ros.model.batch (many parameter sets at once);
+# every array may carry leading batch dimensions.
+
+
+def displacement_rows(plant: Plant) -> FloatArray:
+    """Rows giving (tip displacement, x, y, z) from a state-like vector, (4, size)."""
     i = plant.idx
     D = np.zeros((4, i.size))
     D[0, : i.n] = plant.phi_tip
@@ -121,9 +125,13 @@ def _displacement_rows(plant: Plant) -> FloatArray:
     return D
 
 
-def _output_rows(
+def output_rows(
     plant: Plant, Amat: FloatArray, b: FloatArray, wave: bool, damper: bool
 ) -> tuple[FloatArray, FloatArray]:
+    """(W, w) with the 7 SampleOutput values = W s + w in one contact configuration.
+
+    Independent of the switch state (the spring force is f_ps, not f_ps + f_t).
+    """
     p, i = plant.p, plant.idx
     n = i.n
     W = np.zeros((7, i.size))
@@ -150,6 +158,164 @@ def _output_rows(
     return W, w
 
 
+def switch_column(plant: Plant) -> FloatArray:
+    """d(ds/dt)/d(f): what the holding switch adds to the derivative (0 unless psmeid)."""
+    _, b_closed = plant.affine(False, False, True)
+    _, b_open = plant.affine(False, False, False)
+    return b_closed - b_open
+
+
+def augmented_generator(
+    plant: Plant, wave: bool, damper: bool, switch: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Aa with d/dt [s; 1; f] = Aa [s; 1; f] in one contact configuration, and its (A, b).
+
+    Args:
+        plant: the model.
+        wave, damper: the contact configuration.
+        switch: :func:`switch_column` of the plant.
+
+    Returns:
+        (Aa of shape (size + 2, size + 2), A, b of the open switch).
+    """
+    size = plant.idx.size
+    Amat, b = plant.affine(wave, damper, False)
+    Aa = np.zeros((size + 2, size + 2))
+    Aa[:size, :size] = Amat
+    Aa[:size, size] = b
+    Aa[:size, size + 1] = switch
+    return Aa, Amat, b
+
+
+def augmented_gap_rows(plant: Plant) -> FloatArray:
+    """(gap_w, gap_d) = Ga [s; 1; f], shape (2, size + 2)."""
+    return np.hstack([plant.gap_rows, plant.gap_offset[:, None], np.zeros((2, 1))])
+
+
+class AffineMaps(NamedTuple):
+    """DP5 maps of one contact configuration on the augmented state (leading dims = batch).
+
+    Attributes:
+        stage_gaps: signed gaps of the 7 stages of one step, (..., 7 * ncheck, size + 2),
+            stage-major (positive = the assumed configuration holds).
+        step_error: embedded error estimate of (tip displacement, x, y, z), (..., 4, size+2).
+        step: one step, (..., size + 2, size + 2).
+        block_gaps: signed gaps of every distinct stage of m steps (stage 6 of step k is
+            stage 0 of step k+1), (..., (6 m + 1) * ncheck, size + 2).
+        block_errors: the step_error rows of the m steps, (..., 4 m, size + 2).
+        block: m steps, (..., size + 2, size + 2).
+        block_outputs: the 7 outputs at the block's end state, (..., 7, size + 2).
+    """
+
+    stage_gaps: FloatArray
+    step_error: FloatArray
+    step: FloatArray
+    block_gaps: FloatArray
+    block_errors: FloatArray
+    block: FloatArray
+    block_outputs: FloatArray
+
+
+def affine_maps(
+    Aa: FloatArray,
+    signed_gaps: FloatArray,
+    D: FloatArray,
+    outputs: FloatArray,
+    h: float,
+    m: int,
+) -> AffineMaps:
+    """Build the DP5 maps of one configuration from its augmented generator.
+
+    Args:
+        Aa: augmented generator(s), (..., k, k) with k = size + 2.
+        signed_gaps: gap rows times the sign the configuration needs, (..., ncheck, k).
+        D: (tip displacement, x, y, z) rows, (..., 4, k).
+        outputs: output rows at a state of this configuration, (..., 7, k).
+        h: step, s.
+        m: steps per block (per output sample).
+    """
+    k = Aa.shape[-1]
+    lead = Aa.shape[:-2]
+    eye = np.broadcast_to(np.eye(k), (*lead, k, k))
+    # Stage maps Y_j = S_j [s; 1; f], K_j = Aa S_j.
+    S = np.empty((N_STAGES, *lead, k, k))
+    KS = np.empty_like(S)
+    KS_flat = KS.reshape(N_STAGES, -1)
+    S[0] = eye
+    KS[0] = Aa
+    for j in range(1, N_STAGES):
+        S[j] = eye + h * (DP_A[j, :j] @ KS_flat[:j]).reshape(*lead, k, k)
+        KS[j] = Aa @ S[j]
+    P = S[-1]  # FSAL: stage 6 is the 5th-order solution
+    Eerr = h * (DP_E @ KS_flat).reshape(*lead, k, k)
+    # (7, ..., nc, k) -> (..., 7 * nc, k), stage-major
+    SG = np.moveaxis(signed_gaps @ S, 0, -3)
+    nc = signed_gaps.shape[-2]
+    stage_gaps = SG.reshape(*lead, N_STAGES * nc, k)
+    step_error = D @ Eerr
+    # Block of m steps: [s_j; 1; f] = P^j [s_0; 1; f], j = 0..m.
+    powers = [eye]
+    for _ in range(m):
+        powers.append(P @ powers[-1])
+    Pk = np.stack(powers[:m], axis=-3)  # (..., m, k, k)
+    first6 = stage_gaps[..., None, : (N_STAGES - 1) * nc, :]  # (..., 1, 6 nc, k)
+    block_gaps = np.concatenate(
+        [
+            (first6 @ Pk).reshape(*lead, m * (N_STAGES - 1) * nc, k),
+            stage_gaps[..., :nc, :] @ powers[m],
+        ],
+        axis=-2,
+    )
+    block_errors = (step_error[..., None, :, :] @ Pk).reshape(*lead, 4 * m, k)
+    return AffineMaps(
+        stage_gaps=stage_gaps,
+        step_error=step_error,
+        step=P,
+        block_gaps=block_gaps,
+        block_errors=block_errors,
+        block=powers[m],
+        block_outputs=outputs @ powers[m],
+    )
+
+
+class _Affine:
+    """The maps of one contact configuration, laid out for the single-run stepper.
+
+    Attributes:
+        Aa: augmented generator (for the stage-by-stage fallback).
+        single: rows = signed gaps of one step's 7 stages, +errors (4), -errors (4), the
+            step (size + 2 rows); ``reduceat(r, single_idx)`` -> (min gap, -max error, junk).
+        block: rows = signed block gaps, +-errors (8 per step), the m-step map (size + 2),
+            the 7 outputs at the end; ``reduceat(r, block_idx)`` -> (min gap, -max error,
+            junk, 7 outputs).
+        out_W, out_w: outputs at a state in this configuration (non-augmented).
+    """
+
+    def __init__(self, plant: Plant, wave: bool, damper: bool, switch: FloatArray, m: int):
+        size = plant.idx.size
+        Aa, Amat, b = augmented_generator(plant, wave, damper, switch)
+        ncheck = 2 if plant.has_damper else 1
+        sign = np.where([wave, damper][:ncheck], -1.0, 1.0)[:, None]
+        G = sign * augmented_gap_rows(plant)[:ncheck]
+        D = np.hstack([displacement_rows(plant), np.zeros((4, 2))])
+        out_W, out_w = output_rows(plant, Amat, b, wave, damper)
+        out_aug = np.hstack([out_W, out_w[:, None], np.zeros((7, 1))])
+        maps = affine_maps(Aa, G, D, out_aug, plant.p.dt, m)
+        self.Aa = Aa
+        ng1 = maps.stage_gaps.shape[0]
+        e = maps.step_error
+        self.single = np.vstack([maps.stage_gaps, e, -e, maps.step])
+        self.single_idx = np.array([0, ng1, ng1 + 8])
+        ng = maps.block_gaps.shape[0]
+        E = maps.block_errors
+        self.block = np.vstack([maps.block_gaps, E, -E, maps.block, maps.block_outputs])
+        e1 = ng + 2 * E.shape[0]
+        o0 = e1 + size + 2
+        self.block_idx = np.array([0, ng, e1, *range(o0, o0 + 7)])
+        self.block_state = slice(e1, o0)
+        self.out_W, self.out_w = out_W, out_w
+
+
 class Stepper:
     """Integrates one run sample by sample.
 
@@ -160,10 +326,15 @@ class Stepper:
             when :meth:`release` is called). Ignored unless the damper is psmeid.
 
     Attributes:
-        state: current state vector (see :mod:`psmeid_ros.model.plant`).
+        state: current state vector (see :mod:`psmeid_ros.model.plant`); a view into the
+            augmented state kept internally, valid until the next step. Assigning it is
+            allowed.
         step_index: integration steps taken; time = step_index * dt.
         sample_index: samples produced after the t = 0 sample.
-        fallback_steps: steps that needed the single-step or plain path (for profiling).
+        block_samples: samples done by one block map (for profiling).
+        fallback_steps: steps done one at a time (single affine map, or stage by stage).
+        plain_steps: of those, steps done stage by stage (fast: each stage's derivative from
+            its own configuration's affine form; not fast: Plant.rhs).
     """
 
     def __init__(self, plant: Plant, *, fast: bool = True, release_step: int | None = None):
@@ -171,16 +342,41 @@ class Stepper:
         self.h = plant.p.dt
         self.m = plant.p.steps_per_sample
         self.fast = fast
+        self._size = plant.idx.size
+        self._s = np.zeros(self._size + 2)
         self.state = plant.initial_state()
         self.step_index = 0
         self.sample_index = 0
-        self.release_step = release_step if plant.p.damper == "psmeid" else None
+        self._psmeid = plant.p.damper == "psmeid"
+        self.release_step = release_step if self._psmeid else None
+        self.block_samples = 0
         self.fallback_steps = 0
         self.plain_steps = 0
-        self._cache: dict[tuple[bool, bool, bool], _Affine] = {}
-        self._K = np.empty((N_STAGES, plant.idx.size))
-        self._D = _displacement_rows(plant)
+        self._cache: dict[tuple[bool, bool], _Affine] = {}
+        self._switch = switch_column(plant)
+        self._K = np.empty((N_STAGES, self._size))
+        self._Ka = np.empty((N_STAGES, self._size + 2))
+        self._Ga = augmented_gap_rows(plant)
+        self._D = displacement_rows(plant)
         self._last_error = 0.0
+        # Contact configuration the state was last verified to be in (by a block's
+        # end-stage gaps); only a hint: every block re-checks the gaps of its stage 0.
+        self._cfg: tuple[bool, bool] | None = None
+
+    # ------------------------------------------------------------------- state
+    @property
+    def state(self) -> FloatArray:
+        """Current state vector, SI (a view: valid until the next step)."""
+        return self._s[:-2]
+
+    @state.setter
+    def state(self, value: FloatArray) -> None:
+        s = np.empty(self._size + 2)
+        s[:-2] = value
+        s[-2] = 1.0
+        s[-1] = self._s[-1]
+        self._s = s
+        self._cfg = None
 
     # ----------------------------------------------------------------- control
     @property
@@ -190,7 +386,7 @@ class Stepper:
 
     def switch_closed_at(self, step: int) -> bool:
         """Whether the switch holds during integration step ``step``."""
-        if self.plant.p.damper != "psmeid":
+        if not self._psmeid:
             return False
         return self.release_step is None or step < self.release_step
 
@@ -200,11 +396,11 @@ class Stepper:
             self.release_step = self.step_index
 
     # ----------------------------------------------------------------- stepping
-    def _affine(self, wave: bool, damper: bool, closed: bool) -> _Affine:
-        key = (wave, damper, closed)
+    def _affine(self, wave: bool, damper: bool) -> _Affine:
+        key = (wave, damper)
         aff = self._cache.get(key)
         if aff is None:
-            aff = _Affine(self.plant, wave, damper, closed, self.h, self.m)
+            aff = _Affine(self.plant, wave, damper, self._switch, self.m)
             self._cache[key] = aff
         return aff
 
@@ -223,39 +419,70 @@ class Stepper:
         self.plain_steps += 1
         return float(np.max(np.abs(self._D @ err)))
 
+    def _stagewise_step(self) -> float:
+        """One DP5 step stage by stage, each stage derivative from the affine form of the
+        configuration that stage's own state is in (Plant.rhs up to rounding).
+
+        The last fallback of the fast path: used where a contact changes inside the step.
+        The switch state is the f entry of the augmented state.
+        """
+        h, y, K = self.h, self._s, self._Ka
+        has_damper = self.plant.has_damper
+        Y = y
+        for j in range(N_STAGES):
+            if j:
+                Y = y + h * (DP_A[j, :j] @ K[:j])
+            gap_w, gap_d = self._Ga.dot(Y).tolist()
+            K[j] = self._affine(gap_w <= 0.0, has_damper and gap_d <= 0.0).Aa.dot(Y)
+        self._s = Y  # FSAL: stage 6 is the 5th-order solution y + h * B @ K
+        self.step_index += 1
+        self.plain_steps += 1
+        return float(np.max(np.abs(self._D @ (h * (DP_E @ K[:, :-2])))))
+
     def _single_step(self, closed: bool) -> float:
-        cfg = self._config(self.state) if self.fast else None
+        self.fallback_steps += 1
+        if not self.fast:
+            return self._plain_step(closed)
+        self._s[-1] = 1.0 if closed else 0.0
+        cfg = self._config(self.state)
         if cfg is not None:
-            aff = self._affine(cfg[0], cfg[1], closed)
-            r = aff.single_W @ self.state + aff.single_w
-            gaps = r[: aff.n_gap_single]
-            if np.all(gaps * aff.sign_single > GAP_MARGIN):
-                self.state = r[aff.n_gap_single + 4 :]
+            aff = self._affine(*cfg)
+            r = aff.single.dot(self._s)
+            gap, neg_err, _ = _REDUCE(r, aff.single_idx).tolist()
+            if gap > GAP_MARGIN:
+                self._s = r[aff.single_idx[2] :]
                 self.step_index += 1
-                self.fallback_steps += 1
-                return float(np.max(np.abs(r[aff.n_gap_single : aff.n_gap_single + 4])))
-        return self._plain_step(closed)
+                return -neg_err
+        return self._stagewise_step()
 
     def advance_sample(self) -> SampleOutput:
         """Integrate the m steps of one sample period and return the outputs at its end."""
         start = self.step_index
-        closed = self.switch_closed_at(start)
-        uniform = closed == self.switch_closed_at(start + self.m - 1)
-        err = -1.0
-        if self.fast and uniform:
-            cfg = self._config(self.state)
+        m = self.m
+        rs = self.release_step
+        closed = self._psmeid and (rs is None or start < rs)
+        if self.fast and (not closed or rs is None or start + m <= rs):
+            # the switch state is the same for all m steps: try the block map
+            cfg = self._cfg or self._config(self._s[:-2])
             if cfg is not None:
-                aff = self._affine(cfg[0], cfg[1], closed)
-                r = aff.block_W @ self.state + aff.block_w
-                if np.all(r[: aff.n_gap_block] * aff.sign > GAP_MARGIN):
-                    e0 = aff.n_gap_block
-                    err = float(np.max(np.abs(r[e0 : e0 + aff.n_err_block])))
-                    self.state = r[e0 + aff.n_err_block :]
-                    self.step_index += self.m
-        if err < 0.0:
-            err = 0.0
-            for k in range(start, start + self.m):
-                err = max(err, self._single_step(self.switch_closed_at(k)))
+                aff = self._cache.get(cfg) or self._affine(*cfg)
+                s = self._s
+                s[-1] = 1.0 if closed else 0.0
+                r = aff.block.dot(s)
+                v = _REDUCE(r, aff.block_idx).tolist()
+                if v[0] > GAP_MARGIN:
+                    self._s = r[aff.block_state]
+                    self._cfg = cfg  # the end-stage gaps passed the check
+                    self.step_index = start + m
+                    self.sample_index += 1
+                    self.block_samples += 1
+                    err = self._last_error = -v[1]
+                    released = self._psmeid and not (rs is None or start + m < rs)
+                    return _make_output(v[3:], released, err)
+        err = 0.0
+        for k in range(start, start + m):
+            err = max(err, self._single_step(self.switch_closed_at(k)))
+        self._cfg = None
         self.sample_index += 1
         self._last_error = err
         return self.output()
@@ -263,20 +490,10 @@ class Stepper:
     def output(self) -> SampleOutput:
         """Outputs at the current state (switch state of the step about to start)."""
         closed = self.switch_closed_at(self.step_index)
-        wave, damper = self.plant.config(self.state)
-        aff = self._affine(wave, damper, closed)
-        v = aff.out_W @ self.state + aff.out_w
-        return SampleOutput(
-            tip_displacement=float(v[0]),
-            tip_velocity=float(v[1]),
-            tip_acceleration=float(v[2]),
-            wave_force=float(v[3]),
-            damper_force=float(v[4]),
-            spring_force=float(v[5]),
-            damper_velocity=float(v[6]),
-            switch_released=self.plant.p.damper == "psmeid" and not closed,
-            local_error=self._last_error,
-        )
+        s = self.state
+        aff = self._affine(*self.plant.config(s))
+        v = (aff.out_W @ s + aff.out_w).tolist()
+        return _make_output(v, self._psmeid and not closed, self._last_error)
 
     def output_reference(self) -> SampleOutput:
         """Outputs from the plain formulas (independent of the affine maps; for tests)."""
