@@ -52,15 +52,15 @@ def _json_ready(value: Any) -> Any:
 
 
 def run(args: argparse.Namespace) -> int:
-    from psmeid_ros.analysis.figures import write_paper_figures
-    from psmeid_ros.analysis.paper import PaperPlan, compute, render_report
-
     if args.points is not None and args.points < 2:
         raise ParameterError("--points", args.points, "an integer >= 2", "command line")
     if args.workers is not None and args.workers < 1:
         raise ParameterError("--workers", args.workers, "an integer >= 1", "command line")
     params = params_from_args(args)
     out = ensure_out_dir(args.out)
+    from psmeid_ros.analysis.figures import write_paper_figures
+    from psmeid_ros.analysis.paper import PaperPlan, compute, render_report
+
     plan = PaperPlan() if args.points is None else PaperPlan.coarse(args.points)
     start = time.perf_counter()
     res = compute(params, plan, workers=args.workers, progress=False if args.no_progress else None)

@@ -1,0 +1,116 @@
+"""``psmeid sweep`` and ``psmeid paper`` end to end (real command lines, files read back)."""
+
+from __future__ import annotations
+
+import csv
+import json
+import re
+import subprocess
+import sys
+
+import pytest
+
+from psmeid_ros.analysis.sweep import SWEEP_COLUMNS
+
+from .conftest import PAPER_YAML, ROOT
+
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+def psmeid(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "psmeid_ros.cli", *args],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=180,
+    )
+
+
+def read_csv(path):
+    with open(path, newline="", encoding="utf-8") as fh:
+        return list(csv.DictReader(fh))
+
+
+def test_sweep_values_writes_csv_and_png(tmp_path):
+    proc = psmeid(
+        "sweep", "--params", str(PAPER_YAML), "--param", "damper_mass_ratio",
+        "--values", "0.01", "0.1", "--out", str(tmp_path), "--workers", "2", "--no-progress",
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    rows = read_csv(tmp_path / "damper_mass_ratio.csv")
+    assert tuple(rows[0]) == SWEEP_COLUMNS
+    assert [(r["value"], r["damper"]) for r in rows] == [
+        ("0.01", "pmeid"), ("0.01", "psmeid"), ("0.1", "pmeid"), ("0.1", "psmeid"),
+    ]  # fmt: skip
+    assert (tmp_path / "damper_mass_ratio.png").read_bytes()[:8] == PNG_MAGIC
+    # The printed table carries the CSV's ratios.
+    for r in rows:
+        assert f"{float(r['acc_ratio']):.4g}" in proc.stdout
+    assert "PSMEID beats PMEID over the whole grid" in proc.stdout
+    assert proc.stderr == ""  # no progress bar when stderr is not a terminal
+
+
+def test_sweep_range_reports_the_release_delay_budget(tmp_path):
+    proc = psmeid(
+        "sweep", "--param", "release_delay_factor", "--range", "0", "0.4", "5",
+        "--damper", "pmeid", "--damper", "psmeid", "--out", str(tmp_path), "--no-plot",
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    rows = read_csv(tmp_path / "release_delay_factor.csv")
+    assert [r["value"] for r in rows[::2]] == ["0", "0.1", "0.2", "0.3", "0.4"]
+    assert not (tmp_path / "release_delay_factor.png").exists()
+    m = re.search(r"PSMEID beats PMEID from release_delay_factor = 0 up to ([0-9.]+)", proc.stdout)
+    assert m, proc.stdout
+    assert 0.1 < float(m.group(1)) < 0.3
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["--param", "bogus", "--values", "1"], "parameter '--param' = 'bogus'"),
+        (["--param", "damper", "--values", "none"], "parameter '--param' = 'damper'"),
+        (["--param", "x_d", "--range", "0", "1", "x"], "parameter '--range'"),
+        (["--param", "x_d", "--values", "0.1", "0.9"], "parameter 'x_d' = 0.9"),
+        (["--param", "k_ps", "--values", "-5"], "parameter 'k_ps' = -5"),
+    ],
+)
+def test_sweep_bad_input_is_one_line_exit_2(tmp_path, args, needle):
+    proc = psmeid("sweep", *args, "--out", str(tmp_path / "o"), "--no-progress")
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("psmeid: error: "), proc.stderr
+    assert needle in lines[0]
+    assert "Traceback" not in proc.stderr
+
+
+def test_paper_command_writes_the_report_with_every_figure(tmp_path):
+    """Coarse grids (3 points per sweep) so the test stays short; same code path as the default."""
+    out = tmp_path / "paper"
+    proc = psmeid("paper", "--out", str(out), "--points", "3", "--no-progress")
+    assert proc.returncode == 0, proc.stderr
+    report = (out / "report.md").read_text(encoding="utf-8")
+    images = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", report)
+    prefixes = ("fig4_", "fig5_", "fig6a_", "fig6b_", "fig7_", "fig8_", "fig9_", "fig10_")
+    for prefix in (*prefixes, "release_delay"):
+        assert sum(name.startswith(prefix) for name in images) == 1, (prefix, images)
+    for name in images:
+        assert (out / name).read_bytes()[:8] == PNG_MAGIC
+    for name in ("fig9_mass_ratio", "fig10_position_mr0.005", "fig10_position_mr0.05"):
+        assert tuple(read_csv(out / f"{name}.csv")[0]) == SWEEP_COLUMNS
+    numbers = json.loads((out / "paper.json").read_text(encoding="utf-8"))
+    # The report states the model's damper velocity beside the paper's 2.4 m/s.
+    v = numbers["fig7"]["final_damper_velocity_m_s"]
+    assert f"v_d = {v:.2f} m/s" in report and "paper: 2.4 m/s" in report
+    assert numbers["table2"]["paper_hz"] == [0.0, 59.5, 192.8, 402.3, 688.0]
+    assert len(numbers["frf_peaks_hz"]) == 4
+    delay = numbers["findings"]["delay"]
+    assert f"{delay['latest_vs_pmeid']:.3f} T_w" in report
+    assert re.search(r"\| Mode 5 \| 688\.0\d\d \| 687\.93\d \| [^|]+ \| 688\.0 \|", report)
+    assert f"({numbers['n_runs']} simulations" in report
+
+
+def test_paper_rejects_bad_points(tmp_path):
+    proc = psmeid("paper", "--out", str(tmp_path), "--points", "1")
+    assert proc.returncode == 2
+    assert proc.stderr.startswith("psmeid: error: parameter '--points' = 1")
