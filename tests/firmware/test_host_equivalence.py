@@ -1,0 +1,256 @@
+"""The C trigger (host gcc build, ctypes) and the Python core decide identically.
+
+Every sample is compared: action, state, fault bits, counters, ticks, last value bits.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import strategies as st
+
+from psmeid_ros.errors import ParameterError
+from psmeid_ros.trigger.core import (
+    ACTION_RELEASE,
+    FAULT_CLOCK_BACKWARDS,
+    FAULT_MISSING,
+    FAULT_NAN,
+    FAULT_STUCK,
+    STATE_DETECTED,
+    STATE_FAULT,
+    STATE_RELEASED,
+    TriggerCore,
+    TriggerParams,
+)
+from psmeid_ros.trigger.firmware import FirmwareError, FirmwareTrigger, decision_log
+from psmeid_ros.trigger.perturb import PERTURBATIONS
+from tests.firmware.conftest import THRESHOLDS, Recorded
+from tests.firmware.lockstep import lockstep, snapshot
+
+U64_MAX = 2**64 - 1
+NEG_NAN = struct.unpack("<d", struct.pack("<Q", 0xFFF8000000000000))[0]
+PAYLOAD_NAN = struct.unpack("<d", struct.pack("<Q", 0x7FF4000000000001))[0]  # signalling
+
+
+@pytest.mark.parametrize("signal", sorted(THRESHOLDS))
+@pytest.mark.parametrize("damper", ["none", "pmeid", "psmeid"])
+def test_simulated_runs_identical(
+    recorded: dict[tuple[str, str], Recorded], host_lib: Path, damper: str, signal: str
+) -> None:
+    rec = recorded[damper, signal]
+    params = TriggerParams(
+        detector_signal=signal, threshold=THRESHOLDS[signal], delay_samples=rec.delay_samples
+    )
+    decisions = lockstep(params, rec.ticks, rec.values, host_lib)
+    # Not a vacuous comparison: the slam is detected and released delay_samples later.
+    assert [d[3] for d in decisions] == [STATE_DETECTED, STATE_RELEASED]
+    (_, k_det, _, _), (_, k_rel, action, _) = decisions
+    assert action == ACTION_RELEASE
+    assert k_rel - k_det == rec.delay_samples == 28
+    # And the printed decision log (what QEMU is compared with) agrees too.
+    assert decision_log(TriggerCore(params), rec.ticks, rec.values) == decision_log(
+        FirmwareTrigger(params, library=host_lib), rec.ticks, rec.values
+    )
+
+
+PARAM_SETS: dict[str, dict[str, Any]] = {
+    "default": {},
+    "strict": {"max_gap": 0, "stuck_samples": 3},
+    "debounce4_delay0": {"debounce": 4, "delay_samples": 0, "max_gap": 1, "stuck_samples": 1},
+}
+
+
+@pytest.mark.parametrize("signal", sorted(THRESHOLDS))
+@pytest.mark.parametrize("name", sorted(PERTURBATIONS))
+def test_every_perturbation_identical(
+    recorded: dict[tuple[str, str], Recorded], host_lib: Path, name: str, signal: str
+) -> None:
+    rec = recorded["psmeid", signal]
+    for seed in range(5):
+        ticks, values = PERTURBATIONS[name](rec.ticks, rec.values, seed=seed)
+        for kw in PARAM_SETS.values():
+            params = TriggerParams(detector_signal=signal, threshold=THRESHOLDS[signal], **kw)
+            lockstep(params, ticks, values, host_lib)
+
+
+def test_perturbations_reach_every_fault_and_shift_the_release(
+    recorded: dict[tuple[str, str], Recorded],
+) -> None:
+    """The perturbation matrix above is not vacuous: it drives the cores into every fault
+    and moves detection/release (checked on the Python core; equality is tested above)."""
+    rec = recorded["psmeid", "wave_force"]
+    faults = 0
+    releases = set()
+    for name in PERTURBATIONS:
+        for seed in range(5):
+            ticks, values = PERTURBATIONS[name](rec.ticks, rec.values, seed=seed)
+            for kw in PARAM_SETS.values():
+                core = TriggerCore(TriggerParams(**kw))
+                for k, x in zip(ticks.tolist(), values.tolist(), strict=True):
+                    core.step(int(k), x)
+                faults |= core.faults
+                if core.state == STATE_RELEASED:
+                    releases.add(core.k_release)
+    assert faults == FAULT_NAN | FAULT_MISSING | FAULT_CLOCK_BACKWARDS | FAULT_STUCK
+    assert len(releases) >= 3
+
+
+# --- edge cases, one at a time ----------------------------------------------------------------
+
+EDGE_STREAMS = {
+    # NaN of either sign or any payload repeated on the same tick: a duplicate after RELEASED.
+    "nan_sign_duplicate": ([0, 1, 2, 2, 3, 3], [5.0, 5.0, math.nan, NEG_NAN, PAYLOAD_NAN, NEG_NAN]),
+    "zero_signs": ([0, 1, 1, 2], [0.0, 0.0, -0.0, -0.0]),
+    "top_of_u64": ([U64_MAX - 3, U64_MAX - 2, U64_MAX - 1, U64_MAX], [9.0, 9.0, 9.0, 9.0]),
+    "float32_overflow": ([0, 1, 2], [3.4028235e38, 3.4028235677973366e38, 3.5e38]),
+    "halfway_to_next_float": (
+        [0, 1, 2, 3],
+        [2.0 + 2.0**-23, 2.0 + 2.0**-23, 2.0 + 3 * 2.0**-24, 3.0],
+    ),
+    "subnormal": ([0, 1, 2], [1e-45, 1e-45, 1.4e-45]),
+    "gap_then_backwards": ([0, 1, 4, 3, 10], [3.0, 3.0, 3.0, 3.0, 3.0]),
+    "huge_tick_jump": ([0, U64_MAX], [3.0, 3.0]),
+    "stuck_then_release": ([0, 1, 2, 3, 4, 5], [3.0, 3.0, 3.0, 3.0, 3.0, 3.0]),
+}
+
+
+@pytest.mark.parametrize("detector", ["wave_force", "tip_acceleration"])
+@pytest.mark.parametrize("name", sorted(EDGE_STREAMS))
+def test_edge_streams_identical(host_lib: Path, name: str, detector: str) -> None:
+    ticks, values = EDGE_STREAMS[name]
+    for kw in ({}, {"debounce": 1, "delay_samples": 0, "stuck_samples": 2, "max_gap": 0}):
+        params = TriggerParams(detector_signal=detector, **kw)
+        lockstep(params, np.array(ticks, dtype=np.uint64), values, host_lib)
+
+
+def test_nan_payloads_are_one_value_for_duplicates(host_lib: Path) -> None:
+    """-NaN after NaN on the same tick is a duplicate (canonical NaN bits), in both cores."""
+    ticks, values = EDGE_STREAMS["nan_sign_duplicate"]
+    for core in (TriggerCore(TriggerParams()), FirmwareTrigger(TriggerParams(), library=host_lib)):
+        for k, x in zip(ticks, values, strict=True):
+            core.step(k, x)
+        assert core.state == STATE_FAULT  # the first NaN, while DETECTED
+        assert core.faults == FAULT_NAN
+        assert core.duplicates == 2
+        assert core.last_bits == 0x7FC00000
+
+
+def test_rounding_halfway_ties_to_even(host_lib: Path) -> None:
+    """2 + 2^-23 lies halfway between 2.0 and the next float32: it rounds to 2.0 (even),
+    which is not above a 2.0 threshold; 2 + 3 * 2^-24 rounds up and is."""
+    for core in (TriggerCore(TriggerParams()), FirmwareTrigger(TriggerParams(), library=host_lib)):
+        for k, x in enumerate([2.0 + 2.0**-23] * 3):
+            core.step(k, x)
+        assert core.count == 0
+        core.step(3, 2.0 + 3 * 2.0**-24)
+        assert core.count == 1
+
+
+def test_firmware_rejects_out_of_range_ticks(host_lib: Path) -> None:
+    core = FirmwareTrigger(TriggerParams(), library=host_lib)
+    with pytest.raises(ParameterError, match="'k'"):
+        core.step(-1, 0.0)
+    with pytest.raises(ParameterError, match="'k'"):
+        core.step(2**64, 0.0)
+
+
+def test_tiny_threshold_rounding_to_zero_is_rejected_like_the_firmware() -> None:
+    """1e-46 > 0 but rounds to 0.0 in float32: the C trigger_init rejects a zero threshold,
+    so the Python core must too (it did not before the firmware port)."""
+    with pytest.raises(ParameterError, match="threshold"):
+        TriggerParams(threshold=1e-46)
+    TriggerParams(threshold=1e-45)  # the smallest subnormal survives
+
+
+def test_lockstep_catches_a_difference(host_lib: Path) -> None:
+    """The comparison itself can fail: a C core with another threshold is caught."""
+    values = [1.0, 2.5, 2.5, 2.5] * 5
+    py = TriggerCore(TriggerParams(threshold=2.0))
+    c = FirmwareTrigger(TriggerParams(threshold=3.0), library=host_lib)
+    diffs = 0
+    for k, x in enumerate(values):
+        py.step(k, x)
+        c.step(k, x)
+        diffs += snapshot(py) != snapshot(c)
+    assert diffs > 0
+
+
+def test_firmware_error_for_a_missing_library(tmp_path: Path) -> None:
+    with pytest.raises(OSError):
+        FirmwareTrigger(TriggerParams(), library=tmp_path / "nope.so")
+    assert issubclass(FirmwareError, Exception)
+
+
+# --- random streams and parameters ------------------------------------------------------------
+
+SPECIAL_VALUES = [
+    0.0,
+    -0.0,
+    2.0,
+    -2.0,
+    2.0000001,
+    25.0,
+    math.nan,
+    NEG_NAN,
+    PAYLOAD_NAN,
+    math.inf,
+    -math.inf,
+    3.4028235e38,
+    3.4028236e38,
+    1e39,
+    -1e300,
+    1e-45,
+    -1e-40,
+]
+
+values_st = st.one_of(
+    st.none(),  # repeat the previous value (stuck sensor, duplicates)
+    st.sampled_from(SPECIAL_VALUES),
+    st.floats(-40.0, 40.0),
+    st.floats(allow_nan=True, allow_infinity=True),
+)
+delta_st = st.one_of(
+    st.just(1), st.just(1), st.just(0), st.integers(-3, 6), st.sampled_from([-(2**40), 2**40])
+)
+params_st: st.SearchStrategy[dict[str, Any]] = st.builds(
+    dict,
+    detector_signal=st.sampled_from(["wave_force", "tip_acceleration"]),
+    threshold=st.one_of(
+        st.sampled_from([2.0, 25.0, 1e-45, 1e-40, 1e9, 2.0000001]),
+        st.floats(1e-47, 1e9, allow_nan=False),
+    ),
+    debounce=st.integers(1, 4),
+    delay_samples=st.integers(0, 6),
+    max_gap=st.integers(0, 3),
+    stuck_samples=st.integers(0, 4),
+)
+
+
+@settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    start=st.one_of(st.just(0), st.integers(0, U64_MAX), st.just(U64_MAX - 4)),
+    steps=st.lists(st.tuples(delta_st, values_st), max_size=80),
+    kw=params_st,
+)
+def test_random_streams_identical(
+    host_lib: Path, start: int, steps: list[tuple[int, float | None]], kw: dict[str, Any]
+) -> None:
+    try:
+        params = TriggerParams(**kw)
+    except ParameterError:
+        assume(False)
+        return
+    ticks, values = [], []
+    k, x = start, 0.0
+    for i, (delta, value) in enumerate(steps):
+        k = min(max(k + delta, 0), U64_MAX) if i else k
+        x = x if value is None else value
+        ticks.append(k)
+        values.append(x)
+    lockstep(params, np.array(ticks, dtype=np.uint64), values, host_lib)
