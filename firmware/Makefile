@@ -27,6 +27,11 @@ LDFLAGS   := -T board/mps2.ld --specs=nano.specs --specs=rdimon.specs -Wl,--gc-s
 CORE    := trigger.c trigger.h
 BOARD   := board/startup.c board/main.c board/mps2.ld
 
+comma := ,
+empty :=
+space := $(empty) $(empty)
+SHARGS = $(subst $(space),,$(foreach a,$(ARGS),$(comma)arg=$(a)))
+
 .PHONY: all host an385 an386 size run clean
 all: host an385 an386
 host: $(BUILD)/host/libtrigger.so
@@ -55,7 +60,7 @@ size: an385 an386
 
 run: an385
 	timeout 60 $(QEMU) -M mps2-an385 -display none -serial none -monitor none \
-	    -semihosting-config enable=on,target=native,arg=trigger.elf,arg=$(STREAM)$(foreach a,$(ARGS),,arg=$(a)) \
+	    -semihosting-config enable=on,target=native,arg=trigger.elf,arg=$(STREAM)$(SHARGS) \
 	    -kernel $(BUILD)/mps2-an385/trigger.elf
 
 clean:
