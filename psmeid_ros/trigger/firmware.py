@@ -622,6 +622,17 @@ class InstructionCount:
         return CPU_HZ_REFERENCE / SAMPLE_RATE_REFERENCE
 
 
+def _one_insn_per_tb() -> list[str]:
+    """QEMU's option for one instruction per translation block (-singlestep before 8.1)."""
+    out = subprocess.run(
+        ["qemu-system-arm", "--version"], capture_output=True, text=True, check=False
+    ).stdout
+    m = re.search(r"version (\d+)\.(\d+)", out)
+    if m and (int(m.group(1)), int(m.group(2))) >= (8, 1):
+        return ["-accel", "tcg,one-insn-per-tb=on"]
+    return ["-singlestep"]
+
+
 _TRACE = re.compile(r"^Trace \d+: 0x[0-9a-f]+ \[[0-9a-f]+/([0-9a-f]+)/")
 
 
@@ -655,7 +666,7 @@ def count_instructions(
     with tempfile.TemporaryDirectory(prefix="psmeid-qemu-") as tmp:
         log = Path(tmp) / "exec.log"
         cmd = _qemu_command(board, elf, _stream_name(s), firmware_args(params))
-        cmd += ["-singlestep", "-d", "exec,nochain", "-D", str(log)]
+        cmd += [*_one_insn_per_tb(), "-d", "exec,nochain", "-D", str(log)]
         proc = _run(cmd, s.parent)
         if proc.returncode != 0:
             raise FirmwareError(f"QEMU exit status {proc.returncode}: {proc.stderr.strip()}")
