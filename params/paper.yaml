@@ -30,6 +30,7 @@
     n_elements: 20           # Hermite-cubic elements
     x_w: 0.3                 # m, wave contact point (centre)
     x_d: 0.3                 # m, damper position (centre)
+    wave_gap: 0.0            # m, initial hull-wave gap (0: contact at t = 0; large: no slam)
     release_delay_factor: 0.1  # release 0.1 T_w after contact onset
     dt: 1.0e-6               # s, fixed DP5 step
     t_end: 0.01              # s

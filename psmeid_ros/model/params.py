@@ -154,6 +154,13 @@ PARAMETER_SPECS: dict[str, ParamSpec] = {
     "n_modes": ParamSpec("int", lo=1, hi=10_000, doc="modes kept (rigid + elastic)"),
     "n_elements": ParamSpec("int", lo=1, hi=2_000, doc="FEM beam elements"),
     "x_w": ParamSpec("float_or_auto", lo=0.0, unit="m", doc="wave contact position (auto: L/2)"),
+    "wave_gap": ParamSpec(
+        "float",
+        lo=0.0,
+        hi=100.0,
+        unit="m",
+        doc="initial hull-wave gap at x_w (0: contact at t = 0)",
+    ),
     "x_d": ParamSpec("float_or_auto", lo=0.0, unit="m", doc="damper position (auto: L/2)"),
     "release_delay_factor": ParamSpec(
         "float", lo=0.0, hi=10.0, doc="switch release delay after contact onset, in T_w"
@@ -309,6 +316,7 @@ class PlantParams:
     n_elements: int = 20
     x_w: float | None = None
     x_d: float | None = None
+    wave_gap: float = 0.0
     release_delay_factor: float = 0.1
     dt: float = 1e-6
     t_end: float = 0.01

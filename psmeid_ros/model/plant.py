@@ -22,7 +22,10 @@ the paper writes them: with damping the force can change sign while the gap is c
     q''  + 2 zeta w q' + w^2 q = phi_d f_d - phi_w f_w - phi_g m_beam g   (Eq. 13)
     m_d z'' + c_d z' + k_d z + f_ps + f_t = 0                              (Eq. 2)
     m_c y'' + f_d - f_ps - f_t = 0                                         (Eq. 3)
-    m_w x'' + c_w x' + k_w x - f_w = 0                                     (Eq. 4)
+    m_w x'' + c_w x' + k_w (x + wave_gap) - f_w = 0                        (Eq. 4)
+
+``wave_gap`` (default 0, the paper's case) lowers the wave's rest level: the wave mass
+starts at rest at x = -wave_gap and the slam happens when the falling hull reaches it.
 
 Reported contact forces are compressions (> 0 while bodies push on each other):
 ``wave_force = -f_w`` and ``damper_force = -f_d``.
@@ -111,7 +114,7 @@ class Plant:
 
     # ------------------------------------------------------------------ state
     def initial_state(self) -> FloatArray:
-        """State at t = 0: rigid rotation -omega0*x about the hinge, wave at zero gap.
+        """State at t = 0: rigid rotation -omega0*x about the hinge, wave mass ``wave_gap`` below.
 
         Modal velocities are Phi^T M u_dot0 for the nodal rigid-rotation field; damper masses
         move with the hull at x_d (PHYSICS.md), the wave mass rests at the hull's position.
@@ -125,6 +128,7 @@ class Plant:
         qd = self.modes.phi.T @ self.modes.M @ nodal[1:]
         s = np.zeros(i.size)
         s[i.n : 2 * i.n] = qd
+        s[i.x] = -p.wave_gap  # the wave mass rests at its (lowered) rest level
         if self.has_damper:
             s[i.y + 1] = self.phi_d @ qd
             s[i.z + 1] = self.phi_d @ qd
@@ -163,7 +167,7 @@ class Plant:
             - self.phi_g * self.f_g
         )
         out[i.x] = s[i.x + 1]
-        out[i.x + 1] = (-p.c_w * s[i.x + 1] - p.k_w * s[i.x] + f_w) / p.m_w
+        out[i.x + 1] = (-p.c_w * s[i.x + 1] - p.k_w * (s[i.x] + p.wave_gap) + f_w) / p.m_w
         if self.has_damper:
             out[i.y] = s[i.y + 1]
             out[i.y + 1] = (-f_d + f_ps + f_t) / p.m_c - self.g_damper
@@ -226,6 +230,7 @@ class Plant:
         Amat[i.x, i.x + 1] = 1.0
         Amat[i.x + 1] = fw_row / p.m_w
         Amat[i.x + 1, i.x] += -p.k_w / p.m_w
+        b[i.x + 1] = -p.k_w * p.wave_gap / p.m_w
         Amat[i.x + 1, i.x + 1] += -p.c_w / p.m_w
         if self.has_damper:
             fd_row = np.zeros(size)

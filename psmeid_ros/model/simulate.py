@@ -107,8 +107,10 @@ def simulate(
 
     Args:
         params: validated parameters.
-        release_step: integration step at which a psmeid switch opens; "auto" uses
-            ``params.release_step`` (round(release_delay_factor * T_w / dt)); None never.
+        release_step: integration step at which a psmeid switch opens; None never;
+            "auto": round(release_delay_factor * T_w / dt) steps after contact onset. Onset
+            is t = 0 when ``wave_gap`` is 0, else the first sample instant at which the wave
+            gap is closed (sample resolution).
         fast: use the exact affine fast path (False: plain stage-by-stage DP5).
         modes: precomputed beam modes (reused across runs of one beam).
         wave_contact: False gives the slam-free reference motion.
@@ -116,7 +118,9 @@ def simulate(
     modes = modes or _modes(params)
     params = resolve_params(params, modes)
     plant = Plant(params, modes, wave_contact=wave_contact)
-    rs = params.release_step if release_step == "auto" else release_step
+    auto = release_step == "auto"
+    onset_pending = auto and params.wave_gap > 0.0
+    rs = (None if onset_pending else params.release_step) if auto else release_step
     assert not isinstance(rs, str)
     stepper = Stepper(plant, fast=fast, release_step=rs)
     n = params.n_samples + 1
@@ -128,6 +132,9 @@ def simulate(
     for k in range(n):
         if k:
             out = stepper.advance_sample()
+        if onset_pending and wave_contact and plant.config(stepper.state)[0]:
+            stepper.release_step = stepper.step_index + params.release_step
+            onset_pending = False
         cols[k] = (
             out.tip_displacement,
             out.tip_velocity,

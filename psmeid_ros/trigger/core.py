@@ -11,7 +11,8 @@ detector input and decides::
     DETECTED --(k - k_det >= delay_samples)--> RELEASED: one release command at that k
     any      --(non-finite input, gap > max_gap, index backwards,
                 input frozen for stuck_samples)--> FAULT (no release is ever sent)
-    RELEASED, FAULT: terminal until reset()
+    RELEASED: never releases again; a later input fault is still reported (-> FAULT)
+    FAULT: terminal until reset()
 
 Inputs: ``wave_force`` compares the signed compression (N) with the threshold;
 ``tip_acceleration`` compares |a| (m/s^2). A sample repeating the last index with the same

@@ -151,3 +151,21 @@ def test_release_never_and_custom():
     assert late.release_time == pytest.approx(0.5e-3)
     # the sample at the release step already reports the open switch (step leaving it)
     assert late.switch_released[50] and not late.switch_released[49]
+
+
+def test_wave_gap_delays_contact_to_when_the_slam_free_hull_reaches_it():
+    p = dataclasses.replace(PlantParams(), wave_gap=2e-3, t_end=8e-3)
+    res = simulate(p)
+    free = slam_free(p)
+    plant = Plant(p)
+    u_w = free.states[:, : p.n_modes] @ plant.phi_w
+    reach = int(np.argmax(u_w <= -p.wave_gap))  # first sample the hull is at the wave
+    first = int(np.argmax(res.wave_force > 0))
+    assert first == reach
+    np.testing.assert_allclose(
+        res.tip_acceleration[:first], free.tip_acceleration[:first], rtol=1e-9, atol=1e-9
+    )
+    # offline release: 0.1 T_w (281 steps) after the sample at which contact was seen
+    assert res.release_step == reach * p.steps_per_sample + 281
+    never = simulate(dataclasses.replace(p, wave_gap=1.0))
+    assert never.release_step is None and not np.any(never.wave_force)
