@@ -6,6 +6,7 @@ Every function takes the pure numbers of :mod:`psmeid_ros.analysis.paper` or
 
 from __future__ import annotations
 
+import io
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
@@ -40,12 +41,21 @@ COLORS = {"none": "tab:gray", "pmeid": "tab:blue", "psmeid": "tab:red"}
 LABELS = {"none": "no damper", "pmeid": "PMEID", "psmeid": "PSMEID"}
 #: Resolution of every PNG (small files for the committed example report).
 DPI = 80
+#: PNGs are stored with an adaptive palette of this many colours (line plots need few;
+#: about 4x smaller files than 24-bit RGB at no visible loss).
+PALETTE_COLOURS = 128
 
 
 def _save(fig: plt.Figure, path: str | Path) -> Path:
+    from PIL import Image
+
     out = Path(path)
-    fig.savefig(out, dpi=DPI)
+    buf = io.BytesIO()
+    fig.savefig(buf, dpi=DPI, format="png")
     plt.close(fig)
+    buf.seek(0)
+    with Image.open(buf) as im:
+        im.convert("RGB").quantize(colors=PALETTE_COLOURS).save(out, format="PNG", optimize=True)
     return out
 
 
@@ -218,6 +228,7 @@ def plot_sweep(
     references: Mapping[str, float] | None = None,
     styles: Sequence[str] = ("-", "--", ":", "-."),
     legends: Sequence[str] | None = None,
+    log_x: bool = False,
 ) -> Path:
     """One measure against the swept value, one curve per damper type (and per result).
 
@@ -232,6 +243,7 @@ def plot_sweep(
         references: label -> y drawn as horizontal lines.
         styles: line style per result.
         legends: legend suffix per result (default: the results' labels when several).
+        log_x: logarithmic x axis.
     """
     fig, ax = plt.subplots(figsize=(7, 4.2))
     for k, res in enumerate(results):
@@ -255,6 +267,15 @@ def plot_sweep(
         ax.axhline(y, color="k", lw=0.8, ls="--", label=label)
     for label, xv in (markers or {}).items():
         ax.axvline(xv, color="tab:green", lw=1, ls="-.", label=label)
+    if log_x:
+        from matplotlib.ticker import FixedLocator, FormatStrFormatter, NullFormatter
+
+        ax.set_xscale("log")
+        lo, hi = ax.get_xlim()
+        ticks = [2.0**k for k in range(-10, 11) if lo <= 2.0**k <= hi]
+        ax.xaxis.set_major_locator(FixedLocator(ticks))
+        ax.xaxis.set_major_formatter(FormatStrFormatter("%g"))
+        ax.xaxis.set_minor_formatter(NullFormatter())
     ax.set_xlabel(x_label or _axis_label(results[0].param))
     ax.set_ylabel(
         "acceleration ratio max|a_tip| damper / none" if key == "acc_ratio" else key, fontsize=8
@@ -336,6 +357,32 @@ def write_paper_figures(res: PaperResults, out: str | Path) -> dict[str, str]:
             f"(T_w = {p.T_w * 1e3:.3f} ms)",
             markers={f"paper: {p.release_delay_factor:g} T_w": p.release_delay_factor},
             references={"no damper": 1.0},
+        ),
+    )
+    keep(
+        "x_ps",
+        plot_sweep(
+            [res.x_ps_sweep],
+            d / "x_ps.png",
+            x_scale=p.x_ps_design,
+            x_label=f"pre-strain x_ps / Eq. 19 value ({p.x_ps_design * 1e3:.3f} mm) [–]",
+            title=f"Pre-strain sweep, m_d = {p.mass_ratio:g} m_beam, k_ps by Eq. 16",
+            markers={"Eq. 19": 1.0},
+            references={"no damper": 1.0},
+        ),
+    )
+    keep(
+        "k_ps",
+        plot_sweep(
+            [res.k_ps_sweep],
+            d / "k_ps.png",
+            x_scale=p.k_ps_eff,
+            x_label=f"spring k_ps / Eq. 16 value ({p.k_ps_eff:.0f} N/m) [–]",
+            title=f"Spring sweep, m_d = {p.mass_ratio:g} m_beam"
+            + (", x_ps by Eq. 19" if p.x_ps is None else ""),
+            markers={"Eq. 16": 1.0},
+            references={"no damper": 1.0},
+            log_x=True,
         ),
     )
     return names

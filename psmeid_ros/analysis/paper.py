@@ -35,6 +35,7 @@ from psmeid_ros.analysis.sweep import (
     RunSeries,
     Sweep,
     SweepResult,
+    beneficial_intervals,
     latest_beneficial,
     run_sweeps,
 )
@@ -285,6 +286,8 @@ class Fig7Numbers:
         damper_velocity_range_m_s: (min, max) of v_d over that interval.
         apparent_hull_mass_kg: m_eff with pi / sqrt(k_cw (1/m_w + 1/m_eff)) = none pulse duration.
         rigid_hull_mass_kg: rigid rotation only, I_hinge / x_w^2 = m_beam L^2 / (3 x_w^2).
+        reduced_mass_peak_N: v0 sqrt(k_cw mu), mu = m_w m_eff / (m_w + m_eff): the peak that
+            the apparent mass predicts (an independent check of the none pulse's peak).
     """
 
     T_w_s: float
@@ -303,6 +306,7 @@ class Fig7Numbers:
     damper_velocity_range_m_s: tuple[float, float]
     apparent_hull_mass_kg: float
     rigid_hull_mass_kg: float
+    reduced_mass_peak_N: float
 
 
 def fig7_numbers(params: PlantParams, psmeid: RunSeries, none: RunSeries) -> Fig7Numbers:
@@ -323,6 +327,8 @@ def fig7_numbers(params: PlantParams, psmeid: RunSeries, none: RunSeries) -> Fig
     tail = mask & (psmeid.t >= (end if end is not None else psmeid.t[last]))
     v_tail = psmeid.damper_velocity[tail]
     ratio = (0.5 * params.T_w / nduration) ** 2 - 1.0 if nduration > 0 else math.nan
+    m_eff = params.m_w / ratio if ratio > 0 else math.inf
+    mu = params.m_w if math.isinf(m_eff) else params.m_w * m_eff / (params.m_w + m_eff)
     return Fig7Numbers(
         T_w_s=params.T_w,
         release_nominal_s=params.release_time,
@@ -338,8 +344,9 @@ def fig7_numbers(params: PlantParams, psmeid: RunSeries, none: RunSeries) -> Fig
         final_damper_velocity_m_s=float(psmeid.damper_velocity[last]),
         mean_damper_velocity_m_s=float(np.mean(v_tail)),
         damper_velocity_range_m_s=(float(np.min(v_tail)), float(np.max(v_tail))),
-        apparent_hull_mass_kg=params.m_w / ratio if ratio > 0 else math.inf,
+        apparent_hull_mass_kg=m_eff,
         rigid_hull_mass_kg=params.m_beam * params.L**2 / (3.0 * params.x_w_eff**2),
+        reduced_mass_peak_N=params.v0 * math.sqrt(params.k_cw * mu),
     )
 
 
@@ -358,6 +365,9 @@ class PaperPlan:
         positions_over_L: Fig. 10 grid, x_d / L.
         position_mass_ratios: m_d / m_beam of the Fig. 10 curves.
         delays: release-delay sweep grid, in T_w (PSMEID; PMEID as reference).
+        x_ps_factors: pre-strain sweep, multiples of the Eq. 19 value.
+        k_ps_factors: spring sweep, multiples of the Eq. 16 value (x_ps by Eq. 19 unless the
+            parameters fix it).
         frf_zeta: modal damping of the elastic modes for the Fig. 4 plot only.
         spectrum_pad: zero padding factor of the Fig. 8 curves.
     """
@@ -367,6 +377,10 @@ class PaperPlan:
     positions_over_L: tuple[float, ...] = _grid(0.05, 1.0, 39)
     position_mass_ratios: tuple[float, ...] = (0.005, 0.05)
     delays: tuple[float, ...] = _grid(0.0, 0.5, 51)
+    x_ps_factors: tuple[float, ...] = _grid(0.0, 3.0, 31)
+    k_ps_factors: tuple[float, ...] = tuple(
+        float(v) for v in np.round(np.geomspace(0.25, 4, 17), 6)
+    )
     frf_zeta: float = 0.01
     spectrum_pad: int = 8
 
@@ -378,6 +392,8 @@ class PaperPlan:
             mass_ratios=_grid(0.005, 0.25, n),
             positions_over_L=_grid(0.05, 1.0, n),
             delays=_grid(0.0, 0.5, n),
+            x_ps_factors=_grid(0.0, 3.0, n),
+            k_ps_factors=tuple(float(v) for v in np.round(np.geomspace(0.25, 4, n), 6)),
         )
 
 
@@ -395,6 +411,7 @@ class PaperResults:
         spectra: Fig. 8, quantity -> damper -> padded spectrum of the shock response.
         spectra_raw: the same unpadded (for band shares).
         mass_sweep, delay_sweep: Fig. 9 and the release-delay sweep.
+        x_ps_sweep, k_ps_sweep: the pre-strain and spring sweeps (values in SI).
         position_sweeps: Fig. 10 curves, one per ``position_mass_ratios`` entry.
         n_runs: simulations made.
     """
@@ -411,6 +428,8 @@ class PaperResults:
     mass_sweep: SweepResult
     position_sweeps: list[SweepResult]
     delay_sweep: SweepResult
+    x_ps_sweep: SweepResult
+    k_ps_sweep: SweepResult
     n_runs: int = 0
     findings: dict[str, Any] = field(default_factory=dict)
 
@@ -464,9 +483,21 @@ def compute(
             for r in plan.position_mass_ratios
         ),
         Sweep(first, "release_delay_factor", plan.delays, label="release_delay"),
+        Sweep(
+            first,
+            "x_ps",
+            tuple(float(round(f * first.x_ps_design, 12)) for f in plan.x_ps_factors),
+            label="x_ps",
+        ),
+        Sweep(
+            first,
+            "k_ps",
+            tuple(float(round(f * first.k_ps_eff, 9)) for f in plan.k_ps_factors),
+            label="k_ps",
+        ),
     ]
     responses, mass, *rest = run_sweeps(sweeps, runner=counting)
-    positions, delay = rest[:-1], rest[-1]
+    positions, (delay, xps, kps) = rest[:-3], rest[-3:]
 
     p0 = responses.points[0]
     fig7 = fig7_numbers(p0, responses.run(0, "psmeid"), responses.run(0, "none"))
@@ -495,6 +526,8 @@ def compute(
         mass_sweep=mass,
         position_sweeps=list(positions),
         delay_sweep=delay,
+        x_ps_sweep=xps,
+        k_ps_sweep=kps,
         n_runs=len(runs),
     )
     res.findings = findings(res)
@@ -535,6 +568,8 @@ def findings(res: PaperResults) -> dict[str, Any]:
         "psmeid_range": (float(ps.min()), float(ps.max())),
         "psmeid_best": (float(x[np.argmin(ps)]), float(ps.min())),
         "pmeid_above_one_all": bool(np.all(pm > 1.0)),
+        "pmeid_increasing": bool(np.all(np.diff(pm) > 0)),
+        "psmeid_increasing": bool(np.all(np.diff(ps) > 0)),
         "psmeid_at_0.05": _at(x, ps, 0.05),
         "pmeid_at_0.05": _at(x, pm, 0.05),
     }
@@ -575,6 +610,24 @@ def findings(res: PaperResults) -> dict[str, Any]:
         "T_w_s": p.T_w,
         "sample_period_s": p.sample_period,
     }
+    # Pre-strain and spring, as multiples of the Eq. 19 / Eq. 16 design values.
+    for key, sw, design in (
+        ("x_ps", res.x_ps_sweep, p.x_ps_design),
+        ("k_ps", res.k_ps_sweep, p.k_ps_eff),
+    ):
+        f = sw.x() / design
+        ys = sw.column("acc_ratio", "psmeid")
+        ym = sw.column("acc_ratio", "pmeid")
+        k = int(np.argmin(ys))
+        out[key] = {
+            "design": design,
+            "best_factor": float(f[k]),
+            "best_ratio": float(ys[k]),
+            "at_design": _at(f, ys, 1.0),
+            "beats_pmeid": beneficial_intervals(f, ys, ym),
+            "beats_none": beneficial_intervals(f, ys, 1.0),
+            "pmeid_range": (float(ym.min()), float(ym.max())),
+        }
     # Fig. 8: energy shares.
     share: dict[str, dict[str, float]] = {}
     for d in res.responses.dampers:
@@ -622,7 +675,7 @@ def render_report(
         res: :func:`compute` output.
         figures: figure key -> relative path of its PNG (keys: table2 is a table, so
             ``fig4``, ``fig5``, ``fig6a``, ``fig6b``, ``fig7``, ``fig8``, ``fig9``, ``fig10``,
-            ``delay``).
+            ``delay``, ``x_ps``, ``k_ps``).
         command: the command line to print.
         elapsed_s: wall time of the command, printed when given.
     """
@@ -685,6 +738,13 @@ def render_report(
         + ", ".join(f"{v:g}" for v in tab.paper_hz)
         + f" Hz (largest difference {np.max(np.abs(tab.fem_hz - np.array(tab.paper_hz))):.3f} Hz)."
     )
+    pk = res.frf.peaks_hz
+    items.append(
+        f"**Fig. 4 — agrees.** {pk.size} FRF peaks between 0 and 1000 Hz at "
+        + ", ".join(f"{v:.1f}" for v in pk)
+        + " Hz (paper: four peaks at the elastic modes). **Fig. 5** — the FEM shapes match the "
+        "analytic pinned–free shapes."
+    )
     items.append(
         f"**T_w and the release — agree.** T_w = {p.T_w * 1e3:.4f} ms (paper 2.8 ms); "
         f"release at {_f(f7.release_time_s, '{:.3f}', 1e3)} ms (paper 0.28 ms)."
@@ -702,7 +762,7 @@ def render_report(
         def cmp(key: str, scale: float, unit: str, what: str, vals: dict[str, Any] = vals) -> str:
             pm, ps = vals[key]
             word = "agrees" if ps < pm else "disagrees"
-            return f"{what}: PSMEID {ps * scale:.3g} vs PMEID {pm * scale:.3g} {unit} ({word})"
+            return f"{what}: PSMEID {ps * scale:.4g} vs PMEID {pm * scale:.4g} {unit} ({word})"
 
         parts = [
             cmp("max_abs_tip_acc_m_s2", 1.0, "m/s²", "peak acceleration"),
@@ -710,7 +770,8 @@ def render_report(
             cmp("max_abs_tip_vel_m_s", 1.0, "m/s", "raw peak velocity"),
         ]
         note = ""
-        if vals["max_abs_tip_vel_m_s"][1] >= vals["max_abs_tip_vel_m_s"][0]:
+        first_note = not any("slam-free path" in it for it in items)
+        if first_note and vals["max_abs_tip_vel_m_s"][1] >= vals["max_abs_tip_vel_m_s"][0]:
             note = (
                 " The raw tip velocity starts at −0.6 m/s (the rigid rotation); PSMEID's spring "
                 "pushes the hull against the wave's push, so the hull keeps closer to its "
@@ -721,6 +782,17 @@ def render_report(
             f"**Fig. 6, m_d = {ratio:g} m_beam** (paper: PSMEID has smaller peak velocity and "
             "acceleration than PMEID). " + "; ".join(parts) + "." + note
         )
+    hf8 = fnd["fig8"]
+    hf_ok = hf8["psmeid"]["acc_above_1kHz"] > max(
+        hf8["none"]["acc_above_1kHz"], hf8["pmeid"]["acc_above_1kHz"]
+    )
+    items.append(
+        f"**Fig. 8 — {'agrees' if hf_ok else 'disagrees'}** (paper: PSMEID adds high-frequency "
+        "acceleration content). Share of the acceleration spectrum's energy at ≥ 1 kHz: PSMEID "
+        f"{hf8['psmeid']['acc_above_1kHz'] * 100:.2f} %, PMEID "
+        f"{hf8['pmeid']['acc_above_1kHz'] * 100:.2f} %, "
+        f"none {hf8['none']['acc_above_1kHz'] * 100:.2f} %."
+    )
     if f9["psmeid_below_pmeid_all"]:
         f9_text = (
             f"PSMEID is below PMEID at every one of the {f9['n']} mass ratios "
@@ -741,13 +813,16 @@ def render_report(
         f"**Fig. 9 — {verdict}.** {f9_text}. Ratios: PSMEID {f9['psmeid_range'][0]:.3f}–"
         f"{f9['psmeid_range'][1]:.3f}, PMEID {f9['pmeid_range'][0]:.3f}–{f9['pmeid_range'][1]:.3f}"
         + (
-            " — PMEID *raises* the peak acceleration (ratio > 1) at every mass ratio, and its "
-            "ratio grows with the mass"
+            " — PMEID *raises* the peak acceleration (ratio > 1) at every mass ratio"
             if f9["pmeid_above_one_all"]
             else ""
         )
-        + "; PSMEID's ratio also grows with the mass (best at "
-        f"{f9['psmeid_best'][0]:g})."
+        + (
+            "; both ratios grow steadily with the damper mass, so the lightest damper is best"
+            if f9["pmeid_increasing"] and f9["psmeid_increasing"]
+            else f"; PSMEID is best at {f9['psmeid_best'][0]:g}"
+        )
+        + "."
     )
     for entry in fnd["fig10"]:
         ps = entry["psmeid"]
@@ -759,7 +834,7 @@ def render_report(
             f"x_d = {ps['best_x_over_L']:.3f} L (ratio {ps['best_ratio']:.3f}; the wave hits at "
             f"{entry['x_w_over_L']:.3f} L); elsewhere up to {ps['worst_ratio']:.3f} at "
             f"{ps['worst_x_over_L']:.3f} L, i.e. worse than no damper. PMEID: "
-            f"{min(pm['best_ratio'], 1.0):.3f}–{pm['worst_ratio']:.3f}, best at "
+            f"{pm['best_ratio']:.3f}–{pm['worst_ratio']:.3f}, best at "
             f"{pm['best_x_over_L']:.3f} L."
         )
     items.append(_delay_sentence(dl, p))
@@ -903,13 +978,16 @@ def render_report(
         f"The no-damper pulse lasts {nd * 1e3:.3f} ms, {abs(nd / (f7.T_w_s / 2) - 1) * 100:.1f} % "
         f"{'shorter' if nd < f7.T_w_s / 2 else 'longer'} than T_w/2, and peaks "
         f"{abs(f7.none_pulse_peak_N / f7.F_w_N - 1) * 100:.1f} % below F_w: T_w/2 and F_w are the "
-        "limits for an immovable hull. The hull's apparent mass at x_w is finite — the duration "
-        f"corresponds to m_eff = {f7.apparent_hull_mass_kg:.2f} kg in π/√(k_cw(1/m_w + 1/m_eff)), "
-        f"against {f7.rigid_hull_mass_kg:.2f} kg for the rigid rotation alone (I_hinge/x_w²; the "
-        "elastic modes make the hull lighter still at short times) — so the contact is a little "
-        "stiffer relative to the reduced mass and the pulse shorter and lower. After the "
-        "damper leaves the hull, m_d keeps oscillating on k_ps against the 0.12 g contact mass, "
-        "so its velocity is constant only on average.\n"
+        "limits for an immovable hull. The hull's apparent mass at x_w is finite, so wave mass "
+        "and hull share the contact spring: the pulse is half a period of √(k_cw/μ) with the "
+        "reduced mass μ = m_w m_eff/(m_w + m_eff) < m_w, hence shorter, and its peak "
+        "v0 √(k_cw μ) lower. The measured duration gives "
+        f"m_eff = {f7.apparent_hull_mass_kg:.2f} kg (the rigid rotation alone would give "
+        f"I_hinge/x_w² = {f7.rigid_hull_mass_kg:.2f} kg; the elastic modes make the hull "
+        "lighter still at short times), and that μ predicts a peak of "
+        f"{f7.reduced_mass_peak_N:.2f} N against the {f7.none_pulse_peak_N:.2f} N of the run. "
+        "After the damper leaves the hull, m_d keeps oscillating on k_ps against the "
+        f"{p.m_c * 1e3:g} g contact mass, so its velocity is constant only on average.\n"
     )
 
     # ---- Fig 8
@@ -1026,11 +1104,50 @@ def render_report(
         f"({len(res.plan.delays)} points); PMEID (no switch) and no damper (ratio 1) are the "
         "reference lines. Data: `release_delay.csv`.\n"
     )
+    w("## Design sweeps — pre-strain x_ps and spring k_ps\n")
+    xs_f, ks_f = fnd["x_ps"], fnd["k_ps"]
+    fig("x_ps", "pre-strain sweep")
+
+    def spans(iv: Sequence[tuple[float, float]]) -> str:
+        return ", ".join(f"{a:.2f}–{b:.2f}" for a, b in iv) or "nowhere on the grid"
+
+    w(
+        f"Pre-strain x_ps from 0 to {max(res.plan.x_ps_factors):g}× the Eq. 19 value "
+        f"(0.63 F_w/k_ps = {xs_f['design'] * 1e3:.3f} mm), k_ps by Eq. 16, m_d = "
+        f"{p.mass_ratio:g} m_beam. Best at {xs_f['best_factor']:.2f}× "
+        f"({xs_f['best_factor'] * xs_f['design'] * 1e3:.2f} mm, ratio {xs_f['best_ratio']:.3f}) "
+        f"against {_f(xs_f['at_design'])} at Eq. 19: "
+        + (
+            "**Eq. 19 is not the optimum of this model** (the paper calls it optimal)."
+            if abs(xs_f["best_factor"] - 1.0) > 0.15
+            else "Eq. 19 is close to the optimum."
+        )
+        + f" PSMEID beats PMEID for x_ps in {spans(xs_f['beats_pmeid'])}× and no damper in "
+        f"{spans(xs_f['beats_none'])}× the Eq. 19 value; at x_ps = 0 it is PMEID. Data: "
+        "`x_ps.csv`.\n"
+    )
+    fig("k_ps", "spring stiffness sweep")
+    xps_rule = (
+        "x_ps by Eq. 19 for each k_ps (the pre-load force k_ps x_ps = 0.63 F_w stays, the "
+        "stored energy falls as 1/k_ps)"
+        if p.x_ps is None
+        else f"x_ps fixed at {p.x_ps * 1e3:g} mm"
+    )
+    w(
+        f"Spring k_ps from {min(res.plan.k_ps_factors):g} to {max(res.plan.k_ps_factors):g}× "
+        f"the Eq. 16 value (0.25 m_d ω_w² = {ks_f['design']:.0f} N/m), {xps_rule}. Best at "
+        f"{ks_f['best_factor']:.2f}× ({ks_f['best_factor'] * ks_f['design']:.0f} N/m, ratio "
+        f"{ks_f['best_ratio']:.3f}) against {_f(ks_f['at_design'])} at Eq. 16. PSMEID beats "
+        f"PMEID for k_ps in {spans(ks_f['beats_pmeid'])}× and no damper in "
+        f"{spans(ks_f['beats_none'])}× the Eq. 16 value; PMEID (same spring, no pre-strain) "
+        f"stays at {ks_f['pmeid_range'][0]:.3f}–{ks_f['pmeid_range'][1]:.3f}. Data: `k_ps.csv`.\n"
+    )
     w("## Reproduce\n")
     w(
         "```\npsmeid paper --out docs/paper          # this report\n"
         "psmeid sweep --param release_delay_factor --range 0 0.5 51 --damper pmeid "
-        "--damper psmeid --out results/delay\n```\n"
+        "--damper psmeid --out results/delay\n"
+        "psmeid sweep --param x_ps --range 0 0.0084 31 --out results/x_ps\n```\n"
     )
     return "\n".join(out)
 

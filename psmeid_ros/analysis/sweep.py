@@ -53,6 +53,7 @@ __all__ = [
     "Runner",
     "Sweep",
     "SweepResult",
+    "beneficial_intervals",
     "canonical_params",
     "evaluate_run",
     "latest_beneficial",
@@ -617,3 +618,43 @@ def latest_beneficial(
     if not math.isfinite(d1):
         return Crossing(float(x0), True)
     return Crossing(float(x0 + (x1 - x0) * (-d0) / (d1 - d0)), True)
+
+
+def beneficial_intervals(
+    x: Sequence[float] | FloatArray,
+    y: Sequence[float] | FloatArray,
+    reference: float | Sequence[float] | FloatArray,
+    *,
+    tol: float = 1e-9,
+) -> list[tuple[float, float]]:
+    """The x intervals on which y is below the reference (crossings linearly interpolated).
+
+    An interval that touches an end of the grid ends there (it may extend beyond it).
+
+    Args:
+        x, y, reference: as in :func:`latest_beneficial`.
+        tol: y counts as below only when y < reference - tol (so PSMEID with x_ps = 0, which
+            is PMEID to rounding, does not "beat" PMEID).
+    """
+    xs = np.asarray(x, dtype=float)
+    ys = np.asarray(y, dtype=float)
+    ref = np.broadcast_to(np.asarray(reference, dtype=float), xs.shape)
+    d = ys - ref + tol
+    below = d < 0.0
+    out: list[tuple[float, float]] = []
+
+    def cross(j: int) -> float:  # zero of d on the segment [j, j + 1]
+        return float(xs[j] + (xs[j + 1] - xs[j]) * (-d[j]) / (d[j + 1] - d[j]))
+
+    start: float | None = float(xs[0]) if xs.size and below[0] else None
+    for j in range(xs.size - 1):
+        if below[j] == below[j + 1]:
+            continue
+        if below[j + 1]:
+            start = cross(j) if math.isfinite(d[j]) else float(xs[j + 1])
+        elif start is not None:
+            out.append((start, cross(j) if math.isfinite(d[j + 1]) else float(xs[j])))
+            start = None
+    if start is not None:
+        out.append((start, float(xs[-1])))
+    return out

@@ -65,7 +65,13 @@ def run(args: argparse.Namespace) -> int:
     start = time.perf_counter()
     res = compute(params, plan, workers=args.workers, progress=False if args.no_progress else None)
     figures = write_paper_figures(res, out)
-    for sweep in (res.mass_sweep, *res.position_sweeps, res.delay_sweep):
+    for sweep in (
+        res.mass_sweep,
+        *res.position_sweeps,
+        res.delay_sweep,
+        res.x_ps_sweep,
+        res.k_ps_sweep,
+    ):
         sweep.write_csv(out / f"{sweep.name}.csv")
     elapsed = time.perf_counter() - start
     command = f"psmeid paper --out {args.out}" + (

@@ -89,7 +89,12 @@ def _cell(value: Any) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    from psmeid_ros.analysis.sweep import latest_beneficial, run_sweep, sweepable_parameters
+    from psmeid_ros.analysis.sweep import (
+        Sweep,
+        beneficial_intervals,
+        run_sweep,
+        sweepable_parameters,
+    )
 
     if args.param not in sweepable_parameters():
         raise ParameterError(
@@ -99,8 +104,9 @@ def run(args: argparse.Namespace) -> int:
         raise ParameterError("--workers", args.workers, "an integer >= 1", "command line")
     values = parse_values(args.values, args.range)
     params = params_from_args(args)
-    out = ensure_out_dir(args.out)
     dampers = list(dict.fromkeys(args.damper or ("pmeid", "psmeid")))
+    Sweep(params, args.param, tuple(values), tuple(dampers)).points()  # bad values: fail first
+    out = ensure_out_dir(args.out)
     start = time.perf_counter()
     res = run_sweep(
         params,
@@ -131,22 +137,20 @@ def run(args: argparse.Namespace) -> int:
     print("  ".join("-" * w for w in widths))
     for i in range(len(res.values)):
         print("  ".join(col[i].rjust(w) for col, w in zip(cols, widths, strict=True)))
-    if "psmeid" in dampers and all(isinstance(v, (int, float)) for v in res.values):
+    if all(isinstance(v, (int, float)) for v in res.values):
         x = res.x()
-        ps = res.column("acc_ratio", "psmeid")
-        refs: dict[str, float | np.ndarray] = {"no damper": 1.0}
-        if "pmeid" in dampers:
-            refs = {"PMEID": res.column("acc_ratio", "pmeid"), **refs}
-        for name, ref in refs.items():
-            c = latest_beneficial(x, ps, ref)
-            if c.x is None:
-                print(f"PSMEID does not beat {name} at {args.param} = {_cell(res.values[0])}")
-            elif c.crossed:
-                print(
-                    f"PSMEID beats {name} from {args.param} = {_cell(res.values[0])} "
-                    f"up to {c.x:.4g}"
-                )
-            else:
-                print(f"PSMEID beats {name} over the whole grid")
+        for d in dampers:
+            y = res.column("acc_ratio", d)
+            k = int(np.argmin(y))
+            print(f"{d}: lowest ratio {y[k]:.4g} at {args.param} = {_cell(res.values[k])}")
+        if "psmeid" in dampers:
+            ps = res.column("acc_ratio", "psmeid")
+            refs: dict[str, float | np.ndarray] = {"no damper": 1.0}
+            if "pmeid" in dampers:
+                refs = {"PMEID": res.column("acc_ratio", "pmeid"), **refs}
+            for name, ref in refs.items():
+                spans = beneficial_intervals(x, ps, ref)
+                text = ", ".join(f"{a:.4g}..{b:.4g}" for a, b in spans) or "nowhere on the grid"
+                print(f"PSMEID beats {name} for {args.param} in {text}")
     print(f"\nwrote {out}/ ({', '.join(written)}; {len(res.rows)} rows, {elapsed:.1f} s)")
     return 0

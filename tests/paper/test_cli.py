@@ -11,6 +11,7 @@ import sys
 import pytest
 
 from psmeid_ros.analysis.sweep import SWEEP_COLUMNS
+from psmeid_ros.cli import main
 
 from .conftest import PAPER_YAML, ROOT
 
@@ -47,7 +48,7 @@ def test_sweep_values_writes_csv_and_png(tmp_path):
     # The printed table carries the CSV's ratios.
     for r in rows:
         assert f"{float(r['acc_ratio']):.4g}" in proc.stdout
-    assert "PSMEID beats PMEID over the whole grid" in proc.stdout
+    assert "PSMEID beats PMEID for damper_mass_ratio in 0.01..0.1\n" in proc.stdout
     assert proc.stderr == ""  # no progress bar when stderr is not a terminal
 
 
@@ -60,7 +61,7 @@ def test_sweep_range_reports_the_release_delay_budget(tmp_path):
     rows = read_csv(tmp_path / "release_delay_factor.csv")
     assert [r["value"] for r in rows[::2]] == ["0", "0.1", "0.2", "0.3", "0.4"]
     assert not (tmp_path / "release_delay_factor.png").exists()
-    m = re.search(r"PSMEID beats PMEID from release_delay_factor = 0 up to ([0-9.]+)", proc.stdout)
+    m = re.search(r"PSMEID beats PMEID for release_delay_factor in 0\.\.([0-9.]+)\n", proc.stdout)
     assert m, proc.stdout
     assert 0.1 < float(m.group(1)) < 0.3
 
@@ -75,13 +76,15 @@ def test_sweep_range_reports_the_release_delay_budget(tmp_path):
         (["--param", "k_ps", "--values", "-5"], "parameter 'k_ps' = -5"),
     ],
 )
-def test_sweep_bad_input_is_one_line_exit_2(tmp_path, args, needle):
-    proc = psmeid("sweep", *args, "--out", str(tmp_path / "o"), "--no-progress")
-    assert proc.returncode == 2
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("psmeid: error: "), proc.stderr
+def test_sweep_bad_input_is_one_line_exit_2(tmp_path, capsys, args, needle):
+    """In-process through the same ``main`` as the console script (saves the start-up)."""
+    rc = main(["sweep", *args, "--out", str(tmp_path / "o"), "--no-progress"])
+    err = capsys.readouterr().err
+    assert rc == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("psmeid: error: "), err
     assert needle in lines[0]
-    assert "Traceback" not in proc.stderr
+    assert not (tmp_path / "o").exists()  # nothing written
 
 
 def test_paper_command_writes_the_report_with_every_figure(tmp_path):
@@ -92,11 +95,12 @@ def test_paper_command_writes_the_report_with_every_figure(tmp_path):
     report = (out / "report.md").read_text(encoding="utf-8")
     images = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", report)
     prefixes = ("fig4_", "fig5_", "fig6a_", "fig6b_", "fig7_", "fig8_", "fig9_", "fig10_")
-    for prefix in (*prefixes, "release_delay"):
+    for prefix in (*prefixes, "release_delay", "x_ps", "k_ps"):
         assert sum(name.startswith(prefix) for name in images) == 1, (prefix, images)
     for name in images:
         assert (out / name).read_bytes()[:8] == PNG_MAGIC
-    for name in ("fig9_mass_ratio", "fig10_position_mr0.005", "fig10_position_mr0.05"):
+    sweeps = ("fig9_mass_ratio", "fig10_position_mr0.005", "fig10_position_mr0.05", "release_delay")
+    for name in (*sweeps, "x_ps", "k_ps"):
         assert tuple(read_csv(out / f"{name}.csv")[0]) == SWEEP_COLUMNS
     numbers = json.loads((out / "paper.json").read_text(encoding="utf-8"))
     # The report states the model's damper velocity beside the paper's 2.4 m/s.
@@ -110,7 +114,7 @@ def test_paper_command_writes_the_report_with_every_figure(tmp_path):
     assert f"({numbers['n_runs']} simulations" in report
 
 
-def test_paper_rejects_bad_points(tmp_path):
-    proc = psmeid("paper", "--out", str(tmp_path), "--points", "1")
-    assert proc.returncode == 2
-    assert proc.stderr.startswith("psmeid: error: parameter '--points' = 1")
+def test_paper_rejects_bad_points(tmp_path, capsys):
+    assert main(["paper", "--out", str(tmp_path / "o"), "--points", "1"]) == 2
+    assert capsys.readouterr().err.startswith("psmeid: error: parameter '--points' = 1")
+    assert not (tmp_path / "o").exists()

@@ -52,6 +52,8 @@ def test_wave_pulse_is_a_half_sine_of_about_T_w_over_2_and_F_w(responses):
     # The apparent mass lies between 0 and the rigid rotation's I_hinge / x_w^2.
     assert 0 < n7.apparent_hull_mass_kg < n7.rigid_hull_mass_kg
     assert n7.rigid_hull_mass_kg == pytest.approx(4 / 3 * p.m_beam)
+    # The apparent mass from the duration predicts the peak (an independent measurement).
+    assert n7.reduced_mass_peak_N == pytest.approx(n7.none_pulse_peak_N, rel=0.01)
     # Half-sine shape: the none pulse against F sin(pi (t - t0) / d) with its own d and peak.
     run = responses.run(0, "none")
     on = (run.t > 0) & (run.t < n7.none_pulse_duration_s)

@@ -12,6 +12,7 @@ import pytest
 from psmeid_ros.analysis.sweep import (
     SWEEP_COLUMNS,
     RunSpec,
+    beneficial_intervals,
     canonical_params,
     evaluate_run,
     latest_beneficial,
@@ -93,6 +94,17 @@ def test_latest_beneficial_on_synthetic_curves():
     assert c.crossed and c.x == pytest.approx(1.0 + 0.2 / 0.3)
 
 
+def test_beneficial_intervals_on_synthetic_curves():
+    x = [0.0, 1.0, 2.0, 3.0, 4.0]
+    got = beneficial_intervals(x, [2.0, 0.0, 2.0, 0.0, 0.0], 1.0)
+    assert np.allclose(got, [(0.5, 1.5), (2.5, 4.0)])
+    assert np.allclose(beneficial_intervals(x, [0.0, 2.0, 2.0, 2.0, 2.0], 1.0), [(0.0, 0.5)])
+    assert beneficial_intervals(x, [2.0] * 5, 1.0) == []
+    assert beneficial_intervals(x, [0.0] * 5, [1.0] * 5) == [(0.0, 4.0)]
+    # Equal to rounding is not "below": PSMEID with x_ps = 0 is PMEID.
+    assert beneficial_intervals(x, [1.0 - 1e-15, 2.0, 0.5, 2.0, 2.0], 1.0)[0][0] > 1.0
+
+
 def test_parallel_sweep_equals_serial(paper_params):
     values = [0.01, 0.1]
     par = run_sweep(paper_params, "damper_mass_ratio", values, workers=2, progress=False)
@@ -137,6 +149,14 @@ def test_canonical_runs_are_bitwise_the_same_simulation(paper_params):
     assert canonical_params(none_a) != canonical_params(none_a.with_overrides({"x_w": 0.25}))
     ps = p.with_overrides({"damper": "psmeid"})
     assert canonical_params(ps) != canonical_params(ps.with_overrides({"x_ps": 1e-3}))
+
+
+def test_psmeid_without_pre_strain_is_pmeid(paper_params):
+    """x_ps = 0: the switch holds nothing, so PSMEID must reproduce PMEID (to rounding)."""
+    res = run_sweep(paper_params, "x_ps", [0.0, 1e-3], workers=1, progress=False)
+    pm, ps = res.column("acc_ratio", "pmeid"), res.column("acc_ratio", "psmeid")
+    assert ps[0] == pytest.approx(pm[0], rel=1e-9)
+    assert ps[1] < pm[1] - 0.05
 
 
 def test_csv_has_the_documented_columns(paper_params):
