@@ -759,15 +759,18 @@ def render_report(
     )
     for ratio, vals in f6.items():
 
-        def cmp(key: str, scale: float, unit: str, what: str, vals: dict[str, Any] = vals) -> str:
+        def cmp(
+            key: str, scale: float, fmt: str, unit: str, what: str, vals: dict[str, Any] = vals
+        ) -> str:
             pm, ps = vals[key]
             word = "agrees" if ps < pm else "disagrees"
-            return f"{what}: PSMEID {ps * scale:.4g} vs PMEID {pm * scale:.4g} {unit} ({word})"
+            a, b = fmt.format(ps * scale), fmt.format(pm * scale)
+            return f"{what}: PSMEID {a} vs PMEID {b} {unit} ({word})"
 
         parts = [
-            cmp("max_abs_tip_acc_m_s2", 1.0, "m/s²", "peak acceleration"),
-            cmp("shock_max_tip_vel_m_s", 1e3, "mm/s", "peak shock velocity"),
-            cmp("max_abs_tip_vel_m_s", 1.0, "m/s", "raw peak velocity"),
+            cmp("max_abs_tip_acc_m_s2", 1.0, "{:.1f}", "m/s²", "peak acceleration"),
+            cmp("shock_max_tip_vel_m_s", 1e3, "{:.1f}", "mm/s", "peak shock velocity"),
+            cmp("max_abs_tip_vel_m_s", 1.0, "{:.3f}", "m/s", "raw peak velocity"),
         ]
         note = ""
         first_note = not any("slam-free path" in it for it in items)

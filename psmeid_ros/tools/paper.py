@@ -25,7 +25,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=int,
         default=None,
         metavar="N",
-        help="points per sweep (default: the full grids, 50 / 39 / 51; N >= 2 for a quick look)",
+        help="points per sweep (default: the full grids: 50 mass ratios, 39 positions, 51 "
+        "delays, 31 x_ps, 17 k_ps; N >= 2 for a quick look)",
     )
     parser.add_argument(
         "--workers",
