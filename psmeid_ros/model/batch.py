@@ -25,8 +25,10 @@ configuration, plus the kept states).
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 from collections.abc import Sequence
+from contextlib import AbstractContextManager
 
 import numpy as np
 from numpy.typing import NDArray
@@ -117,9 +119,21 @@ def simulate_batch(
                 if key not in cache:
                     cache[key] = modal_reduction(*key)
                 plants.append(Plant(p, cache[key], wave_contact=flags[i]))
-            for i, res in zip(part, _Chunk(plants).run(keep_states), strict=True):
+            with _one_blas_thread():
+                chunk_results = _Chunk(plants).run(keep_states)
+            for i, res in zip(part, chunk_results, strict=True):
                 results[i] = res
     return [r for r in results if r is not None]
+
+
+def _one_blas_thread() -> AbstractContextManager[object]:
+    """One BLAS thread while integrating: the products are many and tiny (16-18 columns),
+    and a second thread only adds synchronisation (measured: up to 1.5x slower)."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover - a dependency, but not needed for correctness
+        return contextlib.nullcontext()
+    return threadpool_limits(limits=1, user_api="blas")
 
 
 def slam_free_batch(

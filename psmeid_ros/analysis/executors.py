@@ -1,0 +1,229 @@
+"""How the runs of a sweep are executed: batched, on local processes or on a Dask cluster.
+
+Every executor here is a *runner* of :mod:`psmeid_ros.analysis.sweep`, a callable
+``runner(specs) -> list[RunSeries]`` that returns the same series as
+:func:`~psmeid_ros.analysis.sweep.evaluate_run` applied to each spec (to rounding: the
+batched integrator :func:`~psmeid_ros.model.batch.simulate_batch` reproduces
+:func:`~psmeid_ros.model.simulate.simulate`; tests check it). Runs are cut into chunks of
+up to ``chunk_size`` specs; a chunk is one task, integrated by one batched call.
+
+- :func:`evaluate_specs`: one chunk, in this process (the unit of work of the others).
+- :class:`LocalRunner` (default): chunks over a local process pool (one process per core).
+- :class:`DaskRunner`: chunks as tasks of a Dask distributed cluster
+  (``--scheduler tcp://host:port``); the workers need this package installed.
+
+:func:`make_runner` picks one from the command-line options.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import dataclasses
+import math
+import os
+import sys
+from collections.abc import Sequence
+from typing import Any
+
+from psmeid_ros.analysis.sweep import RunSeries, RunSpec
+from psmeid_ros.errors import ParameterError, PsmeidError
+from psmeid_ros.model.batch import DEFAULT_CHUNK, simulate_batch
+
+__all__ = [
+    "DaskRunner",
+    "LocalRunner",
+    "check_scheduler_address",
+    "evaluate_specs",
+    "make_runner",
+]
+
+#: Seconds to wait for a Dask scheduler before giving up.
+DEFAULT_CONNECT_TIMEOUT = 10.0
+
+
+def evaluate_specs(specs: Sequence[RunSpec]) -> list[RunSeries]:
+    """Batched ``[evaluate_run(s) for s in specs]`` in this process.
+
+    Raises:
+        PsmeidError: a spec asked for the stability check and its step is beyond the DP5
+            bound (a plain PsmeidError with the ParameterError's message, like
+            :func:`~psmeid_ros.analysis.sweep.evaluate_run`, so it crosses processes).
+    """
+    params = []
+    for spec in specs:
+        p = spec.params
+        if spec.check_stability:
+            try:
+                p.validate(check_stability=True)
+            except PsmeidError as exc:
+                raise PsmeidError(str(exc)) from None
+        # the slam-free motion: same initial state, no wave contact, no damper (slam_free())
+        params.append(p if spec.wave_contact else dataclasses.replace(p, damper="none", F_w=None))
+    flags = [spec.wave_contact for spec in specs]
+    results = simulate_batch(params, wave_contact=flags, keep_states=False)
+    return [RunSeries.from_result(r) for r in results]
+
+
+def _chunks(n: int, chunk_size: int, parts: int) -> list[range]:
+    """Contiguous index ranges: at least ``parts`` of them when possible, each <= chunk_size."""
+    count = max(math.ceil(n / chunk_size), min(parts, n), 1)
+    size = math.ceil(n / count) if n else 0
+    return [range(i, min(i + size, n)) for i in range(0, n, size)] if n else []
+
+
+def _progress(total: int, progress: bool | None, desc: str) -> Any:
+    from tqdm import tqdm
+
+    wanted = sys.stderr.isatty() if progress is None else progress
+    return tqdm(total=total, desc=desc, unit="run", delay=1.0, disable=not wanted)
+
+
+class LocalRunner:
+    """Chunks of runs on a local process pool (the default runner).
+
+    Args:
+        workers: processes; None = one per core (``os.cpu_count()``); 1 = in this process.
+        chunk_size: runs per task (one batched integration).
+        progress: tqdm bar on stderr; None = only on a terminal (shown after 1 s).
+    """
+
+    def __init__(
+        self,
+        workers: int | None = None,
+        *,
+        chunk_size: int = DEFAULT_CHUNK,
+        progress: bool | None = None,
+    ) -> None:
+        if workers is not None and workers < 1:
+            raise ParameterError("--workers", workers, "an integer >= 1", "command line")
+        self.workers = workers or os.cpu_count() or 1
+        self.chunk_size = chunk_size
+        self.progress = progress
+
+    def __call__(self, specs: Sequence[RunSpec]) -> list[RunSeries]:
+        specs = list(specs)
+        chunks = _chunks(len(specs), self.chunk_size, self.workers)
+        out: list[RunSeries] = []
+        with _progress(len(specs), self.progress, "runs") as bar:
+            if self.workers == 1 or len(chunks) <= 1:
+                for rng in chunks:
+                    out.extend(evaluate_specs(specs[rng.start : rng.stop]))
+                    bar.update(len(rng))
+                return out
+            workers = min(self.workers, len(chunks))
+            with concurrent.futures.ProcessPoolExecutor(max_workers=workers) as pool:
+                futures = [
+                    pool.submit(evaluate_specs, specs[rng.start : rng.stop]) for rng in chunks
+                ]
+                for fut in concurrent.futures.as_completed(futures):
+                    fut.result()  # raise the first failure early
+                    bar.update(len(chunks[futures.index(fut)]))
+                for fut in futures:
+                    out.extend(fut.result())
+        return out
+
+
+def check_scheduler_address(address: str) -> str:
+    """Validate a Dask scheduler address ``tcp://host:port`` (or ``tls://``, ``inproc://``).
+
+    Raises:
+        ParameterError: naming ``--scheduler``, the value and the expected form.
+    """
+    scheme, sep, rest = address.partition("://")
+    host, colon, port = rest.rpartition(":")
+    ok = bool(sep) and scheme in ("tcp", "tls", "inproc", "ucx", "ws", "wss")
+    if ok and scheme != "inproc":
+        ok = bool(colon) and bool(host) and port.isdigit() and 0 < int(port) < 65536
+    if not ok:
+        raise ParameterError(
+            "--scheduler", address, "a Dask scheduler address tcp://host:port", "command line"
+        )
+    return address
+
+
+class DaskRunner:
+    """Chunks of runs as tasks on a Dask distributed cluster.
+
+    Args:
+        scheduler: the scheduler's address, e.g. ``tcp://10.0.0.5:8786`` (start one with
+            ``dask scheduler`` and workers with ``dask worker tcp://...``; every worker
+            needs this package, the same version, installed).
+        chunk_size: runs per task.
+        timeout: seconds to wait for the scheduler.
+        progress: tqdm bar on stderr; None = only on a terminal.
+
+    The client connects per call and closes afterwards; results come back in the order
+    of the specs.
+    """
+
+    def __init__(
+        self,
+        scheduler: str,
+        *,
+        chunk_size: int = DEFAULT_CHUNK,
+        timeout: float = DEFAULT_CONNECT_TIMEOUT,
+        progress: bool | None = None,
+    ) -> None:
+        self.scheduler = check_scheduler_address(scheduler)
+        self.chunk_size = chunk_size
+        self.timeout = timeout
+        self.progress = progress
+
+    def _connect(self) -> Any:
+        from distributed import Client
+
+        try:
+            return Client(self.scheduler, timeout=self.timeout, set_as_default=False)
+        except (OSError, TimeoutError) as exc:
+            raise PsmeidError(
+                f"cannot reach the Dask scheduler at {self.scheduler} within "
+                f"{self.timeout:g} s ({type(exc).__name__}: {exc})"
+            ) from None
+
+    def __call__(self, specs: Sequence[RunSpec]) -> list[RunSeries]:
+        specs = list(specs)
+        if not specs:
+            return []
+        parts: list[list[RunSeries]] = []
+        with self._connect() as client:
+            n_workers = max(1, len(client.scheduler_info().get("workers", {})))
+            chunks = _chunks(len(specs), self.chunk_size, n_workers)
+            futures = [
+                client.submit(evaluate_specs, specs[rng.start : rng.stop], pure=False)
+                for rng in chunks
+            ]
+            with _progress(len(specs), self.progress, "runs") as bar:
+                for fut, rng in zip(futures, chunks, strict=True):
+                    parts.append(fut.result())  # re-raises a task's exception here
+                    bar.update(len(rng))
+        return [series for part in parts for series in part]
+
+
+def make_runner(
+    scheduler: str | None = None,
+    *,
+    workers: int | None = None,
+    chunk_size: int = DEFAULT_CHUNK,
+    progress: bool | None = None,
+) -> LocalRunner | DaskRunner:
+    """The runner for the command-line options: Dask when ``scheduler`` is given, else local.
+
+    Args:
+        scheduler: ``--scheduler tcp://host:port``, or None for local processes.
+        workers: ``--workers`` (local processes; not allowed with a scheduler).
+        chunk_size: runs per task.
+        progress: progress bar (None: only on a terminal).
+
+    Raises:
+        ParameterError: a malformed address, or ``--workers`` with ``--scheduler``.
+    """
+    if scheduler is None:
+        return LocalRunner(workers, chunk_size=chunk_size, progress=progress)
+    if workers is not None:
+        raise ParameterError(
+            "--workers",
+            workers,
+            "not set together with --scheduler (the cluster's workers run the tasks)",
+            "command line",
+        )
+    return DaskRunner(scheduler, chunk_size=chunk_size, progress=progress)

@@ -1,0 +1,110 @@
+"""Batched integration against single runs: the same results to rounding."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from psmeid_ros.model import batch
+from psmeid_ros.model.params import PlantParams
+from psmeid_ros.model.plant import Plant
+from psmeid_ros.model.simulate import SimResult, simulate, slam_free
+
+SIGNALS = (
+    "tip_displacement",
+    "tip_velocity",
+    "tip_acceleration",
+    "wave_force",
+    "damper_force",
+    "spring_force",
+    "damper_velocity",
+)
+
+BASE = PlantParams()
+
+
+def _sweep() -> list[PlantParams]:
+    """Points of the sweeps the paper and the sweep command make, all damper types."""
+    r = dataclasses.replace
+    out = [
+        r(BASE, damper=d, damper_mass_ratio=m)
+        for d in ("none", "pmeid", "psmeid")
+        for m in (0.005, 0.05, 0.25)
+    ]
+    out += [r(BASE, x_d=x, damper=d) for x in (0.06, 0.3, 0.54) for d in ("pmeid", "psmeid")]
+    out += [r(BASE, k_ps=k) for k in (5e3, 4e4)]
+    out += [r(BASE, x_ps=x) for x in (0.0, 1e-3, 5e-3)]
+    out += [r(BASE, release_delay_factor=f) for f in (0.0, 0.0355, 0.25, 0.5)]
+    return out
+
+
+def assert_same_run(a: SimResult, b: SimResult) -> None:
+    """Batched run a equals single run b to rounding (and exactly where it must)."""
+    assert a.params == b.params
+    np.testing.assert_array_equal(a.t, b.t)
+    for name in SIGNALS:
+        x, y = getattr(a, name), getattr(b, name)
+        scale = max(float(np.max(np.abs(y))), 1e-30)
+        assert np.max(np.abs(x - y)) <= 1e-10 * scale, name
+    np.testing.assert_array_equal(a.switch_released, b.switch_released)
+    assert a.release_step == b.release_step
+    np.testing.assert_allclose(
+        a.local_error, b.local_error, rtol=1e-6, atol=1e-6 * float(np.max(b.local_error))
+    )
+    if a.states.shape[0]:
+        scale = np.max(np.abs(b.states), axis=0) + 1e-30
+        assert np.max(np.abs(a.states - b.states) / scale) < 1e-10
+
+
+def test_sweep_points_batched_equal_single_runs():
+    points = _sweep()
+    single = [simulate(p) for p in points]
+    # chunk_size 7: several chunks, the last one partial
+    batched = batch.simulate_batch(points, chunk_size=7)
+    assert len(batched) == len(points)
+    for a, b in zip(batched, single, strict=True):
+        assert_same_run(a, b)
+    # the runs differ from each other (the batch does not return one run many times)
+    peaks = {round(float(np.max(np.abs(r.tip_acceleration))), 6) for r in batched}
+    assert len(peaks) > len(points) // 2
+
+
+def test_mixed_shapes_slam_free_and_measured_force():
+    r = dataclasses.replace
+    points = [
+        r(BASE, sample_rate=50e3),  # another steps-per-sample group
+        r(BASE, n_modes=4, damper="pmeid"),  # another state size
+        r(BASE, t_end=2e-3, damper="none"),  # another sample count
+        r(BASE, F_w="measured"),  # resolved by a batched no-damper run first
+        r(BASE, E=150e9, rho=7800.0),  # another beam
+    ]
+    batched = batch.simulate_batch(points, keep_states=False)
+    for a, p in zip(batched, points, strict=True):
+        b = simulate(p)
+        assert a.states.shape == (0, Plant(b.params).idx.size)
+        assert_same_run(a, b)
+    free = batch.slam_free_batch([BASE, r(BASE, omega0=2.0)])
+    for a, p in zip(free, [BASE, r(BASE, omega0=2.0)], strict=True):
+        assert_same_run(a, slam_free(p))
+        assert np.all(a.wave_force == 0.0)
+
+
+def test_block_path_carries_the_batch():
+    # the comparison above proves something only if the batched block path is used
+    points = [dataclasses.replace(BASE, damper_mass_ratio=m) for m in (0.005, 0.1, 0.2)]
+    modes = Plant(BASE).modes
+    chunk = batch._Chunk([Plant(p, modes) for p in points])
+    chunk.run(keep_states=False)
+    samples = BASE.n_samples * len(points)
+    assert chunk.block_samples >= samples - 10 * len(points)
+    assert chunk.plain_steps >= 2 * len(points)  # contact changes inside steps
+
+
+def test_bad_arguments():
+    with pytest.raises(ValueError, match="wave_contact"):
+        batch.simulate_batch([BASE, BASE], wave_contact=[True])
+    with pytest.raises(ValueError, match="chunk_size"):
+        batch.simulate_batch([BASE], chunk_size=0)
+    assert batch.simulate_batch([]) == []
