@@ -262,12 +262,22 @@ class Plant:
         return [(w, d) for w in waves for d in dampers]
 
 
-def _radius(theta: float) -> float:
-    """Largest r with |R(r e^{i theta})| <= 1 + tol for all smaller r (DP5 region)."""
-    r = np.linspace(0.0, 8.0, 16001)[1:]
-    vals = np.abs(stability_function(r * np.exp(1j * theta)))
-    bad = np.nonzero(vals > 1.0 + _STAB_TOL)[0]
-    return float(r[bad[0] - 1]) if bad.size and bad[0] > 0 else (0.0 if bad.size else 8.0)
+def _radii(thetas: FloatArray) -> FloatArray:
+    """For each direction theta, the largest r with |R(r e^{i theta})| <= 1 + tol for every
+    smaller r (the DP5 stability region along that ray), to ~1e-9 by bisection."""
+    grid = np.linspace(0.0, 8.0, 801)[1:]
+    z = grid[None, :] * np.exp(1j * thetas)[:, None]
+    bad = np.abs(stability_function(z)) > 1.0 + _STAB_TOL
+    first = np.where(bad.any(axis=1), bad.argmax(axis=1), grid.size)
+    lo = np.where(first > 0, grid[np.maximum(first - 1, 0)], 0.0)
+    hi = np.where(first < grid.size, grid[np.minimum(first, grid.size - 1)], 8.0)
+    done = first >= grid.size
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        unstable = np.abs(stability_function(mid * np.exp(1j * thetas))) > 1.0 + _STAB_TOL
+        hi = np.where(unstable & ~done, mid, hi)
+        lo = np.where(~unstable & ~done, mid, lo)
+    return np.where(done, 8.0, lo)
 
 
 def stability_limit(params: PlantParams) -> float:
@@ -285,10 +295,9 @@ def stability_limit(params: PlantParams) -> float:
         lams = np.linalg.eigvals(Amat)
         # Rigid-body modes give (numerically split) zero eigenvalues: skip those tiny
         # against the fastest dynamics; they never limit the step.
-        floor = 1e-6 * float(np.max(np.abs(lams)))
-        for lam in lams:
-            mag = abs(lam)
-            if mag <= floor:
-                continue
-            h_max = min(h_max, _radius(float(np.angle(lam))) / mag)
+        mags = np.abs(lams)
+        keep = mags > 1e-6 * float(np.max(mags))
+        if keep.any():
+            radii = _radii(np.angle(lams[keep]))
+            h_max = min(h_max, float(np.min(radii / mags[keep])))
     return h_max
