@@ -18,6 +18,8 @@ __all__ = ["main"]
 #: subcommand -> module in psmeid_ros.tools providing add_arguments(parser) and run(args).
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "simulate": ("simulate", "offline simulation of none / PMEID / PSMEID and the peak table"),
+    "run": ("run", "one run through the ROS 2 node suite into a bag, and its peak table"),
+    "demo": ("demo", "none / PMEID / PSMEID through the ROS 2 suite: bags, table and PNG"),
     "paper": ("paper", "regenerate Table 2 and Figs. 4-10 of the paper with a report"),
     "sweep": ("sweep", "sweep one parameter for PMEID / PSMEID: acceleration ratio CSV + PNG"),
 }

@@ -1,0 +1,24 @@
+"""Pure bag code (no rclpy): rosbag2-compatible MCAP bags of the suite's topics.
+
+- :mod:`~psmeid_ros.bag.types`: the rosbags typestore with ``psmeid_msgs`` registered,
+  ``ros2msg`` schema text and RIHS01 hashes.
+- :mod:`~psmeid_ros.bag.writer`: :class:`BagWriter`, a bag directory (``metadata.yaml``
+  version 9 + ``<name>_0.mcap``, profile ``ros2``) written with the ``mcap`` library: chunk
+  CRCs, bounded chunks written through to the OS, channels carrying the offered QoS.
+- :mod:`~psmeid_ros.bag.reader`: :func:`read_run` opens a bag dir or a plain ``.mcap`` and
+  returns the plant samples as numpy arrays named like ``SimResult``'s; :func:`verify_crcs`
+  checks every chunk CRC with the ``mcap`` reader.
+"""
+
+from psmeid_ros.bag.reader import BagRun, ReleaseRecord, read_run, resolve_mcap, verify_crcs
+from psmeid_ros.bag.writer import BagWriter, make_qos
+
+__all__ = [
+    "BagRun",
+    "BagWriter",
+    "ReleaseRecord",
+    "make_qos",
+    "read_run",
+    "resolve_mcap",
+    "verify_crcs",
+]

@@ -1,0 +1,333 @@
+"""Read a recorded run back: a bag directory or a plain ``.mcap`` (pure: no rclpy).
+
+:func:`read_run` decodes with rosbags' ``AnyReader`` (types from the schemas embedded in
+the bag, hashes checked against them) and returns :class:`BagRun`, whose sample arrays
+have ``SimResult``'s names and units so that the analysis functions
+(``psmeid_ros.analysis.summary.summarize``, ``plots.plot_runs``) take it as they take an
+offline run. :func:`verify_crcs` reads every chunk with the ``mcap`` library's reader,
+CRCs checked.
+
+``switch_released`` is as published: the state of the switch when sample k was taken.
+The plant applies a release command *after* publishing the sample it answers (before
+integrating on), so the first sample flagged is the one after the release instant;
+:attr:`BagRun.release_applied_sample` gives that instant's sample.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from psmeid_ros.errors import BagError
+from psmeid_ros.ros.topics import CLOCK, RELEASE, SAMPLE, STATUS
+
+__all__ = ["BagRun", "ReleaseRecord", "StatusSeries", "read_run", "resolve_mcap", "verify_crcs"]
+
+FloatArray = NDArray[np.float64]
+
+#: PlantSample.plant_state values (psmeid_msgs/PlantSample).
+STATE_RUNNING, STATE_FINISHED, STATE_FAULT = 0, 1, 2
+
+_FLOAT_FIELDS = (
+    "tip_displacement",
+    "tip_velocity",
+    "tip_acceleration",
+    "wave_force",
+    "damper_force",
+    "spring_force",
+    "damper_velocity",
+    "local_error",
+)
+
+
+@dataclass(frozen=True)
+class ReleaseRecord:
+    """One recorded ``psmeid_msgs/ReleaseCommand``.
+
+    Attributes:
+        stamp_ns: header stamp, ns of sim time (= answers_sample * sample period).
+        answers_sample: the plant sample the command answers.
+        detection_sample: sample index at which the slam was detected.
+        detection_stamp_ns: sim time of detection, ns.
+        delay_samples: samples counted from detection to the command.
+        delay_s: delay_samples * sample period, s.
+    """
+
+    stamp_ns: int
+    answers_sample: int
+    detection_sample: int
+    detection_stamp_ns: int
+    delay_samples: int
+    delay_s: float
+
+
+@dataclass
+class StatusSeries:
+    """Recorded ``psmeid_msgs/TriggerStatus`` messages, in record order."""
+
+    sample_index: NDArray[np.int64]
+    state: NDArray[np.uint8]
+    detector_value: FloatArray
+    debounce_count: NDArray[np.int64]
+    delay_remaining: NDArray[np.int64]
+    faults: NDArray[np.int64]
+
+
+@dataclass
+class BagRun:
+    """The plant samples of one recorded run, sorted by sample index (SI units).
+
+    Attributes:
+        path: the ``.mcap`` file read.
+        t: sample times from the header stamps, s.
+        stamp_ns: the same stamps, integer ns.
+        sample_index: k of each sample.
+        tip_displacement, tip_velocity, tip_acceleration, wave_force, damper_force,
+            spring_force, damper_velocity, local_error: as in ``SimResult``.
+        switch_released: the switch state published with each sample.
+        plant_state: PlantSample.STATE_* of each sample.
+        releases: the release commands recorded.
+        status: the trigger status messages recorded.
+        clock_ns: the ``/clock`` values recorded, ns.
+        topic_counts: messages per topic in the bag.
+        custom_data: ``metadata.yaml`` custom_data (bag directories only).
+        duplicates: samples dropped because their index was already seen.
+    """
+
+    path: Path
+    t: FloatArray
+    stamp_ns: NDArray[np.int64]
+    sample_index: NDArray[np.int64]
+    tip_displacement: FloatArray
+    tip_velocity: FloatArray
+    tip_acceleration: FloatArray
+    wave_force: FloatArray
+    damper_force: FloatArray
+    spring_force: FloatArray
+    damper_velocity: FloatArray
+    local_error: FloatArray
+    switch_released: NDArray[np.bool_]
+    plant_state: NDArray[np.uint8]
+    releases: list[ReleaseRecord] = field(default_factory=list)
+    status: StatusSeries | None = None
+    clock_ns: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    topic_counts: dict[str, int] = field(default_factory=dict)
+    custom_data: dict[str, str] = field(default_factory=dict)
+    duplicates: int = 0
+
+    @property
+    def n_samples(self) -> int:
+        """Plant samples recorded."""
+        return int(self.sample_index.size)
+
+    @property
+    def complete(self) -> bool:
+        """Indices 0..n-1 without gap, the last one flagged FINISHED."""
+        n = self.n_samples
+        return (
+            n > 0
+            and bool(np.array_equal(self.sample_index, np.arange(n)))
+            and int(self.plant_state[-1]) == STATE_FINISHED
+        )
+
+    @property
+    def faulted(self) -> bool:
+        """A sample flagged STATE_FAULT was recorded."""
+        return bool(np.any(self.plant_state == STATE_FAULT))
+
+    @property
+    def release_applied_sample(self) -> int | None:
+        """Sample k whose outgoing step first had the switch open (None: never released)."""
+        idx = np.nonzero(self.switch_released)[0]
+        if idx.size == 0:
+            return None
+        return int(self.sample_index[idx[0]]) - 1
+
+    def params_mapping(self) -> dict[str, Any] | None:
+        """The physics parameters the logger stored in the bag (``psmeid.params``)."""
+        text = self.custom_data.get("psmeid.params")
+        return None if text is None else dict(json.loads(text))
+
+
+def resolve_mcap(path: str | Path) -> Path:
+    """The ``.mcap`` of a bag directory (from its metadata, else the only one), or the file.
+
+    Raises:
+        BagError: no such path, or a directory without exactly one ``.mcap``.
+    """
+    p = Path(path)
+    if p.is_file():
+        return p
+    if not p.is_dir():
+        raise BagError(f"bag '{p}' does not exist")
+    meta = p / "metadata.yaml"
+    if meta.is_file():
+        import yaml
+
+        try:
+            info = yaml.safe_load(meta.read_text(encoding="utf-8"))["rosbag2_bagfile_information"]
+            files = [p / name for name in info["relative_file_paths"]]
+        except (yaml.YAMLError, KeyError, TypeError) as exc:
+            raise BagError(f"bag '{p}' has an unreadable metadata.yaml: {exc}") from None
+        if len(files) == 1 and files[0].is_file():
+            return files[0]
+    found = sorted(p.glob("*.mcap"))
+    if len(found) != 1:
+        raise BagError(f"bag '{p}' holds {len(found)} .mcap files, expected 1")
+    return found[0]
+
+
+def verify_crcs(path: str | Path) -> int:
+    """Read every message with the ``mcap`` reader, chunk CRCs validated.
+
+    Returns:
+        the number of messages read.
+
+    Raises:
+        BagError: a CRC mismatch or a damaged file (with the reader's message).
+    """
+    from mcap.exceptions import McapError
+    from mcap.reader import make_reader
+    from mcap.stream_reader import CRCValidationError
+
+    mcap_path = resolve_mcap(path)
+    count = 0
+    try:
+        with mcap_path.open("rb") as f:
+            reader = make_reader(f, validate_crcs=True)
+            for _ in reader.iter_messages():
+                count += 1
+    except CRCValidationError as exc:
+        raise BagError(f"bag '{mcap_path}' is damaged: {exc}") from None
+    except (McapError, ValueError, EOFError, OSError) as exc:
+        raise BagError(f"bag '{mcap_path}' cannot be read: {type(exc).__name__}: {exc}") from None
+    return count
+
+
+def _read_custom_data(path: Path) -> dict[str, str]:
+    meta = path / "metadata.yaml" if path.is_dir() else None
+    if meta is None or not meta.is_file():
+        return {}
+    import yaml
+
+    info = yaml.safe_load(meta.read_text(encoding="utf-8")).get("rosbag2_bagfile_information", {})
+    return {str(k): str(v) for k, v in (info.get("custom_data") or {}).items()}
+
+
+def read_run(
+    path: str | Path,
+    *,
+    sample_topic: str = SAMPLE.name,
+    release_topic: str = RELEASE.name,
+    status_topic: str = STATUS.name,
+    clock_topic: str = CLOCK.name,
+) -> BagRun:
+    """Decode the plant samples, release commands and trigger status of a recorded run.
+
+    Args:
+        path: a bag directory (rosbag2 layout) or a ``.mcap`` file.
+        sample_topic, release_topic, status_topic, clock_topic: topic names (remapped).
+
+    Raises:
+        BagError: the bag cannot be opened or decoded, or holds no plant sample.
+    """
+    from rosbags.highlevel import AnyReader
+    from rosbags.highlevel.anyreader import AnyReaderError
+
+    p = Path(path)
+    if not p.exists():
+        raise BagError(f"bag '{p}' does not exist")
+    target = p if p.is_file() or (p / "metadata.yaml").is_file() else resolve_mcap(p)
+    samples: dict[int, tuple[Any, ...]] = {}
+    duplicates = 0
+    releases: list[ReleaseRecord] = []
+    status_rows: list[tuple[int, int, float, int, int, int]] = []
+    clock: list[int] = []
+    counts: dict[str, int] = {}
+    try:
+        with AnyReader([target]) as reader:
+            for conn, _, raw in reader.messages():
+                counts[conn.topic] = counts.get(conn.topic, 0) + 1
+                if conn.topic not in (sample_topic, release_topic, status_topic, clock_topic):
+                    continue
+                msg: Any = reader.deserialize(raw, conn.msgtype)
+                if conn.topic == sample_topic:
+                    k = int(msg.sample_index)
+                    if k in samples:
+                        duplicates += 1
+                        continue
+                    stamp = int(msg.header.stamp.sec) * 1_000_000_000 + int(
+                        msg.header.stamp.nanosec
+                    )
+                    samples[k] = (
+                        stamp,
+                        *(float(getattr(msg, f)) for f in _FLOAT_FIELDS),
+                        bool(msg.switch_released),
+                        int(msg.plant_state),
+                    )
+                elif conn.topic == release_topic:
+                    releases.append(
+                        ReleaseRecord(
+                            stamp_ns=int(msg.header.stamp.sec) * 1_000_000_000
+                            + int(msg.header.stamp.nanosec),
+                            answers_sample=int(msg.answers_sample),
+                            detection_sample=int(msg.detection_sample),
+                            detection_stamp_ns=int(msg.detection_stamp.sec) * 1_000_000_000
+                            + int(msg.detection_stamp.nanosec),
+                            delay_samples=int(msg.delay_samples),
+                            delay_s=float(msg.delay),
+                        )
+                    )
+                elif conn.topic == status_topic:
+                    status_rows.append(
+                        (
+                            int(msg.sample_index),
+                            int(msg.state),
+                            float(msg.detector_value),
+                            int(msg.debounce_count),
+                            int(msg.delay_remaining),
+                            int(msg.faults),
+                        )
+                    )
+                else:
+                    clock.append(int(msg.clock.sec) * 1_000_000_000 + int(msg.clock.nanosec))
+    except (AnyReaderError, OSError, ValueError, KeyError) as exc:
+        raise BagError(f"bag '{p}' cannot be read: {type(exc).__name__}: {exc}") from None
+    if not samples:
+        raise BagError(f"bag '{p}' holds no message on {sample_topic}")
+    order = sorted(samples)
+    rows = [samples[k] for k in order]
+    stamp_ns = np.array([r[0] for r in rows], dtype=np.int64)
+    floats = np.array([r[1:9] for r in rows], dtype=np.float64)
+    status = None
+    if status_rows:
+        cols = list(zip(*status_rows, strict=True))
+        status = StatusSeries(
+            sample_index=np.array(cols[0], dtype=np.int64),
+            state=np.array(cols[1], dtype=np.uint8),
+            detector_value=np.array(cols[2], dtype=np.float64),
+            debounce_count=np.array(cols[3], dtype=np.int64),
+            delay_remaining=np.array(cols[4], dtype=np.int64),
+            faults=np.array(cols[5], dtype=np.int64),
+        )
+    series = {name: floats[:, i].copy() for i, name in enumerate(_FLOAT_FIELDS)}
+    return BagRun(
+        path=resolve_mcap(p),
+        t=stamp_ns.astype(np.float64) * 1e-9,
+        stamp_ns=stamp_ns,
+        sample_index=np.array(order, dtype=np.int64),
+        switch_released=np.array([r[9] for r in rows], dtype=bool),
+        plant_state=np.array([r[10] for r in rows], dtype=np.uint8),
+        releases=releases,
+        status=status,
+        clock_ns=np.array(clock, dtype=np.int64),
+        topic_counts=counts,
+        custom_data=_read_custom_data(p),
+        duplicates=duplicates,
+        **series,
+    )

@@ -1,0 +1,396 @@
+"""A rosbag2-compatible MCAP bag writer (pure: no rclpy).
+
+The layout is rosbag2's (storage ``mcap``, metadata version 9)::
+
+    <bag>/metadata.yaml      written on close (atomically: temp file + rename)
+    <bag>/<bag>_0.mcap       profile ros2, ros2msg schemas, cdr channels
+
+The ``mcap`` library writes the file because it computes chunk CRCs (rosbags' own MCAP
+writer leaves every CRC at 0); rosbags supplies the schemas, type hashes and the QoS
+records. Every channel carries ``offered_qos_profiles`` (rosbag2's YAML, the QoS the
+publishers really offered) and ``topic_type_hash``. Chunks are bounded (``chunk_size``
+bytes of records) and each closed chunk goes straight to the OS: a writer killed before
+:meth:`BagWriter.close` loses at most its open chunk, and the ``.mcap`` alone stays
+readable by a scanning reader.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from types import TracebackType
+from typing import Any, Literal
+
+import yaml
+from mcap.writer import CompressionType, Writer
+from rosbags.interfaces import (
+    Qos,
+    QosDurability,
+    QosHistory,
+    QosLiveliness,
+    QosReliability,
+    QosTime,
+)
+from rosbags.rosbag2.metadata import dump_qos_v9
+from rosbags.typesys.store import Typestore
+
+import psmeid_ros
+from psmeid_ros.bag.types import message_definition, suite_typestore
+from psmeid_ros.errors import BagError
+
+__all__ = ["INFINITE", "BagWriter", "make_qos", "qos_yaml"]
+
+#: rmw's RMW_DURATION_INFINITE as rosbag2 writes it.
+INFINITE = QosTime(9223372036, 854775807)
+
+_COMPRESSION = {
+    "none": CompressionType.NONE,
+    "zstd": CompressionType.ZSTD,
+    "lz4": CompressionType.LZ4,
+}
+
+
+def make_qos(
+    *,
+    reliable: bool,
+    depth: int,
+    keep_all: bool = False,
+    transient_local: bool = False,
+    deadline: QosTime = INFINITE,
+    lifespan: QosTime = INFINITE,
+    liveliness_lease_duration: QosTime = INFINITE,
+) -> Qos:
+    """A QoS record (rosbags' ``Qos``) with ROS defaults for what is not given."""
+    return Qos(
+        QosHistory.KEEP_ALL if keep_all else QosHistory.KEEP_LAST,
+        depth,
+        QosReliability.RELIABLE if reliable else QosReliability.BEST_EFFORT,
+        QosDurability.TRANSIENT_LOCAL if transient_local else QosDurability.VOLATILE,
+        deadline,
+        lifespan,
+        QosLiveliness.AUTOMATIC,
+        liveliness_lease_duration,
+        False,
+    )
+
+
+def qos_yaml(profiles: Sequence[Qos]) -> str:
+    """rosbag2's ``offered_qos_profiles`` string (metadata version 9: policy names)."""
+    if not profiles:
+        return ""
+    return yaml.safe_dump(
+        [dict(d) for d in dump_qos_v9(list(profiles))], default_flow_style=False, sort_keys=False
+    )
+
+
+class _WriteThrough:
+    """An unbuffered binary file with ``tell``: every write reaches the OS at once."""
+
+    def __init__(self, path: Path) -> None:
+        self._fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+        self._pos = 0
+
+    def write(self, data: bytes | bytearray | memoryview) -> int:
+        view = memoryview(data)
+        while view:
+            n = os.write(self._fd, view)
+            view = view[n:]
+            self._pos += n
+        return len(data)
+
+    def tell(self) -> int:
+        return self._pos
+
+    def flush(self) -> None:
+        """Nothing is buffered here (fsync is not asked for)."""
+
+    def close(self) -> None:
+        if self._fd >= 0:
+            os.close(self._fd)
+            self._fd = -1
+
+
+class _Topic:
+    __slots__ = ("channel_id", "count", "msgtype", "name", "qos", "rihs01", "serialization_format")
+
+    def __init__(
+        self, name: str, msgtype: str, channel_id: int, rihs01: str, qos: Sequence[Qos], fmt: str
+    ) -> None:
+        self.name = name
+        self.msgtype = msgtype
+        self.channel_id = channel_id
+        self.rihs01 = rihs01
+        self.qos = list(qos)
+        self.serialization_format = fmt
+        self.count = 0
+
+
+class BagWriter:
+    """Write one rosbag2 bag directory; a context manager, :meth:`close` is idempotent.
+
+    Args:
+        path: the bag directory to create (its name also names the ``.mcap``).
+        chunk_size: close a chunk once its records exceed this many bytes (>= 1024).
+        compression: chunk compression, ``none`` (rosbag2's default), ``zstd`` or ``lz4``.
+        overwrite: replace an existing bag at ``path`` (only a directory holding nothing
+            but a ``metadata.yaml`` and ``.mcap`` files is ever removed).
+        typestore: types for schemas and hashes (default: Kilted + psmeid_msgs).
+        custom_data: string key/values stored in ``metadata.yaml``'s ``custom_data``.
+        ros_distro: written to ``metadata.yaml``.
+
+    Raises:
+        BagError: the path exists (and ``overwrite`` is false or it is not a bag), or the
+            directory/file cannot be created.
+    """
+
+    def __init__(
+        self,
+        path: str | Path,
+        *,
+        chunk_size: int = 64 * 1024,
+        compression: Literal["none", "zstd", "lz4"] = "none",
+        overwrite: bool = False,
+        typestore: Typestore | None = None,
+        custom_data: Mapping[str, str] | None = None,
+        ros_distro: str = "kilted",
+    ) -> None:
+        if isinstance(chunk_size, bool) or not isinstance(chunk_size, int) or chunk_size < 1024:
+            raise BagError(f"chunk_size = {chunk_size!r} is invalid: allowed an integer >= 1024")
+        if compression not in _COMPRESSION:
+            raise BagError(f"compression = {compression!r} is invalid: allowed none, zstd, lz4")
+        self.path = Path(path)
+        self.mcap_path = self.path / f"{self.path.name}_0.mcap"
+        self.compression = compression
+        self.chunk_size = chunk_size
+        self.typestore = typestore or suite_typestore()
+        self.custom_data = dict(custom_data or {})
+        self.ros_distro = ros_distro
+        self._topics: dict[str, _Topic] = {}
+        self._schemas: dict[str, int] = {}
+        self._start = 2**63 - 1
+        self._end = 0
+        self._count = 0
+        self._closed = False
+        self._prepare_dir(overwrite)
+        try:
+            self._file = _WriteThrough(self.mcap_path)
+        except OSError as exc:
+            raise BagError(f"cannot create bag file '{self.mcap_path}': {exc.strerror}") from None
+        self._writer = Writer(
+            self._file,  # type: ignore[arg-type]
+            chunk_size=chunk_size,
+            compression=_COMPRESSION[compression],
+            enable_crcs=True,
+        )
+        self._writer.start(profile="ros2", library=f"psmeid_ros {psmeid_ros.__version__} (mcap)")
+
+    # ----------------------------------------------------------------- set-up
+    def _prepare_dir(self, overwrite: bool) -> None:
+        p = self.path
+        if p.exists():
+            if not p.is_dir():
+                raise BagError(f"bag path '{p}' exists and is not a directory")
+            entries = list(p.iterdir())
+            if entries:
+                looks_like_bag = all(
+                    e.is_file() and (e.name == "metadata.yaml" or e.suffix in (".mcap", ".tmp"))
+                    for e in entries
+                )
+                if not overwrite:
+                    raise BagError(
+                        f"bag '{p}' already exists (choose another name, or allow overwrite)"
+                    )
+                if not looks_like_bag:
+                    raise BagError(
+                        f"refusing to overwrite '{p}': it holds files other than a bag's"
+                    )
+                shutil.rmtree(p)
+        try:
+            p.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise BagError(f"cannot create bag directory '{p}': {exc.strerror}") from None
+
+    def __enter__(self) -> BagWriter:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+    # ----------------------------------------------------------------- writing
+    @property
+    def topics(self) -> dict[str, int]:
+        """Topic name -> messages written so far."""
+        return {name: t.count for name, t in self._topics.items()}
+
+    @property
+    def message_count(self) -> int:
+        """Messages written so far."""
+        return self._count
+
+    def has_topic(self, topic: str) -> bool:
+        """Whether ``topic`` has a channel already."""
+        return topic in self._topics
+
+    def add_topic(
+        self,
+        topic: str,
+        msgtype: str,
+        *,
+        offered_qos_profiles: Sequence[Qos] = (),
+        serialization_format: str = "cdr",
+    ) -> int:
+        """Register a channel (and its type's schema once); returns the channel id.
+
+        Args:
+            topic: topic name.
+            msgtype: ROS 2 type, ``pkg/msg/Name``.
+            offered_qos_profiles: QoS offered by the topic's publishers (one per publisher).
+            serialization_format: message encoding (``cdr``).
+
+        Raises:
+            BagError: closed writer, topic already registered, or unknown type.
+        """
+        if self._closed:
+            raise BagError(f"bag '{self.path}' is closed")
+        if topic in self._topics:
+            raise BagError(f"topic '{topic}' is already registered in bag '{self.path}'")
+        text, rihs01 = message_definition(msgtype, self.typestore)
+        schema_id = self._schemas.get(msgtype)
+        if schema_id is None:
+            schema_id = self._writer.register_schema(
+                name=msgtype, encoding="ros2msg", data=text.encode("utf-8")
+            )
+            self._schemas[msgtype] = schema_id
+        channel_id = self._writer.register_channel(
+            topic=topic,
+            message_encoding=serialization_format,
+            schema_id=schema_id,
+            metadata={
+                "offered_qos_profiles": qos_yaml(offered_qos_profiles),
+                "topic_type_hash": rihs01,
+            },
+        )
+        self._topics[topic] = _Topic(
+            topic, msgtype, channel_id, rihs01, offered_qos_profiles, serialization_format
+        )
+        return channel_id
+
+    def write(
+        self,
+        topic: str,
+        data: bytes | bytearray | memoryview,
+        log_time_ns: int,
+        publish_time_ns: int | None = None,
+    ) -> None:
+        """Append one serialized message.
+
+        Args:
+            topic: a registered topic.
+            data: the CDR bytes, stored untouched.
+            log_time_ns: record time, ns (the suite uses the sim-time stamp).
+            publish_time_ns: publish time, ns (default: ``log_time_ns``).
+
+        Raises:
+            BagError: closed writer or unregistered topic.
+        """
+        entry = self._topics.get(topic)
+        if entry is None or self._closed:
+            raise BagError(
+                f"bag '{self.path}' is closed"
+                if self._closed
+                else f"topic '{topic}' is not registered in bag '{self.path}'"
+            )
+        entry.count += 1
+        self._writer.add_message(
+            channel_id=entry.channel_id,
+            log_time=log_time_ns,
+            data=bytes(data),
+            publish_time=log_time_ns if publish_time_ns is None else publish_time_ns,
+            sequence=entry.count,
+        )
+        self._count += 1
+        if log_time_ns < self._start:
+            self._start = log_time_ns
+        if log_time_ns > self._end:
+            self._end = log_time_ns
+
+    def flush(self) -> None:
+        """Close the open chunk now (bounds what a crash can lose)."""
+        if not self._closed:
+            self._writer.flush()
+
+    # ----------------------------------------------------------------- closing
+    def metadata(self) -> dict[str, Any]:
+        """The ``rosbag2_bagfile_information`` mapping (metadata version 9)."""
+        start = self._start if self._count else 0
+        duration = self._end - start if self._count else 0
+        name = self.mcap_path.name
+        return {
+            "version": 9,
+            "storage_identifier": "mcap",
+            "duration": {"nanoseconds": duration},
+            "starting_time": {"nanoseconds_since_epoch": start},
+            "message_count": self._count,
+            "topics_with_message_count": [
+                {
+                    "topic_metadata": {
+                        "name": t.name,
+                        "type": t.msgtype,
+                        "serialization_format": t.serialization_format,
+                        "offered_qos_profiles": [dict(d) for d in dump_qos_v9(t.qos)],
+                        "type_description_hash": t.rihs01,
+                    },
+                    "message_count": t.count,
+                }
+                for t in self._topics.values()
+            ],
+            "compression_format": "",
+            "compression_mode": "",
+            "relative_file_paths": [name],
+            "files": [
+                {
+                    "path": name,
+                    "starting_time": {"nanoseconds_since_epoch": start},
+                    "duration": {"nanoseconds": duration},
+                    "message_count": self._count,
+                }
+            ],
+            "custom_data": dict(self.custom_data) or None,
+            "ros_distro": self.ros_distro,
+        }
+
+    def close(self) -> None:
+        """Finish the ``.mcap`` (summary, indexes, CRCs) and write ``metadata.yaml``."""
+        if self._closed:
+            return
+        self._closed = True
+        info = self.metadata()
+        try:
+            self._writer.add_metadata(
+                "rosbag2",
+                {
+                    "serialized_metadata": yaml.safe_dump(
+                        info, default_flow_style=False, sort_keys=False
+                    )
+                },
+            )
+            self._writer.finish()
+        finally:
+            self._file.close()
+        text = yaml.safe_dump(
+            {"rosbag2_bagfile_information": info}, default_flow_style=False, sort_keys=False
+        )
+        meta = self.path / "metadata.yaml"
+        tmp = meta.with_suffix(".yaml.tmp")
+        try:
+            tmp.write_text(text, encoding="utf-8")
+            tmp.replace(meta)
+        except OSError as exc:
+            raise BagError(f"cannot write '{meta}': {exc.strerror}") from None

@@ -1,0 +1,80 @@
+"""The three nodes in one process on one executor (``psmeid run --in-process``).
+
+Same nodes, same parameters (each gets its own ``--ros-args`` list), one rclpy context
+and one ``EventsExecutor``: no inter-process hops, the fastest way to run the suite.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+from psmeid_ros.config import LOGGER_NODE, PLANT_NODE, TRIGGER_NODE
+from psmeid_ros.ros.logger_node import LoggerNode
+from psmeid_ros.ros.plant_node import PlantNode
+from psmeid_ros.ros.spin import SpinResult, SuiteNode, run_nodes
+from psmeid_ros.ros.trigger_node import TriggerNode
+
+__all__ = ["SuiteOutcome", "run_suite"]
+
+
+@dataclass
+class SuiteOutcome:
+    """How an in-process run ended.
+
+    Attributes:
+        spin: exit code and stopping signal.
+        plant: the plant's end-of-run report (None: the plant never started).
+        logger_topics: messages recorded per topic.
+    """
+
+    spin: SpinResult
+    plant: dict[str, Any] | None = None
+    logger_topics: dict[str, int] = field(default_factory=dict)
+
+
+def run_suite(
+    node_args: Mapping[str, Sequence[str]],
+    *,
+    domain_id: int | None = None,
+    executor: str = "events",
+    log_level: str | None = None,
+) -> SuiteOutcome:
+    """Run logger, trigger and plant (created in that order) until the run is over.
+
+    Args:
+        node_args: node name -> its ROS arguments (``--ros-args ...``).
+        domain_id: ROS domain (default: ``ROS_DOMAIN_ID``).
+        executor: ``events`` or ``single``.
+        log_level: rclpy log level for the process (None: info).
+
+    Raises:
+        PsmeidError: a node refused to start (bad parameter, existing bag).
+    """
+    outcome = SuiteOutcome(SpinResult(0))
+
+    def grab(nodes: Sequence[SuiteNode]) -> None:
+        for node in nodes:
+            if isinstance(node, PlantNode):
+                outcome.plant = node.result()
+            elif isinstance(node, LoggerNode):
+                outcome.logger_topics = node.writer.topics
+
+    def make(cls: Any, name: str) -> Any:
+        return lambda ctx: cls(context=ctx, cli_args=list(node_args.get(name, ())))
+
+    factories: list[Any] = [
+        make(LoggerNode, LOGGER_NODE),
+        make(TriggerNode, TRIGGER_NODE),
+        make(PlantNode, PLANT_NODE),
+    ]
+    outcome.spin = run_nodes(
+        factories,
+        args=["--ros-args", "--log-level", log_level] if log_level else [],
+        domain_id=domain_id,
+        executor=executor,
+        on_nodes=grab,
+        raise_errors=True,
+    )
+    return outcome

@@ -1,0 +1,431 @@
+"""Launcher internals of ``psmeid run``: plan the nodes' arguments, start, supervise, stop.
+
+The suite has no ``ros2 launch`` here (no launch package in the PyPI wheels), so this
+module does its job with :mod:`subprocess`: logger, trigger and plant each run as
+``<this python> -m psmeid_ros.ros.<node> --ros-args --params-file FILE -p key:=value ...``
+(or, in-process, as three nodes on one executor). Discovery is limited to this host
+(``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``) unless asked otherwise. The launcher waits
+for the run to end (the plant's last sample; the logger closes the bag on it), then stops
+whatever is left with SIGINT, and SIGKILL after :data:`STOP_GRACE_S`, so no process
+outlives it. Importing this module does not import rclpy.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import FrameType
+from typing import Any
+
+from psmeid_ros.config import (
+    LOGGER_NODE,
+    NODE_KEYS,
+    PLANT_NODE,
+    TRIGGER_NODE,
+    load_param_file,
+    node_values,
+    split_physics,
+)
+from psmeid_ros.errors import ParameterError, PsmeidError
+from psmeid_ros.model.params import parse_set_overrides
+from psmeid_ros.ros.settings import (
+    PLANT_RESULT_PREFIX,
+    LoggerSettings,
+    PlantSettings,
+    TriggerSettings,
+)
+
+__all__ = [
+    "DISCOVERY_RANGES",
+    "NODE_MODULES",
+    "STOP_GRACE_S",
+    "LaunchPlan",
+    "LaunchResult",
+    "launch",
+    "ros_value",
+    "route_overrides",
+]
+
+#: Node name -> module run with ``python -m``; also the start order (plant last).
+NODE_MODULES: dict[str, str] = {
+    LOGGER_NODE: "psmeid_ros.ros.logger_node",
+    TRIGGER_NODE: "psmeid_ros.ros.trigger_node",
+    PLANT_NODE: "psmeid_ros.ros.plant_node",
+}
+
+#: ``--discovery`` choices -> ROS_AUTOMATIC_DISCOVERY_RANGE.
+DISCOVERY_RANGES = {"localhost": "LOCALHOST", "subnet": "SUBNET", "off": "OFF", "system": None}
+
+#: Time each process gets to exit after SIGINT before SIGKILL, s.
+STOP_GRACE_S = 2.0
+#: After the plant has exited, time left to the others to end on their own, s.
+END_GRACE_S = 12.0
+
+
+def ros_value(value: Any) -> str:
+    """A value as rcl's ``-p key:=value`` YAML parses it back to the same type."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        text = repr(value)
+        if "e" in text and "." not in text.split("e")[0]:
+            mant, exp = text.split("e")
+            text = f"{mant}.0e{exp}"
+        elif "." not in text and "e" not in text and text not in ("inf", "-inf", "nan"):
+            text += ".0"
+        return text
+    if value is None:
+        return "auto"
+    if isinstance(value, (list, tuple)):
+        return "[" + ",".join(ros_value(v) for v in value) + "]"
+    return str(value)
+
+
+def route_overrides(
+    items: Iterable[str] | Mapping[str, Any],
+) -> tuple[dict[str, Any], dict[str, dict[str, Any]]]:
+    """Split ``--set key=value`` overrides into physics keys and node keys.
+
+    Returns:
+        (physics: key -> raw value, nodes: node name -> key -> raw value); a key owned by
+        a node (``NODE_KEYS``) goes to every node owning it, anything else is physics.
+    """
+    values = dict(items) if isinstance(items, Mapping) else parse_set_overrides(items)
+    physics: dict[str, Any] = {}
+    nodes: dict[str, dict[str, Any]] = {n: {} for n in NODE_MODULES}
+    for key, value in values.items():
+        owners = [n for n, keys in NODE_KEYS.items() if key in keys]
+        if key == "use_sim_time":
+            raise ParameterError(
+                key, value, "set by the suite (plant false, trigger true)", "--set"
+            )
+        if key == "bag_path":
+            raise ParameterError(key, value, "given with --out", "--set")
+        if owners:
+            for n in owners:
+                nodes[n][key] = value
+        else:
+            physics[key] = value
+    return physics, nodes
+
+
+@dataclass
+class LaunchPlan:
+    """Everything needed to start one run.
+
+    Attributes:
+        bag: bag directory the logger creates.
+        params_file: ROS 2 parameter file given to every node (None: built-in defaults).
+        physics: validated physics overrides (key -> canonical value), to every node.
+        nodes: node name -> node-key overrides (validated).
+        in_process: one process, one executor, instead of three processes.
+        discovery: key of :data:`DISCOVERY_RANGES`.
+        domain_id: ROS_DOMAIN_ID for the run (None: inherit).
+        timeout_s: wall-time bound of the whole run.
+        log_dir: where node stdout/stderr files go (None: a temporary directory).
+        log_level: rclpy log level of the nodes (None: info).
+    """
+
+    bag: Path
+    params_file: Path | None = None
+    physics: dict[str, Any] = field(default_factory=dict)
+    nodes: dict[str, dict[str, Any]] = field(default_factory=dict)
+    in_process: bool = False
+    discovery: str = "localhost"
+    domain_id: int | None = None
+    timeout_s: float = 600.0
+    log_dir: Path | None = None
+    log_level: str | None = None
+
+    def validate(self) -> None:
+        """Check the node keys of the parameter file and of the overrides with the nodes'
+        own validators, before anything starts.
+
+        Raises:
+            ParameterError / PsmeidError: the first bad node key (or unreadable file).
+        """
+        if self.discovery not in DISCOVERY_RANGES:
+            raise ParameterError("--discovery", self.discovery, ", ".join(DISCOVERY_RANGES))
+        sections = load_param_file(self.params_file) if self.params_file is not None else {}
+        for node in NODE_MODULES:
+            _, from_file = split_physics(node_values(sections, node), node)
+            _check_node_keys(node, from_file, str(self.params_file), self.bag)
+            merged = {**from_file, **self.nodes.get(node, {})}
+            _check_node_keys(node, merged, "--set", self.bag)
+
+    def node_args(self, node: str) -> list[str]:
+        """The ``--ros-args ...`` list of one node."""
+        args = ["--ros-args"]
+        if self.log_level is not None and not self.in_process:
+            args += ["--log-level", self.log_level]
+        if self.params_file is not None:
+            args += ["--params-file", str(self.params_file)]
+        values: dict[str, Any] = dict(self.physics)
+        values.update(self.nodes.get(node, {}))
+        if node == LOGGER_NODE:
+            values["bag_path"] = str(self.bag)
+        for key, value in values.items():
+            args += ["-p", f"{key}:={ros_value(value)}"]
+        return args
+
+    def environment(self) -> dict[str, str]:
+        """Environment variables the run sets."""
+        env: dict[str, str] = {}
+        rng = DISCOVERY_RANGES[self.discovery]
+        if rng is not None:
+            env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = rng
+        if self.domain_id is not None:
+            env["ROS_DOMAIN_ID"] = str(self.domain_id)
+        return env
+
+
+@dataclass
+class LaunchResult:
+    """How a run went.
+
+    Attributes:
+        bag: the bag directory.
+        exit_codes: node name -> exit code (in-process: the process's code for each).
+        plant: the plant's end-of-run report (None if it never reported).
+        wall_time_s: from the first start to the last exit, s.
+        logs: node name -> its stderr text.
+        killed: nodes that needed SIGKILL (did not exit within STOP_GRACE_S of SIGINT).
+        interrupted: stopped by SIGINT/SIGTERM to the launcher.
+        timed_out: stopped by ``timeout_s``.
+    """
+
+    bag: Path
+    exit_codes: dict[str, int]
+    plant: dict[str, Any] | None
+    wall_time_s: float
+    logs: dict[str, str] = field(default_factory=dict)
+    killed: list[str] = field(default_factory=list)
+    interrupted: bool = False
+    timed_out: bool = False
+
+    @property
+    def fault(self) -> str | None:
+        """The plant's fault line, if the run faulted."""
+        return None if self.plant is None else self.plant.get("fault")
+
+    def error_lines(self) -> list[str]:
+        """``<node>: error: ...`` lines the nodes printed."""
+        lines = []
+        for text in self.logs.values():
+            lines += [
+                ln.strip().replace(": error: ", ": ", 1)
+                for ln in text.splitlines()
+                if ": error: " in ln
+            ]
+        return lines
+
+
+def _check_node_keys(node: str, values: Mapping[str, Any], source: str, bag: Path) -> None:
+    values = {k: v for k, v in values.items() if k != "use_sim_time"}
+    if node == PLANT_NODE:
+        PlantSettings.from_mapping(values, source)
+    elif node == LOGGER_NODE:
+        LoggerSettings.from_mapping({**values, "bag_path": str(bag)}, source)
+    else:
+        from psmeid_ros.trigger.core import TriggerParams
+
+        TriggerSettings.from_mapping(values, source)
+        try:
+            TriggerParams.from_mapping(dict(values), default_delay=0)
+        except ParameterError as exc:
+            raise ParameterError(exc.key, exc.value, exc.allowed, source) from None
+
+
+def _parse_result(text: str) -> dict[str, Any] | None:
+    for line in reversed(text.splitlines()):
+        if line.startswith(PLANT_RESULT_PREFIX):
+            try:
+                return dict(json.loads(line[len(PLANT_RESULT_PREFIX) :]))
+            except json.JSONDecodeError:
+                return None
+    return None
+
+
+class _Stop:
+    def __init__(self) -> None:
+        self.signum: int | None = None
+
+    def __call__(self, signum: int, frame: FrameType | None) -> None:
+        self.signum = signum
+
+
+def _stop_all(procs: Mapping[str, subprocess.Popen[bytes]], killed: list[str]) -> None:
+    for proc in procs.values():
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+    deadline = time.monotonic() + STOP_GRACE_S
+    for name, proc in procs.items():
+        try:
+            proc.wait(timeout=max(0.0, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+            killed.append(name)
+
+
+def _launch_processes(plan: LaunchPlan) -> LaunchResult:
+    env = dict(os.environ)
+    env.update(plan.environment())
+    env["PYTHONUNBUFFERED"] = "1"
+    own_dir = plan.log_dir is None
+    log_dir = Path(tempfile.mkdtemp(prefix="psmeid-run-")) if own_dir else Path(str(plan.log_dir))
+    log_dir.mkdir(parents=True, exist_ok=True)
+    procs: dict[str, subprocess.Popen[bytes]] = {}
+    files = []
+    killed: list[str] = []
+    stop = _Stop()
+    previous = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    t0 = time.monotonic()
+    timed_out = False
+    try:
+        for name, module in NODE_MODULES.items():
+            out = (log_dir / f"{name}.out").open("wb")
+            err = (log_dir / f"{name}.err").open("wb")
+            files += [out, err]
+            procs[name] = subprocess.Popen(
+                [sys.executable, "-m", module, *plan.node_args(name)],
+                stdin=subprocess.DEVNULL,
+                stdout=out,
+                stderr=err,
+                env=env,
+            )
+        plant_end: float | None = None
+        while True:
+            codes = {n: p.poll() for n, p in procs.items()}
+            now = time.monotonic()
+            if stop.signum is not None:
+                break
+            if all(c is not None for c in codes.values()):
+                break
+            if any(c not in (None, 0) for n, c in codes.items() if n != PLANT_NODE):
+                break  # a node failed: stop the rest
+            if codes[PLANT_NODE] is not None:
+                plant_end = plant_end or now
+                if codes[PLANT_NODE] == 2 or now - plant_end > END_GRACE_S:
+                    break
+            if now - t0 > plan.timeout_s:
+                timed_out = True
+                break
+            time.sleep(0.02)
+    finally:
+        _stop_all(procs, killed)
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+        for f in files:
+            f.close()
+    wall = time.monotonic() - t0
+    logs = {n: (log_dir / f"{n}.err").read_text(errors="replace") for n in procs}
+    plant = _parse_result((log_dir / f"{PLANT_NODE}.out").read_text(errors="replace"))
+    if own_dir:
+        for p in log_dir.iterdir():
+            p.unlink()
+        log_dir.rmdir()
+    return LaunchResult(
+        bag=plan.bag,
+        exit_codes={n: int(p.returncode) for n, p in procs.items()},
+        plant=plant,
+        wall_time_s=wall,
+        logs=logs,
+        killed=killed,
+        interrupted=stop.signum is not None,
+        timed_out=timed_out,
+    )
+
+
+def _launch_in_process(plan: LaunchPlan) -> LaunchResult:
+    saved = {k: os.environ.get(k) for k in plan.environment()}
+    os.environ.update(plan.environment())
+    t0 = time.monotonic()
+    try:
+        from psmeid_ros.ros.composed import run_suite
+
+        outcome = run_suite(
+            {n: plan.node_args(n) for n in NODE_MODULES},
+            domain_id=plan.domain_id,
+            log_level=plan.log_level,
+        )
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+    code = outcome.spin.code
+    return LaunchResult(
+        bag=plan.bag,
+        exit_codes=dict.fromkeys(NODE_MODULES, code),
+        plant=outcome.plant,
+        wall_time_s=time.monotonic() - t0,
+        interrupted=outcome.spin.signum is not None,
+    )
+
+
+def launch(plan: LaunchPlan) -> LaunchResult:
+    """Run the suite once as planned (blocking).
+
+    Raises:
+        ParameterError: a bad node key (checked before anything starts).
+        PsmeidError: a node refused to start (its error line).
+    """
+    plan.validate()
+    existed = plan.bag.exists()
+    try:
+        result = _launch_in_process(plan) if plan.in_process else _launch_processes(plan)
+    except PsmeidError:
+        if not existed:
+            _remove_empty_bag(plan.bag)
+        raise
+    errors = result.error_lines()
+    refused = any(code == 2 for code in result.exit_codes.values())
+    if (errors or refused) and not result.interrupted:
+        if not existed:
+            _remove_empty_bag(plan.bag)
+        raise PsmeidError(errors[0] if errors else "a node refused to start (exit status 2)")
+    return result
+
+
+def _remove_empty_bag(path: Path) -> None:
+    """Remove a bag this run created but never wrote a message to."""
+    meta = path / "metadata.yaml"
+    if not meta.is_file():
+        return
+    import yaml
+
+    try:
+        info = yaml.safe_load(meta.read_text(encoding="utf-8"))["rosbag2_bagfile_information"]
+    except (OSError, yaml.YAMLError, KeyError, TypeError):
+        return
+    files = list(path.iterdir())
+    if info.get("message_count") == 0 and all(
+        f.name == "metadata.yaml" or f.suffix == ".mcap" for f in files
+    ):
+        for f in files:
+            f.unlink()
+        path.rmdir()
+
+
+def command_lines(plan: LaunchPlan) -> Sequence[str]:
+    """The shell command of each node process (for documentation and ``--dry-run``)."""
+    import shlex
+
+    env = " ".join(f"{k}={v}" for k, v in plan.environment().items())
+    return [
+        f"{env} {shlex.quote(sys.executable)} -m {m} "
+        + " ".join(shlex.quote(a) for a in plan.node_args(n))
+        for n, m in NODE_MODULES.items()
+    ]

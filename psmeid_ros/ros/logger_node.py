@@ -1,0 +1,177 @@
+"""The logger node ``psmeid_logger``: records the suite's topics into a rosbag2 bag.
+
+Every topic is subscribed raw (CDR bytes, never decoded) and written untouched through
+:class:`~psmeid_ros.bag.writer.BagWriter`; the log time of each message is its own leading
+sim-time stamp (header stamp, or the ``/clock`` value). A topic's channel is created at its
+first message with the QoS its publishers offer (from the ROS graph). The physics
+parameters the node receives (``/**``) are stored in ``metadata.yaml``'s custom_data
+(``psmeid.params``, JSON), so a bag describes its own run.
+
+The bag is closed — summary, CRCs, ``metadata.yaml`` — when the plant's last sample
+(STATE_FINISHED or STATE_FAULT) has been recorded and the trigger's status for it has
+arrived (or nothing arrived for ``DRAIN_IDLE_S``), on SIGINT/SIGTERM, and on any error. An
+open chunk is flushed every ``FLUSH_INTERVAL_S`` of wall time. An existing bag is only
+replaced with ``overwrite: true``.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from collections.abc import Sequence
+from functools import partial
+from typing import Any
+
+from psmeid_msgs.msg import PlantSample, ReleaseCommand, TriggerStatus
+from rclpy.clock import Clock as RosClock
+from rclpy.clock_type import ClockType
+from rclpy.context import Context
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+
+from psmeid_ros.bag.cdr import header_u64, plant_sample_index_state, stamp_ns
+from psmeid_ros.bag.writer import BagWriter
+from psmeid_ros.config import LOGGER_NODE, split_physics
+from psmeid_ros.errors import BagError
+from psmeid_ros.model.params import PlantParams
+from psmeid_ros.ros.qos import bag_qos, recorder_qos
+from psmeid_ros.ros.settings import LoggerSettings
+from psmeid_ros.ros.spin import EXIT_ERROR, EXIT_OK, main_for, node_parameters
+from psmeid_ros.ros.topics import SAMPLE, STATUS, TopicSpec, topic_spec
+
+__all__ = ["DRAIN_IDLE_S", "DRAIN_MAX_S", "FLUSH_INTERVAL_S", "LoggerNode", "main"]
+
+#: After the end sample: close once nothing arrived for this long, s (wall).
+DRAIN_IDLE_S = 0.3
+#: After the end sample: close at the latest after this long, s (wall).
+DRAIN_MAX_S = 10.0
+#: Close the open chunk at least this often, s (wall).
+FLUSH_INTERVAL_S = 1.0
+
+_TYPES: dict[str, Any] = {
+    "psmeid_msgs/msg/PlantSample": PlantSample,
+    "psmeid_msgs/msg/ReleaseCommand": ReleaseCommand,
+    "psmeid_msgs/msg/TriggerStatus": TriggerStatus,
+    "rosgraph_msgs/msg/Clock": Clock,
+}
+
+
+class LoggerNode(Node):
+    """Records raw messages into one bag and closes it at the end of the run.
+
+    Args:
+        context: rclpy context (default: the global one).
+        cli_args: this node's ROS arguments (``-p bag_path:=...`` at least).
+
+    Raises:
+        ParameterError: bad logger/physics parameters.
+        BagError: the bag exists (without ``overwrite``) or cannot be created.
+    """
+
+    def __init__(self, *, context: Context | None = None, cli_args: Sequence[str] | None = None):
+        super().__init__(
+            LOGGER_NODE,
+            context=context,
+            cli_args=list(cli_args) if cli_args is not None else None,
+            automatically_declare_parameters_from_overrides=True,
+        )
+        self._steady = RosClock(clock_type=ClockType.STEADY_TIME)
+        source = f"ROS parameters of {LOGGER_NODE}"
+        physics, own = split_physics(node_parameters(self), LOGGER_NODE)
+        self.settings = LoggerSettings.from_mapping(own, source)
+        custom: dict[str, str] = {}
+        if physics:
+            params = PlantParams.from_mapping(physics, source=source, check_stability=False)
+            custom["psmeid.params"] = json.dumps(params.as_mapping(), sort_keys=True)
+        self.writer = BagWriter(
+            self.settings.bag_path,
+            chunk_size=self.settings.chunk_size,
+            overwrite=self.settings.overwrite,
+            custom_data=custom,
+        )
+        self.done = False
+        self.exit_code = EXIT_OK
+        self.end_sample: int | None = None
+        self.end_state: int | None = None
+        self._end_since = 0.0
+        self._last_rx = time.monotonic()
+        self._last_flush = time.monotonic()
+        self._dirty = False
+        self._status_max = -1
+        self._subs = []
+        for name in self.settings.topics:
+            spec = topic_spec(name)
+            assert spec is not None  # LoggerSettings accepts suite topics only
+            self._subs.append(
+                self.create_subscription(
+                    _TYPES[spec.msgtype],
+                    spec.name,
+                    partial(self._on_raw, spec),
+                    recorder_qos(spec),
+                    raw=True,
+                )
+            )
+        self._timer = self.create_timer(0.05, self._on_timer, clock=self._steady)
+        self.get_logger().info(
+            f"recording {', '.join(self.settings.topics)} into {self.writer.path}"
+        )
+
+    def _register(self, spec: TopicSpec) -> None:
+        offers = [bag_qos(i.qos_profile) for i in self.get_publishers_info_by_topic(spec.name)]
+        self.writer.add_topic(spec.name, spec.msgtype, offered_qos_profiles=offers)
+
+    def _on_raw(self, spec: TopicSpec, data: bytes) -> None:
+        if self.done:
+            return
+        try:
+            if not self.writer.has_topic(spec.name):
+                self._register(spec)
+            self.writer.write(spec.name, data, stamp_ns(data))
+            if spec is SAMPLE:
+                k, state = plant_sample_index_state(data)
+                if state != PlantSample.STATE_RUNNING and self.end_sample is None:
+                    self.end_sample, self.end_state = k, state
+                    self._end_since = time.monotonic()
+            elif spec is STATUS:
+                self._status_max = max(self._status_max, header_u64(data))
+        except BagError as exc:
+            self.get_logger().error(f"cannot record {spec.name}: {exc}")
+            self.exit_code = EXIT_ERROR
+            self.shutdown()
+            return
+        self._last_rx = time.monotonic()
+        self._dirty = True
+
+    def _on_timer(self) -> None:
+        if self.done:
+            return
+        now = time.monotonic()
+        if self.end_sample is not None and (
+            self._status_max >= self.end_sample
+            or now - self._last_rx > DRAIN_IDLE_S
+            or now - self._end_since > DRAIN_MAX_S
+        ):
+            self.shutdown()
+            return
+        if self._dirty and now - self._last_flush > FLUSH_INTERVAL_S:
+            self.writer.flush()
+            self._dirty = False
+            self._last_flush = now
+
+    def shutdown(self) -> None:
+        """Close the bag (idempotent)."""
+        if not self.done:
+            self.done = True
+            self.writer.close()
+            counts = ", ".join(f"{t} {n}" for t, n in self.writer.topics.items()) or "nothing"
+            self.get_logger().info(f"closed bag {self.writer.path}: {counts}")
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the logger process."""
+    return main_for(lambda ctx: LoggerNode(context=ctx), LOGGER_NODE, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,339 @@
+"""The plant node ``psmeid_plant``: the beam–wave–damper model on fixed DP5 steps.
+
+Publishes ``/psmeid/plant/sample`` (psmeid_msgs/PlantSample) and ``/clock`` once per
+sample; sample k is stamped k * sample_period_ns (integer ns of sim time, t = 0 at first
+contact). Listens to ``/psmeid/trigger/status`` and ``/psmeid/trigger/release``.
+
+Modes (parameter ``mode``):
+
+- ``lockstep`` (default): after publishing sample k it waits for the trigger's status for
+  k (and, when that status says RELEASED, for the release command) before integrating on,
+  so the run equals the offline simulation whatever the CPU speed. A silent trigger for
+  ``status_timeout`` s ends the run: one more sample flagged STATE_FAULT, a clear log
+  line, exit code 3.
+- ``paced``: free-running at ``real_time_factor`` sim seconds per wall second; a release
+  is applied when it arrives and its lateness (applied vs commanded sample) is reported.
+
+A release command answering sample k is applied before integrating from the sample the
+plant is at (k in lockstep): the switch is open for the step leaving it, as in
+``simulate(params, release_step=k * steps_per_sample)``. The last sample carries
+STATE_FINISHED. Before sample 0 the node waits for ``wait_for_peers`` subscriptions of the
+sample topic (trigger and logger), at most ``peer_timeout`` s.
+
+Run as ``python -m psmeid_ros.ros.plant_node --ros-args --params-file params/paper.yaml``.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from collections.abc import Sequence
+from typing import Any
+
+from psmeid_msgs.msg import PlantSample, ReleaseCommand, TriggerStatus
+from rclpy.clock import Clock as RosClock
+from rclpy.clock_type import ClockType
+from rclpy.context import Context
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+
+from psmeid_ros.config import PLANT_NODE, split_physics
+from psmeid_ros.model.beam import modal_reduction
+from psmeid_ros.model.params import PlantParams
+from psmeid_ros.model.plant import Plant
+from psmeid_ros.model.simulate import resolve_params
+from psmeid_ros.model.stepper import SampleOutput, Stepper
+from psmeid_ros.ros.qos import publisher_qos, subscriber_qos
+from psmeid_ros.ros.settings import PLANT_RESULT_PREFIX, PlantSettings
+from psmeid_ros.ros.spin import EXIT_FAULT, EXIT_OK, SuiteNode, main_for, node_parameters
+from psmeid_ros.ros.topics import CLOCK, RELEASE, SAMPLE, STATUS
+
+__all__ = ["PlantNode", "main"]
+
+_RUNNING = PlantSample.STATE_RUNNING
+_FINISHED = PlantSample.STATE_FINISHED
+_FAULT = PlantSample.STATE_FAULT
+_TRIGGER_RELEASED = TriggerStatus.STATE_RELEASED
+
+
+class PlantNode(Node):
+    """Integrates one run and publishes it sample by sample (see the module docstring).
+
+    Args:
+        context: rclpy context (default: the global one).
+        cli_args: this node's ROS arguments (``--ros-args --params-file ... -p k:=v``).
+
+    Raises:
+        ParameterError: a bad physics or node parameter (the node must not start).
+    """
+
+    def __init__(self, *, context: Context | None = None, cli_args: Sequence[str] | None = None):
+        super().__init__(
+            PLANT_NODE,
+            context=context,
+            cli_args=list(cli_args) if cli_args is not None else None,
+            automatically_declare_parameters_from_overrides=True,
+        )
+        self._steady = RosClock(clock_type=ClockType.STEADY_TIME)
+        source = f"ROS parameters of {PLANT_NODE}"
+        physics, own = split_physics(node_parameters(self, keep=("use_sim_time",)), PLANT_NODE)
+        self.settings = PlantSettings.from_mapping(own, source)
+        params = PlantParams.from_mapping(physics, source=source)
+        modes = modal_reduction(
+            params.EI, params.rho * params.area, params.L, params.n_elements, params.n_modes
+        )
+        self.params = resolve_params(params, modes)
+        self._stepper = Stepper(Plant(self.params, modes), fast=True)
+        self._n = self.params.n_samples
+        self._period_ns = self.params.sample_period_ns
+        self.done = False
+        self.exit_code = EXIT_OK
+        self.fault: str | None = None
+        self.samples_published = 0
+        self.release: ReleaseCommand | None = None
+        self.release_applied_sample: int | None = None
+        self.status_received = 0
+        self.run_wall_time_s = 0.0
+        self._k = -1
+        self._have_status = False
+        self._trigger_state = 0
+        self._running = False
+        self._finishing = False
+        self._done_at = 0.0
+        self._since = time.monotonic()
+        self._t_start = 0.0
+        self._t_paced0 = 0.0
+        self._msg = PlantSample()
+        self._clock_msg = Clock()
+        self._pub = self.create_publisher(PlantSample, SAMPLE.name, publisher_qos(SAMPLE))
+        self._clock_pub = self.create_publisher(Clock, CLOCK.name, publisher_qos(CLOCK))
+        self.create_subscription(
+            TriggerStatus, STATUS.name, self._on_status, subscriber_qos(STATUS)
+        )
+        self.create_subscription(
+            ReleaseCommand, RELEASE.name, self._on_release, subscriber_qos(RELEASE)
+        )
+        self._lockstep = self.settings.mode == "lockstep"
+        self._peer_timer = self.create_timer(0.01, self._wait_for_peers, clock=self._steady)
+        self._tick = self.create_timer(
+            0.001 if not self._lockstep else 0.02, self._on_tick, clock=self._steady
+        )
+        self.get_logger().info(
+            f"{self.settings.mode} run: damper {self.params.damper}, {self._n + 1} samples at "
+            f"{self.params.sample_rate:g} Hz, dt {self.params.dt:g} s; waiting for "
+            f"{self.settings.wait_for_peers} subscriber(s) of {SAMPLE.name}"
+        )
+
+    # ------------------------------------------------------------------ start
+    def _wait_for_peers(self) -> None:
+        if self._running or self._finishing:
+            return
+        if self._pub.get_subscription_count() >= self.settings.wait_for_peers:
+            self._peer_timer.cancel()
+            self._start()
+        elif time.monotonic() - self._since > self.settings.peer_timeout:
+            self._peer_timer.cancel()
+            names = sorted(
+                {
+                    f"{i.node_namespace.rstrip('/')}/{i.node_name}"
+                    for i in self.get_subscriptions_info_by_topic(SAMPLE.name)
+                }
+            )
+            self._fail(
+                f"only {self._pub.get_subscription_count()} of {self.settings.wait_for_peers} "
+                f"subscriber(s) of {SAMPLE.name} found within peer_timeout = "
+                f"{self.settings.peer_timeout:g} s (seen: {', '.join(names) or 'none'}); are "
+                "psmeid_trigger and psmeid_logger running on this ROS_DOMAIN_ID?",
+                publish=False,
+            )
+
+    def _start(self) -> None:
+        self._running = True
+        self._t_start = time.monotonic()
+        self._t_paced0 = self._t_start
+        self._k = 0
+        self._publish(self._stepper.output(), _RUNNING if self._n > 0 else _FINISHED)
+
+    # --------------------------------------------------------------- messages
+    def _publish(self, out: SampleOutput, state: int) -> None:
+        k = self._k
+        ns = k * self._period_ns
+        m = self._msg
+        stamp = m.header.stamp
+        stamp.sec, stamp.nanosec = divmod(ns, 1_000_000_000)
+        m.sample_index = k
+        m.tip_displacement = out.tip_displacement
+        m.tip_velocity = out.tip_velocity
+        m.tip_acceleration = out.tip_acceleration
+        m.wave_force = out.wave_force
+        m.damper_force = out.damper_force
+        m.spring_force = out.spring_force
+        m.damper_velocity = out.damper_velocity
+        m.switch_released = out.switch_released
+        m.local_error = out.local_error
+        m.plant_state = state
+        self._have_status = False
+        self._since = time.monotonic()
+        self._pub.publish(m)
+        self._clock_msg.clock = stamp
+        self._clock_pub.publish(self._clock_msg)
+        self.samples_published += 1
+
+    def _on_status(self, msg: TriggerStatus) -> None:
+        self.status_received += 1
+        if not self._running or msg.sample_index != self._k:
+            return
+        self._have_status = True
+        self._trigger_state = msg.state
+        if self._lockstep:
+            self._try_advance()
+
+    def _on_release(self, msg: ReleaseCommand) -> None:
+        if self.release is not None:
+            self.get_logger().warning(
+                f"ignoring a second release command (answers sample {msg.answers_sample})"
+            )
+            return
+        self.release = msg
+        if self._lockstep and self._running:
+            self._try_advance()
+
+    # --------------------------------------------------------------- stepping
+    def _try_advance(self) -> None:
+        if not self._have_status:
+            return
+        if self._trigger_state == _TRIGGER_RELEASED and self.release is None:
+            return  # the command is still on its way
+        self._step()
+
+    def _apply_release(self) -> None:
+        rel = self.release
+        if rel is None or self.release_applied_sample is not None:
+            return
+        k = self._k
+        self.release_applied_sample = k
+        if self.params.damper == "psmeid":
+            self._stepper.release()
+        late = k - int(rel.answers_sample)
+        self.get_logger().info(
+            f"release command for sample {rel.answers_sample} (detected at "
+            f"{rel.detection_sample}) applied leaving sample {k}: {late} sample(s) late"
+            + (
+                ""
+                if self.params.damper == "psmeid"
+                else f" (damper {self.params.damper}: no switch)"
+            )
+        )
+
+    def _step(self, state: int = _RUNNING) -> None:
+        if self._k >= self._n:
+            self._finish()
+            return
+        self._apply_release()
+        out = self._stepper.advance_sample()
+        self._k += 1
+        if self._k == self._n and state == _RUNNING:
+            state = _FINISHED
+        self._publish(out, state)
+
+    def _on_tick(self) -> None:
+        now = time.monotonic()
+        if self._finishing:
+            if now >= self._done_at:
+                self._tick.cancel()
+                self.done = True
+            return
+        if not self._running:
+            return
+        if not self._lockstep:
+            self._paced(now)
+            return
+        if now - self._since <= self.settings.status_timeout:
+            return
+        k = self._k
+        if self._have_status:
+            what = (
+                f"the trigger reported RELEASED for sample {k} but no release command "
+                f"arrived within status_timeout = {self.settings.status_timeout:g} s"
+            )
+        else:
+            what = (
+                f"no trigger status for sample {k} within status_timeout = "
+                f"{self.settings.status_timeout:g} s (is psmeid_trigger running?)"
+            )
+        if k >= self._n:
+            self.get_logger().warning(f"lockstep: {what}; the run is complete anyway")
+            self._finish()
+            return
+        self._fail(f"lockstep: {what}", publish=True)
+
+    def _paced(self, now: float) -> None:
+        due = int((now - self._t_paced0) * self.settings.real_time_factor * self.params.sample_rate)
+        budget = 2000
+        while self._k < min(due, self._n) and budget > 0:
+            self._step()
+            budget -= 1
+        if self._k >= self._n and not self._finishing:
+            self._finish()
+
+    # ----------------------------------------------------------------- ending
+    def _fail(self, reason: str, *, publish: bool) -> None:
+        self.fault = reason
+        self.exit_code = EXIT_FAULT
+        self.get_logger().error(f"fault: {reason}")
+        print(f"{PLANT_NODE}: fault: {reason}", file=sys.stderr, flush=True)
+        if publish and self._k < self._n:
+            out = self._stepper.advance_sample()
+            self._k += 1
+            self._publish(out, _FAULT)
+        self._finish()
+
+    def _finish(self) -> None:
+        if self._finishing:
+            return
+        self._running = False
+        self._finishing = True
+        wall = time.monotonic() - self._t_start if self._t_start else 0.0
+        if self.fault is None:
+            rate = self.samples_published / wall if wall > 0 else 0.0
+            self.get_logger().info(
+                f"run finished: {self.samples_published} samples in {wall:.3f} s wall "
+                f"({rate:.0f} samples/s)"
+            )
+        self.run_wall_time_s = wall
+        self._done_at = time.monotonic() + self.settings.end_linger
+
+    def result(self) -> dict[str, Any]:
+        """End-of-run report (what the launcher reads)."""
+        rel = self.release
+        return {
+            "samples_published": self.samples_published,
+            "release_answers_sample": None if rel is None else int(rel.answers_sample),
+            "release_detection_sample": None if rel is None else int(rel.detection_sample),
+            "release_applied_sample": self.release_applied_sample,
+            "fault": self.fault,
+            "mode": self.settings.mode,
+            "run_wall_time_s": self.run_wall_time_s,
+        }
+
+    def shutdown(self) -> None:
+        """Stop stepping (idempotent)."""
+        self._running = False
+        if not self._finishing:
+            self._finishing = True
+
+
+def _print_result(nodes: Sequence[SuiteNode]) -> None:
+    for node in nodes:
+        if isinstance(node, PlantNode):
+            print(PLANT_RESULT_PREFIX + json.dumps(node.result()), flush=True)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the plant process."""
+    return main_for(lambda ctx: PlantNode(context=ctx), PLANT_NODE, argv, on_nodes=_print_result)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,216 @@
+"""Running suite nodes: parameters as plain values, signals, one executor, clean exit.
+
+Every node of the suite exposes ``done`` (its part of the run is over), ``exit_code`` and
+``shutdown()`` (idempotent; the logger closes its bag there). :func:`run_nodes` spins
+one executor over one or several of them until all are done or SIGINT/SIGTERM arrives,
+then shuts each down and destroys it, so that a process ends within a spin timeout of a
+signal (rclpy's own signal handlers are not installed: they shut the context down under
+running callbacks; Python handlers set a flag that the spin loop checks every
+``SPIN_TIMEOUT_S``).
+
+Exit codes: 0 done or stopped by a signal, 1 unexpected error, 2 bad parameter or
+unusable input, 3 run fault (peers missing, trigger silent).
+"""
+
+from __future__ import annotations
+
+import array
+import contextlib
+import signal
+import sys
+import traceback
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from types import FrameType
+from typing import Any, Protocol
+
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import Executor, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
+
+from psmeid_ros.errors import PsmeidError
+
+__all__ = [
+    "EXIT_ERROR",
+    "EXIT_FAULT",
+    "EXIT_OK",
+    "EXIT_USAGE",
+    "SPIN_TIMEOUT_S",
+    "SpinResult",
+    "SuiteNode",
+    "main_for",
+    "node_parameters",
+    "run_nodes",
+]
+
+EXIT_OK, EXIT_ERROR, EXIT_USAGE, EXIT_FAULT = 0, 1, 2, 3
+
+#: Longest the spin loop blocks before it looks at the stop flag, s.
+SPIN_TIMEOUT_S = 0.05
+
+#: Parameters rclpy declares by itself; not the suite's.
+_ROS_INTERNAL = frozenset({"use_sim_time", "start_type_description_service"})
+
+
+class SuiteNode(Protocol):
+    """What :func:`run_nodes` needs from a node."""
+
+    done: bool
+    exit_code: int
+
+    def shutdown(self) -> None: ...
+
+    def destroy_node(self) -> None: ...
+
+
+def node_parameters(node: Node, *, keep: Sequence[str] = ()) -> dict[str, Any]:
+    """The node's parameters as plain Python values (arrays as lists).
+
+    rclpy's own parameters (``use_sim_time``, ``start_type_description_service``,
+    ``qos_overrides.*``) are left out unless named in ``keep``.
+    """
+    out: dict[str, Any] = {}
+    for name, param in node.get_parameters_by_prefix("").items():
+        if (name in _ROS_INTERNAL or name.startswith("qos_overrides.")) and name not in keep:
+            continue
+        if param.type_ == Parameter.Type.NOT_SET:
+            continue
+        value = param.value
+        if isinstance(value, (array.array, list, tuple)):
+            value = list(value)
+        out[name] = value
+    return out
+
+
+@dataclass(frozen=True)
+class SpinResult:
+    """How :func:`run_nodes` ended.
+
+    Attributes:
+        code: exit code (the largest of the nodes' and the runner's).
+        signum: the signal that stopped the run (None: the nodes finished).
+    """
+
+    code: int
+    signum: int | None = None
+
+
+class _StopFlag:
+    def __init__(self) -> None:
+        self.signum: int | None = None
+
+    def __call__(self, signum: int, frame: FrameType | None) -> None:
+        self.signum = signum
+
+
+def make_executor(context: Context, kind: str = "events") -> Executor:
+    """``events`` (rclpy.experimental.EventsExecutor) or ``single`` (SingleThreadedExecutor)."""
+    if kind == "events":
+        from rclpy.experimental import EventsExecutor
+
+        return EventsExecutor(context=context)
+    return SingleThreadedExecutor(context=context)
+
+
+def run_nodes(
+    factories: Sequence[Callable[[Context], SuiteNode]],
+    *,
+    args: Sequence[str] | None = None,
+    domain_id: int | None = None,
+    executor: str = "events",
+    on_nodes: Callable[[Sequence[SuiteNode]], None] | None = None,
+    prog: str = "psmeid",
+    raise_errors: bool = False,
+) -> SpinResult:
+    """Create the nodes on one context and executor, spin until done, shut down.
+
+    Args:
+        factories: each builds one node on the given context (may raise PsmeidError).
+        args: process-wide ROS arguments for ``rclpy.init`` (e.g. ``sys.argv``).
+        domain_id: ROS domain (default: ``ROS_DOMAIN_ID``).
+        executor: ``events`` or ``single``.
+        on_nodes: called with the nodes after the run, before they are destroyed.
+        prog: name for error lines.
+        raise_errors: re-raise a PsmeidError from a factory instead of printing it.
+
+    Returns:
+        the exit code (the largest of the nodes') and the stopping signal, if any.
+    """
+    stop = _StopFlag()
+    previous = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    context = Context()
+    nodes: list[SuiteNode] = []
+    code = EXIT_OK
+    try:
+        try:
+            rclpy.init(
+                args=list(args) if args is not None else None,
+                context=context,
+                domain_id=domain_id,
+                signal_handler_options=SignalHandlerOptions.NO,
+            )
+        except Exception as exc:  # rcl's argument / parameter-file errors
+            print(f"{prog}: error: cannot start ROS: {_first_line(exc)}", file=sys.stderr)
+            return SpinResult(EXIT_USAGE)
+        try:
+            for factory in factories:
+                nodes.append(factory(context))
+        except PsmeidError as exc:
+            if raise_errors:
+                raise
+            print(f"{prog}: error: {exc}", file=sys.stderr)
+            return SpinResult(EXIT_USAGE)
+        ex = make_executor(context, executor)
+        for node in nodes:
+            ex.add_node(node)  # type: ignore[arg-type]
+        try:
+            while stop.signum is None and not all(n.done for n in nodes) and context.ok():
+                ex.spin_once(timeout_sec=SPIN_TIMEOUT_S)
+        except PsmeidError as exc:
+            print(f"{prog}: error: {exc}", file=sys.stderr)
+            code = EXIT_USAGE
+        except Exception:
+            traceback.print_exc()
+            code = EXIT_ERROR
+        finally:
+            for node in nodes:
+                try:
+                    node.shutdown()
+                except Exception:
+                    traceback.print_exc()
+                    code = max(code, EXIT_ERROR)
+            if on_nodes is not None:
+                on_nodes(nodes)
+            ex.shutdown(timeout_sec=1.0)
+        code = max([code, *(n.exit_code for n in nodes)])
+        return SpinResult(code, stop.signum)
+    finally:
+        for node in nodes:
+            with contextlib.suppress(Exception):  # already gone with the context
+                node.destroy_node()
+        if context.ok():
+            rclpy.shutdown(context=context)
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip().splitlines()
+    return text[0] if text else type(exc).__name__
+
+
+def main_for(
+    factory: Callable[[Context], SuiteNode],
+    prog: str,
+    argv: Sequence[str] | None = None,
+    on_nodes: Callable[[Sequence[SuiteNode]], None] | None = None,
+) -> int:
+    """``main()`` of a one-node process: ``python -m psmeid_ros.ros.<node> --ros-args ...``."""
+    args = list(sys.argv if argv is None else argv)
+    try:
+        return run_nodes([factory], args=args, on_nodes=on_nodes, prog=prog).code
+    except KeyboardInterrupt:
+        return EXIT_OK

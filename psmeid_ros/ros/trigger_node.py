@@ -1,0 +1,160 @@
+"""The trigger node ``psmeid_trigger``: a thin adapter over the pure ``TriggerCore``.
+
+Per received ``/psmeid/plant/sample`` it steps the core with the sample index and the
+detector input (``wave_force`` in N or ``tip_acceleration`` in m/s^2), publishes exactly
+one ``/psmeid/trigger/release`` when the core returns ACTION_RELEASE (answers_sample = k,
+detection_sample = the core's k_det, delay_samples), then one ``/psmeid/trigger/status``
+for the sample. Stamps are the sample's own (sim time), so decisions never depend on
+the node clock; the node still runs with ``use_sim_time`` on (``/clock``).
+
+``delay_samples`` defaults to round(release_delay_factor * T_w / sample period) from the
+physics parameters (``/**``). Before subscribing to the samples the node waits until its
+status and release publishers each have ``wait_for_peers`` subscriptions (plant and
+logger). It ends after answering the plant's last (FINISHED or FAULT) sample.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Sequence
+
+from psmeid_msgs.msg import PlantSample, ReleaseCommand, TriggerStatus
+from rclpy.clock import Clock as RosClock
+from rclpy.clock_type import ClockType
+from rclpy.context import Context
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.subscription import Subscription
+from rclpy.timer import Timer
+
+from psmeid_ros.config import TRIGGER_NODE, split_physics
+from psmeid_ros.errors import ParameterError
+from psmeid_ros.model.params import PlantParams
+from psmeid_ros.ros.qos import publisher_qos, subscriber_qos
+from psmeid_ros.ros.settings import TriggerSettings
+from psmeid_ros.ros.spin import EXIT_OK, main_for, node_parameters
+from psmeid_ros.ros.topics import RELEASE, SAMPLE, STATUS
+from psmeid_ros.trigger.core import ACTION_RELEASE, TriggerCore, TriggerParams
+
+__all__ = ["END_LINGER_S", "TriggerNode", "main"]
+
+#: Time the node stays up after answering the last sample, s (wall).
+END_LINGER_S = 0.2
+
+
+class TriggerNode(Node):
+    """Detects the slam in the plant samples and commands the release once.
+
+    Args:
+        context: rclpy context (default: the global one).
+        cli_args: this node's ROS arguments.
+
+    Raises:
+        ParameterError: a bad trigger or physics parameter.
+    """
+
+    def __init__(self, *, context: Context | None = None, cli_args: Sequence[str] | None = None):
+        super().__init__(
+            TRIGGER_NODE,
+            context=context,
+            cli_args=list(cli_args) if cli_args is not None else None,
+            automatically_declare_parameters_from_overrides=True,
+        )
+        self._steady = RosClock(clock_type=ClockType.STEADY_TIME)
+        source = f"ROS parameters of {TRIGGER_NODE}"
+        physics, own = split_physics(node_parameters(self), TRIGGER_NODE)
+        plant = PlantParams.from_mapping(physics, source=source, check_stability=False)
+        try:
+            self.params = TriggerParams.from_mapping(own, default_delay=plant.release_delay_samples)
+        except ParameterError as exc:
+            raise ParameterError(exc.key, exc.value, exc.allowed, source) from None
+        self.settings = TriggerSettings.from_mapping(own, source)
+        self.set_parameters([Parameter("use_sim_time", Parameter.Type.BOOL, True)])
+        self.core = TriggerCore(self.params)
+        self._period_ns = plant.sample_period_ns
+        self._delay_s = self.params.delay_samples * plant.sample_period
+        self._wave = self.params.detector_signal == "wave_force"
+        self.done = False
+        self.exit_code = EXIT_OK
+        self.samples_received = 0
+        self.releases_sent = 0
+        self._status = TriggerStatus()
+        self._release_pub = self.create_publisher(
+            ReleaseCommand, RELEASE.name, publisher_qos(RELEASE)
+        )
+        self._status_pub = self.create_publisher(TriggerStatus, STATUS.name, publisher_qos(STATUS))
+        self._sub: Subscription[PlantSample] | None = None
+        self._done_at: float | None = None
+        self._end_timer: Timer | None = None
+        self._wait_timer = self.create_timer(0.01, self._wait_for_peers, clock=self._steady)
+        self.get_logger().info(
+            f"detector {self.params.detector_signal} > {self.params.threshold:g} for "
+            f"{self.params.debounce} samples, release {self.params.delay_samples} samples later"
+        )
+
+    def _wait_for_peers(self) -> None:
+        need = self.settings.wait_for_peers
+        if (
+            self._status_pub.get_subscription_count() >= need
+            and self._release_pub.get_subscription_count() >= need
+        ):
+            self._wait_timer.cancel()
+            self._sub = self.create_subscription(
+                PlantSample, SAMPLE.name, self._on_sample, subscriber_qos(SAMPLE)
+            )
+
+    def _on_sample(self, msg: PlantSample) -> None:
+        if self.done:
+            return
+        self.samples_received += 1
+        k = msg.sample_index
+        core = self.core
+        action = core.step(k, msg.wave_force if self._wave else msg.tip_acceleration)
+        if action == ACTION_RELEASE:
+            cmd = ReleaseCommand()
+            cmd.header.stamp = msg.header.stamp
+            cmd.answers_sample = k
+            cmd.detection_sample = core.k_det
+            sec, nsec = divmod(core.k_det * self._period_ns, 1_000_000_000)
+            cmd.detection_stamp.sec = sec
+            cmd.detection_stamp.nanosec = nsec
+            cmd.delay_samples = self.params.delay_samples
+            cmd.delay = self._delay_s
+            self._release_pub.publish(cmd)
+            self.releases_sent += 1
+            self.get_logger().info(
+                f"slam detected at sample {core.k_det}; release command at sample {k}"
+            )
+        s = self._status
+        s.header.stamp = msg.header.stamp
+        s.sample_index = k
+        s.state = core.state
+        s.detector_value = core.value
+        s.debounce_count = core.count
+        s.delay_remaining = core.delay_remaining
+        s.faults = core.faults
+        self._status_pub.publish(s)
+        if msg.plant_state != PlantSample.STATE_RUNNING and self._done_at is None:
+            # stay up a little so that the reliable writers can repeat what was lost
+            self._done_at = time.monotonic() + END_LINGER_S
+            self._end_timer = self.create_timer(0.02, self._on_end_timer, clock=self._steady)
+
+    def _on_end_timer(self) -> None:
+        if self._done_at is not None and time.monotonic() >= self._done_at:
+            if self._end_timer is not None:
+                self._end_timer.cancel()
+            self.done = True
+
+    def shutdown(self) -> None:
+        """Nothing to flush; kept for the runner (idempotent)."""
+        self.done = True
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the trigger process."""
+    return main_for(lambda ctx: TriggerNode(context=ctx), TRIGGER_NODE, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

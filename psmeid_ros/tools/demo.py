@@ -1,0 +1,116 @@
+"""``psmeid demo``: none, PMEID and PSMEID through the ROS 2 node suite, then compared.
+
+Three recorded runs of the same parameters (bags ``<out>/bags/{none,pmeid,psmeid}``), the
+peak table from the three bags, each bag checked sample for sample against the offline
+simulation with the release the plant applied, ``<out>/summary.json`` and
+``<out>/response.png`` (overlay of the three runs).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+from typing import Any
+
+import numpy as np
+
+from psmeid_ros.analysis.summary import format_table, summarize
+from psmeid_ros.errors import PsmeidError
+from psmeid_ros.model.params import DAMPER_TYPES
+from psmeid_ros.model.simulate import simulate
+from psmeid_ros.tools.common import ensure_out_dir
+from psmeid_ros.tools.run import (
+    EXIT_FAULT,
+    EXIT_INTERRUPTED,
+    RunRecord,
+    add_suite_arguments,
+    execute,
+    plan_from_args,
+)
+
+__all__ = ["add_arguments", "offline_deviation", "run"]
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    add_suite_arguments(parser)
+    parser.add_argument("--out", default="results/demo", help="output directory")
+    parser.add_argument("--no-plot", action="store_true", help="skip the PNG")
+
+
+def offline_deviation(record: RunRecord) -> float:
+    """max |a_bag - a_offline| / max |a_offline| over the recorded samples, where the
+    offline run is ``simulate`` with the release step the plant applied."""
+    bag = record.bag
+    assert bag is not None
+    p = record.params
+    k = record.release_applied_sample
+    ref = simulate(p, release_step=None if k is None else k * p.steps_per_sample)
+    n = min(bag.n_samples, ref.t.size)
+    a, b = bag.tip_acceleration[:n], ref.tip_acceleration[:n]
+    return float(np.max(np.abs(a - b)) / np.max(np.abs(b)))
+
+
+def run(args: argparse.Namespace) -> int:
+    out = ensure_out_dir(args.out)
+    bags = out / "bags"
+    records: dict[str, RunRecord] = {}
+    for damper in DAMPER_TYPES:
+        params, plan = plan_from_args(args, bag=bags / damper, damper=damper, overwrite=True)
+        if not args.json:
+            how = "one process" if args.in_process else "three processes"
+            print(f"running {damper} through the suite ({how}) ...", file=sys.stderr, flush=True)
+        record = execute(params, plan, verbose=args.verbose)
+        if record.launch.interrupted:
+            print("psmeid: interrupted", file=sys.stderr)
+            return EXIT_INTERRUPTED
+        if record.launch.timed_out or record.bag is None:
+            raise PsmeidError(f"the {damper} run produced no readable bag at {plan.bag}")
+        if record.launch.fault:
+            print(f"psmeid: {damper} run fault: {record.launch.fault}", file=sys.stderr)
+            return EXIT_FAULT
+        records[damper] = record
+    base = records["psmeid"].params
+    runs = {d: r.bag for d, r in records.items() if r.bag is not None}
+    summary: dict[str, Any] = summarize(
+        dataclasses.replace(base, damper="psmeid"),
+        runs,
+        release_times={d: r.release_applied_time_s for d, r in records.items()},
+    )
+    summary["bags"] = {
+        d: {
+            "bag_path": str(r.launch.bag),
+            "samples_recorded": r.bag.n_samples if r.bag else 0,
+            "samples_published": (r.launch.plant or {}).get("samples_published"),
+            "release_applied_time_s": r.release_applied_time_s,
+            "max_rel_dev_tip_acc_vs_offline": offline_deviation(r),
+            "wall_time_s": r.launch.wall_time_s,
+        }
+        for d, r in records.items()
+    }
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    png = None
+    if not args.no_plot:
+        from psmeid_ros.analysis.plots import plot_runs
+
+        png = plot_runs(
+            runs,
+            out / "response.png",
+            title=f"ROS 2 suite, recorded bags (m_d/m_beam = {base.mass_ratio:g})",
+        )
+    if args.json:
+        print(json.dumps(summary, indent=2))
+        return 0
+    print(format_table(summary))
+    print()
+    for d, info in summary["bags"].items():
+        rel = info["release_applied_time_s"]
+        print(
+            f"{d:>6}: {info['samples_recorded']} samples recorded, bag vs offline max "
+            f"|da|/max|a| = {info['max_rel_dev_tip_acc_vs_offline']:.1e}, "
+            + (f"switch opened at {rel * 1e3:.3f} ms, " if rel is not None else "")
+            + f"wall {info['wall_time_s']:.2f} s  [{info['bag_path']}]"
+        )
+    print(f"\nwrote {out}/summary.json" + (f", {png}" if png else ""))
+    return 0

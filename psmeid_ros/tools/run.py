@@ -1,0 +1,238 @@
+"""``psmeid run``: one run through the ROS 2 node suite, recorded into a bag, and its peaks.
+
+Starts the logger, trigger and plant nodes (three processes, or one with
+``--in-process``) on this host only, waits for the run to end, stops everything, then
+reads the recorded bag back and prints the peak table (``acc_ratio`` against an offline
+no-damper run of the same parameters). ``--json`` prints ``psmeid simulate --json``'s
+table plus ``bag_path``, ``detection_time_s``, ``release_command_time_s``,
+``release_applied_time_s``, ``samples_published``, ``samples_recorded``, ``wall_time_s``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from psmeid_ros.analysis.summary import format_table, summarize
+from psmeid_ros.bag.reader import BagRun, read_run, verify_crcs
+from psmeid_ros.config import LOGGER_NODE, PLANT_NODE, load_plant_params
+from psmeid_ros.errors import PsmeidError
+from psmeid_ros.model.params import DAMPER_TYPES, PlantParams
+from psmeid_ros.ros.launch import (
+    DISCOVERY_RANGES,
+    LaunchPlan,
+    LaunchResult,
+    launch,
+    route_overrides,
+)
+from psmeid_ros.ros.settings import MODES
+from psmeid_ros.tools.common import DEFAULT_PARAMS, add_param_arguments
+
+__all__ = ["RunRecord", "add_arguments", "add_suite_arguments", "execute", "report", "run"]
+
+EXIT_FAULT = 3
+EXIT_INTERRUPTED = 130
+
+
+def add_suite_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options shared by ``psmeid run`` and ``psmeid demo``."""
+    add_param_arguments(parser)
+    parser.add_argument(
+        "--mode", choices=MODES, default=None, help="plant mode (default: lockstep, or the file's)"
+    )
+    parser.add_argument(
+        "--real-time-factor", type=float, default=None, help="paced mode: sim s per wall s"
+    )
+    parser.add_argument(
+        "--in-process", action="store_true", help="one process, one executor for the three nodes"
+    )
+    parser.add_argument(
+        "--discovery",
+        choices=tuple(DISCOVERY_RANGES),
+        default="localhost",
+        help="ROS_AUTOMATIC_DISCOVERY_RANGE for the nodes (default localhost; 'subnet' opens "
+        "the run to other hosts, 'system' keeps the environment's)",
+    )
+    parser.add_argument(
+        "--domain-id", type=int, default=None, help="ROS_DOMAIN_ID (default: inherit)"
+    )
+    parser.add_argument("--timeout", type=float, default=600.0, help="wall-time bound of a run, s")
+    parser.add_argument("--json", action="store_true", help="print the result as JSON")
+    parser.add_argument("--verbose", action="store_true", help="print the nodes' logs")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    add_suite_arguments(parser)
+    parser.add_argument("--damper", choices=DAMPER_TYPES, default=None, help="damper type")
+    parser.add_argument("--out", required=True, metavar="BAG", help="bag directory to create")
+    parser.add_argument("--overwrite", action="store_true", help="replace an existing bag")
+
+
+@dataclass
+class RunRecord:
+    """One finished run: parameters, launcher result and the bag read back."""
+
+    params: PlantParams
+    launch: LaunchResult
+    bag: BagRun | None
+    messages_verified: int
+
+    @property
+    def release_applied_sample(self) -> int | None:
+        """Sample whose outgoing step had the switch open first (psmeid only)."""
+        if self.params.damper != "psmeid":
+            return None
+        if self.bag is not None and self.bag.release_applied_sample is not None:
+            return self.bag.release_applied_sample
+        plant = self.launch.plant or {}
+        value = plant.get("release_applied_sample")
+        return None if value is None else int(value)
+
+    @property
+    def release_applied_time_s(self) -> float | None:
+        """Release instant applied by the plant, s (None: never)."""
+        k = self.release_applied_sample
+        return None if k is None else k * self.params.sample_period
+
+
+def plan_from_args(
+    args: argparse.Namespace, *, bag: Path, damper: str | None, overwrite: bool
+) -> tuple[PlantParams, LaunchPlan]:
+    """Validate everything the user gave and plan the nodes' arguments."""
+    physics_raw, nodes = route_overrides(args.overrides)
+    if damper is not None:
+        physics_raw["damper"] = damper
+    if args.mode is not None:
+        nodes[PLANT_NODE]["mode"] = args.mode
+    if args.real_time_factor is not None:
+        nodes[PLANT_NODE]["real_time_factor"] = args.real_time_factor
+    if overwrite:
+        nodes[LOGGER_NODE]["overwrite"] = True
+    path = Path(args.params) if args.params is not None else None
+    if path is None and DEFAULT_PARAMS.is_file():
+        path = DEFAULT_PARAMS
+    params = load_plant_params(path, physics_raw)
+    canonical = params.as_mapping()
+    physics = {k: canonical.get(k, v) for k, v in physics_raw.items()}
+    plan = LaunchPlan(
+        bag=bag,
+        params_file=path,
+        physics=physics,
+        nodes=nodes,
+        in_process=args.in_process,
+        discovery=args.discovery,
+        domain_id=args.domain_id,
+        timeout_s=args.timeout,
+        log_level="warn" if args.in_process and not args.verbose else None,
+    )
+    plan.validate()
+    return params, plan
+
+
+def execute(params: PlantParams, plan: LaunchPlan, *, verbose: bool = False) -> RunRecord:
+    """Launch one run and read its bag back (CRCs checked)."""
+    result = launch(plan)
+    if verbose:
+        for name, text in result.logs.items():
+            for line in text.splitlines():
+                print(f"[{name}] {line}", file=sys.stderr)
+    for name in result.killed:
+        print(f"psmeid: warning: {name} did not exit within 2 s of SIGINT; killed", file=sys.stderr)
+    bag: BagRun | None = None
+    verified = 0
+    if (plan.bag / "metadata.yaml").is_file() or plan.bag.is_dir():
+        try:
+            verified = verify_crcs(plan.bag)
+            bag = read_run(plan.bag)
+        except PsmeidError:
+            if not (result.interrupted or result.fault):
+                raise
+    return RunRecord(params=params, launch=result, bag=bag, messages_verified=verified)
+
+
+def report(record: RunRecord) -> dict[str, Any]:
+    """The JSON peak table of the recorded run, plus the run's facts."""
+    params, bag = record.params, record.bag
+    if bag is None:
+        raise PsmeidError(f"no readable bag at '{record.launch.bag}'")
+    summary = summarize(
+        params, {params.damper: bag}, release_times={params.damper: record.release_applied_time_s}
+    )
+    rel = bag.releases[0] if bag.releases else None
+    plant = record.launch.plant or {}
+    summary.update(
+        {
+            "bag_path": str(record.launch.bag),
+            "mode": plant.get("mode"),
+            "detection_time_s": None if rel is None else rel.detection_stamp_ns * 1e-9,
+            "release_command_time_s": None if rel is None else rel.stamp_ns * 1e-9,
+            "release_applied_time_s": record.release_applied_time_s,
+            "release_lateness_samples": None
+            if rel is None or record.release_applied_sample is None
+            else record.release_applied_sample - rel.answers_sample,
+            "samples_published": plant.get("samples_published"),
+            "samples_recorded": bag.n_samples,
+            "messages_recorded": dict(bag.topic_counts),
+            "wall_time_s": record.launch.wall_time_s,
+            "run_wall_time_s": plant.get("run_wall_time_s"),
+            "fault": record.launch.fault,
+        }
+    )
+    return summary
+
+
+def _facts(summary: dict[str, Any], record: RunRecord) -> str:
+    period = record.params.sample_period
+    lines = [
+        f"bag {summary['bag_path']}: {summary['samples_recorded']} samples recorded of "
+        f"{summary['samples_published']} published; "
+        + ", ".join(f"{t} {n}" for t, n in summary["messages_recorded"].items())
+        + f"; {record.messages_verified} messages CRC-checked"
+    ]
+    if summary["detection_time_s"] is not None:
+        det, cmd = summary["detection_time_s"], summary["release_command_time_s"]
+        text = (
+            f"slam detected at {det * 1e3:.3f} ms (sample {round(det / period)}), release "
+            f"command at {cmd * 1e3:.3f} ms (sample {round(cmd / period)})"
+        )
+        if summary["release_applied_time_s"] is not None:
+            text += (
+                f", switch opened at {summary['release_applied_time_s'] * 1e3:.3f} ms "
+                f"({summary['release_lateness_samples']} samples late)"
+            )
+        lines.append(text)
+    run_wall = summary.get("run_wall_time_s") or 0.0
+    rate = f" ({summary['samples_published'] / run_wall:.0f} samples/s)" if run_wall > 0 else ""
+    lines.append(
+        f"{summary['mode']} run: sample 0 to the end in {run_wall:.3f} s{rate}; "
+        f"wall time with start-up and shut-down {summary['wall_time_s']:.2f} s"
+    )
+    return "\n".join(lines)
+
+
+def run(args: argparse.Namespace) -> int:
+    bag = Path(args.out)
+    if bag.exists() and not args.overwrite and (not bag.is_dir() or any(bag.iterdir())):
+        raise PsmeidError(f"bag '{bag}' already exists (use --overwrite to replace it)")
+    params, plan = plan_from_args(args, bag=bag, damper=args.damper, overwrite=args.overwrite)
+    record = execute(params, plan, verbose=args.verbose)
+    if record.launch.interrupted:
+        print(f"psmeid: interrupted; bag closed at {plan.bag}", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    if record.launch.timed_out:
+        raise PsmeidError(f"the run did not end within --timeout {args.timeout:g} s")
+    summary = report(record)
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        print(format_table(summary))
+        print()
+        print(_facts(summary, record))
+    if record.launch.fault:
+        print(f"psmeid: run fault: {record.launch.fault}", file=sys.stderr)
+        return EXIT_FAULT
+    return 0
