@@ -24,7 +24,7 @@ $(STAMP): pyproject.toml
 	@touch $(STAMP)
 
 demo: setup
-	$(VENV)/bin/psmeid simulate --out results/demo
+	$(VENV)/bin/psmeid demo --out results/demo
 
 lint: setup
 	$(VENV)/bin/ruff check psmeid_ros tests benchmarks
