@@ -25,9 +25,14 @@ import sys
 from collections.abc import Sequence
 from typing import Any
 
+import numpy as np
+
 from psmeid_ros.analysis.sweep import RunSeries, RunSpec
 from psmeid_ros.errors import ParameterError, PsmeidError
 from psmeid_ros.model.batch import DEFAULT_CHUNK, simulate_batch
+from psmeid_ros.model.beam import BeamModes, modal_reduction
+from psmeid_ros.model.params import PlantParams
+from psmeid_ros.model.plant import Plant
 
 __all__ = [
     "DaskRunner",
@@ -35,6 +40,7 @@ __all__ = [
     "check_scheduler_address",
     "evaluate_specs",
     "make_runner",
+    "stability_limits",
 ]
 
 #: Seconds to wait for a Dask scheduler before giving up.
@@ -49,19 +55,61 @@ def evaluate_specs(specs: Sequence[RunSpec]) -> list[RunSeries]:
             bound (a plain PsmeidError with the ParameterError's message, like
             :func:`~psmeid_ros.analysis.sweep.evaluate_run`, so it crosses processes).
     """
+    checked = [spec.params for spec in specs if spec.check_stability]
+    for p, h_max in zip(checked, stability_limits(checked), strict=True):
+        try:
+            p.validate(check_stability=False)
+            if p.dt > h_max:
+                p.validate(check_stability=True)  # raises the usual ParameterError
+        except PsmeidError as exc:
+            raise PsmeidError(str(exc)) from None
     params = []
     for spec in specs:
         p = spec.params
-        if spec.check_stability:
-            try:
-                p.validate(check_stability=True)
-            except PsmeidError as exc:
-                raise PsmeidError(str(exc)) from None
         # the slam-free motion: same initial state, no wave contact, no damper (slam_free())
         params.append(p if spec.wave_contact else dataclasses.replace(p, damper="none", F_w=None))
     flags = [spec.wave_contact for spec in specs]
     results = simulate_batch(params, wave_contact=flags, keep_states=False)
     return [RunSeries.from_result(r) for r in results]
+
+
+def stability_limits(params_list: Sequence[PlantParams]) -> list[float]:
+    """:func:`~psmeid_ros.model.plant.stability_limit` of many parameter sets at once.
+
+    The same computation (every contact configuration's eigenvalues, the DP5 stability
+    radius along each eigenvalue's direction, tiny rigid-body eigenvalues skipped), with one
+    stacked eigenvalue call and one radius bisection for all of them; a sweep's per-point
+    stability checks were two thirds of its time one by one. Tests check equality with
+    ``stability_limit``.
+    """
+    from psmeid_ros.model.plant import _radii
+
+    if not params_list:
+        return []
+    mats, owner = [], []
+    modes: dict[tuple[float, float, float, int, int], BeamModes] = {}
+    for i, params in enumerate(params_list):
+        probe = params if not isinstance(params.F_w, str) else dataclasses.replace(params, F_w=None)
+        key = (probe.EI, probe.rho * probe.area, probe.L, probe.n_elements, probe.n_modes)
+        if key not in modes:
+            modes[key] = modal_reduction(*key)
+        plant = Plant(probe, modes[key])
+        for wave, damper in plant.configurations():
+            mats.append(plant.affine(wave, damper, switch_closed=False)[0])
+            owner.append(i)
+    out = [math.inf] * len(params_list)
+    by_size: dict[int, list[int]] = {}
+    for j, mat in enumerate(mats):
+        by_size.setdefault(mat.shape[0], []).append(j)
+    for rows in by_size.values():
+        lams = np.linalg.eigvals(np.stack([mats[j] for j in rows]))  # (configurations, size)
+        mags = np.abs(lams)
+        keep = mags > 1e-6 * mags.max(axis=1, keepdims=True)
+        radii = np.full(lams.shape, np.inf)
+        radii[keep] = _radii(np.angle(lams[keep])) / mags[keep]
+        for j, h in zip(rows, radii.min(axis=1).tolist(), strict=True):
+            out[owner[j]] = min(out[owner[j]], h)
+    return out
 
 
 def _chunks(n: int, chunk_size: int, parts: int) -> list[range]:

@@ -122,3 +122,18 @@ def test_unreachable_scheduler_is_one_clear_error():
     expected = r"cannot reach the Dask scheduler at tcp://127\.0\.0\.1:9 "
     with pytest.raises(PsmeidError, match=expected):
         runner([RunSpec(BASE)])
+
+
+def test_batched_stability_limits_equal_stability_limit():
+    from psmeid_ros.model.plant import stability_limit
+
+    r = dataclasses.replace
+    params = [
+        r(BASE, damper=d, damper_mass_ratio=m)
+        for d in ("none", "pmeid", "psmeid")
+        for m in (0.005, 0.2)
+    ]
+    params += [r(BASE, zeta=0.05, c_cd=300.0), r(BASE, F_w="measured"), r(BASE, n_modes=3)]
+    got = executors.stability_limits(params)
+    assert got == [stability_limit(p) for p in params]
+    assert len(set(got)) > 2 and executors.stability_limits([]) == []

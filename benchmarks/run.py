@@ -1,0 +1,555 @@
+"""Every performance comparison of issue 6 in one run: a table of times and ratios + JSON.
+
+Run from the repository root::
+
+    .venv/bin/python benchmarks/run.py            # full run, ~1 min
+    .venv/bin/python benchmarks/run.py --quick    # fewer repeats, no Dask cluster
+
+What it measures (PlantParams defaults: PSMEID, m_d = 0.005 m_beam, 10 ms window,
+fixed DP5 with h = 1 us, i.e. 10,000 steps in 1,000 samples of 10 steps):
+
+1. Single configuration, per step: the library (``simulate()`` whole call; the Stepper's
+   sample loop with its maps built), the plain stage-by-stage numpy DP5 loop
+   (``simulate(fast=False)``), a compiled C loop of the same DP5 step on the same
+   affine/contact model (benchmarks/dp5_contact.c, gcc -O2, ctypes), and
+   ``scipy.integrate.solve_ivp`` RK45 over the same window. Errors of each against a tight
+   DOP853 reference (rtol 1e-11, atol 1e-14; DOP853 at rtol 1e-13 and Radau agree with it to
+   ~1e-10), at the 1,001 sample instants.
+2. Batched: configuration-steps per second of ``simulate_batch`` vs single ``simulate`` calls.
+3. Executors: the paper's Fig. 9 and Fig. 10 sweeps through the sweep library with each runner.
+
+Times are the best of ``--repeat`` runs (wall clock, ``time.perf_counter``); CPU time
+(``time.process_time``) of the same run is kept beside it because the machine is shared.
+The BLAS is limited to one thread for the single-core numbers (threadpoolctl).
+``OPENBLAS_CORETYPE`` / ``OPENBLAS_L2_SIZE`` set in the environment are removed for this
+command only (the script re-executes itself without them, and records that).
+"""
+
+from __future__ import annotations
+
+import argparse
+import ctypes
+import dataclasses
+import json
+import math
+import os
+import platform
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+HERE = Path(__file__).resolve().parent
+_OVERRIDES = ("OPENBLAS_CORETYPE", "OPENBLAS_L2_SIZE")
+
+
+def _reexec_without_openblas_overrides() -> dict[str, str]:
+    """Drop OpenBLAS overrides for this command only; returns what was removed."""
+    removed = {k: os.environ[k] for k in _OVERRIDES if k in os.environ}
+    if removed and not os.environ.get("PSMEID_BENCH_REEXEC"):
+        env = {k: v for k, v in os.environ.items() if k not in _OVERRIDES}
+        env["PSMEID_BENCH_REEXEC"] = json.dumps(removed)
+        os.execve(sys.executable, [sys.executable, *sys.argv], env)
+    return json.loads(os.environ.get("PSMEID_BENCH_REEXEC", "{}")) or removed
+
+
+REMOVED_ENV = _reexec_without_openblas_overrides()
+
+import numpy as np  # noqa: E402
+import scipy  # noqa: E402
+from scipy.integrate import solve_ivp  # noqa: E402
+
+from psmeid_ros.model import batch as batch_mod  # noqa: E402
+from psmeid_ros.model.params import PlantParams  # noqa: E402
+from psmeid_ros.model.plant import Plant  # noqa: E402
+from psmeid_ros.model.simulate import SimResult, simulate  # noqa: E402
+from psmeid_ros.model.stepper import (  # noqa: E402
+    CONFIGS,
+    Stepper,
+    displacement_rows,
+    output_rows,
+    switch_column,
+)
+
+FloatArray = np.ndarray
+
+
+# ----------------------------------------------------------------------- timing
+@dataclasses.dataclass
+class Timing:
+    wall_s: float
+    cpu_s: float
+
+
+def best_of(fn: Callable[[], Any], repeat: int) -> tuple[Timing, Any]:
+    """Best wall time of ``repeat`` calls (and that call's CPU time and result)."""
+    best: Timing | None = None
+    result = None
+    for _ in range(repeat):
+        w0, c0 = time.perf_counter(), time.process_time()
+        out = fn()
+        t = Timing(time.perf_counter() - w0, time.process_time() - c0)
+        if best is None or t.wall_s < best.wall_s:
+            best, result = t, out
+    assert best is not None
+    return best, result
+
+
+# ------------------------------------------------------------------- machine info
+def machine_info() -> dict[str, Any]:
+    cpu = platform.processor() or ""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    info: dict[str, Any] = {
+        "cpu": cpu,
+        "cores": os.cpu_count(),
+        "platform": platform.platform(),
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "scipy": scipy.__version__,
+        "gcc": _gcc_version(),
+        "load_average_start": list(os.getloadavg()),
+        "openblas_env_removed_for_this_run": REMOVED_ENV,
+    }
+    try:
+        from threadpoolctl import threadpool_info
+
+        info["blas"] = [
+            {k: d.get(k) for k in ("internal_api", "version", "architecture", "num_threads")}
+            for d in threadpool_info()
+        ]
+    except ImportError:
+        info["blas"] = "threadpoolctl not installed"
+    return info
+
+
+def _gcc_version() -> str | None:
+    gcc = shutil.which("gcc")
+    if gcc is None:
+        return None
+    out = subprocess.run([gcc, "--version"], capture_output=True, text=True, check=False)
+    return out.stdout.splitlines()[0] if out.stdout else None
+
+
+def _one_thread() -> Any:
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:
+        import contextlib
+
+        return contextlib.nullcontext()
+    return threadpool_limits(limits=1, user_api="blas")
+
+
+# ------------------------------------------------------------------- references
+def solve_ivp_run(p: PlantParams, method: str, rtol: float, atol: float) -> dict[str, Any]:
+    """The model's plain right-hand side through solve_ivp, restarted at the release."""
+    plant = Plant(p)
+    t_eval = np.arange(p.n_samples + 1) * p.sample_period
+    t_rel = p.release_step * p.dt if p.damper == "psmeid" else math.inf
+    segments = [(0.0, min(t_rel, p.t_end), True), (t_rel, p.t_end, False)]
+    y0 = plant.initial_state()
+    ys, closed_flags, nfev = [], [], 0
+    for t0, t1, closed in segments:
+        if t0 >= t1:
+            continue
+        last = t1 >= p.t_end
+        ts = t_eval[(t_eval >= t0 - 1e-15) & ((t_eval <= t1 + 1e-15) if last else (t_eval < t1))]
+        sol = solve_ivp(
+            lambda _t, y, c=closed: plant.rhs(y, c),
+            (t0, t1),
+            y0,
+            method=method,
+            rtol=rtol,
+            atol=atol,
+            t_eval=ts,
+            dense_output=True,
+        )
+        if not sol.success:
+            raise RuntimeError(f"solve_ivp {method} failed: {sol.message}")
+        y0 = sol.sol(t1)
+        nfev += sol.nfev
+        ys.append(sol.y.T)
+        closed_flags += [closed] * len(sol.t)
+    Y = np.vstack(ys)
+    return {"states": Y, "closed": closed_flags, "nfev": nfev, "plant": plant}
+
+
+def signals_of(run: dict[str, Any]) -> dict[str, FloatArray]:
+    plant, i = run["plant"], run["plant"].idx
+    Y = run["states"]
+    acc = np.array(
+        [plant.phi_tip @ plant.rhs(y, c)[i.n : 2 * i.n] for y, c in zip(Y, run["closed"])]
+    )
+    return {
+        "tip_acceleration": acc,
+        "tip_velocity": Y[:, i.n : 2 * i.n] @ plant.phi_tip,
+        "tip_displacement": Y[:, : i.n] @ plant.phi_tip,
+        "wave_force": np.array([-plant.forces(y, c)[0] for y, c in zip(Y, run["closed"])]),
+    }
+
+
+def errors(sig: dict[str, FloatArray], ref: dict[str, FloatArray]) -> dict[str, float]:
+    """Max |x - ref| / max |ref| per signal, and the relative error of the peak |a_tip|."""
+    out = {}
+    for name, r in ref.items():
+        scale = float(np.max(np.abs(r)))
+        out[name] = float(np.max(np.abs(sig[name] - r)) / scale)
+    a, r = sig["tip_acceleration"], ref["tip_acceleration"]
+    out["peak_tip_acceleration"] = float(abs(np.max(np.abs(a)) - np.max(np.abs(r))) / np.max(np.abs(r)))
+    return out
+
+
+def signals_of_result(res: SimResult) -> dict[str, FloatArray]:
+    return {
+        "tip_acceleration": res.tip_acceleration,
+        "tip_velocity": res.tip_velocity,
+        "tip_displacement": res.tip_displacement,
+        "wave_force": res.wave_force,
+    }
+
+
+# --------------------------------------------------------------------- the C peer
+def build_c(tmp: Path) -> ctypes.CDLL | None:
+    gcc = shutil.which("gcc")
+    if gcc is None:
+        return None
+    lib = tmp / "libdp5_contact.so"
+    subprocess.run(
+        [gcc, "-O2", "-shared", "-fPIC", "-o", str(lib), str(HERE / "dp5_contact.c"), "-lm"],
+        check=True,
+    )
+    dll = ctypes.CDLL(str(lib))
+    dbl = ctypes.POINTER(ctypes.c_double)
+    dll.dp5_run.argtypes = [
+        ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_double, ctypes.c_long, ctypes.c_int,
+        dbl, dbl, dbl, dbl, dbl, ctypes.c_int, dbl, dbl, dbl, dbl, dbl, dbl,
+    ]  # fmt: skip
+    dll.dp5_run.restype = ctypes.c_int
+    return dll
+
+
+def c_model(p: PlantParams) -> dict[str, Any]:
+    """The library's model matrices, in the C loop's layout."""
+    plant = Plant(p)
+    N = plant.idx.size
+    A = np.zeros((4, N, N))
+    b = np.zeros((4, N))
+    oW = np.zeros((4, 7, N))
+    ow = np.zeros((4, 7))
+    for c, (wave, damper) in enumerate(CONFIGS):
+        A[c], b[c] = plant.affine(wave, damper, False)
+        oW[c], ow[c] = output_rows(plant, A[c], b[c], wave, damper)
+    return {
+        "plant": plant,
+        "A": A,
+        "b": b,
+        "sw": switch_column(plant),
+        "G": np.ascontiguousarray(plant.gap_rows),
+        "g0": np.ascontiguousarray(plant.gap_offset),
+        "D": displacement_rows(plant),
+        "oW": oW,
+        "ow": ow,
+    }
+
+
+def c_run(dll: ctypes.CDLL, p: PlantParams, model: dict[str, Any]) -> dict[str, FloatArray]:
+    def ptr(a: FloatArray) -> Any:
+        return np.ascontiguousarray(a, dtype=np.float64).ctypes.data_as(
+            ctypes.POINTER(ctypes.c_double)
+        )
+
+    plant = model["plant"]
+    n_steps = p.n_samples * p.steps_per_sample
+    y = plant.initial_state().copy()
+    outs = np.zeros((p.n_samples + 1, 7))
+    errs = np.zeros(p.n_samples + 1)
+    keep = [model[k] for k in ("A", "b", "sw", "G", "g0", "D", "oW", "ow")]
+    rc = dll.dp5_run(
+        plant.idx.size, n_steps, p.steps_per_sample, p.dt,
+        p.release_step if p.damper == "psmeid" else -1, int(p.damper == "psmeid"),
+        *(ptr(a) for a in keep[:5]), int(plant.has_damper), *(ptr(a) for a in keep[5:]),
+        y.ctypes.data_as(ctypes.POINTER(ctypes.c_double)),
+        outs.ctypes.data_as(ctypes.POINTER(ctypes.c_double)),
+        errs.ctypes.data_as(ctypes.POINTER(ctypes.c_double)),
+    )  # fmt: skip
+    if rc != 0:
+        raise RuntimeError("dp5_run failed")
+    return {
+        "tip_displacement": outs[:, 0],
+        "tip_velocity": outs[:, 1],
+        "tip_acceleration": outs[:, 2],
+        "wave_force": outs[:, 3],
+        "local_error": errs,
+    }
+
+
+# -------------------------------------------------------------------- sections
+def single_section(p: PlantParams, repeat: int, tmp: Path) -> dict[str, Any]:
+    steps = p.n_samples * p.steps_per_sample
+    out: dict[str, Any] = {"steps": steps, "window_s": p.t_end, "dt_s": p.dt}
+    t_ref, ref_run = best_of(lambda: solve_ivp_run(p, "DOP853", 1e-11, 1e-14), 1)
+    ref = signals_of(ref_run)
+    out["reference"] = {"method": "DOP853 rtol=1e-11 atol=1e-14", "wall_s": t_ref.wall_s,
+                        "nfev": ref_run["nfev"]}  # fmt: skip
+    rows: dict[str, Any] = {}
+
+    with _one_thread():
+        t, res = best_of(lambda: simulate(p), repeat)
+        rows["library simulate()"] = {**_per_step(t, steps), "errors": errors(signals_of_result(res), ref)}
+        plant = Plant(p)
+
+        def warm_loop() -> Stepper:
+            st = Stepper(plant, release_step=p.release_step)
+            st._cache = warm._cache  # maps built: the steady-state cost per sample
+            for _ in range(p.n_samples):
+                st.advance_sample()
+            return st
+
+        warm = Stepper(plant, release_step=p.release_step)
+        for _ in range(p.n_samples):
+            warm.advance_sample()
+        t, st = best_of(warm_loop, repeat)
+        rows["library Stepper loop (maps built)"] = {
+            **_per_step(t, steps),
+            "block_samples": st.block_samples,
+            "fallback_steps": st.fallback_steps,
+            "stagewise_steps": st.plain_steps,
+        }
+        short = dataclasses.replace(p, t_end=1e-3, peak_window=(0.0, 1e-3))
+        t, _ = best_of(lambda: simulate(short, fast=False), max(1, repeat // 3))
+        plain_steps = short.n_samples * short.steps_per_sample
+        rows["plain numpy stage-by-stage DP5"] = {
+            **_per_step(t, plain_steps),
+            "note": f"{plain_steps} steps (1 ms window); same results as the library to rounding",
+        }
+    dll = build_c(tmp)
+    if dll is not None:
+        model = c_model(p)
+        t, sig = best_of(lambda: c_run(dll, p, model), repeat)
+        lib = rows["library simulate()"]
+        rows["C loop, gcc -O2 (same DP5 step, same model)"] = {
+            **_per_step(t, steps),
+            "errors": errors(sig, ref),
+            "max_rel_diff_vs_library": max(
+                float(np.max(np.abs(sig[k] - getattr(res, k))) / np.max(np.abs(getattr(res, k))))
+                for k in ("tip_acceleration", "tip_velocity", "tip_displacement", "wave_force")
+            ),
+        }
+        del lib
+    else:
+        rows["C loop, gcc -O2 (same DP5 step, same model)"] = {"skipped": "no gcc"}
+    for rtol, atol in ((1e-6, 1e-6), (1e-6, 1e-9), (1e-5, 1e-8), (1e-4, 1e-7)):
+        name = f"solve_ivp RK45 rtol={rtol:g} atol={atol:g}"
+        t, run = best_of(lambda r=rtol, a=atol: solve_ivp_run(p, "RK45", r, a), max(1, repeat // 2))
+        rows[name] = {**_per_step(t, steps), "nfev": run["nfev"], "errors": errors(signals_of(run), ref)}
+    out["rows"] = rows
+    return out
+
+
+def _per_step(t: Timing, steps: int) -> dict[str, float]:
+    return {
+        "wall_s": t.wall_s,
+        "cpu_s": t.cpu_s,
+        "us_per_step": t.wall_s / steps * 1e6,
+        "cpu_us_per_step": t.cpu_s / steps * 1e6,
+    }
+
+
+def batch_section(p: PlantParams, repeat: int) -> dict[str, Any]:
+    ratios = np.linspace(0.005, 0.25, 32)
+    points = [dataclasses.replace(p, damper=d, damper_mass_ratio=float(r))
+              for d in ("pmeid", "psmeid") for r in ratios]  # fmt: skip
+    steps = len(points) * p.n_samples * p.steps_per_sample
+    batch_mod.simulate_batch(points[:2])  # imports, first-call costs
+    out: dict[str, Any] = {"configurations": len(points), "config_steps": steps}
+    t, _ = best_of(lambda: batch_mod.simulate_batch(points, keep_states=False), repeat)
+    out["batched simulate_batch (64 configs, chunk 64)"] = _rate(t, steps)
+    t, _ = best_of(
+        lambda: batch_mod.simulate_batch(points * 4, keep_states=False), max(1, repeat // 2)
+    )
+    out["batched simulate_batch (256 configs, 4 chunks)"] = _rate(t, steps * 4)
+    with _one_thread():
+        t, _ = best_of(lambda: [simulate(q) for q in points], max(1, repeat // 2))
+    out["single simulate() one by one"] = _rate(t, steps)
+    return out
+
+
+def _rate(t: Timing, config_steps: int) -> dict[str, float]:
+    return {
+        "wall_s": t.wall_s,
+        "cpu_s": t.cpu_s,
+        "config_steps_per_s": config_steps / t.wall_s,
+        "cpu_config_steps_per_s": config_steps / t.cpu_s if t.cpu_s > 0 else math.nan,
+    }
+
+
+def executor_section(p: PlantParams, use_dask: bool) -> dict[str, Any]:
+    from psmeid_ros.analysis import executors
+    from psmeid_ros.analysis.paper import PaperPlan
+    from psmeid_ros.analysis.sweep import Sweep, run_specs, run_sweeps
+
+    plan = PaperPlan()
+    sweeps = [Sweep(p, "damper_mass_ratio", plan.mass_ratios, label="fig9")]
+    for r in plan.position_mass_ratios:
+        base = p.with_overrides({"damper_mass_ratio": r}, "bench")
+        xs = tuple(float(round(v * p.L, 12)) for v in plan.positions_over_L)
+        sweeps.append(Sweep(base, "x_d", xs, label=f"fig10_mr{r:g}"))
+    counted: list[int] = []
+
+    def count(specs: Any) -> list[Any]:
+        counted.append(len(specs))
+        return executors.evaluate_specs(specs)
+
+    run_sweeps(sweeps, runner=count)
+    n_runs = counted[0]
+    out: dict[str, Any] = {
+        "sweeps": "Fig. 9 (50 mass ratios) + Fig. 10 (39 positions x 2 mass ratios), "
+        "PMEID and PSMEID, with their no-damper and slam-free runs",
+        "runs": n_runs,
+    }
+    reference = None
+    runners: list[tuple[str, Callable[[Any], Any]]] = [
+        ("sweep.run_specs (per run, 2 processes; sweep default)",
+         lambda s: run_specs(s, workers=2, progress=False)),
+        ("executors.LocalRunner(1) batched, in process", executors.LocalRunner(1, progress=False)),
+        ("executors.LocalRunner(2) batched, 2 processes", executors.LocalRunner(2, progress=False)),
+    ]  # fmt: skip
+    cluster = None
+    if use_dask:
+        from distributed import LocalCluster
+
+        w0 = time.perf_counter()
+        cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                               dashboard_address=None, protocol="tcp://", host="127.0.0.1")  # fmt: skip
+        out["dask_cluster_start_s"] = time.perf_counter() - w0
+        runners.append(
+            ("executors.DaskRunner, LocalCluster 2 processes",
+             executors.DaskRunner(cluster.scheduler_address, progress=False))
+        )  # fmt: skip
+    try:
+        for name, runner in runners:
+            t, results = best_of(lambda r=runner: run_sweeps(sweeps, runner=r), 1)
+            rows = [row for res in results for row in res.rows]
+            same = None
+            if reference is None:
+                reference = rows
+            else:
+                same = _max_rel_row_diff(rows, reference)
+            out[name] = {"wall_s": t.wall_s, "max_rel_diff_vs_first": same}
+    finally:
+        if cluster is not None:
+            cluster.close()
+    return out
+
+
+def _max_rel_row_diff(rows: list[dict[str, Any]], ref: list[dict[str, Any]]) -> float:
+    worst = 0.0
+    for a, b in zip(rows, ref, strict=True):
+        for k, v in b.items():
+            if isinstance(v, float) and math.isfinite(v) and isinstance(a[k], float):
+                worst = max(worst, abs(a[k] - v) / max(abs(v), 1e-300))
+            elif a[k] != v:
+                return math.inf
+    return worst
+
+
+def ros_section() -> dict[str, Any]:
+    try:
+        import psmeid_ros.ros as ros  # noqa: F401
+    except ImportError as exc:
+        return {"status": f"TODO: psmeid_ros.ros not importable ({exc})"}
+    bench = getattr(ros, "benchmark", None)
+    if bench is None:
+        return {
+            "status": "TODO: no runnable ROS throughput benchmark in psmeid_ros.ros yet "
+            "(lockstep samples/s in one process and across processes, logger msgs/s)"
+        }
+    return {"status": "found", "results": bench()}
+
+
+# ------------------------------------------------------------------------ table
+def print_table(results: dict[str, Any]) -> None:
+    s = results["single"]
+    rows = s["rows"]
+    lib = rows["library simulate()"]
+    print(f"\n== Single configuration: fixed DP5 h = {s['dt_s'] * 1e6:g} us, "
+          f"{s['steps']} steps, {s['window_s'] * 1e3:g} ms window ==")  # fmt: skip
+    print(f"reference: {s['reference']['method']} ({s['reference']['wall_s']:.2f} s)")
+    head = f"{'':55s} {'us/step':>9s} {'run ms':>8s} {'vs lib':>8s} {'err a_tip':>10s} {'err peak':>9s}"
+    print(head)
+    print("-" * len(head))
+    for name, r in rows.items():
+        if "us_per_step" not in r:
+            print(f"{name:55s} {r}")
+            continue
+        ratio = r["us_per_step"] / lib["us_per_step"]
+        e = r.get("errors")
+        ea = f"{e['tip_acceleration']:.1e}" if e else "-"
+        ep = f"{e['peak_tip_acceleration']:.1e}" if e else "-"
+        ms = r["us_per_step"] * s["steps"] / 1e3
+        print(f"{name:55s} {r['us_per_step']:9.3f} {ms:8.2f} {ratio:7.2f}x {ea:>10s} {ep:>9s}")
+    b = results["batch"]
+    print(f"\n== Batched: {b['configurations']} configurations x 10,000 steps ==")
+    single = b["single simulate() one by one"]["config_steps_per_s"]
+    for name, r in b.items():
+        if isinstance(r, dict):
+            print(f"{name:55s} {r['config_steps_per_s'] / 1e6:7.2f} M config-steps/s "
+                  f"({r['cpu_config_steps_per_s'] / 1e6:5.2f} M per CPU-s) "
+                  f"{r['config_steps_per_s'] / single:6.1f}x single")  # fmt: skip
+    ex = results.get("executors")
+    if ex:
+        print(f"\n== Executors: {ex['sweeps']}; {ex['runs']} runs ==")
+        first = None
+        for name, r in ex.items():
+            if isinstance(r, dict):
+                first = first or r["wall_s"]
+                diff = r["max_rel_diff_vs_first"]
+                d = "-" if diff is None else f"{diff:.1e}"
+                print(f"{name:55s} {r['wall_s']:7.2f} s {first / r['wall_s']:6.1f}x  "
+                      f"max rel diff of rows {d}")  # fmt: skip
+        if "dask_cluster_start_s" in ex:
+            print(f"(Dask LocalCluster start-up, not included: {ex['dask_cluster_start_s']:.1f} s)")
+    print(f"\n== ROS suite throughput ==\n{results['ros']['status']}")
+    m = results["machine"]
+    print(f"\nmachine: {m['cpu']}, {m['cores']} cores, Python {m['python']}, numpy {m['numpy']}, "
+          f"scipy {m['scipy']}, load average {m['load_average_start']} -> {m['load_average_end']}")  # fmt: skip
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", default=str(HERE / "results.json"), help="JSON file to write")
+    ap.add_argument("--repeat", type=int, default=7, help="runs per timing (best is kept)")
+    ap.add_argument("--quick", action="store_true", help="3 repeats, no Dask cluster")
+    ap.add_argument("--no-dask", action="store_true", help="skip the Dask LocalCluster row")
+    ap.add_argument("--no-executors", action="store_true", help="skip the sweep executors")
+    args = ap.parse_args(argv)
+    repeat = 3 if args.quick else max(1, args.repeat)
+    p = PlantParams()
+    results: dict[str, Any] = {"machine": machine_info(), "params": "PlantParams() defaults"}
+    t0 = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix="psmeid-bench-") as tmp:
+        results["single"] = single_section(p, repeat, Path(tmp))
+    results["batch"] = batch_section(p, repeat)
+    if not args.no_executors:
+        results["executors"] = executor_section(p, use_dask=not (args.quick or args.no_dask))
+    results["ros"] = ros_section()
+    results["machine"]["load_average_end"] = list(os.getloadavg())
+    results["total_s"] = time.perf_counter() - t0
+    print_table(results)
+    Path(args.out).write_text(json.dumps(results, indent=2, default=float) + "\n")
+    print(f"\nwrote {args.out} ({results['total_s']:.0f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
