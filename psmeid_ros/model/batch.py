@@ -46,6 +46,7 @@ from psmeid_ros.model.stepper import (
     affine_maps,
     augmented_gap_rows,
     displacement_rows,
+    located_step,
     output_rows,
 )
 
@@ -78,6 +79,7 @@ def simulate_batch(
     keep_states: bool = True,
     chunk_size: int = DEFAULT_CHUNK,
     modes: dict[tuple[float, float, float, int, int], BeamModes] | None = None,
+    locate_contacts: bool = False,
 ) -> list[SimResult]:
     """Integrate many runs together; the same results as :func:`simulate` one by one.
 
@@ -93,6 +95,8 @@ def simulate_batch(
             with zero rows to save memory.
         chunk_size: configurations integrated together.
         modes: beam modes by ``(EI, rho*A, L, n_elements, n_modes)``, reused and filled.
+        locate_contacts: cut steps at located contact changes, as
+            ``Stepper(locate_contacts=True)`` (more accurate; not the plain DP5 there).
 
     Returns:
         One :class:`SimResult` per parameter set, in order.
@@ -120,7 +124,8 @@ def simulate_batch(
                     cache[key] = modal_reduction(*key)
                 plants.append(Plant(p, cache[key], wave_contact=flags[i]))
             with _one_blas_thread():
-                chunk_results = _Chunk(plants).run(keep_states)
+                chunk = _Chunk(plants, locate_contacts=locate_contacts)
+                chunk_results = chunk.run(keep_states)
             for i, res in zip(part, chunk_results, strict=True):
                 results[i] = res
     return [r for r in results if r is not None]
@@ -157,6 +162,7 @@ def _resolve_measured(
 
     bases = [dataclasses.replace(params[i], F_w=None, damper="none") for i in todo]
     runs = simulate_batch(bases, keep_states=False, chunk_size=chunk_size, modes=cache)
+    # (as simulate(): F_w is measured on the default integrator)
     out = list(params)
     for i, run in zip(todo, runs, strict=True):
         peak, _, _ = first_pulse(run.t, run.wave_force)
@@ -172,7 +178,7 @@ class _Chunk:
     the block map = signed gaps (ng) | errors (4 m) | end state (k) | outputs (7).
     """
 
-    def __init__(self, plants: Sequence[Plant]):
+    def __init__(self, plants: Sequence[Plant], *, locate_contacts: bool = False):
         p0 = plants[0].p
         self.plants = list(plants)
         self.B = B = len(plants)
@@ -218,14 +224,25 @@ class _Chunk:
         self.W1 = np.concatenate([maps.stage_gaps, maps.step_error, maps.step], axis=-2)
         self.psmeid = np.array([pl.p.damper == "psmeid" for pl in plants])
         self.has_damper = np.array([pl.has_damper for pl in plants])
-        rs = [pl.p.release_step if pl.p.damper == "psmeid" else None for pl in plants]
-        self.release_steps = rs
+        # as simulate(): with a wave gap the release delay counts from the first sample at
+        # which the wave contact is closed (onset pending until then; a slam-free run never
+        # has one). Like simulate(), the onset sets release_step whatever the damper type;
+        # only a psmeid switch opens.
+        self.delay = [pl.p.release_step for pl in plants]
+        self.pending = np.array([bool(pl.p.wave_gap > 0.0) for pl in plants])
+        rs = [
+            pl.p.release_step if pl.p.damper == "psmeid" and not pend else None
+            for pl, pend in zip(plants, self.pending, strict=True)
+        ]
+        self.release_steps: list[int | None] = rs
         # a switch that never opens: release at "infinity" (beyond the last step)
-        never = (self.K + 1) * m + 1
+        self.never = never = (self.K + 1) * m + 1
         self.rs = np.array([never if r is None else r for r in rs], dtype=np.int64)
+        self.locate_contacts = locate_contacts
         self.block_samples = 0
         self.fallback_steps = 0
         self.plain_steps = 0
+        self.located_steps = 0
 
     # ------------------------------------------------------------------ helpers
     def _closed(self, step: int, idx: IntArray) -> FloatArray:
@@ -252,6 +269,25 @@ class _Chunk:
         c = self._contact(s, idx)
         return np.matmul(self.out[idx, c], s[:, :, None])[:, :, 0]
 
+    def _switch_tables(self) -> tuple[FloatArray, BoolArray, list[bool]]:
+        """Per sample: f at its first step, where a release falls inside, and whether any."""
+        starts = np.arange(self.K)[:, None] * self.m
+        f_table = (self.psmeid & (starts < self.rs)).astype(float)
+        inside = (starts < self.rs) & (self.rs < starts + self.m) & self.psmeid
+        return f_table, inside, inside.any(axis=1).tolist()
+
+    def _onsets(self, s: FloatArray, n: int) -> bool:
+        """Start the release delay of pending runs whose wave contact closed at sample n."""
+        idx = np.nonzero(self.pending)[0]
+        wave = self._contact(s[idx], idx) >= 2
+        for b in idx[wave].tolist():
+            rs = n * self.m + self.delay[b]
+            if self.psmeid[b]:
+                self.rs[b] = rs
+            self.release_steps[b] = rs
+            self.pending[b] = False
+        return bool(wave.any())
+
     # ----------------------------------------------------------------- stepping
     def _stagewise(self, y: FloatArray, idx: IntArray) -> tuple[FloatArray, FloatArray]:
         """Stage-by-stage DP5 step, each stage from its own configuration (vectorised)."""
@@ -268,6 +304,33 @@ class _Chunk:
         err = np.matmul(self.D[idx], e[:, :, None])[:, :, 0]
         self.plain_steps += len(idx)
         return Y, np.abs(err).max(axis=1)
+
+    def _located(self, s: FloatArray, e: FloatArray, bad: IntArray, idx: IntArray) -> IntArray:
+        """Located steps (one configuration at a time: they are a few per run) for rows
+        ``bad`` of s; returns the rows that still need the stage-by-stage step."""
+        left = []
+        N = self.N
+        for j in bad.tolist():
+            b = int(idx[j])
+            gens = self.Aa[b]
+
+            def generator(wave: bool, damper: bool, gens: FloatArray = gens) -> FloatArray:
+                return gens[2 * int(wave) + int(damper)]
+
+            done = located_step(
+                s[j],
+                self.h,
+                generator,
+                self.G[b],
+                bool(self.has_damper[b]),
+                self.D[b][:, :N],
+            )
+            if done is None:
+                left.append(j)
+            else:
+                s[j], e[j] = done
+                self.located_steps += 1
+        return np.array(left, dtype=np.intp)
 
     def _step_by_step(self, s: FloatArray, idx: IntArray, start: int) -> FloatArray:
         """The m steps of one sample for configurations ``idx`` (s updated in place).
@@ -288,7 +351,10 @@ class _Chunk:
             else:
                 s[ok] = r[ok, ng1 + 4 : ng1 + 4 + k]
                 bad = np.nonzero(~ok)[0]
-                s[bad], e[bad] = self._stagewise(s[bad], idx[bad])
+                if self.locate_contacts:
+                    bad = self._located(s, e, bad, idx)
+                if bad.size:
+                    s[bad], e[bad] = self._stagewise(s[bad], idx[bad])
             np.maximum(err, e, out=err)
             self.fallback_steps += len(idx)
         return err
@@ -308,11 +374,9 @@ class _Chunk:
         s[:, N + 1] = self._closed(0, every)
         rec[0, :, :st0] = 0.0
         rec[0, :, st1:] = self._outputs(s, every)
-        # switch state per sample (f at its first step) and samples with a release inside
-        starts = np.arange(K) * m
-        f_table = (self.psmeid & (starts[:, None] < self.rs)).astype(float)
-        inside = ((starts[:, None] < self.rs) & (self.rs < starts[:, None] + m)) & self.psmeid
-        any_inside = inside.any(axis=1).tolist()
+        f_table, inside, any_inside = self._switch_tables()
+        if self.pending.any() and self._onsets(s, 0):
+            f_table, inside, any_inside = self._switch_tables()
         # block map of each configuration's current contact configuration (where known)
         Wg = np.zeros((B, ng, k))
         Wr = np.zeros((B, self.R - ng, k))
@@ -327,6 +391,8 @@ class _Chunk:
                 np.matmul(Wr, s3, out=rec[n, :, :, None])
                 s = rec[n, :, st0:st1]
                 self.block_samples += B
+                if self.pending.any() and self._onsets(s, n):
+                    f_table, inside, any_inside = self._switch_tables()
                 continue
             ok = known & ~inside[n - 1] & (gaps[:, :, 0].min(axis=1) > GAP_MARGIN)
             good = np.nonzero(ok)[0]
@@ -346,6 +412,8 @@ class _Chunk:
             Wg[sure] = self.W_gaps[sure, c[~ambiguous]]
             Wr[sure] = self.W_rest[sure, c[~ambiguous]]
             s = rec[n, :, st0:st1]
+            if self.pending.any() and self._onsets(s, n):
+                f_table, inside, any_inside = self._switch_tables()
         err = np.abs(rec[:, :, :st0]).max(axis=2)
         out = rec[:, :, st1:]
         states = rec[:, :, st0 : st0 + N] if keep_states else rec[:0, :, :N]
@@ -359,7 +427,10 @@ class _Chunk:
             p = plant.p
             t = np.arange(K + 1, dtype=np.float64) * np.float64(p.sample_period)  # as simulate()
             rel = self.release_steps[b]
-            released = np.zeros(K + 1, dtype=bool) if rel is None else steps >= rel
+            if rel is None or not self.psmeid[b]:
+                released = np.zeros(K + 1, dtype=bool)
+            else:
+                released = steps >= rel
             if rel is not None and rel > K * m:
                 rel = None
             res.append(

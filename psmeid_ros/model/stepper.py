@@ -29,6 +29,7 @@ arithmetic; the layout above keeps it to two numpy calls per sample.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -37,6 +38,7 @@ from numpy.typing import NDArray
 
 from psmeid_ros.model.dp5 import N_STAGES, dp5_step
 from psmeid_ros.model.dp5 import A as DP_A
+from psmeid_ros.model.dp5 import B as DP_B
 from psmeid_ros.model.dp5 import E as DP_E
 from psmeid_ros.model.plant import Plant
 
@@ -278,6 +280,109 @@ def affine_maps(
     )
 
 
+def _step_polynomials() -> tuple[FloatArray, FloatArray]:
+    """(g, e): for y' = L y one DP5 step of size tau is y + sum_k g_k (tau L)^k y, k = 1..6,
+    and its embedded error estimate sum_k e_k (tau L)^k y (g_0 = 1, e_0 = 0)."""
+    g, e = [1.0], [0.0]
+    v = np.ones(N_STAGES)
+    for _ in range(1, N_STAGES):
+        g.append(float(DP_B @ v))
+        e.append(float(DP_E @ v))
+        v = DP_A @ v
+    return np.array(g), np.array(e)
+
+
+_G_POLY, _E_POLY = _step_polynomials()
+#: Sub-intervals scanned for the first gap crossing inside a step (then bisection).
+_EVENT_GRID = 16
+#: Contact switches one step may locate before it gives up (a sliding contact).
+_MAX_EVENTS = 4
+
+
+def located_step(
+    y: FloatArray,
+    h: float,
+    generator: Callable[[bool, bool], FloatArray],
+    Ga: FloatArray,
+    has_damper: bool,
+    D: FloatArray,
+) -> tuple[FloatArray, float] | None:
+    """One step of length h with the contact changes inside it located (event location).
+
+    Within a contact configuration the plant is affine, so a DP5 step of any length tau is
+    the polynomial ``sum_k g_k (tau Aa)^k`` applied to the augmented state, and so is every
+    gap along it: the first tau at which a gap takes the wrong sign is found on that
+    polynomial (scan, then bisection to ~1e-13 h), the step is cut there, the contact
+    flipped, and the rest of the step integrated in the new configuration. Each piece is an
+    exact DP5 step of its affine system (no discontinuity inside), so the O(h) error of
+    stepping across a contact change goes away. At a zero gap the configuration follows
+    the sign of the gap's first non-vanishing derivative.
+
+    Args:
+        y: augmented state [s; 1; f] at the start.
+        h: step, s.
+        generator: (wave, damper) -> augmented generator Aa of that configuration.
+        Ga: augmented gap rows (2, size + 2).
+        has_damper: whether the damper gap exists.
+        D: (tip displacement, x, y, z) rows (4, size), for the error estimate.
+
+    Returns:
+        (augmented state after h, max-abs error estimate summed over the pieces), or None
+        when more than ``_MAX_EVENTS`` switches would be needed (a sliding contact; the
+        caller falls back to the stage-by-stage step).
+    """
+    ncheck = 2 if has_damper else 1
+    gw, gd = Ga.dot(y).tolist()
+    cfg = [gw <= 0.0, has_damper and gd <= 0.0]
+    left = h
+    err = np.zeros(D.shape[0])
+    grid = np.linspace(0.0, 1.0, _EVENT_GRID + 1)[1:]
+    for _ in range(_MAX_EVENTS + 1):
+        Aa = generator(cfg[0], cfg[1])
+        powers = [y]
+        for _k in range(N_STAGES - 1):
+            powers.append(Aa.dot(powers[-1]))
+        Pw = np.array(powers)  # (7, size + 2): Aa^k y
+        coef = (Ga[:ncheck] @ Pw.T) * _G_POLY * left ** np.arange(N_STAGES)  # gap(u * left)
+        sign = np.where(cfg[:ncheck], -1.0, 1.0)[:, None]
+        coef = sign * coef  # positive while the configuration holds
+        cut, which = 1.0, -1
+        for i in range(ncheck):
+            c = coef[i]
+            scale = float(np.max(np.abs(c)))
+            if abs(c[0]) <= GAP_MARGIN:
+                # at a zero gap: the first non-vanishing derivative decides
+                nz = np.nonzero(np.abs(c[1:]) > 1e-12 * scale)[0]
+                if nz.size and c[1 + nz[0]] < 0.0:
+                    cut, which = 0.0, i
+                    break
+                c = c.copy()
+                c[0] = 0.0
+            vals = np.polyval(c[::-1], grid)
+            bad = np.nonzero(vals < -GAP_MARGIN)[0]
+            if bad.size:
+                hi = float(grid[bad[0]])
+                lo = float(grid[bad[0] - 1]) if bad[0] > 0 else 0.0
+                for _b in range(45):
+                    mid = 0.5 * (lo + hi)
+                    if np.polyval(c[::-1], mid) < 0.0:
+                        hi = mid
+                    else:
+                        lo = mid
+                if hi < cut:
+                    cut, which = hi, i
+        tau = cut * left
+        tp = tau ** np.arange(N_STAGES)
+        y = (_G_POLY * tp) @ Pw
+        y[-2] = 1.0
+        err += np.abs(D @ ((_E_POLY * tp) @ Pw)[: D.shape[1]])
+        left -= tau
+        if which < 0 or left <= 0.0:
+            return y, float(err.max())
+        cfg[which] = not cfg[which]
+    return None
+
+
 class _Affine:
     """The maps of one contact configuration, laid out for the single-run stepper.
 
@@ -324,6 +429,12 @@ class Stepper:
         fast: use the exact affine fast path (False: the plain stage-by-stage step only).
         release_step: integration step index from which the switch is open (None: only
             when :meth:`release` is called). Ignored unless the damper is psmeid.
+        locate_contacts: cut a step at the contact changes inside it (:func:`located_step`)
+            instead of stepping across them stage by stage. Not the plain DP5 any more at
+            those few steps, and far more accurate there (the O(h) error of a step across
+            a contact change goes away; docs/performance.md has the numbers). Off by
+            default: the default reproduces the plain stage-by-stage DP5. With
+            ``fast=False`` it uses single affine steps (no block maps).
 
     Attributes:
         state: current state vector (see :mod:`psmeid_ros.model.plant`); a view into the
@@ -335,13 +446,23 @@ class Stepper:
         fallback_steps: steps done one at a time (single affine map, or stage by stage).
         plain_steps: of those, steps done stage by stage (fast: each stage's derivative from
             its own configuration's affine form; not fast: Plant.rhs).
+        located_steps: of those, steps cut at located contact changes (locate_contacts).
     """
 
-    def __init__(self, plant: Plant, *, fast: bool = True, release_step: int | None = None):
+    def __init__(
+        self,
+        plant: Plant,
+        *,
+        fast: bool = True,
+        release_step: int | None = None,
+        locate_contacts: bool = False,
+    ):
         self.plant = plant
         self.h = plant.p.dt
         self.m = plant.p.steps_per_sample
         self.fast = fast
+        self.locate_contacts = locate_contacts
+        self.located_steps = 0
         self._size = plant.idx.size
         self._s = np.zeros(self._size + 2)
         self.state = plant.initial_state()
@@ -441,7 +562,7 @@ class Stepper:
 
     def _single_step(self, closed: bool) -> float:
         self.fallback_steps += 1
-        if not self.fast:
+        if not (self.fast or self.locate_contacts):
             return self._plain_step(closed)
         self._s[-1] = 1.0 if closed else 0.0
         cfg = self._config(self.state)
@@ -453,6 +574,20 @@ class Stepper:
                 self._s = r[aff.single_idx[2] :]
                 self.step_index += 1
                 return -neg_err
+        if self.locate_contacts:
+            done = located_step(
+                self._s,
+                self.h,
+                lambda w, d: self._affine(w, d).Aa,
+                self._Ga,
+                self.plant.has_damper,
+                self._D,
+            )
+            if done is not None:
+                self._s, err = done
+                self.step_index += 1
+                self.located_steps += 1
+                return err
         return self._stagewise_step()
 
     def advance_sample(self) -> SampleOutput:

@@ -1,0 +1,80 @@
+"""Optional event location at contact changes: against an independent tight DOP853 run."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from psmeid_ros.model import batch
+from psmeid_ros.model.params import PlantParams
+from psmeid_ros.model.plant import Plant
+from psmeid_ros.model.stepper import Stepper
+
+
+def _reference_acc(p: PlantParams) -> np.ndarray:
+    """Tip acceleration at the sample instants by scipy's DOP853 (rtol 1e-11) on Plant.rhs,
+    restarted at the release step."""
+    plant = Plant(p)
+    t_eval = np.arange(p.n_samples + 1) * p.sample_period
+    t_rel = p.release_step * p.dt if p.damper == "psmeid" else p.t_end
+    y0 = plant.initial_state()
+    acc = []
+    i = plant.idx
+    for t0, t1, closed in ((0.0, t_rel, True), (t_rel, p.t_end, False)):
+        if t0 >= t1:
+            continue
+        last = t1 >= p.t_end
+        ts = t_eval[(t_eval >= t0) & ((t_eval <= t1) if last else (t_eval < t1))]
+        sol = solve_ivp(
+            lambda _t, y, c=closed: plant.rhs(y, c),
+            (t0, t1),
+            y0,
+            method="DOP853",
+            rtol=1e-11,
+            atol=1e-14,
+            t_eval=ts,
+            dense_output=True,
+        )
+        assert sol.success
+        y0 = sol.sol(t1)
+        acc += [plant.phi_tip @ plant.rhs(y, closed)[i.n : 2 * i.n] for y in sol.y.T]
+    return np.array(acc)
+
+
+def _acc(p: PlantParams, **kw) -> tuple[np.ndarray, Stepper]:
+    st = Stepper(Plant(p), release_step=p.release_step if p.damper == "psmeid" else None, **kw)
+    out = [st.output().tip_acceleration]
+    out += [st.advance_sample().tip_acceleration for _ in range(p.n_samples)]
+    return np.array(out), st
+
+
+@pytest.mark.parametrize("damper", ["pmeid", "psmeid"])
+def test_located_contacts_are_accurate(damper):
+    p = dataclasses.replace(PlantParams(), damper=damper)
+    ref = _reference_acc(p)
+    scale = float(np.max(np.abs(ref)))
+    located, st = _acc(p, locate_contacts=True)
+    plain, _ = _acc(p)
+    err_located = np.max(np.abs(located - ref)) / scale
+    err_plain = np.max(np.abs(plain - ref)) / scale
+    assert st.located_steps >= 2 and st.block_samples > 0.98 * p.n_samples
+    assert err_located < 1e-6
+    # stepping across a contact change costs O(h): the located steps are much better
+    assert err_located < 0.1 * err_plain
+
+
+def test_located_blocks_equal_located_single_steps_and_batch():
+    p = dataclasses.replace(PlantParams(), t_end=3e-3, peak_window=(0.0, 3e-3))
+    blocks, st = _acc(p, locate_contacts=True)
+    singles, st1 = _acc(p, locate_contacts=True, fast=False)
+    assert st1.block_samples == 0 and st1.located_steps == st.located_steps >= 2
+    np.testing.assert_allclose(blocks, singles, rtol=0, atol=1e-10 * np.max(np.abs(singles)))
+    points = [p, dataclasses.replace(p, damper_mass_ratio=0.1), dataclasses.replace(p, x_d=0.2)]
+    runs = batch.simulate_batch(points, locate_contacts=True, keep_states=False)
+    assert np.max(np.abs(runs[0].tip_acceleration - blocks)) <= 1e-10 * np.max(np.abs(blocks))
+    for q, run in zip(points[1:], runs[1:], strict=True):
+        single, _ = _acc(q, locate_contacts=True)
+        assert np.max(np.abs(run.tip_acceleration - single)) <= 1e-10 * np.max(np.abs(single))
