@@ -3,7 +3,7 @@
 Run from the repository root::
 
     .venv/bin/python benchmarks/run.py            # full run, ~1 min
-    .venv/bin/python benchmarks/run.py --quick    # fewer repeats, no Dask cluster
+    .venv/bin/python benchmarks/run.py --quick    # 3 rounds, no Dask cluster
 
 What it measures (PlantParams defaults: PSMEID, m_d = 0.005 m_beam, 10 ms window,
 fixed DP5 with h = 1 us, i.e. 10,000 steps in 1,000 samples of 10 steps):
@@ -18,8 +18,10 @@ fixed DP5 with h = 1 us, i.e. 10,000 steps in 1,000 samples of 10 steps):
 2. Batched: configuration-steps per second of ``simulate_batch`` vs single ``simulate`` calls.
 3. Executors: the paper's Fig. 9 and Fig. 10 sweeps through the sweep library with each runner.
 
-Times are the best of ``--repeat`` runs (wall clock, ``time.perf_counter``); CPU time
-(``time.process_time``) of the same run is kept beside it because the machine is shared.
+Times are the best of ``--rounds`` interleaved rounds (wall clock, ``time.perf_counter``;
+every item is timed once per round, so a busy spell of the shared machine spoils a round of
+every item rather than every run of one); the minimum CPU time (``time.process_time``) is
+kept beside it. The load average before and after is recorded.
 The BLAS is limited to one thread for the single-core numbers (threadpoolctl).
 ``OPENBLAS_CORETYPE`` / ``OPENBLAS_L2_SIZE`` set in the environment are removed for this
 command only (the script re-executes itself without them, and records that).
@@ -97,6 +99,40 @@ def best_of(fn: Callable[[], Any], repeat: int) -> tuple[Timing, Any]:
             best, result = t, out
     assert best is not None
     return best, result
+
+
+class Interleaved:
+    """Timings taken in rounds over all items (A B C A B C ...), best wall time kept per item.
+
+    On a shared machine a busy spell then spoils one round of every item instead of all
+    runs of one item, so ratios between items stay meaningful. CPU time is the minimum
+    over the rounds too.
+    """
+
+    def __init__(self) -> None:
+        self.items: dict[str, tuple[Callable[[], Any], int]] = {}
+        self.best: dict[str, Timing] = {}
+        self.result: dict[str, Any] = {}
+
+    def add(self, name: str, fn: Callable[[], Any], every: int = 1) -> None:
+        """Time ``fn`` in every ``every``-th round."""
+        self.items[name] = (fn, every)
+
+    def run(self, rounds: int) -> None:
+        for r in range(rounds):
+            for name, (fn, every) in self.items.items():
+                if r % every:
+                    continue
+                with _one_thread():
+                    w0, c0 = time.perf_counter(), time.process_time()
+                    out = fn()
+                    wall, cpu = time.perf_counter() - w0, time.process_time() - c0
+                old = self.best.get(name)
+                if old is None or wall < old.wall_s:
+                    self.result[name] = out
+                self.best[name] = Timing(
+                    min(wall, old.wall_s) if old else wall, min(cpu, old.cpu_s) if old else cpu
+                )
 
 
 # ------------------------------------------------------------------- machine info
@@ -188,13 +224,18 @@ def signals_of(run: dict[str, Any]) -> dict[str, FloatArray]:
     plant, i = run["plant"], run["plant"].idx
     Y = run["states"]
     acc = np.array(
-        [plant.phi_tip @ plant.rhs(y, c)[i.n : 2 * i.n] for y, c in zip(Y, run["closed"])]
+        [
+            plant.phi_tip @ plant.rhs(y, c)[i.n : 2 * i.n]
+            for y, c in zip(Y, run["closed"], strict=True)
+        ]
     )
     return {
         "tip_acceleration": acc,
         "tip_velocity": Y[:, i.n : 2 * i.n] @ plant.phi_tip,
         "tip_displacement": Y[:, : i.n] @ plant.phi_tip,
-        "wave_force": np.array([-plant.forces(y, c)[0] for y, c in zip(Y, run["closed"])]),
+        "wave_force": np.array(
+            [-plant.forces(y, c)[0] for y, c in zip(Y, run["closed"], strict=True)]
+        ),
     }
 
 
@@ -205,7 +246,9 @@ def errors(sig: dict[str, FloatArray], ref: dict[str, FloatArray]) -> dict[str, 
         scale = float(np.max(np.abs(r)))
         out[name] = float(np.max(np.abs(sig[name] - r)) / scale)
     a, r = sig["tip_acceleration"], ref["tip_acceleration"]
-    out["peak_tip_acceleration"] = float(abs(np.max(np.abs(a)) - np.max(np.abs(r))) / np.max(np.abs(r)))
+    out["peak_tip_acceleration"] = float(
+        abs(np.max(np.abs(a)) - np.max(np.abs(r))) / np.max(np.abs(r))
+    )
     return out
 
 
@@ -219,21 +262,35 @@ def signals_of_result(res: SimResult) -> dict[str, FloatArray]:
 
 
 # --------------------------------------------------------------------- the C peer
-def build_c(tmp: Path) -> ctypes.CDLL | None:
+def build_c(tmp: Path, flags: tuple[str, ...]) -> ctypes.CDLL | None:
     gcc = shutil.which("gcc")
     if gcc is None:
         return None
-    lib = tmp / "libdp5_contact.so"
-    subprocess.run(
-        [gcc, "-O2", "-shared", "-fPIC", "-o", str(lib), str(HERE / "dp5_contact.c"), "-lm"],
-        check=True,
-    )
+    lib = tmp / f"libdp5_contact{''.join(flags).replace('=', '_')}.so"
+    src = str(HERE / "dp5_contact.c")
+    subprocess.run([gcc, *flags, "-shared", "-fPIC", "-o", str(lib), src, "-lm"], check=True)
     dll = ctypes.CDLL(str(lib))
     dbl = ctypes.POINTER(ctypes.c_double)
     dll.dp5_run.argtypes = [
-        ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_double, ctypes.c_long, ctypes.c_int,
-        dbl, dbl, dbl, dbl, dbl, ctypes.c_int, dbl, dbl, dbl, dbl, dbl, dbl,
-    ]  # fmt: skip
+        ctypes.c_int,
+        ctypes.c_int,
+        ctypes.c_int,
+        ctypes.c_double,
+        ctypes.c_long,
+        ctypes.c_int,
+        dbl,
+        dbl,
+        dbl,
+        dbl,
+        dbl,
+        ctypes.c_int,
+        dbl,
+        dbl,
+        dbl,
+        dbl,
+        dbl,
+        dbl,
+    ]
     dll.dp5_run.restype = ctypes.c_int
     return dll
 
@@ -275,13 +332,19 @@ def c_run(dll: ctypes.CDLL, p: PlantParams, model: dict[str, Any]) -> dict[str, 
     errs = np.zeros(p.n_samples + 1)
     keep = [model[k] for k in ("A", "b", "sw", "G", "g0", "D", "oW", "ow")]
     rc = dll.dp5_run(
-        plant.idx.size, n_steps, p.steps_per_sample, p.dt,
-        p.release_step if p.damper == "psmeid" else -1, int(p.damper == "psmeid"),
-        *(ptr(a) for a in keep[:5]), int(plant.has_damper), *(ptr(a) for a in keep[5:]),
+        plant.idx.size,
+        n_steps,
+        p.steps_per_sample,
+        p.dt,
+        p.release_step if p.damper == "psmeid" else -1,
+        int(p.damper == "psmeid"),
+        *(ptr(a) for a in keep[:5]),
+        int(plant.has_damper),
+        *(ptr(a) for a in keep[5:]),
         y.ctypes.data_as(ctypes.POINTER(ctypes.c_double)),
         outs.ctypes.data_as(ctypes.POINTER(ctypes.c_double)),
         errs.ctypes.data_as(ctypes.POINTER(ctypes.c_double)),
-    )  # fmt: skip
+    )
     if rc != 0:
         raise RuntimeError("dp5_run failed")
     return {
@@ -293,65 +356,97 @@ def c_run(dll: ctypes.CDLL, p: PlantParams, model: dict[str, Any]) -> dict[str, 
     }
 
 
+def stepper_run(p: PlantParams, *, locate_contacts: bool) -> dict[str, FloatArray]:
+    """A whole run through the library's Stepper (what simulate() does, minus its records)."""
+    st = Stepper(Plant(p), release_step=p.release_step, locate_contacts=locate_contacts)
+    outs = [st.output()]
+    outs += [st.advance_sample() for _ in range(p.n_samples)]
+    return {
+        name: np.array([getattr(o, name) for o in outs])
+        for name in ("tip_acceleration", "tip_velocity", "tip_displacement", "wave_force")
+    }
+
+
 # -------------------------------------------------------------------- sections
-def single_section(p: PlantParams, repeat: int, tmp: Path) -> dict[str, Any]:
+def single_section(p: PlantParams, rounds: int, tmp: Path) -> dict[str, Any]:
+    """Single configuration: every solver on the same 10 ms window."""
     steps = p.n_samples * p.steps_per_sample
     out: dict[str, Any] = {"steps": steps, "window_s": p.t_end, "dt_s": p.dt}
     t_ref, ref_run = best_of(lambda: solve_ivp_run(p, "DOP853", 1e-11, 1e-14), 1)
     ref = signals_of(ref_run)
-    out["reference"] = {"method": "DOP853 rtol=1e-11 atol=1e-14", "wall_s": t_ref.wall_s,
-                        "nfev": ref_run["nfev"]}  # fmt: skip
-    rows: dict[str, Any] = {}
+    out["reference"] = {
+        "method": "DOP853 rtol=1e-11 atol=1e-14",
+        "wall_s": t_ref.wall_s,
+        "nfev": ref_run["nfev"],
+    }
+    bench = Interleaved()
+    bench.add("library simulate()", lambda: simulate(p))
+    plant = Plant(p)
+    warm = Stepper(plant, release_step=p.release_step)
+    for _ in range(p.n_samples):
+        warm.advance_sample()
 
-    with _one_thread():
-        t, res = best_of(lambda: simulate(p), repeat)
-        rows["library simulate()"] = {**_per_step(t, steps), "errors": errors(signals_of_result(res), ref)}
-        plant = Plant(p)
-
-        def warm_loop() -> Stepper:
-            st = Stepper(plant, release_step=p.release_step)
-            st._cache = warm._cache  # maps built: the steady-state cost per sample
-            for _ in range(p.n_samples):
-                st.advance_sample()
-            return st
-
-        warm = Stepper(plant, release_step=p.release_step)
+    def warm_loop() -> Stepper:
+        st = Stepper(plant, release_step=p.release_step)
+        st._cache = warm._cache  # maps built: the steady-state cost per sample
         for _ in range(p.n_samples):
-            warm.advance_sample()
-        t, st = best_of(warm_loop, repeat)
-        rows["library Stepper loop (maps built)"] = {
-            **_per_step(t, steps),
-            "block_samples": st.block_samples,
-            "fallback_steps": st.fallback_steps,
-            "stagewise_steps": st.plain_steps,
-        }
-        short = dataclasses.replace(p, t_end=1e-3, peak_window=(0.0, 1e-3))
-        t, _ = best_of(lambda: simulate(short, fast=False), max(1, repeat // 3))
-        plain_steps = short.n_samples * short.steps_per_sample
-        rows["plain numpy stage-by-stage DP5"] = {
-            **_per_step(t, plain_steps),
-            "note": f"{plain_steps} steps (1 ms window); same results as the library to rounding",
-        }
-    dll = build_c(tmp)
-    if dll is not None:
-        model = c_model(p)
-        t, sig = best_of(lambda: c_run(dll, p, model), repeat)
-        lib = rows["library simulate()"]
-        rows["C loop, gcc -O2 (same DP5 step, same model)"] = {
-            **_per_step(t, steps),
-            "errors": errors(sig, ref),
-            "max_rel_diff_vs_library": max(
-                float(np.max(np.abs(sig[k] - getattr(res, k))) / np.max(np.abs(getattr(res, k))))
+            st.advance_sample()
+        return st
+
+    bench.add("library Stepper loop (maps built)", warm_loop)
+    bench.add(
+        "library Stepper(locate_contacts=True), whole run",
+        lambda: stepper_run(p, locate_contacts=True),
+    )
+    short = dataclasses.replace(p, t_end=1e-3, peak_window=(0.0, 1e-3))
+    plain_steps = short.n_samples * short.steps_per_sample
+    bench.add("plain numpy stage-by-stage DP5", lambda: simulate(short, fast=False), every=3)
+    model = c_model(p)
+    c_names = []
+    for flags in (("-O2",), ("-O3", "-march=native")):
+        dll = build_c(tmp, flags)
+        if dll is not None:
+            name = f"C loop, gcc {' '.join(flags)} (same DP5 step, same model)"
+            bench.add(name, lambda d=dll: c_run(d, p, model))
+            c_names.append(name)
+    ivp = ((1e-6, 1e-6), (1e-6, 1e-9), (1e-5, 1e-8), (1e-4, 1e-7))
+    for rtol, atol in ivp:
+        bench.add(
+            f"solve_ivp RK45 rtol={rtol:g} atol={atol:g}",
+            lambda r=rtol, a=atol: solve_ivp_run(p, "RK45", r, a),
+            every=2,
+        )
+    bench.run(rounds)
+    rows: dict[str, Any] = {}
+    res = bench.result["library simulate()"]
+    for name, t in bench.best.items():
+        n = plain_steps if name.startswith("plain") else steps
+        row: dict[str, Any] = _per_step(t, n)
+        got = bench.result[name]
+        if name == "library simulate()":
+            row["errors"] = errors(signals_of_result(got), ref)
+        elif "locate_contacts" in name:
+            row["errors"] = errors(got, ref)
+        elif name.startswith("library Stepper"):
+            row.update(
+                block_samples=got.block_samples,
+                fallback_steps=got.fallback_steps,
+                stagewise_steps=got.plain_steps,
+            )
+        elif name.startswith("plain"):
+            row["note"] = f"{n} steps (1 ms window); same results as the library to rounding"
+        elif name in c_names:
+            row["errors"] = errors(got, ref)
+            row["max_rel_diff_vs_library"] = max(
+                float(np.max(np.abs(got[k] - getattr(res, k))) / np.max(np.abs(getattr(res, k))))
                 for k in ("tip_acceleration", "tip_velocity", "tip_displacement", "wave_force")
-            ),
-        }
-        del lib
-    else:
-        rows["C loop, gcc -O2 (same DP5 step, same model)"] = {"skipped": "no gcc"}
-    for rtol, atol in ((1e-6, 1e-6), (1e-6, 1e-9), (1e-5, 1e-8), (1e-4, 1e-7)):
-        name = f"solve_ivp RK45 rtol={rtol:g} atol={atol:g}"
-        t, run = best_of(lambda r=rtol, a=atol: solve_ivp_run(p, "RK45", r, a), max(1, repeat // 2))
-        rows[name] = {**_per_step(t, steps), "nfev": run["nfev"], "errors": errors(signals_of(run), ref)}
+            )
+        else:
+            row["nfev"] = got["nfev"]
+            row["errors"] = errors(signals_of(got), ref)
+        rows[name] = row
+    if not c_names:
+        rows["C loop"] = {"skipped": "no gcc"}
     out["rows"] = rows
     return out
 
@@ -365,22 +460,36 @@ def _per_step(t: Timing, steps: int) -> dict[str, float]:
     }
 
 
-def batch_section(p: PlantParams, repeat: int) -> dict[str, Any]:
+def batch_section(p: PlantParams, rounds: int) -> dict[str, Any]:
+    """Configuration-steps per second, batched and one by one (interleaved rounds)."""
     ratios = np.linspace(0.005, 0.25, 32)
-    points = [dataclasses.replace(p, damper=d, damper_mass_ratio=float(r))
-              for d in ("pmeid", "psmeid") for r in ratios]  # fmt: skip
+    points = [
+        dataclasses.replace(p, damper=d, damper_mass_ratio=float(r))
+        for d in ("pmeid", "psmeid")
+        for r in ratios
+    ]
     steps = len(points) * p.n_samples * p.steps_per_sample
     batch_mod.simulate_batch(points[:2])  # imports, first-call costs
-    out: dict[str, Any] = {"configurations": len(points), "config_steps": steps}
-    t, _ = best_of(lambda: batch_mod.simulate_batch(points, keep_states=False), repeat)
-    out["batched simulate_batch (64 configs, chunk 64)"] = _rate(t, steps)
-    t, _ = best_of(
-        lambda: batch_mod.simulate_batch(points * 4, keep_states=False), max(1, repeat // 2)
+    bench = Interleaved()
+    bench.add(
+        "batched simulate_batch (64 configs, chunk 64)",
+        lambda: batch_mod.simulate_batch(points, keep_states=False),
     )
-    out["batched simulate_batch (256 configs, 4 chunks)"] = _rate(t, steps * 4)
-    with _one_thread():
-        t, _ = best_of(lambda: [simulate(q) for q in points], max(1, repeat // 2))
-    out["single simulate() one by one"] = _rate(t, steps)
+    bench.add(
+        "batched simulate_batch (256 configs, 4 chunks)",
+        lambda: batch_mod.simulate_batch(points * 4, keep_states=False),
+        every=2,
+    )
+    bench.add(
+        "batched, locate_contacts=True (64 configs)",
+        lambda: batch_mod.simulate_batch(points, keep_states=False, locate_contacts=True),
+        every=2,
+    )
+    bench.add("single simulate() one by one", lambda: [simulate(q) for q in points], every=2)
+    bench.run(rounds)
+    out: dict[str, Any] = {"configurations": len(points), "config_steps": steps}
+    for name, t in bench.best.items():
+        out[name] = _rate(t, steps * (4 if "256" in name else 1))
     return out
 
 
@@ -419,23 +528,33 @@ def executor_section(p: PlantParams, use_dask: bool) -> dict[str, Any]:
     }
     reference = None
     runners: list[tuple[str, Callable[[Any], Any]]] = [
-        ("sweep.run_specs (per run, 2 processes; sweep default)",
-         lambda s: run_specs(s, workers=2, progress=False)),
+        (
+            "sweep.run_specs (per run, 2 processes; sweep default)",
+            lambda s: run_specs(s, workers=2, progress=False),
+        ),
         ("executors.LocalRunner(1) batched, in process", executors.LocalRunner(1, progress=False)),
         ("executors.LocalRunner(2) batched, 2 processes", executors.LocalRunner(2, progress=False)),
-    ]  # fmt: skip
+    ]
     cluster = None
     if use_dask:
         from distributed import LocalCluster
 
         w0 = time.perf_counter()
-        cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                               dashboard_address=None, protocol="tcp://", host="127.0.0.1")  # fmt: skip
+        cluster = LocalCluster(
+            n_workers=2,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=None,
+            protocol="tcp://",
+            host="127.0.0.1",
+        )
         out["dask_cluster_start_s"] = time.perf_counter() - w0
         runners.append(
-            ("executors.DaskRunner, LocalCluster 2 processes",
-             executors.DaskRunner(cluster.scheduler_address, progress=False))
-        )  # fmt: skip
+            (
+                "executors.DaskRunner, LocalCluster 2 processes",
+                executors.DaskRunner(cluster.scheduler_address, progress=False),
+            )
+        )
     try:
         for name, runner in runners:
             t, results = best_of(lambda r=runner: run_sweeps(sweeps, runner=r), 1)
@@ -463,18 +582,66 @@ def _max_rel_row_diff(rows: list[dict[str, Any]], ref: list[dict[str, Any]]) -> 
     return worst
 
 
-def ros_section() -> dict[str, Any]:
+def ros_section(repeat: int) -> dict[str, Any]:
+    """Lockstep throughput of the ROS 2 suite (psmeid_ros.ros, another engineer's part),
+    measured by launching it as ``psmeid run`` does: in one process and as 3 processes."""
     try:
-        import psmeid_ros.ros as ros  # noqa: F401
+        import rclpy  # noqa: F401
+
+        from psmeid_ros.ros.launch import LaunchPlan, launch
     except ImportError as exc:
-        return {"status": f"TODO: psmeid_ros.ros not importable ({exc})"}
-    bench = getattr(ros, "benchmark", None)
-    if bench is None:
-        return {
-            "status": "TODO: no runnable ROS throughput benchmark in psmeid_ros.ros yet "
-            "(lockstep samples/s in one process and across processes, logger msgs/s)"
-        }
-    return {"status": "found", "results": bench()}
+        return {"status": f"TODO: ROS suite not runnable here ({exc})"}
+    import random
+
+    out: dict[str, Any] = {"status": "measured"}
+    os.environ.setdefault("ROS_LOG_DIR", tempfile.mkdtemp(prefix="psmeid-bench-roslog-"))
+    for in_process in (True, False):
+        best: dict[str, Any] | None = None
+        for _ in range(repeat):
+            with tempfile.TemporaryDirectory(prefix="psmeid-bench-ros-") as d:
+                plan = LaunchPlan(
+                    bag=Path(d) / "bag",
+                    in_process=in_process,
+                    discovery="localhost",
+                    domain_id=random.randint(110, 190),
+                    timeout_s=300.0,
+                    log_dir=Path(d) / "logs",
+                )
+                w0 = time.perf_counter()
+                res = launch(plan)
+                wall = time.perf_counter() - w0
+                if res.plant is None or any(res.exit_codes.values()):
+                    return {"status": f"TODO: the ROS suite run failed: {res.error_lines()}"}
+                n = int(res.plant["samples_published"])
+                t_run = float(res.plant["run_wall_time_s"])
+                recorded = _bag_sample_count(Path(d) / "bag")
+                row = {
+                    "samples_published": n,
+                    "samples_recorded": recorded,
+                    "run_wall_time_s": t_run,
+                    "samples_per_s": n / t_run,
+                    "launch_wall_s": wall,
+                    "mode": res.plant.get("mode"),
+                }
+            if best is None or row["samples_per_s"] > best["samples_per_s"]:
+                best = row
+        out["in one process (EventsExecutor)" if in_process else "three processes"] = best
+    out["logger"] = (
+        "TODO: a dedicated logger throughput run (publisher flood, published vs recorded) is "
+        "not in psmeid_ros.ros yet; the lockstep rows above only show recorded == published"
+    )
+    return out
+
+
+def _bag_sample_count(bag: Path) -> int | None:
+    """Messages on the plant sample topic in the bag, read back with rosbags."""
+    try:
+        from rosbags.highlevel import AnyReader
+    except ImportError:
+        return None
+    with AnyReader([bag]) as reader:
+        conns = [c for c in reader.connections if c.topic.endswith("/plant/sample")]
+        return sum(1 for _ in reader.messages(connections=conns))
 
 
 # ------------------------------------------------------------------------ table
@@ -482,10 +649,13 @@ def print_table(results: dict[str, Any]) -> None:
     s = results["single"]
     rows = s["rows"]
     lib = rows["library simulate()"]
-    print(f"\n== Single configuration: fixed DP5 h = {s['dt_s'] * 1e6:g} us, "
-          f"{s['steps']} steps, {s['window_s'] * 1e3:g} ms window ==")  # fmt: skip
+    print(
+        f"\n== Single configuration: fixed DP5 h = {s['dt_s'] * 1e6:g} us, "
+        f"{s['steps']} steps, {s['window_s'] * 1e3:g} ms window =="
+    )
     print(f"reference: {s['reference']['method']} ({s['reference']['wall_s']:.2f} s)")
-    head = f"{'':55s} {'us/step':>9s} {'run ms':>8s} {'vs lib':>8s} {'err a_tip':>10s} {'err peak':>9s}"
+    cols = ("us/step", "run ms", "vs lib", "err a_tip", "err peak")
+    head = f"{'':55s} " + " ".join(f"{c:>9s}" for c in cols)
     print(head)
     print("-" * len(head))
     for name, r in rows.items():
@@ -497,15 +667,17 @@ def print_table(results: dict[str, Any]) -> None:
         ea = f"{e['tip_acceleration']:.1e}" if e else "-"
         ep = f"{e['peak_tip_acceleration']:.1e}" if e else "-"
         ms = r["us_per_step"] * s["steps"] / 1e3
-        print(f"{name:55s} {r['us_per_step']:9.3f} {ms:8.2f} {ratio:7.2f}x {ea:>10s} {ep:>9s}")
+        print(f"{name:55s} {r['us_per_step']:9.3f} {ms:9.2f} {ratio:8.2f}x {ea:>9s} {ep:>9s}")
     b = results["batch"]
     print(f"\n== Batched: {b['configurations']} configurations x 10,000 steps ==")
     single = b["single simulate() one by one"]["config_steps_per_s"]
     for name, r in b.items():
         if isinstance(r, dict):
-            print(f"{name:55s} {r['config_steps_per_s'] / 1e6:7.2f} M config-steps/s "
-                  f"({r['cpu_config_steps_per_s'] / 1e6:5.2f} M per CPU-s) "
-                  f"{r['config_steps_per_s'] / single:6.1f}x single")  # fmt: skip
+            print(
+                f"{name:55s} {r['config_steps_per_s'] / 1e6:7.2f} M config-steps/s "
+                f"({r['cpu_config_steps_per_s'] / 1e6:5.2f} M per CPU-s) "
+                f"{r['config_steps_per_s'] / single:6.1f}x single"
+            )
     ex = results.get("executors")
     if ex:
         print(f"\n== Executors: {ex['sweeps']}; {ex['runs']} runs ==")
@@ -515,25 +687,41 @@ def print_table(results: dict[str, Any]) -> None:
                 first = first or r["wall_s"]
                 diff = r["max_rel_diff_vs_first"]
                 d = "-" if diff is None else f"{diff:.1e}"
-                print(f"{name:55s} {r['wall_s']:7.2f} s {first / r['wall_s']:6.1f}x  "
-                      f"max rel diff of rows {d}")  # fmt: skip
+                print(
+                    f"{name:55s} {r['wall_s']:7.2f} s {first / r['wall_s']:6.1f}x  "
+                    f"max rel diff of rows {d}"
+                )
         if "dask_cluster_start_s" in ex:
             print(f"(Dask LocalCluster start-up, not included: {ex['dask_cluster_start_s']:.1f} s)")
-    print(f"\n== ROS suite throughput ==\n{results['ros']['status']}")
+    ros = results["ros"]
+    print("\n== ROS 2 suite, lockstep, 100 kHz sample rate (psmeid run) ==")
+    if ros["status"] != "measured":
+        print(ros["status"])
+    for name, r in ros.items():
+        if isinstance(r, dict):
+            print(
+                f"{name:55s} {r['samples_per_s']:9.0f} samples/s  "
+                f"(published {r['samples_published']}, recorded {r['samples_recorded']})"
+            )
+    if "logger" in ros:
+        print(ros["logger"])
     m = results["machine"]
-    print(f"\nmachine: {m['cpu']}, {m['cores']} cores, Python {m['python']}, numpy {m['numpy']}, "
-          f"scipy {m['scipy']}, load average {m['load_average_start']} -> {m['load_average_end']}")  # fmt: skip
+    print(
+        f"\nmachine: {m['cpu']}, {m['cores']} cores, Python {m['python']}, numpy {m['numpy']}, "
+        f"scipy {m['scipy']}, load average {m['load_average_start']} -> {m['load_average_end']}"
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default=str(HERE / "results.json"), help="JSON file to write")
-    ap.add_argument("--repeat", type=int, default=7, help="runs per timing (best is kept)")
-    ap.add_argument("--quick", action="store_true", help="3 repeats, no Dask cluster")
+    ap.add_argument("--rounds", type=int, default=8, help="timing rounds (best is kept)")
+    ap.add_argument("--quick", action="store_true", help="3 rounds, no Dask cluster")
     ap.add_argument("--no-dask", action="store_true", help="skip the Dask LocalCluster row")
     ap.add_argument("--no-executors", action="store_true", help="skip the sweep executors")
+    ap.add_argument("--no-ros", action="store_true", help="skip the ROS 2 suite rows")
     args = ap.parse_args(argv)
-    repeat = 3 if args.quick else max(1, args.repeat)
+    repeat = 3 if args.quick else max(1, args.rounds)
     p = PlantParams()
     results: dict[str, Any] = {"machine": machine_info(), "params": "PlantParams() defaults"}
     t0 = time.perf_counter()
@@ -542,7 +730,9 @@ def main(argv: list[str] | None = None) -> int:
     results["batch"] = batch_section(p, repeat)
     if not args.no_executors:
         results["executors"] = executor_section(p, use_dask=not (args.quick or args.no_dask))
-    results["ros"] = ros_section()
+    results["ros"] = (
+        ros_section(1 if args.quick else 3) if not args.no_ros else {"status": "skipped"}
+    )
     results["machine"]["load_average_end"] = list(os.getloadavg())
     results["total_s"] = time.perf_counter() - t0
     print_table(results)

@@ -299,6 +299,31 @@ _EVENT_GRID = 16
 _MAX_EVENTS = 4
 
 
+_GRID = np.linspace(0.0, 1.0, _EVENT_GRID + 1)[1:]
+
+
+def _first_root(cs: list[float], lo: float, hi: float) -> float:
+    """The root of the polynomial ``cs`` (highest power first) in [lo, hi], where it is
+    >= 0 at lo and < 0 at hi: Newton's method kept inside the shrinking bracket."""
+    x = 0.5 * (lo + hi)
+    for _ in range(60):
+        v = dv = 0.0
+        for ck in cs:  # Horner on Python floats (value and derivative)
+            dv = dv * x + v
+            v = v * x + ck
+        if v < 0.0:
+            hi = x
+        else:
+            lo = x
+        nx = x - v / dv if dv != 0.0 else 0.5 * (lo + hi)
+        if not lo < nx < hi:
+            nx = 0.5 * (lo + hi)
+        if abs(nx - x) <= 1e-15 or hi - lo <= 1e-15:
+            return nx
+        x = nx
+    return x
+
+
 def located_step(
     y: FloatArray,
     h: float,
@@ -336,7 +361,7 @@ def located_step(
     cfg = [gw <= 0.0, has_damper and gd <= 0.0]
     left = h
     err = np.zeros(D.shape[0])
-    grid = np.linspace(0.0, 1.0, _EVENT_GRID + 1)[1:]
+    grid = _GRID
     for _ in range(_MAX_EVENTS + 1):
         Aa = generator(cfg[0], cfg[1])
         powers = [y]
@@ -363,12 +388,7 @@ def located_step(
             if bad.size:
                 hi = float(grid[bad[0]])
                 lo = float(grid[bad[0] - 1]) if bad[0] > 0 else 0.0
-                for _b in range(45):
-                    mid = 0.5 * (lo + hi)
-                    if np.polyval(c[::-1], mid) < 0.0:
-                        hi = mid
-                    else:
-                        lo = mid
+                hi = _first_root(c[::-1].tolist(), lo, hi)
                 if hi < cut:
                     cut, which = hi, i
         tau = cut * left
