@@ -55,6 +55,8 @@ _RUNNING = PlantSample.STATE_RUNNING
 _FINISHED = PlantSample.STATE_FINISHED
 _FAULT = PlantSample.STATE_FAULT
 _TRIGGER_RELEASED = TriggerStatus.STATE_RELEASED
+#: Timer period of paced mode, s (wall).
+_PACED_TICK_S = 0.001
 
 
 class PlantNode(Node):
@@ -117,7 +119,7 @@ class PlantNode(Node):
         self._lockstep = self.settings.mode == "lockstep"
         self._peer_timer = self.create_timer(0.01, self._wait_for_peers, clock=self._steady)
         self._tick = self.create_timer(
-            0.001 if not self._lockstep else 0.02, self._on_tick, clock=self._steady
+            _PACED_TICK_S if not self._lockstep else 0.02, self._on_tick, clock=self._steady
         )
         self.get_logger().info(
             f"{self.settings.mode} run: damper {self.params.damper}, {self._n + 1} samples at "
@@ -269,8 +271,11 @@ class PlantNode(Node):
         self._fail(f"lockstep: {what}", publish=True)
 
     def _paced(self, now: float) -> None:
-        due = int((now - self._t_paced0) * self.settings.real_time_factor * self.params.sample_rate)
-        budget = 2000
+        rate = self.settings.real_time_factor * self.params.sample_rate  # samples per wall s
+        due = int((now - self._t_paced0) * rate)
+        # at most twice the nominal samples of one tick, so that the other callbacks
+        # (status, release; in one process: the trigger and logger too) run in between
+        budget = max(4, int(2 * rate * _PACED_TICK_S))
         while self._k < min(due, self._n) and budget > 0:
             self._step()
             budget -= 1

@@ -1,0 +1,181 @@
+"""read_run: samples back as SimResult-like arrays; cdr helpers; crash resilience; purity."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mcap.exceptions import EndOfFile
+from mcap.reader import NonSeekingReader
+
+from psmeid_ros.analysis.summary import summarize
+from psmeid_ros.bag import BagWriter, make_qos, read_run
+from psmeid_ros.bag.cdr import header_u64, plant_sample_index_state, stamp_ns
+from psmeid_ros.errors import BagError
+from psmeid_ros.model.params import PlantParams
+from psmeid_ros.model.simulate import simulate
+from tests.bag.conftest import (
+    PS,
+    RC,
+    TSTAT,
+    cdr,
+    clock,
+    plant_sample,
+    release_command,
+    trigger_status,
+)
+
+SAMPLE, RELEASE, STATUS = (
+    "/psmeid/plant/sample",
+    "/psmeid/trigger/release",
+    "/psmeid/trigger/status",
+)
+REPO = Path(__file__).resolve().parents[2]
+
+
+def _sample_from(res: object, k: int, period_ns: int, state: int) -> bytes:
+    msg = plant_sample(k, period_ns=period_ns, state=state)
+    for name in (
+        "tip_displacement",
+        "tip_velocity",
+        "tip_acceleration",
+        "wave_force",
+        "damper_force",
+        "spring_force",
+        "damper_velocity",
+        "local_error",
+    ):
+        setattr(msg, name, float(getattr(res, name)[k]))
+    msg.switch_released = bool(res.switch_released[k])
+    return cdr(msg)
+
+
+def test_offline_run_round_trips_and_summarizes(tmp_path: Path) -> None:
+    params = PlantParams(t_end=0.002)
+    res = simulate(params)
+    n = res.t.size
+    bag = tmp_path / "sim"
+    with BagWriter(bag) as w:
+        w.add_topic(SAMPLE, PS, offered_qos_profiles=[make_qos(reliable=True, depth=4096)])
+        for k in range(n):
+            state = 1 if k == n - 1 else 0
+            w.write(SAMPLE, _sample_from(res, k, params.sample_period_ns, state), k * 10_000)
+    run = read_run(bag)
+    assert run.n_samples == n and run.complete and not run.faulted
+    np.testing.assert_array_equal(run.sample_index, np.arange(n))
+    np.testing.assert_allclose(run.t, res.t, rtol=0, atol=1e-15)
+    for name in ("tip_acceleration", "tip_velocity", "wave_force", "damper_force", "local_error"):
+        np.testing.assert_array_equal(getattr(run, name), getattr(res, name))
+    np.testing.assert_array_equal(run.switch_released, res.switch_released)
+    # the analysis takes a bag run like an offline one
+    a = summarize(params, {"psmeid": run}, release_times={"psmeid": res.release_time})
+    b = summarize(params, {"psmeid": res}, release_times={"psmeid": res.release_time})
+    # (times from integer-ns stamps differ from k * period in the last bit only)
+    assert a["runs"]["psmeid"] == pytest.approx(b["runs"]["psmeid"], rel=1e-12, abs=1e-15)
+
+
+def test_release_status_clock_duplicates(tmp_path: Path) -> None:
+    bag = tmp_path / "b"
+    with BagWriter(bag) as w:
+        w.add_topic(SAMPLE, PS)
+        w.add_topic(RELEASE, RC)
+        w.add_topic(STATUS, TSTAT)
+        w.add_topic("/clock", "rosgraph_msgs/msg/Clock")
+        for k in range(40):
+            w.write(SAMPLE, cdr(plant_sample(k, released=k >= 31, state=2 if k == 39 else 0)), k)
+            w.write(STATUS, cdr(trigger_status(k, 0)), k)
+            w.write("/clock", cdr(clock(k * 10_000)), k)
+        w.write(SAMPLE, cdr(plant_sample(5)), 5)  # a repeated index is dropped
+        w.write(RELEASE, cdr(release_command(30, 2, 28)), 30)
+    run = read_run(bag / "b_0.mcap")
+    assert run.n_samples == 40 and run.duplicates == 1
+    assert run.faulted and not run.complete
+    assert run.release_applied_sample == 30
+    (rel,) = run.releases
+    assert (rel.answers_sample, rel.detection_sample, rel.delay_samples) == (30, 2, 28)
+    assert rel.stamp_ns == 300_000 and rel.detection_stamp_ns == 20_000
+    assert run.status is not None and run.status.sample_index.tolist() == list(range(40))
+    assert run.clock_ns.tolist() == [k * 10_000 for k in range(40)]
+    assert run.topic_counts[SAMPLE] == 41
+
+
+def test_reader_errors_are_clear(tmp_path: Path) -> None:
+    with pytest.raises(BagError, match="does not exist"):
+        read_run(tmp_path / "missing")
+    empty = tmp_path / "empty"
+    BagWriter(empty).close()
+    with pytest.raises(BagError, match="no message on /psmeid/plant/sample"):
+        read_run(empty)
+    junk = tmp_path / "junk.mcap"
+    junk.write_bytes(b"not an mcap file at all")
+    with pytest.raises(BagError, match="cannot be read"):
+        read_run(junk)
+
+
+@pytest.mark.parametrize("little", [True, False])
+@pytest.mark.parametrize("frame_id", ["", "hull", "a-longer-frame-id"])
+def test_cdr_fields_without_decoding(little: bool, frame_id: str) -> None:
+    data = cdr(plant_sample(12345, period_ns=7, state=2, frame_id=frame_id), little_endian=little)
+    assert stamp_ns(data) == 12345 * 7
+    assert plant_sample_index_state(data) == (12345, 2)
+    assert header_u64(data) == 12345
+    status = cdr(trigger_status(77, 1), little_endian=little)
+    assert header_u64(status) == 77
+    assert stamp_ns(cdr(clock(3 * 10**9 + 5), little_endian=little)) == 3 * 10**9 + 5
+    with pytest.raises(BagError):
+        stamp_ns(data[:6])
+    with pytest.raises(BagError):
+        plant_sample_index_state(data[:30])
+
+
+def test_killed_writer_loses_at_most_its_open_chunk(tmp_path: Path) -> None:
+    """A writer killed before close: the complete chunks are on disk and readable."""
+    bag = tmp_path / "crash"
+    script = textwrap.dedent(
+        f"""
+        import os, sys
+        sys.path.insert(0, {str(REPO)!r})
+        from psmeid_ros.bag import BagWriter
+        from tests.bag.conftest import PS, cdr, plant_sample
+        w = BagWriter({str(bag)!r}, chunk_size=4096)
+        w.add_topic("/psmeid/plant/sample", PS)
+        for k in range(500):
+            w.write("/psmeid/plant/sample", cdr(plant_sample(k)), k * 10_000)
+        os.kill(os.getpid(), 9)
+        """
+    )
+    proc = subprocess.run([sys.executable, "-c", script], check=False, timeout=60)
+    assert proc.returncode == -9
+    assert not (bag / "metadata.yaml").exists()
+    got = []
+    with (bag / "crash_0.mcap").open("rb") as f:
+        reader = NonSeekingReader(f, validate_crcs=True)
+        with pytest.raises(EndOfFile):
+            for _, _, message in reader.iter_messages(log_time_order=False):
+                got.append(message.log_time)
+    record = 31 + 101  # message record overhead + one PlantSample
+    assert got == [k * 10_000 for k in range(len(got))]
+    assert len(got) >= 500 - 4096 // record - 1
+
+
+def test_pure_modules_do_not_import_rclpy() -> None:
+    code = (
+        "import sys; import psmeid_ros.bag, psmeid_ros.bag.reader, psmeid_ros.ros.topics, "
+        "psmeid_ros.ros.settings, psmeid_ros.ros.launch, psmeid_ros.tools.run; "
+        "print(json.dumps(sorted(m for m in sys.modules if m.startswith('rclpy'))))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", "import json; " + code],
+        check=True,
+        capture_output=True,
+        text=True,
+        timeout=60,
+        env={**os.environ, "PYTHONPATH": str(REPO)},
+    )
+    assert json.loads(out.stdout.strip().splitlines()[-1]) == []

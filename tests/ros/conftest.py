@@ -1,0 +1,150 @@
+"""Real nodes on an isolated ROS domain: helpers shared by the ROS tests.
+
+Every test (or module-scoped run) gets a ROS_DOMAIN_ID reserved by
+``rmw_test_fixture_implementation.RMWTestIsolator``, discovery limited to this host and
+its own ROS_LOG_DIR. Node processes are started with the venv's python and always reaped.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[2]
+PARAMS = REPO / "params" / "paper.yaml"
+MODULES = {
+    "plant": "psmeid_ros.ros.plant_node",
+    "trigger": "psmeid_ros.ros.trigger_node",
+    "logger": "psmeid_ros.ros.logger_node",
+}
+
+
+@contextmanager
+def isolated_env(log_dir: Path) -> Iterator[dict[str, str]]:
+    """Environment of a private ROS domain on this host only."""
+    from rmw_test_fixture_implementation import RMWTestIsolator
+
+    saved = os.environ.get("ROS_DOMAIN_ID")
+    with RMWTestIsolator():
+        env = dict(os.environ)
+        env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+        env["ROS_LOG_DIR"] = str(log_dir)
+        env["PYTHONUNBUFFERED"] = "1"
+        env["PYTHONPATH"] = str(REPO)
+        yield env
+    if saved is None:
+        os.environ.pop("ROS_DOMAIN_ID", None)
+    else:
+        os.environ["ROS_DOMAIN_ID"] = saved
+
+
+@pytest.fixture
+def ros_env(tmp_path: Path) -> Iterator[dict[str, str]]:
+    with isolated_env(tmp_path / "roslog") as env:
+        yield env
+
+
+class Node:
+    """One node process with its output in files."""
+
+    def __init__(self, name: str, args: list[str], env: dict[str, str], out_dir: Path):
+        out_dir.mkdir(parents=True, exist_ok=True)
+        self.name = name
+        self.out_path = out_dir / f"{name}.out"
+        self.err_path = out_dir / f"{name}.err"
+        self._out = self.out_path.open("wb")
+        self._err = self.err_path.open("wb")
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", MODULES[name], "--ros-args", *args],
+            stdout=self._out,
+            stderr=self._err,
+            stdin=subprocess.DEVNULL,
+            env=env,
+        )
+
+    def wait(self, timeout: float) -> int:
+        try:
+            return self.proc.wait(timeout=timeout)
+        finally:
+            if self.proc.poll() is not None:
+                self._out.close()
+                self._err.close()
+
+    @property
+    def stderr(self) -> str:
+        if not self._err.closed:
+            self._err.flush()
+        return self.err_path.read_text(errors="replace")
+
+    def reap(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+            try:
+                self.proc.wait(timeout=3)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+        self._out.close()
+        self._err.close()
+
+
+@pytest.fixture
+def start_node(tmp_path: Path) -> Iterator[Callable[..., Node]]:
+    nodes: list[Node] = []
+
+    def start(name: str, args: list[str], env: dict[str, str]) -> Node:
+        node = Node(name, args, env, tmp_path / "nodes")
+        nodes.append(node)
+        return node
+
+    yield start
+    for node in nodes:
+        node.reap()
+
+
+def psmeid(
+    args: list[str], env: dict[str, str], timeout: float = 120
+) -> subprocess.CompletedProcess[str]:
+    """Run the ``psmeid`` command line (the real entry point) to completion."""
+    return subprocess.run(
+        [sys.executable, "-m", "psmeid_ros.cli", *args],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        check=False,
+    )
+
+
+def wait_until(pred: Callable[[], bool], timeout: float, what: str) -> None:
+    """Poll ``pred`` until true (not an assertion on speed: a bound against hangs)."""
+    deadline = time.monotonic() + timeout
+    while not pred():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+        time.sleep(0.05)
+
+
+def domain_processes(domain_id: str) -> list[int]:
+    """Pids of live processes whose environment has ROS_DOMAIN_ID=domain_id."""
+    needle = f"ROS_DOMAIN_ID={domain_id}".encode()
+    pids = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit() or int(entry.name) == os.getpid():
+            continue
+        try:
+            environ = (entry / "environ").read_bytes().split(b"\0")
+            state = (entry / "stat").read_text().split()[2]
+        except OSError:
+            continue
+        if needle in environ and state != "Z":
+            pids.append(int(entry.name))
+    return pids

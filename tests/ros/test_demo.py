@@ -1,0 +1,30 @@
+"""``psmeid demo``: the three dampers through the suite, compared from their bags."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from psmeid_ros.bag import read_run
+from tests.ros.conftest import PARAMS, psmeid
+
+
+def test_demo_compares_three_recorded_runs(ros_env: dict[str, str], tmp_path: Path) -> None:
+    out = tmp_path / "demo"
+    proc = psmeid(["demo", "--params", str(PARAMS), "--out", str(out), "--in-process"], ros_env)
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert set(summary["runs"]) == {"none", "pmeid", "psmeid"}
+    for damper, info in summary["bags"].items():
+        run = read_run(info["bag_path"])
+        assert run.complete and info["samples_recorded"] == run.n_samples == 1001
+        assert info["max_rel_dev_tip_acc_vs_offline"] <= 1e-9, damper
+    runs = summary["runs"]
+    assert runs["none"]["acc_ratio"] == 1.0
+    assert runs["psmeid"]["acc_ratio"] < 0.8 < runs["pmeid"]["acc_ratio"]
+    assert summary["bags"]["psmeid"]["release_applied_time_s"] is not None
+    assert summary["bags"]["none"]["release_applied_time_s"] is None
+    png = (out / "response.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 20_000
+    table = proc.stdout.splitlines()
+    assert any(line.split()[:1] == ["psmeid"] for line in table)

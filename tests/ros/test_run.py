@@ -1,0 +1,201 @@
+"""Whole runs through the real node suite, read back from the bags they recorded.
+
+Each run is ``psmeid run ... --json`` (the real command line), on a private ROS domain:
+PSMEID in lockstep as three processes and in one process, and PSMEID paced. The bag must
+equal, sample for sample, the offline simulation given the release instant the plant
+applied, whatever the transport.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from rosbags.highlevel import AnyReader
+
+from psmeid_ros.analysis.summary import summarize
+from psmeid_ros.bag import read_run, verify_crcs
+from psmeid_ros.bag.reader import BagRun
+from psmeid_ros.config import load_plant_params
+from psmeid_ros.model.params import PlantParams
+from psmeid_ros.model.simulate import SimResult, simulate
+from psmeid_ros.trigger.core import ACTION_RELEASE, TriggerCore, TriggerParams
+from tests.ros.conftest import PARAMS, isolated_env, psmeid
+
+FIELDS = (
+    "tip_displacement",
+    "tip_velocity",
+    "tip_acceleration",
+    "wave_force",
+    "damper_force",
+    "spring_force",
+    "damper_velocity",
+)
+
+RUNS = {
+    "processes": [],
+    "in-process": ["--in-process"],
+    "paced": ["--in-process", "--mode", "paced", "--real-time-factor", "0.05"],
+}
+
+
+@dataclasses.dataclass
+class Recorded:
+    kind: str
+    params: PlantParams
+    report: dict[str, Any]
+    bag: BagRun
+    bag_path: Path
+    stderr: str
+
+
+@pytest.fixture(scope="module", params=list(RUNS))
+def recorded(
+    request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory
+) -> Iterator[Recorded]:
+    kind = request.param
+    tmp = tmp_path_factory.mktemp(f"run-{kind}")
+    bag_path = tmp / "psmeid"
+    with isolated_env(tmp / "roslog") as env:
+        proc = psmeid(
+            [
+                "run",
+                "--params",
+                str(PARAMS),
+                "--damper",
+                "psmeid",
+                "--out",
+                str(bag_path),
+                "--json",
+                *RUNS[kind],
+            ],
+            env,
+        )
+    assert proc.returncode == 0, proc.stderr
+    params = load_plant_params(PARAMS, ["damper=psmeid"])
+    yield Recorded(kind, params, json.loads(proc.stdout), read_run(bag_path), bag_path, proc.stderr)
+
+
+def offline(params: PlantParams, applied: int | None) -> SimResult:
+    return simulate(
+        params, release_step=None if applied is None else applied * params.steps_per_sample
+    )
+
+
+def test_bag_equals_offline_simulation_sample_for_sample(recorded: Recorded) -> None:
+    bag, p = recorded.bag, recorded.params
+    assert bag.complete and bag.n_samples == p.n_samples + 1
+    np.testing.assert_array_equal(bag.stamp_ns, np.arange(bag.n_samples) * p.sample_period_ns)
+    applied = bag.release_applied_sample
+    assert applied is not None
+    ref = offline(p, applied)
+    for name in FIELDS:
+        got, want = getattr(bag, name), getattr(ref, name)
+        scale = float(np.max(np.abs(want)))
+        assert np.max(np.abs(got - want)) <= 1e-9 * scale, name
+    # published flag: closed for the sample the release answers, open from the next one on
+    np.testing.assert_array_equal(bag.switch_released, np.arange(bag.n_samples) > applied)
+    # and the release really changes the run: not the no-release response
+    unreleased = offline(p, None)
+    assert np.max(np.abs(bag.tip_acceleration - unreleased.tip_acceleration)) > 1.0
+
+
+def test_release_command_stamped_detection_plus_delay(recorded: Recorded) -> None:
+    bag, p = recorded.bag, recorded.params
+    (rel,) = bag.releases
+    assert p.release_delay_samples == round(0.1 * p.T_w / p.sample_period)
+    assert rel.delay_samples == p.release_delay_samples
+    assert rel.answers_sample == rel.detection_sample + p.release_delay_samples
+    assert rel.stamp_ns == rel.answers_sample * p.sample_period_ns
+    assert rel.detection_stamp_ns == rel.detection_sample * p.sample_period_ns
+    # the detection is what the pure trigger core finds on the recorded wave force
+    core = TriggerCore(TriggerParams(delay_samples=p.release_delay_samples))
+    actions = [core.step(k, f) for k, f in enumerate(bag.wave_force[: rel.answers_sample + 1])]
+    assert (
+        actions.index(ACTION_RELEASE) == rel.answers_sample and core.k_det == rel.detection_sample
+    )
+    if recorded.kind == "paced":
+        assert bag.release_applied_sample is not None
+        assert bag.release_applied_sample >= rel.answers_sample
+    else:
+        assert bag.release_applied_sample == rel.answers_sample
+
+
+def test_every_sample_answered_and_recorded(recorded: Recorded) -> None:
+    bag = recorded.bag
+    assert bag.status is not None
+    if recorded.kind != "paced":
+        np.testing.assert_array_equal(bag.status.sample_index, np.arange(bag.n_samples))
+    else:
+        assert set(bag.status.sample_index.tolist()) == set(range(bag.n_samples))
+    states = bag.status.state[np.argsort(bag.status.sample_index)]
+    rel = bag.releases[0]
+    assert np.all(states[: rel.detection_sample] == 0)  # ARMED
+    assert np.all(states[rel.answers_sample :] == 2)  # RELEASED
+    assert bag.topic_counts["/psmeid/plant/sample"] == bag.n_samples
+
+
+def test_both_independent_readers_decode_the_bag(recorded: Recorded) -> None:
+    n_mcap = verify_crcs(recorded.bag_path)  # mcap reader, chunk CRCs validated
+    counts: dict[str, int] = {}
+    qos: dict[str, Any] = {}
+    with AnyReader([recorded.bag_path]) as reader:
+        for conn, t, raw in reader.messages():
+            msg: Any = reader.deserialize(raw, conn.msgtype)
+            counts[conn.topic] = counts.get(conn.topic, 0) + 1
+            if conn.topic == "/psmeid/plant/sample":
+                assert t == msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+        qos = {c.topic: c.ext.offered_qos_profiles for c in reader.connections}  # type: ignore[union-attr]
+    assert n_mcap == sum(counts.values())
+    assert set(counts) == {
+        "/psmeid/plant/sample",
+        "/psmeid/trigger/release",
+        "/psmeid/trigger/status",
+        "/clock",
+    }
+    # the offered QoS recorded are the publishers' real ones, as the ROS graph reports them
+    # (DDS discovery does not carry history and depth: rosbag2 records them the same way)
+    (sample_qos,) = qos["/psmeid/plant/sample"]
+    assert sample_qos.reliability.name == "RELIABLE"
+    assert sample_qos.durability.name == "VOLATILE"
+    (status_qos,) = qos["/psmeid/trigger/status"]
+    assert status_qos.reliability.name == "RELIABLE"
+    (clock_qos,) = qos["/clock"]
+    assert clock_qos.reliability.name == "BEST_EFFORT"
+
+
+def test_json_report_matches_the_bag(recorded: Recorded) -> None:
+    r, bag, p = recorded.report, recorded.bag, recorded.params
+    rel = bag.releases[0]
+    assert r["bag_path"] == str(recorded.bag_path)
+    assert r["samples_published"] == r["samples_recorded"] == p.n_samples + 1
+    assert r["detection_time_s"] == pytest.approx(rel.detection_sample * p.sample_period, abs=1e-15)
+    assert r["release_command_time_s"] == pytest.approx(
+        rel.answers_sample * p.sample_period, abs=1e-15
+    )
+    applied = bag.release_applied_sample
+    assert applied is not None
+    assert r["release_applied_time_s"] == pytest.approx(applied * p.sample_period, abs=1e-15)
+    assert r["wall_time_s"] > 0
+    # the peak table is the offline one for the same release instant
+    ref = offline(p, applied)
+    want = summarize(p, {"psmeid": ref}, release_times={"psmeid": applied * p.sample_period})
+    assert r["runs"]["psmeid"] == pytest.approx(want["runs"]["psmeid"], rel=1e-9, abs=1e-12)
+    for key in ("frequencies_hz", "T_w_s", "F_w_N", "k_ps_N_per_m", "x_ps_m", "m_beam_kg"):
+        assert r[key] == pytest.approx(want[key])
+    if recorded.kind != "paced":
+        assert r["release_lateness_samples"] == 0
+        assert 0.5 < r["runs"]["psmeid"]["acc_ratio"] < 0.8  # the paper's effect
+    else:
+        assert r["release_lateness_samples"] == applied - rel.answers_sample >= 0
+
+
+def test_bag_stores_its_parameters(recorded: Recorded) -> None:
+    mapping = recorded.bag.params_mapping()
+    assert mapping is not None
+    assert PlantParams.from_mapping(mapping, check_stability=False) == recorded.params
