@@ -47,6 +47,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="N",
         help="local processes (default: one per core; 1 = no pool)",
     )
+    parser.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="tcp://HOST:PORT",
+        help="run on this Dask distributed scheduler instead of local processes "
+        "(its workers need psmeid_ros installed)",
+    )
     parser.add_argument("--no-progress", action="store_true", help="never show a progress bar")
     parser.add_argument("--no-plot", action="store_true", help="skip the PNG")
 
@@ -108,14 +115,11 @@ def run(args: argparse.Namespace) -> int:
     Sweep(params, args.param, tuple(values), tuple(dampers)).points()  # bad values: fail first
     out = ensure_out_dir(args.out)
     start = time.perf_counter()
-    res = run_sweep(
-        params,
-        args.param,
-        values,
-        dampers,
-        workers=args.workers,
-        progress=False if args.no_progress else None,
-    )
+    from psmeid_ros.analysis.executors import make_runner
+
+    progress = False if args.no_progress else None
+    runner = make_runner(args.scheduler, workers=args.workers, progress=progress)
+    res = run_sweep(params, args.param, values, dampers, runner=runner)
     csv_path = res.write_csv(out / f"{args.param}.csv")
     written = [csv_path.name]
     if not args.no_plot:

@@ -9,6 +9,7 @@ import pytest
 
 from psmeid_ros.analysis import executors
 from psmeid_ros.analysis.sweep import RunSpec, evaluate_run, run_sweep
+from psmeid_ros.cli import main
 from psmeid_ros.errors import ParameterError, PsmeidError
 from psmeid_ros.model.params import PlantParams
 
@@ -68,7 +69,7 @@ def test_local_process_pool_equals_evaluate_run(reference):
 
 
 @pytest.mark.parametrize("processes", [False, True])
-def test_dask_local_cluster_equals_local_run(reference, processes):
+def test_dask_local_cluster_equals_local_run(reference, processes, tmp_path):
     distributed = pytest.importorskip("distributed")
     specs, want = reference
     with distributed.LocalCluster(
@@ -93,6 +94,32 @@ def test_dask_local_cluster_equals_local_run(reference, processes):
                     assert a[key] == pytest.approx(value, rel=1e-9, abs=1e-15), key
                 else:
                     assert a[key] == value, key
+        # and the command line: psmeid sweep --scheduler tcp://... writes the local CSV
+        common = ["sweep", "--param", "x_d", "--values", "0.1", "0.4", "--no-plot", "--no-progress"]
+        assert main([*common, "--out", str(tmp_path / "local"), "--workers", "1"]) == 0
+        addr = cluster.scheduler_address
+        assert main([*common, "--out", str(tmp_path / "dask"), "--scheduler", addr]) == 0
+        local = (tmp_path / "local" / "x_d.csv").read_text().splitlines()
+        remote = (tmp_path / "dask" / "x_d.csv").read_text().splitlines()
+        assert len(remote) == len(local) == 5 and remote[0] == local[0]
+        for a_line, b_line in zip(remote[1:], local[1:], strict=True):
+            for a_cell, b_cell in zip(a_line.split(","), b_line.split(","), strict=True):
+                try:
+                    assert float(a_cell) == pytest.approx(float(b_cell), rel=1e-8)
+                except ValueError:
+                    assert a_cell == b_cell
+
+
+def test_sweep_command_rejects_a_bad_scheduler(tmp_path, capsys):
+    for bad, needle in (
+        (["--scheduler", "localhost:8786"], "parameter '--scheduler' = 'localhost:8786'"),
+        (["--scheduler", "tcp://127.0.0.1:8786", "--workers", "2"], "parameter '--workers'"),
+    ):
+        out = tmp_path / "o"
+        rc = main(["sweep", "--param", "x_d", "--values", "0.1", "--out", str(out), *bad])
+        err = capsys.readouterr().err.strip().splitlines()
+        assert rc == 2 and len(err) == 1 and err[0].startswith("psmeid: error: "), err
+        assert needle in err[0]
 
 
 def test_task_failure_reaches_the_caller():
