@@ -502,7 +502,7 @@ def _rate(t: Timing, config_steps: int) -> dict[str, float]:
     }
 
 
-def executor_section(p: PlantParams, use_dask: bool) -> dict[str, Any]:
+def executor_section(p: PlantParams, use_dask: bool, rounds: int) -> dict[str, Any]:
     from psmeid_ros.analysis import executors
     from psmeid_ros.analysis.paper import PaperPlan
     from psmeid_ros.analysis.sweep import Sweep, run_specs, run_sweeps
@@ -529,7 +529,7 @@ def executor_section(p: PlantParams, use_dask: bool) -> dict[str, Any]:
     reference = None
     runners: list[tuple[str, Callable[[Any], Any]]] = [
         (
-            "sweep.run_specs (per run, 2 processes; sweep default)",
+            "sweep.run_specs (one simulate() per run, 2 processes)",
             lambda s: run_specs(s, workers=2, progress=False),
         ),
         ("executors.LocalRunner(1) batched, in process", executors.LocalRunner(1, progress=False)),
@@ -555,10 +555,13 @@ def executor_section(p: PlantParams, use_dask: bool) -> dict[str, Any]:
                 executors.DaskRunner(cluster.scheduler_address, progress=False),
             )
         )
+    bench = Interleaved()
+    for name, runner in runners:
+        bench.add(name, lambda r=runner: run_sweeps(sweeps, runner=r))
     try:
-        for name, runner in runners:
-            t, results = best_of(lambda r=runner: run_sweeps(sweeps, runner=r), 1)
-            rows = [row for res in results for row in res.rows]
+        bench.run(rounds)
+        for name, t in bench.best.items():
+            rows = [row for res in bench.result[name] for row in res.rows]
             same = None
             if reference is None:
                 reference = rows
@@ -729,7 +732,9 @@ def main(argv: list[str] | None = None) -> int:
         results["single"] = single_section(p, repeat, Path(tmp))
     results["batch"] = batch_section(p, repeat)
     if not args.no_executors:
-        results["executors"] = executor_section(p, use_dask=not (args.quick or args.no_dask))
+        results["executors"] = executor_section(
+            p, use_dask=not (args.quick or args.no_dask), rounds=1 if args.quick else 2
+        )
     results["ros"] = (
         ros_section(1 if args.quick else 3) if not args.no_ros else {"status": "skipped"}
     )
