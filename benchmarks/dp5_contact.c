@@ -100,3 +100,109 @@ int dp5_run(int n, int nsteps, int m, double h, long release_step, int psmeid,
     }
     return 0;
 }
+
+/*
+ * The same DP5 step with a hand-written right-hand side: Plant.rhs's formula term by term
+ * (diagonal modal oscillators, the two contact forces as scalars, the spring, the switch)
+ * instead of a dense matrix product: what a C programmer would write for this model.
+ * Parameters, in order, in P[]: k_cw c_cw m_w k_w c_w wave_gap k_cd c_cd m_c m_d k_d c_d
+ * k_ps x_ps f_hold f_g g_damper wave_contact has_damper.
+ */
+enum { KCW, CCW, MW, KW, CW, WGAP, KCD, CCD, MC, MD, KD, CD, KPS, XPS, FHOLD, FG, GD, WAVE, DAMP };
+
+static void rhs(int n, const double *P, const double *w2, const double *zw2, const double *phw,
+                const double *phd, const double *phg, int closed, const double *s, double *ds)
+{
+    const double *q = s, *qd = s + n;
+    int x = 2 * n, y = 2 * n + 2, z = 2 * n + 4;
+    double uw = 0, vw = 0, ud = 0, vd = 0;
+    for (int i = 0; i < n; i++) {
+        uw += phw[i] * q[i];
+        vw += phw[i] * qd[i];
+        ud += phd[i] * q[i];
+        vd += phd[i] * qd[i];
+    }
+    double gw = uw - s[x];
+    double fw = (P[WAVE] != 0.0 && gw <= 0.0) ? P[KCW] * gw + P[CCW] * (vw - s[x + 1]) : 0.0;
+    double fd = 0.0, fps = 0.0, ft = 0.0;
+    if (P[DAMP] != 0.0) {
+        double gd = s[y] - ud;
+        fd = gd <= 0.0 ? P[KCD] * gd + P[CCD] * (s[y + 1] - vd) : 0.0;
+        fps = P[KPS] * (s[z] - s[y] - P[XPS]);
+        ft = closed ? P[FHOLD] : 0.0;
+    }
+    for (int i = 0; i < n; i++) {
+        ds[i] = qd[i];
+        ds[n + i] = -zw2[i] * qd[i] - w2[i] * q[i] + phd[i] * fd - phw[i] * fw - phg[i] * P[FG];
+    }
+    ds[x] = s[x + 1];
+    ds[x + 1] = (-P[CW] * s[x + 1] - P[KW] * (s[x] + P[WGAP]) + fw) / P[MW];
+    if (P[DAMP] != 0.0) {
+        ds[y] = s[y + 1];
+        ds[y + 1] = (-fd + fps + ft) / P[MC] - P[GD];
+        ds[z] = s[z + 1];
+        ds[z + 1] = (-P[CD] * s[z + 1] - P[KD] * s[z] - fps - ft) / P[MD] - P[GD];
+    } else {
+        ds[y] = ds[y + 1] = ds[z] = ds[z + 1] = 0.0;
+    }
+}
+
+/* Tip outputs (displacement, velocity, acceleration, wave compression) per sample and the
+ * max embedded error estimate of (tip displacement, x, y, z) over each sample's steps. */
+int dp5_run_structured(int n, int nsteps, int m, double h, long release_step, int psmeid,
+                       const double *P, const double *w2, const double *zw2, const double *phw,
+                       const double *phd, const double *phg, const double *phtip, double *s,
+                       double *outputs, double *errors)
+{
+    int N = 2 * n + 6;
+    double K[NST][MAXN], Y[MAXN], ds[MAXN], e[MAXN];
+    double emax = 0.0;
+    if (N > MAXN) return -1;
+    errors[0] = 0.0;
+    for (int step = 0; step <= nsteps; step++) {
+        int closed = psmeid && (release_step < 0 || step < release_step);
+        if (step % m == 0) { /* record the sample at the start of this step */
+            double *o = outputs + 4 * (step / m);
+            rhs(n, P, w2, zw2, phw, phd, phg, closed, s, ds);
+            double u = 0, v = 0, a = 0, uw = 0, vw = 0;
+            for (int i = 0; i < n; i++) {
+                u += phtip[i] * s[i];
+                v += phtip[i] * s[n + i];
+                a += phtip[i] * ds[n + i];
+                uw += phw[i] * s[i];
+                vw += phw[i] * s[n + i];
+            }
+            double gw = uw - s[2 * n];
+            o[0] = u;
+            o[1] = v;
+            o[2] = a;
+            o[3] = (P[WAVE] != 0.0 && gw <= 0.0) ? -(P[KCW] * gw + P[CCW] * (vw - s[2 * n + 1]))
+                                                 : 0.0;
+        }
+        if (step == nsteps) break;
+        for (int j = 0; j < NST; j++) {
+            for (int i = 0; i < N; i++) {
+                double acc = 0.0;
+                for (int l = 0; l < j; l++) acc += A_[j][l] * K[l][i];
+                Y[i] = s[i] + h * acc;
+            }
+            rhs(n, P, w2, zw2, phw, phd, phg, closed, Y, K[j]);
+        }
+        memcpy(s, Y, sizeof(double) * N);
+        for (int i = 0; i < N; i++) {
+            double acc = 0.0;
+            for (int j = 0; j < NST; j++) acc += E_[j] * K[j][i];
+            e[i] = h * acc;
+        }
+        double et = 0.0;
+        for (int i = 0; i < n; i++) et += phtip[i] * e[i];
+        double cand[4] = {fabs(et), fabs(e[2 * n]), fabs(e[2 * n + 2]), fabs(e[2 * n + 4])};
+        for (int r = 0; r < 4; r++)
+            if (cand[r] > emax) emax = cand[r];
+        if ((step + 1) % m == 0) {
+            errors[(step + 1) / m] = emax;
+            emax = 0.0;
+        }
+    }
+    return 0;
+}

@@ -292,6 +292,16 @@ def build_c(tmp: Path, flags: tuple[str, ...]) -> ctypes.CDLL | None:
         dbl,
     ]
     dll.dp5_run.restype = ctypes.c_int
+    dll.dp5_run_structured.argtypes = [
+        ctypes.c_int,
+        ctypes.c_int,
+        ctypes.c_int,
+        ctypes.c_double,
+        ctypes.c_long,
+        ctypes.c_int,
+        *([dbl] * 9),
+    ]
+    dll.dp5_run_structured.restype = ctypes.c_int
     return dll
 
 
@@ -367,6 +377,71 @@ def stepper_run(p: PlantParams, *, locate_contacts: bool) -> dict[str, FloatArra
     }
 
 
+def c_structured_inputs(p: PlantParams) -> dict[str, Any]:
+    """Plant.rhs's coefficients for the hand-written C right-hand side."""
+    plant = Plant(p)
+    P = np.array(
+        [
+            p.k_cw,
+            p.c_cw,
+            p.m_w,
+            p.k_w,
+            p.c_w,
+            p.wave_gap,
+            p.k_cd,
+            p.c_cd,
+            p.m_c,
+            plant.m_d,
+            p.k_d,
+            p.c_d,
+            plant.k_ps,
+            plant.x_ps,
+            plant.f_hold,
+            plant.f_g,
+            plant.g_damper,
+            float(plant.wave_contact),
+            float(plant.has_damper),
+        ]
+    )
+    return {
+        "plant": plant,
+        "arrays": [
+            P,
+            plant.omega**2,
+            2.0 * p.zeta * plant.omega,
+            plant.phi_w,
+            plant.phi_d,
+            plant.phi_g,
+            plant.phi_tip,
+        ],
+    }
+
+
+def c_run_structured(dll: ctypes.CDLL, p: PlantParams, inp: dict[str, Any]) -> dict[str, Any]:
+    plant = inp["plant"]
+    arrays = [np.ascontiguousarray(a, dtype=np.float64) for a in inp["arrays"]]
+    s = plant.initial_state().copy()
+    outs = np.zeros((p.n_samples + 1, 4))
+    errs = np.zeros(p.n_samples + 1)
+    dptr = ctypes.POINTER(ctypes.c_double)
+    rc = dll.dp5_run_structured(
+        plant.idx.n,
+        p.n_samples * p.steps_per_sample,
+        p.steps_per_sample,
+        p.dt,
+        p.release_step if p.damper == "psmeid" else -1,
+        int(p.damper == "psmeid"),
+        *(a.ctypes.data_as(dptr) for a in arrays),
+        s.ctypes.data_as(dptr),
+        outs.ctypes.data_as(dptr),
+        errs.ctypes.data_as(dptr),
+    )
+    if rc != 0:
+        raise RuntimeError("dp5_run_structured failed")
+    names = ("tip_displacement", "tip_velocity", "tip_acceleration", "wave_force")
+    return {**{k: outs[:, i] for i, k in enumerate(names)}, "local_error": errs}
+
+
 # -------------------------------------------------------------------- sections
 def single_section(p: PlantParams, rounds: int, tmp: Path) -> dict[str, Any]:
     """Single configuration: every solver on the same 10 ms window."""
@@ -402,12 +477,16 @@ def single_section(p: PlantParams, rounds: int, tmp: Path) -> dict[str, Any]:
     plain_steps = short.n_samples * short.steps_per_sample
     bench.add("plain numpy stage-by-stage DP5", lambda: simulate(short, fast=False), every=3)
     model = c_model(p)
+    structured = c_structured_inputs(p)
     c_names = []
     for flags in (("-O2",), ("-O3", "-march=native")):
         dll = build_c(tmp, flags)
         if dll is not None:
             name = f"C loop, gcc {' '.join(flags)} (same DP5 step, same model)"
             bench.add(name, lambda d=dll: c_run(d, p, model))
+            c_names.append(name)
+            name = f"C loop, gcc {' '.join(flags)}, hand-written rhs"
+            bench.add(name, lambda d=dll: c_run_structured(d, p, structured))
             c_names.append(name)
     ivp = ((1e-6, 1e-6), (1e-6, 1e-9), (1e-5, 1e-8), (1e-4, 1e-7))
     for rtol, atol in ivp:
