@@ -22,6 +22,9 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "demo": ("demo", "none / PMEID / PSMEID through the ROS 2 suite: bags, table and PNG"),
     "paper": ("paper", "regenerate Table 2 and Figs. 4-10 of the paper with a report"),
     "sweep": ("sweep", "sweep one parameter for PMEID / PSMEID: acceleration ratio CSV + PNG"),
+    "trigger-test": ("trigger_test", "run the pure trigger core against a recorded bag"),
+    "compare": ("compare", "peak table and overlay PNG of recorded bags"),
+    "reference-bags": ("reference_bags", "record the reference bags in bags/ with the suite"),
 }
 
 

@@ -39,8 +39,8 @@ __all__ = [
     "contact_onset",
     "default_cases",
     "evaluate",
-    "margin_sweep",
     "format_report",
+    "margin_sweep",
     "run_cases",
     "stream_from_arrays",
 ]
@@ -80,6 +80,8 @@ class Stream:
     sample_period: float
     recorded_detection: int | None = None
     recorded_release: int | None = None
+    #: wave force above which contact counts as begun (N): 0, or 5 sigma of sensor noise
+    onset_level: float = 0.0
 
     def signal(self, name: str) -> FloatArray:
         """The detector input named by TriggerParams.detector_signal."""
@@ -87,9 +89,9 @@ class Stream:
 
 
 def contact_onset(stream: Stream) -> int | None:
-    """True contact onset: the last sample at or before the first positive wave force
-    whose force is still <= 0 (the gap closes between it and the next), as a sample index."""
-    pos = np.nonzero(stream.wave_force > 0.0)[0]
+    """True contact onset: the sample before the first wave force above ``onset_level``
+    (the gap closes between the two), as a sample index; None without contact."""
+    pos = np.nonzero(stream.wave_force > stream.onset_level)[0]
     if pos.size == 0:
         return None
     i = int(pos[0])
@@ -506,6 +508,7 @@ def stream_from_arrays(
     sample_period: float,
     recorded_detection: int | None = None,
     recorded_release: int | None = None,
+    onset_level: float = 0.0,
 ) -> Stream:
     """Build a Stream from arrays with keys sample_index (or t), wave_force, tip_acceleration."""
     if "sample_index" in series:
@@ -519,4 +522,5 @@ def stream_from_arrays(
         sample_period,
         recorded_detection,
         recorded_release,
+        onset_level,
     )

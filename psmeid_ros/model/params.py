@@ -173,6 +173,13 @@ PARAMETER_SPECS: dict[str, ParamSpec] = {
         "float", hi=1e9, unit="Hz", doc="sensor/output sample rate", lo=0.0, lo_open=True
     ),
     "peak_window": ParamSpec("window", unit="s", doc="[t0, t1] window for peak measures"),
+    "sensor_noise_force": ParamSpec(
+        "float", lo=0.0, hi=1e6, unit="N", doc="sigma of white noise on the published wave_force"
+    ),
+    "sensor_noise_acc": ParamSpec(
+        "float", lo=0.0, hi=1e6, unit="m/s^2", doc="sigma of white noise on tip_acceleration"
+    ),
+    "sensor_seed": ParamSpec("int", lo=0, hi=2**32 - 1, doc="seed of the sensor noise"),
     "damper": ParamSpec("str", choices=DAMPER_TYPES, doc="damper type"),
     "damper_gravity": ParamSpec("bool", doc="also apply gravity to m_c and m_d"),
 }
@@ -322,6 +329,9 @@ class PlantParams:
     t_end: float = 0.01
     sample_rate: float = 100e3
     peak_window: tuple[float, float] = (0.0, 0.01)
+    sensor_noise_force: float = 0.0
+    sensor_noise_acc: float = 0.0
+    sensor_seed: int = 0
     damper: str = "psmeid"
     damper_gravity: bool = False
     #: Where the values came from, for error messages (not a parameter).
@@ -540,7 +550,7 @@ class PlantParams:
     @property
     def n_samples(self) -> int:
         """Samples after t = 0 in [0, t_end] (the t = 0 sample is extra)."""
-        return int(math.floor(self.t_end / self.sample_period + 1e-9))
+        return math.floor(self.t_end / self.sample_period + 1e-9)
 
     @property
     def release_delay_samples(self) -> int:

@@ -15,6 +15,7 @@ from numpy.typing import NDArray
 from psmeid_ros.model.beam import BeamModes, modal_reduction
 from psmeid_ros.model.params import PlantParams
 from psmeid_ros.model.plant import Plant
+from psmeid_ros.model.sensor import SensorModel
 from psmeid_ros.model.stepper import Stepper
 
 __all__ = ["SimResult", "resolve_params", "simulate", "slam_free"]
@@ -30,7 +31,8 @@ class SimResult:
         params: the parameters used (F_w resolved).
         t: sample times, s.
         tip_displacement, tip_velocity, tip_acceleration: hull at x = L, +up.
-        wave_force: wave contact compression on the hull, N (-f_w of Eq. 5).
+        wave_force: wave contact compression on the hull, N (-f_w of Eq. 5), plus the
+            sensor noise if configured (tip_acceleration likewise).
         damper_force: damper contact compression on the hull, N (-f_d of Eq. 6).
         spring_force: f_ps of Eq. 8, N.
         damper_velocity: velocity of m_d, m/s.
@@ -83,7 +85,9 @@ def resolve_params(params: PlantParams, modes: BeamModes | None = None) -> Plant
         return params
     from psmeid_ros.analysis.peaks import first_pulse
 
-    base = dataclasses.replace(params, F_w=None, damper="none")
+    base = dataclasses.replace(
+        params, F_w=None, damper="none", sensor_noise_force=0.0, sensor_noise_acc=0.0
+    )
     res = simulate(base, modes=modes)
     peak, _, _ = first_pulse(res.t, res.wave_force)
     return dataclasses.replace(params, F_w=float(peak))
@@ -128,10 +132,12 @@ def simulate(
     released = np.zeros(n, dtype=bool)
     err = np.zeros(n)
     states = np.empty((n, plant.idx.size))
+    sensor = SensorModel(params)
     out = stepper.output()
     for k in range(n):
         if k:
             out = stepper.advance_sample()
+        out = sensor.apply(k, out)
         if onset_pending and wave_contact and plant.config(stepper.state)[0]:
             stepper.release_step = stepper.step_index + params.release_step
             onset_pending = False
@@ -169,5 +175,7 @@ def simulate(
 
 def slam_free(params: PlantParams, modes: BeamModes | None = None) -> SimResult:
     """The slam-free reference motion: same initial state, no wave contact, no damper."""
-    base = dataclasses.replace(params, damper="none", F_w=None)
+    base = dataclasses.replace(
+        params, damper="none", F_w=None, sensor_noise_force=0.0, sensor_noise_acc=0.0
+    )
     return simulate(base, modes=modes, wave_contact=False)

@@ -169,3 +169,28 @@ def test_wave_gap_delays_contact_to_when_the_slam_free_hull_reaches_it():
     assert res.release_step == reach * p.steps_per_sample + 281
     never = simulate(dataclasses.replace(p, wave_gap=1.0))
     assert never.release_step is None and not np.any(never.wave_force)
+
+
+def test_sensor_noise_is_seeded_per_sample_and_leaves_the_physics_alone():
+    p = dataclasses.replace(PlantParams(), t_end=2e-3)
+    clean = simulate(p)
+    noisy = simulate(dataclasses.replace(p, sensor_noise_force=0.5, sensor_noise_acc=2.0))
+    again = simulate(dataclasses.replace(p, sensor_noise_force=0.5, sensor_noise_acc=2.0))
+    other = simulate(
+        dataclasses.replace(p, sensor_noise_force=0.5, sensor_noise_acc=2.0, sensor_seed=1)
+    )
+    np.testing.assert_array_equal(noisy.wave_force, again.wave_force)
+    assert not np.array_equal(noisy.wave_force, other.wave_force)
+    np.testing.assert_array_equal(noisy.states, clean.states)  # physics untouched
+    np.testing.assert_array_equal(noisy.tip_velocity, clean.tip_velocity)
+    df = noisy.wave_force - clean.wave_force
+    da = noisy.tip_acceleration - clean.tip_acceleration
+    assert np.std(df) == pytest.approx(0.5, rel=0.2)
+    assert np.std(da) == pytest.approx(2.0, rel=0.2)
+    # white and independent: statistics over many samples of the model itself
+    from psmeid_ros.model.sensor import SensorModel
+
+    n = np.array([SensorModel(noisy.params).noise(k) for k in range(20000)])
+    assert n.std(axis=0) == pytest.approx([0.5, 2.0], rel=0.03)
+    assert abs(np.corrcoef(n.T)[0, 1]) < 0.03
+    assert abs(np.corrcoef(n[:-1, 0], n[1:, 0])[0, 1]) < 0.03

@@ -1,0 +1,88 @@
+"""Peak comparison of several recorded (or simulated) runs against a baseline run."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+from psmeid_ros.analysis.peaks import measure_run
+from psmeid_ros.model.params import PlantParams
+from psmeid_ros.model.simulate import slam_free
+
+__all__ = ["compare_runs", "format_comparison"]
+
+
+def _params_of(run: Any) -> PlantParams:
+    mapping = run.params_mapping() if hasattr(run, "params_mapping") else None
+    if mapping:
+        return PlantParams.from_mapping(mapping, source="bag metadata", check_stability=False)
+    return getattr(run, "params", PlantParams())
+
+
+def compare_runs(runs: Mapping[str, Any], baseline: str | None = None) -> dict[str, Any]:
+    """Peak measures of every run; ratios against ``baseline`` (default: the first run).
+
+    Shock velocity/displacement are against the offline slam-free motion of each run's own
+    parameters (stored in the bag), sampled at the run's instants.
+    """
+    if not runs:
+        raise ValueError("no runs to compare")
+    base = baseline or next(iter(runs))
+    rows: dict[str, Any] = {}
+    measures = {}
+    for label, run in runs.items():
+        params = _params_of(run)
+        free = slam_free(params)
+        damper = params.damper
+        # a recorded run knows the sample whose outgoing step first had the switch open
+        applied = getattr(run, "release_applied_sample", None)
+        release = None if applied is None else applied * params.sample_period
+        if release is None:
+            release = getattr(run, "release_time", None)
+        m = measure_run(
+            run,
+            damper=damper,
+            window=params.peak_window,
+            baseline_max_acc=None,
+            slam_free=free,
+            release_time=release,
+        )
+        measures[label] = m
+        rows[label] = {"damper": damper, "path": str(getattr(run, "path", label)), **m.as_dict()}
+    ref = measures[base].max_abs_tip_acc_m_s2
+    for label, m in measures.items():
+        rows[label]["acc_ratio"] = m.max_abs_tip_acc_m_s2 / ref if ref else None
+    return {"baseline": base, "runs": rows}
+
+
+_COLS = (
+    ("damper", "damper", None),
+    ("max_abs_tip_acc_m_s2", "max|a_tip| m/s2", "{:.2f}"),
+    ("acc_ratio", "ratio", "{:.3f}"),
+    ("shock_max_tip_vel_m_s", "shock v mm/s", "{:.2f}"),
+    ("shock_max_tip_disp_m", "shock d um", "{:.2f}"),
+    ("release_time_s", "release ms", "{:.3f}"),
+    ("final_damper_velocity_m_s", "v_d end m/s", "{:.3f}"),
+)
+_SCALE = {"shock_max_tip_vel_m_s": 1e3, "shock_max_tip_disp_m": 1e6, "release_time_s": 1e3}
+
+
+def format_comparison(table: Mapping[str, Any]) -> str:
+    """Plain-text table of :func:`compare_runs`."""
+    head = ["run", *(c[1] for c in _COLS)]
+    rows = [head]
+    for label, row in table["runs"].items():
+        cells = [label + (" *" if label == table["baseline"] else "")]
+        for key, _, fmt in _COLS:
+            v = row.get(key)
+            if v is None:
+                cells.append("-")
+            elif fmt is None:
+                cells.append(str(v))
+            else:
+                cells.append(fmt.format(v * _SCALE.get(key, 1.0)))
+        rows.append(cells)
+    widths = [max(len(r[i]) for r in rows) for i in range(len(head))]
+    lines = ["  ".join(c.rjust(w) for c, w in zip(r, widths, strict=True)) for r in rows]
+    lines.insert(1, "  ".join("-" * w for w in widths))
+    return "\n".join(lines) + "\n(* = baseline of the ratios)"

@@ -1,0 +1,41 @@
+"""Sensor model: seeded white noise on the published wave force and tip acceleration.
+
+The physics is integrated noise-free; what a sensor reports is ``true + sigma * n_k`` with
+n_k standard normal, drawn from a generator keyed by (sensor_seed, sample index k), so a
+sample's noise depends only on its index (lockstep, offline and replayed runs agree).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from psmeid_ros.model.params import PlantParams
+from psmeid_ros.model.stepper import SampleOutput
+
+__all__ = ["SensorModel"]
+
+
+class SensorModel:
+    """Adds the configured sensor noise to sample outputs (identity when both sigmas are 0)."""
+
+    def __init__(self, params: PlantParams) -> None:
+        self.sigma_force = params.sensor_noise_force
+        self.sigma_acc = params.sensor_noise_acc
+        self.seed = params.sensor_seed
+        self.active = self.sigma_force > 0.0 or self.sigma_acc > 0.0
+
+    def noise(self, k: int) -> tuple[float, float]:
+        """(force noise [N], acceleration noise [m/s^2]) of sample k."""
+        n = np.random.default_rng([self.seed, k]).standard_normal(2)
+        return float(self.sigma_force * n[0]), float(self.sigma_acc * n[1])
+
+    def apply(self, k: int, out: SampleOutput) -> SampleOutput:
+        """The sample as the sensors report it."""
+        if not self.active:
+            return out
+        df, da = self.noise(k)
+        return dataclasses.replace(
+            out, wave_force=out.wave_force + df, tip_acceleration=out.tip_acceleration + da
+        )

@@ -1,0 +1,56 @@
+"""``psmeid compare <bag> <bag> ...``: peak table and overlay of recorded runs (Fig. 6/7)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+from psmeid_ros.analysis.compare import compare_runs, format_comparison
+from psmeid_ros.errors import PsmeidError
+from psmeid_ros.tools.common import ensure_out_dir
+
+__all__ = ["add_arguments", "run"]
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("bags", nargs="+", help="bag directories or .mcap files")
+    parser.add_argument(
+        "--baseline",
+        default=None,
+        help="label or path of the run ratios are taken against (default: first)",
+    )
+    parser.add_argument("--out", default=None, help="directory for overlay.png and compare.json")
+    parser.add_argument("--json", action="store_true", help="print the table as JSON")
+
+
+def run(args: argparse.Namespace) -> int:
+    from psmeid_ros.bag.reader import read_run
+
+    runs: dict[str, Any] = {}
+    for path in args.bags:
+        label = Path(path).name.removesuffix(".mcap") or str(path)
+        while label in runs:
+            label += "'"
+        runs[label] = read_run(path)
+    baseline = args.baseline
+    if baseline is not None and baseline not in runs:
+        matches = [lab for lab, r in runs.items() if str(r.path).startswith(str(Path(baseline)))]
+        if not matches:
+            raise PsmeidError(f"--baseline '{baseline}' is none of the runs: {', '.join(runs)}")
+        baseline = matches[0]
+    table = compare_runs(runs, baseline=baseline)
+    if args.out:
+        from psmeid_ros.analysis.plots import plot_runs
+
+        out = ensure_out_dir(args.out)
+        plot_runs(runs, out / "overlay.png", title="recorded runs")
+        (out / "compare.json").write_text(json.dumps(table, indent=2) + "\n")
+    if args.json:
+        print(json.dumps(table, indent=2))
+    else:
+        print(format_comparison(table))
+        if args.out:
+            print(f"\nwrote {args.out}/overlay.png, compare.json")
+    return 0

@@ -1,0 +1,161 @@
+"""``psmeid trigger-test <bag>``: the pure trigger core against a recorded plant stream.
+
+The recorded samples are fed tick by tick (sample index = tick) through a fresh
+:class:`~psmeid_ros.trigger.core.TriggerCore`, the decisions compared with the release
+command in the bag, then every perturbation of the standard matrix is judged against its
+expectation. Exit status 0 when everything passes, 1 when a check fails, 2 on bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+from psmeid_ros.analysis.trigger_test import (
+    default_cases,
+    format_report,
+    margin_sweep,
+    run_cases,
+    stream_from_arrays,
+)
+from psmeid_ros.config import TRIGGER_NODE, load_param_file, node_values
+from psmeid_ros.errors import ParameterError
+from psmeid_ros.model.params import PlantParams
+from psmeid_ros.tools.common import DEFAULT_PARAMS
+from psmeid_ros.trigger.core import DETECTOR_SIGNALS, TriggerParams
+
+__all__ = ["add_arguments", "load_stream", "run", "trigger_params_for"]
+
+_TRIGGER_KEYS = (
+    "detector_signal",
+    "threshold",
+    "debounce",
+    "delay_samples",
+    "max_gap",
+    "stuck_samples",
+)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("bag", help="bag directory or .mcap file recorded by psmeid run")
+    parser.add_argument(
+        "--params",
+        default=None,
+        metavar="FILE",
+        help="parameter file whose psmeid_trigger section is the trigger "
+        "configuration (default: params/paper.yaml)",
+    )
+    parser.add_argument("--detector", dest="detector_signal", choices=DETECTOR_SIGNALS)
+    parser.add_argument("--threshold", type=float, help="detector threshold (N or m/s^2)")
+    parser.add_argument("--debounce", type=int, help="consecutive samples above threshold")
+    parser.add_argument(
+        "--delay-samples",
+        dest="delay_samples",
+        type=int,
+        help="samples from detection to release (default: round(0.1 T_w / Ts))",
+    )
+    parser.add_argument("--max-gap", dest="max_gap", type=int, help="tolerated missing samples")
+    parser.add_argument(
+        "--stuck-samples",
+        dest="stuck_samples",
+        type=int,
+        help="frozen-input samples that raise FAULT (0: off)",
+    )
+    parser.add_argument("--seed", type=int, default=0, help="seed of the random perturbations")
+    parser.add_argument("--no-perturb", action="store_true", help="only the clean stream")
+    parser.add_argument(
+        "--sweep",
+        action="store_true",
+        help="threshold/debounce grid: margin between no-slam level and slam",
+    )
+    parser.add_argument(
+        "--quiet-bag",
+        default=None,
+        help="a no-slam recording for --sweep (default: the bag before onset)",
+    )
+    parser.add_argument("--thresholds", type=float, nargs="+", default=None)
+    parser.add_argument("--debounces", type=int, nargs="+", default=[1, 2, 3, 5])
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def load_stream(path: str | Path) -> tuple[Any, PlantParams]:
+    """A recorded run as a trigger Stream, with the physics parameters stored in the bag."""
+    from psmeid_ros.bag.reader import read_run
+
+    run = read_run(path)
+    mapping = run.params_mapping()
+    params = (
+        PlantParams.from_mapping(mapping, source=f"{path} metadata", check_stability=False)
+        if mapping
+        else PlantParams()
+    )
+    period = params.sample_period
+    rel = run.releases[0] if run.releases else None
+    stream = stream_from_arrays(
+        {
+            "sample_index": run.sample_index,
+            "wave_force": run.wave_force,
+            "tip_acceleration": run.tip_acceleration,
+        },
+        period,
+        recorded_detection=None if rel is None else rel.detection_sample,
+        recorded_release=None if rel is None else rel.answers_sample,
+        onset_level=5.0 * params.sensor_noise_force,
+    )
+    return stream, params
+
+
+def trigger_params_for(args: argparse.Namespace, plant: PlantParams) -> TriggerParams:
+    """Trigger configuration: file section, then command-line flags; delay from the physics."""
+    values: dict[str, Any] = {}
+    path = args.params or (DEFAULT_PARAMS if DEFAULT_PARAMS.is_file() else None)
+    if path is not None:
+        section = node_values(load_param_file(path), TRIGGER_NODE)
+        values.update({k: v for k, v in section.items() if k in _TRIGGER_KEYS})
+    for key in _TRIGGER_KEYS:
+        if getattr(args, key, None) is not None:
+            values[key] = getattr(args, key)
+    return TriggerParams.from_mapping(values, default_delay=plant.release_delay_samples)
+
+
+def run(args: argparse.Namespace) -> int:
+    stream, plant = load_stream(args.bag)
+    params = trigger_params_for(args, plant)
+    cases = [] if args.no_perturb else default_cases(stream, params, seed=args.seed)
+    report = run_cases(stream, params, cases)
+    out: dict[str, Any] = {"bag": str(args.bag), **report.as_dict()}
+    if args.sweep:
+        quiet = load_stream(args.quiet_bag)[0] if args.quiet_bag else None
+        thresholds = args.thresholds or [params.threshold * f for f in (0.25, 0.5, 1, 2, 5, 10)]
+        if any(t <= 0 for t in thresholds):
+            raise ParameterError("thresholds", thresholds, "positive numbers")
+        out["sweep"] = margin_sweep(stream, quiet, params, thresholds, args.debounces)
+    if args.json:
+        print(json.dumps(out, indent=2))
+    else:
+        print(f"bag: {args.bag}")
+        print(format_report(report))
+        if args.sweep:
+            sw = out["sweep"]
+            print(
+                f"\nmargin ({sw['signal']}): "
+                f"largest no-slam level {sw['largest_no_slam_level']:.4g},"
+                f" slam peak {sw['slam_peak_level']:.4g} (ratio {sw['margin_ratio']:.3g})"
+            )
+            print(
+                f"{'threshold':>10} {'debounce':>8} {'detect':>7} {'release':>7} {'lag':>4}"
+                f" {'false on quiet':>14}"
+            )
+            for r in sw["grid"]:
+
+                def f(x: Any) -> str:
+                    return "-" if x is None else str(x)
+
+                print(
+                    f"{r['threshold']:>10.4g} {r['debounce']:>8} {f(r['detection_sample']):>7}"
+                    f" {f(r['release_sample']):>7} {f(r['lag_samples']):>4}"
+                    f" {f(r['false_release_on_quiet']):>14}"
+                )
+    return 0 if report.passed else 1
