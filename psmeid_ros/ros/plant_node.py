@@ -38,6 +38,7 @@ from rclpy.context import Context
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
+from psmeid_ros.bag.cdr import pack_clock, pack_plant_sample, status_index_state
 from psmeid_ros.config import PLANT_NODE, split_physics
 from psmeid_ros.model.beam import modal_reduction
 from psmeid_ros.model.params import PlantParams
@@ -106,12 +107,10 @@ class PlantNode(Node):
         self._since = time.monotonic()
         self._t_start = 0.0
         self._t_paced0 = 0.0
-        self._msg = PlantSample()
-        self._clock_msg = Clock()
         self._pub = self.create_publisher(PlantSample, SAMPLE.name, publisher_qos(SAMPLE))
         self._clock_pub = self.create_publisher(Clock, CLOCK.name, publisher_qos(CLOCK))
         self.create_subscription(
-            TriggerStatus, STATUS.name, self._on_status, subscriber_qos(STATUS)
+            TriggerStatus, STATUS.name, self._on_status, subscriber_qos(STATUS), raw=True
         )
         self.create_subscription(
             ReleaseCommand, RELEASE.name, self._on_release, subscriber_qos(RELEASE)
@@ -159,35 +158,35 @@ class PlantNode(Node):
 
     # --------------------------------------------------------------- messages
     def _publish(self, out: SampleOutput, state: int) -> None:
-        k = self._k
-        ns = k * self._period_ns
-        m = self._msg
-        stamp = m.header.stamp
-        stamp.sec, stamp.nanosec = divmod(ns, 1_000_000_000)
-        m.sample_index = k
-        m.tip_displacement = out.tip_displacement
-        m.tip_velocity = out.tip_velocity
-        m.tip_acceleration = out.tip_acceleration
-        m.wave_force = out.wave_force
-        m.damper_force = out.damper_force
-        m.spring_force = out.spring_force
-        m.damper_velocity = out.damper_velocity
-        m.switch_released = out.switch_released
-        m.local_error = out.local_error
-        m.plant_state = state
+        ns = self._k * self._period_ns
         self._have_status = False
         self._since = time.monotonic()
-        self._pub.publish(m)
-        self._clock_msg.clock = stamp
-        self._clock_pub.publish(self._clock_msg)
+        self._pub.publish(
+            pack_plant_sample(
+                ns,
+                self._k,
+                out.tip_displacement,
+                out.tip_velocity,
+                out.tip_acceleration,
+                out.wave_force,
+                out.damper_force,
+                out.spring_force,
+                out.damper_velocity,
+                out.switch_released,
+                out.local_error,
+                state,
+            )
+        )
+        self._clock_pub.publish(pack_clock(ns))
         self.samples_published += 1
 
-    def _on_status(self, msg: TriggerStatus) -> None:
+    def _on_status(self, data: bytes) -> None:
         self.status_received += 1
-        if not self._running or msg.sample_index != self._k:
+        k, state = status_index_state(data)
+        if not self._running or k != self._k:
             return
         self._have_status = True
-        self._trigger_state = msg.state
+        self._trigger_state = state
         if self._lockstep:
             self._try_advance()
 

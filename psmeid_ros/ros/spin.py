@@ -167,8 +167,9 @@ def run_nodes(
         for node in nodes:
             ex.add_node(node)  # type: ignore[arg-type]
         try:
-            while stop.signum is None and not all(n.done for n in nodes) and context.ok():
-                ex.spin_once(timeout_sec=SPIN_TIMEOUT_S)
+            spin_once = ex.spin_once
+            while stop.signum is None and not all(n.done for n in nodes):
+                spin_once(timeout_sec=SPIN_TIMEOUT_S)
         except PsmeidError as exc:
             print(f"{prog}: error: {exc}", file=sys.stderr)
             code = EXIT_USAGE

@@ -28,6 +28,7 @@ from rclpy.parameter import Parameter
 from rclpy.subscription import Subscription
 from rclpy.timer import Timer
 
+from psmeid_ros.bag.cdr import pack_trigger_status, unpack_plant_sample
 from psmeid_ros.config import TRIGGER_NODE, split_physics
 from psmeid_ros.errors import ParameterError
 from psmeid_ros.model.params import PlantParams
@@ -79,7 +80,6 @@ class TriggerNode(Node):
         self.exit_code = EXIT_OK
         self.samples_received = 0
         self.releases_sent = 0
-        self._status = TriggerStatus()
         self._release_pub = self.create_publisher(
             ReleaseCommand, RELEASE.name, publisher_qos(RELEASE)
         )
@@ -101,19 +101,19 @@ class TriggerNode(Node):
         ):
             self._wait_timer.cancel()
             self._sub = self.create_subscription(
-                PlantSample, SAMPLE.name, self._on_sample, subscriber_qos(SAMPLE)
+                PlantSample, SAMPLE.name, self._on_sample, subscriber_qos(SAMPLE), raw=True
             )
 
-    def _on_sample(self, msg: PlantSample) -> None:
+    def _on_sample(self, data: bytes) -> None:
         if self.done:
             return
         self.samples_received += 1
-        k = msg.sample_index
+        stamp, k, _, _, acc, wave, _, _, _, _, _, plant_state = unpack_plant_sample(data)
         core = self.core
-        action = core.step(k, msg.wave_force if self._wave else msg.tip_acceleration)
+        action = core.step(k, wave if self._wave else acc)
         if action == ACTION_RELEASE:
             cmd = ReleaseCommand()
-            cmd.header.stamp = msg.header.stamp
+            cmd.header.stamp.sec, cmd.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
             cmd.answers_sample = k
             cmd.detection_sample = core.k_det
             sec, nsec = divmod(core.k_det * self._period_ns, 1_000_000_000)
@@ -126,16 +126,12 @@ class TriggerNode(Node):
             self.get_logger().info(
                 f"slam detected at sample {core.k_det}; release command at sample {k}"
             )
-        s = self._status
-        s.header.stamp = msg.header.stamp
-        s.sample_index = k
-        s.state = core.state
-        s.detector_value = core.value
-        s.debounce_count = core.count
-        s.delay_remaining = core.delay_remaining
-        s.faults = core.faults
-        self._status_pub.publish(s)
-        if msg.plant_state != PlantSample.STATE_RUNNING and self._done_at is None:
+        self._status_pub.publish(
+            pack_trigger_status(
+                stamp, k, core.state, core.value, core.count, core.delay_remaining, core.faults
+            )
+        )
+        if plant_state != PlantSample.STATE_RUNNING and self._done_at is None:
             # stay up a little so that the reliable writers can repeat what was lost
             self._done_at = time.monotonic() + END_LINGER_S
             self._end_timer = self.create_timer(0.02, self._on_end_timer, clock=self._steady)

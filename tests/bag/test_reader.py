@@ -16,7 +16,17 @@ from mcap.reader import NonSeekingReader
 
 from psmeid_ros.analysis.summary import summarize
 from psmeid_ros.bag import BagWriter, make_qos, read_run
-from psmeid_ros.bag.cdr import header_u64, plant_sample_index_state, stamp_ns
+from psmeid_ros.bag.cdr import (
+    header_u64,
+    pack_clock,
+    pack_plant_sample,
+    pack_trigger_status,
+    plant_sample_index_state,
+    stamp_ns,
+    status_index_state,
+    unpack_plant_sample,
+)
+from psmeid_ros.bag.types import suite_typestore
 from psmeid_ros.errors import BagError
 from psmeid_ros.model.params import PlantParams
 from psmeid_ros.model.simulate import simulate
@@ -132,6 +142,46 @@ def test_cdr_fields_without_decoding(little: bool, frame_id: str) -> None:
         stamp_ns(data[:6])
     with pytest.raises(BagError):
         plant_sample_index_state(data[:30])
+
+
+def test_packed_messages_decode_with_rosbags() -> None:
+    ts = suite_typestore()
+    values = (0.1, -0.2, 94.5, 67.75, 41.0, 15.5, 2.8, True, 5.8e-9, 1)
+    raw = pack_plant_sample(1_230_000_000 + 45, 123, *values)
+    msg = ts.deserialize_cdr(raw, PS)
+    assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (1, 230_000_045)
+    assert msg.header.frame_id == "" and msg.sample_index == 123
+    got = (
+        msg.tip_displacement,
+        msg.tip_velocity,
+        msg.tip_acceleration,
+        msg.wave_force,
+        msg.damper_force,
+        msg.spring_force,
+        msg.damper_velocity,
+        msg.switch_released,
+        msg.local_error,
+        msg.plant_state,
+    )
+    assert got == values
+    assert raw == cdr(msg)  # rosbags writes the same bytes (zero padding)
+    assert unpack_plant_sample(raw) == (1_230_000_045, 123, *values)
+    status = pack_trigger_status(70_000, 7, 2, 3.5, 2, 0, 4)
+    smsg = ts.deserialize_cdr(status, TSTAT)
+    assert (smsg.sample_index, smsg.state, smsg.detector_value) == (7, 2, 3.5)
+    assert (smsg.debounce_count, smsg.delay_remaining, smsg.faults) == (2, 0, 4)
+    assert status == cdr(smsg) and status_index_state(status) == (7, 2)
+    assert ts.deserialize_cdr(pack_clock(3 * 10**9 + 1), "rosgraph_msgs/msg/Clock").clock.sec == 3
+
+
+@pytest.mark.parametrize("little", [True, False])
+def test_unpack_any_frame_id_and_byte_order(little: bool) -> None:
+    msg = plant_sample(99, period_ns=10_000, released=True, state=2, frame_id="hull_frame")
+    fields = unpack_plant_sample(cdr(msg, little_endian=little))
+    assert fields[:2] == (990_000, 99) and fields[4] == -99.0 and fields[9] is True
+    assert fields[11] == 2
+    status = cdr(trigger_status(41, 1), little_endian=little)
+    assert status_index_state(status) == (41, 1)
 
 
 def test_killed_writer_loses_at_most_its_open_chunk(tmp_path: Path) -> None:

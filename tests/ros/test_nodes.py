@@ -114,6 +114,7 @@ def test_rclpy_and_rosbags_serialize_identically() -> None:
     from psmeid_msgs.msg import PlantSample
     from rclpy.serialization import deserialize_message, serialize_message
 
+    from psmeid_ros.bag.cdr import pack_plant_sample
     from psmeid_ros.bag.types import suite_typestore
 
     msg = PlantSample()
@@ -134,3 +135,10 @@ def test_rclpy_and_rosbags_serialize_identically() -> None:
     # same layout and length; only alignment padding may differ (rclpy leaves it unset)
     assert len(again) == len(raw)
     assert deserialize_message(again, PlantSample) == msg
+    # the plant's packed bytes are what rclpy decodes to the same message
+    packed = pack_plant_sample(
+        1_000_230_000, 123, 0.0, 0.0, -94.64, 67.79, 0.0, 0.0, 0.0, True, 5.8e-9, 1
+    )
+    msg.header.frame_id = ""
+    assert deserialize_message(packed, PlantSample) == msg
+    assert len(packed) == len(serialize_message(msg))

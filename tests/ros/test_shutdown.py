@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from psmeid_ros.bag import read_run, verify_crcs
+from psmeid_ros.errors import BagError
 from tests.ros.conftest import PARAMS, Node, domain_processes, wait_until
 
 BASE = ["--params-file", str(PARAMS)]
@@ -64,8 +65,13 @@ def test_nodes_exit_within_bound_and_bag_stays_readable(
             pytest.fail(f"{n.name} did not exit within {EXIT_BOUND_S} s of {signum!r}")
         assert code == 0, (n.name, n.stderr)
         assert "Traceback" not in n.stderr
-    run = read_run(bag)
-    assert verify_crcs(bag) == sum(run.topic_counts.values())
+    logs = "\n".join(f"--- {n.name}\n{n.stderr}" for n in nodes)
+    try:
+        run = read_run(bag)
+    except BagError as exc:  # keep the evidence
+        meta = (bag / "metadata.yaml").read_text() if (bag / "metadata.yaml").is_file() else "-"
+        pytest.fail(f"{exc}\n{logs}\n--- metadata.yaml\n{meta}")
+    assert verify_crcs(bag) == sum(run.topic_counts.values()), logs
     assert run.n_samples > 0
     np.testing.assert_array_equal(run.sample_index, np.arange(run.n_samples))
     assert not run.complete  # cut short, and says so
