@@ -49,6 +49,7 @@ __all__ = [
     "STOP_GRACE_S",
     "LaunchPlan",
     "LaunchResult",
+    "command_lines",
     "launch",
     "ros_value",
     "route_overrides",
@@ -156,6 +157,10 @@ class LaunchPlan:
         """
         if self.discovery not in DISCOVERY_RANGES:
             raise ParameterError("--discovery", self.discovery, ", ".join(DISCOVERY_RANGES))
+        if self.discovery == "off" and not self.in_process:
+            raise ParameterError(
+                "--discovery", "off", "localhost, subnet or system (off needs --in-process)"
+            )
         sections = load_param_file(self.params_file) if self.params_file is not None else {}
         for node in NODE_MODULES:
             _, from_file = split_physics(node_values(sections, node), node)
@@ -424,6 +429,11 @@ def command_lines(plan: LaunchPlan) -> Sequence[str]:
     import shlex
 
     env = " ".join(f"{k}={v}" for k, v in plan.environment().items())
+    if plan.in_process:
+        return [
+            f"(in-process) {n}: " + " ".join(shlex.quote(a) for a in plan.node_args(n))
+            for n in NODE_MODULES
+        ]
     return [
         f"{env} {shlex.quote(sys.executable)} -m {m} "
         + " ".join(shlex.quote(a) for a in plan.node_args(n))

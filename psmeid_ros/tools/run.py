@@ -26,6 +26,7 @@ from psmeid_ros.ros.launch import (
     DISCOVERY_RANGES,
     LaunchPlan,
     LaunchResult,
+    command_lines,
     launch,
     route_overrides,
 )
@@ -70,6 +71,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--damper", choices=DAMPER_TYPES, default=None, help="damper type")
     parser.add_argument("--out", required=True, metavar="BAG", help="bag directory to create")
     parser.add_argument("--overwrite", action="store_true", help="replace an existing bag")
+    parser.add_argument(
+        "--dry-run", action="store_true", help="print the node command lines, start nothing"
+    )
 
 
 @dataclass
@@ -219,6 +223,9 @@ def run(args: argparse.Namespace) -> int:
     if bag.exists() and not args.overwrite and (not bag.is_dir() or any(bag.iterdir())):
         raise PsmeidError(f"bag '{bag}' already exists (use --overwrite to replace it)")
     params, plan = plan_from_args(args, bag=bag, damper=args.damper, overwrite=args.overwrite)
+    if args.dry_run:
+        print("\n".join(command_lines(plan)))
+        return 0
     record = execute(params, plan, verbose=args.verbose)
     if record.launch.interrupted:
         print(f"psmeid: interrupted; bag closed at {plan.bag}", file=sys.stderr)
