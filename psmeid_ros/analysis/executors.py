@@ -106,7 +106,10 @@ def stability_limits(params_list: Sequence[PlantParams]) -> list[float]:
         mags = np.abs(lams)
         keep = mags > 1e-6 * mags.max(axis=1, keepdims=True)
         radii = np.full(lams.shape, np.inf)
-        radii[keep] = _radii(np.angle(lams[keep])) / mags[keep]
+        # one radius per distinct direction (_radii treats every direction on its own;
+        # configurations the swept key does not enter repeat their eigenvalues exactly)
+        angles, where = np.unique(np.angle(lams[keep]), return_inverse=True)
+        radii[keep] = _radii(angles)[where] / mags[keep]
         for j, h in zip(rows, radii.min(axis=1).tolist(), strict=True):
             out[owner[j]] = min(out[owner[j]], h)
     return out
