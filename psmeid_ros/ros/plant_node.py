@@ -227,16 +227,15 @@ class PlantNode(Node):
             )
         )
 
-    def _step(self, state: int = _RUNNING) -> None:
+    def _step(self) -> None:
+        """Apply a pending release, integrate one sample period, publish the sample."""
         if self._k >= self._n:
             self._finish()
             return
         self._apply_release()
         out = self._stepper.advance_sample()
         self._k += 1
-        if self._k == self._n and state == _RUNNING:
-            state = _FINISHED
-        self._publish(out, state)
+        self._publish(out, _FINISHED if self._k == self._n else _RUNNING)
 
     def _on_tick(self) -> None:
         now = time.monotonic()

@@ -77,14 +77,19 @@ def test_nodes_exit_within_bound_and_bag_stays_readable(
     assert not run.complete  # cut short, and says so
 
 
-def test_launcher_stops_its_nodes_on_sigterm(ros_env: dict[str, str], tmp_path: Path) -> None:
+@pytest.mark.parametrize("in_process", [False, True], ids=["processes", "in-process"])
+def test_launcher_stops_its_nodes_on_sigterm(
+    ros_env: dict[str, str], tmp_path: Path, in_process: bool
+) -> None:
     bag = tmp_path / "launched"
     cmd = [sys.executable, "-m", "psmeid_ros.cli", "run", "--params", str(PARAMS)]
     cmd += ["--out", str(bag), "--mode", "paced", "--real-time-factor", "0.002"]
+    cmd += ["--in-process"] if in_process else []
     proc = subprocess.Popen(cmd, env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     try:
         wait_until(_bag_has_data(bag), 60, "the logger's first chunk on disk")
-        assert len(domain_processes(ros_env["ROS_DOMAIN_ID"])) >= 4  # launcher + 3 nodes
+        # the launcher, plus three node processes unless in-process
+        assert len(domain_processes(ros_env["ROS_DOMAIN_ID"])) == (1 if in_process else 4)
         proc.send_signal(signal.SIGTERM)
         _, err = proc.communicate(timeout=EXIT_BOUND_S + 1.0)
     finally:
