@@ -79,6 +79,8 @@ def test_mixed_shapes_slam_free_and_measured_force():
         r(BASE, t_end=2e-3, damper="none"),  # another sample count
         r(BASE, F_w="measured"),  # resolved by a batched no-damper run first
         r(BASE, E=150e9, rho=7800.0),  # another beam
+        r(BASE, zeta=0.05, c_cw=5.0, c_d=1.0, k_d=50.0, damper_gravity=True),  # all terms
+        r(BASE, sample_rate=1e4),  # 100 steps per sample
         r(BASE, wave_gap=1e-4),  # release delay counted from the (later) slam onset
         r(BASE, wave_gap=2.5e-4, damper="pmeid"),
     ]
