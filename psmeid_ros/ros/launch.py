@@ -12,6 +12,7 @@ outlives it. Importing this module does not import rclpy.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -19,7 +20,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import FrameType
@@ -51,6 +52,7 @@ __all__ = [
     "LaunchResult",
     "command_lines",
     "launch",
+    "private_domain",
     "ros_value",
     "route_overrides",
 ]
@@ -422,6 +424,26 @@ def _remove_empty_bag(path: Path) -> None:
         for f in files:
             f.unlink()
         path.rmdir()
+
+
+@contextlib.contextmanager
+def private_domain() -> Iterator[int]:
+    """Reserve a ROS_DOMAIN_ID no other process on this host uses, for the block.
+
+    Uses ``rmw_test_fixture_implementation.RMWTestIsolator`` (part of the ROS wheels the
+    suite installs), which picks a free domain and holds it until the block ends.
+    """
+    from rmw_test_fixture_implementation import RMWTestIsolator
+
+    saved = os.environ.get("ROS_DOMAIN_ID")
+    try:
+        with RMWTestIsolator():
+            yield int(os.environ["ROS_DOMAIN_ID"])
+    finally:
+        if saved is None:
+            os.environ.pop("ROS_DOMAIN_ID", None)
+        else:
+            os.environ["ROS_DOMAIN_ID"] = saved
 
 
 def command_lines(plan: LaunchPlan) -> Sequence[str]:

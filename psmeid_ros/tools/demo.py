@@ -34,7 +34,7 @@ __all__ = ["add_arguments", "offline_deviation", "run"]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    add_suite_arguments(parser)
+    add_suite_arguments(parser, default_domain="auto")
     parser.add_argument("--out", default="results/demo", help="output directory")
     parser.add_argument("--no-plot", action="store_true", help="skip the PNG")
 
@@ -61,7 +61,7 @@ def run(args: argparse.Namespace) -> int:
         if not args.json:
             how = "one process" if args.in_process else "three processes"
             print(f"running {damper} through the suite ({how}) ...", file=sys.stderr, flush=True)
-        record = execute(params, plan, verbose=args.verbose)
+        record = execute(params, plan, verbose=args.verbose, domain=args.domain_id)
         if record.launch.interrupted:
             print("psmeid: interrupted", file=sys.stderr)
             return EXIT_INTERRUPTED

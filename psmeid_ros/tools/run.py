@@ -28,6 +28,7 @@ from psmeid_ros.ros.launch import (
     LaunchResult,
     command_lines,
     launch,
+    private_domain,
     route_overrides,
 )
 from psmeid_ros.ros.settings import MODES
@@ -39,7 +40,19 @@ EXIT_FAULT = 3
 EXIT_INTERRUPTED = 130
 
 
-def add_suite_arguments(parser: argparse.ArgumentParser) -> None:
+def _domain_id(text: str) -> int | str:
+    if text in ("auto", "env"):
+        return text
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"'{text}' is not a number, 'auto' or 'env'") from None
+    if not 0 <= value <= 232:
+        raise argparse.ArgumentTypeError(f"{value} is outside [0, 232]")
+    return value
+
+
+def add_suite_arguments(parser: argparse.ArgumentParser, *, default_domain: str = "env") -> None:
     """Options shared by ``psmeid run`` and ``psmeid demo``."""
     add_param_arguments(parser)
     parser.add_argument(
@@ -59,7 +72,12 @@ def add_suite_arguments(parser: argparse.ArgumentParser) -> None:
         "the run to other hosts, 'system' keeps the environment's)",
     )
     parser.add_argument(
-        "--domain-id", type=int, default=None, help="ROS_DOMAIN_ID (default: inherit)"
+        "--domain-id",
+        type=_domain_id,
+        default=default_domain,
+        metavar="ID|auto|env",
+        help="ROS_DOMAIN_ID of the run: a number, 'auto' (a free one, reserved for the run) "
+        f"or 'env' (the environment's) (default: {default_domain})",
     )
     parser.add_argument("--timeout", type=float, default=600.0, help="wall-time bound of a run, s")
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
@@ -129,7 +147,7 @@ def plan_from_args(
         nodes=nodes,
         in_process=args.in_process,
         discovery=args.discovery,
-        domain_id=args.domain_id,
+        domain_id=args.domain_id if isinstance(args.domain_id, int) else None,
         timeout_s=args.timeout,
         log_level="warn" if args.in_process and not args.verbose else None,
     )
@@ -137,9 +155,17 @@ def plan_from_args(
     return params, plan
 
 
-def execute(params: PlantParams, plan: LaunchPlan, *, verbose: bool = False) -> RunRecord:
-    """Launch one run and read its bag back (CRCs checked)."""
-    result = launch(plan)
+def execute(
+    params: PlantParams, plan: LaunchPlan, *, verbose: bool = False, domain: object = "env"
+) -> RunRecord:
+    """Launch one run and read its bag back (CRCs checked); ``domain='auto'`` reserves a
+    free ROS_DOMAIN_ID for the run."""
+    if domain == "auto":
+        with private_domain() as domain_id:
+            plan.domain_id = domain_id
+            result = launch(plan)
+    else:
+        result = launch(plan)
     if verbose:
         for name, text in result.logs.items():
             for line in text.splitlines():
@@ -226,7 +252,7 @@ def run(args: argparse.Namespace) -> int:
     if args.dry_run:
         print("\n".join(command_lines(plan)))
         return 0
-    record = execute(params, plan, verbose=args.verbose)
+    record = execute(params, plan, verbose=args.verbose, domain=args.domain_id)
     if record.launch.interrupted:
         print(f"psmeid: interrupted; bag closed at {plan.bag}", file=sys.stderr)
         return EXIT_INTERRUPTED
