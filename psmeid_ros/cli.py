@@ -24,6 +24,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "sweep": ("sweep", "sweep one parameter for PMEID / PSMEID: acceleration ratio CSV + PNG"),
     "trigger-test": ("trigger_test", "run the pure trigger core against a recorded bag"),
     "compare": ("compare", "peak table and overlay PNG of recorded bags"),
+    "replay": ("replay", "publish a recorded bag on the ROS graph with its timing and /clock"),
     "reference-bags": ("reference_bags", "record the reference bags in bags/ with the suite"),
 }
 

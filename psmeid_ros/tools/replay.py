@@ -1,0 +1,226 @@
+"""``psmeid replay <bag>``: publish a recorded bag on the ROS graph with its timing.
+
+The stored CDR bytes go out untouched on their recorded topics (types from the bag's
+schemas, QoS as recorded), message i at ``(log_time_i - log_time_0) / rate`` after the
+first, and ``/clock`` from the bag (``--clock``) so that nodes started with
+``use_sim_time:=true`` run on the bag's time. ``--topics`` plays a subset; ``/clock`` is
+not filtered by it (use ``--clock off``). ``--loop`` plays the bag again and again until
+SIGINT/SIGTERM.
+
+Exit status: 0 played (or stopped by a signal); 2 unusable input — missing file, not a
+ROS 2 (profile ``ros2``) MCAP, a topic or message type that cannot be replayed, or a
+damaged file (whatever could be read is played first, then the damage is reported); 3 no
+subscriber appeared within ``--wait-timeout``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import sys
+from types import FrameType
+from typing import Any
+
+from psmeid_ros.bag.playback import BagPlayback
+from psmeid_ros.errors import BagError, ParameterError
+from psmeid_ros.ros.topics import CLOCK
+
+__all__ = ["DEFAULT_DELAY_S", "add_arguments", "run"]
+
+#: Discovery time before the first message when not waiting for subscribers, s (wall).
+DEFAULT_DELAY_S = 0.5
+EXIT_NO_SUBSCRIBERS = 3
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("bag", help="rosbag2 directory (metadata.yaml + .mcap) or .mcap file")
+    parser.add_argument(
+        "--rate", type=float, default=1.0, help="bag seconds per wall second (default 1)"
+    )
+    parser.add_argument(
+        "--topics", nargs="+", default=None, metavar="TOPIC", help="play only these topics"
+    )
+    parser.add_argument("--loop", action="store_true", help="play again until SIGINT/SIGTERM")
+    parser.add_argument(
+        "--domain-id", type=int, default=None, help="ROS_DOMAIN_ID (default: inherit)"
+    )
+    parser.add_argument(
+        "--clock",
+        choices=("auto", "recorded", "log", "off"),
+        default="auto",
+        help="/clock: the bag's own messages (recorded), one per log time (log), none (off); "
+        "auto = recorded if the bag has /clock, else log",
+    )
+    parser.add_argument(
+        "--wait-for-subscribers",
+        type=int,
+        default=0,
+        metavar="N",
+        help="before the first message, wait until every replayed topic but /clock has N "
+        "subscriptions",
+    )
+    parser.add_argument(
+        "--wait-timeout", type=float, default=30.0, help="bound of that wait, s (default 30)"
+    )
+    parser.add_argument(
+        "--delay",
+        type=float,
+        default=None,
+        help=f"wall time before the first message, s (default {DEFAULT_DELAY_S:g} for "
+        "discovery, 0 with --wait-for-subscribers)",
+    )
+    parser.add_argument("--json", action="store_true", help="print the result as JSON")
+
+
+def _check(args: argparse.Namespace) -> None:
+    if not 0 < args.rate <= 1e6:
+        raise ParameterError("--rate", args.rate, "a number in (0, 1e6]")
+    if args.domain_id is not None and not 0 <= args.domain_id <= 232:
+        raise ParameterError("--domain-id", args.domain_id, "an integer in [0, 232]")
+    if not 0 <= args.wait_for_subscribers <= 1000:
+        raise ParameterError(
+            "--wait-for-subscribers", args.wait_for_subscribers, "an integer in [0, 1000]"
+        )
+    if not 0 < args.wait_timeout <= 3600:
+        raise ParameterError("--wait-timeout", args.wait_timeout, "a number in (0, 3600]")
+    if args.delay is not None and not 0 <= args.delay <= 3600:
+        raise ParameterError("--delay", args.delay, "a number in [0, 3600]")
+
+
+class _Stop:
+    def __init__(self) -> None:
+        self.signum: int | None = None
+
+    def __call__(self, signum: int, frame: FrameType | None) -> None:
+        self.signum = signum
+
+    def __bool__(self) -> bool:
+        return self.signum is not None
+
+
+def open_playback(args: argparse.Namespace) -> tuple[BagPlayback, str]:
+    """The bag with the topic selection and the resolved clock mode."""
+    from psmeid_ros.ros.replay import clock_mode_for
+
+    pb = BagPlayback(args.bag)
+    clock = clock_mode_for(args.clock, pb)
+    topics = args.topics
+    if topics is not None:
+        topics = list(dict.fromkeys(t for t in topics if t != CLOCK.name))
+    if clock != "recorded" and topics is None:
+        topics = [t for t in pb.topics if t != CLOCK.name]
+    if clock == "recorded" and topics is not None:
+        topics.append(CLOCK.name)
+    pb.select(topics)
+    return pb, clock
+
+
+def run(args: argparse.Namespace) -> int:
+    _check(args)
+    pb, clock = open_playback(args)  # BagError before ROS starts: missing, profile, topics
+    if pb.note:
+        print(f"psmeid: warning: {pb.note}", file=sys.stderr)
+
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.signals import SignalHandlerOptions
+
+    from psmeid_ros.ros.replay import Replayer
+
+    stop = _Stop()
+    previous = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    context = Context()
+    replayer: Replayer | None = None
+    try:
+        rclpy.init(
+            args=[],
+            context=context,
+            domain_id=args.domain_id,
+            signal_handler_options=SignalHandlerOptions.NO,
+        )
+        replayer = Replayer(pb, context=context, rate=args.rate, clock=clock)
+        for topic, (bag_hash, here) in replayer.stats.type_hash_mismatch.items():
+            print(
+                f"psmeid: warning: topic '{topic}': the bag's type hash {bag_hash} differs "
+                f"from the installed type's {here}; subscribers may misread it",
+                file=sys.stderr,
+            )
+        if args.wait_for_subscribers > 0:
+            short = replayer.wait_for_subscribers(
+                args.wait_for_subscribers, args.wait_timeout, lambda: bool(stop)
+            )
+            if short and not stop:
+                print(
+                    f"psmeid: error: no {args.wait_for_subscribers} subscription(s) on "
+                    f"{', '.join(short)} within --wait-timeout {args.wait_timeout:g} s",
+                    file=sys.stderr,
+                )
+                return EXIT_NO_SUBSCRIBERS
+        delay = args.delay
+        if delay is None:
+            delay = 0.0 if args.wait_for_subscribers > 0 else DEFAULT_DELAY_S
+        if delay > 0 and not stop:
+            replayer.pause(delay, lambda: bool(stop))
+        damage: str | None = None
+        while not stop:
+            replayer.play_once(lambda: bool(stop))
+            damage = pb.damage()
+            if damage is not None or not args.loop:
+                break
+        replayer.finish()
+        stats = replayer.stats
+        result = _result(args, pb, clock, stats, damage, stop.signum)
+        if args.json:
+            print(json.dumps(result, indent=2))
+        else:
+            print(_text(result))
+        if damage is not None:
+            raise BagError(damage)
+        return 0
+    finally:
+        if replayer is not None:
+            replayer.destroy()
+        if context.ok():
+            rclpy.shutdown(context=context)
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+
+
+def _result(
+    args: argparse.Namespace,
+    pb: BagPlayback,
+    clock: str,
+    stats: Any,
+    damage: str | None,
+    signum: int | None,
+) -> dict[str, Any]:
+    return {
+        "bag": str(args.bag),
+        "mcap": str(pb.mcap_path),
+        "rate": args.rate,
+        "clock": clock,
+        "loops": stats.loops,
+        "published": dict(stats.published),
+        "messages_published": stats.total,
+        "bag_span_s": stats.bag_span_ns * 1e-9,
+        "wall_time_s": stats.wall_time_s,
+        "stopped_by_signal": None if signum is None else signal.Signals(signum).name,
+        "unacknowledged_topics": list(stats.unacked),
+        "damage": damage,
+    }
+
+
+def _text(r: dict[str, Any]) -> str:
+    per = ", ".join(f"{t} {n}" for t, n in r["published"].items()) or "nothing"
+    loops = f", {r['loops']} loops" if r["loops"] != 1 else ""
+    line = (
+        f"replayed {r['bag']} at rate {r['rate']:g} (clock: {r['clock']}): "
+        f"{r['messages_published']} messages ({per}) over {r['bag_span_s'] * 1e3:.3f} ms of "
+        f"bag time in {r['wall_time_s']:.3f} s{loops}"
+    )
+    if r["stopped_by_signal"]:
+        line += f"; stopped by {r['stopped_by_signal']}"
+    if r["unacknowledged_topics"]:
+        line += f"; not acknowledged by every subscriber: {', '.join(r['unacknowledged_topics'])}"
+    return line
