@@ -43,6 +43,7 @@ from psmeid_ros.config import PLANT_NODE, split_physics
 from psmeid_ros.model.beam import modal_reduction
 from psmeid_ros.model.params import PlantParams
 from psmeid_ros.model.plant import Plant
+from psmeid_ros.model.sensor import SensorModel
 from psmeid_ros.model.simulate import resolve_params
 from psmeid_ros.model.stepper import SampleOutput, Stepper
 from psmeid_ros.ros.qos import publisher_qos, subscriber_qos
@@ -88,6 +89,7 @@ class PlantNode(Node):
         )
         self.params = resolve_params(params, modes)
         self._stepper = Stepper(Plant(self.params, modes), fast=True)
+        self._sensor = SensorModel(self.params)  # seeded noise on what the sensors report
         self._n = self.params.n_samples
         self._period_ns = self.params.sample_period_ns
         self.done = False
@@ -158,6 +160,7 @@ class PlantNode(Node):
 
     # --------------------------------------------------------------- messages
     def _publish(self, out: SampleOutput, state: int) -> None:
+        out = self._sensor.apply(self._k, out)
         ns = self._k * self._period_ns
         self._have_status = False
         self._since = time.monotonic()
