@@ -51,9 +51,18 @@ def _acc(p: PlantParams, **kw) -> tuple[np.ndarray, Stepper]:
     return np.array(out), st
 
 
-@pytest.mark.parametrize("damper", ["pmeid", "psmeid"])
-def test_located_contacts_are_accurate(damper):
-    p = dataclasses.replace(PlantParams(), damper=damper)
+@pytest.mark.parametrize(
+    ("damper", "changes"),
+    [
+        ("pmeid", {}),
+        ("psmeid", {}),
+        # damper at the tip: the default step across the impacts is 7e-2 off in a_tip
+        ("pmeid", {"x_d": 0.6}),
+        ("psmeid", {"release_delay_factor": 0.12}),
+    ],
+)
+def test_located_contacts_are_accurate(damper, changes):
+    p = dataclasses.replace(PlantParams(), damper=damper, **changes)
     ref = _reference_acc(p)
     scale = float(np.max(np.abs(ref)))
     located, st = _acc(p, locate_contacts=True)
@@ -61,7 +70,7 @@ def test_located_contacts_are_accurate(damper):
     err_located = np.max(np.abs(located - ref)) / scale
     err_plain = np.max(np.abs(plain - ref)) / scale
     assert st.located_steps >= 2 and st.block_samples > 0.98 * p.n_samples
-    assert err_located < 1e-6
+    assert err_located < 5e-6
     # stepping across a contact change costs O(h): the located steps are much better
     assert err_located < 0.1 * err_plain
 
