@@ -366,17 +366,6 @@ def c_run(dll: ctypes.CDLL, p: PlantParams, model: dict[str, Any]) -> dict[str, 
     }
 
 
-def stepper_run(p: PlantParams, *, locate_contacts: bool) -> dict[str, FloatArray]:
-    """A whole run through the library's Stepper (what simulate() does, minus its records)."""
-    st = Stepper(Plant(p), release_step=p.release_step, locate_contacts=locate_contacts)
-    outs = [st.output()]
-    outs += [st.advance_sample() for _ in range(p.n_samples)]
-    return {
-        name: np.array([getattr(o, name) for o in outs])
-        for name in ("tip_acceleration", "tip_velocity", "tip_displacement", "wave_force")
-    }
-
-
 def c_structured_inputs(p: PlantParams) -> dict[str, Any]:
     """Plant.rhs's coefficients for the hand-written C right-hand side."""
     plant = Plant(p)
@@ -470,8 +459,8 @@ def single_section(p: PlantParams, rounds: int, tmp: Path) -> dict[str, Any]:
 
     bench.add("library Stepper loop (maps built)", warm_loop)
     bench.add(
-        "library Stepper(locate_contacts=True), whole run",
-        lambda: stepper_run(p, locate_contacts=True),
+        "library simulate(locate_contacts=True)",
+        lambda: simulate(p, locate_contacts=True),
     )
     short = dataclasses.replace(p, t_end=1e-3, peak_window=(0.0, 1e-3))
     plain_steps = short.n_samples * short.steps_per_sample
@@ -502,10 +491,8 @@ def single_section(p: PlantParams, rounds: int, tmp: Path) -> dict[str, Any]:
         n = plain_steps if name.startswith("plain") else steps
         row: dict[str, Any] = _per_step(t, n)
         got = bench.result[name]
-        if name == "library simulate()":
+        if name.startswith("library simulate("):
             row["errors"] = errors(signals_of_result(got), ref)
-        elif "locate_contacts" in name:
-            row["errors"] = errors(got, ref)
         elif name.startswith("library Stepper"):
             row.update(
                 block_samples=got.block_samples,

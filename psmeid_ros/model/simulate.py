@@ -106,6 +106,7 @@ def simulate(
     fast: bool = True,
     modes: BeamModes | None = None,
     wave_contact: bool = True,
+    locate_contacts: bool = False,
 ) -> SimResult:
     """Integrate one run over [0, t_end].
 
@@ -118,6 +119,8 @@ def simulate(
         fast: use the exact affine fast path (False: plain stage-by-stage DP5).
         modes: precomputed beam modes (reused across runs of one beam).
         wave_contact: False gives the slam-free reference motion.
+        locate_contacts: cut steps at located contact changes (see
+            :class:`~psmeid_ros.model.stepper.Stepper`; not the plain DP5 at those steps).
     """
     modes = modes or _modes(params)
     params = resolve_params(params, modes)
@@ -126,7 +129,7 @@ def simulate(
     onset_pending = auto and params.wave_gap > 0.0
     rs = (None if onset_pending else params.release_step) if auto else release_step
     assert not isinstance(rs, str)
-    stepper = Stepper(plant, fast=fast, release_step=rs)
+    stepper = Stepper(plant, fast=fast, release_step=rs, locate_contacts=locate_contacts)
     n = params.n_samples + 1
     cols = np.empty((n, 7))
     released = np.zeros(n, dtype=bool)

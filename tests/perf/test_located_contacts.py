@@ -11,6 +11,7 @@ from scipy.integrate import solve_ivp
 from psmeid_ros.model import batch
 from psmeid_ros.model.params import PlantParams
 from psmeid_ros.model.plant import Plant
+from psmeid_ros.model.simulate import simulate
 from psmeid_ros.model.stepper import Stepper
 
 
@@ -87,3 +88,14 @@ def test_located_blocks_equal_located_single_steps_and_batch():
     for q, run in zip(points[1:], runs[1:], strict=True):
         single, _ = _acc(q, locate_contacts=True)
         assert np.max(np.abs(run.tip_acceleration - single)) <= 1e-10 * np.max(np.abs(single))
+
+
+def test_simulate_passes_locate_contacts_through():
+    p = dataclasses.replace(PlantParams(), t_end=2e-3, peak_window=(0.0, 2e-3), wave_gap=5e-5)
+    one = simulate(p, locate_contacts=True)
+    default = simulate(p)
+    (batched,) = batch.simulate_batch([p], locate_contacts=True)
+    assert one.release_step == batched.release_step == default.release_step is not None
+    scale = np.max(np.abs(one.tip_acceleration))
+    assert np.max(np.abs(batched.tip_acceleration - one.tip_acceleration)) <= 1e-10 * scale
+    assert np.max(np.abs(default.tip_acceleration - one.tip_acceleration)) > 1e-8 * scale
