@@ -337,7 +337,8 @@ def located_step(
     Within a contact configuration the plant is affine, so a DP5 step of any length tau is
     the polynomial ``sum_k g_k (tau Aa)^k`` applied to the augmented state, and so is every
     gap along it: the first tau at which a gap takes the wrong sign is found on that
-    polynomial (scan, then bisection to ~1e-13 h), the step is cut there, the contact
+    polynomial (a scan on ``_EVENT_GRID`` points, then Newton's method inside the bracket,
+    to ~1e-15 h), the step is cut there, the contact
     flipped, and the rest of the step integrated in the new configuration. Each piece is an
     exact DP5 step of its affine system (no discontinuity inside), so the O(h) error of
     stepping across a contact change goes away. At a zero gap the configuration follows
