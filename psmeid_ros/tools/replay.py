@@ -26,10 +26,14 @@ from psmeid_ros.bag.playback import BagPlayback
 from psmeid_ros.errors import BagError, ParameterError
 from psmeid_ros.ros.topics import CLOCK
 
-__all__ = ["DEFAULT_DELAY_S", "add_arguments", "run"]
+__all__ = ["DEFAULT_ACK_TIMEOUT_S", "DEFAULT_DELAY_S", "add_arguments", "run"]
 
 #: Discovery time before the first message when not waiting for subscribers, s (wall).
 DEFAULT_DELAY_S = 0.5
+#: Default bound of the wait for acknowledgements at the end, s (wall).
+DEFAULT_ACK_TIMEOUT_S = 5.0
+#: That bound after a signal, s.
+STOPPED_ACK_TIMEOUT_S = 0.5
 EXIT_NO_SUBSCRIBERS = 3
 
 
@@ -70,6 +74,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help=f"wall time before the first message, s (default {DEFAULT_DELAY_S:g} for "
         "discovery, 0 with --wait-for-subscribers)",
     )
+    parser.add_argument(
+        "--ack-timeout",
+        type=float,
+        default=DEFAULT_ACK_TIMEOUT_S,
+        help="at the end, wait up to this long until reliable subscribers acknowledged "
+        f"everything, s (default {DEFAULT_ACK_TIMEOUT_S:g}: Fast DDS acknowledges a burst on "
+        "its next heartbeat, up to ~3 s; 0: do not wait)",
+    )
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
 
 
@@ -86,6 +98,8 @@ def _check(args: argparse.Namespace) -> None:
         raise ParameterError("--wait-timeout", args.wait_timeout, "a number in (0, 3600]")
     if args.delay is not None and not 0 <= args.delay <= 3600:
         raise ParameterError("--delay", args.delay, "a number in [0, 3600]")
+    if not 0 <= args.ack_timeout <= 3600:
+        raise ParameterError("--ack-timeout", args.ack_timeout, "a number in [0, 3600]")
 
 
 class _Stop:
@@ -168,7 +182,9 @@ def run(args: argparse.Namespace) -> int:
             damage = pb.damage()
             if damage is not None or not args.loop:
                 break
-        replayer.finish()
+        ack = min(args.ack_timeout, STOPPED_ACK_TIMEOUT_S) if stop else args.ack_timeout
+        if ack > 0:
+            replayer.finish(ack)
         stats = replayer.stats
         result = _result(args, pb, clock, stats, damage, stop.signum)
         if args.json:
@@ -222,5 +238,8 @@ def _text(r: dict[str, Any]) -> str:
     if r["stopped_by_signal"]:
         line += f"; stopped by {r['stopped_by_signal']}"
     if r["unacknowledged_topics"]:
-        line += f"; not acknowledged by every subscriber: {', '.join(r['unacknowledged_topics'])}"
+        line += (
+            f"; not acknowledged within --ack-timeout by every subscriber: "
+            f"{', '.join(r['unacknowledged_topics'])}"
+        )
     return line
