@@ -82,6 +82,9 @@ class Stream:
     recorded_release: int | None = None
     #: wave force above which contact counts as begun (N): 0, or 5 sigma of sensor noise
     onset_level: float = 0.0
+    #: the stream comes from a recording whose trigger decisions are known (a bag): then
+    #: recorded_release None means "the recorded trigger never released"
+    has_recording: bool = False
 
     def signal(self, name: str) -> FloatArray:
         """The detector input named by TriggerParams.detector_signal."""
@@ -256,7 +259,7 @@ def run_cases(
     clean = evaluate(stream.ticks, values, params)
     onset = contact_onset(stream)
     matches = None
-    if stream.recorded_release is not None or stream.recorded_detection is not None:
+    if stream.has_recording or stream.recorded_release is not None:
         matches = (
             clean.release_sample == stream.recorded_release
             and clean.detection_sample == stream.recorded_detection
@@ -478,12 +481,14 @@ def format_report(report: TriggerReport) -> str:
         return "-" if k is None else f"{k} ({k * t * 1e3:.3f} ms)"
 
     match = {None: "-", True: "yes", False: "NO"}[report.matches_recording]
+    lag = d["detection_lag_samples"]
     lines = [
         f"detector: {report.params.detector_signal} > {report.params.threshold:g}, "
         f"debounce {report.params.debounce}, delay {report.params.delay_samples} samples, "
         f"max_gap {report.params.max_gap}",
         f"contact onset      {at(report.onset_sample)}",
-        f"detection          {at(d['detection_sample'])}  lag {d['detection_lag_samples']} samples",
+        f"detection          {at(d['detection_sample'])}"
+        + ("" if lag is None else f"  lag {lag} samples after onset"),
         f"release            {at(d['release_sample'])}",
         f"recorded release   {at(report.recorded_release)}  "
         f"detection {at(report.recorded_detection)}",
@@ -509,6 +514,7 @@ def stream_from_arrays(
     recorded_detection: int | None = None,
     recorded_release: int | None = None,
     onset_level: float = 0.0,
+    has_recording: bool = False,
 ) -> Stream:
     """Build a Stream from arrays with keys sample_index (or t), wave_force, tip_acceleration."""
     if "sample_index" in series:
@@ -523,4 +529,5 @@ def stream_from_arrays(
         recorded_detection,
         recorded_release,
         onset_level,
+        has_recording,
     )

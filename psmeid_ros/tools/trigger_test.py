@@ -103,6 +103,7 @@ def load_stream(path: str | Path) -> tuple[Any, PlantParams]:
         recorded_detection=None if rel is None else rel.detection_sample,
         recorded_release=None if rel is None else rel.answers_sample,
         onset_level=5.0 * params.sensor_noise_force,
+        has_recording=True,
     )
     return stream, params
 
