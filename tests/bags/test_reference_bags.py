@@ -1,0 +1,114 @@
+"""The reference bags in bags/: small, intact, complete, and what the model produces today.
+
+A bag that no longer equals the offline simulation of its own stored parameters is stale
+(the model changed): regenerate with ``psmeid reference-bags --out bags``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from psmeid_ros.bag import BagRun, verify_crcs
+from psmeid_ros.model.simulate import simulate
+from psmeid_ros.tools.reference_bags import CASES
+from tests.bags.conftest import REFERENCE, SLAMS, bag_params, bag_path
+
+#: The bound the issue sets for one reference bag.
+MAX_BYTES = 2_000_000
+FIELDS = (
+    "tip_displacement",
+    "tip_velocity",
+    "tip_acceleration",
+    "wave_force",
+    "damper_force",
+    "spring_force",
+    "damper_velocity",
+)
+
+
+def test_every_reference_case_is_committed() -> None:
+    assert set(REFERENCE) == set(CASES)
+
+
+@pytest.mark.parametrize("name", REFERENCE)
+def test_bag_is_small_intact_and_complete(runs: dict[str, BagRun], name: str) -> None:
+    path = bag_path(name)
+    size = sum(f.stat().st_size for f in path.iterdir())
+    assert size < MAX_BYTES, f"{name}: {size} bytes"
+    assert sorted(f.name for f in path.iterdir()) == ["metadata.yaml", f"{name}_0.mcap"]
+    run = runs[name]
+    p = bag_params(run)
+    assert verify_crcs(path) == sum(run.topic_counts.values())  # every chunk CRC checked
+    assert run.complete and not run.faulted and run.duplicates == 0
+    assert run.n_samples == p.n_samples + 1
+    np.testing.assert_array_equal(run.stamp_ns, run.sample_index * p.sample_period_ns)
+    # one trigger status per sample; /clock (best effort) carries sample stamps, in order
+    assert run.topic_counts["/psmeid/trigger/status"] == run.n_samples
+    assert run.clock_ns.size > 0.9 * run.n_samples
+    assert np.all(np.isin(run.clock_ns, run.stamp_ns)) and np.all(np.diff(run.clock_ns) > 0)
+
+
+@pytest.mark.parametrize("name", REFERENCE)
+def test_stored_parameters_are_the_case_overrides(runs: dict[str, BagRun], name: str) -> None:
+    p = bag_params(runs[name])
+    for item in CASES[name][1]:
+        key, value = item.split("=", 1)
+        got = getattr(p, key)
+        if isinstance(got, str):
+            assert got == value
+        elif isinstance(got, tuple):
+            assert list(got) == [float(v) for v in value.strip("[]").split(",")]
+        else:
+            assert got == pytest.approx(float(value))
+
+
+@pytest.mark.parametrize("name", REFERENCE)
+def test_bag_equals_offline_simulation_with_sensor_noise(runs: dict[str, BagRun], name: str):
+    # simulate() reports what the sensors report (SensorModel), as the plant node does
+    run = runs[name]
+    p = bag_params(run)
+    applied = run.release_applied_sample
+    ref = simulate(p, release_step=None if applied is None else applied * p.steps_per_sample)
+    for field in FIELDS:
+        got, want = getattr(run, field), getattr(ref, field)
+        scale = max(float(np.max(np.abs(want))), 1e-30)
+        assert np.max(np.abs(got - want)) <= 1e-9 * scale, f"{name}: {field}"
+
+
+def test_noslam_has_noise_and_no_contact(runs: dict[str, BagRun]) -> None:
+    run = runs["noslam"]
+    p = bag_params(run)
+    assert p.wave_gap == 1.0 and p.sensor_noise_force == 0.3 and p.sensor_noise_acc == 0.5
+    # no contact: the wave force is sensor noise only (zero mean, sigma 0.3 N)
+    f = run.wave_force
+    assert abs(float(np.mean(f))) < 4 * 0.3 / np.sqrt(f.size)
+    assert float(np.std(f)) == pytest.approx(0.3, rel=0.1)
+    assert float(np.max(np.abs(f))) < 6 * 0.3
+    assert run.releases == [] and run.release_applied_sample is None
+    assert run.status is not None and set(run.status.state.tolist()) == {0}  # ARMED throughout
+
+
+def test_slam_bags_are_noise_free_and_release_once(runs: dict[str, BagRun]) -> None:
+    for name in SLAMS:
+        run = runs[name]
+        p = bag_params(run)
+        assert p.sensor_noise_force == p.sensor_noise_acc == 0.0
+        (rel,) = run.releases
+        assert rel.answers_sample - rel.detection_sample == p.release_delay_samples == 28
+        expect_switch = p.damper == "psmeid"
+        assert (run.release_applied_sample == rel.answers_sample) == expect_switch
+        assert bool(np.any(run.switch_released)) == expect_switch
+
+
+def test_twoslam_has_separate_contacts_and_one_release(runs: dict[str, BagRun]) -> None:
+    run = runs["twoslam"]
+    contact = (run.wave_force > 0).astype(np.int8)
+    starts = np.flatnonzero(np.diff(np.r_[0, contact]) == 1)
+    ends = np.flatnonzero(np.diff(np.r_[contact, 0]) == -1)
+    assert starts.size >= 2
+    # the first slam starts at t = 0+; the wave leaves, then comes back > 5 ms later
+    assert starts[0] <= 1 and run.t[starts[1]] - run.t[ends[0]] > 5e-3
+    # the trigger released once, during the first slam, and never again
+    (rel,) = run.releases
+    assert starts[0] <= rel.answers_sample <= ends[0] < starts[1]

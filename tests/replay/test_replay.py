@@ -1,0 +1,147 @@
+"""``psmeid replay`` on a live graph: bytes, plain .mcap, --rate, --topics, --clock, --loop,
+--domain-id, waiting for subscribers. A listener in the test process checks what arrived."""
+
+from __future__ import annotations
+
+import itertools
+import json
+import signal
+import struct
+import subprocess
+import sys
+from collections.abc import Callable
+from typing import Any
+
+from psmeid_ros.ros.qos import subscriber_qos
+from psmeid_ros.ros.topics import CLOCK, RELEASE, SAMPLE, STATUS, TopicSpec
+from tests.replay.conftest import mcap_of, raw_messages, reference_bag
+from tests.ros.conftest import psmeid, wait_until
+
+WAIT = ["--wait-for-subscribers", "1"]
+
+
+def _sub(spec: TopicSpec) -> tuple[str, Any, Any]:
+    from psmeid_msgs.msg import PlantSample, ReleaseCommand, TriggerStatus
+    from rosgraph_msgs.msg import Clock
+
+    cls = {SAMPLE: PlantSample, RELEASE: ReleaseCommand, STATUS: TriggerStatus, CLOCK: Clock}
+    return spec.name, cls[spec], subscriber_qos(spec)
+
+
+def _replay(args: list[str], env: dict[str, str]) -> dict[str, Any]:
+    proc = psmeid(["replay", *args, "--json"], env, timeout=90)
+    assert proc.returncode == 0, proc.stderr
+    assert "Traceback" not in proc.stderr
+    return dict(json.loads(proc.stdout))
+
+
+def test_plain_mcap_replays_the_recorded_bytes_untouched(
+    ros_env: dict[str, str], listen: Callable[..., Any]
+) -> None:
+    mcap = mcap_of(reference_bag("psmeid"))
+    listener = listen([_sub(SAMPLE), _sub(RELEASE), _sub(STATUS), _sub(CLOCK)])
+    out = _replay([str(mcap), *WAIT], ros_env)
+    want = {t.name: [d for _, d in raw_messages(mcap, t.name)] for t in (SAMPLE, RELEASE, STATUS)}
+    for topic, data in want.items():
+        n = len(data)
+        wait_until(lambda t=topic, n=n: len(listener.received[t]) >= n, 10, topic)
+        # reliable topics: every message, in order, byte for byte as stored
+        assert listener.received[topic] == data
+    # everything stored was published, /clock included
+    assert out["published"] == {
+        t.name: len(raw_messages(mcap, t.name)) for t in (SAMPLE, CLOCK, STATUS, RELEASE)
+    }
+    assert out["published"][SAMPLE.name] == 1001
+    assert out["clock"] == "recorded" and out["damage"] is None and out["loops"] == 1
+    # /clock is the bag's own (best effort: what arrived is a subsequence, in order)
+    recorded = [d for _, d in raw_messages(mcap, CLOCK.name)]
+    got = list(listener.received[CLOCK.name])
+    assert got, "no /clock arrived"
+    it = iter(recorded)
+    assert all(any(g == r for r in it) for g in got)
+
+
+def test_rate_scales_the_wall_time(ros_env: dict[str, str]) -> None:
+    # twoslam holds 20 ms of bag time: 1 s of wall time at rate 0.02, 0.4 ms at rate 50
+    bag = str(reference_bag("twoslam"))
+    base = ["--topics", SAMPLE.name, "--delay", "0"]
+    slow = _replay([bag, *base, "--rate", "0.02"], ros_env)
+    fast = _replay([bag, *base, "--rate", "50"], ros_env)
+    assert slow["bag_span_s"] == fast["bag_span_s"] > 0.019
+    # the recorded /clock goes along: --topics does not filter it away
+    n_clock = len(raw_messages(mcap_of(reference_bag("twoslam")), CLOCK.name))
+    assert slow["published"] == fast["published"] == {SAMPLE.name: 2001, CLOCK.name: n_clock}
+    # coarse ordering only (no absolute timing): slower rate, longer replay
+    assert slow["wall_time_s"] > fast["wall_time_s"]
+    assert slow["wall_time_s"] >= slow["bag_span_s"] / 0.02
+
+
+def test_topics_filter_and_clock_from_log_times(
+    ros_env: dict[str, str], listen: Callable[..., Any]
+) -> None:
+    bag = reference_bag("psmeid")
+    listener = listen([_sub(SAMPLE), _sub(RELEASE), _sub(STATUS), _sub(CLOCK)])
+    out = _replay([str(bag), "--topics", RELEASE.name, "--clock", "log", *WAIT], ros_env)
+    assert out["published"] == {RELEASE.name: 1, CLOCK.name: 1}
+    wait_until(lambda: len(listener.received[RELEASE.name]) == 1, 10, "the release command")
+    assert listener.received[RELEASE.name] == [
+        d for _, d in raw_messages(mcap_of(bag), RELEASE.name)
+    ]
+    assert listener.received[SAMPLE.name] == [] and listener.received[STATUS.name] == []
+    # the made-up clock carries the release's log time (best effort: it may be lost)
+    for c in listener.decoded(CLOCK.name, "rosgraph_msgs/msg/Clock"):
+        assert (
+            int(c.clock.sec) * 10**9 + int(c.clock.nanosec)
+            == raw_messages(mcap_of(bag), RELEASE.name)[0][0]
+        )
+
+
+def test_loop_replays_until_sigint(ros_env: dict[str, str], listen: Callable[..., Any]) -> None:
+    listener = listen([_sub(SAMPLE)])
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "psmeid_ros.cli", "replay", str(reference_bag("psmeid")), "--loop",
+         "--rate", "0.05", "--topics", SAMPLE.name, "--clock", "off", *WAIT, "--json"],
+        env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+
+    def passes_started() -> int:
+        ks = [struct.unpack_from("<Q", d, 20)[0] for d in list(listener.received[SAMPLE.name])]
+        return sum(1 for a, b in itertools.pairwise(ks) if b < a) + (1 if ks else 0)
+
+    try:
+        wait_until(lambda: passes_started() >= 3, 60, "a third pass over the bag")
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 0, err
+    assert "Traceback" not in err
+    result = json.loads(out)
+    assert result["loops"] >= 2 and result["stopped_by_signal"] == "SIGINT"
+    # passes start again at sample 0 (sample_index sits at byte 20 of the CDR); a slow
+    # listener's keep-last queue may drop samples, so only the restarts are checked
+    ks = [struct.unpack_from("<Q", d, 20)[0] for d in listener.received[SAMPLE.name]]
+    restarts = [b for a, b in itertools.pairwise(ks) if b < a]
+    assert ks[0] == 0 and len(restarts) >= 2 and min(restarts) == 0
+
+
+def test_domain_id_option_and_waiting_for_subscribers(
+    ros_env: dict[str, str], listen: Callable[..., Any]
+) -> None:
+    listener = listen([_sub(RELEASE)])
+    mine = int(ros_env["ROS_DOMAIN_ID"])
+    other = {**ros_env, "ROS_DOMAIN_ID": str((mine + 101) % 230)}
+    bag = str(reference_bag("psmeid"))
+    # on another domain nobody listens: the wait times out, exit 3, one line
+    proc = psmeid(["replay", bag, "--topics", RELEASE.name, *WAIT, "--wait-timeout", "1"], other)
+    assert proc.returncode == 3
+    assert proc.stderr.strip().splitlines() == [
+        f"psmeid: error: no 1 subscription(s) on {RELEASE.name} within --wait-timeout 1 s"
+    ]
+    assert listener.received[RELEASE.name] == []
+    # --domain-id overrides the environment's domain
+    out = _replay([bag, "--topics", RELEASE.name, *WAIT, "--domain-id", str(mine)], other)
+    assert out["published"][RELEASE.name] == 1
+    wait_until(lambda: len(listener.received[RELEASE.name]) == 1, 10, "the release command")
