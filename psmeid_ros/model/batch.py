@@ -39,6 +39,7 @@ from psmeid_ros.model.dp5 import A as DP_A
 from psmeid_ros.model.dp5 import E as DP_E
 from psmeid_ros.model.params import PlantParams
 from psmeid_ros.model.plant import Plant
+from psmeid_ros.model.sensor import SensorModel
 from psmeid_ros.model.simulate import SimResult
 from psmeid_ros.model.stepper import (
     CONFIGS,
@@ -79,7 +80,7 @@ def simulate_batch(
     keep_states: bool = True,
     chunk_size: int = DEFAULT_CHUNK,
     modes: dict[tuple[float, float, float, int, int], BeamModes] | None = None,
-    locate_contacts: bool = False,
+    locate_contacts: bool | None = None,
 ) -> list[SimResult]:
     """Integrate many runs together; the same results as :func:`simulate` one by one.
 
@@ -96,7 +97,8 @@ def simulate_batch(
         chunk_size: configurations integrated together.
         modes: beam modes by ``(EI, rho*A, L, n_elements, n_modes)``, reused and filled.
         locate_contacts: cut steps at located contact changes, as
-            ``Stepper(locate_contacts=True)`` (more accurate; not the plain DP5 there).
+            ``Stepper(locate_contacts=True)`` (more accurate; not the plain DP5 there);
+            None: each run's parameter ``locate_contacts``.
 
     Returns:
         One :class:`SimResult` per parameter set, in order.
@@ -109,9 +111,10 @@ def simulate_batch(
         raise ValueError(f"chunk_size must be >= 1, got {chunk_size}")
     cache = {} if modes is None else modes
     params = _resolve_measured(list(params_list), cache, chunk_size)
-    groups: dict[tuple[int, float, int, int], list[int]] = {}
+    groups: dict[tuple[int, float, int, int, bool], list[int]] = {}
+    locate = [p.locate_contacts if locate_contacts is None else locate_contacts for p in params]
     for i, p in enumerate(params):
-        groups.setdefault(_shape_key(p), []).append(i)
+        groups.setdefault((*_shape_key(p), locate[i]), []).append(i)
     results: list[SimResult | None] = [None] * n
     for idx in groups.values():
         for c0 in range(0, len(idx), chunk_size):
@@ -124,11 +127,21 @@ def simulate_batch(
                     cache[key] = modal_reduction(*key)
                 plants.append(Plant(p, cache[key], wave_contact=flags[i]))
             with _one_blas_thread():
-                chunk = _Chunk(plants, locate_contacts=locate_contacts)
+                chunk = _Chunk(plants, locate_contacts=locate[part[0]])
                 chunk_results = chunk.run(keep_states)
             for i, res in zip(part, chunk_results, strict=True):
-                results[i] = res
+                results[i] = _with_sensor_noise(res)
     return [r for r in results if r is not None]
+
+
+def _with_sensor_noise(res: SimResult) -> SimResult:
+    """Add the run's seeded sensor noise, sample by sample, as :func:`simulate` does."""
+    sensor = SensorModel(res.params)
+    if sensor.active:
+        noise = np.array([sensor.noise(k) for k in range(res.t.size)])
+        res.wave_force = res.wave_force + noise[:, 0]
+        res.tip_acceleration = res.tip_acceleration + noise[:, 1]
+    return res
 
 
 def _one_blas_thread() -> AbstractContextManager[object]:

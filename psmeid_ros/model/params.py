@@ -180,6 +180,9 @@ PARAMETER_SPECS: dict[str, ParamSpec] = {
         "float", lo=0.0, hi=1e6, unit="m/s^2", doc="sigma of white noise on tip_acceleration"
     ),
     "sensor_seed": ParamSpec("int", lo=0, hi=2**32 - 1, doc="seed of the sensor noise"),
+    "locate_contacts": ParamSpec(
+        "bool", doc="cut DP5 steps at located contact changes (more accurate; see performance.md)"
+    ),
     "damper": ParamSpec("str", choices=DAMPER_TYPES, doc="damper type"),
     "damper_gravity": ParamSpec("bool", doc="also apply gravity to m_c and m_d"),
 }
@@ -332,6 +335,7 @@ class PlantParams:
     sensor_noise_force: float = 0.0
     sensor_noise_acc: float = 0.0
     sensor_seed: int = 0
+    locate_contacts: bool = False
     damper: str = "psmeid"
     damper_gravity: bool = False
     #: Where the values came from, for error messages (not a parameter).

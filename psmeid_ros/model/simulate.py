@@ -106,7 +106,7 @@ def simulate(
     fast: bool = True,
     modes: BeamModes | None = None,
     wave_contact: bool = True,
-    locate_contacts: bool = False,
+    locate_contacts: bool | None = None,
 ) -> SimResult:
     """Integrate one run over [0, t_end].
 
@@ -120,7 +120,8 @@ def simulate(
         modes: precomputed beam modes (reused across runs of one beam).
         wave_contact: False gives the slam-free reference motion.
         locate_contacts: cut steps at located contact changes (see
-            :class:`~psmeid_ros.model.stepper.Stepper`; not the plain DP5 at those steps).
+            :class:`~psmeid_ros.model.stepper.Stepper`; not the plain DP5 at those steps);
+            None: the parameter ``locate_contacts``.
     """
     modes = modes or _modes(params)
     params = resolve_params(params, modes)
@@ -129,7 +130,8 @@ def simulate(
     onset_pending = auto and params.wave_gap > 0.0
     rs = (None if onset_pending else params.release_step) if auto else release_step
     assert not isinstance(rs, str)
-    stepper = Stepper(plant, fast=fast, release_step=rs, locate_contacts=locate_contacts)
+    locate = params.locate_contacts if locate_contacts is None else locate_contacts
+    stepper = Stepper(plant, fast=fast, release_step=rs, locate_contacts=locate)
     n = params.n_samples + 1
     cols = np.empty((n, 7))
     released = np.zeros(n, dtype=bool)

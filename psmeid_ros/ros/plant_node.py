@@ -88,7 +88,9 @@ class PlantNode(Node):
             params.EI, params.rho * params.area, params.L, params.n_elements, params.n_modes
         )
         self.params = resolve_params(params, modes)
-        self._stepper = Stepper(Plant(self.params, modes), fast=True)
+        self._stepper = Stepper(
+            Plant(self.params, modes), fast=True, locate_contacts=self.params.locate_contacts
+        )
         self._sensor = SensorModel(self.params)  # seeded noise on what the sensors report
         self._n = self.params.n_samples
         self._period_ns = self.params.sample_period_ns

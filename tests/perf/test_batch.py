@@ -112,3 +112,24 @@ def test_bad_arguments():
     with pytest.raises(ValueError, match="chunk_size"):
         batch.simulate_batch([BASE], chunk_size=0)
     assert batch.simulate_batch([]) == []
+
+
+def test_batch_honours_sensor_noise_and_locate_contacts_parameters():
+    import dataclasses as dc
+
+    from psmeid_ros.model.batch import simulate_batch as batch
+    from psmeid_ros.model.params import PlantParams as PP
+    from psmeid_ros.model.simulate import simulate as single
+
+    base = PP(t_end=1e-3)
+    runs = [
+        dc.replace(base, sensor_noise_force=0.4, sensor_noise_acc=1.0, sensor_seed=3),
+        dc.replace(base, locate_contacts=True),
+        base,
+    ]
+    for got, p in zip(batch(runs), runs, strict=True):
+        ref = single(p)
+        np.testing.assert_allclose(got.wave_force, ref.wave_force, rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(got.tip_acceleration, ref.tip_acceleration, rtol=1e-9, atol=1e-9)
+    located, plain = single(runs[1]), single(runs[2])
+    assert np.max(np.abs(located.tip_acceleration - plain.tip_acceleration)) > 1e-6
