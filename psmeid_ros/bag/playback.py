@@ -1,4 +1,4 @@
-"""Raw messages of a recorded bag, in file order, read chunk by chunk (pure: no rclpy).
+"""Raw messages of a recorded bag, in log-time order, read chunk by chunk (pure: no rclpy).
 
 :class:`BagPlayback` opens a rosbag2 bag directory or a plain ``.mcap`` and hands out the
 messages as they are stored — CDR bytes untouched, with log time, topic, type and the QoS
@@ -22,6 +22,7 @@ raises :class:`~psmeid_ros.errors.BagError`.
 
 from __future__ import annotations
 
+import heapq
 import struct
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
@@ -240,6 +241,13 @@ def _resolve(path: Path) -> tuple[Path, dict[str, Any], str | None]:
     return found[0], info, note
 
 
+@dataclass(frozen=True)
+class _ChunkStart:
+    """Marker: the records of a chunk starting at log time ``start_ns`` follow."""
+
+    start_ns: int
+
+
 def _ms(ns: int) -> str:
     return f"{ns * 1e-6:.3f}"
 
@@ -271,6 +279,7 @@ class BagPlayback:
         self._meta_qos = self._metadata_topics()
         #: problems of the last pass over the records (channels pass, then each messages())
         self.problems: list[ReadProblem] = []
+        self._summary_cache: Any = None
         self.channels: dict[int, ChannelInfo] = self._find_channels()
         self.selected: frozenset[str] = frozenset()
         self.select(topics)
@@ -367,7 +376,7 @@ class BagPlayback:
         )
 
     def _find_channels(self) -> dict[int, ChannelInfo]:
-        summary = self._summary()
+        summary = self._summary_cache = self._summary()
         if summary is not None and summary.channels:
             return {
                 int(i): self._channel(ch, summary.schemas) for i, ch in summary.channels.items()
@@ -448,6 +457,8 @@ class BagPlayback:
                             )
                         )
                         continue
+                    if inner is None:
+                        yield start, _ChunkStart(rec.message_start_time)
                     for r in records:
                         if inner is None or isinstance(r, inner):
                             yield start, r
@@ -472,7 +483,14 @@ class BagPlayback:
         return ReadProblem(offset, what, fatal=True)
 
     def messages(self) -> Iterator[RawMessage]:
-        """The selected topics' messages in file order (a new pass over the file each call).
+        """The selected topics' messages in log-time order (a new pass over the file each call).
+
+        Chunks are read one after the other and merged: a message is handed out once the
+        next chunk starts (its ``message_start_time``) after it, so memory stays within
+        about two chunks and a file whose chunks follow each other in time — what a
+        recorder writes — comes out exactly sorted by log time (ties in file order).
+        Messages outside chunks count as chunks of one. A message of a chunk that starts
+        before messages already handed out comes out late, at once.
 
         Damage is not raised: :attr:`problems` lists it once the iterator is exhausted.
         """
@@ -484,8 +502,13 @@ class BagPlayback:
         self.counts = {}
         orphans = 0
         selected = self.selected
+        pending: list[tuple[int, int, RawMessage]] = []
+        order = 0
         for _, rec in self._records():
-            if isinstance(rec, Message):
+            if isinstance(rec, _ChunkStart):
+                while pending and pending[0][0] < rec.start_ns:
+                    yield self._out(heapq.heappop(pending)[2])
+            elif isinstance(rec, Message):
                 ch = channels.get(rec.channel_id)
                 if ch is None:
                     orphans += 1
@@ -493,17 +516,38 @@ class BagPlayback:
                 self.messages_read += 1
                 if ch.topic not in selected:
                     continue
-                self.counts[ch.topic] = self.counts.get(ch.topic, 0) + 1
-                yield RawMessage(ch, rec.log_time, rec.publish_time, rec.sequence, rec.data)
+                msg = RawMessage(ch, rec.log_time, rec.publish_time, rec.sequence, rec.data)
+                heapq.heappush(pending, (rec.log_time, order, msg))
+                order += 1
             elif isinstance(rec, Schema):
                 schemas[rec.id] = rec
             elif isinstance(rec, Channel) and rec.id not in channels:
                 channels[rec.id] = self._channel(rec, schemas)
                 self.channels[rec.id] = channels[rec.id]
+        while pending:
+            yield self._out(heapq.heappop(pending)[2])
         if orphans:
             self.problems.append(
                 ReadProblem(0, f"{orphans} messages on channels whose record was lost were skipped")
             )
+
+    def _out(self, msg: RawMessage) -> RawMessage:
+        self.counts[msg.topic] = self.counts.get(msg.topic, 0) + 1
+        return msg
+
+    @property
+    def start_time_ns(self) -> int | None:
+        """Log time the bag starts at (summary statistics, else metadata.yaml), ns.
+
+        None when neither is there (a truncated plain file): the first message's then.
+        """
+        stats = getattr(self._summary_cache, "statistics", None)
+        if stats is not None and stats.message_count > 0:
+            return int(stats.message_start_time)
+        try:
+            return int(self.metadata["starting_time"]["nanoseconds_since_epoch"])
+        except (KeyError, TypeError, ValueError):
+            return None
 
     # ------------------------------------------------------------------ reporting
     def damage(self) -> str | None:

@@ -4,7 +4,8 @@
 messages untouched (``Publisher.publish(bytes)``) on their recorded topics, one publisher
 per topic, typed from the bag's schemas and offering the QoS their recorded publishers
 offered (:func:`~psmeid_ros.bag.playback.replay_qos`). Message i leaves at wall time
-``start + (log_time_i - log_time_0) / rate``; one that is already late leaves at once.
+``start + (log_time_i - t_0) / rate`` (t_0: the bag's start time), in log-time order;
+one that is already late leaves at once.
 
 ``/clock`` follows the bag so that nodes with ``use_sim_time`` run on the bag's time:
 
@@ -250,20 +251,26 @@ class Replayer:
         return self._sleep_until(time.perf_counter() + seconds, stop)
 
     def play_once(self, stop: Callable[[], bool] = lambda: False) -> bool:
-        """One pass over the bag; False if stopped before its end."""
+        """One pass over the bag; False if stopped before its end.
+
+        Wall time 0 of the pass is the bag's start time (its first log time over every
+        topic, so that a topic subset keeps its place in the recording).
+        """
         pubs = self.publishers
         clock_pub = self._clock_pub
         rate = self.rate
-        t0_bag: int | None = None
-        t0_wall = 0.0
+        start = self.playback.start_time_ns
+        t0_bag = 0
+        t0_wall: float | None = None
         last_clock = -1
-        first = last = 0
+        first: int | None = None
+        last = 0
         for msg in self.playback.messages():
             log = msg.log_time_ns
-            if t0_bag is None:
-                t0_bag, t0_wall = log, time.perf_counter()
-                first = log
-            elif not self._sleep_until(t0_wall + (log - t0_bag) * 1e-9 / rate, stop):
+            if t0_wall is None:
+                t0_wall = time.perf_counter()
+                t0_bag = log if start is None or start > log else start
+            if not self._sleep_until(t0_wall + (log - t0_bag) * 1e-9 / rate, stop):
                 self.stats.stopped = True
                 break
             if clock_pub is not None and log > last_clock:
@@ -275,9 +282,11 @@ class Replayer:
                 continue
             pub.publish(msg.data)
             self._count(msg.topic)
+            first = log if first is None else min(first, log)
             last = max(last, log)
-        if t0_bag is not None:
+        if t0_wall is not None:
             self.stats.wall_time_s += time.perf_counter() - t0_wall
+        if first is not None:
             self.stats.bag_span_ns = max(self.stats.bag_span_ns, last - first)
         if self.stats.stopped:
             return False

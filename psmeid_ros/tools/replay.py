@@ -178,10 +178,11 @@ def run(args: argparse.Namespace) -> int:
             replayer.pause(delay, lambda: bool(stop))
         damage: str | None = None
         while not stop:
+            before = replayer.stats.total
             replayer.play_once(lambda: bool(stop))
             damage = pb.damage()
-            if damage is not None or not args.loop:
-                break
+            if damage is not None or not args.loop or replayer.stats.total == before:
+                break  # (a pass that found nothing to play would loop forever)
         ack = min(args.ack_timeout, STOPPED_ACK_TIMEOUT_S) if stop else args.ack_timeout
         if ack > 0:
             replayer.finish(ack)

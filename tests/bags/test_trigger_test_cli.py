@@ -68,7 +68,7 @@ def test_clean_stream_reproduces_the_recorded_decisions(
         assert recorded == []
         assert d["recorded_release_sample"] is None and d["release_sample"] is None
         assert d["detection_sample"] is None and d["onset_sample"] is None
-        assert d["matches_recording"] is None and d["final_state"] == "ARMED"
+        assert d["matches_recording"] is True and d["final_state"] == "ARMED"
         return
     (rel,) = recorded
     assert d["matches_recording"] is True

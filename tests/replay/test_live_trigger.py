@@ -4,6 +4,12 @@ Only the plant samples and ``/clock`` of a reference bag are replayed (so every 
 command seen comes from the live trigger); the trigger process runs with the paper's
 parameters and ``use_sim_time``, on a private domain. What it published is received by a
 listener in the test process and decoded with rosbags.
+
+The replay runs at rate 0.05 (the 10 ms bag over 0.2 s of wall time). At rates 1 and 0.1,
+on a loaded machine, the listener was seen now and then to miss a few of the trigger's
+1001 status messages: the trigger answers every sample at once and leaves 0.2 s after the
+last one, likely too soon for Fast DDS to repair a message lost in a burst (repairs wait
+for a heartbeat, ~3 s apart).
 """
 
 from __future__ import annotations
@@ -68,6 +74,8 @@ def test_replay_drives_live_trigger_to_recorded_release(
             CLOCK.name,
             "--wait-for-subscribers",
             "1",
+            "--rate",
+            "0.05",
             "--json",
         ],
         ros_env,

@@ -38,6 +38,11 @@ def _all(mcap: Path) -> list[tuple[str, int, bytes]]:
     return out
 
 
+def _by_time(msgs: list[tuple[str, int, bytes]]) -> list[tuple[str, int, bytes]]:
+    """Stably sorted by log time: what a replay must publish, in that order."""
+    return [m for _, m in sorted(enumerate(msgs), key=lambda im: (im[1][1], im[0]))]
+
+
 def _played(pb: BagPlayback) -> list[tuple[str, int, bytes]]:
     return [(m.topic, m.log_time_ns, m.data) for m in pb.messages()]
 
@@ -47,7 +52,9 @@ def test_intact_bag_plays_every_message_in_file_order(form: str) -> None:
     bag = reference_bag("psmeid")
     pb = BagPlayback(bag if form == "directory" else mcap_of(bag))
     want = _all(mcap_of(bag))
-    assert _played(pb) == want
+    # the recorder's file order is not log-time order (status before samples): sorted
+    assert want != _by_time(want)
+    assert _played(pb) == _by_time(want)
     assert pb.damage() is None and pb.problems == []
     assert pb.profile == "ros2"
     # metadata.yaml's counts agree (directory only), and what was counted
@@ -89,7 +96,7 @@ def test_truncated_file_plays_its_complete_chunks_then_reports(tmp_path: Path, w
     pb = BagPlayback(truncated(src, tmp_path / "cut.mcap", size))
     played = _played(pb)
     complete = sum(1 for off, length, _, _ in spans if off + length <= size)
-    want = [m for c in chunks[:complete] for m in c]
+    want = _by_time([m for c in chunks[:complete] for m in c])
     assert played == want
     assert (len(played) == len(_all(src))) == (where == "footer-magic")
     damage = pb.damage()
@@ -104,7 +111,7 @@ def test_bit_flip_skips_only_the_damaged_chunk(tmp_path: Path, chunk: int) -> No
     chunks = chunk_messages(src)
     pb = BagPlayback(flipped(src, tmp_path / "flip.mcap", chunk))
     played = _played(pb)
-    assert played == [m for i, c in enumerate(chunks) if i != chunk for m in c]
+    assert played == _by_time([m for i, c in enumerate(chunks) if i != chunk for m in c])
     damage = pb.damage()
     assert damage is not None
     assert f"the chunk at byte {chunk_spans(src)[chunk][0]} fails its CRC check" in damage
@@ -151,7 +158,7 @@ def test_directory_without_metadata_plays_its_only_mcap_with_a_note(tmp_path: Pa
     (d / src.name).write_bytes(src.read_bytes())
     pb = BagPlayback(d)
     assert pb.note is not None and "no metadata.yaml" in pb.note
-    assert _played(pb) == _all(src)
+    assert _played(pb) == _by_time(_all(src))
 
 
 def test_unknown_type_is_listed_not_decoded(tmp_path: Path) -> None:
@@ -163,7 +170,7 @@ def test_unknown_type_is_listed_not_decoded(tmp_path: Path) -> None:
     pb = BagPlayback(path)
     types = {c.topic: c.msgtype for c in pb.channels.values()}
     assert types["/psmeid/plant/sample"] == "acme_msgs/msg/Widget"
-    assert _played(pb) == _all(path)
+    assert _played(pb) == _by_time(_all(path))
     assert sorted(_all(path)) == sorted(_all(src))  # the bytes are the recorded ones
 
 
@@ -221,3 +228,35 @@ def _dir(path: Path, *files: str) -> Path:
     for name in files:
         (path / name).write_bytes(b"\x89MCAP0\r\n" + struct.pack("<B", 1))
     return path
+
+
+def _synthetic(path: Path, log_times: list[list[int]]) -> Path:
+    """An mcap with one chunk per inner list, messages written in the order given."""
+    from mcap.writer import Writer
+
+    with path.open("wb") as f:
+        w = Writer(f, chunk_size=1 << 20)
+        w.start(profile="ros2", library="tests/replay")
+        sid = w.register_schema("std_msgs/msg/Empty", "ros2msg", b"")
+        cid = w.register_channel("/t", "cdr", sid)
+        for chunk in log_times:
+            for t in chunk:
+                w.add_message(cid, t, t.to_bytes(8, "little"), t)
+            w.flush()  # close the chunk
+        w.finish()
+    return path
+
+
+def test_chunks_are_merged_into_log_time_order(tmp_path: Path) -> None:
+    # out of order inside chunks and across neighbouring chunks (which overlap in time)
+    chunks = [[30, 10, 20, 50], [40, 45, 70], [60, 65, 100, 80]]
+    pb = BagPlayback(_synthetic(tmp_path / "s.mcap", chunks))
+    assert [m.log_time_ns for m in pb.messages()] == sorted(t for c in chunks for t in c)
+    assert pb.start_time_ns == 10
+
+
+def test_chunk_starting_before_what_was_handed_out_comes_late(tmp_path: Path) -> None:
+    # the third chunk starts at 5, after 10 and 20 went out: 5 comes late (before what is
+    # still pending), nothing is lost
+    pb = BagPlayback(_synthetic(tmp_path / "s.mcap", [[10, 20], [30, 40], [5, 50]]))
+    assert [m.log_time_ns for m in pb.messages()] == [10, 20, 5, 30, 40, 50]

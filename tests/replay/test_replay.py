@@ -10,7 +10,10 @@ import struct
 import subprocess
 import sys
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
+
+import pytest
 
 from psmeid_ros.ros.qos import subscriber_qos
 from psmeid_ros.ros.topics import CLOCK, RELEASE, SAMPLE, STATUS, TopicSpec
@@ -96,7 +99,10 @@ def test_topics_filter_and_clock_from_log_times(
         )
 
 
-def test_loop_replays_until_sigint(ros_env: dict[str, str], listen: Callable[..., Any]) -> None:
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_loop_replays_until_a_signal(
+    ros_env: dict[str, str], listen: Callable[..., Any], signum: int
+) -> None:
     listener = listen([_sub(SAMPLE)])
     proc = subprocess.Popen(
         [sys.executable, "-m", "psmeid_ros.cli", "replay", str(reference_bag("psmeid")), "--loop",
@@ -110,7 +116,7 @@ def test_loop_replays_until_sigint(ros_env: dict[str, str], listen: Callable[...
 
     try:
         wait_until(lambda: passes_started() >= 3, 60, "a third pass over the bag")
-        proc.send_signal(signal.SIGINT)
+        proc.send_signal(signum)
         out, err = proc.communicate(timeout=10)
     finally:
         if proc.poll() is None:
@@ -119,7 +125,7 @@ def test_loop_replays_until_sigint(ros_env: dict[str, str], listen: Callable[...
     assert proc.returncode == 0, err
     assert "Traceback" not in err
     result = json.loads(out)
-    assert result["loops"] >= 2 and result["stopped_by_signal"] == "SIGINT"
+    assert result["loops"] >= 2 and result["stopped_by_signal"] == signal.Signals(signum).name
     # passes start again at sample 0 (sample_index sits at byte 20 of the CDR); a slow
     # listener's keep-last queue may drop samples, so only the restarts are checked
     ks = [struct.unpack_from("<Q", d, 20)[0] for d in listener.received[SAMPLE.name]]
@@ -145,3 +151,12 @@ def test_domain_id_option_and_waiting_for_subscribers(
     out = _replay([bag, "--topics", RELEASE.name, *WAIT, "--domain-id", str(mine)], other)
     assert out["published"][RELEASE.name] == 1
     wait_until(lambda: len(listener.received[RELEASE.name]) == 1, 10, "the release command")
+
+
+def test_loop_over_a_bag_without_messages_ends(ros_env: dict[str, str], tmp_path: Path) -> None:
+    from psmeid_ros.bag.writer import BagWriter
+
+    with BagWriter(tmp_path / "hollow") as w:
+        w.add_topic(SAMPLE.name, SAMPLE.msgtype)
+    out = _replay([str(tmp_path / "hollow"), "--loop", "--delay", "0"], ros_env)
+    assert out["messages_published"] == 0 and out["loops"] == 1
