@@ -297,7 +297,7 @@ class _Chunk:
             rs = n * self.m + self.delay[b]
             if self.psmeid[b]:
                 self.rs[b] = rs
-            self.release_steps[b] = rs
+                self.release_steps[b] = rs
             self.pending[b] = False
         return bool(wave.any())
 

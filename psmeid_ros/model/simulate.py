@@ -127,7 +127,7 @@ def simulate(
     params = resolve_params(params, modes)
     plant = Plant(params, modes, wave_contact=wave_contact)
     auto = release_step == "auto"
-    onset_pending = auto and params.wave_gap > 0.0
+    onset_pending = auto and params.wave_gap > 0.0 and params.damper == "psmeid"
     rs = (None if onset_pending else params.release_step) if auto else release_step
     assert not isinstance(rs, str)
     locate = params.locate_contacts if locate_contacts is None else locate_contacts
