@@ -715,13 +715,26 @@ def _params_from(args: argparse.Namespace) -> TriggerParams:
     )
 
 
+def bag_stream(
+    bag: str | Path, signal: str = "wave_force"
+) -> tuple[NDArray[np.uint64], NDArray[np.float64]]:
+    """(ticks, values) of a recorded bag's plant samples, in sample-index order."""
+    from psmeid_ros.bag.reader import read_run
+
+    run = read_run(bag)
+    return run.sample_index.astype(np.uint64), np.asarray(getattr(run, signal), dtype=np.float64)
+
+
 def _simulated_stream(args: argparse.Namespace, path: Path) -> Path:
     from psmeid_ros.model import PlantParams, simulate
     from psmeid_ros.trigger.perturb import PERTURBATIONS
 
-    res = simulate(PlantParams(damper=args.damper))
-    ticks = np.arange(res.t.size, dtype=np.uint64)
-    values = np.asarray(getattr(res, args.signal), dtype=np.float64)
+    if args.bag:
+        ticks, values = bag_stream(args.bag, args.signal)
+    else:
+        res = simulate(PlantParams(damper=args.damper))
+        ticks = np.arange(res.t.size, dtype=np.uint64)
+        values = np.asarray(getattr(res, args.signal), dtype=np.float64)
     if args.perturb:
         if args.perturb not in PERTURBATIONS:
             raise ParameterError("--perturb", args.perturb, "one of " + ", ".join(PERTURBATIONS))
@@ -739,6 +752,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("stream", nargs="?", help="stream file (stream: written; run/measure: read)")
     ap.add_argument("--board", default="mps2-an385", choices=sorted(BOARDS))
     ap.add_argument("--damper", default="psmeid", help="stream: simulated damper")
+    ap.add_argument("--bag", default=None, help="stream: take the samples of this recorded bag")
     ap.add_argument("--perturb", default=None, help="stream: perturbation name (perturb.py)")
     ap.add_argument("--seed", type=int, default=0, help="stream: perturbation seed")
     ap.add_argument("--value-type", default="float64", choices=("float32", "float64"))

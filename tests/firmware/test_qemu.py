@@ -210,3 +210,19 @@ def test_fault_handler_exits_qemu(cross_toolchain: None, tmp_path: Path) -> None
     proc = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=60)
     assert proc.returncode == 70
     assert "firmware: fault: HardFault" in proc.stdout + proc.stderr
+
+
+@pytest.mark.parametrize("bag", ["psmeid", "noslam", "twoslam"])
+def test_reference_bag_streams_on_m3(an385: Path, tmp_path: Path, bag: str) -> None:
+    # a recorded stream, converted by the project's own command, decided on the target
+    stream = tmp_path / f"{bag}.bin"
+    root = Path(__file__).resolve().parents[2]
+    assert fw.main(["stream", str(stream), "--bag", str(root / "bags" / bag)]) == 0
+    ticks, values = fw.read_stream(stream)
+    ref_ticks, ref_values = fw.bag_stream(root / "bags" / bag)
+    np.testing.assert_array_equal(ticks, ref_ticks)
+    np.testing.assert_array_equal(values, ref_values)
+    params = TriggerParams()
+    lines = qemu_matches_python(tmp_path, bag, ticks, values, params)
+    released = [ln for ln in lines if "action=RELEASE" in ln]
+    assert len(released) == (0 if bag == "noslam" else 1)
