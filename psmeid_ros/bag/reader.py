@@ -16,6 +16,7 @@ integrating on), so the first sample flagged is the one after the release instan
 from __future__ import annotations
 
 import json
+import struct
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -219,6 +220,21 @@ def _read_custom_data(path: Path) -> dict[str, str]:
     return {str(k): str(v) for k, v in (info.get("custom_data") or {}).items()}
 
 
+def _reason(exc: BaseException) -> str:
+    """One line saying why a reader gave up (multi-line parser messages joined)."""
+    text = " ".join(str(exc).split())
+    if "end magic is invalid" in text:
+        return (
+            "the .mcap ends without its MCAP footer (cut off while recording?); "
+            "`psmeid bag repair` rebuilds it from the complete chunks"
+        )
+    if "Chunk checksum mismatch" in text:
+        return "a chunk fails its CRC check (the file is damaged)"
+    if len(text) > 240:
+        text = text[:237] + "..."
+    return f"{type(exc).__name__}: {text}"
+
+
 def read_run(
     path: str | Path,
     *,
@@ -238,6 +254,9 @@ def read_run(
     """
     from rosbags.highlevel import AnyReader
     from rosbags.highlevel.anyreader import AnyReaderError
+    from rosbags.rosbag2.errors import ReaderError
+    from rosbags.serde.errors import SerdeError
+    from rosbags.typesys.base import TypesysError
 
     p = Path(path)
     if not p.exists():
@@ -249,11 +268,23 @@ def read_run(
     status_rows: list[tuple[int, int, float, int, int, int]] = []
     clock: list[int] = []
     counts: dict[str, int] = {}
+    expected = {
+        sample_topic: "psmeid_msgs/msg/PlantSample",
+        release_topic: "psmeid_msgs/msg/ReleaseCommand",
+        status_topic: "psmeid_msgs/msg/TriggerStatus",
+        clock_topic: "rosgraph_msgs/msg/Clock",
+    }
     try:
         with AnyReader([target]) as reader:
+            for conn in reader.connections:
+                want = expected.get(conn.topic)
+                if want is not None and conn.msgtype != want:
+                    raise BagError(
+                        f"bag '{p}': topic {conn.topic} has type {conn.msgtype}, expected {want}"
+                    )
             for conn, _, raw in reader.messages():
                 counts[conn.topic] = counts.get(conn.topic, 0) + 1
-                if conn.topic not in (sample_topic, release_topic, status_topic, clock_topic):
+                if conn.topic not in expected:
                     continue
                 msg: Any = reader.deserialize(raw, conn.msgtype)
                 if conn.topic == sample_topic:
@@ -296,13 +327,33 @@ def read_run(
                     )
                 else:
                     clock.append(int(msg.clock.sec) * 1_000_000_000 + int(msg.clock.nanosec))
-    except (AnyReaderError, OSError, ValueError, KeyError) as exc:
-        raise BagError(f"bag '{p}' cannot be read: {type(exc).__name__}: {exc}") from None
+    except BagError:
+        raise
+    except (
+        AnyReaderError,
+        ReaderError,
+        SerdeError,
+        TypesysError,
+        OSError,
+        ValueError,
+        KeyError,
+        IndexError,
+        struct.error,
+        UnicodeDecodeError,
+    ) as exc:
+        raise BagError(f"bag '{p}' cannot be read: {_reason(exc)}") from None
     if not samples:
         raise BagError(f"bag '{p}' holds no message on {sample_topic}")
     order = sorted(samples)
     rows = [samples[k] for k in order]
     stamp_ns = np.array([r[0] for r in rows], dtype=np.int64)
+    back = np.nonzero(np.diff(stamp_ns) <= 0)[0]
+    if back.size:
+        i = int(back[0])
+        raise BagError(
+            f"bag '{p}' has out-of-order time stamps: sample {order[i + 1]} is stamped "
+            f"{int(stamp_ns[i + 1])} ns, not after sample {order[i]} at {int(stamp_ns[i])} ns"
+        )
     floats = np.array([r[1:9] for r in rows], dtype=np.float64)
     status = None
     if status_rows:
