@@ -40,7 +40,10 @@ import psmeid_ros
 from psmeid_ros.bag.types import message_definition, suite_typestore
 from psmeid_ros.errors import BagError
 
-__all__ = ["INFINITE", "BagWriter", "make_qos", "qos_yaml"]
+__all__ = ["CUSTOM_DATA_RECORD", "INFINITE", "BagWriter", "make_qos", "prepare_bag_dir", "qos_yaml"]
+
+#: MCAP metadata record written right after the header with ``custom_data``.
+CUSTOM_DATA_RECORD = "psmeid.custom_data"
 
 #: rmw's RMW_DURATION_INFINITE as rosbag2 writes it.
 INFINITE = QosTime(9223372036, 854775807)
@@ -83,6 +86,39 @@ def qos_yaml(profiles: Sequence[Qos]) -> str:
     return yaml.safe_dump(
         [dict(d) for d in dump_qos_v9(list(profiles))], default_flow_style=False, sort_keys=False
     )
+
+
+def prepare_bag_dir(path: str | Path, *, overwrite: bool = False) -> None:
+    """Create an empty bag directory at ``path``.
+
+    An existing path is refused unless ``overwrite`` is true, and even then only a
+    directory that holds nothing but ``metadata.yaml``, ``.mcap`` and ``.tmp`` files is
+    removed.
+
+    Raises:
+        BagError: the path exists (and may not be replaced) or cannot be created.
+    """
+    p = Path(path)
+    if p.exists():
+        if not p.is_dir():
+            raise BagError(f"bag path '{p}' exists and is not a directory")
+        entries = list(p.iterdir())
+        if entries:
+            looks_like_bag = all(
+                e.is_file() and (e.name == "metadata.yaml" or e.suffix in (".mcap", ".tmp"))
+                for e in entries
+            )
+            if not overwrite:
+                raise BagError(
+                    f"bag '{p}' already exists (choose another name, or allow overwrite)"
+                )
+            if not looks_like_bag:
+                raise BagError(f"refusing to overwrite '{p}': it holds files other than a bag's")
+            shutil.rmtree(p)
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise BagError(f"cannot create bag directory '{p}': {exc.strerror}") from None
 
 
 class _WriteThrough:
@@ -183,34 +219,16 @@ class BagWriter:
             chunk_size=chunk_size,
             compression=_COMPRESSION[compression],
             enable_crcs=True,
+            enable_data_crcs=True,
         )
         self._writer.start(profile="ros2", library=f"psmeid_ros {psmeid_ros.__version__} (mcap)")
+        if self.custom_data:
+            # at the start too, so that a bag cut off before close still says what it holds
+            self._writer.add_metadata(CUSTOM_DATA_RECORD, dict(self.custom_data))
 
     # ----------------------------------------------------------------- set-up
     def _prepare_dir(self, overwrite: bool) -> None:
-        p = self.path
-        if p.exists():
-            if not p.is_dir():
-                raise BagError(f"bag path '{p}' exists and is not a directory")
-            entries = list(p.iterdir())
-            if entries:
-                looks_like_bag = all(
-                    e.is_file() and (e.name == "metadata.yaml" or e.suffix in (".mcap", ".tmp"))
-                    for e in entries
-                )
-                if not overwrite:
-                    raise BagError(
-                        f"bag '{p}' already exists (choose another name, or allow overwrite)"
-                    )
-                if not looks_like_bag:
-                    raise BagError(
-                        f"refusing to overwrite '{p}': it holds files other than a bag's"
-                    )
-                shutil.rmtree(p)
-        try:
-            p.mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
-            raise BagError(f"cannot create bag directory '{p}': {exc.strerror}") from None
+        prepare_bag_dir(self.path, overwrite=overwrite)
 
     def __enter__(self) -> BagWriter:
         return self
