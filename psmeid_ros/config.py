@@ -53,9 +53,12 @@ NODE_KEYS: dict[str, frozenset[str]] = {
             "stuck_samples",
             "use_sim_time",
             "wait_for_peers",
+            "idle_timeout",
         }
     ),
-    LOGGER_NODE: frozenset({"bag_path", "chunk_size", "topics", "use_sim_time", "overwrite"}),
+    LOGGER_NODE: frozenset(
+        {"bag_path", "chunk_size", "topics", "use_sim_time", "overwrite", "idle_timeout"}
+    ),
 }
 
 

@@ -164,11 +164,13 @@ class LaunchPlan:
                 "--discovery", "off", "localhost, subnet or system (off needs --in-process)"
             )
         sections = load_param_file(self.params_file) if self.params_file is not None else {}
+        merged: dict[str, dict[str, Any]] = {}
         for node in NODE_MODULES:
             _, from_file = split_physics(node_values(sections, node), node)
             _check_node_keys(node, from_file, str(self.params_file), self.bag)
-            merged = {**from_file, **self.nodes.get(node, {})}
-            _check_node_keys(node, merged, "--set", self.bag)
+            merged[node] = {**from_file, **self.nodes.get(node, {})}
+            _check_node_keys(node, merged[node], "--set", self.bag)
+        _check_idle_timeouts(merged, self.bag)
 
     def node_args(self, node: str) -> list[str]:
         """The ``--ros-args ...`` list of one node."""
@@ -251,6 +253,32 @@ def _check_node_keys(node: str, values: Mapping[str, Any], source: str, bag: Pat
             TriggerParams.from_mapping(dict(values), default_delay=0)
         except ParameterError as exc:
             raise ParameterError(exc.key, exc.value, exc.allowed, source) from None
+
+
+def _check_idle_timeouts(merged: Mapping[str, Mapping[str, Any]], bag: Path) -> None:
+    """In lockstep the plant may pause up to ``status_timeout`` between two samples: the
+    trigger's and the logger's ``idle_timeout`` must be longer (or 0, off)."""
+
+    def own(node: str) -> dict[str, Any]:
+        return {k: v for k, v in merged[node].items() if k != "use_sim_time"}
+
+    plant = PlantSettings.from_mapping(own(PLANT_NODE))
+    if plant.mode != "lockstep":
+        return
+    idle = {
+        TRIGGER_NODE: TriggerSettings.from_mapping(own(TRIGGER_NODE)).idle_timeout,
+        LOGGER_NODE: LoggerSettings.from_mapping(
+            {**own(LOGGER_NODE), "bag_path": str(bag)}
+        ).idle_timeout,
+    }
+    for node, value in idle.items():
+        if 0 < value <= plant.status_timeout:
+            raise ParameterError(
+                "idle_timeout",
+                value,
+                f"0 (off) or more than the plant's status_timeout = {plant.status_timeout:g} s",
+                node,
+            )
 
 
 def _parse_result(text: str) -> dict[str, Any] | None:

@@ -9,9 +9,11 @@ parameters the node receives (``/**``) are stored in ``metadata.yaml``'s custom_
 
 The bag is closed — summary, CRCs, ``metadata.yaml`` — when the plant's last sample
 (STATE_FINISHED or STATE_FAULT) has been recorded and the trigger's status for it has
-arrived (or nothing arrived for ``DRAIN_IDLE_S``), on SIGINT/SIGTERM, and on any error. An
-open chunk is flushed every ``FLUSH_INTERVAL_S`` of wall time. An existing bag is only
-replaced with ``overwrite: true``.
+arrived (or nothing arrived for ``DRAIN_IDLE_S``), on SIGINT/SIGTERM, on any error, and
+when nothing has arrived for ``idle_timeout`` s of wall time once recording has begun (the
+plant is gone: one ``psmeid_logger: fault: ...`` line, exit status 3). An open chunk is
+flushed every ``FLUSH_INTERVAL_S`` of wall time. An existing bag is only replaced with
+``overwrite: true``.
 """
 
 from __future__ import annotations
@@ -37,7 +39,7 @@ from psmeid_ros.errors import BagError
 from psmeid_ros.model.params import PlantParams
 from psmeid_ros.ros.qos import bag_qos, recorder_qos
 from psmeid_ros.ros.settings import LoggerSettings
-from psmeid_ros.ros.spin import EXIT_ERROR, EXIT_OK, main_for, node_parameters
+from psmeid_ros.ros.spin import EXIT_ERROR, EXIT_FAULT, EXIT_OK, main_for, node_parameters
 from psmeid_ros.ros.topics import SAMPLE, STATUS, TopicSpec, topic_spec
 
 __all__ = ["DRAIN_IDLE_S", "DRAIN_MAX_S", "FLUSH_INTERVAL_S", "LoggerNode", "main"]
@@ -92,6 +94,7 @@ class LoggerNode(Node):
         )
         self.done = False
         self.exit_code = EXIT_OK
+        self.fault: str | None = None
         self.end_sample: int | None = None
         self.end_state: int | None = None
         self._end_since = 0.0
@@ -152,6 +155,23 @@ class LoggerNode(Node):
             or now - self._last_rx > DRAIN_IDLE_S
             or now - self._end_since > DRAIN_MAX_S
         ):
+            self.shutdown()
+            return
+        limit = self.settings.idle_timeout
+        if (
+            self.end_sample is None
+            and limit > 0
+            and self.writer.message_count
+            and now - self._last_rx > limit
+        ):
+            self.fault = (
+                f"nothing received for idle_timeout = {limit:g} s after "
+                f"{self.writer.message_count} message(s) (is psmeid_plant running?); "
+                "closing the bag"
+            )
+            self.get_logger().error(f"fault: {self.fault}")
+            print(f"{LOGGER_NODE}: fault: {self.fault}", file=sys.stderr, flush=True)
+            self.exit_code = EXIT_FAULT
             self.shutdown()
             return
         if self._dirty and now - self._last_flush > FLUSH_INTERVAL_S:

@@ -17,6 +17,7 @@ from psmeid_ros.errors import ParameterError
 from psmeid_ros.ros.topics import SUITE_TOPICS
 
 __all__ = [
+    "IDLE_TIMEOUT_S",
     "MODES",
     "PLANT_RESULT_PREFIX",
     "LoggerSettings",
@@ -28,6 +29,11 @@ MODES = ("lockstep", "paced")
 
 #: Line prefix of the plant process's end-of-run report on stdout (then one JSON object).
 PLANT_RESULT_PREFIX = "PSMEID_PLANT_RESULT "
+
+#: Default ``idle_timeout`` of the trigger and the logger, s (wall): longer than the plant's
+#: default ``status_timeout`` (2 s), the longest legitimate pause between two samples of a
+#: lockstep run.
+IDLE_TIMEOUT_S = 5.0
 
 
 def _float(
@@ -62,6 +68,10 @@ def _bool(key: str, value: Any, source: str | None) -> bool:
     if isinstance(value, str) and value.lower() in ("true", "false"):
         return value.lower() == "true"
     raise ParameterError(key, value, "true or false", source)
+
+
+def _idle_timeout(value: Any, source: str | None) -> float:
+    return _float("idle_timeout", value, 0.0, 3600.0, source, lo_open=False)
 
 
 def _unknown(values: Mapping[str, Any], known: set[str], source: str | None) -> None:
@@ -152,18 +162,23 @@ class TriggerSettings:
             (plant and logger: 2) before the node subscribes to the samples, so that the
             plant, which waits for that subscription, starts only when every answer will
             be delivered and recorded.
+        idle_timeout: once samples have arrived, end the node (exit status 3, one fault
+            line) when none has arrived for this long, s (wall; 0: wait forever).
     """
 
     wait_for_peers: int = 2
+    idle_timeout: float = IDLE_TIMEOUT_S
 
     @classmethod
     def from_mapping(cls, values: Mapping[str, Any], source: str | None = None) -> TriggerSettings:
-        """Validate ``wait_for_peers`` (the core's keys go to ``TriggerParams``)."""
+        """Validate ``wait_for_peers`` and ``idle_timeout`` (the core's keys go to
+        ``TriggerParams``)."""
+        kw: dict[str, Any] = {}
         if "wait_for_peers" in values:
-            return cls(
-                wait_for_peers=_int("wait_for_peers", values["wait_for_peers"], 0, 64, source)
-            )
-        return cls()
+            kw["wait_for_peers"] = _int("wait_for_peers", values["wait_for_peers"], 0, 64, source)
+        if "idle_timeout" in values:
+            kw["idle_timeout"] = _idle_timeout(values["idle_timeout"], source)
+        return cls(**kw)
 
 
 @dataclass(frozen=True)
@@ -175,12 +190,16 @@ class LoggerSettings:
         chunk_size: MCAP chunk bound, bytes.
         topics: topics to record (suite topics only: their types are known).
         overwrite: replace an existing bag at ``bag_path``.
+        idle_timeout: once messages have arrived, close the bag and end the node (exit
+            status 3, one fault line) when nothing has arrived for this long, s (wall;
+            0: wait forever).
     """
 
     bag_path: str
     chunk_size: int = 64 * 1024
     topics: tuple[str, ...] = field(default_factory=lambda: tuple(t.name for t in SUITE_TOPICS))
     overwrite: bool = False
+    idle_timeout: float = IDLE_TIMEOUT_S
 
     @classmethod
     def from_mapping(cls, values: Mapping[str, Any], source: str | None = None) -> LoggerSettings:
@@ -190,7 +209,11 @@ class LoggerSettings:
             ParameterError: the first bad key or value (``bag_path`` is required).
         """
         values = dict(values)
-        _unknown(values, {"bag_path", "chunk_size", "topics", "overwrite", "use_sim_time"}, source)
+        _unknown(
+            values,
+            {"bag_path", "chunk_size", "topics", "overwrite", "idle_timeout", "use_sim_time"},
+            source,
+        )
         path = values.get("bag_path")
         if not isinstance(path, str) or not path.strip():
             raise ParameterError("bag_path", path, "a non-empty directory path for the bag", source)
@@ -199,6 +222,8 @@ class LoggerSettings:
             kw["chunk_size"] = _int("chunk_size", values["chunk_size"], 1024, 1 << 30, source)
         if "overwrite" in values:
             kw["overwrite"] = _bool("overwrite", values["overwrite"], source)
+        if "idle_timeout" in values:
+            kw["idle_timeout"] = _idle_timeout(values["idle_timeout"], source)
         if "topics" in values:
             topics = values["topics"]
             names = {t.name for t in SUITE_TOPICS}

@@ -10,7 +10,9 @@ the node clock; the node still runs with ``use_sim_time`` on (``/clock``).
 ``delay_samples`` defaults to round(release_delay_factor * T_w / sample period) from the
 physics parameters (``/**``). Before subscribing to the samples the node waits until its
 status and release publishers each have ``wait_for_peers`` subscriptions (plant and
-logger). It ends after answering the plant's last (FINISHED or FAULT) sample.
+logger). It ends after answering the plant's last (FINISHED or FAULT) sample, or, once
+samples have arrived, when none has come for ``idle_timeout`` s of wall time (the plant is
+gone): one ``psmeid_trigger: fault: ...`` line and exit status 3.
 """
 
 from __future__ import annotations
@@ -34,7 +36,7 @@ from psmeid_ros.errors import ParameterError
 from psmeid_ros.model.params import PlantParams
 from psmeid_ros.ros.qos import publisher_qos, subscriber_qos
 from psmeid_ros.ros.settings import TriggerSettings
-from psmeid_ros.ros.spin import EXIT_OK, main_for, node_parameters
+from psmeid_ros.ros.spin import EXIT_FAULT, EXIT_OK, main_for, node_parameters
 from psmeid_ros.ros.topics import RELEASE, SAMPLE, STATUS
 from psmeid_ros.trigger.core import ACTION_RELEASE, TriggerCore, TriggerParams
 
@@ -78,8 +80,10 @@ class TriggerNode(Node):
         self._wave = self.params.detector_signal == "wave_force"
         self.done = False
         self.exit_code = EXIT_OK
+        self.fault: str | None = None
         self.samples_received = 0
         self.releases_sent = 0
+        self._last_rx = 0.0
         self._release_pub = self.create_publisher(
             ReleaseCommand, RELEASE.name, publisher_qos(RELEASE)
         )
@@ -88,6 +92,7 @@ class TriggerNode(Node):
         self._done_at: float | None = None
         self._end_timer: Timer | None = None
         self._wait_timer = self.create_timer(0.01, self._wait_for_peers, clock=self._steady)
+        self._idle_timer = self.create_timer(0.1, self._check_idle, clock=self._steady)
         self.get_logger().info(
             f"detector {self.params.detector_signal} > {self.params.threshold:g} for "
             f"{self.params.debounce} samples, release {self.params.delay_samples} samples later"
@@ -108,6 +113,7 @@ class TriggerNode(Node):
         if self.done:
             return
         self.samples_received += 1
+        self._last_rx = time.monotonic()
         stamp, k, _, _, acc, wave, _, _, _, _, _, plant_state = unpack_plant_sample(data)
         core = self.core
         action = core.step(k, wave if self._wave else acc)
@@ -135,6 +141,20 @@ class TriggerNode(Node):
             # stay up a little so that the reliable writers can repeat what was lost
             self._done_at = time.monotonic() + END_LINGER_S
             self._end_timer = self.create_timer(0.02, self._on_end_timer, clock=self._steady)
+
+    def _check_idle(self) -> None:
+        limit = self.settings.idle_timeout
+        if self.done or self._done_at is not None or not self.samples_received or limit <= 0:
+            return
+        if time.monotonic() - self._last_rx > limit:
+            self.fault = (
+                f"no plant sample for idle_timeout = {limit:g} s after sample "
+                f"{self.core.k_last} (is psmeid_plant running?); stopping"
+            )
+            self.get_logger().error(f"fault: {self.fault}")
+            print(f"{TRIGGER_NODE}: fault: {self.fault}", file=sys.stderr, flush=True)
+            self.exit_code = EXIT_FAULT
+            self.done = True
 
     def _on_end_timer(self) -> None:
         if self._done_at is not None and time.monotonic() >= self._done_at:
