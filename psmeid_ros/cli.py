@@ -27,6 +27,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "compare": ("compare", "peak table and overlay PNG of recorded bags"),
     "replay": ("replay", "publish a recorded bag on the ROS graph with its timing and /clock"),
     "reference-bags": ("reference_bags", "record the reference bags in bags/ with the suite"),
+    "bag": ("bag", "check a bag (info) or rebuild one cut off or damaged (repair)"),
 }
 
 
