@@ -5,7 +5,10 @@ the bag, hashes checked against them) and returns :class:`BagRun`, whose sample 
 have ``SimResult``'s names and units so that the analysis functions
 (``psmeid_ros.analysis.summary.summarize``, ``plots.plot_runs``) take it as they take an
 offline run. :func:`verify_crcs` reads every chunk with the ``mcap`` library's reader,
-CRCs checked.
+CRCs checked. Both first check the whole file with
+:func:`psmeid_ros.bag.repair.check_mcap` (record framing, chunk, data-section and summary
+CRCs, a footer): a damaged or unclosed file raises ``BagError`` naming the defect and
+``psmeid bag repair``, so a flipped bit is never decoded into a plausible wrong number.
 
 ``switch_released`` is as published: the state of the switch when sample k was taken.
 The plant applies a release command *after* publishing the sample it answers (before
@@ -196,6 +199,9 @@ def verify_crcs(path: str | Path) -> int:
     from mcap.reader import make_reader
     from mcap.stream_reader import CRCValidationError
 
+    from psmeid_ros.bag.repair import check_mcap
+
+    check_mcap(path)  # framing, every CRC (chunks, data section, summary), closed
     mcap_path = resolve_mcap(path)
     count = 0
     try:
@@ -258,9 +264,22 @@ def read_run(
     from rosbags.serde.errors import SerdeError
     from rosbags.typesys.base import TypesysError
 
+    from psmeid_ros.bag.repair import check_mcap
+
     p = Path(path)
     if not p.exists():
         raise BagError(f"bag '{p}' does not exist")
+    # every CRC and the framing first: a damaged file is refused, never decoded
+    scan = check_mcap(p)
+    for ch in scan.channels.values():
+        schema = scan.schemas.get(ch.schema_id)
+        if schema is None or schema.encoding not in ("ros2msg", "ros2idl"):
+            kind = "no schema" if schema is None else f"a '{schema.encoding}' schema"
+            raise BagError(f"bag '{p}': topic {ch.topic} has {kind}, not a ROS 2 message type")
+        if ch.message_encoding != "cdr":
+            raise BagError(
+                f"bag '{p}': topic {ch.topic} is encoded '{ch.message_encoding}', not cdr"
+            )
     target = p if p.is_file() or (p / "metadata.yaml").is_file() else resolve_mcap(p)
     samples: dict[int, tuple[Any, ...]] = {}
     duplicates = 0
