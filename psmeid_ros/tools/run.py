@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -244,10 +245,28 @@ def _facts(summary: dict[str, Any], record: RunRecord) -> str:
     return "\n".join(lines)
 
 
+def check_bag_target(bag: Path) -> None:
+    """Refuse, before any node starts, a bag path whose directory cannot be created.
+
+    Raises:
+        PsmeidError: an ancestor of ``bag`` is not a directory, or the nearest existing
+            one is not writable.
+    """
+    parent = bag.parent
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    if not parent.is_dir():
+        raise PsmeidError(f"cannot create bag directory '{bag}': '{parent}' is not a directory")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise PsmeidError(f"cannot create bag directory '{bag}': '{parent}' is not writable")
+
+
 def run(args: argparse.Namespace) -> int:
     bag = Path(args.out)
     if bag.exists() and not args.overwrite and (not bag.is_dir() or any(bag.iterdir())):
         raise PsmeidError(f"bag '{bag}' already exists (use --overwrite to replace it)")
+    if not bag.exists():
+        check_bag_target(bag)
     params, plan = plan_from_args(args, bag=bag, damper=args.damper, overwrite=args.overwrite)
     if args.dry_run:
         print("\n".join(command_lines(plan)))
