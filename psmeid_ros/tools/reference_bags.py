@@ -8,7 +8,6 @@ replay, trigger-test and compare tests.
 from __future__ import annotations
 
 import argparse
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -45,9 +44,8 @@ def run(args: argparse.Namespace) -> int:
     for name in args.only or CASES:
         desc, overrides = CASES[name]
         bag = out / name
-        if bag.exists():
-            shutil.rmtree(bag)
-        cmd = [sys.executable, "-m", "psmeid_ros.cli", "run", "--out", str(bag)]
+        # --overwrite: the logger replaces an old bag, never a directory holding other files
+        cmd = [sys.executable, "-m", "psmeid_ros.cli", "run", "--out", str(bag), "--overwrite"]
         if args.params:
             cmd += ["--params", args.params]
         for item in overrides:
