@@ -5,7 +5,10 @@ schemas, QoS as recorded), message i at ``(log_time_i - log_time_0) / rate`` aft
 first, and ``/clock`` from the bag (``--clock``) so that nodes started with
 ``use_sim_time:=true`` run on the bag's time. ``--topics`` plays a subset; ``/clock`` is
 not filtered by it (use ``--clock off``). ``--loop`` plays the bag again and again until
-SIGINT/SIGTERM.
+SIGINT/SIGTERM. Before the first message the replay waits for discovery (every topic
+subscribed, at most ``--delay``) or, with ``--wait-for-subscribers N``, for N subscriptions
+per topic; at the end it waits (``--ack-timeout``) until reliable subscribers acknowledged
+everything, so that the last messages are not lost when the process leaves.
 
 Exit status: 0 played (or stopped by a signal); 2 unusable input — missing file, not a
 ROS 2 (profile ``ros2``) MCAP, a topic or message type that cannot be replayed, or a
@@ -28,8 +31,10 @@ from psmeid_ros.ros.topics import CLOCK
 
 __all__ = ["DEFAULT_ACK_TIMEOUT_S", "DEFAULT_DELAY_S", "add_arguments", "run"]
 
-#: Discovery time before the first message when not waiting for subscribers, s (wall).
-DEFAULT_DELAY_S = 0.5
+#: Longest wait for discovery before the first message when no subscriber count is asked
+#: for, s (wall): matching a new publisher to a running subscriber on this host took from
+#: 0.05 to 3 s (Fast DDS, localhost discovery).
+DEFAULT_DELAY_S = 3.0
 #: Default bound of the wait for acknowledgements at the end, s (wall).
 DEFAULT_ACK_TIMEOUT_S = 5.0
 #: That bound after a signal, s.
@@ -71,8 +76,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--delay",
         type=float,
         default=None,
-        help=f"wall time before the first message, s (default {DEFAULT_DELAY_S:g} for "
-        "discovery, 0 with --wait-for-subscribers)",
+        help="without --wait-for-subscribers: wait until every replayed topic but /clock has "
+        f"a subscriber, at most this long, s (default {DEFAULT_DELAY_S:g}: discovery); with "
+        "it: an extra pause after the wait (default 0)",
     )
     parser.add_argument(
         "--ack-timeout",
@@ -171,11 +177,14 @@ def run(args: argparse.Namespace) -> int:
                     file=sys.stderr,
                 )
                 return EXIT_NO_SUBSCRIBERS
-        delay = args.delay
-        if delay is None:
-            delay = 0.0 if args.wait_for_subscribers > 0 else DEFAULT_DELAY_S
-        if delay > 0 and not stop:
-            replayer.pause(delay, lambda: bool(stop))
+        if args.wait_for_subscribers > 0:
+            if args.delay and not stop:
+                replayer.pause(args.delay, lambda: bool(stop))
+        else:
+            # give discovery a chance: until every topic has a subscriber, at most --delay
+            delay = DEFAULT_DELAY_S if args.delay is None else args.delay
+            if delay > 0 and not stop:
+                replayer.wait_for_subscribers(1, delay, lambda: bool(stop))
         damage: str | None = None
         while not stop:
             before = replayer.stats.total

@@ -77,8 +77,8 @@ def _flipped(d: Path) -> Path:
 #: case -> (builder, text the replay error line contains, text of the reader's error line)
 REFUSED: dict[str, tuple[Callable[[Path], Path], str, str]] = {
     "missing": (_missing, "does not exist", "does not exist"),
-    "empty": (_empty, "is empty (0 bytes)", "seems to be empty"),
-    "profile": (_profile, "has MCAP profile '', not 'ros2'", "Profile is not ros2"),
+    "empty": (_empty, "is empty (0 bytes)", "empty (0 bytes)"),
+    "profile": (_profile, "has MCAP profile '', not 'ros2'", "'', not 'ros2'"),
     "no-metadata-no-mcap": (_no_metadata_no_mcap, "no metadata.yaml and 0 .mcap", "0 .mcap"),
     "unknown-type": (
         _unknown_type,
@@ -87,8 +87,8 @@ REFUSED: dict[str, tuple[Callable[[Path], Path], str, str]] = {
     ),
 }
 DAMAGED: dict[str, tuple[Callable[[Path], Path], str, str]] = {
-    "truncated": (_truncated, "is truncated at byte", "cannot be read"),
-    "bit-flip": (_flipped, "fails its CRC check", "damaged"),
+    "truncated": (_truncated, "is truncated at byte", "is damaged"),
+    "bit-flip": (_flipped, "fails its CRC check", "fails its CRC check"),
 }
 
 

@@ -79,26 +79,6 @@ def test_rate_scales_the_wall_time(ros_env: dict[str, str]) -> None:
     assert slow["wall_time_s"] >= slow["bag_span_s"] / 0.02
 
 
-def test_topics_filter_and_clock_from_log_times(
-    ros_env: dict[str, str], listen: Callable[..., Any]
-) -> None:
-    bag = reference_bag("psmeid")
-    listener = listen([_sub(SAMPLE), _sub(RELEASE), _sub(STATUS), _sub(CLOCK)])
-    out = _replay([str(bag), "--topics", RELEASE.name, "--clock", "log", *WAIT], ros_env)
-    assert out["published"] == {RELEASE.name: 1, CLOCK.name: 1}
-    wait_until(lambda: len(listener.received[RELEASE.name]) == 1, 10, "the release command")
-    assert listener.received[RELEASE.name] == [
-        d for _, d in raw_messages(mcap_of(bag), RELEASE.name)
-    ]
-    assert listener.received[SAMPLE.name] == [] and listener.received[STATUS.name] == []
-    # the made-up clock carries the release's log time (best effort: it may be lost)
-    for c in listener.decoded(CLOCK.name, "rosgraph_msgs/msg/Clock"):
-        assert (
-            int(c.clock.sec) * 10**9 + int(c.clock.nanosec)
-            == raw_messages(mcap_of(bag), RELEASE.name)[0][0]
-        )
-
-
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 def test_loop_replays_until_a_signal(
     ros_env: dict[str, str], listen: Callable[..., Any], signum: int
@@ -133,24 +113,30 @@ def test_loop_replays_until_a_signal(
     assert ks[0] == 0 and len(restarts) >= 2 and min(restarts) == 0
 
 
-def test_domain_id_option_and_waiting_for_subscribers(
+def test_domain_id_topics_filter_and_clock_from_log_times(
     ros_env: dict[str, str], listen: Callable[..., Any]
 ) -> None:
-    listener = listen([_sub(RELEASE)])
+    listener = listen([_sub(SAMPLE), _sub(RELEASE), _sub(STATUS), _sub(CLOCK)])
     mine = int(ros_env["ROS_DOMAIN_ID"])
     other = {**ros_env, "ROS_DOMAIN_ID": str((mine + 101) % 230)}
-    bag = str(reference_bag("psmeid"))
+    bag = reference_bag("psmeid")
+    only = ["--topics", RELEASE.name, "--clock", "log"]
     # on another domain nobody listens: the wait times out, exit 3, one line
-    proc = psmeid(["replay", bag, "--topics", RELEASE.name, *WAIT, "--wait-timeout", "1"], other)
+    proc = psmeid(["replay", str(bag), *only, *WAIT, "--wait-timeout", "1"], other)
     assert proc.returncode == 3
     assert proc.stderr.strip().splitlines() == [
         f"psmeid: error: no 1 subscription(s) on {RELEASE.name} within --wait-timeout 1 s"
     ]
-    assert listener.received[RELEASE.name] == []
-    # --domain-id overrides the environment's domain
-    out = _replay([bag, "--topics", RELEASE.name, *WAIT, "--domain-id", str(mine)], other)
-    assert out["published"][RELEASE.name] == 1
+    # --domain-id overrides the environment's domain; --topics leaves one topic
+    out = _replay([str(bag), *only, *WAIT, "--domain-id", str(mine)], other)
+    assert out["published"] == {RELEASE.name: 1, CLOCK.name: 1}
     wait_until(lambda: len(listener.received[RELEASE.name]) == 1, 10, "the release command")
+    recorded = raw_messages(mcap_of(bag), RELEASE.name)
+    assert listener.received[RELEASE.name] == [d for _, d in recorded]
+    assert listener.received[SAMPLE.name] == [] and listener.received[STATUS.name] == []
+    # the made-up clock carries the release's log time (best effort: it may be lost)
+    for c in listener.decoded(CLOCK.name, "rosgraph_msgs/msg/Clock"):
+        assert int(c.clock.sec) * 10**9 + int(c.clock.nanosec) == recorded[0][0]
 
 
 def test_loop_over_a_bag_without_messages_ends(ros_env: dict[str, str], tmp_path: Path) -> None:
