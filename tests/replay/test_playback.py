@@ -260,3 +260,19 @@ def test_chunk_starting_before_what_was_handed_out_comes_late(tmp_path: Path) ->
     # still pending), nothing is lost
     pb = BagPlayback(_synthetic(tmp_path / "s.mcap", [[10, 20], [30, 40], [5, 50]]))
     assert [m.log_time_ns for m in pb.messages()] == [10, 20, 5, 30, 40, 50]
+
+
+def test_playback_is_pure() -> None:
+    import subprocess
+    import sys
+
+    bag = reference_bag("psmeid")
+    code = (
+        "import sys\n"
+        "from psmeid_ros.bag.playback import BagPlayback\n"
+        f"n = sum(1 for _ in BagPlayback({str(bag)!r}).messages())\n"
+        "bad = [m for m in sys.modules if m.startswith(('rclpy', 'rosidl', 'psmeid_msgs'))]\n"
+        "print(n, ','.join(bad))\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert proc.stdout.split() == [str(sum(1 for _ in BagPlayback(bag).messages()))]
