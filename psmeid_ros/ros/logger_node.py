@@ -50,6 +50,8 @@ DRAIN_IDLE_S = 0.3
 DRAIN_MAX_S = 10.0
 #: Close the open chunk at least this often, s (wall).
 FLUSH_INTERVAL_S = 1.0
+#: An idle_timeout must hold this much longer before the node acts on it, s (wall).
+CONFIRM_S = 0.1
 
 _TYPES: dict[str, Any] = {
     "psmeid_msgs/msg/PlantSample": PlantSample,
@@ -101,6 +103,7 @@ class LoggerNode(Node):
         self._last_rx = time.monotonic()
         self._last_flush = time.monotonic()
         self._dirty = False
+        self._idle_since: float | None = None
         self._status_max = -1
         self._subs = []
         for name in self.settings.topics:
@@ -158,12 +161,19 @@ class LoggerNode(Node):
             self.shutdown()
             return
         limit = self.settings.idle_timeout
-        if (
+        quiet = (
             self.end_sample is None
             and limit > 0
-            and self.writer.message_count
+            and self.writer.message_count > 0
             and now - self._last_rx > limit
-        ):
+        )
+        if not quiet:
+            self._idle_since = None
+        elif self._idle_since is None or now - self._idle_since < CONFIRM_S:
+            # confirm a little later: after a stall of this process (it was stopped, or
+            # starved), what waits in its queue is taken first
+            self._idle_since = self._idle_since or now
+        else:
             self.fault = (
                 f"nothing received for idle_timeout = {limit:g} s after "
                 f"{self.writer.message_count} message(s) (is psmeid_plant running?); "

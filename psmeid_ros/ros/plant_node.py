@@ -59,6 +59,8 @@ _FAULT = PlantSample.STATE_FAULT
 _TRIGGER_RELEASED = TriggerStatus.STATE_RELEASED
 #: Timer period of paced mode, s (wall).
 _PACED_TICK_S = 0.001
+#: A timeout must hold this much longer before the node acts on it, s (wall).
+_CONFIRM_S = 0.05
 
 
 class PlantNode(Node):
@@ -107,6 +109,7 @@ class PlantNode(Node):
         self._trigger_state = 0
         self._running = False
         self._finishing = False
+        self._late_since: float | None = None
         self._done_at = 0.0
         self._since = time.monotonic()
         self._t_start = 0.0
@@ -255,6 +258,12 @@ class PlantNode(Node):
             self._paced(now)
             return
         if now - self._since <= self.settings.status_timeout:
+            self._late_since = None
+            return
+        if self._late_since is None or now - self._late_since < _CONFIRM_S:
+            # confirm a little later: after a stall of this process, a status waiting in
+            # its queue is taken first
+            self._late_since = self._late_since or now
             return
         k = self._k
         if self._have_status:

@@ -44,6 +44,8 @@ __all__ = ["END_LINGER_S", "TriggerNode", "main"]
 
 #: Time the node stays up after answering the last sample, s (wall).
 END_LINGER_S = 0.2
+#: An idle_timeout must hold this much longer before the node acts on it, s (wall).
+CONFIRM_S = 0.1
 
 
 class TriggerNode(Node):
@@ -84,6 +86,7 @@ class TriggerNode(Node):
         self.samples_received = 0
         self.releases_sent = 0
         self._last_rx = 0.0
+        self._idle_since: float | None = None
         self._release_pub = self.create_publisher(
             ReleaseCommand, RELEASE.name, publisher_qos(RELEASE)
         )
@@ -146,7 +149,14 @@ class TriggerNode(Node):
         limit = self.settings.idle_timeout
         if self.done or self._done_at is not None or not self.samples_received or limit <= 0:
             return
-        if time.monotonic() - self._last_rx > limit:
+        now = time.monotonic()
+        if now - self._last_rx <= limit:
+            self._idle_since = None
+        elif self._idle_since is None or now - self._idle_since < CONFIRM_S:
+            # confirm a little later: after a stall of this process, samples waiting in
+            # its queue are taken first
+            self._idle_since = self._idle_since or now
+        else:
             self.fault = (
                 f"no plant sample for idle_timeout = {limit:g} s after sample "
                 f"{self.core.k_last} (is psmeid_plant running?); stopping"
