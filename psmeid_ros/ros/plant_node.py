@@ -18,7 +18,9 @@ A release command answering sample k is applied before integrating from the samp
 plant is at (k in lockstep): the switch is open for the step leaving it, as in
 ``simulate(params, release_step=k * steps_per_sample)``. The last sample carries
 STATE_FINISHED. Before sample 0 the node waits for ``wait_for_peers`` subscriptions of the
-sample topic (trigger and logger), at most ``peer_timeout`` s.
+sample topic (trigger and logger), at most ``peer_timeout`` s. After the last sample it
+stays up ``end_linger`` s and then until every reader has acknowledged every sample (at
+most ``ACK_WAIT_S`` more), so that a sample lost in transport is repeated before it exits.
 
 Run as ``python -m psmeid_ros.ros.plant_node --ros-args --params-file params/paper.yaml``.
 """
@@ -35,6 +37,7 @@ from psmeid_msgs.msg import PlantSample, ReleaseCommand, TriggerStatus
 from rclpy.clock import Clock as RosClock
 from rclpy.clock_type import ClockType
 from rclpy.context import Context
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
@@ -51,7 +54,7 @@ from psmeid_ros.ros.settings import PLANT_RESULT_PREFIX, PlantSettings
 from psmeid_ros.ros.spin import EXIT_FAULT, EXIT_OK, SuiteNode, main_for, node_parameters
 from psmeid_ros.ros.topics import CLOCK, RELEASE, SAMPLE, STATUS
 
-__all__ = ["PlantNode", "main"]
+__all__ = ["ACK_WAIT_S", "PlantNode", "main"]
 
 _RUNNING = PlantSample.STATE_RUNNING
 _FINISHED = PlantSample.STATE_FINISHED
@@ -59,6 +62,9 @@ _FAULT = PlantSample.STATE_FAULT
 _TRIGGER_RELEASED = TriggerStatus.STATE_RELEASED
 #: Timer period of paced mode, s (wall).
 _PACED_TICK_S = 0.001
+#: Longest wait, after end_linger, for the readers to acknowledge every sample, s (wall).
+ACK_WAIT_S = 2.0
+_NO_WAIT = Duration(seconds=0)
 #: A timeout must hold this much longer before the node acts on it, s (wall).
 _CONFIRM_S = 0.05
 
@@ -248,7 +254,11 @@ class PlantNode(Node):
     def _on_tick(self) -> None:
         now = time.monotonic()
         if self._finishing:
-            if now >= self._done_at:
+            # after end_linger, also wait (bounded) until every reader has acknowledged
+            # the samples, so that a message lost in transport is repeated before we go
+            if now >= self._done_at and (
+                now >= self._done_at + ACK_WAIT_S or self._pub.wait_for_all_acked(_NO_WAIT)
+            ):
                 self._tick.cancel()
                 self.done = True
             return

@@ -25,6 +25,7 @@ from psmeid_msgs.msg import PlantSample, ReleaseCommand, TriggerStatus
 from rclpy.clock import Clock as RosClock
 from rclpy.clock_type import ClockType
 from rclpy.context import Context
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.subscription import Subscription
@@ -40,10 +41,13 @@ from psmeid_ros.ros.spin import EXIT_FAULT, EXIT_OK, main_for, node_parameters
 from psmeid_ros.ros.topics import RELEASE, SAMPLE, STATUS
 from psmeid_ros.trigger.core import ACTION_RELEASE, TriggerCore, TriggerParams
 
-__all__ = ["END_LINGER_S", "TriggerNode", "main"]
+__all__ = ["ACK_WAIT_S", "END_LINGER_S", "TriggerNode", "main"]
 
 #: Time the node stays up after answering the last sample, s (wall).
 END_LINGER_S = 0.2
+#: Then the longest wait for the readers to acknowledge every answer, s (wall).
+ACK_WAIT_S = 2.0
+_NO_WAIT = Duration(seconds=0)
 #: An idle_timeout must hold this much longer before the node acts on it, s (wall).
 CONFIRM_S = 0.1
 
@@ -167,7 +171,15 @@ class TriggerNode(Node):
             self.done = True
 
     def _on_end_timer(self) -> None:
-        if self._done_at is not None and time.monotonic() >= self._done_at:
+        now = time.monotonic()
+        if self._done_at is None or now < self._done_at:
+            return
+        # also wait (bounded) until every reader acknowledged the answers
+        acked = now >= self._done_at + ACK_WAIT_S or (
+            self._status_pub.wait_for_all_acked(_NO_WAIT)
+            and self._release_pub.wait_for_all_acked(_NO_WAIT)
+        )
+        if acked:
             if self._end_timer is not None:
                 self._end_timer.cancel()
             self.done = True
