@@ -8,28 +8,6 @@ rosbag2_bagfile_information:
   message_count: 6004
   topics_with_message_count:
   - topic_metadata:
-      name: /psmeid/trigger/release
-      type: psmeid_msgs/msg/ReleaseCommand
-      serialization_format: cdr
-      offered_qos_profiles:
-      - history: unknown
-        depth: 0
-        reliability: reliable
-        durability: volatile
-        deadline:
-          sec: 9223372036
-          nsec: 854775807
-        lifespan:
-          sec: 9223372036
-          nsec: 854775807
-        liveliness: automatic
-        liveliness_lease_duration:
-          sec: 9223372036
-          nsec: 854775807
-        avoid_ros_namespace_conventions: false
-      type_description_hash: RIHS01_8bee89f45abcf408fa6ee51b7aee94574512ea230d56a86d5a5d3ce2a85588b0
-    message_count: 1
-  - topic_metadata:
       name: /psmeid/plant/sample
       type: psmeid_msgs/msg/PlantSample
       serialization_format: cdr
@@ -95,6 +73,28 @@ rosbag2_bagfile_information:
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_45db2e3947f269b57fd123e8dfc20deca4594c88178f61374d74c733503da3f3
     message_count: 2001
+  - topic_metadata:
+      name: /psmeid/trigger/release
+      type: psmeid_msgs/msg/ReleaseCommand
+      serialization_format: cdr
+      offered_qos_profiles:
+      - history: unknown
+        depth: 0
+        reliability: reliable
+        durability: volatile
+        deadline:
+          sec: 9223372036
+          nsec: 854775807
+        lifespan:
+          sec: 9223372036
+          nsec: 854775807
+        liveliness: automatic
+        liveliness_lease_duration:
+          sec: 9223372036
+          nsec: 854775807
+        avoid_ros_namespace_conventions: false
+      type_description_hash: RIHS01_8bee89f45abcf408fa6ee51b7aee94574512ea230d56a86d5a5d3ce2a85588b0
+    message_count: 1
   compression_format: ''
   compression_mode: ''
   relative_file_paths:
@@ -110,9 +110,10 @@ rosbag2_bagfile_information:
     psmeid.params: '{"E": 120000000000.0, "F_w": null, "L": 0.6, "c_cd": 80.0, "c_cw":
       0.0, "c_d": 0.0, "c_w": 0.0, "damper": "psmeid", "damper_gravity": false, "damper_mass_ratio":
       0.005, "dt": 1e-06, "g": 9.81, "k_cd": 5000000.0, "k_cw": 500000.0, "k_d": 0.0,
-      "k_ps": null, "k_w": 2000.0, "m_c": 0.00012, "m_w": 0.1, "n_elements": 20, "n_modes":
-      5, "omega0": 1.0, "peak_window": [0.0, 0.02], "release_delay_factor": 0.1, "rho":
-      8400.0, "sample_rate": 100000.0, "sensor_noise_acc": 0.0, "sensor_noise_force":
-      0.0, "sensor_seed": 0, "t_end": 0.02, "thickness": 0.008, "wave_gap": 0.0, "width":
-      0.06, "x_d": 0.3, "x_ps": null, "x_w": 0.3, "zeta": 0.0}'
+      "k_ps": null, "k_w": 2000.0, "locate_contacts": false, "m_c": 0.00012, "m_w":
+      0.1, "n_elements": 20, "n_modes": 5, "omega0": 1.0, "peak_window": [0.0, 0.02],
+      "release_delay_factor": 0.1, "rho": 8400.0, "sample_rate": 100000.0, "sensor_noise_acc":
+      0.0, "sensor_noise_force": 0.0, "sensor_seed": 0, "t_end": 0.02, "thickness":
+      0.008, "wave_gap": 0.0, "width": 0.06, "x_d": 0.3, "x_ps": null, "x_w": 0.3,
+      "zeta": 0.0}'
   ros_distro: kilted

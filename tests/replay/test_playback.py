@@ -48,12 +48,12 @@ def _played(pb: BagPlayback) -> list[tuple[str, int, bytes]]:
 
 
 @pytest.mark.parametrize("form", ["directory", "plain-mcap"])
-def test_intact_bag_plays_every_message_in_file_order(form: str) -> None:
+def test_intact_bag_plays_every_message_in_log_time_order(form: str) -> None:
     bag = reference_bag("psmeid")
     pb = BagPlayback(bag if form == "directory" else mcap_of(bag))
     want = _all(mcap_of(bag))
-    # the recorder's file order is not log-time order (status before samples): sorted
-    assert want != _by_time(want)
+    # in log-time order (the recorder's file order need not be: it depends on which
+    # subscription's callback ran first; the merge itself is tested on synthetic files)
     assert _played(pb) == _by_time(want)
     assert pb.damage() is None and pb.problems == []
     assert pb.profile == "ros2"
