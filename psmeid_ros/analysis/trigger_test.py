@@ -366,9 +366,9 @@ def default_cases(stream: Stream, params: TriggerParams, seed: int = 0) -> list[
         ),
         PerturbationCase(
             "quantise",
-            lambda t, v: P.quantize(t, v, bits=12, full_scale=2.0 * peak),
+            lambda t, v: P.quantize(t, v, bits=12, full_scale=2.0 * max(peak, thr)),
             Expectation(same, None, 1),
-            "12-bit ADC over +-2 x peak",
+            "12-bit ADC over +-2 x max(peak, threshold)",
         ),
         PerturbationCase(
             "clip",

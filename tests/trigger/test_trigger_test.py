@@ -105,3 +105,12 @@ def test_margin_sweep_separates_slam_from_noise(slam, quiet):
     assert rows[(0.5, 1)]["false_release_on_quiet"] is True  # noise crosses 0.5 N
     assert rows[(2.0, 3)]["false_release_on_quiet"] is False
     assert rows[(10.0, 1)]["lag_samples"] > rows[(2.0, 1)]["lag_samples"]
+
+
+def test_all_zero_stream_has_a_valid_perturbation_matrix():
+    quiet = _stream(damper="none", wave_gap=1.0)
+    assert not quiet.wave_force.any()
+    params = TriggerParams()
+    report = run_cases(quiet, params, default_cases(quiet, params))
+    assert report.clean.release_sample is None
+    assert all(c["passed"] for c in report.cases), report.cases
