@@ -166,7 +166,7 @@ def load_plant_params(
         if not values:
             raise PsmeidError(
                 f"parameter file '{path}' has no parameters for node '{node}' "
-                "(expected a '/**' or '{node}' section)"
+                f"(expected a '/**' or '{node}' section)"
             )
         physics, _ = split_physics(values, node)
         params = PlantParams.from_mapping(physics, source=str(path), check_stability=False)
