@@ -36,7 +36,7 @@ from psmeid_ros.config import (
     split_physics,
 )
 from psmeid_ros.errors import ParameterError, PsmeidError
-from psmeid_ros.model.params import parse_set_overrides
+from psmeid_ros.model.params import PlantParams, parse_set_overrides
 from psmeid_ros.ros.settings import (
     PLANT_RESULT_PREFIX,
     LoggerSettings,
@@ -166,7 +166,12 @@ class LaunchPlan:
         sections = load_param_file(self.params_file) if self.params_file is not None else {}
         merged: dict[str, dict[str, Any]] = {}
         for node in NODE_MODULES:
-            _, from_file = split_physics(node_values(sections, node), node)
+            physics, from_file = split_physics(node_values(sections, node), node)
+            # what a node's section holds besides its own keys must be physics (the node
+            # would refuse it at start): e.g. the plant's 'mode' under psmeid_trigger
+            PlantParams.from_mapping(
+                {**physics, **self.physics}, source=str(self.params_file), check_stability=False
+            )
             _check_node_keys(node, from_file, str(self.params_file), self.bag)
             merged[node] = {**from_file, **self.nodes.get(node, {})}
             _check_node_keys(node, merged[node], "--set", self.bag)
