@@ -58,7 +58,7 @@ REPAIR_CHUNK_SIZE = 64 * 1024
 
 _MAGIC = b"\x89MCAP0\r\n"
 _OP_HEADER, _OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK = 1, 2, 3, 4, 5, 6
-_OP_ATTACHMENT, _OP_METADATA, _OP_DATA_END = 9, 12, 15
+_OP_MESSAGE_INDEX, _OP_ATTACHMENT, _OP_METADATA, _OP_DATA_END = 7, 9, 12, 15
 _KNOWN_OPS = frozenset(range(1, 16))
 _OP_NAMES = {
     1: "Header",
@@ -94,8 +94,9 @@ class DroppedChunk:
         length: bytes of the record on disk (to the end of the file if it is cut short).
         start_ns, end_ns: log-time range its header claims, ns.
         reason: why it was dropped.
-        messages: message records counted in it per channel id (a lenient count of what
-            was lost: its records cannot be trusted; empty if even that failed).
+        messages: messages it held per channel id: from the message-index records that
+            follow it when they are there, else counted leniently in its damaged records
+            (a lower bound; empty if even that failed).
     """
 
     offset: int
@@ -564,6 +565,7 @@ def _scan(path: Path, on_message: Any = None) -> McapScan:
             )
         first = True
         after_data_end = False
+        index_at: dict[int, int] = {}  # dropped chunk offset -> where its next index is
         for item in _walk(f, size, scan):
             rec = item.record
             if first:
@@ -578,6 +580,15 @@ def _scan(path: Path, on_message: Any = None) -> McapScan:
                         f"bag file '{path}' cannot be read: its MCAP profile is "
                         f"'{scan.profile}', not '{PROFILE}' (not a ROS 2 bag)"
                     )
+                continue
+            if item.op == _OP_MESSAGE_INDEX and scan.dropped:
+                # the message indexes right after a dropped chunk say what it held
+                last = scan.dropped[-1]
+                if item.offset == index_at.get(last.offset, last.offset + last.length):
+                    if last.offset not in index_at:
+                        last.messages.clear()
+                    last.messages[int(rec.channel_id)] = len(rec.records)
+                    index_at[last.offset] = item.offset + item.length
                 continue
             if item.op == _OP_DATA_END:
                 after_data_end = True
