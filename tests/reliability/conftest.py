@@ -1,0 +1,295 @@
+"""Helpers of the reliability tests: a witness subscriber, /proc process trees, raw bags.
+
+Real node processes run on a private ROS domain (``tests.ros.conftest``: RMWTestIsolator,
+discovery on this host only, ROS_LOG_DIR in the test's tmp dir). The :class:`Witness` is an
+rclpy node in the test process, on the same domain, that keeps every raw message it
+receives: what the plant really published, to compare the bags with.
+"""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+from collections.abc import Callable, Iterator, Sequence
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from psmeid_ros.bag import BagWriter, make_qos
+from psmeid_ros.model.params import PlantParams
+from psmeid_ros.ros.settings import PLANT_RESULT_PREFIX
+from psmeid_ros.ros.topics import CLOCK, RELEASE, SAMPLE, STATUS, TopicSpec
+from tests.bag.conftest import (
+    CLK,
+    PS,
+    RC,
+    TSTAT,
+    cdr,
+    clock,
+    plant_sample,
+    release_command,
+    trigger_status,
+)
+from tests.ros.conftest import Node, ros_env  # noqa: F401  (fixture)
+
+__all__ = [
+    "Witness",
+    "alive",
+    "descendants",
+    "environ_of",
+    "plant_result",
+    "raw_messages",
+    "wait_lockstep_settled",
+    "wait_quiet",
+]
+
+
+def _msg_class(spec: TopicSpec) -> Any:
+    from psmeid_msgs.msg import PlantSample, ReleaseCommand, TriggerStatus
+    from rosgraph_msgs.msg import Clock
+
+    return {
+        SAMPLE.name: PlantSample,
+        RELEASE.name: ReleaseCommand,
+        STATUS.name: TriggerStatus,
+        CLOCK.name: Clock,
+    }[spec.name]
+
+
+class Witness:
+    """A subscriber in the test process keeping every raw message of some suite topics.
+
+    Args:
+        topics: the topics to subscribe (raw, with the logger's QoS).
+        name: node name.
+    """
+
+    def __init__(self, topics: Sequence[TopicSpec], name: str = "reliability_witness") -> None:
+        import rclpy
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.signals import SignalHandlerOptions
+
+        from psmeid_ros.ros.qos import recorder_qos
+
+        self.context = Context()
+        rclpy.init(context=self.context, signal_handler_options=SignalHandlerOptions.NO)
+        self.node = rclpy.create_node(name, context=self.context)
+        self.msgs: dict[str, list[bytes]] = {t.name: [] for t in topics}
+        for spec in topics:
+            store = self.msgs[spec.name]
+            self.node.create_subscription(
+                _msg_class(spec), spec.name, store.append, recorder_qos(spec), raw=True
+            )
+        self._ex = SingleThreadedExecutor(context=self.context)
+        self._ex.add_node(self.node)
+        self._stop = False
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        while not self._stop:
+            self._ex.spin_once(timeout_sec=0.05)
+
+    def count(self, topic: TopicSpec) -> int:
+        """Messages received so far on ``topic``."""
+        return len(self.msgs[topic.name])
+
+    def snapshot(self) -> dict[str, list[bytes]]:
+        """A copy of everything received so far."""
+        return {t: list(v) for t, v in self.msgs.items()}
+
+    def close(self) -> None:
+        """Stop spinning and leave the graph."""
+        import rclpy
+
+        self._stop = True
+        self._thread.join(timeout=5)
+        self._ex.shutdown(timeout_sec=1.0)
+        self.node.destroy_node()
+        if self.context.ok():
+            rclpy.shutdown(context=self.context)
+
+
+@pytest.fixture
+def start_node(tmp_path: Path) -> Iterator[Callable[..., Node]]:
+    """``start(name, args, env, out_dir=None)`` -> a node process (reaped at the end);
+    ``out_dir`` keeps the output of several processes of one kind apart."""
+    nodes: list[Node] = []
+
+    def start(name: str, args: list[str], env: dict[str, str], out_dir: Path | None = None) -> Node:
+        node = Node(name, args, env, out_dir or tmp_path / "nodes")
+        nodes.append(node)
+        return node
+
+    yield start
+    for node in nodes:
+        node.reap()
+
+
+@pytest.fixture
+def witness(ros_env: dict[str, str], monkeypatch: pytest.MonkeyPatch) -> Iterator[Any]:  # noqa: F811
+    """``make(topics)`` -> a :class:`Witness` on the test's domain (closed at the end)."""
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    made: list[Witness] = []
+
+    def make(topics: Sequence[TopicSpec]) -> Witness:
+        w = Witness(topics)
+        made.append(w)
+        return w
+
+    yield make
+    for w in made:
+        w.close()
+
+
+def wait_quiet(w: Witness, topics: Sequence[TopicSpec], quiet_s: float, timeout: float) -> None:
+    """Wait until no message arrived on ``topics`` for ``quiet_s`` (bounded by ``timeout``)."""
+    deadline = time.monotonic() + timeout
+    last = [w.count(t) for t in topics]
+    since = time.monotonic()
+    while time.monotonic() - since < quiet_s:
+        if time.monotonic() > deadline:
+            raise AssertionError(f"the witness never went quiet within {timeout} s")
+        time.sleep(0.05)
+        now = [w.count(t) for t in topics]
+        if now != last:
+            last, since = now, time.monotonic()
+
+
+def wait_lockstep_settled(w: Witness, quiet_s: float, timeout: float) -> None:
+    """With the plant of a lockstep run paused: wait until the witness holds samples and
+    statuses 0..k, both without gap, and nothing more arrives for ``quiet_s``.
+
+    A reliable message lost in transport is only repaired at the writer's next heartbeat,
+    so a witness may lag behind the nodes for a while; this waits for it.
+    """
+    deadline = time.monotonic() + timeout
+    while True:
+        wait_quiet(w, (SAMPLE, STATUS), quiet_s, max(0.1, deadline - time.monotonic()))
+        samples = [sample_index(d) for d in w.msgs[SAMPLE.name]]
+        status = [sample_index(d) for d in w.msgs[STATUS.name]]
+        if samples == list(range(len(samples))) and status == samples:
+            return
+        if time.monotonic() > deadline:
+            raise AssertionError(
+                f"the witness has {len(samples)} samples and {len(status)} statuses "
+                f"after {timeout} s"
+            )
+        time.sleep(0.1)
+
+
+# ------------------------------------------------------------------ processes (/proc)
+def _ppids() -> dict[int, int]:
+    out = {}
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            stat = (entry / "stat").read_text()
+        except OSError:
+            continue
+        # pid (comm) state ppid ...: comm may hold spaces, so split after the last ')'
+        fields = stat[stat.rindex(")") + 2 :].split()
+        if fields[0] != "Z":
+            out[int(entry.name)] = int(fields[1])
+    return out
+
+
+def descendants(pid: int) -> set[int]:
+    """Live (non-zombie) descendants of ``pid``, from a scan of /proc."""
+    ppids = _ppids()
+    found: set[int] = set()
+    frontier = {pid}
+    while frontier:
+        frontier = {p for p, pp in ppids.items() if pp in frontier} - found
+        found |= frontier
+    return found
+
+
+def alive(pids: set[int]) -> set[int]:
+    """Which of ``pids`` still run (zombies count as gone)."""
+    live = set(_ppids())
+    return {p for p in pids if p in live}
+
+
+def environ_of(pid: int) -> dict[str, str]:
+    """The environment a process was started with (/proc/<pid>/environ)."""
+    raw = (Path("/proc") / str(pid) / "environ").read_bytes()
+    pairs = (item.split(b"=", 1) for item in raw.split(b"\0") if b"=" in item)
+    return {k.decode(errors="replace"): v.decode(errors="replace") for k, v in pairs}
+
+
+def cmdline_of(pid: int) -> list[str]:
+    """argv of a process ([] if it is gone)."""
+    try:
+        raw = (Path("/proc") / str(pid) / "cmdline").read_bytes()
+    except OSError:
+        return []
+    return [a.decode(errors="replace") for a in raw.split(b"\0") if a]
+
+
+# ------------------------------------------------------------------ bags and reports
+def write_suite_bag(path: Path, order: list[int] | None = None, n: int = 200) -> Path:
+    """A bag of an ``n``-sample run on the four suite topics, written by ``BagWriter`` from
+    rosbags-serialized messages (log time = sim stamp; 4 KiB chunks), in ``order``."""
+    params = json.dumps(PlantParams().as_mapping(), sort_keys=True)
+    with BagWriter(path, chunk_size=4096, custom_data={"psmeid.params": params}) as w:
+        w.add_topic(SAMPLE.name, PS, offered_qos_profiles=[make_qos(reliable=True, depth=4096)])
+        w.add_topic(STATUS.name, TSTAT)
+        w.add_topic(RELEASE.name, RC)
+        w.add_topic(CLOCK.name, CLK)
+        for k in order if order is not None else range(n):
+            ns = k * 10_000
+            state = 1 if k == n - 1 else 0
+            msg = plant_sample(k, acc=-0.5 * k, released=k > 31, state=state)
+            msg.wave_force = 40.0 if k >= 3 else 0.0
+            w.write(SAMPLE.name, cdr(msg), ns)
+            w.write(CLOCK.name, cdr(clock(ns)), ns)
+            if k == 31:
+                w.write(RELEASE.name, cdr(release_command(31, 3, 28)), ns)
+            w.write(STATUS.name, cdr(trigger_status(k, 2 if k >= 31 else 0)), ns)
+    return path
+
+
+def raw_messages(bag: Path) -> dict[str, list[tuple[int, bytes]]]:
+    """Per topic, (log time, raw bytes) of every message, read with the ``mcap`` reader
+    (CRCs validated), in log-time order."""
+    from mcap.reader import make_reader
+
+    from psmeid_ros.bag import resolve_mcap
+
+    out: dict[str, list[tuple[int, bytes]]] = {}
+    with resolve_mcap(bag).open("rb") as f:
+        for _, channel, message in make_reader(f, validate_crcs=True).iter_messages(
+            log_time_order=True
+        ):
+            out.setdefault(channel.topic, []).append((message.log_time, bytes(message.data)))
+    return out
+
+
+def plant_result(node: Node) -> dict[str, Any]:
+    """The plant process's end-of-run report (its ``PSMEID_PLANT_RESULT`` stdout line)."""
+    text = node.out_path.read_text(errors="replace")
+    for line in reversed(text.splitlines()):
+        if line.startswith(PLANT_RESULT_PREFIX):
+            return dict(json.loads(line[len(PLANT_RESULT_PREFIX) :]))
+    raise AssertionError(f"the plant printed no result:\n{text}\n{node.stderr}")
+
+
+def sample_index(raw: bytes) -> int:
+    """sample_index of a raw PlantSample or TriggerStatus."""
+    from psmeid_ros.bag.cdr import header_u64
+
+    return header_u64(raw)
+
+
+def env_without_discovery(env: dict[str, str], value: str | None) -> dict[str, str]:
+    """``env`` with ROS_AUTOMATIC_DISCOVERY_RANGE set to ``value`` (None: removed)."""
+    out = dict(env)
+    out.pop("ROS_AUTOMATIC_DISCOVERY_RANGE", None)
+    if value is not None:
+        out["ROS_AUTOMATIC_DISCOVERY_RANGE"] = value
+    return out
