@@ -118,10 +118,10 @@ def test_batch_honours_sensor_noise_and_locate_contacts_parameters():
     import dataclasses as dc
 
     from psmeid_ros.model.batch import simulate_batch as batch
-    from psmeid_ros.model.params import PlantParams as PP
+    from psmeid_ros.model.params import PlantParams as Params
     from psmeid_ros.model.simulate import simulate as single
 
-    base = PP(t_end=1e-3)
+    base = Params(t_end=1e-3)
     runs = [
         dc.replace(base, sensor_noise_force=0.4, sensor_noise_acc=1.0, sensor_seed=3),
         dc.replace(base, locate_contacts=True),
