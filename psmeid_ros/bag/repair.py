@@ -355,7 +355,7 @@ def _walk(f: IO[bytes], size: int, scan: McapScan) -> Iterator[_Item]:
                 scan.problems.append(
                     f"the file ends at byte {pos} without "
                     + ("its footer" if after_data_end else "DataEnd, summary and footer")
-                    + " (not closed: cut off while recording?)"
+                    + " (cut off while recording?)"
                 )
                 return
             if avail < 9:
