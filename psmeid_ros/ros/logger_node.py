@@ -95,6 +95,7 @@ class LoggerNode(Node):
             custom_data=custom,
         )
         self.done = False
+        self._closing = False
         self.exit_code = EXIT_OK
         self.fault: str | None = None
         self.end_sample: int | None = None
@@ -106,9 +107,11 @@ class LoggerNode(Node):
         self._idle_since: float | None = None
         self._status_max = -1
         self._subs = []
+        self._specs: list[TopicSpec] = []
         for name in self.settings.topics:
             spec = topic_spec(name)
             assert spec is not None  # LoggerSettings accepts suite topics only
+            self._specs.append(spec)
             self._subs.append(
                 self.create_subscription(
                     _TYPES[spec.msgtype],
@@ -189,9 +192,41 @@ class LoggerNode(Node):
             self._dirty = False
             self._last_flush = now
 
+    def drain(self) -> int:
+        """Record what already waits in the subscriptions' queues (taken without waiting).
+
+        A message that reached this process before the run ended (or the signal came)
+        but that the executor has not handed over yet goes into the bag too. At most one
+        queue depth (``record_depth``) per topic is taken, so that a publisher still
+        running cannot keep the node from closing.
+
+        Returns:
+            how many messages were recorded here.
+        """
+        taken = 0
+        for spec, sub in zip(self._specs, self._subs, strict=True):
+            for _ in range(spec.record_depth):
+                if self.exit_code == EXIT_ERROR:
+                    break
+                with sub.handle:
+                    got = sub.handle.take_message(sub.msg_type, True)
+                if got is None:
+                    break
+                self._on_raw(spec, got[0])
+                taken += 1
+        return taken
+
     def shutdown(self) -> None:
-        """Close the bag (idempotent)."""
-        if not self.done:
+        """Record what waits in the queues, then close the bag (idempotent)."""
+        if not self.done and not self._closing:
+            self._closing = True
+            try:
+                drained = self.drain()
+            except Exception as exc:  # the context may already be gone
+                drained = 0
+                self.get_logger().warning(f"could not take the queued messages: {exc}")
+            if drained:
+                self.get_logger().info(f"recorded {drained} queued message(s) before closing")
             self.done = True
             self.writer.close()
             counts = ", ".join(f"{t} {n}" for t, n in self.writer.topics.items()) or "nothing"

@@ -160,23 +160,38 @@ def wait_quiet(w: Witness, topics: Sequence[TopicSpec], quiet_s: float, timeout:
 
 
 def wait_lockstep_settled(w: Witness, quiet_s: float, timeout: float) -> None:
-    """With the plant of a lockstep run paused: wait until the witness holds samples and
-    statuses 0..k, both without gap, and nothing more arrives for ``quiet_s``.
+    """With the plant of a lockstep run paused: wait until the witness holds samples
+    0..a-1 and statuses 0..b-1, both without gap, with |a - b| <= 1, and nothing more
+    arrives for ``quiet_s``.
 
-    A reliable message lost in transport is only repaired at the writer's next heartbeat,
-    so a witness may lag behind the nodes for a while; this waits for it.
+    |a - b| = 1: SIGSTOP can stop the plant in the middle of one publish, after the last
+    sample went to the trigger but not yet to the witness (b = a + 1: the trigger answered
+    it), or the other way round (b = a - 1: the trigger never got it); the one left out
+    gets it only when the plant runs again. A reliable message lost in
+    transport is only repaired at the writer's next heartbeat, so a witness may also lag
+    behind the nodes for a while; this waits for that.
     """
     deadline = time.monotonic() + timeout
     while True:
-        wait_quiet(w, (SAMPLE, STATUS), quiet_s, max(0.1, deadline - time.monotonic()))
+        quiet = True
+        try:
+            wait_quiet(w, (SAMPLE, STATUS), quiet_s, max(0.1, deadline - time.monotonic()))
+        except AssertionError:
+            quiet = False
         samples = [sample_index(d) for d in w.msgs[SAMPLE.name]]
         status = [sample_index(d) for d in w.msgs[STATUS.name]]
-        if samples == list(range(len(samples))) and status == samples:
+        if (
+            quiet
+            and samples == list(range(len(samples)))
+            and status == list(range(len(status)))
+            and abs(len(status) - len(samples)) <= 1
+        ):
             return
         if time.monotonic() > deadline:
             raise AssertionError(
-                f"the witness has {len(samples)} samples and {len(status)} statuses "
-                f"after {timeout} s"
+                f"the witness has {len(samples)} samples (last {samples[-3:]}) and "
+                f"{len(status)} statuses (last {status[-3:]}) after {timeout} s"
+                + ("" if quiet else ", still arriving")
             )
         time.sleep(0.1)
 

@@ -1,0 +1,66 @@
+"""The logger records what already waits in its subscription queues when it closes.
+
+A message that reached the logger's process but that its executor had not handed over
+yet (a busy run cut by SIGTERM) is still "received": it goes into the bag. Checked with
+a logger that never spins at all, so that everything it records comes from the drain.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from tests.ros.conftest import wait_until
+
+N = 700  # below the sample topic's record_depth (4096): all of it fits the queue
+
+
+def test_logger_records_queued_messages_when_it_closes(
+    ros_env: dict[str, str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import rclpy
+    from psmeid_msgs.msg import PlantSample
+    from rclpy.context import Context
+    from rclpy.duration import Duration
+    from rclpy.signals import SignalHandlerOptions
+    from rosbags.highlevel import AnyReader
+    from rosgraph_msgs.msg import Clock
+
+    from psmeid_ros.bag.cdr import pack_clock, pack_plant_sample
+    from psmeid_ros.ros.logger_node import LoggerNode
+    from psmeid_ros.ros.qos import publisher_qos
+    from psmeid_ros.ros.topics import CLOCK, SAMPLE
+
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    bag = tmp_path / "drained"
+    ctx = Context()
+    rclpy.init(context=ctx, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        logger = LoggerNode(context=ctx, cli_args=["--ros-args", "-p", f"bag_path:={bag}"])
+        source = rclpy.create_node("drain_source", context=ctx)
+        pub = source.create_publisher(PlantSample, SAMPLE.name, publisher_qos(SAMPLE))
+        clock = source.create_publisher(Clock, CLOCK.name, publisher_qos(CLOCK))
+        wait_until(lambda: pub.get_subscription_count() == 1, 20, "the logger's subscription")
+        running = PlantSample.STATE_RUNNING
+        for k in range(N):
+            ns = k * 10_000
+            pub.publish(
+                pack_plant_sample(ns, k, 0.0, 0.0, k * 0.5, 1.0, 0.0, 0.0, 0.0, 0, 0.0, running)
+            )
+        clock.publish(pack_clock(12_345))
+        # reliable: acknowledged = in the logger's reader queue, not yet taken by anybody
+        assert pub.wait_for_all_acked(Duration(seconds=20))
+        assert logger.writer.message_count == 0  # nothing spun: nothing recorded so far
+        logger.shutdown()
+        assert logger.writer.topics.get(SAMPLE.name, 0) == N
+        logger.destroy_node()
+        source.destroy_node()
+    finally:
+        rclpy.shutdown(context=ctx)
+
+    with AnyReader([bag]) as reader:  # an independent reader
+        conns = [c for c in reader.connections if c.topic == SAMPLE.name]
+        got = [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages(conns)]
+    assert [int(m.sample_index) for m in got] == list(range(N))
+    assert [m.tip_acceleration for m in got] == [k * 0.5 for k in range(N)]
