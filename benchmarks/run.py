@@ -446,12 +446,12 @@ def single_section(p: PlantParams, rounds: int, tmp: Path) -> dict[str, Any]:
     bench = Interleaved()
     bench.add("library simulate()", lambda: simulate(p))
     plant = Plant(p)
-    warm = Stepper(plant, release_step=p.release_step)
+    warm = Stepper(plant, release_step=p.release_step, locate_contacts=p.locate_contacts)
     for _ in range(p.n_samples):
         warm.advance_sample()
 
     def warm_loop() -> Stepper:
-        st = Stepper(plant, release_step=p.release_step)
+        st = Stepper(plant, release_step=p.release_step, locate_contacts=p.locate_contacts)
         st._cache = warm._cache  # maps built: the steady-state cost per sample
         for _ in range(p.n_samples):
             st.advance_sample()
@@ -459,12 +459,16 @@ def single_section(p: PlantParams, rounds: int, tmp: Path) -> dict[str, Any]:
 
     bench.add("library Stepper loop (maps built)", warm_loop)
     bench.add(
-        "library simulate(locate_contacts=True)",
-        lambda: simulate(p, locate_contacts=True),
+        "library simulate(locate_contacts=False), plain steps",
+        lambda: simulate(p, locate_contacts=False),
     )
     short = dataclasses.replace(p, t_end=1e-3, peak_window=(0.0, 1e-3))
     plain_steps = short.n_samples * short.steps_per_sample
-    bench.add("plain numpy stage-by-stage DP5", lambda: simulate(short, fast=False), every=3)
+    bench.add(
+        "plain numpy stage-by-stage DP5",
+        lambda: simulate(short, fast=False, locate_contacts=False),
+        every=3,
+    )
     model = c_model(p)
     structured = c_structured_inputs(p)
     c_names = []
@@ -486,7 +490,8 @@ def single_section(p: PlantParams, rounds: int, tmp: Path) -> dict[str, Any]:
         )
     bench.run(rounds)
     rows: dict[str, Any] = {}
-    res = bench.result["library simulate()"]
+    # the C loops take the plain fixed step: compared with the library's plain run
+    res = bench.result["library simulate(locate_contacts=False), plain steps"]
     for name, t in bench.best.items():
         n = plain_steps if name.startswith("plain") else steps
         row: dict[str, Any] = _per_step(t, n)
@@ -547,8 +552,8 @@ def batch_section(p: PlantParams, rounds: int) -> dict[str, Any]:
         every=2,
     )
     bench.add(
-        "batched, locate_contacts=True (64 configs)",
-        lambda: batch_mod.simulate_batch(points, keep_states=False, locate_contacts=True),
+        "batched, locate_contacts=False (64 configs)",
+        lambda: batch_mod.simulate_batch(points, keep_states=False, locate_contacts=False),
         every=2,
     )
     bench.add("single simulate() one by one", lambda: [simulate(q) for q in points], every=2)

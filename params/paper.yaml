@@ -36,6 +36,6 @@
     t_end: 0.01              # s
     sample_rate: 100000.0    # Hz, sensor/output rate
     peak_window: [0.0, 0.01] # s
-    locate_contacts: false   # true: cut DP5 steps at located contact changes (docs/performance.md)
+    locate_contacts: true    # cut DP5 steps at located contact changes; false: the plain fixed step (docs/performance.md)
     damper: psmeid           # none | pmeid | psmeid
     damper_gravity: false    # gravity on m_c, m_d too (paper: hull only)

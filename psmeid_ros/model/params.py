@@ -335,7 +335,7 @@ class PlantParams:
     sensor_noise_force: float = 0.0
     sensor_noise_acc: float = 0.0
     sensor_seed: int = 0
-    locate_contacts: bool = False
+    locate_contacts: bool = True
     damper: str = "psmeid"
     damper_gravity: bool = False
     #: Where the values came from, for error messages (not a parameter).

@@ -124,8 +124,8 @@ def test_batch_honours_sensor_noise_and_locate_contacts_parameters():
     base = Params(t_end=1e-3)
     runs = [
         dc.replace(base, sensor_noise_force=0.4, sensor_noise_acc=1.0, sensor_seed=3),
-        dc.replace(base, locate_contacts=True),
         base,
+        dc.replace(base, locate_contacts=False),
     ]
     for got, p in zip(batch(runs), runs, strict=True):
         ref = single(p)

@@ -92,10 +92,15 @@ def test_located_blocks_equal_located_single_steps_and_batch():
 
 def test_simulate_passes_locate_contacts_through():
     p = dataclasses.replace(PlantParams(), t_end=2e-3, peak_window=(0.0, 2e-3), wave_gap=5e-5)
-    one = simulate(p, locate_contacts=True)
-    default = simulate(p)
-    (batched,) = batch.simulate_batch([p], locate_contacts=True)
-    assert one.release_step == batched.release_step == default.release_step is not None
+    assert p.locate_contacts  # the default
+    one = simulate(p)
+    plain = simulate(p, locate_contacts=False)
+    (batched,) = batch.simulate_batch([p])
+    (batched_plain,) = batch.simulate_batch([p], locate_contacts=False)
+    assert one.release_step == batched.release_step == plain.release_step is not None
     scale = np.max(np.abs(one.tip_acceleration))
     assert np.max(np.abs(batched.tip_acceleration - one.tip_acceleration)) <= 1e-10 * scale
-    assert np.max(np.abs(default.tip_acceleration - one.tip_acceleration)) > 1e-8 * scale
+    assert np.max(np.abs(batched_plain.tip_acceleration - plain.tip_acceleration)) <= 1e-10 * scale
+    assert np.max(np.abs(plain.tip_acceleration - one.tip_acceleration)) > 1e-8 * scale
+    off = dataclasses.replace(p, locate_contacts=False)  # the parameter, not the argument
+    np.testing.assert_array_equal(simulate(off).tip_acceleration, plain.tip_acceleration)
