@@ -700,10 +700,11 @@ def ros_section(repeat: int) -> dict[str, Any]:
             if best is None or row["samples_per_s"] > best["samples_per_s"]:
                 best = row
         out["in one process (EventsExecutor)" if in_process else "three processes"] = best
-    out["logger"] = (
-        "TODO: a dedicated logger throughput run (publisher flood, published vs recorded) is "
-        "not in psmeid_ros.ros yet; the lockstep rows above only show recorded == published"
-    )
+    sys.path.insert(0, str(HERE))
+    from logger_flood import logger_flood
+
+    # the 50,000 msg/s, and the highest rate this 2-core machine held without a drop
+    out["logger_flood"] = logger_flood([25_000.0, 50_000.0], duration_s=2.0)
     return out
 
 
@@ -777,8 +778,10 @@ def print_table(results: dict[str, Any]) -> None:
                 f"{name:55s} {r['samples_per_s']:9.0f} samples/s  "
                 f"(published {r['samples_published']}, recorded {r['samples_recorded']})"
             )
-    if "logger" in ros:
-        print(ros["logger"])
+    if "logger_flood" in ros:
+        from logger_flood import print_rows
+
+        print_rows(ros["logger_flood"])
     m = results["machine"]
     print(
         f"\nmachine: {m['cpu']}, {m['cores']} cores, Python {m['python']}, numpy {m['numpy']}, "

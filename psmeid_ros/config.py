@@ -41,6 +41,7 @@ NODE_KEYS: dict[str, frozenset[str]] = {
             "use_sim_time",
             "wait_for_peers",
             "peer_timeout",
+            "clock_every",
         }
     ),
     TRIGGER_NODE: frozenset(

@@ -15,3 +15,4 @@ float64 detector_value          # detector input seen for this sample (N or m/s^
 uint32 debounce_count           # consecutive samples above threshold
 uint32 delay_remaining          # samples left before release (while DETECTED)
 uint32 faults                   # bitmask of FAULT_* seen so far
+uint64 release_free_until       # no release command answers a sample <= this (lockstep lookahead; 2^64-1: none will come)

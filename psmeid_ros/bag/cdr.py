@@ -18,10 +18,11 @@ accept any ``frame_id`` and either byte order; writers use an empty ``frame_id``
     28..84 7 x float64 (tip_displacement .. damper_velocity) | 84 bool switch_released
     85 7 pad | 92 float64 local_error | 100 uint8 plant_state
 
-``TriggerStatus`` (empty frame_id, 56 bytes)::
+``TriggerStatus`` (empty frame_id, 68 bytes)::
 
     ... 20 uint64 sample_index | 28 uint8 state + 7 pad | 36 float64 detector_value
-    44 uint32 debounce_count | 48 uint32 delay_remaining | 52 uint32 faults
+    44 uint32 debounce_count | 48 uint32 delay_remaining | 52 uint32 faults | 56 4 pad
+    60 uint64 release_free_until
 """
 
 from __future__ import annotations
@@ -45,13 +46,13 @@ _ENCAP_LE = b"\x00\x01\x00\x00"
 _LE = struct.Struct("<iI")
 _BE = struct.Struct(">iI")
 _PLANT = struct.Struct("<4siIIx3xQ7d?7xdB")
-_STATUS = struct.Struct("<4siIIx3xQB7xdIII")
+_STATUS = struct.Struct("<4siIIx3xQB7xdIII4xQ")
 _CLOCK = struct.Struct("<4siI")
 _NS = 1_000_000_000
 #: PlantSample after its header: uint64, 7 float64, bool, (pad), float64, uint8.
 _PLANT_BODY = {"<": struct.Struct("<Q7d?7xdB"), ">": struct.Struct(">Q7d?7xdB")}
 
-assert _PLANT.size == 101 and _STATUS.size == 56 and _CLOCK.size == 12
+assert _PLANT.size == 101 and _STATUS.size == 68 and _CLOCK.size == 12
 
 
 def stamp_ns(data: bytes | memoryview) -> int:
@@ -100,8 +101,10 @@ def header_u64(data: bytes | memoryview) -> int:
         raise BagError(f"CDR message of {len(data)} bytes is too short for a header") from None
 
 
-def status_index_state(data: bytes | memoryview) -> tuple[int, int]:
-    """``(sample_index, state)`` of a serialized ``psmeid_msgs/TriggerStatus``.
+def status_index_state(data: bytes | memoryview) -> tuple[int, int, int]:
+    """``(sample_index, state, release_free_until)`` of a serialized
+    ``psmeid_msgs/TriggerStatus`` (``release_free_until`` 0 when the message predates
+    the field).
 
     Raises:
         BagError: the data is too short for a TriggerStatus.
@@ -109,7 +112,10 @@ def status_index_state(data: bytes | memoryview) -> tuple[int, int]:
     try:
         e = _endian(data)
         off = 4 + _after_header(data, e)
-        return int(struct.unpack_from(e + "Q", data, off)[0]), int(data[off + 8])
+        k = int(struct.unpack_from(e + "Q", data, off)[0])
+        state = int(data[off + 8])
+        free = int(struct.unpack_from(e + "Q", data, off + 40)[0]) if len(data) >= off + 48 else 0
+        return k, state, free
     except (struct.error, IndexError):
         raise BagError(f"CDR message of {len(data)} bytes is too short for a status") from None
 
@@ -193,6 +199,7 @@ def pack_trigger_status(
     debounce_count: int,
     delay_remaining: int,
     faults: int,
+    release_free_until: int,
 ) -> bytes:
     """A serialized ``psmeid_msgs/TriggerStatus`` (stamp in ns, empty frame_id)."""
     sec, nsec = divmod(stamp, _NS)
@@ -207,6 +214,7 @@ def pack_trigger_status(
         debounce_count,
         delay_remaining,
         faults,
+        release_free_until,
     )
 
 

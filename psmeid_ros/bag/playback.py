@@ -485,12 +485,14 @@ class BagPlayback:
     def messages(self) -> Iterator[RawMessage]:
         """The selected topics' messages in log-time order (a new pass over the file each call).
 
-        Chunks are read one after the other and merged: a message is handed out once the
-        next chunk starts (its ``message_start_time``) after it, so memory stays within
-        about two chunks and a file whose chunks follow each other in time — what a
-        recorder writes — comes out exactly sorted by log time (ties in file order).
-        Messages outside chunks count as chunks of one. A message of a chunk that starts
-        before messages already handed out comes out late, at once.
+        Chunks are read one after the other and merged: a message is handed out once
+        every chunk still to come starts (its ``message_start_time``, from the summary's
+        chunk index; without a summary, the next chunk's own) after it, so memory stays
+        within the chunks whose time ranges overlap, and a file with a summary comes out
+        exactly sorted by log time (ties in file order) however its chunks overlap (a
+        recorder writes a late message into a later chunk). Messages outside chunks
+        count as chunks of one. Without a summary (a cut-off file), a message of a chunk
+        that starts before messages already handed out comes out late, at once.
 
         Damage is not raised: :attr:`problems` lists it once the iterator is exhausted.
         """
@@ -504,9 +506,21 @@ class BagPlayback:
         selected = self.selected
         pending: list[tuple[int, int, RawMessage]] = []
         order = 0
-        for _, rec in self._records():
+        # per chunk offset: the earliest start of this chunk and every later one
+        summary = self._summary_cache if self._summary_cache is not None else self._summary()
+        later_start: dict[int, int] = {}
+        index = sorted(
+            getattr(summary, "chunk_indexes", None) or (), key=lambda c: c.chunk_start_offset
+        )
+        low: int | None = None
+        for ci in reversed(index):
+            t = int(ci.message_start_time)
+            low = t if low is None else min(low, t)
+            later_start[int(ci.chunk_start_offset)] = low
+        for start, rec in self._records():
             if isinstance(rec, _ChunkStart):
-                while pending and pending[0][0] < rec.start_ns:
+                bound = min(rec.start_ns, later_start.get(start, rec.start_ns))
+                while pending and pending[0][0] < bound:
                     yield self._out(heapq.heappop(pending)[2])
             elif isinstance(rec, Message):
                 ch = channels.get(rec.channel_id)

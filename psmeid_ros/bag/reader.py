@@ -80,6 +80,8 @@ class StatusSeries:
     debounce_count: NDArray[np.int64]
     delay_remaining: NDArray[np.int64]
     faults: NDArray[np.int64]
+    #: lockstep lookahead of each status (0 in bags recorded before the field existed)
+    release_free_until: NDArray[np.uint64]
 
 
 @dataclass
@@ -284,7 +286,7 @@ def read_run(
     samples: dict[int, tuple[Any, ...]] = {}
     duplicates = 0
     releases: list[ReleaseRecord] = []
-    status_rows: list[tuple[int, int, float, int, int, int]] = []
+    status_rows: list[tuple[int, int, float, int, int, int, int]] = []
     clock: list[int] = []
     counts: dict[str, int] = {}
     expected = {
@@ -342,6 +344,7 @@ def read_run(
                             int(msg.debounce_count),
                             int(msg.delay_remaining),
                             int(msg.faults),
+                            int(getattr(msg, "release_free_until", 0)),
                         )
                     )
                 else:
@@ -384,6 +387,7 @@ def read_run(
             debounce_count=np.array(cols[3], dtype=np.int64),
             delay_remaining=np.array(cols[4], dtype=np.int64),
             faults=np.array(cols[5], dtype=np.int64),
+            release_free_until=np.array(cols[6], dtype=np.uint64),
         )
     series = {name: floats[:, i].copy() for i, name in enumerate(_FLOAT_FIELDS)}
     return BagRun(

@@ -95,6 +95,8 @@ class LoggerNode(Node):
             custom_data=custom,
         )
         self.done = False
+        #: messages taken by the timer's poll of the queues rather than by a callback
+        self.polled = 0
         self._closing = False
         self.exit_code = EXIT_OK
         self.fault: str | None = None
@@ -155,6 +157,10 @@ class LoggerNode(Node):
     def _on_timer(self) -> None:
         if self.done:
             return
+        # also take what waits in the queues here: with the EventsExecutor a subscription
+        # was seen to get no callback for a whole run while its messages queued up (the
+        # status topic of a reference bag; the samples at the start of a busy run)
+        self.polled += self.drain()
         now = time.monotonic()
         if self.end_sample is not None and (
             self._status_max >= self.end_sample
@@ -230,7 +236,8 @@ class LoggerNode(Node):
             self.done = True
             self.writer.close()
             counts = ", ".join(f"{t} {n}" for t, n in self.writer.topics.items()) or "nothing"
-            self.get_logger().info(f"closed bag {self.writer.path}: {counts}")
+            polled = f" ({self.polled} taken by the queue poll)" if self.polled else ""
+            self.get_logger().info(f"closed bag {self.writer.path}: {counts}{polled}")
 
 
 def main(argv: Sequence[str] | None = None) -> int:

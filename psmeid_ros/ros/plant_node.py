@@ -1,16 +1,20 @@
 """The plant node ``psmeid_plant``: the beam–wave–damper model on fixed DP5 steps.
 
-Publishes ``/psmeid/plant/sample`` (psmeid_msgs/PlantSample) and ``/clock`` once per
-sample; sample k is stamped k * sample_period_ns (integer ns of sim time, t = 0 at first
+Publishes ``/psmeid/plant/sample`` (psmeid_msgs/PlantSample) once per sample and
+``/clock`` with every ``clock_every``-th sample (default 10: a 10 kHz sim clock) and the
+last; sample k is stamped k * sample_period_ns (integer ns of sim time, t = 0 at first
 contact). Listens to ``/psmeid/trigger/status`` and ``/psmeid/trigger/release``.
 
 Modes (parameter ``mode``):
 
-- ``lockstep`` (default): after publishing sample k it waits for the trigger's status for
-  k (and, when that status says RELEASED, for the release command) before integrating on,
-  so the run equals the offline simulation whatever the CPU speed. A silent trigger for
-  ``status_timeout`` s ends the run: one more sample flagged STATE_FAULT, a clear log
-  line, exit code 3.
+- ``lockstep`` (default): the plant integrates on from sample k only once the trigger has
+  ruled out a release answering k: its status for k, or an earlier status whose
+  ``release_free_until`` >= k (lookahead: before a detection the trigger knows that no
+  release can come for debounce + delay_samples samples). Once a status says RELEASED,
+  the release command must have arrived too. So the run equals the offline simulation
+  whatever the CPU speed, while up to ``LOOKAHEAD_MAX`` samples are in flight. A silent
+  trigger for ``status_timeout`` s ends the run: one more sample flagged STATE_FAULT, a
+  clear log line, exit code 3.
 - ``paced``: free-running at ``real_time_factor`` sim seconds per wall second; a release
   is applied when it arrives and its lateness (applied vs commanded sample) is reported.
 
@@ -54,7 +58,7 @@ from psmeid_ros.ros.settings import PLANT_RESULT_PREFIX, PlantSettings
 from psmeid_ros.ros.spin import EXIT_FAULT, EXIT_OK, SuiteNode, main_for, node_parameters
 from psmeid_ros.ros.topics import CLOCK, RELEASE, SAMPLE, STATUS
 
-__all__ = ["ACK_WAIT_S", "PlantNode", "main"]
+__all__ = ["ACK_WAIT_S", "LOOKAHEAD_MAX", "PlantNode", "main"]
 
 _RUNNING = PlantSample.STATE_RUNNING
 _FINISHED = PlantSample.STATE_FINISHED
@@ -67,6 +71,9 @@ ACK_WAIT_S = 2.0
 _NO_WAIT = Duration(seconds=0)
 #: A timeout must hold this much longer before the node acts on it, s (wall).
 _CONFIRM_S = 0.05
+#: Lockstep: at most this many samples published beyond the last trigger status received
+#: (so that the plant cannot run away from its readers after the release).
+LOOKAHEAD_MAX = 64
 
 
 class PlantNode(Node):
@@ -109,10 +116,13 @@ class PlantNode(Node):
         self.release: ReleaseCommand | None = None
         self.release_applied_sample: int | None = None
         self.status_received = 0
+        #: most samples published beyond the trigger's last answer (lockstep lookahead)
+        self.max_lead = 0
         self.run_wall_time_s = 0.0
         self._k = -1
-        self._have_status = False
-        self._trigger_state = 0
+        self._status_k = -1  # last sample the trigger answered
+        self._free_until = -1  # no release answers a sample <= this
+        self._released_at: int | None = None  # first status saying RELEASED
         self._running = False
         self._finishing = False
         self._late_since: float | None = None
@@ -129,6 +139,7 @@ class PlantNode(Node):
             ReleaseCommand, RELEASE.name, self._on_release, subscriber_qos(RELEASE)
         )
         self._lockstep = self.settings.mode == "lockstep"
+        self._clock_every = self.settings.clock_every
         self._peer_timer = self.create_timer(0.01, self._wait_for_peers, clock=self._steady)
         self._tick = self.create_timer(
             _PACED_TICK_S if not self._lockstep else 0.02, self._on_tick, clock=self._steady
@@ -165,6 +176,7 @@ class PlantNode(Node):
     def _start(self) -> None:
         self._running = True
         self._t_start = time.monotonic()
+        self._since = self._t_start  # waiting for the trigger from here on
         self._t_paced0 = self._t_start
         self._k = 0
         self._publish(self._stepper.output(), _RUNNING if self._n > 0 else _FINISHED)
@@ -173,8 +185,6 @@ class PlantNode(Node):
     def _publish(self, out: SampleOutput, state: int) -> None:
         out = self._sensor.apply(self._k, out)
         ns = self._k * self._period_ns
-        self._have_status = False
-        self._since = time.monotonic()
         self._pub.publish(
             pack_plant_sample(
                 ns,
@@ -191,16 +201,20 @@ class PlantNode(Node):
                 state,
             )
         )
-        self._clock_pub.publish(pack_clock(ns))
+        if self._k % self._clock_every == 0 or state != _RUNNING:
+            self._clock_pub.publish(pack_clock(ns))
         self.samples_published += 1
 
     def _on_status(self, data: bytes) -> None:
         self.status_received += 1
-        k, state = status_index_state(data)
-        if not self._running or k != self._k:
-            return
-        self._have_status = True
-        self._trigger_state = state
+        k, state, free = status_index_state(data)
+        if not self._running or k > self._k or k <= self._status_k:
+            return  # not an answer to a sample of this run, or a repeat
+        self._status_k = k
+        self._since = time.monotonic()
+        self._free_until = max(self._free_until, k, free)
+        if state == _TRIGGER_RELEASED and self._released_at is None:
+            self._released_at = k
         if self._lockstep:
             self._try_advance()
 
@@ -215,12 +229,18 @@ class PlantNode(Node):
             self._try_advance()
 
     # --------------------------------------------------------------- stepping
+    def _may_leave(self, k: int) -> bool:
+        """Lockstep: may the plant integrate on from sample k (or, k = n: finish)?"""
+        if k > self._free_until or k - self._status_k >= LOOKAHEAD_MAX:
+            return False
+        if k >= self._n:
+            return self._status_k >= k  # the trigger answered the last sample
+        # a status said RELEASED: the command answering it must be here first
+        return self._released_at is None or k < self._released_at or self.release is not None
+
     def _try_advance(self) -> None:
-        if not self._have_status:
-            return
-        if self._trigger_state == _TRIGGER_RELEASED and self.release is None:
-            return  # the command is still on its way
-        self._step()
+        while self._running and self._may_leave(self._k):
+            self._step()
 
     def _apply_release(self) -> None:
         rel = self.release
@@ -249,6 +269,7 @@ class PlantNode(Node):
         self._apply_release()
         out = self._stepper.advance_sample()
         self._k += 1
+        self.max_lead = max(self.max_lead, self._k - self._status_k)
         self._publish(out, _FINISHED if self._k == self._n else _RUNNING)
 
     def _on_tick(self) -> None:
@@ -267,7 +288,7 @@ class PlantNode(Node):
         if not self._lockstep:
             self._paced(now)
             return
-        if now - self._since <= self.settings.status_timeout:
+        if self._may_leave(self._k) or now - self._since <= self.settings.status_timeout:
             self._late_since = None
             return
         if self._late_since is None or now - self._late_since < _CONFIRM_S:
@@ -276,10 +297,11 @@ class PlantNode(Node):
             self._late_since = self._late_since or now
             return
         k = self._k
-        if self._have_status:
+        if self._status_k >= k:
             what = (
-                f"the trigger reported RELEASED for sample {k} but no release command "
-                f"arrived within status_timeout = {self.settings.status_timeout:g} s"
+                f"the trigger reported RELEASED for sample {self._released_at} but no "
+                "release command arrived within status_timeout = "
+                f"{self.settings.status_timeout:g} s"
             )
         else:
             what = (
@@ -342,6 +364,7 @@ class PlantNode(Node):
             "fault": self.fault,
             "mode": self.settings.mode,
             "run_wall_time_s": self.run_wall_time_s,
+            "max_lead": self.max_lead,
         }
 
     def shutdown(self) -> None:

@@ -94,6 +94,8 @@ class PlantSettings:
         wait_for_peers: subscriptions of the sample topic to wait for before sample 0
             (2: trigger and logger; 0: start at once).
         peer_timeout: longest wait for those peers, s (wall); then a fault.
+        clock_every: publish ``/clock`` with every this many samples (and with the last):
+            10 = 10 kHz sim clock at the 100 kHz sample rate; 1 = with every sample.
     """
 
     mode: str = "lockstep"
@@ -102,6 +104,7 @@ class PlantSettings:
     end_linger: float = 0.2
     wait_for_peers: int = 2
     peer_timeout: float = 30.0
+    clock_every: int = 10
 
     @classmethod
     def from_mapping(cls, values: Mapping[str, Any], source: str | None = None) -> PlantSettings:
@@ -119,6 +122,7 @@ class PlantSettings:
             "end_linger",
             "wait_for_peers",
             "peer_timeout",
+            "clock_every",
             "use_sim_time",
         }
         _unknown(values, known, source)
@@ -150,6 +154,8 @@ class PlantSettings:
             kw["peer_timeout"] = _float(
                 "peer_timeout", values["peer_timeout"], 0.0, 3600.0, source, lo_open=True
             )
+        if "clock_every" in values:
+            kw["clock_every"] = _int("clock_every", values["clock_every"], 1, 1_000_000, source)
         return cls(**kw)
 
 

@@ -25,11 +25,14 @@ from types import FrameType
 from typing import Any, Protocol
 
 import rclpy
+from rclpy.clock import Clock as RosClock
+from rclpy.clock_type import ClockType
 from rclpy.context import Context
 from rclpy.executors import Executor, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
+from rclpy.task import Future
 
 from psmeid_ros.errors import PsmeidError
 
@@ -99,11 +102,16 @@ class SpinResult:
 
 
 class _StopFlag:
+    """SIGINT/SIGTERM handler: remembers the signal and ends the current spin."""
+
     def __init__(self) -> None:
         self.signum: int | None = None
+        self.future: Future[None] = Future()
 
     def __call__(self, signum: int, frame: FrameType | None) -> None:
         self.signum = signum
+        if not self.future.done():
+            self.future.set_result(None)
 
 
 def make_executor(context: Context, kind: str = "events") -> Executor:
@@ -166,10 +174,21 @@ def run_nodes(
         ex = make_executor(context, executor)
         for node in nodes:
             ex.add_node(node)  # type: ignore[arg-type]
+
+        # spin in slices of SPIN_TIMEOUT_S (the executor runs many callbacks per call);
+        # a signal completes the future, the nodes' ``done`` flags are checked in between
+        # and by a steady timer (a busy executor is never idle long enough to time out)
+        def check_done() -> None:
+            if all(n.done for n in nodes) and not stop.future.done():
+                stop.future.set_result(None)
+
+        steady = RosClock(clock_type=ClockType.STEADY_TIME)
+        host = next((n for n in nodes if isinstance(n, Node)), None)
+        watch = host.create_timer(SPIN_TIMEOUT_S / 2, check_done, clock=steady) if host else None
         try:
-            spin_once = ex.spin_once
+            spin = ex.spin_until_future_complete
             while stop.signum is None and not all(n.done for n in nodes):
-                spin_once(timeout_sec=SPIN_TIMEOUT_S)
+                spin(stop.future, timeout_sec=SPIN_TIMEOUT_S)
         except PsmeidError as exc:
             print(f"{prog}: error: {exc}", file=sys.stderr)
             code = EXIT_USAGE
@@ -177,6 +196,8 @@ def run_nodes(
             traceback.print_exc()
             code = EXIT_ERROR
         finally:
+            if watch is not None:
+                watch.cancel()
             for node in nodes:
                 try:
                     node.shutdown()

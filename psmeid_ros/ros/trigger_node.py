@@ -4,7 +4,10 @@ Per received ``/psmeid/plant/sample`` it steps the core with the sample index an
 detector input (``wave_force`` in N or ``tip_acceleration`` in m/s^2), publishes exactly
 one ``/psmeid/trigger/release`` when the core returns ACTION_RELEASE (answers_sample = k,
 detection_sample = the core's k_det, delay_samples), then one ``/psmeid/trigger/status``
-for the sample. Stamps are the sample's own (sim time), so decisions never depend on
+for the sample. The status carries ``release_free_until``, the last sample no release can
+answer given what the core has seen (:meth:`TriggerCore.release_free_until`, at least k):
+a lockstep plant integrates on up to it without waiting (lookahead). Stamps are the
+sample's own (sim time), so decisions never depend on
 the node clock; the node still runs with ``use_sim_time`` on (``/clock``).
 
 ``delay_samples`` defaults to round(release_delay_factor * T_w / sample period) from the
@@ -141,7 +144,14 @@ class TriggerNode(Node):
             )
         self._status_pub.publish(
             pack_trigger_status(
-                stamp, k, core.state, core.value, core.count, core.delay_remaining, core.faults
+                stamp,
+                k,
+                core.state,
+                core.value,
+                core.count,
+                core.delay_remaining,
+                core.faults,
+                max(k, core.release_free_until()),
             )
         )
         if plant_state != PlantSample.STATE_RUNNING and self._done_at is None:

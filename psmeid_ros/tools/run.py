@@ -210,6 +210,7 @@ def report(record: RunRecord) -> dict[str, Any]:
             "messages_recorded": dict(bag.topic_counts),
             "wall_time_s": record.launch.wall_time_s,
             "run_wall_time_s": plant.get("run_wall_time_s"),
+            "max_lead_samples": plant.get("max_lead"),
             "fault": record.launch.fault,
         }
     )

@@ -39,6 +39,7 @@ __all__ = [
     "FAULT_MISSING",
     "FAULT_NAN",
     "FAULT_STUCK",
+    "NEVER",
     "STATE_ARMED",
     "STATE_DETECTED",
     "STATE_FAULT",
@@ -63,6 +64,9 @@ FAULT_STUCK = 8
 
 ACTION_NONE = 0
 ACTION_RELEASE = 1
+
+#: ``release_free_until`` once no release can come any more (2**64 - 1, the uint64 max).
+NEVER = 2**64 - 1
 
 DETECTOR_SIGNALS = ("wave_force", "tip_acceleration")
 
@@ -203,6 +207,29 @@ class TriggerCore:
         if self.state != STATE_DETECTED:
             return 0
         return max(0, self.params.delay_samples - (self.k_last - self.k_det))
+
+    def release_free_until(self) -> int:
+        """The last sample tick that no release can answer, given the samples seen so far.
+
+        Used for lockstep lookahead: a plant may integrate on from every sample up to this
+        tick without waiting for the trigger, and the run stays the same. ARMED with
+        counter c after tick k: the earliest detection is at k + (debounce - c), the
+        earliest release ``delay_samples`` later, so this is one tick before that.
+        DETECTED: one tick before k_det + delay_samples (at least k). RELEASED or FAULT:
+        no release ever comes again, :data:`NEVER`. Before the first sample: -1. The
+        bound is exact: feeding samples above the threshold at every tick from k + 1 on
+        releases at exactly this + 1 (tests check both ways).
+        """
+        if self.state >= STATE_RELEASED:
+            return NEVER
+        if not self.seen:
+            return -1
+        p = self.params
+        if self.state == STATE_DETECTED:
+            earliest = max(self.k_last + 1, self.k_det + p.delay_samples)
+        else:
+            earliest = self.k_last + (p.debounce - self.count) + p.delay_samples
+        return min(earliest - 1, NEVER)
 
     def _fault(self, bit: int) -> int:
         self.faults |= bit

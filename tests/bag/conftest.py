@@ -70,6 +70,7 @@ def trigger_status(k: int, state: int, period_ns: int = 10_000) -> Any:
         debounce_count=k % 3,
         delay_remaining=7,
         faults=0,
+        release_free_until=k + 30,
     )
 
 

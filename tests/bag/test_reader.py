@@ -166,11 +166,12 @@ def test_packed_messages_decode_with_rosbags() -> None:
     assert got == values
     assert raw == cdr(msg)  # rosbags writes the same bytes (zero padding)
     assert unpack_plant_sample(raw) == (1_230_000_045, 123, *values)
-    status = pack_trigger_status(70_000, 7, 2, 3.5, 2, 0, 4)
+    status = pack_trigger_status(70_000, 7, 2, 3.5, 2, 0, 4, 2**64 - 1)
     smsg = ts.deserialize_cdr(status, TSTAT)
     assert (smsg.sample_index, smsg.state, smsg.detector_value) == (7, 2, 3.5)
     assert (smsg.debounce_count, smsg.delay_remaining, smsg.faults) == (2, 0, 4)
-    assert status == cdr(smsg) and status_index_state(status) == (7, 2)
+    assert smsg.release_free_until == 2**64 - 1
+    assert status == cdr(smsg) and status_index_state(status) == (7, 2, 2**64 - 1)
     assert ts.deserialize_cdr(pack_clock(3 * 10**9 + 1), "rosgraph_msgs/msg/Clock").clock.sec == 3
 
 
@@ -181,7 +182,7 @@ def test_unpack_any_frame_id_and_byte_order(little: bool) -> None:
     assert fields[:2] == (990_000, 99) and fields[4] == -99.0 and fields[9] is True
     assert fields[11] == 2
     status = cdr(trigger_status(41, 1), little_endian=little)
-    assert status_index_state(status) == (41, 1)
+    assert status_index_state(status) == (41, 1, 71)
 
 
 def test_killed_writer_loses_at_most_its_open_chunk(tmp_path: Path) -> None:

@@ -43,10 +43,14 @@ def test_bag_is_small_intact_and_complete(runs: dict[str, BagRun], name: str) ->
     assert run.complete and not run.faulted and run.duplicates == 0
     assert run.n_samples == p.n_samples + 1
     np.testing.assert_array_equal(run.stamp_ns, run.sample_index * p.sample_period_ns)
-    # one trigger status per sample; /clock (best effort) carries sample stamps, in order
+    # one trigger status per sample; /clock (best effort, with every 10th sample and the
+    # last: clock_every) carries those sample stamps, in order; its subscription may match
+    # a little after the first samples
     assert run.topic_counts["/psmeid/trigger/status"] == run.n_samples
-    assert run.clock_ns.size > 0.9 * run.n_samples
-    assert np.all(np.isin(run.clock_ns, run.stamp_ns)) and np.all(np.diff(run.clock_ns) > 0)
+    grid = run.stamp_ns[(run.sample_index % 10 == 0) | (run.sample_index == run.n_samples - 1)]
+    assert 0.5 * grid.size < run.clock_ns.size <= grid.size
+    assert np.all(np.isin(run.clock_ns, grid)) and np.all(np.diff(run.clock_ns) > 0)
+    assert run.clock_ns[-1] == run.stamp_ns[-1]
 
 
 @pytest.mark.parametrize("name", REFERENCE)

@@ -1,6 +1,6 @@
 """Loggers killed mid-run: SIGINT and SIGTERM keep every message, SIGKILL loses one chunk.
 
-One lockstep run of 3001 samples is recorded by three logger processes at once; a witness
+One lockstep run of 10001 samples is recorded by three logger processes at once; a witness
 in the test process subscribes to the same topics. At three seeded random moments the plant
 is paused (SIGSTOP) and the witness left to settle; then one logger gets its signal and the
 plant goes on. The witness ends with every message the plant published (checked against
@@ -51,8 +51,8 @@ from tests.ros.conftest import PARAMS, Node, wait_until
 
 SEED = 20240807
 #: Run length, s of sim time: N samples at 100 kHz.
-T_END = 0.03
-N = 3001
+T_END = 0.1
+N = 10001
 #: The bound the issue sets for a node to exit after SIGINT/SIGTERM, s.
 EXIT_BOUND_S = 2.0
 #: The logger's chunk bound (LoggerSettings.chunk_size default), bytes.
@@ -114,7 +114,9 @@ def test_logger_signals_mid_run(
         "plant", [*base, "-p", "status_timeout:=60.0", "-p", f"wait_for_peers:={peers}"], ros_env
     )
     seen: dict[str, dict[str, list[bytes]]] = {}
-    for (name, signum), moment in zip(KILLS, _moments(len(KILLS), 150, N - 300, 400), strict=True):
+    for (name, signum), moment in zip(
+        KILLS, _moments(len(KILLS), 150, N - 3000, 1500), strict=True
+    ):
         try:
             wait_until(partial(_reached, w, moment), 90, f"sample {moment}")
         except AssertionError as exc:

@@ -1,6 +1,6 @@
 """A node dies or stalls mid-run: the others notice within their bounds and end cleanly.
 
-Lockstep runs of 3001 samples (three node processes and a witness of the sample topic on
+Lockstep runs of 20001 samples (three node processes and a witness of the sample topic on
 a private domain); the fault comes at a seeded random sample.
 
 - trigger killed (SIGKILL) or stalled (SIGSTOP): the plant waits ``status_timeout`` for the
@@ -29,12 +29,13 @@ import pytest
 from psmeid_ros.bag import read_run, verify_crcs
 from psmeid_ros.bag.reader import STATE_FAULT
 from psmeid_ros.bag.repair import check_mcap
+from psmeid_ros.ros.plant_node import LOOKAHEAD_MAX
 from psmeid_ros.ros.topics import SAMPLE
 from tests.reliability.conftest import plant_result, wait_quiet
 from tests.ros.conftest import PARAMS, Node, wait_until
 
 SEED = 8
-T_END = 0.03  # 3001 samples
+T_END = 0.2  # 20001 samples: long enough that a fault lands mid-run at ~10k samples/s
 STATUS_TIMEOUT = 0.5
 IDLE_TIMEOUT = 1.0
 #: bound on the waits below (against hangs, not a speed check), s
@@ -78,11 +79,12 @@ def _check_fault_bag(bag: Path, published: int) -> Any:
     assert int(run.plant_state[-1]) == STATE_FAULT and not run.complete
     assert run.status is not None
     status = run.status.sample_index
-    # the trigger answered every sample up to the one it stopped on (the plant's wait);
-    # its last answer or two may have been in flight to the logger when it was killed; a
-    # stalled trigger resumed in time also answers the rest
+    # the trigger answered every sample up to the one it stopped on; the plant ran at most
+    # LOOKAHEAD_MAX samples ahead of those answers (lockstep lookahead), then published the
+    # FAULT sample; the trigger's last answer or two may have been in flight to the logger
+    # when it was killed; a stalled trigger resumed in time also answers the rest
     np.testing.assert_array_equal(status, np.arange(status.size))
-    assert published - 3 <= status.size <= published
+    assert published - LOOKAHEAD_MAX - 3 <= status.size <= published
     return run
 
 

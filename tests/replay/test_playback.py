@@ -255,10 +255,23 @@ def test_chunks_are_merged_into_log_time_order(tmp_path: Path) -> None:
     assert pb.start_time_ns == 10
 
 
-def test_chunk_starting_before_what_was_handed_out_comes_late(tmp_path: Path) -> None:
-    # the third chunk starts at 5, after 10 and 20 went out: 5 comes late (before what is
-    # still pending), nothing is lost
-    pb = BagPlayback(_synthetic(tmp_path / "s.mcap", [[10, 20], [30, 40], [5, 50]]))
+def test_a_late_chunk_is_merged_by_the_summary_or_comes_late_without_it(
+    tmp_path: Path,
+) -> None:
+    # the third chunk starts at 5, before everything of the first two
+    path = _synthetic(tmp_path / "s.mcap", [[10, 20], [30, 40], [5, 50]])
+    # with a summary (its chunk index), the merge holds 10.. back: exactly sorted
+    assert [m.log_time_ns for m in BagPlayback(path).messages()] == [5, 10, 20, 30, 40, 50]
+    # cut off before the summary: 10 and 20 went out at the second chunk's start, so 5
+    # comes late (before what is still pending), and nothing is lost
+    data = path.read_bytes()
+    # the footer (29-byte record + 8-byte magic) says where the summary starts; the
+    # 13-byte DataEnd record is just before it
+    summary_start = int.from_bytes(data[-28:-20], "little")
+    assert data[summary_start - 13] == 0x0F  # DataEnd
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: summary_start - 13])
+    pb = BagPlayback(cut)
     assert [m.log_time_ns for m in pb.messages()] == [10, 20, 5, 30, 40, 50]
 
 

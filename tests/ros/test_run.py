@@ -195,6 +195,29 @@ def test_json_report_matches_the_bag(recorded: Recorded) -> None:
         assert r["release_lateness_samples"] == applied - rel.answers_sample >= 0
 
 
+def test_lockstep_runs_ahead_of_the_trigger_only_within_the_lookahead(recorded: Recorded) -> None:
+    """The plant published samples beyond the trigger's last answer (release_free_until),
+    never more than LOOKAHEAD_MAX, and never past the release before its command."""
+    from psmeid_ros.ros.plant_node import LOOKAHEAD_MAX
+
+    lead = recorded.report["max_lead_samples"]
+    if recorded.kind == "paced":
+        assert lead >= 1  # free-running: whatever the machine gives
+        return
+    assert 1 < lead <= LOOKAHEAD_MAX
+    # each status promises what the core promises for the samples it has seen
+    bag = recorded.bag
+    assert bag.status is not None
+    rel = bag.releases[0]
+    free = bag.status.release_free_until
+    k = bag.status.sample_index
+    before = k < rel.answers_sample
+    assert np.all(free[before] < rel.answers_sample)  # nothing promised past the release
+    assert np.all(free[before] >= k[before])
+    assert free[before][0] == recorded.params.release_delay_samples + 2 - 1  # debounce 2
+    assert np.all(free[~before] == 2**64 - 1)  # RELEASED: none will come
+
+
 def test_bag_stores_its_parameters(recorded: Recorded) -> None:
     mapping = recorded.bag.params_mapping()
     assert mapping is not None
