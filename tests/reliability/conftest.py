@@ -58,8 +58,13 @@ def _msg_class(spec: TopicSpec) -> Any:
     }[spec.name]
 
 
+#: Queue depth of the witness's subscriptions (more than the messages of any test run).
+WITNESS_DEPTH = 65536
+
+
 class Witness:
-    """A subscriber in the test process keeping every raw message of some suite topics.
+    """A subscriber in the test process keeping every raw message of some suite topics
+    (the logger's QoS, but a queue deeper than any test run).
 
     Args:
         topics: the topics to subscribe (raw, with the logger's QoS).
@@ -80,9 +85,11 @@ class Witness:
         self.msgs: dict[str, list[bytes]] = {t.name: [] for t in topics}
         for spec in topics:
             store = self.msgs[spec.name]
-            self.node.create_subscription(
-                _msg_class(spec), spec.name, store.append, recorder_qos(spec), raw=True
-            )
+            # deeper than any test run: this executor in the test process is slower than
+            # the lockstep pipeline, and its keep-last queue must never overflow
+            qos = recorder_qos(spec)
+            qos.depth = WITNESS_DEPTH
+            self.node.create_subscription(_msg_class(spec), spec.name, store.append, qos, raw=True)
         self._ex = SingleThreadedExecutor(context=self.context)
         self._ex.add_node(self.node)
         self._stop = False
