@@ -189,9 +189,8 @@ def _logger_counts(stderr: str, topic: str) -> tuple[int | None, int]:
     for line in stderr.splitlines():
         m = _CLOSED.search(line)
         if m:
-            for part in m["counts"].split(", "):
-                name, _, count = part.rpartition(" ")
-                if name == topic and count.isdigit():
+            for name, count in re.findall(r"(/[\w/]+) (\d+)", m["counts"]):
+                if name == topic:
                     own = int(count)
         d = _DRAINED.search(line)
         if d:

@@ -773,7 +773,7 @@ def print_table(results: dict[str, Any]) -> None:
     if ros["status"] != "measured":
         print(ros["status"])
     for name, r in ros.items():
-        if isinstance(r, dict):
+        if isinstance(r, dict) and "samples_per_s" in r:
             print(
                 f"{name:55s} {r['samples_per_s']:9.0f} samples/s  "
                 f"(published {r['samples_published']}, recorded {r['samples_recorded']})"
@@ -814,8 +814,8 @@ def main(argv: list[str] | None = None) -> int:
     )
     results["machine"]["load_average_end"] = list(os.getloadavg())
     results["total_s"] = time.perf_counter() - t0
-    print_table(results)
     Path(args.out).write_text(json.dumps(results, indent=2, default=float) + "\n")
+    print_table(results)
     print(f"\nwrote {args.out} ({results['total_s']:.0f} s)")
     return 0
 
