@@ -297,13 +297,143 @@ def _one_run(rate: float, duration_s: float, domain_id: int, work: Path) -> dict
     }
 
 
-def logger_flood(rates: Sequence[float], duration_s: float = 3.0, *, repeat: int = 1) -> dict:
+def _one_run_in_process(
+    rate: float, duration_s: float, domain_id: int, work: Path
+) -> dict[str, Any]:
+    """The logger node and the source on one executor in this process (as ``psmeid run
+    --in-process`` runs the suite): the source publishes what is due on a 1 ms steady
+    timer, the suite's own spin loop (``run_nodes``) serves both."""
+    from psmeid_msgs.msg import PlantSample
+    from rclpy.clock import Clock as RosClock
+    from rclpy.clock_type import ClockType
+    from rclpy.duration import Duration
+    from rclpy.node import Node
+
+    from psmeid_ros.bag.cdr import pack_plant_sample
+    from psmeid_ros.ros.logger_node import LoggerNode
+    from psmeid_ros.ros.qos import publisher_qos
+    from psmeid_ros.ros.spin import run_nodes
+    from psmeid_ros.ros.topics import SAMPLE
+
+    if not math.isfinite(rate):
+        raise ValueError("in-process floods are paced: give a finite rate")
+    bag = work / "bag"
+    n = max(1, round(rate * duration_s))
+    running, finished = PlantSample.STATE_RUNNING, PlantSample.STATE_FINISHED
+    box: dict[str, Any] = {}
+
+    class Source(Node):
+        def __init__(self, context: Any) -> None:
+            super().__init__("logger_flood_source", context=context)
+            self.done = False
+            self.exit_code = 0
+            self.k = 0
+            self.t0: float | None = None
+            self.wall = 0.0
+            self._pub = self.create_publisher(PlantSample, SAMPLE.name, publisher_qos(SAMPLE))
+            steady = RosClock(clock_type=ClockType.STEADY_TIME)
+            self._timer = self.create_timer(0.001, self._tick, clock=steady)
+            self._matched_at: float | None = None
+
+        def _tick(self) -> None:
+            now = time.perf_counter()
+            if self.t0 is None:
+                if self._pub.get_subscription_count() < 1:
+                    return
+                self._matched_at = self._matched_at or now
+                if now - self._matched_at < SETTLE_S:
+                    return
+                self.t0 = now
+            if self.k >= n:
+                if self._pub.wait_for_all_acked(Duration(seconds=0)):
+                    self._timer.cancel()
+                    self.done = True
+                return
+            due = min(n, int((now - self.t0) * rate) + 1)
+            publish = self._pub.publish
+            while self.k < due:
+                k = self.k
+                state = finished if k == n - 1 else running
+                publish(
+                    pack_plant_sample(
+                        k * STAMP_STEP_NS, k, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0, 0.0, state
+                    )
+                )
+                self.k += 1
+            if self.k >= n:
+                self.wall = time.perf_counter() - self.t0
+
+        def shutdown(self) -> None:
+            self.done = True
+
+    def make_logger(ctx: Any) -> LoggerNode:
+        node = LoggerNode(context=ctx, cli_args=["--ros-args", "-p", f"bag_path:={bag}"])
+        box["logger"] = node
+        return node
+
+    def make_source(ctx: Any) -> Source:
+        box["source"] = Source(ctx)
+        return box["source"]
+
+    env = _ros_env(domain_id, work / "roslog")
+    keys = ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOG_DIR")
+    saved = {k: os.environ.get(k) for k in keys}
+    os.environ.update({k: env[k] for k in keys})
+    c0 = time.process_time()
+    try:
+        result = run_nodes(
+            [make_logger, make_source],
+            args=["--ros-args", "--log-level", "warn"],
+            domain_id=domain_id,
+        )
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+    cpu = time.process_time() - c0
+    logger, source = box["logger"], box["source"]
+    indices = _read_indices(bag, SAMPLE.name) if (bag / "metadata.yaml").exists() else []
+    seen = set(indices)
+    missing = sorted(set(range(n)) - seen)
+    wall = source.wall
+    return {
+        "mode": "in-process",
+        "target_rate_msg_per_s": rate,
+        "target": f"{rate:,.0f}",
+        "duration_s": duration_s,
+        "published": source.k,
+        "publish_wall_s": wall,
+        "achieved_rate_msg_per_s": source.k / wall if wall > 0 else None,
+        "recorded": len(indices),
+        "drops": n - len(indices),
+        "missing": len(missing),
+        "duplicates": len(indices) - len(seen),
+        "first_missing": missing[:10],
+        "indices_complete": indices == list(range(n)),
+        "logger_count": logger.writer.topics.get(SAMPLE.name),
+        "logger_polled": logger.polled,
+        "logger_exit_code": result.code,
+        "process_cpu_us_per_msg": 1e6 * cpu / n,
+    }
+
+
+def logger_flood(
+    rates: Sequence[float],
+    duration_s: float = 3.0,
+    *,
+    repeat: int = 1,
+    in_process: bool = False,
+) -> dict:
     """Flood one logger process per rate (and repeat) with PlantSample; count what it keeps.
 
     Args:
         rates: target publish rates, messages/s (``math.inf``: unpaced).
         duration_s: publishing time per run, s (N = rate * duration_s messages).
         repeat: runs per rate (each with its own logger process and bag).
+        in_process: the logger node and the source on one executor in this process
+            (``psmeid run --in-process``) instead of a logger process.
 
     Returns:
         JSON-serialisable results: ``runs`` (one row per run, in order; see the module
@@ -316,6 +446,7 @@ def logger_flood(rates: Sequence[float], duration_s: float = 3.0, *, repeat: int
         "duration_s": duration_s,
         "repeat": repeat,
         "domain_id": domain_id,
+        "mode": "in-process" if in_process else "logger process",
         "rmw": os.environ.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp (default)"),
         "cpus": os.cpu_count(),
         "loadavg_before": list(os.getloadavg()),
@@ -324,7 +455,8 @@ def logger_flood(rates: Sequence[float], duration_s: float = 3.0, *, repeat: int
     for rate in rates:
         for _ in range(repeat):
             with tempfile.TemporaryDirectory(prefix="psmeid-logger-flood-") as d:
-                out["runs"].append(_one_run(float(rate), duration_s, domain_id, Path(d)))
+                one = _one_run_in_process if in_process else _one_run
+                out["runs"].append(one(float(rate), duration_s, domain_id, Path(d)))
     out["loadavg_after"] = list(os.getloadavg())
     return out
 
@@ -334,12 +466,20 @@ def print_rows(results: dict[str, Any]) -> None:
     for r in results["runs"]:
         extra = "" if r["indices_complete"] else " (indices NOT 0..N-1)"
         achieved = r["achieved_rate_msg_per_s"] or 0.0
+        if r.get("mode") == "in-process":
+            where = "in one process"
+            cpu = f"process CPU {r['process_cpu_us_per_msg']:.1f} us/msg"
+        else:
+            where = "logger process"
+            cpu = (
+                f"logger CPU {r['logger_cpu_us_per_msg']:.1f} us/msg, "
+                f"publisher CPU {r['publisher_cpu_us_per_msg']:.1f} us/msg"
+            )
         print(
-            f"logger flood, target {r['target']} msg/s  published {r['published']:,} at "
-            f"{achieved:,.0f} msg/s  recorded {r['recorded']:,}  drops {r['drops']:,}{extra}"
-            f"  [logger says {r['logger_count']}, exit {r['logger_exit_code']}, "
-            f"logger CPU {r['logger_cpu_us_per_msg']:.1f} us/msg, "
-            f"publisher CPU {r['publisher_cpu_us_per_msg']:.1f} us/msg]"
+            f"logger flood ({where}), target {r['target']} msg/s  published "
+            f"{r['published']:,} at {achieved:,.0f} msg/s  recorded {r['recorded']:,}  "
+            f"drops {r['drops']:,}{extra}  [logger says {r['logger_count']}, exit "
+            f"{r['logger_exit_code']}, {cpu}]"
         )
     la0, la1 = results["loadavg_before"], results["loadavg_after"]
     print(f"load average before {la0[0]:.2f} {la0[1]:.2f}, after {la1[0]:.2f} {la1[1]:.2f}")
@@ -355,8 +495,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--duration", type=float, default=3.0, help="publishing time per run, s")
     ap.add_argument("--repeat", type=int, default=1, help="runs per rate")
     ap.add_argument("--json", type=Path, help="write the results here")
+    ap.add_argument(
+        "--in-process", action="store_true", help="logger node and source on one executor"
+    )
     args = ap.parse_args(argv)
-    results = logger_flood(args.rates, args.duration, repeat=args.repeat)
+    results = logger_flood(
+        args.rates, args.duration, repeat=args.repeat, in_process=args.in_process
+    )
     print_rows(results)
     if args.json:
         args.json.write_text(json.dumps(results, indent=2) + "\n")

@@ -48,6 +48,7 @@ __all__ = ["DRAIN_IDLE_S", "DRAIN_MAX_S", "FLUSH_INTERVAL_S", "LoggerNode", "mai
 DRAIN_IDLE_S = 0.3
 #: After the end sample: close at the latest after this long, s (wall).
 DRAIN_MAX_S = 10.0
+_RUNNING = PlantSample.STATE_RUNNING
 #: Close the open chunk at least this often, s (wall).
 FLUSH_INTERVAL_S = 1.0
 #: An idle_timeout must hold this much longer before the node acts on it, s (wall).
@@ -141,7 +142,7 @@ class LoggerNode(Node):
             self.writer.write(spec.name, data, stamp_ns(data))
             if spec is SAMPLE:
                 k, state = plant_sample_index_state(data)
-                if state != PlantSample.STATE_RUNNING and self.end_sample is None:
+                if state != _RUNNING and self.end_sample is None:
                     self.end_sample, self.end_state = k, state
                     self._end_since = time.monotonic()
             elif spec is STATUS:

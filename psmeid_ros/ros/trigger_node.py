@@ -46,6 +46,7 @@ from psmeid_ros.trigger.core import ACTION_RELEASE, TriggerCore, TriggerParams
 
 __all__ = ["ACK_WAIT_S", "END_LINGER_S", "TriggerNode", "main"]
 
+_RUNNING = PlantSample.STATE_RUNNING
 #: Time the node stays up after answering the last sample, s (wall).
 END_LINGER_S = 0.2
 #: Then the longest wait for the readers to acknowledge every answer, s (wall).
@@ -154,7 +155,7 @@ class TriggerNode(Node):
                 max(k, core.release_free_until()),
             )
         )
-        if plant_state != PlantSample.STATE_RUNNING and self._done_at is None:
+        if plant_state != _RUNNING and self._done_at is None:
             # stay up a little so that the reliable writers can repeat what was lost
             self._done_at = time.monotonic() + END_LINGER_S
             self._end_timer = self.create_timer(0.02, self._on_end_timer, clock=self._steady)
