@@ -198,6 +198,28 @@ def _logger_counts(stderr: str, topic: str) -> tuple[int | None, int]:
     return own, drained
 
 
+def _counts(
+    rate: float, duration_s: float, n: int, wall: float, indices: list[int]
+) -> dict[str, Any]:
+    """Published vs recorded: the fields every run reports."""
+    seen = set(indices)
+    missing = sorted(set(range(n)) - seen)
+    return {
+        "target_rate_msg_per_s": rate if math.isfinite(rate) else None,
+        "target": f"{rate:,.0f}" if math.isfinite(rate) else "inf",
+        "duration_s": duration_s,
+        "published": n,
+        "publish_wall_s": wall,
+        "achieved_rate_msg_per_s": n / wall if wall > 0 else None,
+        "recorded": len(indices),
+        "drops": n - len(indices),
+        "missing": len(missing),
+        "duplicates": len(indices) - len(seen),
+        "first_missing": missing[:10],
+        "indices_complete": indices == list(range(n)),
+    }
+
+
 def _one_run(rate: float, duration_s: float, domain_id: int, work: Path) -> dict[str, Any]:
     import rclpy
     from psmeid_msgs.msg import PlantSample
@@ -269,21 +291,8 @@ def _one_run(rate: float, duration_s: float, domain_id: int, work: Path) -> dict
     stderr = err_path.read_text(errors="replace")
     own, drained = _logger_counts(stderr, SAMPLE.name)
     indices = _read_indices(bag, SAMPLE.name) if (bag / "metadata.yaml").exists() else []
-    seen = set(indices)
-    missing = sorted(set(range(n)) - seen)
     return {
-        "target_rate_msg_per_s": rate if math.isfinite(rate) else None,
-        "target": f"{rate:,.0f}" if math.isfinite(rate) else "inf",
-        "duration_s": duration_s,
-        "published": n,
-        "publish_wall_s": wall,
-        "achieved_rate_msg_per_s": n / wall if wall > 0 else None,
-        "recorded": len(indices),
-        "drops": n - len(indices),
-        "missing": len(missing),
-        "duplicates": len(indices) - len(seen),
-        "first_missing": missing[:10],
-        "indices_complete": indices == list(range(n)),
+        **_counts(rate, duration_s, n, wall, indices),
         "logger_count": own,
         "logger_drained_at_close": drained,
         "logger_exit_code": code,
@@ -376,42 +385,21 @@ def _one_run_in_process(
         return box["source"]
 
     env = _ros_env(domain_id, work / "roslog")
-    keys = ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOG_DIR")
-    saved = {k: os.environ.get(k) for k in keys}
-    os.environ.update({k: env[k] for k in keys})
     c0 = time.process_time()
-    try:
+    from psmeid_ros.ros.launch import environ
+
+    with environ({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOG_DIR")}):
         result = run_nodes(
             [make_logger, make_source],
             args=["--ros-args", "--log-level", "warn"],
             domain_id=domain_id,
         )
-    finally:
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
     cpu = time.process_time() - c0
     logger, source = box["logger"], box["source"]
     indices = _read_indices(bag, SAMPLE.name) if (bag / "metadata.yaml").exists() else []
-    seen = set(indices)
-    missing = sorted(set(range(n)) - seen)
-    wall = source.wall
     return {
         "mode": "in-process",
-        "target_rate_msg_per_s": rate,
-        "target": f"{rate:,.0f}",
-        "duration_s": duration_s,
-        "published": source.k,
-        "publish_wall_s": wall,
-        "achieved_rate_msg_per_s": source.k / wall if wall > 0 else None,
-        "recorded": len(indices),
-        "drops": n - len(indices),
-        "missing": len(missing),
-        "duplicates": len(indices) - len(seen),
-        "first_missing": missing[:10],
-        "indices_complete": indices == list(range(n)),
+        **_counts(rate, duration_s, source.k, source.wall, indices),
         "logger_count": logger.writer.topics.get(SAMPLE.name),
         "logger_polled": logger.polled,
         "logger_exit_code": result.code,

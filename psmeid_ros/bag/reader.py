@@ -28,6 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from psmeid_ros.errors import BagError
+from psmeid_ros.model.stepper import FLOAT_FIELDS
 from psmeid_ros.ros.topics import CLOCK, RELEASE, SAMPLE, STATUS
 
 __all__ = ["BagRun", "ReleaseRecord", "StatusSeries", "read_run", "resolve_mcap", "verify_crcs"]
@@ -37,16 +38,7 @@ FloatArray = NDArray[np.float64]
 #: PlantSample.plant_state values (psmeid_msgs/PlantSample).
 STATE_RUNNING, STATE_FINISHED, STATE_FAULT = 0, 1, 2
 
-_FLOAT_FIELDS = (
-    "tip_displacement",
-    "tip_velocity",
-    "tip_acceleration",
-    "wave_force",
-    "damper_force",
-    "spring_force",
-    "damper_velocity",
-    "local_error",
-)
+_FLOAT_FIELDS = FLOAT_FIELDS
 
 
 @dataclass(frozen=True)

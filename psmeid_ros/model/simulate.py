@@ -16,7 +16,7 @@ from psmeid_ros.model.beam import BeamModes, modal_reduction
 from psmeid_ros.model.params import PlantParams
 from psmeid_ros.model.plant import Plant
 from psmeid_ros.model.sensor import SensorModel
-from psmeid_ros.model.stepper import Stepper
+from psmeid_ros.model.stepper import OUTPUT_NAMES, Stepper
 
 __all__ = ["SimResult", "resolve_params", "simulate", "slam_free"]
 
@@ -61,18 +61,7 @@ class SimResult:
         """Release instant, s (None: never released)."""
         return None if self.release_step is None else self.release_step * self.params.dt
 
-    SERIES = (
-        "t",
-        "tip_displacement",
-        "tip_velocity",
-        "tip_acceleration",
-        "wave_force",
-        "damper_force",
-        "spring_force",
-        "damper_velocity",
-        "switch_released",
-        "local_error",
-    )
+    SERIES = ("t", *OUTPUT_NAMES, "switch_released", "local_error")
 
     def series(self) -> dict[str, NDArray[np.generic]]:
         """The sampled signals by name (for npz/csv export)."""

@@ -42,7 +42,7 @@ from psmeid_ros.model.dp5 import B as DP_B
 from psmeid_ros.model.dp5 import E as DP_E
 from psmeid_ros.model.plant import Plant
 
-__all__ = ["GAP_MARGIN", "SampleOutput", "Stepper"]
+__all__ = ["FLOAT_FIELDS", "GAP_MARGIN", "OUTPUT_FIELDS", "OUTPUT_NAMES", "SampleOutput", "Stepper"]
 
 FloatArray = NDArray[np.float64]
 
@@ -59,6 +59,10 @@ OUTPUT_FIELDS: tuple[tuple[str, str], ...] = (
     ("spring_force", "N"),
     ("damper_velocity", "m/s"),
 )
+#: The output names alone, in order.
+OUTPUT_NAMES: tuple[str, ...] = tuple(name for name, _ in OUTPUT_FIELDS)
+#: Every float series of a sample, in order: the outputs, then the local-error estimate (m).
+FLOAT_FIELDS: tuple[str, ...] = (*OUTPUT_NAMES, "local_error")
 
 #: Contact configurations (wave in contact, damper in contact), in map order.
 CONFIGS: tuple[tuple[bool, bool], ...] = (

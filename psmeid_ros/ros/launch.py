@@ -51,6 +51,7 @@ __all__ = [
     "LaunchPlan",
     "LaunchResult",
     "command_lines",
+    "environ",
     "launch",
     "private_domain",
     "ros_value",
@@ -387,11 +388,25 @@ def _launch_processes(plan: LaunchPlan) -> LaunchResult:
     )
 
 
-def _launch_in_process(plan: LaunchPlan) -> LaunchResult:
-    saved = {k: os.environ.get(k) for k in plan.environment()}
-    os.environ.update(plan.environment())
-    t0 = time.monotonic()
+@contextlib.contextmanager
+def environ(values: Mapping[str, str]) -> Iterator[None]:
+    """Set these environment variables (e.g. ``ROS_DOMAIN_ID``) for the block, then put
+    back what was there."""
+    saved = {k: os.environ.get(k) for k in values}
+    os.environ.update(values)
     try:
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+def _launch_in_process(plan: LaunchPlan) -> LaunchResult:
+    t0 = time.monotonic()
+    with environ(plan.environment()):
         from psmeid_ros.ros.composed import run_suite
 
         outcome = run_suite(
@@ -399,12 +414,6 @@ def _launch_in_process(plan: LaunchPlan) -> LaunchResult:
             domain_id=plan.domain_id,
             log_level=plan.log_level,
         )
-    finally:
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
     code = outcome.spin.code
     return LaunchResult(
         bag=plan.bag,

@@ -6,12 +6,12 @@ import dataclasses
 
 import numpy as np
 import pytest
-from scipy.integrate import solve_ivp
 
 from psmeid_ros.analysis.peaks import first_pulse
 from psmeid_ros.model.params import PlantParams
 from psmeid_ros.model.plant import Plant
 from psmeid_ros.model.simulate import simulate, slam_free
+from tests.reference import dop853_reference
 
 SIGNALS = (
     "tip_displacement",
@@ -38,49 +38,11 @@ def test_fast_path_equals_plain_stage_by_stage(damper):
     np.testing.assert_allclose(fast.local_error, plain.local_error, rtol=1e-6, atol=1e-20)
 
 
-def _dop853(p: PlantParams, t_eval: np.ndarray) -> dict[str, np.ndarray]:
-    """The same model integrated by scipy's adaptive DOP853 (release handled by restart)."""
-    plant = Plant(p)
-    t_rel = p.release_step * p.dt if p.damper == "psmeid" else np.inf
-    y0 = plant.initial_state()
-    out = []
-    segments = [(0.0, min(t_rel, p.t_end), True), (t_rel, p.t_end, False)]
-    for t0, t1, closed in segments:
-        if t0 >= t1:
-            continue
-        ts = t_eval[(t_eval >= t0) & (t_eval <= t1)]
-        sol = solve_ivp(
-            lambda _t, y, c=closed: plant.rhs(y, c),
-            (t0, t1),
-            y0,
-            method="DOP853",
-            rtol=1e-11,
-            atol=1e-14,
-            t_eval=ts,
-            dense_output=True,
-        )
-        assert sol.success
-        y0 = sol.sol(t1)
-        for k, t in enumerate(sol.t):
-            if out and t <= out[-1][0]:
-                continue
-            out.append((t, sol.y[:, k], closed))
-    i = plant.idx
-    acc = np.array([plant.phi_tip @ plant.rhs(y, c)[i.n : 2 * i.n] for _, y, c in out])
-    ys = np.array([y for _, y, _ in out])
-    return {
-        "tip_acceleration": acc,
-        "tip_velocity": ys[:, i.n : 2 * i.n] @ plant.phi_tip,
-        "tip_displacement": ys[:, : i.n] @ plant.phi_tip,
-        "wave_force": np.array([-plant.forces(y, c)[0] for _, y, c in out]),
-    }
-
-
 @pytest.mark.parametrize("damper", ["none", "pmeid", "psmeid"])
 def test_peaks_agree_with_solve_ivp_dop853(damper):
     p = dataclasses.replace(PlantParams(), damper=damper)
     ours = simulate(p)
-    ref = _dop853(p, ours.t)
+    ref = dop853_reference(p, ours.t)
     for name in ("tip_acceleration", "tip_velocity", "tip_displacement", "wave_force"):
         mine = np.max(np.abs(getattr(ours, name)))
         theirs = np.max(np.abs(ref[name]))

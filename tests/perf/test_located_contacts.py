@@ -6,43 +6,19 @@ import dataclasses
 
 import numpy as np
 import pytest
-from scipy.integrate import solve_ivp
 
 from psmeid_ros.model import batch
 from psmeid_ros.model.params import PlantParams
 from psmeid_ros.model.plant import Plant
 from psmeid_ros.model.simulate import simulate
 from psmeid_ros.model.stepper import Stepper
+from tests.reference import dop853_reference
 
 
 def _reference_acc(p: PlantParams) -> np.ndarray:
-    """Tip acceleration at the sample instants by scipy's DOP853 (rtol 1e-11) on Plant.rhs,
-    restarted at the release step."""
-    plant = Plant(p)
+    """Tip acceleration at the sample instants by the tight DOP853 reference."""
     t_eval = np.arange(p.n_samples + 1) * p.sample_period
-    t_rel = p.release_step * p.dt if p.damper == "psmeid" else p.t_end
-    y0 = plant.initial_state()
-    acc = []
-    i = plant.idx
-    for t0, t1, closed in ((0.0, t_rel, True), (t_rel, p.t_end, False)):
-        if t0 >= t1:
-            continue
-        last = t1 >= p.t_end
-        ts = t_eval[(t_eval >= t0) & ((t_eval <= t1) if last else (t_eval < t1))]
-        sol = solve_ivp(
-            lambda _t, y, c=closed: plant.rhs(y, c),
-            (t0, t1),
-            y0,
-            method="DOP853",
-            rtol=1e-11,
-            atol=1e-14,
-            t_eval=ts,
-            dense_output=True,
-        )
-        assert sol.success
-        y0 = sol.sol(t1)
-        acc += [plant.phi_tip @ plant.rhs(y, closed)[i.n : 2 * i.n] for y in sol.y.T]
-    return np.array(acc)
+    return dop853_reference(p, t_eval)["tip_acceleration"]
 
 
 def _acc(p: PlantParams, **kw) -> tuple[np.ndarray, Stepper]:

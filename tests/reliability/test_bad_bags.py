@@ -35,6 +35,7 @@ from psmeid_ros.bag.repair import check_mcap, repair_bag, scan_mcap
 from psmeid_ros.bag.types import message_definition
 from psmeid_ros.cli import main
 from psmeid_ros.errors import BagError
+from psmeid_ros.model.stepper import FLOAT_FIELDS
 from tests.bag.conftest import PS, cdr, plant_sample
 from tests.reliability.conftest import write_suite_bag
 
@@ -46,20 +47,7 @@ SAMPLE, RELEASE, STATUS, CLOCK = (
 )
 N = 200
 TRIED: set[str] = set()
-FIELDS = (
-    "sample_index",
-    "stamp_ns",
-    "tip_displacement",
-    "tip_velocity",
-    "tip_acceleration",
-    "wave_force",
-    "damper_force",
-    "spring_force",
-    "damper_velocity",
-    "local_error",
-    "switch_released",
-    "plant_state",
-)
+FIELDS = ("sample_index", "stamp_ns", *FLOAT_FIELDS, "switch_released", "plant_state")
 
 
 @pytest.fixture(scope="module")

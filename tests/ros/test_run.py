@@ -24,18 +24,11 @@ from psmeid_ros.bag.reader import BagRun
 from psmeid_ros.config import load_plant_params
 from psmeid_ros.model.params import PlantParams
 from psmeid_ros.model.simulate import SimResult, simulate
+from psmeid_ros.model.stepper import OUTPUT_NAMES
 from psmeid_ros.trigger.core import ACTION_RELEASE, TriggerCore, TriggerParams
 from tests.ros.conftest import PARAMS, isolated_env, psmeid
 
-FIELDS = (
-    "tip_displacement",
-    "tip_velocity",
-    "tip_acceleration",
-    "wave_force",
-    "damper_force",
-    "spring_force",
-    "damper_velocity",
-)
+FIELDS = OUTPUT_NAMES
 
 RUNS = {
     "processes": [],
