@@ -39,7 +39,14 @@ from psmeid_ros.errors import BagError
 from psmeid_ros.model.params import PlantParams
 from psmeid_ros.ros.qos import bag_qos, recorder_qos
 from psmeid_ros.ros.settings import LoggerSettings
-from psmeid_ros.ros.spin import EXIT_ERROR, EXIT_FAULT, EXIT_OK, main_for, node_parameters
+from psmeid_ros.ros.spin import (
+    EXIT_ERROR,
+    EXIT_FAULT,
+    EXIT_OK,
+    main_for,
+    node_parameters,
+    take_pending,
+)
 from psmeid_ros.ros.topics import SAMPLE, STATUS, TopicSpec, topic_spec
 
 __all__ = ["DRAIN_IDLE_S", "DRAIN_MAX_S", "FLUSH_INTERVAL_S", "LoggerNode", "main"]
@@ -212,15 +219,9 @@ class LoggerNode(Node):
         """
         taken = 0
         for spec, sub in zip(self._specs, self._subs, strict=True):
-            for _ in range(spec.record_depth):
-                if self.exit_code == EXIT_ERROR:
-                    break
-                with sub.handle:
-                    got = sub.handle.take_message(sub.msg_type, True)
-                if got is None:
-                    break
-                self._on_raw(spec, got[0])
-                taken += 1
+            if self.exit_code == EXIT_ERROR:
+                break
+            taken += take_pending(sub, partial(self._on_raw, spec), spec.record_depth)
         return taken
 
     def shutdown(self) -> None:

@@ -55,7 +55,14 @@ from psmeid_ros.model.simulate import resolve_params
 from psmeid_ros.model.stepper import SampleOutput, Stepper
 from psmeid_ros.ros.qos import publisher_qos, subscriber_qos
 from psmeid_ros.ros.settings import PLANT_RESULT_PREFIX, PlantSettings
-from psmeid_ros.ros.spin import EXIT_FAULT, EXIT_OK, SuiteNode, main_for, node_parameters
+from psmeid_ros.ros.spin import (
+    EXIT_FAULT,
+    EXIT_OK,
+    SuiteNode,
+    main_for,
+    node_parameters,
+    take_pending,
+)
 from psmeid_ros.ros.topics import CLOCK, RELEASE, SAMPLE, STATUS
 
 __all__ = ["ACK_WAIT_S", "LOOKAHEAD_MAX", "PlantNode", "main"]
@@ -132,10 +139,10 @@ class PlantNode(Node):
         self._t_paced0 = 0.0
         self._pub = self.create_publisher(PlantSample, SAMPLE.name, publisher_qos(SAMPLE))
         self._clock_pub = self.create_publisher(Clock, CLOCK.name, publisher_qos(CLOCK))
-        self.create_subscription(
+        self._status_sub = self.create_subscription(
             TriggerStatus, STATUS.name, self._on_status, subscriber_qos(STATUS), raw=True
         )
-        self.create_subscription(
+        self._release_sub = self.create_subscription(
             ReleaseCommand, RELEASE.name, self._on_release, subscriber_qos(RELEASE)
         )
         self._lockstep = self.settings.mode == "lockstep"
@@ -273,6 +280,10 @@ class PlantNode(Node):
         self._publish(out, _FINISHED if self._k == self._n else _RUNNING)
 
     def _on_tick(self) -> None:
+        if self._running and self._lockstep:
+            # answers the executor has not handed over yet (see spin.take_pending)
+            take_pending(self._release_sub, self._on_release, RELEASE.depth)
+            take_pending(self._status_sub, self._on_status, STATUS.depth)
         now = time.monotonic()
         if self._finishing:
             # after end_linger, also wait (bounded) until every reader has acknowledged

@@ -32,6 +32,7 @@ from rclpy.executors import Executor, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
+from rclpy.subscription import Subscription
 from rclpy.task import Future
 
 from psmeid_ros.errors import PsmeidError
@@ -47,6 +48,7 @@ __all__ = [
     "main_for",
     "node_parameters",
     "run_nodes",
+    "take_pending",
 ]
 
 EXIT_OK, EXIT_ERROR, EXIT_USAGE, EXIT_FAULT = 0, 1, 2, 3
@@ -112,6 +114,35 @@ class _StopFlag:
         self.signum = signum
         if not self.future.done():
             self.future.set_result(None)
+
+
+def take_pending(sub: Subscription[Any], handle: Callable[[Any], None], limit: int) -> int:
+    """Hand what already waits in ``sub``'s queue to ``handle`` (taken without waiting).
+
+    A safety net under the executor: with rclpy's EventsExecutor a subscription was seen
+    to get no callback for a while (the logger's status topic for the first ~1,000
+    samples of a run, the samples at the start of a busy one) while its messages queued
+    up. The nodes call this from their timers; a message taken here is not taken again
+    (the executor's take then finds nothing), and the order is the queue's.
+
+    Args:
+        sub: the subscription (raw or not: as created).
+        handle: its message callback.
+        limit: most messages to take in this call (the queue depth: a publisher still
+            running cannot keep the caller here).
+
+    Returns:
+        how many messages were handed over.
+    """
+    taken = 0
+    while taken < limit:
+        with sub.handle:
+            got = sub.handle.take_message(sub.msg_type, sub.raw)
+        if got is None:
+            break
+        handle(got[0])
+        taken += 1
+    return taken
 
 
 def make_executor(context: Context, kind: str = "events") -> Executor:

@@ -40,7 +40,7 @@ from psmeid_ros.errors import ParameterError
 from psmeid_ros.model.params import PlantParams
 from psmeid_ros.ros.qos import publisher_qos, subscriber_qos
 from psmeid_ros.ros.settings import TriggerSettings
-from psmeid_ros.ros.spin import EXIT_FAULT, EXIT_OK, main_for, node_parameters
+from psmeid_ros.ros.spin import EXIT_FAULT, EXIT_OK, main_for, node_parameters, take_pending
 from psmeid_ros.ros.topics import RELEASE, SAMPLE, STATUS
 from psmeid_ros.trigger.core import ACTION_RELEASE, TriggerCore, TriggerParams
 
@@ -161,6 +161,9 @@ class TriggerNode(Node):
             self._end_timer = self.create_timer(0.02, self._on_end_timer, clock=self._steady)
 
     def _check_idle(self) -> None:
+        if self._sub is not None and not self.done:
+            # samples the executor has not handed over yet (see spin.take_pending)
+            take_pending(self._sub, self._on_sample, SAMPLE.depth)
         limit = self.settings.idle_timeout
         if self.done or self._done_at is not None or not self.samples_received or limit <= 0:
             return
