@@ -8,7 +8,9 @@ receives: what the plant really published, to compare the bags with.
 
 from __future__ import annotations
 
+import contextlib
 import json
+import sys
 import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
@@ -74,8 +76,9 @@ class Witness:
     def __init__(self, topics: Sequence[TopicSpec], name: str = "reliability_witness") -> None:
         import rclpy
         from rclpy.context import Context
-        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.experimental import EventsExecutor
         from rclpy.signals import SignalHandlerOptions
+        from rclpy.task import Future
 
         from psmeid_ros.ros.qos import recorder_qos
 
@@ -90,7 +93,11 @@ class Witness:
             qos = recorder_qos(spec)
             qos.depth = WITNESS_DEPTH
             self.node.create_subscription(_msg_class(spec), spec.name, store.append, qos, raw=True)
-        self._ex = SingleThreadedExecutor(context=self.context)
+        # the nodes' executor: the pipelined lockstep run outpaces a SingleThreadedExecutor
+        # (it enables faulthandler on sys.stderr, which pytest's capture has no fd for)
+        with contextlib.redirect_stderr(sys.__stderr__):
+            self._ex = EventsExecutor(context=self.context)
+        self._never: Any = Future()
         self._ex.add_node(self.node)
         self._stop = False
         self._thread = threading.Thread(target=self._spin, daemon=True)
@@ -98,7 +105,7 @@ class Witness:
 
     def _spin(self) -> None:
         while not self._stop:
-            self._ex.spin_once(timeout_sec=0.05)
+            self._ex.spin_until_future_complete(self._never, timeout_sec=0.05)
 
     def count(self, topic: TopicSpec) -> int:
         """Messages received so far on ``topic``."""

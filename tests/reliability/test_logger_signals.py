@@ -123,7 +123,7 @@ def test_logger_signals_mid_run(
             pytest.fail(f"{exc}\n--- plant\n{plant.stderr}\n--- trigger\n{trigger.stderr}")
         plant.proc.send_signal(signal.SIGSTOP)
         try:
-            wait_lockstep_settled(w, 0.3, 10)
+            wait_lockstep_settled(w, 0.3, 60)  # a bound against hangs
             seen[name] = w.snapshot()
             logger = loggers[name]
             logger.proc.send_signal(signum)
