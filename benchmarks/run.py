@@ -656,6 +656,11 @@ def _max_rel_row_diff(rows: list[dict[str, Any]], ref: list[dict[str, Any]]) -> 
     return worst
 
 
+#: Sim time of each ROS suite run, s: 10,001 samples, long enough for the steady rate (a
+#: 1,001-sample run is dominated by its first samples: map building, first publishes).
+ROS_T_END_S = 0.1
+
+
 def ros_section(repeat: int) -> dict[str, Any]:
     """Lockstep throughput of the ROS 2 suite (psmeid_ros.ros, another engineer's part),
     measured by launching it as ``psmeid run`` does: in one process and as 3 processes."""
@@ -667,7 +672,7 @@ def ros_section(repeat: int) -> dict[str, Any]:
         return {"status": f"TODO: ROS suite not runnable here ({exc})"}
     import random
 
-    out: dict[str, Any] = {"status": "measured"}
+    out: dict[str, Any] = {"status": "measured", "t_end_s": ROS_T_END_S}
     os.environ.setdefault("ROS_LOG_DIR", tempfile.mkdtemp(prefix="psmeid-bench-roslog-"))
     for in_process in (True, False):
         best: dict[str, Any] | None = None
@@ -675,6 +680,7 @@ def ros_section(repeat: int) -> dict[str, Any]:
             with tempfile.TemporaryDirectory(prefix="psmeid-bench-ros-") as d:
                 plan = LaunchPlan(
                     bag=Path(d) / "bag",
+                    physics={"t_end": ROS_T_END_S},
                     in_process=in_process,
                     discovery="localhost",
                     domain_id=random.randint(110, 190),
@@ -769,7 +775,10 @@ def print_table(results: dict[str, Any]) -> None:
         if "dask_cluster_start_s" in ex:
             print(f"(Dask LocalCluster start-up, not included: {ex['dask_cluster_start_s']:.1f} s)")
     ros = results["ros"]
-    print("\n== ROS 2 suite, lockstep, 100 kHz sample rate (psmeid run) ==")
+    print(
+        f"\n== ROS 2 suite, lockstep, 100 kHz sample rate (psmeid run, "
+        f"{round(ROS_T_END_S * 1e5) + 1:,} samples) =="
+    )
     if ros["status"] != "measured":
         print(ros["status"])
     for name, r in ros.items():
