@@ -221,6 +221,19 @@ def _counts(
 
 
 def _one_run(rate: float, duration_s: float, domain_id: int, work: Path) -> dict[str, Any]:
+    """A logger process flooded from this process (the ROS environment set for rclpy.init
+    here, restored after)."""
+    from psmeid_ros.ros.launch import environ
+
+    env = _ros_env(domain_id, work / "roslog")
+    keys = ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOG_DIR")
+    with environ({k: env[k] for k in keys}):
+        return _flood_logger_process(rate, duration_s, domain_id, work, env)
+
+
+def _flood_logger_process(
+    rate: float, duration_s: float, domain_id: int, work: Path, env: dict[str, str]
+) -> dict[str, Any]:
     import rclpy
     from psmeid_msgs.msg import PlantSample
     from rclpy.context import Context
@@ -231,10 +244,6 @@ def _one_run(rate: float, duration_s: float, domain_id: int, work: Path) -> dict
     from psmeid_ros.ros.topics import SAMPLE
 
     bag = work / "bag"
-    env = _ros_env(domain_id, work / "roslog")
-    keys = ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOG_DIR")
-    saved = {k: os.environ.get(k) for k in keys}
-    os.environ.update({k: env[k] for k in keys})  # for rclpy.init below; restored after
     err_path = work / "logger.stderr"
     cpu0 = _children_cpu_s()
     with open(err_path, "wb") as err:
@@ -282,11 +291,6 @@ def _one_run(rate: float, duration_s: float, domain_id: int, work: Path) -> dict
             proc.kill()
             proc.wait()
         rclpy.shutdown(context=ctx)
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
     logger_cpu = _children_cpu_s() - cpu0 - startup_cpu
     stderr = err_path.read_text(errors="replace")
     own, drained = _logger_counts(stderr, SAMPLE.name)

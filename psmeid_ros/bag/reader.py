@@ -38,8 +38,6 @@ FloatArray = NDArray[np.float64]
 #: PlantSample.plant_state values (psmeid_msgs/PlantSample).
 STATE_RUNNING, STATE_FINISHED, STATE_FAULT = 0, 1, 2
 
-_FLOAT_FIELDS = FLOAT_FIELDS
-
 
 @dataclass(frozen=True)
 class ReleaseRecord:
@@ -310,7 +308,7 @@ def read_run(
                     )
                     samples[k] = (
                         stamp,
-                        *(float(getattr(msg, f)) for f in _FLOAT_FIELDS),
+                        *(float(getattr(msg, f)) for f in FLOAT_FIELDS),
                         bool(msg.switch_released),
                         int(msg.plant_state),
                     )
@@ -381,7 +379,7 @@ def read_run(
             faults=np.array(cols[5], dtype=np.int64),
             release_free_until=np.array(cols[6], dtype=np.uint64),
         )
-    series = {name: floats[:, i].copy() for i, name in enumerate(_FLOAT_FIELDS)}
+    series = {name: floats[:, i].copy() for i, name in enumerate(FLOAT_FIELDS)}
     return BagRun(
         path=resolve_mcap(p),
         t=stamp_ns.astype(np.float64) * 1e-9,

@@ -30,6 +30,7 @@ from rclpy.clock import Clock as RosClock
 from rclpy.clock_type import ClockType
 from rclpy.context import Context
 from rclpy.node import Node
+from rclpy.subscription import Subscription
 from rosgraph_msgs.msg import Clock
 
 from psmeid_ros.bag.cdr import header_u64, plant_sample_index_state, stamp_ns
@@ -116,19 +117,20 @@ class LoggerNode(Node):
         self._dirty = False
         self._idle_since: float | None = None
         self._status_max = -1
-        self._subs = []
-        self._specs: list[TopicSpec] = []
+        self._subs: list[tuple[TopicSpec, Subscription[Any]]] = []
         for name in self.settings.topics:
             spec = topic_spec(name)
             assert spec is not None  # LoggerSettings accepts suite topics only
-            self._specs.append(spec)
             self._subs.append(
-                self.create_subscription(
-                    _TYPES[spec.msgtype],
-                    spec.name,
-                    partial(self._on_raw, spec),
-                    recorder_qos(spec),
-                    raw=True,
+                (
+                    spec,
+                    self.create_subscription(
+                        _TYPES[spec.msgtype],
+                        spec.name,
+                        partial(self._on_raw, spec),
+                        recorder_qos(spec),
+                        raw=True,
+                    ),
                 )
             )
         self._timer = self.create_timer(0.05, self._on_timer, clock=self._steady)
@@ -218,7 +220,7 @@ class LoggerNode(Node):
             how many messages were recorded here.
         """
         taken = 0
-        for spec, sub in zip(self._specs, self._subs, strict=True):
+        for spec, sub in self._subs:
             if self.exit_code == EXIT_ERROR:
                 break
             taken += take_pending(sub, partial(self._on_raw, spec), spec.record_depth)

@@ -5,7 +5,7 @@ detector input (``wave_force`` in N or ``tip_acceleration`` in m/s^2), publishes
 one ``/psmeid/trigger/release`` when the core returns ACTION_RELEASE (answers_sample = k,
 detection_sample = the core's k_det, delay_samples), then one ``/psmeid/trigger/status``
 for the sample. The status carries ``release_free_until``, the last sample no release can
-answer given what the core has seen (:meth:`TriggerCore.release_free_until`, at least k):
+answer given what the core has seen (:meth:`TriggerCore.release_free_until`, >= k):
 a lockstep plant integrates on up to it without waiting (lookahead). Stamps are the
 sample's own (sim time), so decisions never depend on
 the node clock; the node still runs with ``use_sim_time`` on (``/clock``).
@@ -152,7 +152,7 @@ class TriggerNode(Node):
                 core.count,
                 core.delay_remaining,
                 core.faults,
-                max(k, core.release_free_until()),
+                core.release_free_until(),
             )
         )
         if plant_state != _RUNNING and self._done_at is None:

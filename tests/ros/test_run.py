@@ -207,7 +207,9 @@ def test_lockstep_runs_ahead_of_the_trigger_only_within_the_lookahead(recorded: 
     before = k < rel.answers_sample
     assert np.all(free[before] < rel.answers_sample)  # nothing promised past the release
     assert np.all(free[before] >= k[before])
-    assert free[before][0] == recorded.params.release_delay_samples + 2 - 1  # debounce 2
+    # after sample 0 (below the threshold): detection debounce samples on, release later
+    first = recorded.params.release_delay_samples + TriggerParams().debounce - 1
+    assert free[before][0] == first
     assert np.all(free[~before] == 2**64 - 1)  # RELEASED: none will come
 
 
