@@ -405,7 +405,6 @@ def _one_run_in_process(
         "mode": "in-process",
         **_counts(rate, duration_s, source.k, source.wall, indices),
         "logger_count": logger.writer.topics.get(SAMPLE.name),
-        "logger_polled": logger.polled,
         "logger_exit_code": result.code,
         "process_cpu_us_per_msg": 1e6 * cpu / n,
     }

@@ -3,8 +3,9 @@
 - :mod:`~psmeid_ros.bag.types`: the rosbags typestore with ``psmeid_msgs`` registered,
   ``ros2msg`` schema text and RIHS01 hashes.
 - :mod:`~psmeid_ros.bag.writer`: :class:`BagWriter`, a bag directory (``metadata.yaml``
-  version 9 + ``<name>_0.mcap``, profile ``ros2``) written with the ``mcap`` library: chunk
-  CRCs, bounded chunks written through to the OS, channels carrying the offered QoS.
+  version 9 + ``<name>_0.mcap``, profile ``ros2``) written with Foxglove's MCAP writer
+  (``foxglove-sdk``): chunk CRCs, bounded chunks that reach the OS as they close,
+  channels carrying the offered QoS.
 - :mod:`~psmeid_ros.bag.reader`: :func:`read_run` opens a bag dir or a plain ``.mcap`` and
   returns the plant samples as numpy arrays named like ``SimResult``'s; :func:`verify_crcs`
   checks every chunk CRC with the ``mcap`` reader.

@@ -37,6 +37,7 @@ __all__ = [
     "pack_plant_sample",
     "pack_trigger_status",
     "plant_sample_index_state",
+    "plant_sample_state",
     "stamp_ns",
     "status_index_state",
     "unpack_plant_sample",
@@ -144,6 +145,18 @@ def unpack_plant_sample(
         raise BagError(f"CDR message of {len(data)} bytes is too short for a PlantSample") from None
     k, d, v, a, fw, fd, fs, vd, rel, err, state = rest
     return (int(sec) * _NS + int(nsec), k, d, v, a, fw, fd, fs, vd, bool(rel), err, state)
+
+
+def plant_sample_state(data: bytes | memoryview) -> int:
+    """``plant_state`` of a serialized ``psmeid_msgs/PlantSample`` (one byte read for the
+    suite's own little-endian, empty-frame_id layout).
+
+    Raises:
+        BagError: the data is too short for a PlantSample.
+    """
+    if len(data) == _PLANT.size and data[1] == 1 and data[12] == 1:
+        return int(data[-1])
+    return int(unpack_plant_sample(data)[11])
 
 
 def plant_sample_index_state(data: bytes | memoryview) -> tuple[int, int]:

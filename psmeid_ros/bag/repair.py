@@ -59,6 +59,8 @@ REPAIR_CHUNK_SIZE = 64 * 1024
 _MAGIC = b"\x89MCAP0\r\n"
 _OP_HEADER, _OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK = 1, 2, 3, 4, 5, 6
 _OP_MESSAGE_INDEX, _OP_ATTACHMENT, _OP_METADATA, _OP_DATA_END = 7, 9, 12, 15
+#: The record length an MCAP writer leaves in a chunk it has not closed yet (mcap-rust).
+_UNFINISHED = 2**64 - 1
 _KNOWN_OPS = frozenset(range(1, 16))
 _OP_NAMES = {
     1: "Header",
@@ -97,6 +99,9 @@ class DroppedChunk:
         messages: messages it held per channel id: from the message-index records that
             follow it when they are there, else counted leniently in its damaged records
             (a lower bound; empty if even that failed).
+        unfinished: the chunk its writer was still filling when it stopped (the file's
+            last record, its length still the placeholder): a file that was not closed,
+            not damage.
     """
 
     offset: int
@@ -105,6 +110,7 @@ class DroppedChunk:
     end_ns: int
     reason: str
     messages: dict[int, int] = field(default_factory=dict)
+    unfinished: bool = False
 
 
 @dataclass
@@ -383,6 +389,7 @@ def _walk(f: IO[bytes], size: int, scan: McapScan) -> Iterator[_Item]:
                     )
                     pos = nxt
                     continue
+                unfinished = length == _UNFINISHED
                 if op == _OP_CHUNK:
                     start, end, _, raw = _chunk_head(buf, pos, avail)
                     scan.dropped.append(
@@ -391,12 +398,19 @@ def _walk(f: IO[bytes], size: int, scan: McapScan) -> Iterator[_Item]:
                             avail,
                             start,
                             end,
-                            "incomplete (the file is cut short in it)",
+                            "unfinished (its writer stopped before closing it)"
+                            if unfinished
+                            else "incomplete (the file is cut short in it)",
                             _lenient_counts(raw),
+                            unfinished,
                         )
                     )
                 scan.problems.append(
-                    f"the file is cut short in a {name} record at byte {pos} "
+                    f"the file ends in an unfinished {name} record at byte {pos} (its "
+                    "length is still the writer's placeholder: the writer stopped before "
+                    "closing it)"
+                    if unfinished
+                    else f"the file is cut short in a {name} record at byte {pos} "
                     f"({avail} of {9 + length} bytes present)"
                 )
                 return
@@ -654,7 +668,8 @@ def check_mcap(path: str | Path) -> McapScan:
     if not scan.intact:
         first = scan.problems[0] if scan.problems else "it is not closed"
         more = f" (+{len(scan.problems) - 1} more)" if len(scan.problems) > 1 else ""
-        verb = "was not closed" if not scan.closed and not scan.dropped else "is damaged"
+        damaged = [d for d in scan.dropped if not d.unfinished]
+        verb = "was not closed" if not scan.closed and not damaged else "is damaged"
         raise BagError(
             f"bag file '{scan.path}' {verb}: {first}{more}; `psmeid bag repair {path}` "
             "rebuilds a bag from its intact chunks"
@@ -963,9 +978,12 @@ def info_lines(path: str | Path) -> tuple[list[str], bool]:
         schema = scan.schemas.get(ch.schema_id)
         kind = "(no schema)" if schema is None else f"{schema.name} [{schema.encoding}]"
         lines.append(f"  {ch.topic:<28} {counts.get(cid, 0):>8}  {kind}")
+    open_chunks = sum(d.unfinished for d in scan.dropped)
     lines.append(
-        f"chunks:    {scan.chunks_ok} intact, {len(scan.dropped)} damaged; data-section CRC "
-        f"{scan.data_crc}; summary {scan.summary}; " + ("closed" if scan.closed else "NOT closed")
+        f"chunks:    {scan.chunks_ok} intact, {len(scan.dropped) - open_chunks} damaged"
+        + (f", {open_chunks} unfinished" if open_chunks else "")
+        + f"; data-section CRC {scan.data_crc}; summary {scan.summary}; "
+        + ("closed" if scan.closed else "NOT closed")
     )
     bag_dir = Path(path) if Path(path).is_dir() else None
     if bag_dir is not None:
@@ -982,7 +1000,8 @@ def info_lines(path: str | Path) -> tuple[list[str], bool]:
                 state += f"; custom_data: {', '.join(sorted(map(str, custom)))}"
         lines.append(f"metadata.yaml: {state}")
     for c in scan.dropped:
-        lines.append(f"damaged:   {scan.describe_dropped(c)}")
+        label = "unfinished:" if c.unfinished else "damaged:  "
+        lines.append(f"{label} {scan.describe_dropped(c)}")
     for p in scan.problems:
         lines.append(f"problem:   {p}")
     if scan.intact:

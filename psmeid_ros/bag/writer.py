@@ -5,26 +5,31 @@ The layout is rosbag2's (storage ``mcap``, metadata version 9)::
     <bag>/metadata.yaml      written on close (atomically: temp file + rename)
     <bag>/<bag>_0.mcap       profile ros2, ros2msg schemas, cdr channels
 
-The ``mcap`` library writes the file because it computes chunk CRCs (rosbags' own MCAP
-writer leaves every CRC at 0); rosbags supplies the schemas, type hashes and the QoS
-records. Every channel carries ``offered_qos_profiles`` (rosbag2's YAML, the QoS the
-publishers really offered) and ``topic_type_hash``. Chunks are bounded (``chunk_size``
-bytes of records) and each closed chunk goes straight to the OS: a writer killed before
-:meth:`BagWriter.close` loses at most its open chunk, and the ``.mcap`` alone stays
-readable by a scanning reader.
+Foxglove's MCAP writer (``foxglove-sdk``, the Rust ``mcap`` crate under Python) writes the
+file: it computes chunk, data and summary CRCs (rosbags' own MCAP writer leaves every CRC
+at 0) and costs about 1.5 us per message, against about 8 us for the pure-Python ``mcap``
+writer (the logger's hot path, issue 6). rosbags supplies the schemas, type hashes and
+the QoS records. Every channel carries ``offered_qos_profiles`` (rosbag2's YAML, the QoS
+the publishers really offered) and ``topic_type_hash``. Chunks are bounded
+(``chunk_size`` bytes of records) and each closed chunk reaches the OS when it is closed
+(the writer seeks back to fill in its header): a writer killed before
+:meth:`BagWriter.close` loses at most its open chunk (left on disk as a chunk header
+whose length is still the writer's placeholder, ``2**64 - 1``), and the ``.mcap`` alone
+stays readable by a scanning reader up to there.
 """
 
 from __future__ import annotations
 
-import os
 import shutil
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from types import TracebackType
 from typing import Any, Literal
 
+import foxglove
 import yaml
-from mcap.writer import CompressionType, Writer
+from foxglove import Channel, Context, Schema
+from foxglove.mcap import MCAPCompression, MCAPWriteOptions
 from rosbags.interfaces import (
     Qos,
     QosDurability,
@@ -36,7 +41,6 @@ from rosbags.interfaces import (
 from rosbags.rosbag2.metadata import dump_qos_v9
 from rosbags.typesys.store import Typestore
 
-import psmeid_ros
 from psmeid_ros.bag.types import message_definition, suite_typestore
 from psmeid_ros.errors import BagError
 
@@ -48,10 +52,10 @@ CUSTOM_DATA_RECORD = "psmeid.custom_data"
 #: rmw's RMW_DURATION_INFINITE as rosbag2 writes it.
 INFINITE = QosTime(9223372036, 854775807)
 
-_COMPRESSION = {
-    "none": CompressionType.NONE,
-    "zstd": CompressionType.ZSTD,
-    "lz4": CompressionType.LZ4,
+_COMPRESSION: dict[str, MCAPCompression | None] = {
+    "none": None,
+    "zstd": MCAPCompression.Zstd,
+    "lz4": MCAPCompression.Lz4,
 }
 
 
@@ -121,42 +125,25 @@ def prepare_bag_dir(path: str | Path, *, overwrite: bool = False) -> None:
         raise BagError(f"cannot create bag directory '{p}': {exc.strerror}") from None
 
 
-class _WriteThrough:
-    """An unbuffered binary file with ``tell``: every write reaches the OS at once."""
-
-    def __init__(self, path: Path) -> None:
-        self._fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
-        self._pos = 0
-
-    def write(self, data: bytes | bytearray | memoryview) -> int:
-        view = memoryview(data)
-        while view:
-            n = os.write(self._fd, view)
-            view = view[n:]
-            self._pos += n
-        return len(data)
-
-    def tell(self) -> int:
-        return self._pos
-
-    def flush(self) -> None:
-        """Nothing is buffered here (fsync is not asked for)."""
-
-    def close(self) -> None:
-        if self._fd >= 0:
-            os.close(self._fd)
-            self._fd = -1
-
-
 class _Topic:
-    __slots__ = ("channel_id", "count", "msgtype", "name", "qos", "rihs01", "serialization_format")
+    __slots__ = (
+        "channel",
+        "count",
+        "log",
+        "msgtype",
+        "name",
+        "qos",
+        "rihs01",
+        "serialization_format",
+    )
 
     def __init__(
-        self, name: str, msgtype: str, channel_id: int, rihs01: str, qos: Sequence[Qos], fmt: str
+        self, name: str, msgtype: str, channel: Channel, rihs01: str, qos: Sequence[Qos], fmt: str
     ) -> None:
         self.name = name
         self.msgtype = msgtype
-        self.channel_id = channel_id
+        self.channel = channel
+        self.log = channel.base.log  # (bytes, log_time, sink_id): the binary path, no checks
         self.rihs01 = rihs01
         self.qos = list(qos)
         self.serialization_format = fmt
@@ -204,27 +191,32 @@ class BagWriter:
         self.custom_data = dict(custom_data or {})
         self.ros_distro = ros_distro
         self._topics: dict[str, _Topic] = {}
-        self._schemas: dict[str, int] = {}
         self._start = 2**63 - 1
         self._end = 0
         self._count = 0
         self._closed = False
         self._prepare_dir(overwrite)
+        # a context of its own: channels of other writers (or of foxglove's global
+        # context) never reach this file
+        self._context = Context()
+        options = MCAPWriteOptions(
+            compression=_COMPRESSION[compression],
+            profile="ros2",
+            chunk_size=chunk_size,
+            calculate_chunk_crcs=True,
+            calculate_data_section_crc=True,
+            calculate_summary_section_crc=True,
+            compression_threads=0,
+        )
         try:
-            self._file = _WriteThrough(self.mcap_path)
+            self._writer = foxglove.open_mcap(
+                self.mcap_path, context=self._context, writer_options=options
+            )
         except OSError as exc:
             raise BagError(f"cannot create bag file '{self.mcap_path}': {exc.strerror}") from None
-        self._writer = Writer(
-            self._file,  # type: ignore[arg-type]
-            chunk_size=chunk_size,
-            compression=_COMPRESSION[compression],
-            enable_crcs=True,
-            enable_data_crcs=True,
-        )
-        self._writer.start(profile="ros2", library=f"psmeid_ros {psmeid_ros.__version__} (mcap)")
         if self.custom_data:
             # at the start too, so that a bag cut off before close still says what it holds
-            self._writer.add_metadata(CUSTOM_DATA_RECORD, dict(self.custom_data))
+            self._writer.write_metadata(CUSTOM_DATA_RECORD, dict(self.custom_data))
 
     # ----------------------------------------------------------------- set-up
     def _prepare_dir(self, overwrite: bool) -> None:
@@ -280,43 +272,50 @@ class BagWriter:
         if topic in self._topics:
             raise BagError(f"topic '{topic}' is already registered in bag '{self.path}'")
         text, rihs01 = message_definition(msgtype, self.typestore)
-        schema_id = self._schemas.get(msgtype)
-        if schema_id is None:
-            schema_id = self._writer.register_schema(
-                name=msgtype, encoding="ros2msg", data=text.encode("utf-8")
-            )
-            self._schemas[msgtype] = schema_id
-        channel_id = self._writer.register_channel(
-            topic=topic,
+        # the writer stores one schema record per distinct (name, encoding, data)
+        channel = Channel(
+            topic,
+            schema=Schema(name=msgtype, encoding="ros2msg", data=text.encode("utf-8")),
             message_encoding=serialization_format,
-            schema_id=schema_id,
+            context=self._context,
             metadata={
                 "offered_qos_profiles": qos_yaml(offered_qos_profiles),
                 "topic_type_hash": rihs01,
             },
         )
         self._topics[topic] = _Topic(
-            topic, msgtype, channel_id, rihs01, offered_qos_profiles, serialization_format
+            topic, msgtype, channel, rihs01, offered_qos_profiles, serialization_format
         )
-        return channel_id
+        return channel.id()
 
-    def write(
-        self,
-        topic: str,
-        data: bytes | bytearray | memoryview,
-        log_time_ns: int,
-        publish_time_ns: int | None = None,
-    ) -> None:
-        """Append one serialized message.
+    def write(self, topic: str, data: bytes | bytearray | memoryview, log_time_ns: int) -> None:
+        """Append one serialized message (publish time = log time, sequence = its count).
 
         Args:
             topic: a registered topic.
             data: the CDR bytes, stored untouched.
             log_time_ns: record time, ns (the suite uses the sim-time stamp).
-            publish_time_ns: publish time, ns (default: ``log_time_ns``).
 
         Raises:
-            BagError: closed writer or unregistered topic.
+            BagError: closed writer, unregistered topic, or a log time outside
+                0 .. 2**64 - 1.
+        """
+        self.write_batch(topic, [data if type(data) is bytes else bytes(data)], [log_time_ns])
+
+    def write_batch(
+        self, topic: str, messages: Sequence[bytes], log_times_ns: Sequence[int]
+    ) -> None:
+        """Append serialized messages of one topic, in order (the logger's path).
+
+        Args:
+            topic: a registered topic.
+            messages: the CDR bytes of each message (``bytes``), stored untouched.
+            log_times_ns: record time of each message, ns (as many as ``messages``).
+
+        Raises:
+            BagError: closed writer, unregistered topic, lengths that differ, a message
+                that is not ``bytes``, or a log time outside 0 .. 2**64 - 1 (the messages
+                before it are written).
         """
         entry = self._topics.get(topic)
         if entry is None or self._closed:
@@ -325,19 +324,44 @@ class BagWriter:
                 if self._closed
                 else f"topic '{topic}' is not registered in bag '{self.path}'"
             )
-        entry.count += 1
-        self._writer.add_message(
-            channel_id=entry.channel_id,
-            log_time=log_time_ns,
-            data=bytes(data),
-            publish_time=log_time_ns if publish_time_ns is None else publish_time_ns,
-            sequence=entry.count,
-        )
-        self._count += 1
-        if log_time_ns < self._start:
-            self._start = log_time_ns
-        if log_time_ns > self._end:
-            self._end = log_time_ns
+        if len(messages) != len(log_times_ns):
+            raise BagError(
+                f"{len(messages)} message(s) but {len(log_times_ns)} log time(s) for '{topic}'"
+            )
+        if not messages:
+            return
+        log = entry.log
+        done = 0
+        try:
+            for data, t in zip(messages, log_times_ns, strict=True):
+                log(data, t, None)
+                done += 1
+        except (OverflowError, TypeError) as exc:
+            bad = log_times_ns[done]
+            raise BagError(
+                f"log time {bad!r} ns of a message on '{topic}' is invalid: allowed an "
+                "integer 0 .. 2**64 - 1"
+                if isinstance(exc, OverflowError) or not isinstance(bad, int)
+                else f"message {done} on '{topic}' is {type(messages[done]).__name__}, not bytes"
+            ) from None
+        finally:
+            self._account(entry, log_times_ns[:done] if done < len(messages) else log_times_ns)
+
+    def _account(self, entry: _Topic, log_times_ns: Sequence[int]) -> None:
+        if log_times_ns:
+            entry.count += len(log_times_ns)
+            self._count += len(log_times_ns)
+            self._start = min(self._start, min(log_times_ns))
+            self._end = max(self._end, max(log_times_ns))
+
+    def _finish(self) -> None:
+        try:
+            self._writer.close()
+        except OSError as exc:
+            raise BagError(f"cannot finish bag file '{self.mcap_path}': {exc.strerror}") from None
+        finally:
+            for t in self._topics.values():
+                t.channel.close()
 
     def flush(self) -> None:
         """Close the open chunk now (bounds what a crash can lose)."""
@@ -391,7 +415,7 @@ class BagWriter:
         self._closed = True
         info = self.metadata()
         try:
-            self._writer.add_metadata(
+            self._writer.write_metadata(
                 "rosbag2",
                 {
                     "serialized_metadata": yaml.safe_dump(
@@ -399,9 +423,8 @@ class BagWriter:
                     )
                 },
             )
-            self._writer.finish()
         finally:
-            self._file.close()
+            self._finish()
         text = yaml.safe_dump(
             {"rosbag2_bagfile_information": info}, default_flow_style=False, sort_keys=False
         )

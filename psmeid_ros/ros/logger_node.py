@@ -2,7 +2,13 @@
 
 Every topic is subscribed raw (CDR bytes, never decoded) and written untouched through
 :class:`~psmeid_ros.bag.writer.BagWriter`; the log time of each message is its own leading
-sim-time stamp (header stamp, or the ``/clock`` value). A topic's channel is created at its
+sim-time stamp (header stamp, or the ``/clock`` value). The recording subscriptions are
+polled, not dispatched: a steady timer takes what waits in their queues every
+``POLL_PERIOD_S`` (at most one queue depth per topic per poll), in queue order. A bag
+writer has no use for a callback per message, and leaving the executor out of the path
+halves the node's CPU per message (issue 6: the executor's event, wake-up and callback
+cost more than taking the message and writing it); the subscriptions' queues
+(``record_depth``) hold what arrives between two polls. A topic's channel is created at its
 first message with the QoS its publishers offer (from the ROS graph). The physics
 parameters the node receives (``/**``) are stored in ``metadata.yaml``'s custom_data
 (``psmeid.params``, JSON), so a bag describes its own run.
@@ -21,7 +27,7 @@ from __future__ import annotations
 import json
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from functools import partial
 from typing import Any
 
@@ -33,7 +39,7 @@ from rclpy.node import Node
 from rclpy.subscription import Subscription
 from rosgraph_msgs.msg import Clock
 
-from psmeid_ros.bag.cdr import header_u64, plant_sample_index_state, stamp_ns
+from psmeid_ros.bag.cdr import header_u64, plant_sample_index_state, plant_sample_state, stamp_ns
 from psmeid_ros.bag.writer import BagWriter
 from psmeid_ros.config import LOGGER_NODE, split_physics
 from psmeid_ros.errors import BagError
@@ -46,11 +52,16 @@ from psmeid_ros.ros.spin import (
     EXIT_OK,
     main_for,
     node_parameters,
-    take_pending,
+    take_raw,
 )
 from psmeid_ros.ros.topics import SAMPLE, STATUS, TopicSpec, topic_spec
 
-__all__ = ["DRAIN_IDLE_S", "DRAIN_MAX_S", "FLUSH_INTERVAL_S", "LoggerNode", "main"]
+__all__ = ["DRAIN_IDLE_S", "DRAIN_MAX_S", "FLUSH_INTERVAL_S", "POLL_PERIOD_S", "LoggerNode", "main"]
+
+#: The recording subscriptions' queues are taken this often, s (steady clock).
+POLL_PERIOD_S = 0.005
+#: Housekeeping (end of run, idle timeout, chunk flush) this often, s (steady clock).
+HOUSEKEEPING_S = 0.05
 
 #: After the end sample: close once nothing arrived for this long, s (wall).
 DRAIN_IDLE_S = 0.3
@@ -104,8 +115,6 @@ class LoggerNode(Node):
             custom_data=custom,
         )
         self.done = False
-        #: messages taken by the timer's poll of the queues rather than by a callback
-        self.polled = 0
         self._closing = False
         self.exit_code = EXIT_OK
         self.fault: str | None = None
@@ -133,29 +142,46 @@ class LoggerNode(Node):
                     ),
                 )
             )
-        self._timer = self.create_timer(0.05, self._on_timer, clock=self._steady)
+        self._poll = self.create_timer(POLL_PERIOD_S, self._on_poll, clock=self._steady)
+        self._timer = self.create_timer(HOUSEKEEPING_S, self._on_timer, clock=self._steady)
         self.get_logger().info(
             f"recording {', '.join(self.settings.topics)} into {self.writer.path}"
         )
+
+    @property
+    def subscriptions(self) -> Iterator[Subscription[Any]]:
+        """The subscriptions an executor dispatches: none (the recording ones are polled).
+
+        rclpy's executors find a node's work through this property; the recording
+        subscriptions stay in the node (in the ROS graph, destroyed with it) and their
+        queues are taken by :meth:`drain` from the poll timer.
+        """
+        return iter(())
 
     def _register(self, spec: TopicSpec) -> None:
         offers = [bag_qos(i.qos_profile) for i in self.get_publishers_info_by_topic(spec.name)]
         self.writer.add_topic(spec.name, spec.msgtype, offered_qos_profiles=offers)
 
     def _on_raw(self, spec: TopicSpec, data: bytes) -> None:
-        if self.done:
-            return
+        """One message handed over by an executor (not the node's path: it polls)."""
+        if not self.done:
+            self._write(spec, [data])
+
+    def _write(self, spec: TopicSpec, messages: list[bytes]) -> None:
+        """Record ``messages`` of ``spec`` (in arrival order) and note the end of the run."""
         try:
             if not self.writer.has_topic(spec.name):
                 self._register(spec)
-            self.writer.write(spec.name, data, stamp_ns(data))
+            self.writer.write_batch(spec.name, messages, [stamp_ns(d) for d in messages])
             if spec is SAMPLE:
-                k, state = plant_sample_index_state(data)
-                if state != _RUNNING and self.end_sample is None:
-                    self.end_sample, self.end_state = k, state
-                    self._end_since = time.monotonic()
+                if self.end_sample is None:
+                    for data in messages:
+                        if plant_sample_state(data) != _RUNNING:
+                            self.end_sample, self.end_state = plant_sample_index_state(data)
+                            self._end_since = time.monotonic()
+                            break
             elif spec is STATUS:
-                self._status_max = max(self._status_max, header_u64(data))
+                self._status_max = max(self._status_max, *map(header_u64, messages))
         except BagError as exc:
             self.get_logger().error(f"cannot record {spec.name}: {exc}")
             self.exit_code = EXIT_ERROR
@@ -164,13 +190,14 @@ class LoggerNode(Node):
         self._last_rx = time.monotonic()
         self._dirty = True
 
+    def _on_poll(self) -> None:
+        if not self.done:
+            self.drain()
+
     def _on_timer(self) -> None:
         if self.done:
             return
-        # also take what waits in the queues here: with the EventsExecutor a subscription
-        # was seen to get no callback for a whole run while its messages queued up (the
-        # status topic of a reference bag; the samples at the start of a busy run)
-        self.polled += self.drain()
+        self.drain()  # what came since the last poll first: the checks below use it
         now = time.monotonic()
         if self.end_sample is not None and (
             self._status_max >= self.end_sample
@@ -211,19 +238,22 @@ class LoggerNode(Node):
     def drain(self) -> int:
         """Record what already waits in the subscriptions' queues (taken without waiting).
 
-        A message that reached this process before the run ended (or the signal came)
-        but that the executor has not handed over yet goes into the bag too. At most one
-        queue depth (``record_depth``) per topic is taken, so that a publisher still
-        running cannot keep the node from closing.
+        Called every ``POLL_PERIOD_S`` and before the bag is closed, so a message that
+        reached this process before the run ended (or the signal came) goes into the bag
+        too. At most one queue depth (``record_depth``) per topic is taken per call, so
+        that a publisher still running cannot keep the node from closing.
 
         Returns:
             how many messages were recorded here.
         """
         taken = 0
         for spec, sub in self._subs:
-            if self.exit_code == EXIT_ERROR:
+            if self.exit_code == EXIT_ERROR or self.done:
                 break
-            taken += take_pending(sub, partial(self._on_raw, spec), spec.record_depth)
+            messages = take_raw(sub, spec.record_depth)
+            if messages:
+                self._write(spec, messages)
+                taken += len(messages)
         return taken
 
     def shutdown(self) -> None:
@@ -240,8 +270,7 @@ class LoggerNode(Node):
             self.done = True
             self.writer.close()
             counts = ", ".join(f"{t} {n}" for t, n in self.writer.topics.items()) or "nothing"
-            polled = f" ({self.polled} taken by the queue poll)" if self.polled else ""
-            self.get_logger().info(f"closed bag {self.writer.path}: {counts}{polled}")
+            self.get_logger().info(f"closed bag {self.writer.path}: {counts}")
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -49,6 +49,7 @@ __all__ = [
     "node_parameters",
     "run_nodes",
     "take_pending",
+    "take_raw",
 ]
 
 EXIT_OK, EXIT_ERROR, EXIT_USAGE, EXIT_FAULT = 0, 1, 2, 3
@@ -143,6 +144,28 @@ def take_pending(sub: Subscription[Any], handle: Callable[[Any], None], limit: i
         handle(got[0])
         taken += 1
     return taken
+
+
+def take_raw(sub: Subscription[Any], limit: int) -> list[bytes]:
+    """The serialized messages already waiting in raw subscription ``sub``'s queue, in
+    order (taken without waiting; at most ``limit``): a bag writer's batch.
+
+    Raises:
+        ValueError: ``sub`` was not created with ``raw=True``.
+    """
+    if not sub.raw:
+        raise ValueError(f"subscription of {sub.topic_name} is not raw")
+    out: list[bytes] = []
+    handle = sub.handle
+    take = handle.take_message
+    msg_type = sub.msg_type
+    with handle:
+        while len(out) < limit:
+            got = take(msg_type, True)
+            if got is None:
+                break
+            out.append(got[0])
+    return out
 
 
 def make_executor(context: Context, kind: str = "events") -> Executor:

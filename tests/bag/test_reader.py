@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from mcap.exceptions import EndOfFile
+from mcap.exceptions import EndOfFile, RecordLengthLimitExceeded
 from mcap.reader import NonSeekingReader
 
 from psmeid_ros.analysis.summary import summarize
@@ -22,10 +22,12 @@ from psmeid_ros.bag.cdr import (
     pack_plant_sample,
     pack_trigger_status,
     plant_sample_index_state,
+    plant_sample_state,
     stamp_ns,
     status_index_state,
     unpack_plant_sample,
 )
+from psmeid_ros.bag.repair import scan_mcap
 from psmeid_ros.bag.types import suite_typestore
 from psmeid_ros.errors import BagError
 from psmeid_ros.model.params import PlantParams
@@ -134,6 +136,7 @@ def test_cdr_fields_without_decoding(little: bool, frame_id: str) -> None:
     data = cdr(plant_sample(12345, period_ns=7, state=2, frame_id=frame_id), little_endian=little)
     assert stamp_ns(data) == 12345 * 7
     assert plant_sample_index_state(data) == (12345, 2)
+    assert plant_sample_state(data) == 2
     assert header_u64(data) == 12345
     status = cdr(trigger_status(77, 1), little_endian=little)
     assert header_u64(status) == 77
@@ -142,6 +145,16 @@ def test_cdr_fields_without_decoding(little: bool, frame_id: str) -> None:
         stamp_ns(data[:6])
     with pytest.raises(BagError):
         plant_sample_index_state(data[:30])
+    with pytest.raises(BagError):
+        plant_sample_state(data[:30])
+
+
+def test_plant_state_fast_path_reads_the_suites_own_layout() -> None:
+    """The one-byte read of the packed (little-endian, empty frame_id) layout agrees with
+    the full unpacking for every state."""
+    for state in range(256):
+        data = pack_plant_sample(5, 9, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, True, 1e-9, state)
+        assert plant_sample_state(data) == unpack_plant_sample(data)[11] == state
 
 
 def test_packed_messages_decode_with_rosbags() -> None:
@@ -186,7 +199,12 @@ def test_unpack_any_frame_id_and_byte_order(little: bool) -> None:
 
 
 def test_killed_writer_loses_at_most_its_open_chunk(tmp_path: Path) -> None:
-    """A writer killed before close: the complete chunks are on disk and readable."""
+    """A writer killed before close: the complete chunks are on disk and readable.
+
+    The open chunk is left as a chunk header with the writer's placeholder length
+    (2**64 - 1), which the mcap library refuses (record length limit); a file cut at a
+    record boundary ends in EndOfFile instead.
+    """
     bag = tmp_path / "crash"
     script = textwrap.dedent(
         f"""
@@ -207,12 +225,15 @@ def test_killed_writer_loses_at_most_its_open_chunk(tmp_path: Path) -> None:
     got = []
     with (bag / "crash_0.mcap").open("rb") as f:
         reader = NonSeekingReader(f, validate_crcs=True)
-        with pytest.raises(EndOfFile):
+        with pytest.raises((EndOfFile, RecordLengthLimitExceeded)):
             for _, _, message in reader.iter_messages(log_time_order=False):
                 got.append(message.log_time)
     record = 31 + 101  # message record overhead + one PlantSample
     assert got == [k * 10_000 for k in range(len(got))]
     assert len(got) >= 500 - 4096 // record - 1
+    scan = scan_mcap(bag / "crash_0.mcap")
+    assert [d.reason for d in scan.dropped] == ["unfinished (its writer stopped before closing it)"]
+    assert any("unfinished Chunk record" in p for p in scan.problems), scan.problems
 
 
 def test_pure_modules_do_not_import_rclpy() -> None:

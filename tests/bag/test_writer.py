@@ -211,6 +211,58 @@ def test_bad_use_is_a_clear_error(bag_dir: Path) -> None:
     w.close()
 
 
+def test_write_batch_equals_single_writes(tmp_path: Path) -> None:
+    """A batch is the same records as message-by-message writes: same file bytes after
+    the header, counts and time range; the mcap reader sees sequences 1..n in order."""
+    msgs = [cdr(plant_sample(k)) for k in range(300)]
+    stamps = [k * 10_000 for k in range(300)]
+    one, batch = BagWriter(tmp_path / "one"), BagWriter(tmp_path / "batch")
+    for w in (one, batch):
+        w.add_topic(SAMPLE, PS, offered_qos_profiles=[Q_REL])
+    for m, t in zip(msgs, stamps, strict=True):
+        one.write(SAMPLE, m, t)
+    batch.write_batch(SAMPLE, msgs[:120], stamps[:120])
+    batch.write_batch(SAMPLE, [], [])
+    batch.write_batch(SAMPLE, msgs[120:], stamps[120:])
+    for w in (one, batch):
+        assert w.topics == {SAMPLE: 300} and w.message_count == 300
+        assert (w.metadata()["starting_time"], w.metadata()["duration"]) == (
+            {"nanoseconds_since_epoch": 0},
+            {"nanoseconds": 2_990_000},
+        )
+        w.close()
+    got = {}
+    for name in ("one", "batch"):
+        with (tmp_path / name / f"{name}_0.mcap").open("rb") as f:
+            got[name] = [
+                (m.sequence, m.log_time, m.publish_time, m.data)
+                for _, _, m in make_reader(f).iter_messages(log_time_order=False)
+            ]
+    assert (
+        got["one"]
+        == got["batch"]
+        == [(k + 1, t, t, m) for k, (t, m) in enumerate(zip(stamps, msgs, strict=True))]
+    )
+
+
+def test_bad_batches_are_clear_errors_and_keep_what_came_before(bag_dir: Path) -> None:
+    w = BagWriter(bag_dir)
+    w.add_topic(SAMPLE, PS)
+    good = cdr(plant_sample(1))
+    with pytest.raises(BagError, match=r"2 message\(s\) but 1 log time"):
+        w.write_batch(SAMPLE, [good, good], [0])
+    with pytest.raises(BagError, match=r"log time -1 ns .* allowed an integer 0 \.\. 2\*\*64 - 1"):
+        w.write_batch(SAMPLE, [good, good, good], [5, 6, -1])
+    with pytest.raises(BagError, match="log time 18446744073709551616"):
+        w.write(SAMPLE, good, 2**64)
+    with pytest.raises(BagError, match="message 0 on '/psmeid/plant/sample' is str, not bytes"):
+        w.write_batch(SAMPLE, ["text"], [7])  # type: ignore[list-item]
+    assert w.topics == {SAMPLE: 2}  # the two good messages before the bad stamp
+    w.close()
+    with AnyReader([bag_dir]) as reader:
+        assert [t for _, t, _ in reader.messages()] == [5, 6]
+
+
 def test_custom_data_round_trip(bag_dir: Path) -> None:
     BagWriter(bag_dir, custom_data={"psmeid.params": '{"dt": 1e-06}'}).close()
     info = yaml.safe_load((bag_dir / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
