@@ -8,7 +8,8 @@ Run from the repository root::
 What it measures: for each target rate R (messages/s; ``inf``: as fast as this process can
 publish), ONE logger process is started the way the suite runs it
 (``python -m psmeid_ros.ros.logger_node --ros-args -p bag_path:=...``, Fast DDS, a private
-ROS domain, discovery limited to this host). This process then publishes raw
+ROS domain, discovery limited to this host, the suite's Fast DDS profile
+``psmeid_ros/ros/fastdds_profiles.xml`` in both processes). This process then publishes raw
 ``psmeid_msgs/PlantSample`` CDR (``psmeid_ros.bag.cdr.pack_plant_sample``) on
 ``/psmeid/plant/sample`` with the suite's publisher QoS (reliable, keep last 4096) at the
 steady rate R for ``duration_s`` s: message k is due at ``k / R`` s after the first one
@@ -53,6 +54,8 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+from psmeid_ros.ros.fastdds import ENV, use_suite_profiles
+
 REPO = Path(__file__).resolve().parents[1]
 
 #: Longest wait for the publisher to see the logger's subscription, s.
@@ -83,6 +86,7 @@ def _ros_env(domain_id: int, log_dir: Path) -> dict[str, str]:
     env["ROS_LOG_DIR"] = str(log_dir)
     env["PYTHONUNBUFFERED"] = "1"
     env["PYTHONPATH"] = os.pathsep.join(p for p in (str(REPO), env.get("PYTHONPATH")) if p)
+    use_suite_profiles(env)  # the suite's Fast DDS profile, for both ends
     return env
 
 
@@ -198,6 +202,17 @@ def _logger_counts(stderr: str, topic: str) -> tuple[int | None, int]:
     return own, drained
 
 
+def _runs(indices: list[int]) -> list[list[int]]:
+    """Sorted indices as [first, length] runs of consecutive ones."""
+    runs: list[list[int]] = []
+    for k in indices:
+        if runs and runs[-1][0] + runs[-1][1] == k:
+            runs[-1][1] += 1
+        else:
+            runs.append([k, 1])
+    return runs
+
+
 def _counts(
     rate: float, duration_s: float, n: int, wall: float, indices: list[int]
 ) -> dict[str, Any]:
@@ -216,6 +231,7 @@ def _counts(
         "missing": len(missing),
         "duplicates": len(indices) - len(seen),
         "first_missing": missing[:10],
+        "missing_runs": _runs(missing)[:50],
         "indices_complete": indices == list(range(n)),
     }
 
@@ -226,7 +242,7 @@ def _one_run(rate: float, duration_s: float, domain_id: int, work: Path) -> dict
     from psmeid_ros.ros.launch import environ
 
     env = _ros_env(domain_id, work / "roslog")
-    keys = ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOG_DIR")
+    keys = ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOG_DIR", ENV)
     with environ({k: env[k] for k in keys}):
         return _flood_logger_process(rate, duration_s, domain_id, work, env)
 

@@ -16,6 +16,13 @@ module reads such a file record by record and
   and returns a :class:`RepairReport` of what was recovered per topic and what was
   dropped. The damaged input is never modified.
 
+The chunk a writer was filling when it was killed is the file's last record, its length
+still the writer's placeholder (``2**64 - 1``). An uncompressed one streams to disk as
+it fills (the suite's writer, foxglove-sdk's mcap-rust), so its complete schema, channel
+and message records are kept too (there is no CRC to check them against: the writer
+computes it when it closes the chunk); the start of a record it did not finish is not.
+Such a file "was not closed"; it is not called damaged.
+
 Records are framed here (opcode, length) and decoded with the ``mcap`` library's record
 classes and chunk reader (``mcap.stream_reader.get_chunk_data_stream``/``breakup_chunk``,
 CRC validated). After broken framing the scan looks for the next chunk whose CRC checks
@@ -133,6 +140,10 @@ class McapScan:
         data_crc: ``ok``, ``none`` (not recorded), ``mismatch`` or ``missing`` (no DataEnd).
         metadata: the MCAP metadata records, by name.
         orphans: messages whose channel record was lost, per channel id.
+        salvaged: messages read from the complete records of an unfinished last chunk
+            (a writer stopped while filling it; counted in ``counts``, no CRC to check).
+        salvage_tail: bytes after those records in that chunk (part of one record).
+        unfinished_at: byte offset of that chunk (None: there is none, or it was dropped).
     """
 
     path: Path
@@ -152,6 +163,9 @@ class McapScan:
     data_crc: str = "missing"
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)
     orphans: dict[int, int] = field(default_factory=dict)
+    salvaged: int = 0
+    salvage_tail: int = 0
+    unfinished_at: int | None = None
 
     @property
     def intact(self) -> bool:
@@ -193,6 +207,7 @@ class _Item:
     op: int
     record: Any
     inner: list[Any] | None = None  # records of a kept chunk
+    unfinished: bool = False  # inner: the complete records of the unfinished last chunk
 
 
 def find_mcap(path: str | Path) -> Path:
@@ -313,6 +328,25 @@ def _lenient_counts(data: bytes) -> dict[int, int]:
     return out
 
 
+def _salvage(data: bytes) -> tuple[list[Any], int]:
+    """The complete schema, channel and message records at the start of an unfinished
+    chunk's (uncompressed) bytes, and how many bytes they take: its writer wrote them in
+    full before it stopped; what follows is the start of one record at most."""
+    out: list[Any] = []
+    pos = 0
+    while pos + 9 <= len(data):
+        op, length = _REC_HEAD.unpack_from(data, pos)
+        end = pos + 9 + length
+        if op not in (_OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE) or end > len(data):
+            break
+        try:
+            out.append(_parse(op, bytes(data[pos + 9 : end])))
+        except Exception:  # not a record after all: stop here
+            break
+        pos = end
+    return out, pos
+
+
 def _chunk_head(buf: Any, offset: int, avail: int) -> tuple[int, int, int, bytes]:
     """(start_ns, end_ns, uncompressed size, raw record data as far as present) of a chunk
     record at ``offset`` whose header fields are readable (zeros when they are not)."""
@@ -390,6 +424,21 @@ def _walk(f: IO[bytes], size: int, scan: McapScan) -> Iterator[_Item]:
                     pos = nxt
                     continue
                 unfinished = length == _UNFINISHED
+                if op == _OP_CHUNK and unfinished:
+                    start, end, _, raw = _chunk_head(buf, pos, avail)
+                    inner, used = _salvage(raw)
+                    if inner:  # an uncompressed chunk streams to disk as it fills
+                        scan.salvaged = sum(type(r).__name__ == "Message" for r in inner)
+                        scan.salvage_tail = len(raw) - used
+                        scan.unfinished_at = pos
+                        scan.problems.append(
+                            f"the file ends in an unfinished Chunk record at byte {pos} (its "
+                            "length is still the writer's placeholder: the writer stopped "
+                            f"before closing it); its {scan.salvaged} complete message "
+                            "record(s) are read without a CRC (the writer never computed one)"
+                        )
+                        yield _Item(pos, avail, op, None, inner, unfinished=True)
+                        return
                 if op == _OP_CHUNK:
                     start, end, _, raw = _chunk_head(buf, pos, avail)
                     scan.dropped.append(
@@ -610,7 +659,7 @@ def _scan(path: Path, on_message: Any = None) -> McapScan:
                 if item.op in (_OP_SCHEMA, _OP_CHANNEL):
                     summary_defs.append(rec)
             elif item.op == _OP_CHUNK:
-                scan.chunks_ok += 1
+                scan.chunks_ok += not item.unfinished
                 for r in item.inner or ():
                     _take(scan, r, on_message)
             elif item.op in (_OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE):
@@ -715,7 +764,13 @@ class RepairReport:
             f"repaired {sc.path} -> {self.output}",
             f"  source: {state}",
             f"  recovered {self.messages_recovered} message(s) from {sc.chunks_ok} intact "
-            f"chunk(s), log time {_s(self.start_ns)}-{_s(self.end_ns)} s: {per}",
+            f"chunk(s)"
+            + (
+                f" and the unfinished last chunk ({sc.salvaged} of them, its complete records)"
+                if sc.unfinished_at is not None
+                else ""
+            )
+            + f", log time {_s(self.start_ns)}-{_s(self.end_ns)} s: {per}",
         ]
         if sc.dropped:
             out += [f"  dropped {sc.describe_dropped(c)}" for c in sc.dropped]
@@ -724,7 +779,12 @@ class RepairReport:
                 f"  dropped {sum(sc.orphans.values())} message(s) whose channel definition "
                 f"was lost (channel ids {', '.join(map(str, sorted(sc.orphans)))})"
             )
-        if not sc.dropped and not sc.orphans:
+        if sc.salvage_tail:
+            out.append(
+                f"  dropped the last {sc.salvage_tail} byte(s) of the unfinished chunk "
+                "(the start of a record its writer did not finish)"
+            )
+        if not sc.dropped and not sc.orphans and not sc.salvage_tail:
             out.append("  dropped nothing that was on disk")
         out.append(
             "  custom_data: "
@@ -755,6 +815,8 @@ class RepairReport:
                 for c in sc.dropped
             ],
             "orphan_messages": sum(sc.orphans.values()),
+            "salvaged_from_unfinished_chunk": sc.salvaged,
+            "unfinished_chunk_tail_bytes": sc.salvage_tail,
             "start_ns": self.start_ns,
             "end_ns": self.end_ns,
             "custom_data_from": self.custom_data_from,
@@ -978,9 +1040,10 @@ def info_lines(path: str | Path) -> tuple[list[str], bool]:
         schema = scan.schemas.get(ch.schema_id)
         kind = "(no schema)" if schema is None else f"{schema.name} [{schema.encoding}]"
         lines.append(f"  {ch.topic:<28} {counts.get(cid, 0):>8}  {kind}")
-    open_chunks = sum(d.unfinished for d in scan.dropped)
+    dropped_open = sum(d.unfinished for d in scan.dropped)
+    open_chunks = dropped_open + (scan.unfinished_at is not None)
     lines.append(
-        f"chunks:    {scan.chunks_ok} intact, {len(scan.dropped) - open_chunks} damaged"
+        f"chunks:    {scan.chunks_ok} intact, {len(scan.dropped) - dropped_open} damaged"
         + (f", {open_chunks} unfinished" if open_chunks else "")
         + f"; data-section CRC {scan.data_crc}; summary {scan.summary}; "
         + ("closed" if scan.closed else "NOT closed")

@@ -2,7 +2,8 @@
 
 Every node of the suite exposes ``done`` (its part of the run is over), ``exit_code`` and
 ``shutdown()`` (idempotent; the logger closes its bag there). :func:`run_nodes` spins
-one executor over one or several of them until all are done or SIGINT/SIGTERM arrives,
+one executor over one or several of them (with the suite's Fast DDS profile,
+:mod:`psmeid_ros.ros.fastdds`) until all are done or SIGINT/SIGTERM arrives,
 then shuts each down and destroys it, so that a process ends within a spin timeout of a
 signal (rclpy's own signal handlers are not installed: they shut the context down under
 running callbacks; Python handlers set a flag that the spin loop checks every
@@ -36,6 +37,7 @@ from rclpy.subscription import Subscription
 from rclpy.task import Future
 
 from psmeid_ros.errors import PsmeidError
+from psmeid_ros.ros.fastdds import use_suite_profiles
 
 __all__ = [
     "EXIT_ERROR",
@@ -201,6 +203,7 @@ def run_nodes(
     Returns:
         the exit code (the largest of the nodes') and the stopping signal, if any.
     """
+    use_suite_profiles()  # before this process's first participant (rclpy.init + nodes)
     stop = _StopFlag()
     previous = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
     context = Context()

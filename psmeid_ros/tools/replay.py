@@ -146,8 +146,10 @@ def run(args: argparse.Namespace) -> int:
     from rclpy.context import Context
     from rclpy.signals import SignalHandlerOptions
 
+    from psmeid_ros.ros.fastdds import use_suite_profiles
     from psmeid_ros.ros.replay import Replayer
 
+    use_suite_profiles()
     stop = _Stop()
     previous = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
     context = Context()

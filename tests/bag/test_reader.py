@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 from mcap.exceptions import EndOfFile, RecordLengthLimitExceeded
 from mcap.reader import NonSeekingReader
+from rosbags.highlevel import AnyReader
 
 from psmeid_ros.analysis.summary import summarize
 from psmeid_ros.bag import BagWriter, make_qos, read_run
@@ -27,7 +28,7 @@ from psmeid_ros.bag.cdr import (
     status_index_state,
     unpack_plant_sample,
 )
-from psmeid_ros.bag.repair import scan_mcap
+from psmeid_ros.bag.repair import repair_bag, scan_mcap
 from psmeid_ros.bag.types import suite_typestore
 from psmeid_ros.errors import BagError
 from psmeid_ros.model.params import PlantParams
@@ -232,8 +233,21 @@ def test_killed_writer_loses_at_most_its_open_chunk(tmp_path: Path) -> None:
     assert got == [k * 10_000 for k in range(len(got))]
     assert len(got) >= 500 - 4096 // record - 1
     scan = scan_mcap(bag / "crash_0.mcap")
-    assert [d.reason for d in scan.dropped] == ["unfinished (its writer stopped before closing it)"]
     assert any("unfinished Chunk record" in p for p in scan.problems), scan.problems
+    # the unfinished chunk streams to disk as it fills: repair keeps its complete records
+    if scan.unfinished_at is None:  # nothing complete of it on disk yet
+        assert [d.reason for d in scan.dropped] == [
+            "unfinished (its writer stopped before closing it)"
+        ]
+    else:
+        assert scan.dropped == [] and scan.salvaged > 0
+    fixed = tmp_path / "fixed"
+    report = repair_bag(bag, fixed)
+    with AnyReader([fixed]) as anyreader:  # an independent reader
+        kept = [t for _, t, _ in anyreader.messages()]
+    assert kept == [k * 10_000 for k in range(len(got) + scan.salvaged)]
+    assert report.messages_recovered == len(kept) <= 500
+    assert 500 - len(kept) <= 4096 // record + 1  # what never reached the OS: < 1 chunk
 
 
 def test_pure_modules_do_not_import_rclpy() -> None:

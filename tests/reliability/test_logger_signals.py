@@ -1,4 +1,4 @@
-"""Loggers killed mid-run: SIGINT and SIGTERM keep every message, SIGKILL loses one chunk.
+"""Loggers killed mid-run: SIGINT and SIGTERM keep every message, SIGKILL at most one chunk.
 
 One lockstep run of 10001 samples is recorded by three logger processes at once; a witness
 in the test process subscribes to the same topics. At three seeded random moments the plant
@@ -14,9 +14,10 @@ the plant's own count): that complete stream is the reference.
   is repaired only at the writer's next heartbeat, so two readers of one writer may
   differ by the last message for a while).
 - SIGKILL: no metadata.yaml, read_run refuses the file naming ``psmeid bag repair``, and
-  the repaired bag is the reference stream from its start up to the open chunk: the
-  records lost fit in the logger's 64 KiB chunk bound (it also closes a chunk once a
-  second of wall time).
+  the repaired bag is the reference stream from its start up to what the writer had not
+  yet passed to the OS: the records lost fit in the logger's 64 KiB chunk bound (it also
+  closes a chunk once a second of wall time; the unfinished chunk's complete records on
+  disk are kept).
 """
 
 from __future__ import annotations
@@ -184,7 +185,17 @@ def test_logger_signals_mid_run(
     fixed = tmp_path / "sigkill-repaired"
     assert main(["bag", "repair", str(bag), "--out", str(fixed)]) == 0
     report = capsys.readouterr().out
-    assert "dropped nothing that was on disk" in report  # the open chunk never was
+    # only the open chunk is touched: its complete records are kept (it streams to disk
+    # as it fills), the start of a record the writer was in the middle of is not; a chunk
+    # with no complete record on disk yet is dropped as unfinished, never as damaged
+    dropped = [ln for ln in report.splitlines() if ln.startswith("  dropped")]
+    assert len(dropped) <= 1, report
+    assert all(
+        re.search(r"the unfinished chunk|unfinished \(its writer stopped", ln)
+        or "dropped nothing that was on disk" in ln
+        for ln in dropped
+    ), report
+    assert "damaged" not in report, report
     run = read_run(fixed)
     recorded = raw_messages(fixed)
     is_reference_prefix(recorded, name)

@@ -1,0 +1,39 @@
+<?xml version="1.0" encoding="UTF-8" ?>
+<!--
+  psmeid_ros's Fast DDS profile (loaded through FASTDDS_DEFAULT_PROFILES_FILE unless that is
+  set already; see psmeid_ros/ros/fastdds.py).
+
+  The builtin transports (shared memory + UDPv4) with a larger shared-memory transport:
+  - segment_size: the pool a participant sends from (default 512 KiB). At 50,000 samples/s
+    the default pool ran out while readers still held buffers, and a sample that finds no
+    buffer is not sent; the reliable protocol's repairs then cost more than the data.
+  - port_queue_capacity: messages a participant's receive port holds (default 512). A
+    full port drops what arrives, with the same effect.
+  With the defaults a 50,000 msg/s flood lost 40 % of the samples to the logger; with
+  these sizes nothing (docs/performance.md).
+-->
+<dds xmlns="http://www.eprosima.com">
+  <profiles>
+    <transport_descriptors>
+      <transport_descriptor>
+        <transport_id>psmeid_shm</transport_id>
+        <type>SHM</type>
+        <segment_size>4194304</segment_size>
+        <port_queue_capacity>16384</port_queue_capacity>
+      </transport_descriptor>
+      <transport_descriptor>
+        <transport_id>psmeid_udpv4</transport_id>
+        <type>UDPv4</type>
+      </transport_descriptor>
+    </transport_descriptors>
+    <participant profile_name="psmeid_participant" is_default_profile="true">
+      <rtps>
+        <userTransports>
+          <transport_id>psmeid_shm</transport_id>
+          <transport_id>psmeid_udpv4</transport_id>
+        </userTransports>
+        <useBuiltinTransports>false</useBuiltinTransports>
+      </rtps>
+    </participant>
+  </profiles>
+</dds>
