@@ -24,11 +24,11 @@ import shutil
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from types import TracebackType
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import foxglove
 import yaml
-from foxglove import Channel, Context, Schema
+from foxglove import Context, Schema
 from foxglove.mcap import MCAPCompression, MCAPWriteOptions
 from rosbags.interfaces import (
     Qos,
@@ -43,6 +43,9 @@ from rosbags.typesys.store import Typestore
 
 from psmeid_ros.bag.types import message_definition, suite_typestore
 from psmeid_ros.errors import BagError
+
+if TYPE_CHECKING:
+    from foxglove._foxglove_py import BaseChannel
 
 __all__ = ["CUSTOM_DATA_RECORD", "INFINITE", "BagWriter", "make_qos", "prepare_bag_dir", "qos_yaml"]
 
@@ -138,12 +141,18 @@ class _Topic:
     )
 
     def __init__(
-        self, name: str, msgtype: str, channel: Channel, rihs01: str, qos: Sequence[Qos], fmt: str
+        self,
+        name: str,
+        msgtype: str,
+        channel: BaseChannel,
+        rihs01: str,
+        qos: Sequence[Qos],
+        fmt: str,
     ) -> None:
         self.name = name
         self.msgtype = msgtype
         self.channel = channel
-        self.log = channel.base.log  # (bytes, log_time, sink_id): the binary path, no checks
+        self.log = channel.log  # (bytes, log_time, sink_id): the binary path, no checks
         self.rihs01 = rihs01
         self.qos = list(qos)
         self.serialization_format = fmt
@@ -272,12 +281,14 @@ class BagWriter:
         if topic in self._topics:
             raise BagError(f"topic '{topic}' is already registered in bag '{self.path}'")
         text, rihs01 = message_definition(msgtype, self.typestore)
-        # the writer stores one schema record per distinct (name, encoding, data)
-        channel = Channel(
+        # the writer stores one schema record per distinct (name, encoding, data). The
+        # channel is made on the context directly, as foxglove.Channel(context=...) does
+        # inside: the Channel wrapper also files itself in a module-level registry for
+        # foxglove.log(topic) that is never emptied (~9 KB per bag kept for good).
+        channel = self._context._create_channel(
             topic,
-            schema=Schema(name=msgtype, encoding="ros2msg", data=text.encode("utf-8")),
             message_encoding=serialization_format,
-            context=self._context,
+            schema=Schema(name=msgtype, encoding="ros2msg", data=text.encode("utf-8")),
             metadata={
                 "offered_qos_profiles": qos_yaml(offered_qos_profiles),
                 "topic_type_hash": rihs01,
