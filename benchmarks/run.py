@@ -709,8 +709,8 @@ def ros_section(repeat: int) -> dict[str, Any]:
     sys.path.insert(0, str(HERE))
     from logger_flood import logger_flood
 
-    # the 50,000 msg/s, and the highest rate this 2-core machine held without a drop
-    out["logger_flood"] = logger_flood([25_000.0, 50_000.0], duration_s=2.0)
+    # a steady 25,000 and the 50,000 msg/s, and as fast as the publisher goes
+    out["logger_flood"] = logger_flood([25_000.0, 50_000.0, math.inf], duration_s=2.0)
     return out
 
 
