@@ -11,11 +11,13 @@ at 0) and costs about 1.5 us per message, against about 8 us for the pure-Python
 writer (the logger's hot path, issue 6). rosbags supplies the schemas, type hashes and
 the QoS records. Every channel carries ``offered_qos_profiles`` (rosbag2's YAML, the QoS
 the publishers really offered) and ``topic_type_hash``. Chunks are bounded
-(``chunk_size`` bytes of records) and each closed chunk reaches the OS when it is closed
-(the writer seeks back to fill in its header): a writer killed before
-:meth:`BagWriter.close` loses at most its open chunk (left on disk as a chunk header
-whose length is still the writer's placeholder, ``2**64 - 1``), and the ``.mcap`` alone
-stays readable by a scanning reader up to there.
+(``chunk_size`` bytes of records); the open chunk streams to disk as it fills (through
+the writer's 8 KiB buffer; uncompressed chunks) and reaches the OS in full when it is
+closed (the writer seeks back to fill in its header). A writer killed before
+:meth:`BagWriter.close` loses at most its open chunk: the file then ends in a chunk whose
+length is still the writer's placeholder (``2**64 - 1``), and
+:func:`~psmeid_ros.bag.repair.repair_bag` keeps every closed chunk and the complete
+records of that one.
 """
 
 from __future__ import annotations

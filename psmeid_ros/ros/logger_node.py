@@ -4,14 +4,15 @@ Every topic is subscribed raw (CDR bytes, never decoded) and written untouched t
 :class:`~psmeid_ros.bag.writer.BagWriter`; the log time of each message is its own leading
 sim-time stamp (header stamp, or the ``/clock`` value). The recording subscriptions are
 polled, not dispatched: a steady timer takes what waits in their queues every
-``POLL_PERIOD_S`` (at most one queue depth per topic per poll), in queue order. A bag
-writer has no use for a callback per message, and leaving the executor out of the path
-halves the node's CPU per message (issue 6: the executor's event, wake-up and callback
-cost more than taking the message and writing it); the subscriptions' queues
-(``record_depth``) hold what arrives between two polls. A topic's channel is created at its
-first message with the QoS its publishers offer (from the ROS graph). The physics
-parameters the node receives (``/**``) are stored in ``metadata.yaml``'s custom_data
-(``psmeid.params``, JSON), so a bag describes its own run.
+``POLL_PERIOD_S`` (at most one queue depth per topic per poll), in queue order, and
+writes each batch at once. A bag writer has no use for a callback per message: the
+executor's event and callback per message are saved (about 10 % of the node's CPU per
+message in the flood benchmark, issue 6), and a subscription the EventsExecutor leaves
+without callbacks for a while (seen in session 2) cannot hold messages back. The
+subscriptions' queues (``record_depth``) hold what arrives between two polls. A topic's
+channel is created at its first message with the QoS its publishers offer (from the ROS
+graph). The physics parameters the node receives (``/**``) are stored in
+``metadata.yaml``'s custom_data (``psmeid.params``, JSON), so a bag describes its own run.
 
 The bag is closed — summary, CRCs, ``metadata.yaml`` — when the plant's last sample
 (STATE_FINISHED or STATE_FAULT) has been recorded and the trigger's status for it has
