@@ -81,7 +81,7 @@ def test_logger_polls_its_queues_and_closes_at_the_end_sample(
     from psmeid_ros.bag.cdr import pack_plant_sample
     from psmeid_ros.ros.logger_node import LoggerNode
     from psmeid_ros.ros.qos import publisher_qos
-    from psmeid_ros.ros.spin import make_executor
+    from psmeid_ros.ros.spin import make_executor, take_raw
     from psmeid_ros.ros.topics import SAMPLE, SUITE_TOPICS
 
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
@@ -97,6 +97,9 @@ def test_logger_polls_its_queues_and_closes_at_the_end_sample(
         source = rclpy.create_node("poll_source", context=ctx)
         pub = source.create_publisher(PlantSample, SAMPLE.name, publisher_qos(SAMPLE))
         wait_until(lambda: pub.get_subscription_count() == 1, 20, "the logger's subscription")
+        decoded = source.create_subscription(PlantSample, "/other", lambda m: None, 10)
+        with pytest.raises(ValueError, match="not raw"):
+            take_raw(decoded, 1)  # the logger's path takes CDR bytes only
         ex = make_executor(ctx, kind)
         ex.add_node(logger)
         for k in range(n):
