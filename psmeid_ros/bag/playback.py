@@ -475,12 +475,25 @@ class BagPlayback:
             what = f"the file ends at byte {offset} without its footer (truncated)"
         elif isinstance(exc, (EndOfFile, struct.error)):
             what = f"the file is truncated at byte {offset} (the last {rest} bytes are cut short)"
+        elif type(exc).__name__ == "RecordLengthLimitExceeded" and self._unfinished_at(offset):
+            what = (
+                f"the file ends in an unfinished chunk at byte {offset} (its writer stopped "
+                f"before closing it; the last {rest} bytes are not played: `psmeid bag "
+                "repair` keeps its complete records)"
+            )
         else:
             what = (
                 f"unreadable record at byte {offset} ({type(exc).__name__}: {exc}); "
                 f"the last {rest} bytes are lost"
             )
         return ReadProblem(offset, what, fatal=True)
+
+    def _unfinished_at(self, offset: int) -> bool:
+        """Whether a chunk record with the writer's placeholder length starts at ``offset``."""
+        with self.mcap_path.open("rb") as f:
+            f.seek(offset)
+            head = f.read(9)
+        return len(head) == 9 and head[0] == 0x06 and head[1:] == b"\xff" * 8
 
     def messages(self) -> Iterator[RawMessage]:
         """The selected topics' messages in log-time order (a new pass over the file each call).

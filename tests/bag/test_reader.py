@@ -28,6 +28,7 @@ from psmeid_ros.bag.cdr import (
     status_index_state,
     unpack_plant_sample,
 )
+from psmeid_ros.bag.playback import BagPlayback
 from psmeid_ros.bag.repair import repair_bag, scan_mcap
 from psmeid_ros.bag.types import suite_typestore
 from psmeid_ros.errors import BagError
@@ -241,6 +242,11 @@ def test_killed_writer_loses_at_most_its_open_chunk(tmp_path: Path) -> None:
         ]
     else:
         assert scan.dropped == [] and scan.salvaged > 0
+    played = BagPlayback(bag)  # replay plays the closed chunks and names the repair
+    assert [m.log_time_ns for m in played.messages()] == [k * 10_000 for k in range(len(got))]
+    if scan.unfinished_at is not None:
+        (problem,) = played.problems
+        assert "unfinished chunk" in problem.what and "psmeid bag repair" in problem.what
     fixed = tmp_path / "fixed"
     report = repair_bag(bag, fixed)
     with AnyReader([fixed]) as anyreader:  # an independent reader
