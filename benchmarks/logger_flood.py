@@ -27,7 +27,9 @@ are exactly 0..N-1 in order (no drop, no duplicate).
 
 Per run it records: target rate, achieved publish rate (N / publish wall time, wall clock
 from the first publish to the return of the last), recorded count, drops, missing and
-duplicate indices (the first missing ones), the logger's own count (its ``closed bag``
+duplicate indices (the first missing ones, and the missing ones as [first, length] runs:
+scattered singles point at the transport, runs of a queue depth at a full queue), the
+logger's own count (its ``closed bag``
 log line) and the queued messages it took while closing, its exit status, and CPU time
 (user + sys) per published message of the logger process from the first publish to its exit
 (``RUSAGE_CHILDREN`` minus its start-up CPU read from ``/proc``) and of the publisher
