@@ -25,8 +25,9 @@ read back with an independent reader (``rosbags.highlevel.AnyReader``, full
 deserialisation): recorded count, drops = N - recorded, and whether the recorded indices
 are exactly 0..N-1 in order (no drop, no duplicate).
 
-Per run it records: target rate, achieved publish rate (N / publish wall time, wall clock
-from the first publish to the return of the last), recorded count, drops, missing and
+Per run it records: target rate, achieved publish rate ((N - 1) / publish wall time, wall
+clock from the first publish to the return of the last: N messages exactly on schedule at R
+give R), recorded count, drops, missing and
 duplicate indices (the first missing ones, and the missing ones as [first, length] runs:
 scattered singles point at the transport, runs of a queue depth at a full queue), the
 logger's own count (its ``closed bag``
@@ -227,7 +228,8 @@ def _counts(
         "duration_s": duration_s,
         "published": n,
         "publish_wall_s": wall,
-        "achieved_rate_msg_per_s": n / wall if wall > 0 else None,
+        # N messages on schedule at R take (N - 1) / R from the first publish to the last
+        "achieved_rate_msg_per_s": (n - 1) / wall if wall > 0 and n > 1 else None,
         "recorded": len(indices),
         "drops": n - len(indices),
         "missing": len(missing),
