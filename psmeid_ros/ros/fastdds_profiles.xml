@@ -11,6 +11,9 @@
     full port drops what arrives, with the same effect.
   With the defaults a 50,000 msg/s flood lost 40 % of the samples to the logger; with
   these sizes nothing (docs/performance.md).
+
+  Readers: max_samples 16,384 (default 5,000), the most a reader's keep-last queue can hold
+  whatever depth it asks for: the logger asks for 16,384 (psmeid_ros/ros/topics.py).
 -->
 <dds xmlns="http://www.eprosima.com">
   <profiles>
@@ -35,5 +38,13 @@
         <useBuiltinTransports>false</useBuiltinTransports>
       </rtps>
     </participant>
+    <data_reader profile_name="psmeid_reader" is_default_profile="true">
+      <topic>
+        <resourceLimitsQos>
+          <max_samples>16384</max_samples>
+          <max_samples_per_instance>16384</max_samples_per_instance>
+        </resourceLimitsQos>
+      </topic>
+    </data_reader>
   </profiles>
 </dds>

@@ -12,7 +12,11 @@ topic                      type                         QoS (publisher offer)
 ========================== ============================ ===================================
 
 ``/clock`` is offered as ROS does (rclcpp's ``ClockQoS``); the logger asks for it best
-effort with a deeper queue so that it records what arrives.
+effort with a deeper queue so that it records what arrives. The logger's queues for the
+samples and the status are 16,384 deep (``record_depth``: 0.33 s at 50,000 msg/s, about
+0.9 s of a lockstep run), so that a logger whose Python thread is held up loses nothing;
+Fast DDS caps a reader's queue at its ``max_samples`` (5,000 by default), which the suite's
+profile raises to match (``fastdds_profiles.xml``).
 """
 
 from __future__ import annotations
@@ -49,9 +53,9 @@ class TopicSpec:
     record_depth: int
 
 
-SAMPLE = TopicSpec("/psmeid/plant/sample", "psmeid_msgs/msg/PlantSample", True, 4096, 4096)
+SAMPLE = TopicSpec("/psmeid/plant/sample", "psmeid_msgs/msg/PlantSample", True, 4096, 16384)
 RELEASE = TopicSpec("/psmeid/trigger/release", "psmeid_msgs/msg/ReleaseCommand", True, 16, 16)
-STATUS = TopicSpec("/psmeid/trigger/status", "psmeid_msgs/msg/TriggerStatus", True, 4096, 4096)
+STATUS = TopicSpec("/psmeid/trigger/status", "psmeid_msgs/msg/TriggerStatus", True, 4096, 16384)
 CLOCK = TopicSpec("/clock", "rosgraph_msgs/msg/Clock", False, 1, 4096)
 
 #: Every topic of the suite, in recording order.

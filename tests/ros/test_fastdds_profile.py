@@ -14,6 +14,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from psmeid_ros.ros.fastdds import ENV, PROFILES, use_suite_profiles
+from psmeid_ros.ros.topics import SUITE_TOPICS
 from tests.ros.conftest import Node, wait_until
 
 NS = {"f": "http://www.eprosima.com"}
@@ -34,6 +35,11 @@ def test_profile_file_is_fast_dds_xml_with_the_documented_sizes() -> None:
     used = [t.text for t in participant.iterfind(".//f:userTransports/f:transport_id", NS)]
     declared = [t.text for t in root.iterfind(".//f:transport_descriptor/f:transport_id", NS)]
     assert used == declared and len(used) == 2  # shared memory and UDPv4, as the builtins
+    (reader,) = root.iterfind(".//f:data_reader", NS)
+    assert reader.get("is_default_profile") == "true"
+    limit = int(reader.findtext(".//f:resourceLimitsQos/f:max_samples", namespaces=NS) or 0)
+    # a reader's keep-last queue holds at most max_samples: the logger's depth must fit
+    assert limit >= max(s.record_depth for s in SUITE_TOPICS) > 5000  # Fast DDS's default
 
 
 def test_which_profile_a_process_loads() -> None:

@@ -13,7 +13,9 @@ import pytest
 
 from tests.ros.conftest import wait_until
 
-N = 700  # below the sample topic's record_depth (4096): all of it fits the queue
+#: Above Fast DDS's default max_samples (5,000) and the publisher's history (4,096), below
+#: the logger's record_depth (16,384, held by the suite's profile): all of it fits the queue
+N = 12_000
 
 
 def test_logger_records_queued_messages_when_it_closes(
