@@ -34,6 +34,7 @@ from psmeid_ros.bag.types import suite_typestore
 from psmeid_ros.errors import BagError
 from psmeid_ros.model.params import PlantParams
 from psmeid_ros.model.simulate import simulate
+from psmeid_ros.model.stepper import FLOAT_FIELDS
 from tests.bag.conftest import (
     PS,
     RC,
@@ -55,16 +56,7 @@ REPO = Path(__file__).resolve().parents[2]
 
 def _sample_from(res: object, k: int, period_ns: int, state: int) -> bytes:
     msg = plant_sample(k, period_ns=period_ns, state=state)
-    for name in (
-        "tip_displacement",
-        "tip_velocity",
-        "tip_acceleration",
-        "wave_force",
-        "damper_force",
-        "spring_force",
-        "damper_velocity",
-        "local_error",
-    ):
+    for name in FLOAT_FIELDS:
         setattr(msg, name, float(getattr(res, name)[k]))
     msg.switch_released = bool(res.switch_released[k])
     return cdr(msg)

@@ -11,17 +11,10 @@ from psmeid_ros.analysis.peaks import first_pulse
 from psmeid_ros.model.params import PlantParams
 from psmeid_ros.model.plant import Plant
 from psmeid_ros.model.simulate import simulate, slam_free
+from psmeid_ros.model.stepper import OUTPUT_NAMES
 from tests.reference import dop853_reference
 
-SIGNALS = (
-    "tip_displacement",
-    "tip_velocity",
-    "tip_acceleration",
-    "wave_force",
-    "damper_force",
-    "spring_force",
-    "damper_velocity",
-)
+SIGNALS = OUTPUT_NAMES
 
 
 @pytest.mark.parametrize("damper", ["none", "pmeid", "psmeid"])

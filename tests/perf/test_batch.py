@@ -11,16 +11,9 @@ from psmeid_ros.model import batch
 from psmeid_ros.model.params import PlantParams
 from psmeid_ros.model.plant import Plant
 from psmeid_ros.model.simulate import SimResult, simulate, slam_free
+from psmeid_ros.model.stepper import OUTPUT_NAMES
 
-SIGNALS = (
-    "tip_displacement",
-    "tip_velocity",
-    "tip_acceleration",
-    "wave_force",
-    "damper_force",
-    "spring_force",
-    "damper_velocity",
-)
+SIGNALS = OUTPUT_NAMES
 
 BASE = PlantParams()
 

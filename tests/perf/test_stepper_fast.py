@@ -12,17 +12,9 @@ import pytest
 
 from psmeid_ros.model.params import PlantParams
 from psmeid_ros.model.plant import Plant
-from psmeid_ros.model.stepper import SampleOutput, Stepper, _make_output
+from psmeid_ros.model.stepper import OUTPUT_NAMES, SampleOutput, Stepper, _make_output
 
-FIELDS = (
-    "tip_displacement",
-    "tip_velocity",
-    "tip_acceleration",
-    "wave_force",
-    "damper_force",
-    "spring_force",
-    "damper_velocity",
-)
+FIELDS = OUTPUT_NAMES
 
 
 def _run(plant: Plant, n: int, fast: bool, release_step: int | None, release_at=None):
