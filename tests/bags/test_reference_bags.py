@@ -10,21 +10,25 @@ import numpy as np
 import pytest
 
 from psmeid_ros.bag import BagRun, verify_crcs
-from psmeid_ros.model.simulate import simulate
+from psmeid_ros.model.simulate import SimResult, simulate
+from psmeid_ros.model.stepper import OUTPUT_NAMES
 from psmeid_ros.tools.reference_bags import CASES
 from tests.bags.conftest import REFERENCE, SLAMS, bag_params, bag_path
 
 #: The bound the issue sets for one reference bag.
 MAX_BYTES = 2_000_000
-FIELDS = (
-    "tip_displacement",
-    "tip_velocity",
-    "tip_acceleration",
-    "wave_force",
-    "damper_force",
-    "spring_force",
-    "damper_velocity",
-)
+FIELDS = OUTPUT_NAMES
+#: How closely today's offline run must reproduce a bag, relative to each signal's peak.
+#: On the machine that recorded the bags the two are equal to the bit. On another CPU the
+#: BLAS kernels round differently (AVX-512 against AVX2: eigh's mode shapes differ by up to
+#: eps * lambda_max / lambda_1 = 5e-10), and contact onsets amplify that: up to 1.2e-8
+#: after twoslam's second slam, bags from an Intel Xeon simulated on an AMD EPYC. A
+#: model or parameter change shows far above this bound: k_cw * (1 + 1e-5) moves a_tip by
+#: 1.6e-5, zeta 0 -> 1e-6 by 1.4e-5, 21 elements instead of 20 by 3e-4.
+REPRODUCE_RTOL = 1e-7
+#: A signal below this fraction of the largest peak of the same field in any reference
+#: run is "no signal" (noslam's damper force is rounding noise, ~1e-15 N).
+NO_SIGNAL = 1e-3
 
 
 def test_every_reference_case_is_committed() -> None:
@@ -67,17 +71,34 @@ def test_stored_parameters_are_the_case_overrides(runs: dict[str, BagRun], name:
             assert got == pytest.approx(float(value))
 
 
+@pytest.fixture(scope="module")
+def offline(runs: dict[str, BagRun]) -> dict[str, SimResult]:
+    """Today's offline run of every bag's stored parameters and applied release."""
+    out = {}
+    for name, run in runs.items():
+        p = bag_params(run)
+        applied = run.release_applied_sample
+        step = None if applied is None else applied * p.steps_per_sample
+        out[name] = simulate(p, release_step=step)
+    return out
+
+
 @pytest.mark.parametrize("name", REFERENCE)
-def test_bag_equals_offline_simulation_with_sensor_noise(runs: dict[str, BagRun], name: str):
+def test_bag_equals_offline_simulation_with_sensor_noise(
+    runs: dict[str, BagRun], offline: dict[str, SimResult], name: str
+) -> None:
     # simulate() reports what the sensors report (SensorModel), as the plant node does
-    run = runs[name]
-    p = bag_params(run)
-    applied = run.release_applied_sample
-    ref = simulate(p, release_step=None if applied is None else applied * p.steps_per_sample)
+    run, ref = runs[name], offline[name]
+    off = {}
     for field in FIELDS:
         got, want = getattr(run, field), getattr(ref, field)
-        scale = max(float(np.max(np.abs(want))), 1e-30)
-        assert np.max(np.abs(got - want)) <= 1e-9 * scale, f"{name}: {field}"
+        assert got.shape == want.shape, f"{name}: {field}"
+        peak = max(float(np.max(np.abs(getattr(r, field)))) for r in offline.values())
+        scale = max(float(np.max(np.abs(want))), NO_SIGNAL * peak)
+        rel = float(np.max(np.abs(got - want))) / scale
+        if rel > REPRODUCE_RTOL:
+            off[field] = rel
+    assert not off, f"{name}: stale bag (regenerate with psmeid reference-bags): {off}"
 
 
 def test_noslam_has_noise_and_no_contact(runs: dict[str, BagRun]) -> None:

@@ -6,6 +6,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+import scipy.linalg
 
 from psmeid_ros.model.params import PlantParams
 from psmeid_ros.model.plant import Plant
@@ -53,8 +54,14 @@ def test_initial_state_is_rigid_rotation(plant):
     tip_v = plant.phi_tip @ s[i.n : 2 * i.n]
     assert tip_v == pytest.approx(-p.omega0 * p.L, rel=1e-12)
     assert plant.phi_w @ s[i.n : 2 * i.n] == pytest.approx(-p.v0, rel=1e-12)
-    # elastic modes at rest (M-orthogonal to the rigid rotation, to rounding)
-    np.testing.assert_allclose(s[i.n + 1 : 2 * i.n], 0.0, atol=1e-10 * abs(s[i.n]))
+    # elastic modes at rest, to the rounding of eigh's vectors: the rigid vector it returns
+    # holds up to about eps * lambda_max / lambda_1 of elastic mode 1 (5.4e-10 here), an
+    # amount that differs between CPUs (under 5e-11 on an Intel Xeon with AVX-512 BLAS
+    # kernels, 2e-10 on an AMD EPYC with AVX2)
+    lam = scipy.linalg.eigh(plant.modes.K, plant.modes.M, eigvals_only=True)
+    bound = 2 * np.finfo(float).eps * lam.max() / plant.omega[1] ** 2
+    assert 1e-10 < bound < 1e-8
+    np.testing.assert_allclose(s[i.n + 1 : 2 * i.n], 0.0, atol=bound * abs(s[i.n]))
     assert plant.gaps(s)[0] == 0.0  # wave contact starts at t = 0
     if plant.has_damper:
         assert s[i.z + 1] == pytest.approx(-p.omega0 * p.x_d_eff)
