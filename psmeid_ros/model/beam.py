@@ -137,9 +137,15 @@ def modal_reduction(EI: float, rho_a: float, L: float, n_elements: int, n_modes:
     """Solve K phi = omega^2 M phi with scipy.linalg.eigh and keep the n lowest modes."""
     K, M = assemble(EI, rho_a, L, n_elements)
     lam, vec = scipy.linalg.eigh(K, M, subset_by_index=[0, n_modes - 1])
+    # Mode 0 of a pinned-free beam is the rigid rotation about the hinge, lambda = 0. eigh
+    # returns it only to rounding, about eps * lambda_max of the whole FEM problem (3e11 at
+    # 20 elements): from 1e-6 up to 7e-5 rad^2/s^2 depending on the CPU's BLAS kernels,
+    # i.e. up to 9e-3 rad/s, which a threshold relative to omega.max() does not catch.
+    # Make it exact; anything but a rounding-size eigenvalue there is a bug in assemble().
+    if n_modes > 1 and not abs(lam[0]) <= 1e-6 * lam[1]:
+        raise ValueError(f"FEM beam: lowest eigenvalue {lam[0]:.3g} is not the rigid rotation")
+    lam[0] = 0.0
     omega = np.sqrt(np.clip(lam, 0.0, None))
-    # The rigid rotation has lambda = 0 up to rounding: make it exact.
-    omega[omega < 1e-6 * max(1.0, float(omega.max()))] = 0.0
     tip = hermite_row(L, L, n_elements)
     signs = np.where(tip @ vec < 0, -1.0, 1.0)
     vec = vec * signs

@@ -304,6 +304,8 @@ _MAX_EVENTS = 4
 
 
 _GRID = np.linspace(0.0, 1.0, _EVENT_GRID + 1)[1:]
+#: A gap-derivative coefficient within this many ulps of the size of its terms is 0.
+_ROUNDING = 64 * float(np.finfo(float).eps)
 
 
 def _first_root(cs: list[float], lo: float, hi: float) -> float:
@@ -373,16 +375,19 @@ def located_step(
         for _k in range(N_STAGES - 1):
             powers.append(Aa.dot(powers[-1]))
         Pw = np.array(powers)  # (7, size + 2): Aa^k y
-        coef = (Ga[:ncheck] @ Pw.T) * _G_POLY * left ** np.arange(N_STAGES)  # gap(u * left)
+        taus = _G_POLY * left ** np.arange(N_STAGES)
+        coef = (Ga[:ncheck] @ Pw.T) * taus  # gap(u * left)
+        # each coefficient's rounding: a sum of terms as large as |Ga| @ |Aa^k y|
+        noise = _ROUNDING * (np.abs(Ga[:ncheck]) @ np.abs(Pw).T) * np.abs(taus)
         sign = np.where(cfg[:ncheck], -1.0, 1.0)[:, None]
         coef = sign * coef  # positive while the configuration holds
         cut, which = 1.0, -1
         for i in range(ncheck):
             c = coef[i]
-            scale = float(np.max(np.abs(c)))
             if abs(c[0]) <= GAP_MARGIN:
-                # at a zero gap: the first non-vanishing derivative decides
-                nz = np.nonzero(np.abs(c[1:]) > 1e-12 * scale)[0]
+                # at a zero gap: the first derivative that is not rounding decides (at
+                # t = 0 the damper gap and its rate are both 0 in exact arithmetic)
+                nz = np.nonzero(np.abs(c[1:]) > noise[i, 1:])[0]
                 if nz.size and c[1 + nz[0]] < 0.0:
                     cut, which = 0.0, i
                     break

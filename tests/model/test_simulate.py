@@ -3,6 +3,11 @@
 from __future__ import annotations
 
 import dataclasses
+import json
+import os
+import platform
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -149,3 +154,39 @@ def test_sensor_noise_is_seeded_per_sample_and_leaves_the_physics_alone():
     assert n.std(axis=0) == pytest.approx([0.5, 2.0], rel=0.03)
     assert abs(np.corrcoef(n.T)[0, 1]) < 0.03
     assert abs(np.corrcoef(n[:-1, 0], n[1:, 0])[0, 1]) < 0.03
+
+
+_START_PROBE = """
+import json
+from psmeid_ros.model.params import PlantParams
+from psmeid_ros.model.simulate import simulate
+for damper in ("pmeid", "psmeid"):
+    r = simulate(PlantParams(t_end=2.5e-4, damper=damper))
+    print(json.dumps({"damper": damper, "v_d": r.damper_velocity.tolist(),
+                      "f_d": r.damper_force.tolist(), "f_ps": r.spring_force.tolist()}))
+"""
+
+
+@pytest.mark.skipif(platform.machine() != "x86_64", reason="OpenBLAS x86-64 kernel names")
+@pytest.mark.parametrize("kernel", ["Nehalem", "Sandybridge", "Haswell"])
+def test_damper_leaves_the_hull_at_the_start_with_every_blas_kernel(kernel: str) -> None:
+    # At t = 0 the damper gap and its rate are exactly 0; in floating point the first
+    # step's stage gaps are +-1e-23 m, and which sign came out depended on the CPU's BLAS
+    # kernels (with Nehalem's the contact damping acted and the held spring's force drifted
+    # by 1.5e-8). Located contacts decide by the first derivative above its rounding: the
+    # gap opens, no damper force in the first samples, on every kernel.
+    env = {**os.environ, "OPENBLAS_CORETYPE": kernel, "OPENBLAS_NUM_THREADS": "1"}
+    proc = subprocess.run(
+        [sys.executable, "-c", _START_PROBE], env=env, capture_output=True, text=True, timeout=60
+    )
+    assert proc.returncode == 0, proc.stderr
+    p = PlantParams()
+    for line in proc.stdout.splitlines():
+        got = json.loads(line)
+        v_d, f_d = np.array(got["v_d"]), np.array(got["f_d"])
+        # the hull's velocity at x_d, kept: no contact force in the first 10 samples
+        np.testing.assert_allclose(v_d[:10], v_d[0], rtol=1e-12)  # (a contact: 4e-5)
+        assert v_d[0] == pytest.approx(-p.omega0 * p.x_d_eff, rel=1e-12)
+        assert np.all(np.abs(f_d[1:10]) == 0.0)
+        if got["damper"] == "psmeid":  # held spring (the release is at 0.281 ms)
+            np.testing.assert_allclose(got["f_ps"], -p.k_ps_eff * p.x_ps_eff, rtol=1e-12)

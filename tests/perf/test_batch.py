@@ -39,7 +39,9 @@ def assert_same_run(a: SimResult, b: SimResult) -> None:
     np.testing.assert_array_equal(a.t, b.t)
     for name in SIGNALS:
         x, y = getattr(a, name), getattr(b, name)
-        scale = max(float(np.max(np.abs(y))), 1e-30)
+        # every real signal here peaks above 1e-3 (SI); below that it is rounding noise,
+        # e.g. the spring force of a run without a spring, ~1e-13 N
+        scale = max(float(np.max(np.abs(y))), 1e-3)
         assert np.max(np.abs(x - y)) <= 1e-10 * scale, name
     np.testing.assert_array_equal(a.switch_released, b.switch_released)
     assert a.release_step == b.release_step
