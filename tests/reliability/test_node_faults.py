@@ -161,7 +161,11 @@ def test_plant_killed_trigger_and_logger_stop_by_themselves(
     check_mcap(bag)  # closed by the logger itself: summary, footer, every CRC
     assert (bag / "metadata.yaml").is_file()
     run = read_run(bag)
-    assert run.n_samples >= seen  # everything the witness had seen before the kill
+    # everything the witness had seen before the kill, but for at most the one sample
+    # being written when it came: a write reaches its readers one after another (the
+    # witness, then the logger), and the plant can be killed in between; a dead writer
+    # repairs nothing (seen once: the witness had 893, the bag 892)
+    assert run.n_samples >= seen - 1
     np.testing.assert_array_equal(run.sample_index, np.arange(run.n_samples))
     assert not run.complete and not run.faulted  # cut short, no fault sample
     assert verify_crcs(bag) == sum(run.topic_counts.values())
