@@ -2,13 +2,19 @@
 
 from __future__ import annotations
 
+import json
+import os
+import subprocess
+import sys
+from typing import Any
+
 import numpy as np
 from scipy.integrate import solve_ivp
 
 from psmeid_ros.model.params import PlantParams
 from psmeid_ros.model.plant import Plant
 
-__all__ = ["dop853_reference"]
+__all__ = ["BLAS_KERNELS", "dop853_reference", "with_blas_kernel"]
 
 
 def dop853_reference(p: PlantParams, t_eval: np.ndarray) -> dict[str, np.ndarray]:
@@ -48,3 +54,31 @@ def dop853_reference(p: PlantParams, t_eval: np.ndarray) -> dict[str, np.ndarray
         "tip_displacement": ys[:, : i.n] @ plant.phi_tip,
         "wave_force": np.array([-plant.forces(y, c)[0] for _, y, c in out]),
     }
+
+
+#: OpenBLAS's names for x86-64 kernel sets that every x86-64 CPU since 2013 can run.
+BLAS_KERNELS = ("Nehalem", "Sandybridge", "Haswell")
+
+
+def with_blas_kernel(kernel: str, code: str) -> list[dict[str, Any]]:
+    """Run ``code`` in a fresh interpreter with OpenBLAS forced to ``kernel``'s routines
+    (``OPENBLAS_CORETYPE``: the rounding of another CPU) and one BLAS thread; return the
+    JSON objects it printed, one a line. Asserts that the kernel really was switched."""
+    probe = (  # after the code: the libraries it loaded
+        "\nimport threadpoolctl\n"
+        "arch = sorted({i.get('architecture') for i in threadpoolctl.threadpool_info()"
+        " if i['internal_api'] == 'openblas'})\n"
+        "print(json.dumps({'arch': arch}))\n"
+    )
+    env = {**os.environ, "OPENBLAS_CORETYPE": kernel, "OPENBLAS_NUM_THREADS": "1"}
+    proc = subprocess.run(
+        [sys.executable, "-c", "import json\n" + code + probe],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert proc.returncode == 0, proc.stderr
+    *out, last = (json.loads(line) for line in proc.stdout.splitlines())
+    assert last["arch"] == [kernel]  # every OpenBLAS the code loaded really switched
+    return out

@@ -2,11 +2,7 @@
 
 from __future__ import annotations
 
-import json
-import os
 import platform
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -19,6 +15,7 @@ from psmeid_ros.model.beam import (
     pinned_free_roots,
 )
 from psmeid_ros.model.params import PlantParams
+from tests.reference import BLAS_KERNELS, with_blas_kernel
 
 P = PlantParams()
 RHO_A = P.rho * P.area
@@ -101,30 +98,22 @@ def test_hermite_row_interpolates_cubic_exactly():
 
 
 _RIGID_PROBE = """
-import json, scipy.linalg, threadpoolctl
+import scipy.linalg
 from psmeid_ros.model.beam import modal_reduction
 from psmeid_ros.model.params import PlantParams
 p = PlantParams()
 m = modal_reduction(p.EI, p.rho * p.area, p.L, p.n_elements, 5)
 lam0 = scipy.linalg.eigh(m.K, m.M, subset_by_index=[0, 0], eigvals_only=True)[0]
-info = threadpoolctl.threadpool_info()
-arch = [i.get("architecture") for i in info if i["internal_api"] == "openblas"]
-print(json.dumps({"arch": arch, "lam0": float(lam0), "omega0": float(m.omega[0])}))
+print(json.dumps({"lam0": float(lam0), "omega0": float(m.omega[0])}))
 """
 
 
 @pytest.mark.skipif(platform.machine() != "x86_64", reason="OpenBLAS x86-64 kernel names")
-@pytest.mark.parametrize("kernel", ["Nehalem", "Sandybridge", "Haswell"])
+@pytest.mark.parametrize("kernel", BLAS_KERNELS)
 def test_rigid_mode_is_exactly_0_hz_with_every_blas_kernel(kernel: str) -> None:
     # eigh's rigid eigenvalue is rounding, eps * lambda_max: its size and sign depend on the
     # BLAS kernel (Sandybridge: +3.4e-5 rad^2/s^2, i.e. a spurious 9e-4 Hz rigid mode
-    # before the rigid mode was pinned to 0). OPENBLAS_CORETYPE picks another CPU's kernels.
-    env = {**os.environ, "OPENBLAS_CORETYPE": kernel, "OPENBLAS_NUM_THREADS": "1"}
-    proc = subprocess.run(
-        [sys.executable, "-c", _RIGID_PROBE], env=env, capture_output=True, text=True, timeout=60
-    )
-    assert proc.returncode == 0, proc.stderr
-    got = json.loads(proc.stdout.splitlines()[-1])
-    assert set(got["arch"]) == {kernel}  # numpy's and scipy's OpenBLAS really switched
+    # before the rigid mode was pinned to 0)
+    (got,) = with_blas_kernel(kernel, _RIGID_PROBE)
     assert 0.0 < abs(got["lam0"]) < 1e-3  # eigh's own value: rounding, not 0
     assert got["omega0"] == 0.0

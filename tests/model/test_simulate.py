@@ -3,11 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
-import json
-import os
 import platform
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -17,7 +13,7 @@ from psmeid_ros.model.params import PlantParams
 from psmeid_ros.model.plant import Plant
 from psmeid_ros.model.simulate import simulate, slam_free
 from psmeid_ros.model.stepper import OUTPUT_NAMES
-from tests.reference import dop853_reference
+from tests.reference import BLAS_KERNELS, dop853_reference, with_blas_kernel
 
 SIGNALS = OUTPUT_NAMES
 
@@ -157,7 +153,6 @@ def test_sensor_noise_is_seeded_per_sample_and_leaves_the_physics_alone():
 
 
 _START_PROBE = """
-import json
 from psmeid_ros.model.params import PlantParams
 from psmeid_ros.model.simulate import simulate
 for damper in ("pmeid", "psmeid"):
@@ -168,21 +163,17 @@ for damper in ("pmeid", "psmeid"):
 
 
 @pytest.mark.skipif(platform.machine() != "x86_64", reason="OpenBLAS x86-64 kernel names")
-@pytest.mark.parametrize("kernel", ["Nehalem", "Sandybridge", "Haswell"])
+@pytest.mark.parametrize("kernel", BLAS_KERNELS)
 def test_damper_leaves_the_hull_at_the_start_with_every_blas_kernel(kernel: str) -> None:
     # At t = 0 the damper gap and its rate are exactly 0; in floating point the first
     # step's stage gaps are +-1e-23 m, and which sign came out depended on the CPU's BLAS
     # kernels (with Nehalem's the contact damping acted and the held spring's force drifted
     # by 1.5e-8). Located contacts decide by the first derivative above its rounding: the
     # gap opens, no damper force in the first samples, on every kernel.
-    env = {**os.environ, "OPENBLAS_CORETYPE": kernel, "OPENBLAS_NUM_THREADS": "1"}
-    proc = subprocess.run(
-        [sys.executable, "-c", _START_PROBE], env=env, capture_output=True, text=True, timeout=60
-    )
-    assert proc.returncode == 0, proc.stderr
     p = PlantParams()
-    for line in proc.stdout.splitlines():
-        got = json.loads(line)
+    runs = with_blas_kernel(kernel, _START_PROBE)
+    assert [got["damper"] for got in runs] == ["pmeid", "psmeid"]
+    for got in runs:
         v_d, f_d = np.array(got["v_d"]), np.array(got["f_d"])
         # the hull's velocity at x_d, kept: no contact force in the first 10 samples
         np.testing.assert_allclose(v_d[:10], v_d[0], rtol=1e-12)  # (a contact: 4e-5)
