@@ -36,7 +36,7 @@ from tests.reliability.conftest import (
     environ_of,
     raw_messages,
 )
-from tests.ros.conftest import PARAMS, wait_until
+from tests.ros.conftest import PARAMS, bag_has_samples, wait_until
 
 NODES = ("psmeid_ros.ros.logger_node", "psmeid_ros.ros.trigger_node", "psmeid_ros.ros.plant_node")
 #: what the issue asks of every node and of the launcher after SIGINT/SIGTERM, s
@@ -149,8 +149,7 @@ def test_launcher_sigint_stops_everything_and_keeps_the_bag(
     try:
         pids = _node_processes(proc, 60)
         assert _discovery(pids) == {"SUBNET"}  # opened deliberately
-        mcap = bag / f"{bag.name}_0.mcap"
-        wait_until(lambda: mcap.is_file() and mcap.stat().st_size > 4096, 60, "a first chunk")
+        wait_until(bag_has_samples(bag), 60, "plant samples in a chunk on disk")
         tree = descendants(proc.pid)
         proc.send_signal(signal.SIGINT)
         t0 = time.monotonic()

@@ -133,6 +133,30 @@ def wait_until(pred: Callable[[], bool], timeout: float, what: str) -> None:
         time.sleep(0.05)
 
 
+def bag_has_samples(bag: Path) -> Callable[[], bool]:
+    """For :func:`wait_until`: the bag being written holds plant samples in a chunk on disk.
+
+    A first chunk can hold trigger statuses only: in paced mode the plant starts once it
+    has matched its two readers, but the logger's reader matches the plant's writer on
+    its own, a little later (discovery runs both ways independently), and what the plant
+    sent before that reaches the logger through the reliable protocol's repair (37-136 ms
+    after the first chunk, measured; docs/reliability.md).
+    """
+    from psmeid_ros.bag.repair import scan_mcap
+    from psmeid_ros.ros.topics import SAMPLE
+
+    mcap = bag / f"{bag.name}_0.mcap"
+
+    def has() -> bool:
+        if not (mcap.is_file() and mcap.stat().st_size > 4096):
+            return False
+        scan = scan_mcap(mcap)
+        ids = [i for i, ch in scan.channels.items() if ch.topic == SAMPLE.name]
+        return any(scan.counts.get(i, 0) > 0 for i in ids)
+
+    return has
+
+
 def domain_processes(domain_id: str) -> list[int]:
     """Pids of live processes whose environment has ROS_DOMAIN_ID=domain_id."""
     needle = f"ROS_DOMAIN_ID={domain_id}".encode()

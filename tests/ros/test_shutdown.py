@@ -17,16 +17,11 @@ import pytest
 
 from psmeid_ros.bag import read_run, verify_crcs
 from psmeid_ros.errors import BagError
-from tests.ros.conftest import PARAMS, Node, domain_processes, wait_until
+from tests.ros.conftest import PARAMS, Node, bag_has_samples, domain_processes, wait_until
 
 BASE = ["--params-file", str(PARAMS)]
 #: The bound the issue sets for a node to exit after SIGINT/SIGTERM, s.
 EXIT_BOUND_S = 2.0
-
-
-def _bag_has_data(bag: Path) -> Callable[[], bool]:
-    mcap = bag / f"{bag.name}_0.mcap"
-    return lambda: mcap.is_file() and mcap.stat().st_size > 4096
 
 
 @pytest.mark.parametrize(
@@ -54,7 +49,7 @@ def test_nodes_exit_within_bound_and_bag_stays_readable(
         start_node("trigger", [*BASE, *t_end], ros_env),
         start_node("plant", [*BASE, *plant_args], ros_env),
     ]
-    wait_until(_bag_has_data(bag), 60, "the logger's first chunk on disk")
+    wait_until(bag_has_samples(bag), 60, "plant samples in a chunk on disk")
     assert all(n.proc.poll() is None for n in nodes), "the run ended before the signal"
     for n in nodes:
         n.proc.send_signal(signum)
@@ -87,7 +82,7 @@ def test_launcher_stops_its_nodes_on_sigterm(
     cmd += ["--in-process"] if in_process else []
     proc = subprocess.Popen(cmd, env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     try:
-        wait_until(_bag_has_data(bag), 60, "the logger's first chunk on disk")
+        wait_until(bag_has_samples(bag), 60, "plant samples in a chunk on disk")
         # the launcher, plus three node processes unless in-process
         assert len(domain_processes(ros_env["ROS_DOMAIN_ID"])) == (1 if in_process else 4)
         proc.send_signal(signal.SIGTERM)
