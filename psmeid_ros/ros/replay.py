@@ -122,6 +122,9 @@ class ReplayStats:
         stopped: stopped by the caller (a signal) before the end.
         unacked: reliable topics whose subscribers had not acknowledged everything at the end.
         type_hash_mismatch: topics whose installed type hash differs from the bag's.
+        first_ack_wait_s: wall time the first messages waited for their acknowledgement
+            (see :meth:`Replayer.confirm_first`), s; not counted as bag time.
+        first_unacked: reliable topics whose first message was not acknowledged in time.
     """
 
     published: dict[str, int] = field(default_factory=dict)
@@ -131,6 +134,8 @@ class ReplayStats:
     stopped: bool = False
     unacked: list[str] = field(default_factory=list)
     type_hash_mismatch: dict[str, tuple[str, str]] = field(default_factory=dict)
+    first_ack_wait_s: float = 0.0
+    first_unacked: list[str] = field(default_factory=list)
 
     @property
     def total(self) -> int:
@@ -195,6 +200,8 @@ class Replayer:
             if q.reliable:
                 self.reliable.add(topic)
             self._check_hash(topic, ch)
+        self._confirm: set[str] = set()
+        self._confirm_s = 0.0
         self._clock_pub: Publisher[Any] | None = None
         if clock == "log":
             from rosgraph_msgs.msg import Clock
@@ -232,6 +239,34 @@ class Replayer:
             if not short or stop() or time.monotonic() >= deadline:
                 return short
             time.sleep(0.01)
+
+    def confirm_first(self, timeout_s: float) -> None:
+        """Hold the next pass after the first message of each reliable topic until every
+        matched subscriber acknowledged it (at most ``timeout_s`` per topic).
+
+        A publisher counts a subscription as soon as *it* has matched it; the subscriber
+        matches the publisher on its own, usually within milliseconds but sometimes much
+        later (seen: more than 5 s, a discovery message repaired only at a heartbeat).
+        Until then what is published reaches it only through the reliable protocol's
+        repair, and not at all once this process has left. An acknowledgement proves the
+        subscriber has matched. The wait is not bag time: the pass's schedule moves by it.
+        """
+        self._confirm = {t for t in self.data_topics if t in self.reliable}
+        self._confirm_s = float(timeout_s)
+
+    def _await_first_ack(self, topic: str, stop: Callable[[], bool]) -> float:
+        """Wait (bounded, in slices so that a signal is seen) for the acks of ``topic``."""
+        self._confirm.discard(topic)
+        t0 = time.perf_counter()
+        deadline = t0 + self._confirm_s
+        pub = self.publishers[topic]
+        while not pub.wait_for_all_acked(Duration(seconds=POLL_S)):
+            if stop() or time.perf_counter() >= deadline:
+                self.stats.first_unacked.append(topic)
+                break
+        waited = time.perf_counter() - t0
+        self.stats.first_ack_wait_s += waited
+        return waited
 
     def _count(self, topic: str) -> None:
         self.stats.published[topic] = self.stats.published.get(topic, 0) + 1
@@ -282,6 +317,8 @@ class Replayer:
                 continue
             pub.publish(msg.data)
             self._count(msg.topic)
+            if msg.topic in self._confirm:
+                t0_wall += self._await_first_ack(msg.topic, stop)
             first = log if first is None else min(first, log)
             last = max(last, log)
         if t0_wall is not None:

@@ -7,8 +7,11 @@ first, and ``/clock`` from the bag (``--clock``) so that nodes started with
 not filtered by it (use ``--clock off``). ``--loop`` plays the bag again and again until
 SIGINT/SIGTERM. Before the first message the replay waits for discovery (every topic
 subscribed, at most ``--delay``) or, with ``--wait-for-subscribers N``, for N subscriptions
-per topic; at the end it waits (``--ack-timeout``) until reliable subscribers acknowledged
-everything, so that the last messages are not lost when the process leaves.
+per topic. With N given, the first message of each reliable topic also waits (within what
+is left of ``--wait-timeout``) until those subscribers acknowledged it: they may match the
+replay later than it matched them. At the end it waits (``--ack-timeout``) until reliable
+subscribers acknowledged everything, so that the last messages are not lost when the
+process leaves.
 
 Exit status: 0 played (or stopped by a signal); 2 unusable input — missing file, not a
 ROS 2 (profile ``ros2``) MCAP, a topic or message type that cannot be replayed, or a
@@ -22,6 +25,7 @@ import argparse
 import json
 import signal
 import sys
+import time
 from types import FrameType
 from typing import Any
 
@@ -169,9 +173,14 @@ def run(args: argparse.Namespace) -> int:
                 file=sys.stderr,
             )
         if args.wait_for_subscribers > 0:
+            waited_from = time.monotonic()
             short = replayer.wait_for_subscribers(
                 args.wait_for_subscribers, args.wait_timeout, lambda: bool(stop)
             )
+            # and until they have matched us too: the first message of each reliable topic
+            # waits for its acknowledgement, within what is left of --wait-timeout
+            left = args.wait_timeout - (time.monotonic() - waited_from)
+            replayer.confirm_first(max(left, 1.0))
             if short and not stop:
                 print(
                     f"psmeid: error: no {args.wait_for_subscribers} subscription(s) on "
@@ -235,6 +244,8 @@ def _result(
         "wall_time_s": stats.wall_time_s,
         "stopped_by_signal": None if signum is None else signal.Signals(signum).name,
         "unacknowledged_topics": list(stats.unacked),
+        "first_ack_wait_s": stats.first_ack_wait_s,
+        "first_unacknowledged_topics": list(stats.first_unacked),
         "damage": damage,
     }
 

@@ -56,6 +56,8 @@ def test_plain_mcap_replays_the_recorded_bytes_untouched(
     }
     assert out["published"][SAMPLE.name] == 1001
     assert out["clock"] == "recorded" and out["damage"] is None and out["loops"] == 1
+    # --wait-for-subscribers: the first message of each reliable topic was acknowledged
+    assert out["first_unacknowledged_topics"] == [] and out["unacknowledged_topics"] == []
     # /clock is the bag's own (best effort: what arrived is a subsequence, in order)
     recorded = [d for _, d in raw_messages(mcap, CLOCK.name)]
     got = list(listener.received[CLOCK.name])
@@ -76,6 +78,7 @@ def test_rate_scales_the_wall_time(ros_env: dict[str, str]) -> None:
     assert slow["published"] == fast["published"] == {SAMPLE.name: 2001, CLOCK.name: n_clock}
     # coarse ordering only (no absolute timing): slower rate, longer replay
     assert slow["wall_time_s"] > fast["wall_time_s"]
+    assert slow["first_ack_wait_s"] == fast["first_ack_wait_s"] == 0.0  # not asked for
     assert slow["wall_time_s"] >= slow["bag_span_s"] / 0.02
 
 
@@ -146,3 +149,59 @@ def test_loop_over_a_bag_without_messages_ends(ros_env: dict[str, str], tmp_path
         w.add_topic(SAMPLE.name, SAMPLE.msgtype)
     out = _replay([str(tmp_path / "hollow"), "--loop", "--delay", "0"], ros_env)
     assert out["messages_published"] == 0 and out["loops"] == 1
+
+
+_SUBSCRIBER = """
+import rclpy
+from psmeid_msgs.msg import PlantSample
+from psmeid_ros.ros.qos import subscriber_qos
+from psmeid_ros.ros.topics import SAMPLE
+rclpy.init()
+node = rclpy.create_node("acknowledging_subscriber")
+node.create_subscription(PlantSample, SAMPLE.name, lambda m: None, subscriber_qos(SAMPLE))
+print("ready", flush=True)
+rclpy.spin(node)
+"""
+
+
+def test_first_message_waits_for_the_subscribers_acknowledgement(
+    ros_env: dict[str, str],
+) -> None:
+    # confirm_first (``--wait-for-subscribers``): a subscriber that has matched the replay
+    # acknowledges the first sample and the pass goes on; one that cannot answer (stopped)
+    # holds it for the bound, is named, and the pass still plays everything
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.signals import SignalHandlerOptions
+
+    from psmeid_ros.bag.playback import BagPlayback
+    from psmeid_ros.ros.replay import Replayer
+
+    sub = subprocess.Popen(
+        [sys.executable, "-c", _SUBSCRIBER], env=ros_env, stdout=subprocess.PIPE, text=True
+    )
+    ctx = Context()
+    rclpy.init(context=ctx, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        assert sub.stdout is not None and sub.stdout.readline().strip() == "ready"
+        pb = BagPlayback(reference_bag("psmeid"), topics=[SAMPLE.name])
+        rep = Replayer(pb, context=ctx, rate=50.0, clock="off")
+        assert rep.wait_for_subscribers(1, 30.0) == []
+        rep.confirm_first(30.0)
+        assert rep.play_once()
+        assert rep.stats.first_unacked == []  # acknowledged, however late it matched us
+        rep.finish(10.0)
+        assert rep.stats.unacked == []
+        waited_live = rep.stats.first_ack_wait_s
+        sub.send_signal(signal.SIGSTOP)
+        rep.confirm_first(1.0)
+        assert rep.play_once()
+        assert rep.stats.first_unacked == [SAMPLE.name]
+        assert rep.stats.first_ack_wait_s - waited_live >= 1.0  # held for the bound
+        assert rep.stats.published[SAMPLE.name] == 2 * 1001  # and then played on
+        rep.destroy()
+    finally:
+        sub.send_signal(signal.SIGCONT)
+        sub.kill()
+        sub.wait()
+        rclpy.shutdown(context=ctx)
