@@ -177,10 +177,6 @@ def run(args: argparse.Namespace) -> int:
             short = replayer.wait_for_subscribers(
                 args.wait_for_subscribers, args.wait_timeout, lambda: bool(stop)
             )
-            # and until they have matched us too: the first message of each reliable topic
-            # waits for its acknowledgement, within what is left of --wait-timeout
-            left = args.wait_timeout - (time.monotonic() - waited_from)
-            replayer.confirm_first(max(left, 1.0))
             if short and not stop:
                 print(
                     f"psmeid: error: no {args.wait_for_subscribers} subscription(s) on "
@@ -188,6 +184,10 @@ def run(args: argparse.Namespace) -> int:
                     file=sys.stderr,
                 )
                 return EXIT_NO_SUBSCRIBERS
+            # and until they have matched us too: the first message of each reliable topic
+            # waits for its acknowledgement, within what is left of --wait-timeout
+            left = args.wait_timeout - (time.monotonic() - waited_from)
+            replayer.confirm_first(max(left, 0.0))
         if args.wait_for_subscribers > 0:
             if args.delay and not stop:
                 replayer.pause(args.delay, lambda: bool(stop))
