@@ -260,8 +260,8 @@ def _flood_logger_process(
     from rclpy.duration import Duration
     from rclpy.signals import SignalHandlerOptions
 
+    from psmeid_ros.interfaces.topics import SAMPLE
     from psmeid_ros.ros.qos import publisher_qos
-    from psmeid_ros.ros.topics import SAMPLE
 
     bag = work / "bag"
     err_path = work / "logger.stderr"
@@ -343,10 +343,10 @@ def _one_run_in_process(
     from rclpy.node import Node
 
     from psmeid_ros.bag.cdr import pack_plant_sample
+    from psmeid_ros.interfaces.topics import SAMPLE
     from psmeid_ros.ros.logger_node import LoggerNode
     from psmeid_ros.ros.qos import publisher_qos
     from psmeid_ros.ros.spin import run_nodes
-    from psmeid_ros.ros.topics import SAMPLE
 
     if not math.isfinite(rate):
         raise ValueError("in-process floods are paced: give a finite rate")

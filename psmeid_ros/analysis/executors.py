@@ -33,6 +33,7 @@ from psmeid_ros.model.batch import DEFAULT_CHUNK, simulate_batch
 from psmeid_ros.model.beam import BeamModes, modal_reduction
 from psmeid_ros.model.params import PlantParams
 from psmeid_ros.model.plant import Plant
+from psmeid_ros.model.simulate import slam_free_params
 
 __all__ = [
     "DaskRunner",
@@ -66,8 +67,8 @@ def evaluate_specs(specs: Sequence[RunSpec]) -> list[RunSeries]:
     params = []
     for spec in specs:
         p = spec.params
-        # the slam-free motion: same initial state, no wave contact, no damper (slam_free())
-        params.append(p if spec.wave_contact else dataclasses.replace(p, damper="none", F_w=None))
+        # the slam-free motion: the one rule of slam_free() (no damper, noise-free)
+        params.append(p if spec.wave_contact else slam_free_params(p))
     flags = [spec.wave_contact for spec in specs]
     results = simulate_batch(params, wave_contact=flags, keep_states=False)
     return [RunSeries.from_result(r) for r in results]

@@ -6,20 +6,24 @@
   version 9 + ``<name>_0.mcap``, profile ``ros2``) written with Foxglove's MCAP writer
   (``foxglove-sdk``): chunk CRCs, bounded chunks that reach the OS as they close,
   channels carrying the offered QoS.
+- :mod:`~psmeid_ros.bag.layout`: finding a bag's ``.mcap``, reading its ``metadata.yaml``
+  and its run's custom_data (one place for reader, replay and repair).
 - :mod:`~psmeid_ros.bag.reader`: :func:`read_run` opens a bag dir or a plain ``.mcap`` and
   returns the plant samples as numpy arrays named like ``SimResult``'s; :func:`verify_crcs`
   checks every chunk CRC with the ``mcap`` reader.
 """
 
-from psmeid_ros.bag.reader import BagRun, ReleaseRecord, read_run, resolve_mcap, verify_crcs
+from psmeid_ros.bag.layout import find_mcap, locate_bag
+from psmeid_ros.bag.reader import BagRun, ReleaseRecord, read_run, verify_crcs
 from psmeid_ros.bag.writer import BagWriter, make_qos
 
 __all__ = [
     "BagRun",
     "BagWriter",
     "ReleaseRecord",
+    "find_mcap",
+    "locate_bag",
     "make_qos",
     "read_run",
-    "resolve_mcap",
     "verify_crcs",
 ]

@@ -29,8 +29,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
 
+from psmeid_ros.bag.layout import locate_bag
 from psmeid_ros.errors import BagError
-from psmeid_ros.ros.topics import CLOCK, topic_spec
+from psmeid_ros.interfaces.topics import CLOCK, topic_spec
 
 __all__ = [
     "DEFAULT_DEPTH",
@@ -195,52 +196,6 @@ def _parse_qos(text: Any) -> tuple[Any, ...]:
         return ()
 
 
-def _bag_metadata(directory: Path) -> dict[str, Any]:
-    """``rosbag2_bagfile_information`` of a bag directory ({} without metadata.yaml)."""
-    meta = directory / "metadata.yaml"
-    if not meta.is_file():
-        return {}
-    import yaml
-
-    try:
-        info = yaml.safe_load(meta.read_text(encoding="utf-8"))["rosbag2_bagfile_information"]
-    except (yaml.YAMLError, KeyError, TypeError, UnicodeDecodeError) as exc:
-        raise BagError(f"bag '{directory}' has an unreadable metadata.yaml: {exc}") from None
-    if not isinstance(info, dict):
-        raise BagError(f"bag '{directory}' has an unreadable metadata.yaml")
-    return info
-
-
-def _resolve(path: Path) -> tuple[Path, dict[str, Any], str | None]:
-    """(the .mcap to read, metadata of its bag directory, a note for the user)."""
-    if path.is_file():
-        return path, {}, None
-    if not path.exists():
-        raise BagError(f"bag '{path}' does not exist")
-    if not path.is_dir():
-        raise BagError(f"bag '{path}' is neither a bag directory nor an .mcap file")
-    info = _bag_metadata(path)
-    if info:
-        if info.get("storage_identifier", "mcap") != "mcap":
-            raise BagError(
-                f"bag '{path}' is stored as '{info.get('storage_identifier')}', "
-                "only mcap bags can be replayed"
-            )
-        files = [path / str(name) for name in info.get("relative_file_paths") or []]
-        if len(files) > 1:
-            raise BagError(f"bag '{path}' is split into {len(files)} files: not supported")
-        if files and files[0].is_file():
-            return files[0], info, None
-        if files:
-            raise BagError(f"bag '{path}': its metadata.yaml names '{files[0].name}', not found")
-    found = sorted(path.glob("*.mcap"))
-    if len(found) != 1:
-        what = "no metadata.yaml and " if not info else ""
-        raise BagError(f"bag '{path}' has {what}{len(found)} .mcap files, expected 1")
-    note = None if info else f"bag '{path}' has no metadata.yaml: reading {found[0].name}"
-    return found[0], info, note
-
-
 @dataclass(frozen=True)
 class _ChunkStart:
     """Marker: the records of a chunk starting at log time ``start_ns`` follow."""
@@ -266,7 +221,8 @@ class BagPlayback:
 
     def __init__(self, path: str | Path, *, topics: Sequence[str] | None = None) -> None:
         self.path = Path(path)
-        self.mcap_path, self.metadata, self.note = _resolve(self.path)
+        where = locate_bag(self.path)
+        self.mcap_path, self.metadata, self.note = where.mcap, where.metadata or {}, where.note
         self.size = self.mcap_path.stat().st_size
         if self.size == 0:
             raise BagError(f"bag file '{self.mcap_path}' is empty (0 bytes)")

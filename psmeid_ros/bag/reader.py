@@ -27,11 +27,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from psmeid_ros.bag.layout import custom_data, find_mcap, locate_bag
 from psmeid_ros.errors import BagError
+from psmeid_ros.interfaces.topics import CLOCK, RELEASE, SAMPLE, STATUS
 from psmeid_ros.model.stepper import FLOAT_FIELDS
-from psmeid_ros.ros.topics import CLOCK, RELEASE, SAMPLE, STATUS
 
-__all__ = ["BagRun", "ReleaseRecord", "StatusSeries", "read_run", "resolve_mcap", "verify_crcs"]
+__all__ = ["BagRun", "ReleaseRecord", "StatusSeries", "find_mcap", "read_run", "verify_crcs"]
 
 FloatArray = NDArray[np.float64]
 
@@ -91,7 +92,8 @@ class BagRun:
         status: the trigger status messages recorded.
         clock_ns: the ``/clock`` values recorded, ns.
         topic_counts: messages per topic in the bag.
-        custom_data: ``metadata.yaml`` custom_data (bag directories only).
+        custom_data: the run's custom_data (``psmeid.params`` ...): from the ``.mcap``'s
+            own record, so a plain ``.mcap`` carries it too (see :mod:`~psmeid_ros.bag.layout`).
         duplicates: samples dropped because their index was already seen.
     """
 
@@ -150,34 +152,6 @@ class BagRun:
         return None if text is None else dict(json.loads(text))
 
 
-def resolve_mcap(path: str | Path) -> Path:
-    """The ``.mcap`` of a bag directory (from its metadata, else the only one), or the file.
-
-    Raises:
-        BagError: no such path, or a directory without exactly one ``.mcap``.
-    """
-    p = Path(path)
-    if p.is_file():
-        return p
-    if not p.is_dir():
-        raise BagError(f"bag '{p}' does not exist")
-    meta = p / "metadata.yaml"
-    if meta.is_file():
-        import yaml
-
-        try:
-            info = yaml.safe_load(meta.read_text(encoding="utf-8"))["rosbag2_bagfile_information"]
-            files = [p / name for name in info["relative_file_paths"]]
-        except (yaml.YAMLError, KeyError, TypeError) as exc:
-            raise BagError(f"bag '{p}' has an unreadable metadata.yaml: {exc}") from None
-        if len(files) == 1 and files[0].is_file():
-            return files[0]
-    found = sorted(p.glob("*.mcap"))
-    if len(found) != 1:
-        raise BagError(f"bag '{p}' holds {len(found)} .mcap files, expected 1")
-    return found[0]
-
-
 def verify_crcs(path: str | Path) -> int:
     """Read every message with the ``mcap`` reader, chunk CRCs validated.
 
@@ -194,7 +168,7 @@ def verify_crcs(path: str | Path) -> int:
     from psmeid_ros.bag.repair import check_mcap
 
     check_mcap(path)  # framing, every CRC (chunks, data section, summary), closed
-    mcap_path = resolve_mcap(path)
+    mcap_path = find_mcap(path)
     count = 0
     try:
         with mcap_path.open("rb") as f:
@@ -206,16 +180,6 @@ def verify_crcs(path: str | Path) -> int:
     except (McapError, ValueError, EOFError, OSError) as exc:
         raise BagError(f"bag '{mcap_path}' cannot be read: {type(exc).__name__}: {exc}") from None
     return count
-
-
-def _read_custom_data(path: Path) -> dict[str, str]:
-    meta = path / "metadata.yaml" if path.is_dir() else None
-    if meta is None or not meta.is_file():
-        return {}
-    import yaml
-
-    info = yaml.safe_load(meta.read_text(encoding="utf-8")).get("rosbag2_bagfile_information", {})
-    return {str(k): str(v) for k, v in (info.get("custom_data") or {}).items()}
 
 
 def _reason(exc: BaseException) -> str:
@@ -272,7 +236,8 @@ def read_run(
             raise BagError(
                 f"bag '{p}': topic {ch.topic} is encoded '{ch.message_encoding}', not cdr"
             )
-    target = p if p.is_file() or (p / "metadata.yaml").is_file() else resolve_mcap(p)
+    where = locate_bag(p)
+    target = p if where.directory is None or where.metadata else where.mcap
     samples: dict[int, tuple[Any, ...]] = {}
     duplicates = 0
     releases: list[ReleaseRecord] = []
@@ -381,7 +346,7 @@ def read_run(
         )
     series = {name: floats[:, i].copy() for i, name in enumerate(FLOAT_FIELDS)}
     return BagRun(
-        path=resolve_mcap(p),
+        path=where.mcap,
         t=stamp_ns.astype(np.float64) * 1e-9,
         stamp_ns=stamp_ns,
         sample_index=np.array(order, dtype=np.int64),
@@ -391,7 +356,7 @@ def read_run(
         status=status,
         clock_ns=np.array(clock, dtype=np.int64),
         topic_counts=counts,
-        custom_data=_read_custom_data(p),
+        custom_data=custom_data(scan.metadata, where.directory)[0],
         duplicates=duplicates,
         **series,
     )

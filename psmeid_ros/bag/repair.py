@@ -44,7 +44,8 @@ from typing import IO, Any
 import yaml
 
 import psmeid_ros
-from psmeid_ros.bag.writer import CUSTOM_DATA_RECORD, prepare_bag_dir
+from psmeid_ros.bag.layout import CUSTOM_DATA_RECORD, custom_data, find_mcap, read_metadata
+from psmeid_ros.bag.writer import prepare_bag_dir
 from psmeid_ros.errors import BagError
 
 __all__ = [
@@ -208,41 +209,6 @@ class _Item:
     record: Any
     inner: list[Any] | None = None  # records of a kept chunk
     unfinished: bool = False  # inner: the complete records of the unfinished last chunk
-
-
-def find_mcap(path: str | Path) -> Path:
-    """The ``.mcap`` of a bag directory, tolerating a missing or damaged ``metadata.yaml``.
-
-    Raises:
-        BagError: no such path, or a directory without exactly one ``.mcap``.
-    """
-    p = Path(path)
-    if p.is_file():
-        return p
-    if not p.exists():
-        raise BagError(f"bag '{p}' does not exist")
-    if not p.is_dir():
-        raise BagError(f"bag '{p}' is neither a bag directory nor an .mcap file")
-    info = _read_metadata_yaml(p)
-    names = info.get("relative_file_paths") if info else None
-    if isinstance(names, list) and len(names) == 1 and (p / str(names[0])).is_file():
-        return p / str(names[0])
-    found = sorted(p.glob("*.mcap"))
-    if len(found) != 1:
-        raise BagError(f"bag '{p}' holds {len(found)} .mcap files, expected 1")
-    return found[0]
-
-
-def _read_metadata_yaml(directory: Path) -> dict[str, Any] | None:
-    """``rosbag2_bagfile_information`` of a bag directory (None: absent or unreadable)."""
-    meta = directory / "metadata.yaml"
-    if not meta.is_file():
-        return None
-    try:
-        info = yaml.safe_load(meta.read_text(encoding="utf-8"))["rosbag2_bagfile_information"]
-    except (OSError, UnicodeDecodeError, yaml.YAMLError, KeyError, TypeError):
-        return None
-    return info if isinstance(info, dict) else None
 
 
 # --------------------------------------------------------------------------- scanning
@@ -704,7 +670,7 @@ def scan_mcap(path: str | Path) -> McapScan:
         BagError: no such file, empty, not MCAP, no header, or a profile other than
             ``ros2`` (anything else — truncation, CRC failures — is in the result).
     """
-    return _scan(find_mcap(path))
+    return _scan(find_mcap(path, strict=False))
 
 
 def check_mcap(path: str | Path) -> McapScan:
@@ -830,24 +796,6 @@ def default_output(path: str | Path) -> Path:
     return p.with_name(f"{stem}-repaired")
 
 
-def _custom_data(scan: McapScan, bag_dir: Path | None) -> tuple[dict[str, str], str | None]:
-    record = scan.metadata.get(CUSTOM_DATA_RECORD)
-    if record:
-        return dict(record), f"the bag's '{CUSTOM_DATA_RECORD}' record"
-    info = _read_metadata_yaml(bag_dir) if bag_dir is not None else None
-    if info and isinstance(info.get("custom_data"), dict):
-        return {str(k): str(v) for k, v in info["custom_data"].items()}, "the old metadata.yaml"
-    serialized = (scan.metadata.get("rosbag2") or {}).get("serialized_metadata")
-    if serialized:
-        try:
-            custom = yaml.safe_load(serialized).get("custom_data")
-        except (yaml.YAMLError, AttributeError):
-            custom = None
-        if isinstance(custom, dict):
-            return {str(k): str(v) for k, v in custom.items()}, "the bag's 'rosbag2' record"
-    return {}, None
-
-
 def _qos_list(text: str) -> list[Any]:
     if not text:
         return []
@@ -875,7 +823,7 @@ def repair_bag(
     """
     from mcap.writer import CompressionType, Writer
 
-    src = find_mcap(path)
+    src = find_mcap(path, strict=False)
     bag_dir = Path(path) if Path(path).is_dir() else None
     target = Path(out) if out is not None else default_output(path)
     if target.resolve() in (src.resolve(), src.parent.resolve()) or (
@@ -883,7 +831,7 @@ def repair_bag(
     ):
         raise BagError(f"--out '{target}' is the bag being repaired: choose another directory")
     scan = _scan(src)  # first pass: definitions, counts, damage (raises on unusable input)
-    custom, custom_from = _custom_data(scan, bag_dir)
+    custom, custom_from = custom_data(scan.metadata, bag_dir)
     prepare_bag_dir(target, overwrite=overwrite)
     mcap_out = target / f"{target.name}_0.mcap"
     recovered: dict[int, int] = {}
@@ -1022,7 +970,7 @@ def info_lines(path: str | Path) -> tuple[list[str], bool]:
     Returns:
         (lines to print, intact).
     """
-    mcap = find_mcap(path)
+    mcap = find_mcap(path, strict=False)
     scan = _scan(mcap)
     lines = [
         f"bag file:  {scan.path} ({scan.size} bytes)",
@@ -1050,7 +998,7 @@ def info_lines(path: str | Path) -> tuple[list[str], bool]:
     )
     bag_dir = Path(path) if Path(path).is_dir() else None
     if bag_dir is not None:
-        info = _read_metadata_yaml(bag_dir)
+        info = read_metadata(bag_dir, strict=False)
         if info is None:
             state = "missing" if not (bag_dir / "metadata.yaml").exists() else "present, unreadable"
         else:

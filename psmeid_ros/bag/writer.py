@@ -43,6 +43,7 @@ from rosbags.interfaces import (
 from rosbags.rosbag2.metadata import dump_qos_v9
 from rosbags.typesys.store import Typestore
 
+from psmeid_ros.bag.layout import CUSTOM_DATA_RECORD
 from psmeid_ros.bag.types import message_definition, suite_typestore
 from psmeid_ros.errors import BagError
 
@@ -51,8 +52,6 @@ if TYPE_CHECKING:
 
 __all__ = ["CUSTOM_DATA_RECORD", "INFINITE", "BagWriter", "make_qos", "prepare_bag_dir", "qos_yaml"]
 
-#: MCAP metadata record written right after the header with ``custom_data``.
-CUSTOM_DATA_RECORD = "psmeid.custom_data"
 
 #: rmw's RMW_DURATION_INFINITE as rosbag2 writes it.
 INFINITE = QosTime(9223372036, 854775807)

@@ -40,7 +40,12 @@ from psmeid_ros.model.dp5 import E as DP_E
 from psmeid_ros.model.params import PlantParams
 from psmeid_ros.model.plant import Plant
 from psmeid_ros.model.sensor import SensorModel
-from psmeid_ros.model.simulate import SimResult
+from psmeid_ros.model.simulate import (
+    SimResult,
+    measured_force,
+    measurement_params,
+    slam_free_params,
+)
 from psmeid_ros.model.stepper import (
     CONFIGS,
     GAP_MARGIN,
@@ -158,7 +163,7 @@ def slam_free_batch(
     params_list: Sequence[PlantParams], *, keep_states: bool = True
 ) -> list[SimResult]:
     """The slam-free motions of :func:`~psmeid_ros.model.simulate.slam_free`, batched."""
-    base = [dataclasses.replace(p, damper="none", F_w=None) for p in params_list]
+    base = [slam_free_params(p) for p in params_list]
     return simulate_batch(base, wave_contact=False, keep_states=keep_states)
 
 
@@ -171,15 +176,12 @@ def _resolve_measured(
     todo = [i for i, p in enumerate(params) if p.F_w == "measured"]
     if not todo:
         return params
-    from psmeid_ros.analysis.peaks import first_pulse
-
-    bases = [dataclasses.replace(params[i], F_w=None, damper="none") for i in todo]
+    bases = [measurement_params(params[i]) for i in todo]
     runs = simulate_batch(bases, keep_states=False, chunk_size=chunk_size, modes=cache)
-    # (as simulate(): F_w is measured on the default integrator)
+    # (as simulate(): F_w is measured on the default integrator, noise-free)
     out = list(params)
     for i, run in zip(todo, runs, strict=True):
-        peak, _, _ = first_pulse(run.t, run.wave_force)
-        out[i] = dataclasses.replace(params[i], F_w=float(peak))
+        out[i] = dataclasses.replace(params[i], F_w=measured_force(run))
     return out
 
 

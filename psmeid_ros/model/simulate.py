@@ -15,10 +15,19 @@ from numpy.typing import NDArray
 from psmeid_ros.model.beam import BeamModes, modal_reduction
 from psmeid_ros.model.params import PlantParams
 from psmeid_ros.model.plant import Plant
+from psmeid_ros.model.pulse import first_pulse
 from psmeid_ros.model.sensor import SensorModel
 from psmeid_ros.model.stepper import OUTPUT_NAMES, Stepper
 
-__all__ = ["SimResult", "resolve_params", "simulate", "slam_free"]
+__all__ = [
+    "SimResult",
+    "measured_force",
+    "measurement_params",
+    "resolve_params",
+    "simulate",
+    "slam_free",
+    "slam_free_params",
+]
 
 FloatArray = NDArray[np.float64]
 
@@ -68,18 +77,37 @@ class SimResult:
         return {name: getattr(self, name) for name in self.SERIES}
 
 
-def resolve_params(params: PlantParams, modes: BeamModes | None = None) -> PlantParams:
-    """Resolve ``F_w = 'measured'``: the peak of the no-damper run's first wave pulse."""
-    if params.F_w != "measured":
-        return params
-    from psmeid_ros.analysis.peaks import first_pulse
+def measurement_params(params: PlantParams) -> PlantParams:
+    """The run that ``F_w = 'measured'`` is measured on: no damper, noise-free sensors.
 
-    base = dataclasses.replace(
+    The one rule for every path (:func:`resolve_params`, the batched
+    :func:`~psmeid_ros.model.batch.simulate_batch`): F_w is a property of the physics, so
+    the seeded sensor noise of the run it parameterises is not in it.
+    """
+    return dataclasses.replace(
         params, F_w=None, damper="none", sensor_noise_force=0.0, sensor_noise_acc=0.0
     )
-    res = simulate(base, modes=modes)
-    peak, _, _ = first_pulse(res.t, res.wave_force)
-    return dataclasses.replace(params, F_w=float(peak))
+
+
+def slam_free_params(params: PlantParams) -> PlantParams:
+    """The parameters of the slam-free reference (integrated without wave contact):
+    no damper, noise-free sensors (the reference is the true motion)."""
+    return measurement_params(params)
+
+
+def measured_force(result: SimResult) -> float:
+    """``F_w = 'measured'`` from the run of :func:`measurement_params`: its first-pulse peak, N."""
+    peak, _, _ = first_pulse(result.t, result.wave_force)
+    return float(peak)
+
+
+def resolve_params(params: PlantParams, modes: BeamModes | None = None) -> PlantParams:
+    """Resolve ``F_w = 'measured'``: the peak of the no-damper run's first wave pulse
+    (noise-free, see :func:`measurement_params`)."""
+    if params.F_w != "measured":
+        return params
+    res = simulate(measurement_params(params), modes=modes)
+    return dataclasses.replace(params, F_w=measured_force(res))
 
 
 def _modes(params: PlantParams) -> BeamModes:
@@ -169,7 +197,4 @@ def simulate(
 
 def slam_free(params: PlantParams, modes: BeamModes | None = None) -> SimResult:
     """The slam-free reference motion: same initial state, no wave contact, no damper."""
-    base = dataclasses.replace(
-        params, damper="none", F_w=None, sensor_noise_force=0.0, sensor_noise_acc=0.0
-    )
-    return simulate(base, modes=modes, wave_contact=False)
+    return simulate(slam_free_params(params), modes=modes, wave_contact=False)

@@ -13,7 +13,7 @@
   these sizes nothing (docs/performance.md).
 
   Readers: max_samples 16,384 (default 5,000), the most a reader's keep-last queue can hold
-  whatever depth it asks for: the logger asks for 16,384 (psmeid_ros/ros/topics.py).
+  whatever depth it asks for: the logger asks for 16,384 (psmeid_ros/interfaces/topics.py).
 -->
 <dds xmlns="http://www.eprosima.com">
   <profiles>

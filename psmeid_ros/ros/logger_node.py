@@ -44,6 +44,7 @@ from psmeid_ros.bag.cdr import header_u64, plant_sample_index_state, plant_sampl
 from psmeid_ros.bag.writer import BagWriter
 from psmeid_ros.config import LOGGER_NODE, split_physics
 from psmeid_ros.errors import BagError
+from psmeid_ros.interfaces.topics import SAMPLE, STATUS, TopicSpec, topic_spec
 from psmeid_ros.model.params import PlantParams
 from psmeid_ros.ros.qos import bag_qos, recorder_qos
 from psmeid_ros.ros.settings import LoggerSettings
@@ -55,7 +56,6 @@ from psmeid_ros.ros.spin import (
     node_parameters,
     take_raw,
 )
-from psmeid_ros.ros.topics import SAMPLE, STATUS, TopicSpec, topic_spec
 
 __all__ = ["DRAIN_IDLE_S", "DRAIN_MAX_S", "FLUSH_INTERVAL_S", "POLL_PERIOD_S", "LoggerNode", "main"]
 

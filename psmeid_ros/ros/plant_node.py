@@ -47,6 +47,7 @@ from rosgraph_msgs.msg import Clock
 
 from psmeid_ros.bag.cdr import pack_clock, pack_plant_sample, status_index_state
 from psmeid_ros.config import PLANT_NODE, split_physics
+from psmeid_ros.interfaces.topics import CLOCK, RELEASE, SAMPLE, STATUS
 from psmeid_ros.model.beam import modal_reduction
 from psmeid_ros.model.params import PlantParams
 from psmeid_ros.model.plant import Plant
@@ -63,7 +64,6 @@ from psmeid_ros.ros.spin import (
     node_parameters,
     take_pending,
 )
-from psmeid_ros.ros.topics import CLOCK, RELEASE, SAMPLE, STATUS
 
 __all__ = ["ACK_WAIT_S", "LOOKAHEAD_MAX", "PlantNode", "main"]
 

@@ -23,7 +23,7 @@ from rosbags.interfaces import (
     QosTime,
 )
 
-from psmeid_ros.ros.topics import TopicSpec
+from psmeid_ros.interfaces.topics import TopicSpec
 
 __all__ = ["bag_qos", "publisher_qos", "recorder_qos", "subscriber_qos"]
 

@@ -36,7 +36,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from psmeid_ros.bag.playback import BagPlayback, ChannelInfo, ReplayQos, clock_cdr, replay_qos
 from psmeid_ros.errors import BagError
-from psmeid_ros.ros.topics import CLOCK
+from psmeid_ros.interfaces.topics import CLOCK
 
 __all__ = [
     "CLOCK_MODES",

@@ -1,70 +1,13 @@
-"""Names users script against: the suite's topics, their types and QoS (pure, no rclpy).
+"""The suite's topics: see :mod:`psmeid_ros.interfaces.topics` (re-exported here)."""
 
-Topics (remappable as usual with ``--ros-args -r``):
+from psmeid_ros.interfaces.topics import (
+    CLOCK,
+    RELEASE,
+    SAMPLE,
+    STATUS,
+    SUITE_TOPICS,
+    TopicSpec,
+    topic_spec,
+)
 
-========================== ============================ ===================================
-topic                      type                         QoS (publisher offer)
-========================== ============================ ===================================
-``/psmeid/plant/sample``   ``psmeid_msgs/PlantSample``  reliable, volatile, keep last 4096
-``/psmeid/trigger/release`` ``psmeid_msgs/ReleaseCommand`` reliable, volatile, keep last 16
-``/psmeid/trigger/status`` ``psmeid_msgs/TriggerStatus`` reliable, volatile, keep last 4096
-``/clock``                 ``rosgraph_msgs/Clock``      best effort, volatile, keep last 1
-========================== ============================ ===================================
-
-``/clock`` is offered as ROS does (rclcpp's ``ClockQoS``); the logger asks for it best
-effort with a deeper queue so that it records what arrives. The logger's queues for the
-samples and the status are 16,384 deep (``record_depth``: 0.33 s at 50,000 msg/s, about
-0.9 s of a lockstep run), so that a logger whose Python thread is held up loses nothing;
-Fast DDS caps a reader's queue at its ``max_samples`` (5,000 by default), which the suite's
-profile raises to match (``fastdds_profiles.xml``).
-"""
-
-from __future__ import annotations
-
-from dataclasses import dataclass
-
-__all__ = [
-    "CLOCK",
-    "RELEASE",
-    "SAMPLE",
-    "STATUS",
-    "SUITE_TOPICS",
-    "TopicSpec",
-    "topic_spec",
-]
-
-
-@dataclass(frozen=True)
-class TopicSpec:
-    """One suite topic.
-
-    Attributes:
-        name: fully qualified topic name.
-        msgtype: ROS 2 type name, ``pkg/msg/Name``.
-        reliable: reliable (True) or best effort (False) offer.
-        depth: keep-last history depth of the publisher.
-        record_depth: keep-last depth the logger subscribes with.
-    """
-
-    name: str
-    msgtype: str
-    reliable: bool
-    depth: int
-    record_depth: int
-
-
-SAMPLE = TopicSpec("/psmeid/plant/sample", "psmeid_msgs/msg/PlantSample", True, 4096, 16384)
-RELEASE = TopicSpec("/psmeid/trigger/release", "psmeid_msgs/msg/ReleaseCommand", True, 16, 16)
-STATUS = TopicSpec("/psmeid/trigger/status", "psmeid_msgs/msg/TriggerStatus", True, 4096, 16384)
-CLOCK = TopicSpec("/clock", "rosgraph_msgs/msg/Clock", False, 1, 4096)
-
-#: Every topic of the suite, in recording order.
-SUITE_TOPICS: tuple[TopicSpec, ...] = (SAMPLE, RELEASE, STATUS, CLOCK)
-
-
-def topic_spec(name: str) -> TopicSpec | None:
-    """The suite topic called ``name`` (None: not a suite topic)."""
-    for spec in SUITE_TOPICS:
-        if spec.name == name:
-            return spec
-    return None
+__all__ = ["CLOCK", "RELEASE", "SAMPLE", "STATUS", "SUITE_TOPICS", "TopicSpec", "topic_spec"]

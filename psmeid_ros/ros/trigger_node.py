@@ -37,11 +37,11 @@ from rclpy.timer import Timer
 from psmeid_ros.bag.cdr import pack_trigger_status, unpack_plant_sample
 from psmeid_ros.config import TRIGGER_NODE, split_physics
 from psmeid_ros.errors import ParameterError
+from psmeid_ros.interfaces.topics import RELEASE, SAMPLE, STATUS
 from psmeid_ros.model.params import PlantParams
 from psmeid_ros.ros.qos import publisher_qos, subscriber_qos
 from psmeid_ros.ros.settings import TriggerSettings
 from psmeid_ros.ros.spin import EXIT_FAULT, EXIT_OK, main_for, node_parameters, take_pending
-from psmeid_ros.ros.topics import RELEASE, SAMPLE, STATUS
 from psmeid_ros.trigger.core import ACTION_RELEASE, TriggerCore, TriggerParams
 
 __all__ = ["ACK_WAIT_S", "END_LINGER_S", "TriggerNode", "main"]

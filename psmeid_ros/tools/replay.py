@@ -31,7 +31,7 @@ from typing import Any
 
 from psmeid_ros.bag.playback import BagPlayback
 from psmeid_ros.errors import BagError, ParameterError
-from psmeid_ros.ros.topics import CLOCK
+from psmeid_ros.interfaces.topics import CLOCK
 
 __all__ = ["DEFAULT_ACK_TIMEOUT_S", "DEFAULT_DELAY_S", "add_arguments", "run"]
 

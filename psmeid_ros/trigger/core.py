@@ -26,10 +26,13 @@ from __future__ import annotations
 
 import math
 import struct
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
 from psmeid_ros.errors import ParameterError
+from psmeid_ros.interfaces.nodes import DETECTOR_SIGNALS, NODE_PARAMS, TRIGGER_NODE
+from psmeid_ros.interfaces.spec import coerce
 
 __all__ = [
     "ACTION_NONE",
@@ -68,7 +71,15 @@ ACTION_RELEASE = 1
 #: ``release_free_until`` once no release can come any more (2**64 - 1, the uint64 max).
 NEVER = 2**64 - 1
 
-DETECTOR_SIGNALS = ("wave_force", "tip_acceleration")
+#: TriggerParams' fields, checked against the trigger node's parameter table.
+_CORE_KEYS = (
+    "detector_signal",
+    "threshold",
+    "debounce",
+    "delay_samples",
+    "max_gap",
+    "stuck_samples",
+)
 
 _F32 = struct.Struct("<f")
 _U32_MAX = 2**32 - 1
@@ -104,53 +115,28 @@ class TriggerParams:
     stuck_samples: int = 0
 
     def __post_init__(self) -> None:
-        if self.detector_signal not in DETECTOR_SIGNALS:
-            raise ParameterError(
-                "detector_signal", self.detector_signal, "one of " + ", ".join(DETECTOR_SIGNALS)
-            )
-        if (
-            isinstance(self.threshold, bool)
-            or not isinstance(self.threshold, (int, float))
-            or not math.isfinite(self.threshold)
-            or not 0 < self.threshold <= 1e9
-            or not f32(self.threshold) > 0.0
-        ):
-            raise ParameterError("threshold", self.threshold, "a finite number in (0, 1e9]")
-        for key, lo in (
-            ("debounce", 1),
-            ("delay_samples", 0),
-            ("max_gap", 0),
-            ("stuck_samples", 0),
-        ):
+        # the trigger node's table (psmeid_ros.interfaces.nodes): one validation everywhere
+        table = NODE_PARAMS[TRIGGER_NODE]
+        for key in _CORE_KEYS:
             value = getattr(self, key)
-            if (
-                isinstance(value, bool)
-                or not isinstance(value, int)
-                or not lo <= value <= 1_000_000
-            ):
-                raise ParameterError(key, value, f"an integer in [{lo}, 1000000]")
+            checked = coerce(key, value, table[key].spec, None)
+            if key == "delay_samples" and checked < 0:
+                raise ParameterError(key, value, "an integer in [0, 1000000]")
+            object.__setattr__(self, key, checked)
+        if not f32(self.threshold) > 0.0:  # the firmware compares in float32
+            raise ParameterError("threshold", self.threshold, "a number above the float32 minimum")
 
     @classmethod
-    def from_mapping(cls, values: dict[str, Any], *, default_delay: int) -> TriggerParams:
-        """Build from node parameters; ``delay_samples`` < 0 or absent means ``default_delay``."""
-        kw: dict[str, Any] = {
-            k: values[k]
-            for k in ("detector_signal", "threshold", "debounce", "max_gap", "stuck_samples")
-            if k in values
-        }
-        for key in ("debounce", "max_gap", "stuck_samples"):
-            if key in kw and isinstance(kw[key], float) and kw[key].is_integer():
-                kw[key] = int(kw[key])
-        if (
-            "threshold" in kw
-            and isinstance(kw["threshold"], int)
-            and not isinstance(kw["threshold"], bool)
-        ):
-            kw["threshold"] = float(kw["threshold"])
-        delay = values.get("delay_samples", -1)
-        if isinstance(delay, float) and delay.is_integer():
-            delay = int(delay)
-        kw["delay_samples"] = default_delay if delay == -1 else delay
+    def from_mapping(cls, values: Mapping[str, Any], *, default_delay: int) -> TriggerParams:
+        """Build from node parameters; ``delay_samples`` -1 or absent means ``default_delay``.
+
+        Raises:
+            ParameterError: a bad value (the node table's one-line message).
+        """
+        table = NODE_PARAMS[TRIGGER_NODE]
+        kw = {k: coerce(k, values[k], table[k].spec, None) for k in _CORE_KEYS if k in values}
+        if kw.get("delay_samples", -1) == -1:
+            kw["delay_samples"] = default_delay
         return cls(**kw)
 
 

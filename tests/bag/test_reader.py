@@ -250,7 +250,7 @@ def test_killed_writer_loses_at_most_its_open_chunk(tmp_path: Path) -> None:
 
 def test_pure_modules_do_not_import_rclpy() -> None:
     code = (
-        "import sys; import psmeid_ros.bag, psmeid_ros.bag.reader, psmeid_ros.ros.topics, "
+        "import sys; import psmeid_ros.bag, psmeid_ros.bag.reader, psmeid_ros.interfaces.topics, "
         "psmeid_ros.ros.settings, psmeid_ros.ros.launch, psmeid_ros.tools.run; "
         "print(json.dumps(sorted(m for m in sys.modules if m.startswith('rclpy'))))"
     )

@@ -82,3 +82,24 @@ def test_text_table_lists_every_run(capsys: pytest.CaptureFixture[str]) -> None:
     assert lines[0].split()[0] == "run"
     assert [ln.split()[0] for ln in lines[2 : 2 + len(names)]] == list(names)
     assert lines[-1] == "(* = baseline of the ratios)"
+
+
+def test_a_bare_mcap_is_read_with_its_recorded_parameters(
+    capsys: pytest.CaptureFixture[str], runs: dict[str, BagRun]
+) -> None:
+    # twoslam was recorded with t_end = 0.02 s and a 0.02 s peak window, not the defaults:
+    # its .mcap given alone once gave default parameters (a 0.01 s window) to compare and
+    # trigger-test, although the writer stores them inside the .mcap too.
+    from psmeid_ros.bag import read_run
+    from psmeid_ros.model.params import PlantParams
+
+    bare = bag_path("twoslam") / "twoslam_0.mcap"
+    run = read_run(bare)
+    assert run.params_mapping() == runs["twoslam"].params_mapping()
+    recorded = bag_params(run)
+    assert recorded.t_end == pytest.approx(0.02) and recorded.t_end != PlantParams().t_end
+    code, from_dirs = _compare(capsys, str(bag_path("none")), str(bag_path("twoslam")))
+    assert code == 0
+    code, from_files = _compare(capsys, str(bag_path("none") / "none_0.mcap"), str(bare))
+    assert code == 0
+    assert list(from_files["runs"].values()) == list(from_dirs["runs"].values())

@@ -128,3 +128,29 @@ def test_batch_honours_sensor_noise_and_locate_contacts_parameters():
         np.testing.assert_allclose(got.tip_acceleration, ref.tip_acceleration, rtol=1e-9, atol=1e-9)
     located, plain = single(runs[1]), single(runs[2])
     assert np.max(np.abs(located.tip_acceleration - plain.tip_acceleration)) > 1e-6
+
+
+def test_measured_force_and_slam_free_reference_are_one_rule_with_sensor_noise():
+    # F_w = 'measured' is the noise-free no-damper first-pulse peak on every path: the
+    # single run (simulate) and the batched run behind sweeps once disagreed (65.41 N
+    # against 65.99 N at sensor_noise_force = 0.5 and 10.20 N at 5).
+    from psmeid_ros.model.pulse import first_pulse
+
+    base = dataclasses.replace(BASE, t_end=4e-3, F_w="measured")
+    clean = simulate(dataclasses.replace(base, F_w=None, damper="none"))
+    expected, _, _ = first_pulse(clean.t, clean.wave_force)
+    noisy = [
+        dataclasses.replace(base, sensor_noise_force=s, sensor_noise_acc=a, sensor_seed=7)
+        for s, a in ((0.5, 0.0), (5.0, 2.0))
+    ]
+    for p in noisy:
+        single = simulate(p).params.F_w
+        (batched_run,) = batch.simulate_batch([p], keep_states=False)
+        assert single == pytest.approx(expected, rel=1e-12)
+        assert batched_run.params.F_w == pytest.approx(expected, rel=1e-10)
+        assert batched_run.params.x_ps_eff == pytest.approx(simulate(p).params.x_ps_eff, rel=1e-10)
+    # the slam-free reference is the true motion on both paths (no sensor noise in it)
+    (free,) = batch.slam_free_batch([noisy[1]], keep_states=False)
+    ref = slam_free(noisy[1])
+    np.testing.assert_allclose(free.tip_acceleration, ref.tip_acceleration, rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(ref.wave_force, 0.0)

@@ -20,9 +20,9 @@ from typing import Any
 import pytest
 
 from psmeid_ros.bag import BagWriter, make_qos
+from psmeid_ros.interfaces.topics import CLOCK, RELEASE, SAMPLE, STATUS, TopicSpec
 from psmeid_ros.model.params import PlantParams
 from psmeid_ros.ros.settings import PLANT_RESULT_PREFIX
-from psmeid_ros.ros.topics import CLOCK, RELEASE, SAMPLE, STATUS, TopicSpec
 from tests.bag.conftest import (
     CLK,
     PS,
@@ -288,10 +288,10 @@ def raw_messages(bag: Path) -> dict[str, list[tuple[int, bytes]]]:
     (CRCs validated), in log-time order."""
     from mcap.reader import make_reader
 
-    from psmeid_ros.bag import resolve_mcap
+    from psmeid_ros.bag import find_mcap
 
     out: dict[str, list[tuple[int, bytes]]] = {}
-    with resolve_mcap(bag).open("rb") as f:
+    with find_mcap(bag).open("rb") as f:
         for _, channel, message in make_reader(f, validate_crcs=True).iter_messages(
             log_time_order=True
         ):

@@ -210,8 +210,11 @@ def test_bad_node_values_are_rejected_before_anything_starts(tmp_path: Path, dat
 )
 @given(name=st.text(alphabet="abcdefghijklmnopqrstuvwxyz_/*", min_size=1, max_size=14))
 def test_a_file_for_another_node_is_refused(tmp_path: Path, name: str) -> None:
-    # (psmeid run reads the file with load_plant_params before anything else)
-    if name in NODE_KEYS or name.lstrip("/") in NODE_KEYS or name == "/**":
+    # (psmeid run reads the file with load_plant_params before anything else); a name that
+    # reaches a suite node by rcl's wildcard rules (/**, /*, psmeid_plant ...) is not another's
+    from psmeid_ros.interfaces.paramfile import match_node, node_fqn
+
+    if any(match_node(name, node_fqn(node)) for node in NODE_KEYS):
         return
     _record("section", name)
     f = tmp_path / "other.yaml"

@@ -31,7 +31,7 @@ import pytest
 
 from psmeid_ros.bag.cdr import pack_plant_sample
 from psmeid_ros.bag.types import suite_typestore
-from psmeid_ros.ros.topics import RELEASE, SAMPLE, STATUS
+from psmeid_ros.interfaces.topics import RELEASE, SAMPLE, STATUS
 from psmeid_ros.trigger.core import (
     ACTION_RELEASE,
     FAULT_CLOCK_BACKWARDS,

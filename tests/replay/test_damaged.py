@@ -23,8 +23,8 @@ from typing import Any
 import pytest
 
 from psmeid_ros.cli import main
+from psmeid_ros.interfaces.topics import SAMPLE
 from psmeid_ros.ros.qos import subscriber_qos
-from psmeid_ros.ros.topics import SAMPLE
 from tests.replay.conftest import (
     chunk_messages,
     chunk_spans,

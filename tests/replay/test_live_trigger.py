@@ -21,8 +21,8 @@ from typing import Any
 import pytest
 
 from psmeid_ros.bag import read_run
+from psmeid_ros.interfaces.topics import CLOCK, RELEASE, SAMPLE, STATUS
 from psmeid_ros.ros.qos import subscriber_qos
-from psmeid_ros.ros.topics import CLOCK, RELEASE, SAMPLE, STATUS
 from tests.replay.conftest import PARAMS, reference_bag
 from tests.ros.conftest import Node, psmeid, wait_until
 

@@ -15,8 +15,8 @@ from typing import Any
 
 import pytest
 
+from psmeid_ros.interfaces.topics import CLOCK, RELEASE, SAMPLE, STATUS, TopicSpec
 from psmeid_ros.ros.qos import subscriber_qos
-from psmeid_ros.ros.topics import CLOCK, RELEASE, SAMPLE, STATUS, TopicSpec
 from tests.replay.conftest import mcap_of, raw_messages, reference_bag
 from tests.ros.conftest import psmeid, wait_until
 
@@ -155,7 +155,7 @@ _SUBSCRIBER = """
 import rclpy
 from psmeid_msgs.msg import PlantSample
 from psmeid_ros.ros.qos import subscriber_qos
-from psmeid_ros.ros.topics import SAMPLE
+from psmeid_ros.interfaces.topics import SAMPLE
 rclpy.init()
 node = rclpy.create_node("acknowledging_subscriber")
 node.create_subscription(PlantSample, SAMPLE.name, lambda m: None, subscriber_qos(SAMPLE))

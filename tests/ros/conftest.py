@@ -143,7 +143,7 @@ def bag_has_samples(bag: Path) -> Callable[[], bool]:
     after the first chunk, measured; docs/reliability.md).
     """
     from psmeid_ros.bag.repair import scan_mcap
-    from psmeid_ros.ros.topics import SAMPLE
+    from psmeid_ros.interfaces.topics import SAMPLE
 
     mcap = bag / f"{bag.name}_0.mcap"
 

@@ -13,8 +13,8 @@ import xml.etree.ElementTree as ET
 from collections.abc import Callable
 from pathlib import Path
 
+from psmeid_ros.interfaces.topics import SUITE_TOPICS
 from psmeid_ros.ros.fastdds import ENV, PROFILES, use_suite_profiles
-from psmeid_ros.ros.topics import SUITE_TOPICS
 from tests.ros.conftest import Node, wait_until
 
 NS = {"f": "http://www.eprosima.com"}

@@ -30,9 +30,9 @@ def test_logger_records_queued_messages_when_it_closes(
     from rosgraph_msgs.msg import Clock
 
     from psmeid_ros.bag.cdr import pack_clock, pack_plant_sample
+    from psmeid_ros.interfaces.topics import CLOCK, SAMPLE
     from psmeid_ros.ros.logger_node import LoggerNode
     from psmeid_ros.ros.qos import publisher_qos
-    from psmeid_ros.ros.topics import CLOCK, SAMPLE
 
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     bag = tmp_path / "drained"
@@ -81,10 +81,10 @@ def test_logger_polls_its_queues_and_closes_at_the_end_sample(
     from rosbags.highlevel import AnyReader
 
     from psmeid_ros.bag.cdr import pack_plant_sample
+    from psmeid_ros.interfaces.topics import SAMPLE, SUITE_TOPICS
     from psmeid_ros.ros.logger_node import LoggerNode
     from psmeid_ros.ros.qos import publisher_qos
     from psmeid_ros.ros.spin import make_executor, take_raw
-    from psmeid_ros.ros.topics import SAMPLE, SUITE_TOPICS
 
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     n = 3000
