@@ -2,6 +2,37 @@
 # Exchange Principle with Pre-Straining Spring Mechanism", with the corrections of
 # PHYSICS.md. ROS 2 parameter-file format: '/**' reaches every node, the named
 # sections only that node. SI units; positions in metres from the hinge.
+
+# Node options: each node also reads its own section (rcl's matching: 'psmeid_plant',
+# '/psmeid_plant' and '/**/psmeid_plant' all reach the plant, in any namespace for the last).
+# The values here are the defaults. They come BEFORE '/**' on purpose: rcl applies the
+# sections a node matches in file order, and puts `-p key:=value` into '/**', so a node
+# section after '/**' would beat `-p` (psmeid run refuses a --set that would not reach).
+/**/psmeid_plant:
+  ros__parameters:
+    mode: lockstep           # lockstep (deterministic, equals the offline run) | paced
+    real_time_factor: 0.01   # paced: sim s per wall s
+    status_timeout: 2.0      # s (wall), lockstep: longest wait for a sample's trigger status
+    end_linger: 0.2          # s (wall), time up after the last sample
+    wait_for_peers: 2        # subscriptions of the sample topic before sample 0
+    peer_timeout: 30.0       # s (wall)
+    clock_every: 10          # /clock with every 10th sample (and the last)
+/**/psmeid_trigger:
+  ros__parameters:
+    detector_signal: wave_force  # wave_force (N) | tip_acceleration (m/s^2)
+    threshold: 2.0           # in the signal's unit
+    debounce: 2              # samples above the threshold
+    delay_samples: -1        # -1: round(release_delay_factor T_w / sample period)
+    max_gap: 2               # missing samples tolerated
+    stuck_samples: 0         # frozen-input FAULT after this many samples (0: off)
+    wait_for_peers: 2
+    idle_timeout: 5.0        # s (wall), 0: never
+/**/psmeid_logger:
+  ros__parameters:
+    chunk_size: 65536        # bytes per MCAP chunk (bag_path comes from `psmeid run --out`)
+    overwrite: false
+    idle_timeout: 5.0        # s (wall), 0: never
+
 /**:
   ros__parameters:
     rho: 8400.0              # kg/m^3, beam density

@@ -10,14 +10,15 @@ it into :class:`PlantParams`.
 
 from __future__ import annotations
 
+import difflib
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
-from psmeid_ros.errors import PsmeidError
+from psmeid_ros.errors import ParameterError, PsmeidError
 from psmeid_ros.interfaces.nodes import LOGGER_NODE, NODE_PARAMS, PLANT_NODE, TRIGGER_NODE
 from psmeid_ros.interfaces.paramfile import ParamFile, node_fqn, read_param_file
-from psmeid_ros.model.params import PlantParams, parse_set_overrides
+from psmeid_ros.model.params import PARAMETER_SPECS, PlantParams, parse_set_overrides
 
 __all__ = [
     "LOGGER_NODE",
@@ -58,10 +59,23 @@ def node_values(
     return pf.values_for(node_fqn(node, namespace))
 
 
-def split_physics(values: Mapping[str, Any], node: str) -> tuple[dict[str, Any], dict[str, Any]]:
-    """Split a node's parameters into (physics, node-specific); unknown keys stay in physics
-    so that PlantParams rejects them with a suggestion."""
+def split_physics(
+    values: Mapping[str, Any], node: str, source: str | None = None
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Split a node's parameters into (physics, node-specific).
+
+    Raises:
+        ParameterError: a key that is neither physics nor the node's, with the closest of
+            both (``treshold`` -> ``threshold``).
+    """
     own = NODE_KEYS.get(node, frozenset())
+    for key, value in values.items():
+        if key not in own and key not in PARAMETER_SPECS:
+            near = difflib.get_close_matches(str(key), [*PARAMETER_SPECS, *sorted(own)], n=1)
+            hint = f"; did you mean '{near[0]}'?" if near else ""
+            raise ParameterError(
+                key, value, f"a physics parameter or a parameter of {node}{hint}", source
+            )
     physics = {k: v for k, v in values.items() if k not in own}
     node_part = {k: v for k, v in values.items() if k in own}
     return physics, node_part
@@ -95,13 +109,13 @@ def load_plant_params(
                 f"parameter file '{path}' has no parameters for node '{node}' "
                 f"(expected a '/**' or '{node}' section)"
             )
-        physics, _ = split_physics(values, node)
+        physics, _ = split_physics(values, node, str(path))
         params = PlantParams.from_mapping(physics, source=str(path), check_stability=False)
     extra = (
         parse_set_overrides(overrides) if not isinstance(overrides, Mapping) else dict(overrides)
     )
     if extra:
-        physics, _ = split_physics(extra, node)
+        physics, _ = split_physics(extra, node, "--set")
         params = PlantParams.from_mapping(
             physics, source="--set", base=params, check_stability=False
         )

@@ -12,8 +12,12 @@ here, by the same rules, so a file means one thing everywhere:
   parameter namespace) written twice is one section with the union of both, and a
   parameter given twice keeps the later value. (PyYAML's ``safe_load`` keeps only the last
   mapping: two ``/**`` sections were once read as the second alone.)
+* **Scalars** are typed as rcl types them (:func:`rcl_scalar`): ``1e-6`` is a double,
+  ``yes`` a bool, a quoted value a string.
 * **Parameter namespaces** ``a: {b: 1}`` are the parameter ``a.b``.
 * **Lists** must hold one type (rcl refuses ``[1, 2.5]`` and ``[]``).
+* **``-p key:=value``** after ``--params-file`` joins the ``/**`` section where it stands
+  (:meth:`ParamFile.with_parameter_overrides`): a node section after ``/**`` beats it.
 * **Matching.** A node ``/ns/name`` takes, in file order, every section whose name matches
   it, ``/*`` standing for one name token and ``/**`` for any number; later sections win.
   So ``/**``, ``/**/psmeid_trigger``, ``psmeid_trigger`` and ``/psmeid_trigger`` all reach the
@@ -26,6 +30,7 @@ with the same files).
 from __future__ import annotations
 
 import difflib
+import math
 import re
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
@@ -36,7 +41,14 @@ import yaml
 
 from psmeid_ros.errors import ParameterError, PsmeidError
 
-__all__ = ["ParamFile", "match_node", "node_fqn", "parse_param_text", "read_param_file"]
+__all__ = [
+    "ParamFile",
+    "match_node",
+    "node_fqn",
+    "parse_param_text",
+    "rcl_scalar",
+    "read_param_file",
+]
 
 _PARAMS = "ros__parameters"
 
@@ -62,22 +74,79 @@ def match_node(section: str, fqn: str) -> bool:
     return _pattern(section).fullmatch(fqn) is not None
 
 
+_RCL_TRUE = frozenset(["Y", "y", "yes", "Yes", "YES", "true", "True", "TRUE", "on", "On", "ON"])
+_RCL_FALSE = frozenset(["N", "n", "no", "No", "NO", "false", "False", "FALSE", "off", "Off", "OFF"])
+_RCL_SPECIAL = {
+    ".nan": math.nan,
+    ".NaN": math.nan,
+    ".NAN": math.nan,
+    ".inf": math.inf,
+    ".Inf": math.inf,
+    ".INF": math.inf,
+    "-.inf": -math.inf,
+    "-.Inf": -math.inf,
+    "-.INF": -math.inf,
+}
+_C_INT = re.compile(r"\s*[+-]?(0[xX][0-9a-fA-F]+|0[0-7]*|[1-9][0-9]*)")
+_C_FLOAT = re.compile(
+    r"\s*[+-]?((\d+\.?\d*|\.\d+)([eE][+-]?\d+)?|0[xX][0-9a-fA-F.]+([pP][+-]?\d+)?|inf(inity)?|nan)",
+    re.IGNORECASE,
+)
+
+
+def rcl_scalar(text: str) -> Any:
+    """An unquoted scalar as rcl_yaml_param_parser types it: bool words, then a C long
+    (``strtol`` base 0: ``0x1f``, ``017``), then a C double (``strtod``: ``1e-6``, ``inf``),
+    else the string. (YAML 1.1, PyYAML's, reads ``1e-6`` as a string and ``017`` as 17.)"""
+    if text in _RCL_TRUE:
+        return True
+    if text in _RCL_FALSE:
+        return False
+    if text in _RCL_SPECIAL:
+        return _RCL_SPECIAL[text]
+    if _C_INT.fullmatch(text):
+        body = text.strip()
+        sign = -1 if body.startswith("-") else 1
+        body = body.lstrip("+-")
+        base = 16 if body[:2].lower() == "0x" else 8 if body.startswith("0") and body != "0" else 10
+        value = sign * int(body, base)
+        if -(2**63) <= value < 2**63:
+            return value
+    if _C_FLOAT.fullmatch(text):
+        body = text.strip()
+        try:
+            return float.fromhex(body) if "x" in body.lower() else float(body)
+        except ValueError:
+            pass
+    return text
+
+
+_PLAIN = "tag:psmeid:rcl-plain"
+
+
 class _EventLoader(yaml.SafeLoader):
-    """SafeLoader whose mappings merge repeated keys as rcl's event parser does."""
+    """SafeLoader that types scalars and merges repeated keys as rcl's event parser does."""
+
+    def resolve(self, kind: Any, value: Any, implicit: Any) -> Any:
+        if kind is yaml.ScalarNode:
+            return _PLAIN if implicit[0] else yaml.resolver.BaseResolver.DEFAULT_SCALAR_TAG
+        return super().resolve(kind, value, implicit)
+
+
+def _construct_plain(loader: _EventLoader, node: yaml.ScalarNode) -> Any:
+    return rcl_scalar(str(loader.construct_scalar(node)))
 
 
 def _construct_merging(loader: _EventLoader, node: yaml.MappingNode) -> dict[Any, Any]:
     out: dict[Any, Any] = {}
     loader.flatten_mapping(node)
     for key_node, value_node in node.value:
-        key = loader.construct_object(key_node, deep=True)
-        value = loader.construct_object(value_node, deep=True)
-        try:
-            hash(key)
-        except TypeError:
+        if not isinstance(key_node, yaml.ScalarNode):
             raise yaml.constructor.ConstructorError(
                 None, None, "a mapping key must be a name", key_node.start_mark
-            ) from None
+            )
+        key = str(loader.construct_scalar(key_node))  # names, never typed (rcl: strings)
+        value = loader.construct_object(value_node, deep=True)
         old = out.get(key)
         out[key] = _merge(old, value) if isinstance(old, dict) else value
     return out
@@ -93,6 +162,7 @@ def _merge(old: dict[Any, Any], new: Any) -> Any:
 
 
 _EventLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_merging)
+_EventLoader.add_constructor(_PLAIN, _construct_plain)
 
 
 @dataclass
@@ -117,6 +187,18 @@ class ParamFile:
             if match_node(name, fqn):
                 out.update(params)
         return out
+
+    def with_parameter_overrides(self, values: Mapping[str, Any]) -> ParamFile:
+        """The file as a node sees it with ``-p key:=value`` after ``--params-file``.
+
+        rcl puts a ``-p`` value in the ``/**`` section, at that section's place: the
+        file's own ``/**`` if it has one, else a new one after the file's sections. So a
+        node section written after ``/**`` beats a ``-p`` for the same key (rcl's rule,
+        checked against rcl in tests/ros/test_paramfile_rcl.py).
+        """
+        sections = {k: dict(v) for k, v in self.sections.items()}
+        sections.setdefault("/**", {}).update(values)
+        return ParamFile(source=self.source, sections=sections)
 
     def unmatched(self, fqns: Iterable[str]) -> list[str]:
         """Sections that reach none of the nodes ``fqns``."""

@@ -31,11 +31,10 @@ from psmeid_ros.config import (
     NODE_KEYS,
     PLANT_NODE,
     TRIGGER_NODE,
-    load_param_file,
-    node_values,
     split_physics,
 )
 from psmeid_ros.errors import ParameterError, PsmeidError
+from psmeid_ros.interfaces.paramfile import ParamFile, node_fqn, read_param_file
 from psmeid_ros.model.params import PlantParams, parse_set_overrides
 from psmeid_ros.ros.settings import (
     PLANT_RESULT_PREFIX,
@@ -164,18 +163,31 @@ class LaunchPlan:
             raise ParameterError(
                 "--discovery", "off", "localhost, subnet or system (off needs --in-process)"
             )
-        sections = load_param_file(self.params_file) if self.params_file is not None else {}
+        source = str(self.params_file)
+        pf = read_param_file(self.params_file) if self.params_file is not None else ParamFile("")
+        pf.check_reaches(NODE_MODULES)
         merged: dict[str, dict[str, Any]] = {}
         for node in NODE_MODULES:
-            physics, from_file = split_physics(node_values(sections, node), node)
+            _check_node_keys(node, self.nodes.get(node, {}), "--set", self.bag)
+            given = {**self.physics, **self.nodes.get(node, {})}
+            # what rcl gives the node: the file's sections it matches, -p in '/**'
+            values = pf.with_parameter_overrides(given).values_for(node_fqn(node))
+            for key, value in given.items():
+                if values.get(key) != value:
+                    raise ParameterError(
+                        key,
+                        value,
+                        f"a value that reaches {node}: a section of {source} matching it comes "
+                        "after '/**' and sets this key, and rcl applies sections in file "
+                        "order (put the node sections before '/**')",
+                        "--set",
+                    )
+            physics, own = split_physics(values, node, source)
             # what a node's section holds besides its own keys must be physics (the node
             # would refuse it at start): e.g. the plant's 'mode' under psmeid_trigger
-            PlantParams.from_mapping(
-                {**physics, **self.physics}, source=str(self.params_file), check_stability=False
-            )
-            _check_node_keys(node, from_file, str(self.params_file), self.bag)
-            merged[node] = {**from_file, **self.nodes.get(node, {})}
-            _check_node_keys(node, merged[node], "--set", self.bag)
+            PlantParams.from_mapping(physics, source=source, check_stability=False)
+            _check_node_keys(node, own, source, self.bag)
+            merged[node] = own
         _check_idle_timeouts(merged, self.bag)
 
     def node_args(self, node: str) -> list[str]:

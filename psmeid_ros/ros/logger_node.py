@@ -25,6 +25,7 @@ flushed every ``FLUSH_INTERVAL_S`` of wall time. An existing bag is only replace
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import sys
 import time
@@ -46,6 +47,7 @@ from psmeid_ros.config import LOGGER_NODE, split_physics
 from psmeid_ros.errors import BagError
 from psmeid_ros.interfaces.topics import SAMPLE, STATUS, TopicSpec, topic_spec
 from psmeid_ros.model.params import PlantParams
+from psmeid_ros.ros.params import declare_node_parameters, parameter_overrides
 from psmeid_ros.ros.qos import bag_qos, recorder_qos
 from psmeid_ros.ros.settings import LoggerSettings
 from psmeid_ros.ros.spin import (
@@ -53,7 +55,6 @@ from psmeid_ros.ros.spin import (
     EXIT_FAULT,
     EXIT_OK,
     main_for,
-    node_parameters,
     take_raw,
 )
 
@@ -99,16 +100,19 @@ class LoggerNode(Node):
             LOGGER_NODE,
             context=context,
             cli_args=list(cli_args) if cli_args is not None else None,
-            automatically_declare_parameters_from_overrides=True,
         )
         self._steady = RosClock(clock_type=ClockType.STEADY_TIME)
         source = f"ROS parameters of {LOGGER_NODE}"
-        physics, own = split_physics(node_parameters(self), LOGGER_NODE)
+        given = parameter_overrides(self)
+        physics, own = split_physics(given, LOGGER_NODE, source)
         self.settings = LoggerSettings.from_mapping(own, source)
         custom: dict[str, str] = {}
         if physics:
             params = PlantParams.from_mapping(physics, source=source, check_stability=False)
             custom["psmeid.params"] = json.dumps(params.as_mapping(), sort_keys=True)
+        declare_node_parameters(
+            self, LOGGER_NODE, given, physics=bool(physics), on_change=self._on_parameters
+        )
         self.writer = BagWriter(
             self.settings.bag_path,
             chunk_size=self.settings.chunk_size,
@@ -158,6 +162,12 @@ class LoggerNode(Node):
         queues are taken by :meth:`drain` from the poll timer.
         """
         return iter(())
+
+    def _on_parameters(self, changed: dict[str, Any]) -> None:
+        """Run-time sets accepted by the declared parameters' check (idle_timeout)."""
+        fields = {k: v for k, v in changed.items() if k == "idle_timeout"}
+        self.settings = dataclasses.replace(self.settings, **fields)
+        self.get_logger().info(f"parameters set: {changed}")
 
     def _register(self, spec: TopicSpec) -> None:
         offers = [bag_qos(i.qos_profile) for i in self.get_publishers_info_by_topic(spec.name)]

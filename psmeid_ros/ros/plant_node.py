@@ -31,6 +31,7 @@ Run as ``python -m psmeid_ros.ros.plant_node --ros-args --params-file params/pap
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import sys
 import time
@@ -54,6 +55,7 @@ from psmeid_ros.model.plant import Plant
 from psmeid_ros.model.sensor import SensorModel
 from psmeid_ros.model.simulate import resolve_params
 from psmeid_ros.model.stepper import SampleOutput, Stepper
+from psmeid_ros.ros.params import declare_node_parameters, parameter_overrides
 from psmeid_ros.ros.qos import publisher_qos, subscriber_qos
 from psmeid_ros.ros.settings import PLANT_RESULT_PREFIX, PlantSettings
 from psmeid_ros.ros.spin import (
@@ -61,7 +63,6 @@ from psmeid_ros.ros.spin import (
     EXIT_OK,
     SuiteNode,
     main_for,
-    node_parameters,
     take_pending,
 )
 
@@ -99,13 +100,14 @@ class PlantNode(Node):
             PLANT_NODE,
             context=context,
             cli_args=list(cli_args) if cli_args is not None else None,
-            automatically_declare_parameters_from_overrides=True,
         )
         self._steady = RosClock(clock_type=ClockType.STEADY_TIME)
         source = f"ROS parameters of {PLANT_NODE}"
-        physics, own = split_physics(node_parameters(self, keep=("use_sim_time",)), PLANT_NODE)
+        given = parameter_overrides(self, keep=("use_sim_time",))
+        physics, own = split_physics(given, PLANT_NODE, source)
         self.settings = PlantSettings.from_mapping(own, source)
         params = PlantParams.from_mapping(physics, source=source)
+        declare_node_parameters(self, PLANT_NODE, given, on_change=self._on_parameters)
         modes = modal_reduction(
             params.EI, params.rho * params.area, params.L, params.n_elements, params.n_modes
         )
@@ -156,6 +158,15 @@ class PlantNode(Node):
             f"{self.params.sample_rate:g} Hz, dt {self.params.dt:g} s; waiting for "
             f"{self.settings.wait_for_peers} subscriber(s) of {SAMPLE.name}"
         )
+
+    def _on_parameters(self, changed: dict[str, Any]) -> None:
+        """Run-time sets accepted by the declared parameters' check (status_timeout,
+        end_linger, real_time_factor: the pace changes from the current sample on)."""
+        if "real_time_factor" in changed and self._running:
+            rate = changed["real_time_factor"] * self.params.sample_rate
+            self._t_paced0 = time.monotonic() - self._k / rate
+        self.settings = dataclasses.replace(self.settings, **changed)
+        self.get_logger().info(f"parameters set: {changed}")
 
     # ------------------------------------------------------------------ start
     def _wait_for_peers(self) -> None:

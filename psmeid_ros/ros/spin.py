@@ -15,7 +15,6 @@ unusable input, 3 run fault (peers missing, trigger silent).
 
 from __future__ import annotations
 
-import array
 import contextlib
 import signal
 import sys
@@ -31,7 +30,6 @@ from rclpy.clock_type import ClockType
 from rclpy.context import Context
 from rclpy.executors import Executor, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 from rclpy.subscription import Subscription
 from rclpy.task import Future
@@ -48,7 +46,6 @@ __all__ = [
     "SpinResult",
     "SuiteNode",
     "main_for",
-    "node_parameters",
     "run_nodes",
     "take_pending",
     "take_raw",
@@ -59,10 +56,8 @@ EXIT_OK, EXIT_ERROR, EXIT_USAGE, EXIT_FAULT = 0, 1, 2, 3
 #: Longest the spin loop blocks before it looks at the stop flag, s.
 SPIN_TIMEOUT_S = 0.05
 
+
 #: Parameters rclpy declares by itself; not the suite's.
-_ROS_INTERNAL = frozenset({"use_sim_time", "start_type_description_service"})
-
-
 class SuiteNode(Protocol):
     """What :func:`run_nodes` needs from a node."""
 
@@ -72,25 +67,6 @@ class SuiteNode(Protocol):
     def shutdown(self) -> None: ...
 
     def destroy_node(self) -> None: ...
-
-
-def node_parameters(node: Node, *, keep: Sequence[str] = ()) -> dict[str, Any]:
-    """The node's parameters as plain Python values (arrays as lists).
-
-    rclpy's own parameters (``use_sim_time``, ``start_type_description_service``,
-    ``qos_overrides.*``) are left out unless named in ``keep``.
-    """
-    out: dict[str, Any] = {}
-    for name, param in node.get_parameters_by_prefix("").items():
-        if (name in _ROS_INTERNAL or name.startswith("qos_overrides.")) and name not in keep:
-            continue
-        if param.type_ == Parameter.Type.NOT_SET:
-            continue
-        value = param.value
-        if isinstance(value, (array.array, list, tuple)):
-            value = list(value)
-        out[name] = value
-    return out
 
 
 @dataclass(frozen=True)

@@ -20,9 +20,11 @@ gone): one ``psmeid_trigger: fault: ...`` line and exit status 3.
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 import time
 from collections.abc import Sequence
+from typing import Any
 
 from psmeid_msgs.msg import PlantSample, ReleaseCommand, TriggerStatus
 from rclpy.clock import Clock as RosClock
@@ -39,9 +41,10 @@ from psmeid_ros.config import TRIGGER_NODE, split_physics
 from psmeid_ros.errors import ParameterError
 from psmeid_ros.interfaces.topics import RELEASE, SAMPLE, STATUS
 from psmeid_ros.model.params import PlantParams
+from psmeid_ros.ros.params import declare_node_parameters, parameter_overrides
 from psmeid_ros.ros.qos import publisher_qos, subscriber_qos
 from psmeid_ros.ros.settings import TriggerSettings
-from psmeid_ros.ros.spin import EXIT_FAULT, EXIT_OK, main_for, node_parameters, take_pending
+from psmeid_ros.ros.spin import EXIT_FAULT, EXIT_OK, main_for, take_pending
 from psmeid_ros.trigger.core import ACTION_RELEASE, TriggerCore, TriggerParams
 
 __all__ = ["ACK_WAIT_S", "END_LINGER_S", "TriggerNode", "main"]
@@ -72,17 +75,18 @@ class TriggerNode(Node):
             TRIGGER_NODE,
             context=context,
             cli_args=list(cli_args) if cli_args is not None else None,
-            automatically_declare_parameters_from_overrides=True,
         )
         self._steady = RosClock(clock_type=ClockType.STEADY_TIME)
         source = f"ROS parameters of {TRIGGER_NODE}"
-        physics, own = split_physics(node_parameters(self), TRIGGER_NODE)
+        given = parameter_overrides(self)
+        physics, own = split_physics(given, TRIGGER_NODE, source)
         plant = PlantParams.from_mapping(physics, source=source, check_stability=False)
         try:
             self.params = TriggerParams.from_mapping(own, default_delay=plant.release_delay_samples)
         except ParameterError as exc:
             raise ParameterError(exc.key, exc.value, exc.allowed, source) from None
         self.settings = TriggerSettings.from_mapping(own, source)
+        declare_node_parameters(self, TRIGGER_NODE, given, on_change=self._on_parameters)
         self.set_parameters([Parameter("use_sim_time", Parameter.Type.BOOL, True)])
         self.core = TriggerCore(self.params)
         self._period_ns = plant.sample_period_ns
@@ -108,6 +112,12 @@ class TriggerNode(Node):
             f"detector {self.params.detector_signal} > {self.params.threshold:g} for "
             f"{self.params.debounce} samples, release {self.params.delay_samples} samples later"
         )
+
+    def _on_parameters(self, changed: dict[str, Any]) -> None:
+        """Run-time sets accepted by the declared parameters' check (idle_timeout)."""
+        fields = {k: v for k, v in changed.items() if k in ("idle_timeout", "wait_for_peers")}
+        self.settings = dataclasses.replace(self.settings, **fields)
+        self.get_logger().info(f"parameters set: {changed}")
 
     def _wait_for_peers(self) -> None:
         need = self.settings.wait_for_peers

@@ -20,8 +20,10 @@ from psmeid_ros.analysis.trigger_test import (
     run_cases,
     stream_from_arrays,
 )
-from psmeid_ros.config import TRIGGER_NODE, load_param_file, node_values
+from psmeid_ros.config import NODE_KEYS, TRIGGER_NODE, split_physics
 from psmeid_ros.errors import ParameterError
+from psmeid_ros.interfaces.nodes import validate_node_values
+from psmeid_ros.interfaces.paramfile import node_fqn, read_param_file
 from psmeid_ros.model.params import PlantParams
 from psmeid_ros.tools.common import DEFAULT_PARAMS
 from psmeid_ros.trigger.core import DETECTOR_SIGNALS, TriggerParams
@@ -113,8 +115,14 @@ def trigger_params_for(args: argparse.Namespace, plant: PlantParams) -> TriggerP
     values: dict[str, Any] = {}
     path = args.params or (DEFAULT_PARAMS if DEFAULT_PARAMS.is_file() else None)
     if path is not None:
-        section = node_values(load_param_file(path), TRIGGER_NODE)
-        values.update({k: v for k, v in section.items() if k in _TRIGGER_KEYS})
+        # what the trigger node would receive from this file (rcl's reading), all of it
+        # checked: a typo in the trigger's section is refused, not ignored
+        pf = read_param_file(path)
+        pf.check_reaches(NODE_KEYS)
+        physics, own = split_physics(pf.values_for(node_fqn(TRIGGER_NODE)), TRIGGER_NODE, str(path))
+        PlantParams.from_mapping(physics, source=str(path), check_stability=False)
+        own = validate_node_values(TRIGGER_NODE, own, str(path), partial=True)
+        values.update({k: v for k, v in own.items() if k in _TRIGGER_KEYS})
     for key in _TRIGGER_KEYS:
         if getattr(args, key, None) is not None:
             values[key] = getattr(args, key)
