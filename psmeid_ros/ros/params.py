@@ -102,7 +102,10 @@ def descriptor(name: str, spec: ParamSpec, *, read_only: bool) -> ParameterDescr
         desc.dynamic_typing = True
     else:
         desc.type = kind
-    closed = spec.lo is not None and spec.hi is not None and not spec.lo_open
+    # a numeric range object only where rclpy never checks a set against it (read-only):
+    # rclpy checks ranges before the node's own check, with its own words; a settable
+    # parameter is refused by the node's check, with the message given at start
+    closed = read_only and spec.lo is not None and spec.hi is not None and not spec.lo_open
     if closed and spec.kind == "int":
         desc.integer_range = [
             IntegerRange(from_value=int(spec.lo or 0), to_value=int(spec.hi or 0), step=1)
