@@ -7,12 +7,14 @@ User mistakes (bad parameters, missing files, unwritable outputs) end with one l
 from __future__ import annotations
 
 import argparse
+import difflib
 import importlib
 import os
 import sys
 from collections.abc import Sequence
 
 from psmeid_ros.errors import PsmeidError
+from psmeid_ros.interfaces.rosargs import parse_ros_args, split_ros_args
 
 __all__ = ["main"]
 
@@ -31,25 +33,54 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
 }
 
 
+#: Verbs that start ROS nodes or publish, and so take ``--ros-args -p k:=v -r a:=b``.
+ROS_ARGS_VERBS = ("run", "demo", "replay")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    """The argument parser with every subcommand."""
+    """The argument parser with every subcommand (``parser.verbs``: name -> subparser)."""
     parser = argparse.ArgumentParser(
-        prog="psmeid", description="Boat-slam PSMEID simulation suite (ROS 2 + offline tools)."
+        prog="psmeid",
+        description="Boat-slam PSMEID simulation suite (ROS 2 + offline tools).",
+        epilog=f"{', '.join(ROS_ARGS_VERBS)} also take --ros-args -p name:=value -r from:=to",
     )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    verbs: dict[str, argparse.ArgumentParser] = {}
     for name, (module, help_text) in SUBCOMMANDS.items():
         mod = importlib.import_module(f"psmeid_ros.tools.{module}")
         p = sub.add_parser(name, help=help_text, description=help_text)
         mod.add_arguments(p)
         p.set_defaults(_module=mod)
+        verbs[name] = p
+    parser.set_defaults(_verbs=verbs)
     return parser
+
+
+def _unknown(parser: argparse.ArgumentParser, extras: list[str]) -> None:
+    """A mistyped flag inside a verb: that verb's usage, with the closest flag."""
+    options = [o for a in parser._actions for o in a.option_strings]
+    flags = [e.split("=", 1)[0] for e in extras if e.startswith("-")]
+    hints = []
+    for flag in flags:
+        near = difflib.get_close_matches(flag, options, n=1, cutoff=0.6)
+        if near:
+            hints.append(f"{flag}: did you mean {near[0]}?")
+    hint = f" ({'; '.join(hints)})" if hints else ""
+    parser.error(f"unrecognized arguments: {' '.join(extras)}{hint}")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit status."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    own, ros = split_ros_args(sys.argv[1:] if argv is None else argv)
+    args, extras = parser.parse_known_args(own)
+    verb = args._verbs[args.command]
+    if extras:
+        _unknown(verb, extras)
+    if ros is not None and args.command not in ROS_ARGS_VERBS:
+        verb.error(f"--ros-args: only {', '.join(ROS_ARGS_VERBS)} take ROS arguments")
     try:
+        args.ros_args = parse_ros_args(ros or [])
         return int(args._module.run(args) or 0)
     except PsmeidError as exc:
         print(f"psmeid: error: {exc}", file=sys.stderr)

@@ -209,7 +209,9 @@ def read_run(
 
     Args:
         path: a bag directory (rosbag2 layout) or a ``.mcap`` file.
-        sample_topic, release_topic, status_topic, clock_topic: topic names (remapped).
+        sample_topic, release_topic, status_topic, clock_topic: topic names (remapped);
+            a default name the bag lacks is its only topic of that type (a bag recorded
+            under ``-r``, whose channels carry the resolved names).
 
     Raises:
         BagError: the bag cannot be opened or decoded, or holds no plant sample.
@@ -252,6 +254,20 @@ def read_run(
     }
     try:
         with AnyReader([target]) as reader:
+            # recorded under a remap (-r /psmeid/plant/sample:=/hull/sample): a suite topic
+            # asked for by its default name is the bag's only topic of that type
+            topics = {c.topic for c in reader.connections}
+            for default in (SAMPLE, RELEASE, STATUS, CLOCK):
+                name = next(k for k, v in expected.items() if v == default.msgtype)
+                if name == default.name and name not in topics:
+                    same = {c.topic for c in reader.connections if c.msgtype == default.msgtype}
+                    if len(same) == 1:
+                        del expected[name]
+                        expected[same.pop()] = default.msgtype
+            sample_topic, release_topic, status_topic, clock_topic = (
+                next(k for k, v in expected.items() if v == t.msgtype)
+                for t in (SAMPLE, RELEASE, STATUS, CLOCK)
+            )
             for conn in reader.connections:
                 want = expected.get(conn.topic)
                 if want is not None and conn.msgtype != want:

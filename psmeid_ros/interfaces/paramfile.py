@@ -46,6 +46,7 @@ __all__ = [
     "match_node",
     "node_fqn",
     "parse_param_text",
+    "parse_param_value",
     "rcl_scalar",
     "read_param_file",
 ]
@@ -283,6 +284,21 @@ def _sections(data: Mapping[Any, Any], source: str, prefix: str = "") -> dict[st
             for sub, params in _sections(body, source, full).items():
                 out.setdefault(sub, {}).update(params)
     return out
+
+
+def parse_param_value(text: str, source: str) -> Any:
+    """A ``-p name:=value`` value as rcl reads it (a YAML value, rcl's scalar typing).
+
+    Raises:
+        ParameterError: not a YAML scalar or list of one type.
+    """
+    try:
+        value = yaml.load(text, Loader=_EventLoader)
+    except (yaml.YAMLError, RecursionError):
+        raise ParameterError(source, text, "a YAML value (number, word, [list])") from None
+    if text.strip() == "" or isinstance(value, dict):
+        raise ParameterError(source, text, "a YAML value (number, word, [list])")
+    return _flatten({"v": value}, source)["v"]
 
 
 def parse_param_text(text: str, source: str) -> ParamFile:

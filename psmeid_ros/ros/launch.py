@@ -137,6 +137,8 @@ class LaunchPlan:
         timeout_s: wall-time bound of the whole run.
         log_dir: where node stdout/stderr files go (None: a temporary directory).
         log_level: rclpy log level of the nodes (None: info).
+        remaps: ``-r`` arguments given to every node (``--ros-args -r a:=b``, ``__ns``).
+        namespace: the nodes' namespace (from ``-r __ns:=``), for the file's sections.
     """
 
     bag: Path
@@ -149,6 +151,8 @@ class LaunchPlan:
     timeout_s: float = 600.0
     log_dir: Path | None = None
     log_level: str | None = None
+    remaps: list[str] = field(default_factory=list)
+    namespace: str = "/"
 
     def validate(self) -> None:
         """Check the node keys of the parameter file and of the overrides with the nodes'
@@ -165,13 +169,15 @@ class LaunchPlan:
             )
         source = str(self.params_file)
         pf = read_param_file(self.params_file) if self.params_file is not None else ParamFile("")
-        pf.check_reaches(NODE_MODULES)
+        pf.check_reaches(NODE_MODULES, self.namespace)
         merged: dict[str, dict[str, Any]] = {}
         for node in NODE_MODULES:
             _check_node_keys(node, self.nodes.get(node, {}), "--set", self.bag)
             given = {**self.physics, **self.nodes.get(node, {})}
+            if node == LOGGER_NODE:
+                given["bag_path"] = str(self.bag)
             # what rcl gives the node: the file's sections it matches, -p in '/**'
-            values = pf.with_parameter_overrides(given).values_for(node_fqn(node))
+            values = pf.with_parameter_overrides(given).values_for(node_fqn(node, self.namespace))
             for key, value in given.items():
                 if values.get(key) != value:
                     raise ParameterError(
@@ -197,6 +203,7 @@ class LaunchPlan:
             args += ["--log-level", self.log_level]
         if self.params_file is not None:
             args += ["--params-file", str(self.params_file)]
+        args += self.remaps
         values: dict[str, Any] = dict(self.physics)
         values.update(self.nodes.get(node, {}))
         if node == LOGGER_NODE:

@@ -132,25 +132,25 @@ class LoggerNode(Node):
         self._idle_since: float | None = None
         self._status_max = -1
         self._subs: list[tuple[TopicSpec, Subscription[Any]]] = []
+        #: suite topic -> its resolved name (remapping, namespace): what the bag records,
+        #: as ``ros2 bag record`` does
+        self.resolved: dict[str, str] = {}
         for name in self.settings.topics:
             spec = topic_spec(name)
             assert spec is not None  # LoggerSettings accepts suite topics only
-            self._subs.append(
-                (
-                    spec,
-                    self.create_subscription(
-                        _TYPES[spec.msgtype],
-                        spec.name,
-                        partial(self._on_raw, spec),
-                        recorder_qos(spec),
-                        raw=True,
-                    ),
-                )
+            sub = self.create_subscription(
+                _TYPES[spec.msgtype],
+                spec.name,
+                partial(self._on_raw, spec),
+                recorder_qos(spec),
+                raw=True,
             )
+            self.resolved[spec.name] = sub.topic_name
+            self._subs.append((spec, sub))
         self._poll = self.create_timer(POLL_PERIOD_S, self._on_poll, clock=self._steady)
         self._timer = self.create_timer(HOUSEKEEPING_S, self._on_timer, clock=self._steady)
         self.get_logger().info(
-            f"recording {', '.join(self.settings.topics)} into {self.writer.path}"
+            f"recording {', '.join(self.resolved.values())} into {self.writer.path}"
         )
 
     @property
@@ -170,8 +170,9 @@ class LoggerNode(Node):
         self.get_logger().info(f"parameters set: {changed}")
 
     def _register(self, spec: TopicSpec) -> None:
-        offers = [bag_qos(i.qos_profile) for i in self.get_publishers_info_by_topic(spec.name)]
-        self.writer.add_topic(spec.name, spec.msgtype, offered_qos_profiles=offers)
+        name = self.resolved[spec.name]
+        offers = [bag_qos(i.qos_profile) for i in self.get_publishers_info_by_topic(name)]
+        self.writer.add_topic(name, spec.msgtype, offered_qos_profiles=offers)
 
     def _on_raw(self, spec: TopicSpec, data: bytes) -> None:
         """One message handed over by an executor (not the node's path: it polls)."""
@@ -181,9 +182,10 @@ class LoggerNode(Node):
     def _write(self, spec: TopicSpec, messages: list[bytes]) -> None:
         """Record ``messages`` of ``spec`` (in arrival order) and note the end of the run."""
         try:
-            if not self.writer.has_topic(spec.name):
+            name = self.resolved[spec.name]
+            if not self.writer.has_topic(name):
                 self._register(spec)
-            self.writer.write_batch(spec.name, messages, [stamp_ns(d) for d in messages])
+            self.writer.write_batch(name, messages, [stamp_ns(d) for d in messages])
             if spec is SAMPLE:
                 if self.end_sample is None:
                     for data in messages:
@@ -194,7 +196,7 @@ class LoggerNode(Node):
             elif spec is STATUS:
                 self._status_max = max(self._status_max, *map(header_u64, messages))
         except BagError as exc:
-            self.get_logger().error(f"cannot record {spec.name}: {exc}")
+            self.get_logger().error(f"cannot record {self.resolved[spec.name]}: {exc}")
             self.exit_code = EXIT_ERROR
             self.shutdown()
             return

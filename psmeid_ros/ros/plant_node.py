@@ -156,7 +156,7 @@ class PlantNode(Node):
         self.get_logger().info(
             f"{self.settings.mode} run: damper {self.params.damper}, {self._n + 1} samples at "
             f"{self.params.sample_rate:g} Hz, dt {self.params.dt:g} s; waiting for "
-            f"{self.settings.wait_for_peers} subscriber(s) of {SAMPLE.name}"
+            f"{self.settings.wait_for_peers} subscriber(s) of {self._pub.topic_name}"
         )
 
     def _on_parameters(self, changed: dict[str, Any]) -> None:
@@ -180,12 +180,12 @@ class PlantNode(Node):
             names = sorted(
                 {
                     f"{i.node_namespace.rstrip('/')}/{i.node_name}"
-                    for i in self.get_subscriptions_info_by_topic(SAMPLE.name)
+                    for i in self.get_subscriptions_info_by_topic(self._pub.topic_name)
                 }
             )
             self._fail(
                 f"only {self._pub.get_subscription_count()} of {self.settings.wait_for_peers} "
-                f"subscriber(s) of {SAMPLE.name} found within peer_timeout = "
+                f"subscriber(s) of {self._pub.topic_name} found within peer_timeout = "
                 f"{self.settings.peer_timeout:g} s (seen: {', '.join(names) or 'none'}); are "
                 "psmeid_trigger and psmeid_logger running on this ROS_DOMAIN_ID?",
                 publish=False,

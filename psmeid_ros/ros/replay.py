@@ -24,7 +24,7 @@ from __future__ import annotations
 import contextlib
 import importlib
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -170,6 +170,7 @@ class Replayer:
         rate: float = 1.0,
         clock: str = "recorded",
         node_name: str = NODE_NAME,
+        remaps: Sequence[str] = (),
     ) -> None:
         if not rate > 0:
             raise ValueError(f"rate must be > 0, got {rate!r}")
@@ -190,13 +191,19 @@ class Replayer:
                     f"'{seen[0].msgtype}' and '{ch.msgtype}'"
                 )
             types[ch.topic] = (ch, message_class(ch.msgtype, ch.topic))
-        self.node = Node(node_name, context=context)
+        # -r rules (``--ros-args -r /hull/sample:=/psmeid/plant/sample``): a recorded topic is
+        # published under its remapped name, as ``ros2 bag play --remap`` does
+        cli = ["--ros-args", *remaps] if remaps else None
+        self.node = Node(node_name, context=context, cli_args=cli)
         self.publishers: dict[str, Publisher[Any]] = {}
+        #: recorded topic -> the name it is published under (remapped)
+        self.resolved: dict[str, str] = {}
         self.reliable: set[str] = set()
         self.stats = ReplayStats()
         for topic, (ch, cls) in types.items():
             q = replay_qos(ch)
             self.publishers[topic] = self.node.create_publisher(cls, topic, rclpy_qos(q))
+            self.resolved[topic] = self.publishers[topic].topic_name
             if q.reliable:
                 self.reliable.add(topic)
             self._check_hash(topic, ch)

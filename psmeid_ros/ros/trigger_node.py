@@ -110,12 +110,13 @@ class TriggerNode(Node):
         self._idle_timer = self.create_timer(0.1, self._check_idle, clock=self._steady)
         self.get_logger().info(
             f"detector {self.params.detector_signal} > {self.params.threshold:g} for "
-            f"{self.params.debounce} samples, release {self.params.delay_samples} samples later"
+            f"{self.params.debounce} samples, release {self.params.delay_samples} samples later; "
+            f"commands on {self._release_pub.topic_name}, status on {self._status_pub.topic_name}"
         )
 
     def _on_parameters(self, changed: dict[str, Any]) -> None:
         """Run-time sets accepted by the declared parameters' check (idle_timeout)."""
-        fields = {k: v for k, v in changed.items() if k in ("idle_timeout", "wait_for_peers")}
+        fields = {k: v for k, v in changed.items() if k == "idle_timeout"}
         self.settings = dataclasses.replace(self.settings, **fields)
         self.get_logger().info(f"parameters set: {changed}")
 

@@ -10,7 +10,14 @@ from psmeid_ros.config import load_plant_params
 from psmeid_ros.errors import PsmeidError
 from psmeid_ros.model.params import PlantParams
 
-__all__ = ["DEFAULT_PARAMS", "add_param_arguments", "ensure_out_dir", "params_from_args"]
+__all__ = [
+    "DEFAULT_PARAMS",
+    "add_domain_argument",
+    "add_param_arguments",
+    "domain_id",
+    "ensure_out_dir",
+    "params_from_args",
+]
 
 #: params/paper.yaml of the checkout when run from it, else the built-in Table 1 defaults.
 DEFAULT_PARAMS = Path(__file__).resolve().parents[2] / "params" / "paper.yaml"
@@ -31,6 +38,32 @@ def add_param_arguments(parser: argparse.ArgumentParser) -> None:
         action="append",
         default=[],
         help="override one parameter (repeatable), validated like the file",
+    )
+
+
+def domain_id(text: str) -> int | str:
+    """``--domain-id``: a ROS_DOMAIN_ID in [0, 232], ``auto`` (a free one, reserved for the
+    command) or ``env`` (the environment's). One meaning in every verb that takes it."""
+    if text in ("auto", "env"):
+        return text
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"'{text}' is not a number, 'auto' or 'env'") from None
+    if not 0 <= value <= 232:
+        raise argparse.ArgumentTypeError(f"{value} is outside [0, 232]")
+    return value
+
+
+def add_domain_argument(parser: argparse.ArgumentParser, *, default: str = "env") -> None:
+    """``--domain-id ID|auto|env`` (see :func:`domain_id`)."""
+    parser.add_argument(
+        "--domain-id",
+        type=domain_id,
+        default=default,
+        metavar="ID|auto|env",
+        help="ROS_DOMAIN_ID: a number, 'auto' (a free one, reserved while the command runs) "
+        f"or 'env' (the environment's) (default: {default})",
     )
 
 

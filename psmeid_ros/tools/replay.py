@@ -6,12 +6,14 @@ first, and ``/clock`` from the bag (``--clock``) so that nodes started with
 ``use_sim_time:=true`` run on the bag's time. ``--topics`` plays a subset; ``/clock`` is
 not filtered by it (use ``--clock off``). ``--loop`` plays the bag again and again until
 SIGINT/SIGTERM. Before the first message the replay waits for discovery (every topic
-subscribed, at most ``--delay``) or, with ``--wait-for-subscribers N``, for N subscriptions
-per topic. With N given, the first message of each reliable topic also waits (within what
-is left of ``--wait-timeout``) until those subscribers acknowledged it: they may match the
+subscribed, at most ``--delay``, saying so) or, with ``--wait-for-subscribers N``, for N
+subscriptions per topic. With N given, the first message of each reliable topic also waits
+(within what is left of ``--wait-timeout``) until those subscribers acknowledged it: they may match the
 replay later than it matched them. At the end it waits (``--ack-timeout``) until reliable
 subscribers acknowledged everything, so that the last messages are not lost when the
-process leaves.
+process leaves. A topic nobody subscribed to is named in a warning (and in ``--json``'s
+``unsubscribed_topics``). ``--ros-args -r from:=to`` publishes a recorded topic under another
+name (``topics`` in ``--json``: recorded -> published).
 
 Exit status: 0 played (or stopped by a signal); 2 unusable input — missing file, not a
 ROS 2 (profile ``ros2``) MCAP, a topic or message type that cannot be replayed, or a
@@ -32,6 +34,7 @@ from typing import Any
 from psmeid_ros.bag.playback import BagPlayback
 from psmeid_ros.errors import BagError, ParameterError
 from psmeid_ros.interfaces.topics import CLOCK
+from psmeid_ros.tools.common import add_domain_argument
 
 __all__ = ["DEFAULT_ACK_TIMEOUT_S", "DEFAULT_DELAY_S", "add_arguments", "run"]
 
@@ -55,9 +58,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--topics", nargs="+", default=None, metavar="TOPIC", help="play only these topics"
     )
     parser.add_argument("--loop", action="store_true", help="play again until SIGINT/SIGTERM")
-    parser.add_argument(
-        "--domain-id", type=int, default=None, help="ROS_DOMAIN_ID (default: inherit)"
-    )
+    add_domain_argument(parser)
     parser.add_argument(
         "--clock",
         choices=("auto", "recorded", "log", "off"),
@@ -98,8 +99,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def _check(args: argparse.Namespace) -> None:
     if not 0 < args.rate <= 1e6:
         raise ParameterError("--rate", args.rate, "a number in (0, 1e6]")
-    if args.domain_id is not None and not 0 <= args.domain_id <= 232:
-        raise ParameterError("--domain-id", args.domain_id, "an integer in [0, 232]")
     if not 0 <= args.wait_for_subscribers <= 1000:
         raise ParameterError(
             "--wait-for-subscribers", args.wait_for_subscribers, "an integer in [0, 1000]"
@@ -142,6 +141,16 @@ def open_playback(args: argparse.Namespace) -> tuple[BagPlayback, str]:
 
 def run(args: argparse.Namespace) -> int:
     _check(args)
+    if args.domain_id == "auto":
+        from psmeid_ros.ros.launch import private_domain
+
+        with private_domain() as domain:
+            print(f"psmeid: replaying on ROS_DOMAIN_ID {domain} (reserved)", file=sys.stderr)
+            return _run(args, domain)
+    return _run(args, None if args.domain_id == "env" else int(args.domain_id))
+
+
+def _run(args: argparse.Namespace, domain_id: int | None) -> int:
     pb, clock = open_playback(args)  # BagError before ROS starts: missing, profile, topics
     if pb.note:
         print(f"psmeid: warning: {pb.note}", file=sys.stderr)
@@ -162,10 +171,16 @@ def run(args: argparse.Namespace) -> int:
         rclpy.init(
             args=[],
             context=context,
-            domain_id=args.domain_id,
+            domain_id=domain_id,
             signal_handler_options=SignalHandlerOptions.NO,
         )
-        replayer = Replayer(pb, context=context, rate=args.rate, clock=clock)
+        ros = getattr(args, "ros_args", None)
+        remaps = ros.node_args() if ros is not None else []
+        if ros is not None and ros.params:
+            raise ParameterError(
+                "--ros-args -p", next(iter(ros.params)), "-r rules only (replay has no parameters)"
+            )
+        replayer = Replayer(pb, context=context, rate=args.rate, clock=clock, remaps=remaps)
         for topic, (bag_hash, here) in replayer.stats.type_hash_mismatch.items():
             print(
                 f"psmeid: warning: topic '{topic}': the bag's type hash {bag_hash} differs "
@@ -194,8 +209,15 @@ def run(args: argparse.Namespace) -> int:
         else:
             # give discovery a chance: until every topic has a subscriber, at most --delay
             delay = DEFAULT_DELAY_S if args.delay is None else args.delay
-            if delay > 0 and not stop:
+            if delay > 0 and not stop and replayer.missing_subscribers(1):
+                names = ", ".join(replayer.resolved[t] for t in replayer.missing_subscribers(1))
+                print(
+                    f"psmeid: waiting up to {delay:g} s (--delay) for subscribers of {names}",
+                    file=sys.stderr,
+                    flush=True,
+                )
                 replayer.wait_for_subscribers(1, delay, lambda: bool(stop))
+        before_play = set(replayer.missing_subscribers(1))
         damage: str | None = None
         while not stop:
             before = replayer.stats.total
@@ -207,7 +229,17 @@ def run(args: argparse.Namespace) -> int:
         if ack > 0:
             replayer.finish(ack)
         stats = replayer.stats
+        # nobody there when the replay began and nobody at its end: said, not hidden
+        nobody = [replayer.resolved[t] for t in replayer.missing_subscribers(1) if t in before_play]
         result = _result(args, pb, clock, stats, damage, stop.signum)
+        result["topics"] = dict(replayer.resolved)
+        result["unsubscribed_topics"] = nobody
+        if nobody:
+            print(
+                f"psmeid: warning: nobody subscribed to {', '.join(nobody)}: "
+                "what was published there reached no one",
+                file=sys.stderr,
+            )
         if args.json:
             print(json.dumps(result, indent=2))
         else:
@@ -251,7 +283,8 @@ def _result(
 
 
 def _text(r: dict[str, Any]) -> str:
-    per = ", ".join(f"{t} {n}" for t, n in r["published"].items()) or "nothing"
+    names = r.get("topics", {})
+    per = ", ".join(f"{names.get(t, t)} {n}" for t, n in r["published"].items()) or "nothing"
     loops = f", {r['loops']} loops" if r["loops"] != 1 else ""
     line = (
         f"replayed {r['bag']} at rate {r['rate']:g} (clock: {r['clock']}): "

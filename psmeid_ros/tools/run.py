@@ -22,6 +22,7 @@ from psmeid_ros.analysis.summary import format_table, summarize
 from psmeid_ros.bag.reader import BagRun, read_run, verify_crcs
 from psmeid_ros.config import LOGGER_NODE, PLANT_NODE, load_plant_params
 from psmeid_ros.errors import PsmeidError
+from psmeid_ros.interfaces.rosargs import RosArgs
 from psmeid_ros.model.params import DAMPER_TYPES, PlantParams
 from psmeid_ros.ros.launch import (
     DISCOVERY_RANGES,
@@ -33,24 +34,12 @@ from psmeid_ros.ros.launch import (
     route_overrides,
 )
 from psmeid_ros.ros.settings import MODES
-from psmeid_ros.tools.common import DEFAULT_PARAMS, add_param_arguments
+from psmeid_ros.tools.common import DEFAULT_PARAMS, add_domain_argument, add_param_arguments
 
 __all__ = ["RunRecord", "add_arguments", "add_suite_arguments", "execute", "report", "run"]
 
 EXIT_FAULT = 3
 EXIT_INTERRUPTED = 130
-
-
-def _domain_id(text: str) -> int | str:
-    if text in ("auto", "env"):
-        return text
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"'{text}' is not a number, 'auto' or 'env'") from None
-    if not 0 <= value <= 232:
-        raise argparse.ArgumentTypeError(f"{value} is outside [0, 232]")
-    return value
 
 
 def add_suite_arguments(parser: argparse.ArgumentParser, *, default_domain: str = "env") -> None:
@@ -72,14 +61,7 @@ def add_suite_arguments(parser: argparse.ArgumentParser, *, default_domain: str 
         help="ROS_AUTOMATIC_DISCOVERY_RANGE for the nodes (default localhost; 'subnet' opens "
         "the run to other hosts, 'system' keeps the environment's)",
     )
-    parser.add_argument(
-        "--domain-id",
-        type=_domain_id,
-        default=default_domain,
-        metavar="ID|auto|env",
-        help="ROS_DOMAIN_ID of the run: a number, 'auto' (a free one, reserved for the run) "
-        f"or 'env' (the environment's) (default: {default_domain})",
-    )
+    add_domain_argument(parser, default=default_domain)
     parser.add_argument("--timeout", type=float, default=600.0, help="wall-time bound of a run, s")
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
     parser.add_argument("--verbose", action="store_true", help="print the nodes' logs")
@@ -127,6 +109,12 @@ def plan_from_args(
 ) -> tuple[PlantParams, LaunchPlan]:
     """Validate everything the user gave and plan the nodes' arguments."""
     physics_raw, nodes = route_overrides(args.overrides)
+    ros = getattr(args, "ros_args", None) or RosArgs()
+    # --ros-args -p k:=v beside --set k=v: the same routing and checks
+    ros_physics, ros_nodes = route_overrides(ros.params)
+    physics_raw.update(ros_physics)
+    for node, values in ros_nodes.items():
+        nodes[node].update(values)
     if damper is not None:
         physics_raw["damper"] = damper
     if args.mode is not None:
@@ -138,7 +126,7 @@ def plan_from_args(
     path = Path(args.params) if args.params is not None else None
     if path is None and DEFAULT_PARAMS.is_file():
         path = DEFAULT_PARAMS
-    params = load_plant_params(path, physics_raw)
+    params = load_plant_params(path, physics_raw, namespace=ros.namespace)
     canonical = params.as_mapping()
     physics = {k: canonical.get(k, v) for k, v in physics_raw.items()}
     plan = LaunchPlan(
@@ -151,6 +139,8 @@ def plan_from_args(
         domain_id=args.domain_id if isinstance(args.domain_id, int) else None,
         timeout_s=args.timeout,
         log_level="warn" if args.in_process and not args.verbose else None,
+        remaps=ros.node_args(),
+        namespace=ros.namespace,
     )
     plan.validate()
     return params, plan
