@@ -8,8 +8,8 @@ not filtered by it (use ``--clock off``). ``--loop`` plays the bag again and aga
 SIGINT/SIGTERM. Before the first message the replay waits for discovery (every topic
 subscribed, at most ``--delay``, saying so) or, with ``--wait-for-subscribers N``, for N
 subscriptions per topic. With N given, the first message of each reliable topic also waits
-(within what is left of ``--wait-timeout``) until those subscribers acknowledged it: they may match the
-replay later than it matched them. At the end it waits (``--ack-timeout``) until reliable
+(within what is left of ``--wait-timeout``) until those subscribers acknowledged it: they
+may match the replay later than it matched them. At the end it waits (``--ack-timeout``) until reliable
 subscribers acknowledged everything, so that the last messages are not lost when the
 process leaves. A topic nobody subscribed to is named in a warning (and in ``--json``'s
 ``unsubscribed_topics``). ``--ros-args -r from:=to`` publishes a recorded topic under another
