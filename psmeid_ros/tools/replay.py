@@ -9,11 +9,11 @@ SIGINT/SIGTERM. Before the first message the replay waits for discovery (every t
 subscribed, at most ``--delay``, saying so) or, with ``--wait-for-subscribers N``, for N
 subscriptions per topic. With N given, the first message of each reliable topic also waits
 (within what is left of ``--wait-timeout``) until those subscribers acknowledged it: they
-may match the replay later than it matched them. At the end it waits (``--ack-timeout``) until reliable
-subscribers acknowledged everything, so that the last messages are not lost when the
-process leaves. A topic nobody subscribed to is named in a warning (and in ``--json``'s
-``unsubscribed_topics``). ``--ros-args -r from:=to`` publishes a recorded topic under another
-name (``topics`` in ``--json``: recorded -> published).
+may match the replay later than it matched them. At the end it waits (``--ack-timeout``)
+until reliable subscribers acknowledged everything, so that the last messages are not lost
+when the process leaves. A topic nobody subscribed to is named in a warning (and in
+``--json``'s ``unsubscribed_topics``). ``--ros-args -r from:=to`` publishes a recorded topic
+under another name (``topics`` in ``--json``: recorded -> published).
 
 Exit status: 0 played (or stopped by a signal); 2 unusable input — missing file, not a
 ROS 2 (profile ``ros2``) MCAP, a topic or message type that cannot be replayed, or a
