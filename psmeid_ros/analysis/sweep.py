@@ -176,16 +176,7 @@ class RunSeries:
     def from_result(cls, result: SimResult) -> RunSeries:
         """Drop the state history of a :class:`SimResult`."""
         return cls(
-            t=result.t,
-            tip_displacement=result.tip_displacement,
-            tip_velocity=result.tip_velocity,
-            tip_acceleration=result.tip_acceleration,
-            wave_force=result.wave_force,
-            damper_force=result.damper_force,
-            spring_force=result.spring_force,
-            damper_velocity=result.damper_velocity,
-            switch_released=result.switch_released,
-            local_error=result.local_error,
+            **{name: getattr(result, name) for name in result.SERIES},
             release_time=result.release_time,
         )
 

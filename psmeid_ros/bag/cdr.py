@@ -4,7 +4,8 @@ The nodes' per-sample hot path uses these instead of rclpy message objects: the 
 publishes ``PlantSample`` and ``/clock`` as serialized bytes, the trigger reads samples
 and publishes ``TriggerStatus`` as bytes, the logger reads stamps and indices without
 decoding. The bytes are plain little-endian CDR (encapsulation ``00 01 00 00``), what
-rclpy and rosbags produce for the same values (tests compare all three).
+rclpy and rosbags produce for the same values (tests compare all three). The layouts are
+derived from the field tables of :mod:`psmeid_ros.interfaces.messages`.
 
 Every suite message starts with a ``builtin_interfaces/Time`` (``std_msgs/Header.stamp``,
 or ``rosgraph_msgs/Clock.clock``): after the 4-byte encapsulation header come ``int32 sec``
@@ -30,6 +31,11 @@ from __future__ import annotations
 import struct
 
 from psmeid_ros.errors import BagError
+from psmeid_ros.interfaces.messages import (
+    PLANT_SAMPLE_FIELDS,
+    TRIGGER_STATUS_FIELDS,
+    cdr_body_format,
+)
 
 __all__ = [
     "header_u64",
@@ -46,12 +52,14 @@ __all__ = [
 _ENCAP_LE = b"\x00\x01\x00\x00"
 _LE = struct.Struct("<iI")
 _BE = struct.Struct(">iI")
-_PLANT = struct.Struct("<4siIIx3xQ7d?7xdB")
-_STATUS = struct.Struct("<4siIIx3xQB7xdIII4xQ")
+#: after the encapsulation: stamp (sec, nanosec), frame_id length 1, '\0' + 3 pad
+_HEAD = "<4siIIx3x"
+_PLANT = struct.Struct(_HEAD + cdr_body_format(PLANT_SAMPLE_FIELDS))
+_STATUS = struct.Struct(_HEAD + cdr_body_format(TRIGGER_STATUS_FIELDS))
 _CLOCK = struct.Struct("<4siI")
 _NS = 1_000_000_000
 #: PlantSample after its header: uint64, 7 float64, bool, (pad), float64, uint8.
-_PLANT_BODY = {"<": struct.Struct("<Q7d?7xdB"), ">": struct.Struct(">Q7d?7xdB")}
+_PLANT_BODY = {e: struct.Struct(e + cdr_body_format(PLANT_SAMPLE_FIELDS)) for e in "<>"}
 
 assert _PLANT.size == 101 and _STATUS.size == 68 and _CLOCK.size == 12
 

@@ -29,8 +29,8 @@ from numpy.typing import NDArray
 
 from psmeid_ros.bag.layout import custom_data, find_mcap, locate_bag
 from psmeid_ros.errors import BagError
+from psmeid_ros.interfaces.messages import FLOAT_FIELDS
 from psmeid_ros.interfaces.topics import CLOCK, RELEASE, SAMPLE, STATUS
-from psmeid_ros.model.stepper import FLOAT_FIELDS
 
 __all__ = ["BagRun", "ReleaseRecord", "StatusSeries", "find_mcap", "read_run", "verify_crcs"]
 

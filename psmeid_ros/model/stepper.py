@@ -36,6 +36,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from psmeid_ros.interfaces.messages import FLOAT_FIELDS, OUTPUT_FIELDS, OUTPUT_NAMES
 from psmeid_ros.model.dp5 import N_STAGES, dp5_step
 from psmeid_ros.model.dp5 import A as DP_A
 from psmeid_ros.model.dp5 import B as DP_B
@@ -49,20 +50,8 @@ FloatArray = NDArray[np.float64]
 #: A stage gap closer to 0 than this (m) is ambiguous: the fast path is not used.
 GAP_MARGIN = 1e-12
 
-#: Names and units of the per-sample outputs, in order.
-OUTPUT_FIELDS: tuple[tuple[str, str], ...] = (
-    ("tip_displacement", "m"),
-    ("tip_velocity", "m/s"),
-    ("tip_acceleration", "m/s^2"),
-    ("wave_force", "N"),
-    ("damper_force", "N"),
-    ("spring_force", "N"),
-    ("damper_velocity", "m/s"),
-)
-#: The output names alone, in order.
-OUTPUT_NAMES: tuple[str, ...] = tuple(name for name, _ in OUTPUT_FIELDS)
-#: Every float series of a sample, in order: the outputs, then the local-error estimate (m).
-FLOAT_FIELDS: tuple[str, ...] = (*OUTPUT_NAMES, "local_error")
+#: OUTPUT_FIELDS (name, unit), OUTPUT_NAMES and FLOAT_FIELDS: the sample record's table
+#: (:mod:`psmeid_ros.interfaces.messages`), re-exported here.
 
 #: Contact configurations (wave in contact, damper in contact), in map order.
 CONFIGS: tuple[tuple[bool, bool], ...] = (

@@ -37,6 +37,7 @@ from psmeid_ros.interfaces.spec import coerce
 __all__ = [
     "ACTION_NONE",
     "ACTION_RELEASE",
+    "CORE_KEYS",
     "DETECTOR_SIGNALS",
     "FAULT_CLOCK_BACKWARDS",
     "FAULT_MISSING",
@@ -71,8 +72,9 @@ ACTION_RELEASE = 1
 #: ``release_free_until`` once no release can come any more (2**64 - 1, the uint64 max).
 NEVER = 2**64 - 1
 
-#: TriggerParams' fields, checked against the trigger node's parameter table.
-_CORE_KEYS = (
+#: TriggerParams' fields (the trigger node's keys the core owns), checked against the
+#: trigger node's parameter table.
+CORE_KEYS = (
     "detector_signal",
     "threshold",
     "debounce",
@@ -117,7 +119,7 @@ class TriggerParams:
     def __post_init__(self) -> None:
         # the trigger node's table (psmeid_ros.interfaces.nodes): one validation everywhere
         table = NODE_PARAMS[TRIGGER_NODE]
-        for key in _CORE_KEYS:
+        for key in CORE_KEYS:
             value = getattr(self, key)
             checked = coerce(key, value, table[key].spec, None)
             if key == "delay_samples" and checked < 0:
@@ -134,7 +136,7 @@ class TriggerParams:
             ParameterError: a bad value (the node table's one-line message).
         """
         table = NODE_PARAMS[TRIGGER_NODE]
-        kw = {k: coerce(k, values[k], table[k].spec, None) for k in _CORE_KEYS if k in values}
+        kw = {k: coerce(k, values[k], table[k].spec, None) for k in CORE_KEYS if k in values}
         if kw.get("delay_samples", -1) == -1:
             kw["delay_samples"] = default_delay
         return cls(**kw)
