@@ -137,3 +137,43 @@ def test_twoslam_has_separate_contacts_and_one_release(runs: dict[str, BagRun]) 
     # the trigger released once, during the first slam, and never again
     (rel,) = run.releases
     assert starts[0] <= rel.answers_sample <= ends[0] < starts[1]
+
+
+def test_replay_doc_states_the_clock_messages_each_bag_kept(runs: dict[str, BagRun]) -> None:
+    # /clock goes with every 10th sample and the last (clock_every = 10), best effort
+    from pathlib import Path
+
+    doc = (Path(__file__).resolve().parents[2] / "docs" / "replay.md").read_text()
+    stated = doc[doc.index("<!-- clock-kept -->") + 19 : doc.index("<!-- /clock-kept -->")]
+    parts = []
+    for name in REFERENCE:
+        run = runs[name]
+        published = (run.n_samples - 1) // 10 + 1
+        assert run.topic_counts["/clock"] <= published
+        parts.append(f"{name} {run.topic_counts['/clock']} of {published}")
+    assert " ".join(stated.split()) == ", ".join(parts)
+
+
+def test_docs_ros_reading_example_prints_what_it_says(monkeypatch: pytest.MonkeyPatch) -> None:
+    # docs/ros.md's snippet: every line ending in '# <value>' evaluates to that value
+    import ast
+    from pathlib import Path
+
+    repo = Path(__file__).resolve().parents[2]
+    doc = (repo / "docs" / "ros.md").read_text()
+    start = doc.index("```python\nfrom psmeid_ros.bag import read_run, verify_crcs")
+    code = doc[start + 10 : doc.index("```", start + 10)]
+    monkeypatch.chdir(repo)
+    scope: dict[str, object] = {}
+    checked = 0
+    for line in code.splitlines():
+        expr, _, comment = line.partition("#")
+        value = eval(expr, scope) if not expr.startswith(("from", "run =")) else None  # noqa: S307
+        if expr.startswith(("from", "run =")):
+            exec(expr, scope)  # noqa: S102
+        words = comment.split()
+        if words and not words[0].startswith("or"):
+            want = ast.literal_eval(comment.split("  ")[0].strip())
+            assert value == want, line
+            checked += 1
+    assert checked == 3

@@ -157,3 +157,18 @@ def test_table_output(capsys: pytest.CaptureFixture[str]) -> None:
     out = capsys.readouterr().out
     assert "matches recording  yes" in out and out.rstrip().endswith("overall: PASS")
     assert out.count("PASS") == len(SLAM_EXPECT) + 1
+
+
+def test_readme_shows_what_the_command_prints(
+    capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from pathlib import Path
+
+    repo = Path(__file__).resolve().parents[2]
+    monkeypatch.chdir(repo)  # the README runs it from the checkout: 'bag: bags/psmeid'
+    assert main(["trigger-test", "bags/psmeid"]) == 0
+    out = capsys.readouterr().out
+    readme = (repo / "README.md").read_text()
+    start = readme.index("`psmeid trigger-test bags/psmeid` (real output")
+    block = readme[readme.index("```text\n", start) + 8 :]
+    assert block[: block.index("```")] == out

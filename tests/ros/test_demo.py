@@ -9,6 +9,32 @@ from psmeid_ros.bag import read_run
 from tests.ros.conftest import PARAMS, psmeid
 
 
+def _normal(text: str) -> list[str]:
+    """Demo output without what varies run to run: wall times, output paths, progress."""
+    import re
+
+    out = []
+    for line in text.splitlines():
+        if line.startswith(("running ", "$ ")):
+            continue
+        line = re.sub(r"wall \d+\.\d+ s", "wall <s>", line)
+        line = re.sub(r"\[[^\]]*/bags/(\w+)\]", r"[<out>/bags/\1]", line)
+        line = re.sub(r"wrote \S*/summary\.json, \S*/response\.png", "wrote <out>/...", line)
+        out.append(line.rstrip())
+    while out and not out[0]:
+        out.pop(0)
+    while out and not out[-1]:
+        out.pop()
+    return out
+
+
+def _block(doc: str, after: str) -> str:
+    start = doc.index(after)
+    fence = doc.index("```", start)
+    body = doc[doc.index("\n", fence) + 1 :]
+    return body[: body.index("```")]
+
+
 def test_demo_compares_three_recorded_runs(ros_env: dict[str, str], tmp_path: Path) -> None:
     out = tmp_path / "demo"
     proc = psmeid(["demo", "--params", str(PARAMS), "--out", str(out), "--in-process"], ros_env)
@@ -28,3 +54,11 @@ def test_demo_compares_three_recorded_runs(ros_env: dict[str, str], tmp_path: Pa
     assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 20_000
     table = proc.stdout.splitlines()
     assert any(line.split()[:1] == ["psmeid"] for line in table)
+    # README and docs/ros.md show this output (wall times and paths aside)
+    printed = _normal(proc.stdout)
+    repo = Path(__file__).resolve().parents[2]
+    readme = _normal(_block((repo / "README.md").read_text(), "`make demo` (real output"))
+    assert readme == printed
+    ros = _normal(_block((repo / "docs" / "ros.md").read_text(), "`psmeid demo` runs each damper"))
+    i = printed.index(ros[0])
+    assert printed[i : i + len(ros)] == ros
