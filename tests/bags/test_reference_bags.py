@@ -168,9 +168,9 @@ def test_docs_ros_reading_example_prints_what_it_says(monkeypatch: pytest.Monkey
     checked = 0
     for line in code.splitlines():
         expr, _, comment = line.partition("#")
-        value = eval(expr, scope) if not expr.startswith(("from", "run =")) else None  # noqa: S307
+        value = eval(expr, scope) if not expr.startswith(("from", "run =")) else None
         if expr.startswith(("from", "run =")):
-            exec(expr, scope)  # noqa: S102
+            exec(expr, scope)
         words = comment.split()
         if words and not words[0].startswith("or"):
             want = ast.literal_eval(comment.split("  ")[0].strip())
