@@ -52,6 +52,31 @@ def ros_env(tmp_path: Path) -> Iterator[dict[str, str]]:
         yield env
 
 
+@contextmanager
+def probe_node(env: dict[str, str], name: str) -> Iterator[tuple[object, object]]:
+    """(an in-test rclpy node on the test's domain, its executor), torn down after."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
+
+    ctx = Context()
+    rclpy.init(
+        context=ctx,
+        domain_id=int(env["ROS_DOMAIN_ID"]),
+        signal_handler_options=SignalHandlerOptions.NO,
+    )
+    node = rclpy.create_node(name, context=ctx, enable_rosout=False)
+    executor = SingleThreadedExecutor(context=ctx)
+    executor.add_node(node)
+    try:
+        yield node, executor
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)
+
+
 class Node:
     """One node process with its output in files."""
 

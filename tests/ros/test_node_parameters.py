@@ -18,7 +18,7 @@ import pytest
 
 from psmeid_ros.interfaces.nodes import LOGGER_NODE, NODE_PARAMS, PLANT_NODE, TRIGGER_NODE
 from psmeid_ros.model.params import PARAMETER_SPECS
-from tests.ros.conftest import PARAMS, Node, wait_until
+from tests.ros.conftest import PARAMS, Node, probe_node, wait_until
 
 BASE = ["--params-file", str(PARAMS)]
 SHORT = {"plant": PLANT_NODE, "trigger": TRIGGER_NODE, "logger": LOGGER_NODE}
@@ -41,27 +41,9 @@ BAD_VALUE = {
 
 @pytest.fixture
 def client(ros_env: dict[str, str]) -> Iterator[Any]:
-    import rclpy
-    from rclpy.context import Context
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.signals import SignalHandlerOptions
-
-    ctx = Context()
-    rclpy.init(
-        context=ctx,
-        domain_id=int(ros_env["ROS_DOMAIN_ID"]),
-        signal_handler_options=SignalHandlerOptions.NO,
-    )
-    node = rclpy.create_node("param_probe", context=ctx, enable_rosout=False)
-    executor = SingleThreadedExecutor(context=ctx)
-    executor.add_node(node)
-    node.probe_executor = executor
-    try:
+    with probe_node(ros_env, "param_probe") as (node, executor):
+        node.probe_executor = executor  # type: ignore[attr-defined]
         yield node
-    finally:
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.shutdown(context=ctx)
 
 
 def _call(node: Any, future: Any) -> Any:

@@ -17,7 +17,7 @@ from pathlib import Path
 import yaml
 
 from psmeid_ros.bag import read_run
-from tests.ros.conftest import PARAMS, psmeid
+from tests.ros.conftest import PARAMS, probe_node, psmeid
 
 HULL = "/hull/sample"
 SAMPLES = 201  # t_end 2 ms at 100 kHz, k = 0..200
@@ -57,46 +57,27 @@ def test_record_under_a_remap_replay_and_trigger_test(
     assert json.loads(proc.stdout)["matches_recording"] is True
 
     # replay under another remap: the samples arrive on the name asked for
-    import rclpy
     from psmeid_msgs.msg import PlantSample
-    from rclpy.context import Context
-    from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import QoSProfile, ReliabilityPolicy
-    from rclpy.signals import SignalHandlerOptions
 
-    ctx = Context()
-    rclpy.init(
-        context=ctx,
-        domain_id=int(ros_env["ROS_DOMAIN_ID"]),
-        signal_handler_options=SignalHandlerOptions.NO,
-    )
-    node = rclpy.create_node("remap_probe", context=ctx, enable_rosout=False)
     got: list[int] = []
     qos = QoSProfile(depth=4096, reliability=ReliabilityPolicy.RELIABLE)
-    node.create_subscription(PlantSample, "/boat/sample", lambda m: got.append(m.sample_index), qos)
-    ex = SingleThreadedExecutor(context=ctx)
-    ex.add_node(node)
-    try:
+    with probe_node(ros_env, "remap_probe") as (node, ex):
+        node.create_subscription(  # type: ignore[attr-defined]
+            PlantSample, "/boat/sample", lambda m: got.append(m.sample_index), qos
+        )
         cmd = [sys.executable, "-m", "psmeid_ros.cli", "replay", str(bag), "--topics", HULL]
         cmd += ["--clock", "off", "--wait-for-subscribers", "1", "--rate", "0.5", "--json"]
         cmd += ["--ros-args", "-r", f"{HULL}:=/boat/sample"]
         play = subprocess.Popen(
-            cmd,
-            env=ros_env,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
+            cmd, env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
         )
         deadline = time.monotonic() + 90
         while play.poll() is None and time.monotonic() < deadline:
-            ex.spin_once(timeout_sec=0.05)
+            ex.spin_once(timeout_sec=0.05)  # type: ignore[attr-defined]
         out, err = play.communicate(timeout=10)
         for _ in range(40):  # what is still in flight
-            ex.spin_once(timeout_sec=0.05)
-    finally:
-        ex.shutdown()
-        node.destroy_node()
-        rclpy.shutdown(context=ctx)
+            ex.spin_once(timeout_sec=0.05)  # type: ignore[attr-defined]
     assert play.returncode == 0, err
     result = json.loads(out)
     assert result["topics"] == {HULL: "/boat/sample"}
