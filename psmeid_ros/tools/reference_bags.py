@@ -13,7 +13,7 @@ import sys
 from pathlib import Path
 
 from psmeid_ros.errors import PsmeidError
-from psmeid_ros.tools.common import ensure_out_dir
+from psmeid_ros.tools.common import add_domain_argument, ensure_out_dir
 
 __all__ = ["CASES", "add_arguments", "run"]
 
@@ -37,6 +37,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", default="bags", help="directory of the reference bags")
     parser.add_argument("--only", nargs="+", choices=tuple(CASES), help="record only these")
     parser.add_argument("--params", default=None, help="parameter file (default: paper.yaml)")
+    add_domain_argument(parser)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -48,6 +49,7 @@ def run(args: argparse.Namespace) -> int:
         cmd = [sys.executable, "-m", "psmeid_ros.cli", "run", "--out", str(bag), "--overwrite"]
         if args.params:
             cmd += ["--params", args.params]
+        cmd += ["--domain-id", str(args.domain_id)]
         for item in overrides:
             cmd += ["--set", item]
         proc = subprocess.run(cmd, capture_output=True, text=True, check=False)

@@ -36,7 +36,7 @@ def test_domain_id_is_one_option_in_every_verb_that_takes_it() -> None:
     taking = {
         n for n, p in verbs.items() if any("--domain-id" in a.option_strings for a in p._actions)
     }
-    assert {"run", "demo", "replay"} <= taking
+    assert {"run", "demo", "replay", "reference-bags"} <= taking
     for verb in sorted(taking):
         action = next(a for a in verbs[verb]._actions if "--domain-id" in a.option_strings)
         assert action.metavar == "ID|auto|env", verb
