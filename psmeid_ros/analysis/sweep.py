@@ -41,6 +41,7 @@ from numpy.typing import NDArray
 
 from psmeid_ros.analysis.peaks import measure_run, window_mask
 from psmeid_ros.errors import ParameterError, PsmeidError
+from psmeid_ros.interfaces.messages import SampleSeries
 from psmeid_ros.model.beam import BeamModes, modal_reduction
 from psmeid_ros.model.params import DAMPER_TYPES, PARAMETER_SPECS, PlantParams
 from psmeid_ros.model.simulate import SimResult, simulate, slam_free
@@ -153,23 +154,14 @@ class RunSpec:
     check_stability: bool = False
 
 
-@dataclass(frozen=True)
-class RunSeries:
-    """The sampled signals of one run (SI, the fields of :class:`SimResult` minus the state).
+@dataclass
+class RunSeries(SampleSeries):
+    """The sampled signals of one run (SI: the sample series of :class:`SimResult` without
+    the state history) and its release instant ``release_time``, s (None: never).
 
     Satisfies :class:`psmeid_ros.analysis.peaks.Series`.
     """
 
-    t: FloatArray
-    tip_displacement: FloatArray
-    tip_velocity: FloatArray
-    tip_acceleration: FloatArray
-    wave_force: FloatArray
-    damper_force: FloatArray
-    spring_force: FloatArray
-    damper_velocity: FloatArray
-    switch_released: NDArray[np.bool_]
-    local_error: FloatArray
     release_time: float | None
 
     @classmethod

@@ -29,7 +29,7 @@ from numpy.typing import NDArray
 
 from psmeid_ros.bag.layout import custom_data, find_mcap, locate_bag
 from psmeid_ros.errors import BagError
-from psmeid_ros.interfaces.messages import FLOAT_FIELDS
+from psmeid_ros.interfaces.messages import FLOAT_FIELDS, SampleSeries
 from psmeid_ros.interfaces.topics import CLOCK, RELEASE, SAMPLE, STATUS
 
 __all__ = ["BagRun", "ReleaseRecord", "StatusSeries", "find_mcap", "read_run", "verify_crcs"]
@@ -76,17 +76,15 @@ class StatusSeries:
 
 
 @dataclass
-class BagRun:
-    """The plant samples of one recorded run, sorted by sample index (SI units).
+class BagRun(SampleSeries):
+    """The plant samples of one recorded run, sorted by sample index (SI units): the sample
+    series of :class:`~psmeid_ros.interfaces.messages.SampleSeries` (``t`` from the header
+    stamps; ``switch_released`` as published), and:
 
     Attributes:
         path: the ``.mcap`` file read.
-        t: sample times from the header stamps, s.
-        stamp_ns: the same stamps, integer ns.
+        stamp_ns: the stamps, integer ns.
         sample_index: k of each sample.
-        tip_displacement, tip_velocity, tip_acceleration, wave_force, damper_force,
-            spring_force, damper_velocity, local_error: as in ``SimResult``.
-        switch_released: the switch state published with each sample.
         plant_state: PlantSample.STATE_* of each sample.
         releases: the release commands recorded.
         status: the trigger status messages recorded.
@@ -98,18 +96,8 @@ class BagRun:
     """
 
     path: Path
-    t: FloatArray
     stamp_ns: NDArray[np.int64]
     sample_index: NDArray[np.int64]
-    tip_displacement: FloatArray
-    tip_velocity: FloatArray
-    tip_acceleration: FloatArray
-    wave_force: FloatArray
-    damper_force: FloatArray
-    spring_force: FloatArray
-    damper_velocity: FloatArray
-    local_error: FloatArray
-    switch_released: NDArray[np.bool_]
     plant_state: NDArray[np.uint8]
     releases: list[ReleaseRecord] = field(default_factory=list)
     status: StatusSeries | None = None

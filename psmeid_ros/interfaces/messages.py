@@ -12,6 +12,10 @@ keeps the tables equal to ``msg_defs/psmeid_msgs/msg/*.msg`` and to the record t
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+from numpy.typing import NDArray
 
 __all__ = [
     "FLOAT_FIELDS",
@@ -20,6 +24,7 @@ __all__ = [
     "PLANT_SAMPLE_FIELDS",
     "TRIGGER_STATUS_FIELDS",
     "Field",
+    "SampleSeries",
     "cdr_body_format",
     "struct_of_arrays",
 ]
@@ -116,3 +121,39 @@ def struct_of_arrays(fields: tuple[Field, ...]) -> str:
     return "\n".join(
         f"{f.msg_type}[] {f.name}" + (f"  # {f.unit}" if f.unit else "") for f in fields
     )
+
+
+@dataclass
+class SampleSeries:
+    """A run's samples as arrays over sample k (SI; forces as contact compressions): the
+    sample record's fields, the base of ``SimResult`` (offline), ``RunSeries`` (sweeps) and
+    ``BagRun`` (recorded), so that the analysis takes any of them.
+
+    Attributes:
+        t: sample times, s.
+        tip_displacement, tip_velocity, tip_acceleration: hull at x = L, +up (m, m/s, m/s^2).
+        wave_force: wave contact compression on the hull, N (-f_w of Eq. 5).
+        damper_force: damper contact compression on the hull, N (-f_d of Eq. 6).
+        spring_force: f_ps of Eq. 8, N.
+        damper_velocity: velocity of m_d, m/s.
+        switch_released: the switch state with each sample.
+        local_error: DP5 embedded error estimate, m (max over the sample's steps).
+    """
+
+    t: NDArray[np.float64]
+    tip_displacement: NDArray[np.float64]
+    tip_velocity: NDArray[np.float64]
+    tip_acceleration: NDArray[np.float64]
+    wave_force: NDArray[np.float64]
+    damper_force: NDArray[np.float64]
+    spring_force: NDArray[np.float64]
+    damper_velocity: NDArray[np.float64]
+    switch_released: NDArray[np.bool_]
+    local_error: NDArray[np.float64]
+
+    #: the series' names, in order
+    SERIES: ClassVar[tuple[str, ...]] = ("t", *OUTPUT_NAMES, "switch_released", "local_error")
+
+    def series(self) -> dict[str, NDArray[np.generic]]:
+        """The sampled signals by name (for npz/csv export)."""
+        return {name: getattr(self, name) for name in self.SERIES}

@@ -49,6 +49,7 @@ from psmeid_ros.model.simulate import (
 from psmeid_ros.model.stepper import (
     CONFIGS,
     GAP_MARGIN,
+    OUTPUT_NAMES,
     affine_maps,
     augmented_gap_rows,
     displacement_rows,
@@ -452,13 +453,7 @@ class _Chunk:
                 SimResult(
                     params=p,
                     t=t,
-                    tip_displacement=out[:, b, 0].copy(),
-                    tip_velocity=out[:, b, 1].copy(),
-                    tip_acceleration=out[:, b, 2].copy(),
-                    wave_force=out[:, b, 3].copy(),
-                    damper_force=out[:, b, 4].copy(),
-                    spring_force=out[:, b, 5].copy(),
-                    damper_velocity=out[:, b, 6].copy(),
+                    **{name: out[:, b, i].copy() for i, name in enumerate(OUTPUT_NAMES)},
                     switch_released=released,
                     local_error=err[:, b].copy(),
                     states=states[:, b].copy(),

@@ -12,12 +12,13 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from psmeid_ros.interfaces.messages import OUTPUT_NAMES, SampleSeries
 from psmeid_ros.model.beam import BeamModes, modal_reduction
 from psmeid_ros.model.params import PlantParams
 from psmeid_ros.model.plant import Plant
 from psmeid_ros.model.pulse import first_pulse
 from psmeid_ros.model.sensor import SensorModel
-from psmeid_ros.model.stepper import OUTPUT_NAMES, Stepper
+from psmeid_ros.model.stepper import Stepper
 
 __all__ = [
     "SimResult",
@@ -33,35 +34,19 @@ FloatArray = NDArray[np.float64]
 
 
 @dataclass
-class SimResult:
-    """Sampled time histories of one run (SI; forces as contact compressions).
+class SimResult(SampleSeries):
+    """Sampled time histories of one run: the sample series of
+    :class:`~psmeid_ros.interfaces.messages.SampleSeries` (``wave_force`` and
+    ``tip_acceleration`` with the sensor noise if configured; ``switch_released``: switch open
+    for the step leaving each sample), and:
 
     Attributes:
         params: the parameters used (F_w resolved).
-        t: sample times, s.
-        tip_displacement, tip_velocity, tip_acceleration: hull at x = L, +up.
-        wave_force: wave contact compression on the hull, N (-f_w of Eq. 5), plus the
-            sensor noise if configured (tip_acceleration likewise).
-        damper_force: damper contact compression on the hull, N (-f_d of Eq. 6).
-        spring_force: f_ps of Eq. 8, N.
-        damper_velocity: velocity of m_d, m/s.
-        switch_released: switch open for the step leaving each sample.
-        local_error: DP5 embedded error estimate, m (max over the sample's steps).
         states: full state vector at each sample.
         release_step: integration step at which the switch opened (None: never).
     """
 
     params: PlantParams
-    t: FloatArray
-    tip_displacement: FloatArray
-    tip_velocity: FloatArray
-    tip_acceleration: FloatArray
-    wave_force: FloatArray
-    damper_force: FloatArray
-    spring_force: FloatArray
-    damper_velocity: FloatArray
-    switch_released: NDArray[np.bool_]
-    local_error: FloatArray
     states: FloatArray
     release_step: int | None
 
@@ -69,12 +54,6 @@ class SimResult:
     def release_time(self) -> float | None:
         """Release instant, s (None: never released)."""
         return None if self.release_step is None else self.release_step * self.params.dt
-
-    SERIES = ("t", *OUTPUT_NAMES, "switch_released", "local_error")
-
-    def series(self) -> dict[str, NDArray[np.generic]]:
-        """The sampled signals by name (for npz/csv export)."""
-        return {name: getattr(self, name) for name in self.SERIES}
 
 
 def measurement_params(params: PlantParams) -> PlantParams:
@@ -181,13 +160,7 @@ def simulate(
     return SimResult(
         params=params,
         t=np.arange(n, dtype=np.float64) * params.sample_period,
-        tip_displacement=cols[:, 0],
-        tip_velocity=cols[:, 1],
-        tip_acceleration=cols[:, 2],
-        wave_force=cols[:, 3],
-        damper_force=cols[:, 4],
-        spring_force=cols[:, 5],
-        damper_velocity=cols[:, 6],
+        **{name: cols[:, i] for i, name in enumerate(OUTPUT_NAMES)},
         switch_released=released,
         local_error=err,
         states=states,

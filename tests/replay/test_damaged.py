@@ -176,7 +176,10 @@ def test_directory_without_metadata_works_everywhere(
     proc = psmeid(["replay", str(bag), "--delay", "0", "--clock", "off"], ros_env)
     assert proc.returncode == 0, proc.stderr
     assert proc.stderr.strip().splitlines() == [
-        f"psmeid: warning: bag '{bag}' has no metadata.yaml: reading psmeid_0.mcap"
+        f"psmeid: warning: bag '{bag}' has no metadata.yaml: reading psmeid_0.mcap",
+        # nobody listens in this test, and the replay says so
+        "psmeid: warning: nobody subscribed to /psmeid/plant/sample, /psmeid/trigger/status, "
+        "/psmeid/trigger/release: what was published there reached no one",
     ]
     assert main(["trigger-test", str(bag), "--json"]) == 0
     assert main(["compare", str(bag)]) == 0
