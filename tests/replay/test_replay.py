@@ -205,3 +205,18 @@ def test_first_message_waits_for_the_subscribers_acknowledgement(
         sub.kill()
         sub.wait()
         rclpy.shutdown(context=ctx)
+
+
+def test_replay_to_nobody_says_so(ros_env: dict[str, str]) -> None:
+    # once: "success" with no word, after waiting 3 s in silence
+    proc = psmeid(
+        ["replay", str(reference_bag("psmeid")), "--delay", "0.5", "--clock", "off", "--json"],
+        ros_env,
+    )
+    assert proc.returncode == 0, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert lines[0].startswith("psmeid: waiting up to 0.5 s (--delay) for subscribers of ")
+    assert lines[-1].startswith("psmeid: warning: nobody subscribed to ")
+    result = json.loads(proc.stdout)
+    assert sorted(result["unsubscribed_topics"]) == sorted([SAMPLE.name, STATUS.name, RELEASE.name])
+    assert result["topics"] == {t: t for t in (SAMPLE.name, STATUS.name, RELEASE.name)}
