@@ -48,7 +48,13 @@ def build_parser() -> argparse.ArgumentParser:
     verbs: dict[str, argparse.ArgumentParser] = {}
     for name, (module, help_text) in SUBCOMMANDS.items():
         mod = importlib.import_module(f"psmeid_ros.tools.{module}")
-        p = sub.add_parser(name, help=help_text, description=help_text)
+        epilog = (
+            "--ros-args -p name:=value -r from:=to (to the end, or up to --): ROS arguments"
+            + (" for the nodes, -p beside --set" if name != "replay" else ", -r rules only")
+            if name in ROS_ARGS_VERBS
+            else None
+        )
+        p = sub.add_parser(name, help=help_text, description=help_text, epilog=epilog)
         mod.add_arguments(p)
         p.set_defaults(_module=mod)
         verbs[name] = p
