@@ -2,8 +2,9 @@
  * trigger.c - the PSMEID slam trigger state machine (see trigger.h; port of
  * psmeid_ros/trigger/core.py, statement for statement, in the same order).
  *
- * C99, freestanding-friendly: needs only <stdint.h> and <string.h>'s memcpy (which gcc
- * inlines for 4 bytes). No heap, no stdio, no libm.
+ * C99, freestanding: needs only <stdint.h> and <string.h>'s memcpy (which gcc inlines for
+ * 4 bytes). No heap, no stdio, no libm, no floating-point arithmetic (values are compared by
+ * their bits, see trigger.h).
  */
 #include "trigger.h"
 
@@ -26,11 +27,13 @@ static int fault(trigger_state_t *s, uint32_t bit)
 
 int trigger_init(trigger_state_t *s, const trigger_params_t *p)
 {
+    const uint32_t thr = float_bits(p->threshold);
     if (p->detector != TRIGGER_WAVE_FORCE && p->detector != TRIGGER_TIP_ACCELERATION) {
         return TRIGGER_EPARAM;
     }
-    /* Written so that NaN fails too. */
-    if (!(p->threshold > 0.0f && p->threshold <= TRIGGER_THRESHOLD_MAX)) {
+    /* A positive normal float32 up to 1e9 (as bits: sign clear, so NaN, inf, negatives,
+     * zero and subnormals all fail). */
+    if (thr < TRIGGER_THRESHOLD_MIN_BITS || thr > TRIGGER_THRESHOLD_MAX_BITS) {
         return TRIGGER_EPARAM;
     }
     if (p->debounce < 1u || p->debounce > TRIGGER_INT_PARAM_MAX
@@ -39,6 +42,8 @@ int trigger_init(trigger_state_t *s, const trigger_params_t *p)
         return TRIGGER_EPARAM;
     }
     s->p = *p;
+    s->thr_bits = thr;
+    s->level_mask = p->detector == TRIGGER_TIP_ACCELERATION ? 0x7fffffffu : 0xffffffffu;
     trigger_reset(s);
     return TRIGGER_OK;
 }
@@ -58,79 +63,80 @@ void trigger_reset(trigger_state_t *s)
     s->value = 0.0f;
 }
 
-uint64_t trigger_delay_remaining(const trigger_state_t *s)
+uint32_t trigger_delay_remaining(const trigger_state_t *s)
 {
-    uint64_t elapsed;
+    uint32_t elapsed;
     if (s->state != TRIGGER_DETECTED) {
         return 0u;
     }
-    elapsed = s->k_last - s->k_det;
-    return elapsed >= s->p.delay_samples ? 0u : (uint64_t)s->p.delay_samples - elapsed;
+    elapsed = s->k_last - s->k_det; /* modulo 2^32 */
+    return elapsed >= s->p.delay_samples ? 0u : s->p.delay_samples - elapsed;
 }
 
-int trigger_step(trigger_state_t *s, uint64_t k, float x)
+int trigger_step(trigger_state_t *s, uint32_t k, float x)
 {
     /* Classification on the bit pattern: exactly IEEE (NaN: exponent all ones and a
-     * nonzero fraction; inf: exponent all ones; zero: +0 or -0), integer-only on an M3,
-     * and immune to -ffast-math. Only the threshold comparison is float arithmetic. */
-    const float v = x;
-    const uint32_t raw = float_bits(v);
+     * nonzero fraction; inf: exponent all ones; zero: +0 or -0). */
+    const uint32_t raw = float_bits(x);
     const uint32_t magnitude = raw & 0x7fffffffu;
-    const int is_nan = magnitude > 0x7f800000u;
-    const uint32_t bits = is_nan ? TRIGGER_NAN_BITS : raw;
-    uint64_t same;
+    const uint32_t bits = magnitude > 0x7f800000u ? TRIGGER_NAN_BITS : raw;
+    uint32_t same = 0u;
 
     if (s->seen) {
-        if (k == s->k_last && bits == s->last_bits) {
-            s->duplicates++;
+        const uint32_t d = k - s->k_last; /* modulo 2^32 */
+        if (d == 0u && bits == s->last_bits) {
+            s->duplicates += (s->duplicates != UINT32_MAX);
             return TRIGGER_ACTION_NONE;
         }
-        if (k <= s->k_last) {
+        if (d == 0u || d >= 0x80000000u) {
             return fault(s, TRIGGER_FAULT_CLOCK_BACKWARDS);
         }
-        /* k > k_last here, so k - k_last - 1 cannot wrap. */
-        if (k - s->k_last - 1u > (uint64_t)s->p.max_gap) {
+        if (d - 1u > s->p.max_gap) {
             s->k_last = k;
             return fault(s, TRIGGER_FAULT_MISSING);
         }
+        if (bits == s->last_bits && magnitude != 0u) {
+            same = s->same + (s->same != UINT32_MAX);
+        }
+    } else {
+        s->seen = 1u;
     }
-    same = (s->seen && bits == s->last_bits && magnitude != 0u) ? s->same + 1u : 0u;
-    s->seen = 1u;
     s->k_last = k;
     s->last_bits = bits;
     s->same = same;
-    s->value = v;
-    if (s->state >= TRIGGER_RELEASED) {
-        return TRIGGER_ACTION_NONE;
-    }
-    /* Non-finite: NaN or +-inf (exponent field all ones). */
+    s->value = x;
+    /* Non-finite: NaN or +-inf (exponent field all ones). Reported in every state. */
     if (magnitude >= 0x7f800000u) {
         return fault(s, TRIGGER_FAULT_NAN);
     }
-    if (s->p.stuck_samples != 0u && same >= (uint64_t)s->p.stuck_samples) {
+    if (s->state >= TRIGGER_RELEASED) {
+        return TRIGGER_ACTION_NONE;
+    }
+    if (s->state == TRIGGER_DETECTED && k - s->k_det >= s->p.delay_samples) {
+        s->state = TRIGGER_RELEASED;
+        s->k_release = k;
+        return TRIGGER_ACTION_RELEASE;
+    }
+    if (s->p.stuck_samples != 0u && same >= s->p.stuck_samples) {
         return fault(s, TRIGGER_FAULT_STUCK);
     }
     if (s->state == TRIGGER_ARMED) {
-        float level = v;
-        if (s->p.detector == TRIGGER_TIP_ACCELERATION) {
-            memcpy(&level, &magnitude, sizeof level); /* |v|: sign bit cleared */
-        }
-        if (level > s->p.threshold) { /* the float32 detector comparison */
-            if (s->count != UINT32_MAX) {
-                s->count++;
-            }
-            if (s->count >= s->p.debounce) {
+        /* The float32 detector comparison, exact on the bits (trigger.h); level_mask
+         * clears the sign bit for |x| (tip_acceleration). */
+        if ((int32_t)(raw & s->level_mask) > (int32_t)s->thr_bits) {
+            /* count <= debounce <= TRIGGER_INT_PARAM_MAX: it cannot wrap */
+            if (++s->count >= s->p.debounce) {
                 s->state = TRIGGER_DETECTED;
                 s->k_det = k;
+                if (s->p.delay_samples == 0u) {
+                    s->state = TRIGGER_RELEASED;
+                    s->k_release = k;
+                    return TRIGGER_ACTION_RELEASE;
+                }
             }
         } else {
             s->count = 0u;
         }
-    }
-    if (s->state == TRIGGER_DETECTED && k - s->k_det >= (uint64_t)s->p.delay_samples) {
-        s->state = TRIGGER_RELEASED;
-        s->k_release = k;
-        return TRIGGER_ACTION_RELEASE;
     }
     return TRIGGER_ACTION_NONE;
 }

@@ -6,45 +6,53 @@
  * side (host gcc build through ctypes, and a Cortex-M3 build under qemu-system-arm) and any
  * difference in state, fault bits, detection or release tick is a failure.
  *
- * Per plant sample k (an unsigned tick count; time = k * sample period) the core gets the
+ * Per plant sample k (an unsigned 32-bit tick; time = k * sample period) the core gets the
  * detector input x and decides:
  *
  *   ARMED    --(x, or |x| for tip_acceleration, > threshold for `debounce`
  *               consecutive samples)--> DETECTED at k_det
  *   DETECTED --(k - k_det >= delay_samples)--> RELEASED: TRIGGER_ACTION_RELEASE once, at k
- *   any      --(non-finite x, gap > max_gap, tick backwards or repeated with another value,
- *               x bit-identical and nonzero for stuck_samples samples)--> FAULT
- *   RELEASED, FAULT: no further detection or release until trigger_reset(). The tick checks
- *               (backwards, gap) still run in these states and can still set fault bits
- *               (and move RELEASED to FAULT), exactly as the Python core does.
+ *   any      --(non-finite x, gap > max_gap, tick backwards or repeated with another value)
+ *               --> FAULT (also from RELEASED: the release was sent, the link fault is
+ *               still reported)
+ *   ARMED, DETECTED before its due tick --(x bit-identical and nonzero for stuck_samples
+ *               samples)--> FAULT. On the due tick the release depends on time only, so a
+ *               plateau (a saturated sensor at the slam peak) does not veto it.
+ *   RELEASED, FAULT: no further detection or release until trigger_reset().
  *
  * A sample repeating the last tick with the same value (same float32 bits) is a duplicate and
  * ignored (counted in `duplicates`). Up to `max_gap` missing ticks are tolerated: the delay
  * counts ticks, not samples, so the release is sent at the first sample at or after it is due.
  *
- * Detector arithmetic: IEEE-754 binary32 ("float32"), not fixed point. Why:
- *   - The target class is a Cortex-M4F, whose FPU is single precision only: every operation
- *     the detector needs (|x|, compare with the threshold, finiteness) is one instruction.
- *     On a Cortex-M3 (no FPU, mps2-an385 in the tests) the same code links gcc's soft-float
- *     compare routines, which are exact IEEE too.
+ * Ticks are 32 bits wide and compared modulo 2^32 (serial-number arithmetic): d = k - k_last
+ * (mod 2^32) is a new sample for 1 <= d < 2^31, a repeat for d = 0, backwards for d >= 2^31.
+ * So a board may feed a free-running 32-bit hardware tick (it wraps after 11.9 h at 100 kHz)
+ * and nothing happens at the wrap. A caller with 64-bit ticks passes the low 32 bits; the
+ * Python core compares the same way, so both agree on every stream.
+ *
+ * Detector arithmetic: IEEE-754 binary32 ("float32") values, compared exactly as integers:
  *   - The Python core rounds each input with struct.pack('<f') - the same round-to-nearest-
- *     even conversion C does in (float)x - and compares float32 values, so host, target and
- *     Python see bit-identical values and identical comparisons. There is no arithmetic on
- *     floats at all (the input is rounded once by the caller, then only compared), so no
- *     rounding, contraction (FMA) or evaluation-order difference can creep in.
- *   - Fixed point would need a scale and a word size chosen per signal (N vs m/s^2, 65 N vs
- *     150 m/s^2 peaks) and a saturation rule; each is a choice to get wrong and to keep in
- *     step with the Python core. float32 has none: 24-bit precision over any range.
- *   - The one float operation is `level > threshold`. NaN/inf/zero tests and |x| use the
- *     IEEE bit pattern (exponent all ones = non-finite; sign bit cleared = |x|): exact, no
- *     soft-float calls on an M3, and immune to -ffast-math.
+ *     even conversion C does in (float)x - so host, target and Python see bit-identical values.
+ *   - The threshold is a positive *normal* float32 (trigger_init rejects subnormals). For a
+ *     finite v and such a threshold T, v > T exactly when the bits of v, read as a signed
+ *     int32, exceed T's bits (negative v and -0 are negative int32s; non-negative floats are
+ *     ordered like their bit patterns), and |v| > T when the bits with the sign cleared
+ *     exceed T's bits. One integer compare: no soft-float call on an M3, no FPU flag (flush-
+ *     to-zero, default-NaN) that could change a result on an M4F, immune to -ffast-math.
+ *     Subnormal inputs are compared exactly too.
+ *   - NaN/inf/zero tests and |x| use the bit pattern (exponent all ones = non-finite).
  *   - NaN: every NaN counts as the same value for duplicate/stuck detection (its bits are
  *     taken as TRIGGER_NAN_BITS), because a double->float conversion may or may not keep the
  *     NaN's sign and payload (x86 SSE keeps them, gcc's ARM soft-float returns 0x7fc00000).
  *   Build without -ffast-math anyway; the Makefile also sets -ffp-contract=off.
  *
- * Ticks are uint64_t; counters saturate (debounce count at UINT32_MAX) or are uint64_t and
- * cannot wrap in any physical run (2^64 samples at 100 kHz is ~5.8 million years).
+ * Counters are uint32_t: same and duplicates saturate at UINT32_MAX; count stops at debounce.
+ *
+ * Integration (ISR use): trigger_step() is not reentrant per state; call it from one context
+ * (the sample interrupt). Another context (a background loop, a telemetry task) may read
+ * `state`, `faults` and `k_release` (single aligned 32-bit words, each read atomic on a
+ * Cortex-M); anything needing several fields consistent (count with k_det, value with
+ * last_bits) must be copied with the sample interrupt masked (a critical section).
  *
  * Numbers (states, fault bits) are those of psmeid_msgs/msg/TriggerStatus.msg and core.py.
  */
@@ -81,7 +89,8 @@ extern "C" {
 #define TRIGGER_NAN_BITS 0x7fc00000u
 
 /* Parameter limits (as TriggerParams validates them). */
-#define TRIGGER_THRESHOLD_MAX 1e9f
+#define TRIGGER_THRESHOLD_MAX_BITS 0x4e6e6b28u /* 1e9f */
+#define TRIGGER_THRESHOLD_MIN_BITS 0x00800000u /* FLT_MIN: the smallest normal float32 */
 #define TRIGGER_INT_PARAM_MAX 1000000u
 
 /* trigger_init() results. */
@@ -91,21 +100,24 @@ extern "C" {
 /* Configuration: TriggerParams. */
 typedef struct {
     uint32_t detector;      /* TRIGGER_WAVE_FORCE or TRIGGER_TIP_ACCELERATION */
-    float threshold;        /* detector level, signal unit, in (0, 1e9] */
+    float threshold;        /* detector level, signal unit, a normal float32 in [FLT_MIN, 1e9] */
     uint32_t debounce;      /* consecutive samples above threshold to detect, >= 1 */
     uint32_t delay_samples; /* ticks from detection to release */
     uint32_t max_gap;       /* missing ticks tolerated between two received samples */
     uint32_t stuck_samples; /* repeats of a nonzero value that are a fault; 0 disables */
 } trigger_params_t;
 
-/* State: TriggerCore's attributes, same names. Fixed size, no pointers. */
+/* State: TriggerCore's attributes, same names (ticks: the low 32 bits). Fixed size, no
+ * pointers. */
 typedef struct {
     trigger_params_t p;
-    uint64_t k_det;      /* detection tick */
-    uint64_t k_last;     /* last tick accepted */
-    uint64_t k_release;  /* tick of the release */
-    uint64_t same;       /* consecutive repeats of last_bits (nonzero values only) */
-    uint64_t duplicates; /* duplicate samples ignored */
+    uint32_t thr_bits;   /* the threshold's float32 bits (set by trigger_init) */
+    uint32_t level_mask; /* 0x7fffffff for |x| (tip_acceleration), else all ones */
+    uint32_t k_det;      /* detection tick */
+    uint32_t k_last;     /* last tick accepted */
+    uint32_t k_release;  /* tick of the release */
+    uint32_t same;       /* consecutive repeats of last_bits (nonzero values only), saturating */
+    uint32_t duplicates; /* duplicate samples ignored, saturating */
     uint32_t state;      /* TRIGGER_ARMED ... TRIGGER_FAULT */
     uint32_t faults;     /* TRIGGER_FAULT_* bits seen so far */
     uint32_t count;      /* debounce counter, saturating */
@@ -122,10 +134,10 @@ void trigger_reset(trigger_state_t *s);
 
 /* Process the sample at tick k with detector input x (N or m/s^2); returns TRIGGER_ACTION_*.
  * TRIGGER_ACTION_RELEASE comes exactly once per run, on the tick the release is due. */
-int trigger_step(trigger_state_t *s, uint64_t k, float x);
+int trigger_step(trigger_state_t *s, uint32_t k, float x);
 
 /* Ticks left before the release while DETECTED, 0 otherwise. */
-uint64_t trigger_delay_remaining(const trigger_state_t *s);
+uint32_t trigger_delay_remaining(const trigger_state_t *s);
 
 #ifdef __cplusplus
 }

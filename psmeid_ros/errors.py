@@ -6,7 +6,7 @@ prints its message on one line and exits non-zero, without a traceback.
 
 from __future__ import annotations
 
-__all__ = ["BagError", "ParameterError", "PsmeidError"]
+__all__ = ["BagError", "FirmwareError", "ParameterError", "PsmeidError"]
 
 
 class PsmeidError(Exception):
@@ -34,3 +34,8 @@ class ParameterError(PsmeidError, ValueError):
 
 class BagError(PsmeidError):
     """A bag cannot be written, opened or read as asked."""
+
+
+class FirmwareError(PsmeidError):
+    """The trigger firmware could not be built, loaded or run, or the board answered wrongly
+    (a fail-safe, a protocol error, a QEMU that died)."""

@@ -3,16 +3,17 @@
  * 4 MiB SSRAM1 at 0x00000000 used as flash (vector table at address 0), 4 MiB SSRAM2/3
  * at 0x20000000 as RAM. For a real board change MEMORY (and STACK_SIZE) only.
  *
- * Defines what newlib's rdimon crt0 expects: __bss_start__, __bss_end__, end (heap start),
- * __heap_limit, __stack; and __data_load__/__data_start__/__data_end__ for startup.c.
+ * The firmware itself uses the first 64 KiB of RAM (.data, .bss, stack); the rest, from
+ * 0x20010000 (JOB_BASE in job.h), is the job area QEMU's loader fills. No heap: nothing
+ * defines `end` or an sbrk, so a malloc cannot link.
  */
 MEMORY
 {
     FLASH (rx)  : ORIGIN = 0x00000000, LENGTH = 4M
-    RAM   (rwx) : ORIGIN = 0x20000000, LENGTH = 4M
+    RAM   (rwx) : ORIGIN = 0x20000000, LENGTH = 64K
 }
 
-STACK_SIZE = 0x4000;
+STACK_SIZE = 0x2000;
 ENTRY(Reset_Handler)
 
 SECTIONS
@@ -74,9 +75,6 @@ SECTIONS
         __bss_end__ = .;
     } > RAM
 
-    end = .;
-    __end__ = .;
     __stack = ORIGIN(RAM) + LENGTH(RAM);
-    __heap_limit = __stack - STACK_SIZE;
-    ASSERT(end <= __heap_limit, "RAM overflow: .data + .bss do not leave STACK_SIZE")
+    ASSERT(__bss_end__ <= __stack - STACK_SIZE, "RAM overflow: .data + .bss do not leave STACK_SIZE")
 }

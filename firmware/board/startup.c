@@ -1,30 +1,37 @@
 /*
- * startup.c - minimal Cortex-M3/M4 start-up for QEMU's mps2-an385 / mps2-an386 (and any
- * Cortex-M whose flash is at 0x00000000): vector table, reset handler, fault handler.
+ * startup.c - Cortex-M3/M4 start-up for mps2-an385 / mps2-an386 without any C library:
+ * vector table, Reset_Handler (FPU on via CPACR when built hard-float, .data copied from
+ * flash, .bss cleared, then main()), fault handlers, semihosting calls, and the four
+ * functions a freestanding gcc may emit calls to (memcpy, memmove, memset, memcmp).
  *
- * Debian's newlib has no Cortex-M start-up code. Reset_Handler enables the FPU when the
- * build uses one (CPACR, before any floating-point instruction), copies .data from flash to
- * RAM, then enters newlib's rdimon crt0 `_start`, which clears .bss, sets up semihosting
- * stdio and argv, calls main() and exit()s with its return value (QEMU's exit status).
- * Every fault or unexpected interrupt prints its name through semihosting and exits with
- * status FAULT_EXIT_STATUS, so a crash ends QEMU instead of hanging it.
+ * Every CPU fault (HardFault, MemManage, BusFault, UsageFault) and every unexpected
+ * interrupt goes to board_fault() (app.c): release output off, fault flag on, reported; in
+ * QEMU test runs the run then ends through semihosting with status 70. Without that flag
+ * the handler waits for the watchdog.
  */
+#include <stddef.h>
 #include <stdint.h>
 
-#define FAULT_EXIT_STATUS 70
+#include "job.h"
+#include "semihost.h"
 
 /* Linker-script symbols (mps2.ld). */
 extern uint32_t __stack;
 extern uint32_t __data_load__;
 extern uint32_t __data_start__;
 extern uint32_t __data_end__;
+extern uint32_t __bss_start__;
+extern uint32_t __bss_end__;
 
-/* newlib rdimon crt0. */
-extern void _start(void) __attribute__((noreturn));
-
+int main(void);
+void board_fault(uint32_t why);
+void NMI_Handler(void);
+void TIMER0_Handler(void);
+void UART0RX_Handler(void);
 void Reset_Handler(void) __attribute__((noreturn));
 void Fault_Handler(void) __attribute__((noreturn));
 
+#ifndef BOARD_NO_SEMIHOSTING
 /* ARM semihosting call: `bkpt 0xab` with the operation in r0 and its argument in r1. */
 static uint32_t semihost(uint32_t op, const void *arg)
 {
@@ -34,17 +41,53 @@ static uint32_t semihost(uint32_t op, const void *arg)
     return r0;
 }
 
-#define SYS_WRITE0 0x04u
-#define SYS_EXIT_EXTENDED 0x20u
-#define ADP_STOPPED_APPLICATION_EXIT 0x20026u
-
-static void __attribute__((noreturn)) semihost_exit(uint32_t status)
+void semihost_write0(const char *text)
 {
-    const uint32_t block[2] = {ADP_STOPPED_APPLICATION_EXIT, status};
-    semihost(SYS_EXIT_EXTENDED, block);
+    (void)semihost(0x04u, text); /* SYS_WRITE0 */
+}
+
+void semihost_write_file(const char *name, const void *data, uint32_t size)
+{
+    uint32_t len = 0u;
+    uint32_t open_args[3];
+    uint32_t fh;
+    while (name[len] != '\0') {
+        ++len;
+    }
+    open_args[0] = (uint32_t)(uintptr_t)name;
+    open_args[1] = 5u; /* "wb" */
+    open_args[2] = len;
+    fh = semihost(0x01u, open_args); /* SYS_OPEN */
+    if (fh != 0xFFFFFFFFu) {
+        const uint32_t write_args[3] = {fh, (uint32_t)(uintptr_t)data, size};
+        (void)semihost(0x05u, write_args); /* SYS_WRITE */
+        (void)semihost(0x02u, &fh);        /* SYS_CLOSE */
+    }
+}
+
+void semihost_exit(uint32_t status)
+{
+    const uint32_t block[2] = {0x20026u, status}; /* ADP_Stopped_ApplicationExit */
+    (void)semihost(0x20u, block);                 /* SYS_EXIT_EXTENDED */
     for (;;) {
     }
 }
+#else
+void semihost_write0(const char *text)
+{
+    (void)text;
+}
+void semihost_write_file(const char *name, const void *data, uint32_t size)
+{
+    (void)name;
+    (void)data;
+    (void)size;
+}
+void semihost_exit(uint32_t status)
+{
+    (void)status;
+}
+#endif
 
 void Reset_Handler(void)
 {
@@ -59,28 +102,81 @@ void Reset_Handler(void)
         while (dst < &__data_end__) {
             *dst++ = *src++;
         }
+        for (dst = &__bss_start__; dst < &__bss_end__; ++dst) {
+            *dst = 0u;
+        }
     }
-    _start();
+    (void)main();
+    for (;;) {
+    }
 }
 
 void Fault_Handler(void)
 {
-    /* IPSR = the exception number: 2 NMI, 3 HardFault, 4 MemManage, 5 BusFault, 6 Usage. */
-    static const char *const names[] = {"?", "?", "NMI", "HardFault", "MemManage", "BusFault",
-                                        "UsageFault"};
-    uint32_t ipsr;
-    __asm__ volatile("mrs %0, ipsr" : "=r"(ipsr));
-    semihost(SYS_WRITE0, "firmware: fault: ");
-    semihost(SYS_WRITE0, (ipsr & 0x1ffu) < 7u ? names[ipsr & 0x1ffu] : "interrupt");
-    semihost(SYS_WRITE0, "\n");
-    semihost_exit(FAULT_EXIT_STATUS);
+    board_fault(BOARD_CPU_FAULT);
+    for (;;) {
+        /* no debugger: the watchdog (not kicked any more) resets the board */
+    }
 }
 
-/* 16 system exceptions + 32 external interrupts, every one but reset to Fault_Handler. */
+void *memcpy(void *dst, const void *src, size_t n)
+{
+    unsigned char *d = dst;
+    const unsigned char *s = src;
+    while (n-- != 0u) {
+        *d++ = *s++;
+    }
+    return dst;
+}
+
+void *memmove(void *dst, const void *src, size_t n)
+{
+    unsigned char *d = dst;
+    const unsigned char *s = src;
+    if (d < s) {
+        while (n-- != 0u) {
+            *d++ = *s++;
+        }
+    } else {
+        while (n-- != 0u) {
+            d[n] = s[n];
+        }
+    }
+    return dst;
+}
+
+void *memset(void *dst, int c, size_t n)
+{
+    unsigned char *d = dst;
+    while (n-- != 0u) {
+        *d++ = (unsigned char)c;
+    }
+    return dst;
+}
+
+int memcmp(const void *a, const void *b, size_t n)
+{
+    const unsigned char *x = a;
+    const unsigned char *y = b;
+    for (; n != 0u; --n, ++x, ++y) {
+        if (*x != *y) {
+            return *x < *y ? -1 : 1;
+        }
+    }
+    return 0;
+}
+
+/* 16 system exceptions + 32 external interrupts; IRQ 0 UART0 RX, IRQ 8 timer 0. */
 typedef void (*vector_t)(void);
 __attribute__((section(".vectors"), used)) const vector_t vector_table[48] = {
-    (vector_t)&__stack, Reset_Handler, Fault_Handler, Fault_Handler, Fault_Handler,
-    Fault_Handler,      Fault_Handler, 0,             0,             0,
-    0,                  Fault_Handler, Fault_Handler, 0,             Fault_Handler,
-    Fault_Handler,      [16 ... 47] = Fault_Handler,
+    [0] = (vector_t)&__stack,
+    [1] = Reset_Handler,
+    [2] = NMI_Handler,
+    [3 ... 6] = Fault_Handler, /* HardFault, MemManage, BusFault, UsageFault */
+    [11] = Fault_Handler,      /* SVCall */
+    [14 ... 15] = Fault_Handler,
+    [16 + 0] = UART0RX_Handler,
+    [16 + 1 ... 16 + 7] = Fault_Handler,
+    [16 + 8] = TIMER0_Handler,
+    [16 + 9 ... 47] = Fault_Handler,
 };

@@ -9,10 +9,16 @@ detector input and decides::
 
     ARMED    --(|x| or x > threshold for `debounce` consecutive samples)--> DETECTED at k_det
     DETECTED --(k - k_det >= delay_samples)--> RELEASED: one release command at that k
-    any      --(non-finite input, gap > max_gap, index backwards,
-                input frozen for stuck_samples)--> FAULT (no release is ever sent)
-    RELEASED: never releases again; a later input fault is still reported (-> FAULT)
+    any      --(non-finite input, gap > max_gap, index backwards)--> FAULT (no release is
+               sent any more; from RELEASED too: the release went out, the link fault is
+               still reported)
+    ARMED, DETECTED before the due tick --(input frozen for stuck_samples)--> FAULT
+    RELEASED: never releases again
     FAULT: terminal until reset()
+
+On the due tick the release depends on time only: a plateau reaching ``stuck_samples`` on
+that very sample (a sensor saturated at the slam peak) does not cancel it; a frozen input
+earlier in the delay does.
 
 Inputs: ``wave_force`` compares the signed compression (N) with the threshold;
 ``tip_acceleration`` compares |a| (m/s^2). A sample repeating the last index with the same
@@ -20,6 +26,12 @@ value is a duplicate and ignored (counted in ``duplicates``); a repeated index w
 value, or a smaller index, is ``FAULT_CLOCK_BACKWARDS``. Up to ``max_gap`` missing samples are
 tolerated (the delay counts ticks, not messages, so the release stays on time or is sent at
 the first sample received after it is due); more is ``FAULT_MISSING``.
+
+Ticks are compared modulo 2**32, as the firmware does with its 32-bit ticks: with
+d = (k - k_last) mod 2**32, 1 <= d < 2**31 is a later sample, d = 0 a repeat and
+d >= 2**31 backwards. A free-running 32-bit hardware tick (wrapping after 11.9 h at
+100 kHz) therefore runs on across its wrap. The attributes keep the full ticks given.
+``same`` and ``duplicates`` saturate at 2**32 - 1 like the C uint32 ones.
 """
 
 from __future__ import annotations
@@ -39,6 +51,7 @@ __all__ = [
     "ACTION_RELEASE",
     "CORE_KEYS",
     "DETECTOR_SIGNALS",
+    "F32_MIN_NORMAL",
     "FAULT_CLOCK_BACKWARDS",
     "FAULT_MISSING",
     "FAULT_NAN",
@@ -52,6 +65,7 @@ __all__ = [
     "TriggerCore",
     "TriggerParams",
     "f32",
+    "release_free_until_of",
 ]
 
 # States and fault bits: the same numbers as psmeid_msgs/TriggerStatus and firmware/trigger.h.
@@ -85,6 +99,10 @@ CORE_KEYS = (
 
 _F32 = struct.Struct("<f")
 _U32_MAX = 2**32 - 1
+_U32_MASK = 0xFFFFFFFF
+_HALF = 2**31
+#: Smallest normal float32 (FLT_MIN): thresholds below it are rejected (see TriggerParams).
+F32_MIN_NORMAL = 2.0**-126
 
 
 def f32(x: float) -> float:
@@ -101,7 +119,9 @@ class TriggerParams:
 
     Attributes:
         detector_signal: ``wave_force`` (N) or ``tip_acceleration`` (m/s^2).
-        threshold: detector level, in the signal's unit (> 0).
+        threshold: detector level, in the signal's unit, in [FLT_MIN, 1e9]: positive and a
+            normal float32 after rounding, so that the firmware's exact integer compare of
+            the float32 bits is valid (a subnormal threshold, below 1.2e-38, is refused).
         debounce: consecutive samples above threshold to detect (>= 1).
         delay_samples: samples from detection to release, round(0.1 T_w / sample period).
         max_gap: missing samples tolerated between two received ones.
@@ -125,8 +145,12 @@ class TriggerParams:
             if key == "delay_samples" and checked < 0:
                 raise ParameterError(key, value, "an integer in [0, 1000000]")
             object.__setattr__(self, key, checked)
-        if not f32(self.threshold) > 0.0:  # the firmware compares in float32
-            raise ParameterError("threshold", self.threshold, "a number above the float32 minimum")
+        if not f32(self.threshold) >= F32_MIN_NORMAL:  # the firmware compares float32 bits
+            raise ParameterError(
+                "threshold",
+                self.threshold,
+                "a finite number in [1.1754944e-38, 1e9] (a normal float32)",
+            )
 
     @classmethod
     def from_mapping(cls, values: Mapping[str, Any], *, default_delay: int) -> TriggerParams:
@@ -150,6 +174,7 @@ class TriggerCore:
     tick), ``k_last`` (last tick seen), ``seen`` (0 before the first sample), ``last_bits``
     (last input as float32 bits, any NaN as 0x7fc00000, for duplicates/stuck), ``same``
     (repeat counter), ``duplicates``, ``value`` (last detector value as float32), ``k_release``.
+    The C struct keeps the low 32 bits of the ticks; here they are the full ticks given.
     """
 
     __slots__ = (
@@ -194,7 +219,7 @@ class TriggerCore:
         """Samples left before the release while DETECTED (0 otherwise)."""
         if self.state != STATE_DETECTED:
             return 0
-        return max(0, self.params.delay_samples - (self.k_last - self.k_det))
+        return max(0, self.params.delay_samples - ((self.k_last - self.k_det) & _U32_MASK))
 
     def release_free_until(self) -> int:
         """The last sample tick that no release can answer, given the samples seen so far.
@@ -208,16 +233,9 @@ class TriggerCore:
         bound is exact: feeding samples above the threshold at every tick from k + 1 on
         releases at exactly this + 1 (tests check both ways).
         """
-        if self.state >= STATE_RELEASED:
-            return NEVER
-        if not self.seen:
-            return -1
-        p = self.params
-        if self.state == STATE_DETECTED:
-            earliest = max(self.k_last + 1, self.k_det + p.delay_samples)
-        else:
-            earliest = self.k_last + (p.debounce - self.count) + p.delay_samples
-        return min(earliest - 1, NEVER)
+        return release_free_until_of(
+            self.state, self.seen, self.k_last, self.k_det, self.count, self.params
+        )
 
     def _fault(self, bit: int) -> int:
         self.faults |= bit
@@ -234,41 +252,63 @@ class TriggerCore:
         v = f32(x)
         bits = _bits(v)
         p = self.params
+        same = 0
         if self.seen:
-            if k == self.k_last and bits == self.last_bits:
-                self.duplicates += 1
+            d = (k - self.k_last) & _U32_MASK
+            if d == 0 and bits == self.last_bits:
+                self.duplicates = min(self.duplicates + 1, _U32_MAX)
                 return ACTION_NONE
-            if k <= self.k_last:
+            if d == 0 or d >= _HALF:
                 return self._fault(FAULT_CLOCK_BACKWARDS)
-            if k - self.k_last - 1 > p.max_gap:
+            if d - 1 > p.max_gap:
                 self.k_last = k
                 return self._fault(FAULT_MISSING)
-        same = self.same + 1 if (self.seen and bits == self.last_bits and v != 0.0) else 0
+            if bits == self.last_bits and v != 0.0:
+                same = min(self.same + 1, _U32_MAX)
         self.seen = 1
         self.k_last = k
         self.last_bits = bits
         self.same = same
         self.value = v
-        if self.state >= STATE_RELEASED:
-            return ACTION_NONE
         if v != v or v in (math.inf, -math.inf):
             return self._fault(FAULT_NAN)
+        if self.state >= STATE_RELEASED:
+            return ACTION_NONE
+        if self.state == STATE_DETECTED and ((k - self.k_det) & _U32_MASK) >= p.delay_samples:
+            self.state = STATE_RELEASED
+            self.k_release = k
+            return ACTION_RELEASE
         if p.stuck_samples and same >= p.stuck_samples:
             return self._fault(FAULT_STUCK)
         if self.state == STATE_ARMED:
             level = abs(v) if self._abs else v
             if level > self._thr:
-                self.count = min(self.count + 1, _U32_MAX)
+                self.count += 1  # <= debounce <= 1e6: no wrap in the C uint32 either
                 if self.count >= p.debounce:
                     self.state = STATE_DETECTED
                     self.k_det = k
+                    if p.delay_samples == 0:
+                        self.state = STATE_RELEASED
+                        self.k_release = k
+                        return ACTION_RELEASE
             else:
                 self.count = 0
-        if self.state == STATE_DETECTED and k - self.k_det >= p.delay_samples:
-            self.state = STATE_RELEASED
-            self.k_release = k
-            return ACTION_RELEASE
         return ACTION_NONE
+
+
+def release_free_until_of(
+    state: int, seen: int, k_last: int, k_det: int, count: int, params: TriggerParams
+) -> int:
+    """:meth:`TriggerCore.release_free_until` from the state fields (any core's)."""
+    if state >= STATE_RELEASED:
+        return NEVER
+    if not seen:
+        return -1
+    if state == STATE_DETECTED:
+        earliest = max(k_last + 1, k_det + params.delay_samples)
+    else:
+        earliest = k_last + (params.debounce - count) + params.delay_samples
+    return min(earliest - 1, NEVER)
 
 
 _NAN_BITS = 0x7FC00000

@@ -9,7 +9,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from psmeid_ros.trigger.core import ACTION_RELEASE, TriggerCore, TriggerParams
-from psmeid_ros.trigger.firmware import FirmwareTrigger
+from psmeid_ros.firmware.host import HostTrigger
 
 FIELDS = (
     "state",
@@ -26,7 +26,7 @@ FIELDS = (
 )
 
 
-def snapshot(core: TriggerCore | FirmwareTrigger) -> tuple[int, ...]:
+def snapshot(core: TriggerCore | HostTrigger) -> tuple[int, ...]:
     """Every state attribute, the last value as float32 bits at the end."""
     (value_bits,) = struct.unpack("<I", struct.pack("<f", core.value))
     return (*(int(getattr(core, name)) for name in FIELDS), value_bits)
@@ -42,7 +42,7 @@ def lockstep(
         whose step released or changed state or fault bits.
     """
     py = TriggerCore(params)
-    c = FirmwareTrigger(params, library=lib)
+    c = HostTrigger(params, library=lib)
     assert snapshot(py) == snapshot(c)
     decisions = []
     t = np.asarray(ticks).tolist()

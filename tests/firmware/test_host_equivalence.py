@@ -28,7 +28,8 @@ from psmeid_ros.trigger.core import (
     TriggerCore,
     TriggerParams,
 )
-from psmeid_ros.trigger.firmware import FirmwareError, FirmwareTrigger, decision_log
+from psmeid_ros.errors import FirmwareError
+from psmeid_ros.firmware.host import HostTrigger
 from psmeid_ros.trigger.perturb import PERTURBATIONS
 from tests.firmware.conftest import THRESHOLDS, Recorded
 from tests.firmware.lockstep import lockstep, snapshot
@@ -53,10 +54,6 @@ def test_simulated_runs_identical(
     (_, k_det, _, _), (_, k_rel, action, _) = decisions
     assert action == ACTION_RELEASE
     assert k_rel - k_det == rec.delay_samples == 28
-    # And the printed decision log (what QEMU is compared with) agrees too.
-    assert decision_log(TriggerCore(params), rec.ticks, rec.values) == decision_log(
-        FirmwareTrigger(params, library=host_lib), rec.ticks, rec.values
-    )
 
 
 PARAM_SETS: dict[str, dict[str, Any]] = {
@@ -117,7 +114,55 @@ EDGE_STREAMS = {
     "gap_then_backwards": ([0, 1, 4, 3, 10], [3.0, 3.0, 3.0, 3.0, 3.0]),
     "huge_tick_jump": ([0, U64_MAX], [3.0, 3.0]),
     "stuck_then_release": ([0, 1, 2, 3, 4, 5], [3.0, 3.0, 3.0, 3.0, 3.0, 3.0]),
+    # a free-running 32-bit hardware tick wrapping (11.9 h at 100 kHz), and 64-bit ticks
+    # crossing 2**32: both run on
+    "raw_u32_wrap": ([2**32 - 2, 2**32 - 1, 0, 1, 2, 3], [0.0, 3.0, 3.0, 3.0, 3.0, 3.0]),
+    "u64_across_2_32": ([2**32 - 2, 2**32 - 1, 2**32, 2**32 + 1], [3.0, 3.0, 3.0, 3.0]),
+    "jump_2_31": ([5, 5 + 2**31, 6 + 2**31], [3.0, 3.0, 3.0]),
+    "jump_2_32_is_a_repeat": ([5, 5 + 2**32], [3.0, 4.0]),
+    "nan_after_release": ([0, 1, 2, 3], [3.0, 3.0, 3.0, math.nan]),
 }
+
+
+def _run_both(params: TriggerParams, ticks: list[int], values: list[float], lib: Path) -> list:
+    cores = [TriggerCore(params), HostTrigger(params, library=lib)]
+    for core in cores:
+        for k, x in zip(ticks, values, strict=True):
+            core.step(k, x)
+    return cores
+
+
+def test_decision_nan_after_release_is_a_fault_like_a_gap(host_lib: Path) -> None:
+    """After RELEASED a non-finite input is reported (FAULT, NAN bit) as a gap or a
+    backwards tick is: every link fault counts in every state. No second release."""
+    params = TriggerParams(debounce=1, delay_samples=1)
+    for core in _run_both(params, [0, 1, 2, 3], [3.0, 3.0, 3.0, math.nan], host_lib):
+        assert (core.state, core.faults, core.k_release) == (STATE_FAULT, FAULT_NAN, 1)
+    for core in _run_both(params, [0, 1, 9], [3.0, 3.0, 3.0], host_lib):
+        assert (core.state, core.faults, core.k_release) == (STATE_FAULT, FAULT_MISSING, 1)
+
+
+def test_decision_plateau_on_the_due_tick_does_not_cancel_the_release(host_lib: Path) -> None:
+    """A saturated plateau reaching stuck_samples on the very tick the release is due: the
+    release (due by time) goes out; the same plateau reached one tick earlier cancels it."""
+    params = TriggerParams(debounce=1, delay_samples=3, stuck_samples=3)
+    # detect at 0 (3.0), then 5.0 held: same = 1, 2, 3 at ticks 2, 3, 4; due at 3
+    on_due = [3.0, 5.0, 5.0, 5.0, 5.0]
+    for core in _run_both(params, [0, 1, 2, 3, 4], on_due, host_lib):
+        assert (core.state, core.k_release, core.faults) == (STATE_RELEASED, 3, 0)
+    early = TriggerParams(debounce=1, delay_samples=4, stuck_samples=2)
+    for core in _run_both(early, [0, 1, 2, 3, 4], on_due, host_lib):
+        assert (core.state, core.faults) == (STATE_FAULT, FAULT_STUCK)
+
+
+def test_decision_ticks_compare_modulo_2_32(host_lib: Path) -> None:
+    """A raw 32-bit tick wrapping to 0 is the next sample; a jump of 2**31 is backwards."""
+    params = TriggerParams(debounce=2, delay_samples=2)
+    ticks = [2**32 - 3, 2**32 - 2, 2**32 - 1, 0, 1]
+    for core in _run_both(params, ticks, [3.0] * 5, host_lib):
+        assert (core.state, core.faults, core.k_release % 2**32) == (STATE_RELEASED, 0, 0)
+    for core in _run_both(params, [7, 7 + 2**31], [1.0, 1.0], host_lib):
+        assert core.faults == FAULT_CLOCK_BACKWARDS
 
 
 @pytest.mark.parametrize("detector", ["wave_force", "tip_acceleration"])
@@ -132,7 +177,7 @@ def test_edge_streams_identical(host_lib: Path, name: str, detector: str) -> Non
 def test_nan_payloads_are_one_value_for_duplicates(host_lib: Path) -> None:
     """-NaN after NaN on the same tick is a duplicate (canonical NaN bits), in both cores."""
     ticks, values = EDGE_STREAMS["nan_sign_duplicate"]
-    for core in (TriggerCore(TriggerParams()), FirmwareTrigger(TriggerParams(), library=host_lib)):
+    for core in (TriggerCore(TriggerParams()), HostTrigger(TriggerParams(), library=host_lib)):
         for k, x in zip(ticks, values, strict=True):
             core.step(k, x)
         assert core.state == STATE_FAULT  # the first NaN, while DETECTED
@@ -144,7 +189,7 @@ def test_nan_payloads_are_one_value_for_duplicates(host_lib: Path) -> None:
 def test_rounding_halfway_ties_to_even(host_lib: Path) -> None:
     """2 + 2^-23 lies halfway between 2.0 and the next float32: it rounds to 2.0 (even),
     which is not above a 2.0 threshold; 2 + 3 * 2^-24 rounds up and is."""
-    for core in (TriggerCore(TriggerParams()), FirmwareTrigger(TriggerParams(), library=host_lib)):
+    for core in (TriggerCore(TriggerParams()), HostTrigger(TriggerParams(), library=host_lib)):
         for k, x in enumerate([2.0 + 2.0**-23] * 3):
             core.step(k, x)
         assert core.count == 0
@@ -153,26 +198,38 @@ def test_rounding_halfway_ties_to_even(host_lib: Path) -> None:
 
 
 def test_firmware_rejects_out_of_range_ticks(host_lib: Path) -> None:
-    core = FirmwareTrigger(TriggerParams(), library=host_lib)
+    core = HostTrigger(TriggerParams(), library=host_lib)
     with pytest.raises(ParameterError, match="'k'"):
         core.step(-1, 0.0)
     with pytest.raises(ParameterError, match="'k'"):
         core.step(2**64, 0.0)
 
 
-def test_tiny_threshold_rounding_to_zero_is_rejected_like_the_firmware() -> None:
-    """1e-46 > 0 but rounds to 0.0 in float32: the C trigger_init rejects a zero threshold,
-    so the Python core must too (it did not before the firmware port)."""
-    with pytest.raises(ParameterError, match="threshold"):
-        TriggerParams(threshold=1e-46)
-    TriggerParams(threshold=1e-45)  # the smallest subnormal survives
+def test_subnormal_thresholds_are_rejected_by_both_cores(host_lib: Path) -> None:
+    """The threshold must be a normal float32 (>= 2**-126): the integer compare of the bits
+    is exact for it, and neither core accepts a subnormal (1e-45, 1e-40) or one rounding to
+    0 (1e-46). The smallest normal float32 is accepted by both."""
+    for bad in (1e-46, 1e-45, 1e-40, 1.1754942e-38):
+        with pytest.raises(ParameterError, match="normal float32"):
+            TriggerParams(threshold=bad)
+    ok = TriggerParams(threshold=2.0**-126)
+    HostTrigger(ok, library=host_lib)  # trigger_init accepts it
+    from psmeid_ros.firmware import host as h
+
+    lib = h._load(host_lib)
+    state = h._State()
+    for bits in (0x00000001, 0x007FFFFF, 0x00000000, 0x80800000, 0x7F800000, 0x7FC00000):
+        cp = h._Params(0, struct.unpack("<f", struct.pack("<I", bits))[0], 2, 28, 2, 0)
+        assert lib.trigger_init(state, cp) == -1, hex(bits)
+    cp = h._Params(0, struct.unpack("<f", struct.pack("<I", 0x00800000))[0], 2, 28, 2, 0)
+    assert lib.trigger_init(state, cp) == 0
 
 
 def test_lockstep_catches_a_difference(host_lib: Path) -> None:
     """The comparison itself can fail: a C core with another threshold is caught."""
     values = [1.0, 2.5, 2.5, 2.5] * 5
     py = TriggerCore(TriggerParams(threshold=2.0))
-    c = FirmwareTrigger(TriggerParams(threshold=3.0), library=host_lib)
+    c = HostTrigger(TriggerParams(threshold=3.0), library=host_lib)
     diffs = 0
     for k, x in enumerate(values):
         py.step(k, x)
@@ -183,7 +240,7 @@ def test_lockstep_catches_a_difference(host_lib: Path) -> None:
 
 def test_firmware_error_for_a_missing_library(tmp_path: Path) -> None:
     with pytest.raises(OSError):
-        FirmwareTrigger(TriggerParams(), library=tmp_path / "nope.so")
+        HostTrigger(TriggerParams(), library=tmp_path / "nope.so")
     assert issubclass(FirmwareError, Exception)
 
 
@@ -216,14 +273,18 @@ values_st = st.one_of(
     st.floats(allow_nan=True, allow_infinity=True),
 )
 delta_st = st.one_of(
-    st.just(1), st.just(1), st.just(0), st.integers(-3, 6), st.sampled_from([-(2**40), 2**40])
+    st.just(1),
+    st.just(1),
+    st.just(0),
+    st.integers(-3, 6),
+    st.sampled_from([-(2**40), 2**40, 2**31 - 1, 2**31, 2**32, 2**32 + 1, -(2**31)]),
 )
 params_st: st.SearchStrategy[dict[str, Any]] = st.builds(
     dict,
     detector_signal=st.sampled_from(["wave_force", "tip_acceleration"]),
     threshold=st.one_of(
-        st.sampled_from([2.0, 25.0, 1e-45, 1e-40, 1e9, 2.0000001]),
-        st.floats(1e-47, 1e9, allow_nan=False),
+        st.sampled_from([2.0, 25.0, 2.0**-126, 1e-38, 1e9, 2.0000001]),
+        st.floats(1e-39, 1e9, allow_nan=False),
     ),
     debounce=st.integers(1, 4),
     delay_samples=st.integers(0, 6),
