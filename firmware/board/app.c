@@ -25,7 +25,8 @@
  *                  'E'                                             (1 byte): end the run
  *   board -> host  'R' u8 version, u16 0                           (4 bytes): ready
  *                  'D' u8 action, u8 state, u8 faults, u32 count, u32 k_det, u32 k_last,
- *                      u32 value bits, u32 slack                  (24 bytes): a decision
+ *                      u32 value bits, u32 slack                  (24 bytes): a decision,
+ *                      sent by the background loop after the interrupt filled it
  *                  'F' u8 BOARD_* status, u16 0                    (4 bytes): fail-safe
  * No heap, no libc (freestanding; see libc_min.c), semihosting only for trace and exit.
  */
@@ -53,6 +54,13 @@ static uint32_t sample_no; /* samples stepped, all segments */
 static volatile uint32_t done;
 static volatile uint32_t board_status;
 static volatile uint32_t ticks;
+
+/* The last decision for the host (UART source): filled by the timer interrupt, sent by the
+ * background loop (thread mode, preempted by every tick), so the reply's UART time is not
+ * the sample interrupt's. One slot: the host sends the next sample only after the reply. */
+static volatile uint32_t reply[6];
+static volatile uint32_t reply_full;
+static volatile uint32_t reply_overruns;
 
 static volatile uint8_t rx_ring[RX_RING];
 static volatile uint32_t rx_head; /* written by the UART RX interrupt only */
@@ -264,15 +272,14 @@ void TIMER0_Handler(void)
     } else {
         uint32_t v;
         __builtin_memcpy(&v, &trig.value, sizeof v);
-        uart_put('D');
-        uart_put((uint8_t)action);
-        uart_put((uint8_t)trig.state);
-        uart_put((uint8_t)trig.faults);
-        uart_put32(trig.count);
-        uart_put32(trig.k_det);
-        uart_put32(trig.k_last);
-        uart_put32(v);
-        uart_put32(slack);
+        reply_overruns += reply_full;
+        reply[0] = (uint32_t)'D' | (uint32_t)action << 8 | trig.state << 16 | trig.faults << 24;
+        reply[1] = trig.count;
+        reply[2] = trig.k_det;
+        reply[3] = trig.k_last;
+        reply[4] = v;
+        reply[5] = slack;
+        reply_full = 1u;
     }
     if ((TIMER0_INTSTATUS & 1u) != 0u) {
         board_failsafe(BOARD_DEADLINE); /* the next tick came before this one was done */
@@ -352,7 +359,21 @@ int main(void)
     NVIC_ISER0 = 1u << TIMER0_IRQ;
     TIMER0_CTRL = 1u | 8u;
     while (!done) {
-        __asm__ volatile("wfi");
+        if (reply_full != 0u) {
+            uint32_t copy[6];
+            uint32_t i;
+            __asm__ volatile("cpsid i" ::: "memory"); /* consistent copy of the slot */
+            for (i = 0u; i < 6u; ++i) {
+                copy[i] = reply[i];
+            }
+            reply_full = 0u;
+            __asm__ volatile("cpsie i" ::: "memory");
+            for (i = 0u; i < 6u; ++i) {
+                uart_put32(copy[i]);
+            }
+        } else {
+            __asm__ volatile("wfi");
+        }
     }
     finish(board_status == BOARD_OK ? 0u : 3u);
     for (;;) {

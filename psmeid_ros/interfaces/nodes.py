@@ -25,12 +25,14 @@ from psmeid_ros.interfaces.topics import SUITE_TOPICS
 
 __all__ = [
     "DETECTOR_SIGNALS",
+    "FIRMWARE_BOARDS",
     "IDLE_TIMEOUT_S",
     "LOGGER_NODE",
     "MODES",
     "NODE_NAMES",
     "NODE_PARAMS",
     "PLANT_NODE",
+    "TRIGGER_BACKENDS",
     "TRIGGER_NODE",
     "NodeParam",
     "node_defaults",
@@ -44,6 +46,10 @@ NODE_NAMES: tuple[str, ...] = (PLANT_NODE, TRIGGER_NODE, LOGGER_NODE)
 
 MODES = ("lockstep", "paced")
 DETECTOR_SIGNALS = ("wave_force", "tip_acceleration")
+#: Trigger-node deciders: the Python core, or the firmware board under QEMU in the loop.
+TRIGGER_BACKENDS = ("python", "firmware")
+#: QEMU boards of the firmware backend.
+FIRMWARE_BOARDS = ("mps2-an386", "mps2-an385")
 
 #: Default ``idle_timeout`` of the trigger and the logger, s (wall): longer than the plant's
 #: default ``status_timeout`` (2 s), the longest legitimate pause between two samples of a
@@ -177,6 +183,19 @@ NODE_PARAMS: dict[str, dict[str, NodeParam]] = {
         ),
         "wait_for_peers": _PEERS,
         "idle_timeout": _IDLE,
+        "backend": _p(
+            "str",
+            "python",
+            "who decides: python (TriggerCore) or firmware (the Cortex-M board under QEMU, "
+            "processor in the loop)",
+            choices=TRIGGER_BACKENDS,
+        ),
+        "firmware_board": _p(
+            "str",
+            "mps2-an386",
+            "QEMU board of the firmware backend (mps2-an386 Cortex-M4F, mps2-an385 Cortex-M3)",
+            choices=FIRMWARE_BOARDS,
+        ),
     },
     LOGGER_NODE: {
         "bag_path": _p("text", None, "bag directory to create"),

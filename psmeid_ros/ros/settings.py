@@ -19,6 +19,7 @@ from psmeid_ros.interfaces.nodes import (
     MODES,
     NODE_PARAMS,
     PLANT_NODE,
+    TRIGGER_BACKENDS,
     TRIGGER_NODE,
     validate_node_values,
 )
@@ -29,6 +30,7 @@ __all__ = [
     "PLANT_RESULT_PREFIX",
     "LoggerSettings",
     "PlantSettings",
+    "TRIGGER_BACKENDS",
     "TriggerSettings",
 ]
 
@@ -36,7 +38,7 @@ __all__ = [
 PLANT_RESULT_PREFIX = "PSMEID_PLANT_RESULT "
 
 #: The trigger node's keys that are not the trigger core's.
-_TRIGGER_SETTINGS = ("wait_for_peers", "idle_timeout")
+_TRIGGER_SETTINGS = ("wait_for_peers", "idle_timeout", "backend", "firmware_board")
 
 
 def _default(node: str, key: str) -> Any:
@@ -96,15 +98,21 @@ class TriggerSettings:
             be delivered and recorded.
         idle_timeout: once samples have arrived, end the node (exit status 3, one fault
             line) when none has arrived for this long, s (wall; 0: wait forever).
+        backend: who decides: ``python`` (TriggerCore) or ``firmware`` (the board
+            application under QEMU, processor in the loop: psmeid_ros.firmware.pil).
+        firmware_board: the QEMU board of the firmware backend (mps2-an385: Cortex-M3,
+            mps2-an386: Cortex-M4F).
     """
 
     wait_for_peers: int = _default(TRIGGER_NODE, "wait_for_peers")
     idle_timeout: float = _default(TRIGGER_NODE, "idle_timeout")
+    backend: str = _default(TRIGGER_NODE, "backend")
+    firmware_board: str = _default(TRIGGER_NODE, "firmware_board")
 
     @classmethod
     def from_mapping(cls, values: Mapping[str, Any], source: str | None = None) -> TriggerSettings:
-        """Validate ``wait_for_peers`` and ``idle_timeout`` (the core's keys go to
-        ``TriggerParams``)."""
+        """Validate ``wait_for_peers``, ``idle_timeout``, ``backend`` and
+        ``firmware_board`` (the core's keys go to ``TriggerParams``)."""
         own = {k: v for k, v in values.items() if k in _TRIGGER_SETTINGS}
         kw = validate_node_values(TRIGGER_NODE, own, source, partial=True)
         return cls(**kw)

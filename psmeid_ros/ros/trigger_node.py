@@ -24,7 +24,7 @@ import dataclasses
 import sys
 import time
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, Protocol
 
 from psmeid_msgs.msg import PlantSample, ReleaseCommand, TriggerStatus
 from rclpy.clock import Clock as RosClock
@@ -38,7 +38,7 @@ from rclpy.timer import Timer
 
 from psmeid_ros.bag.cdr import pack_trigger_status, unpack_plant_sample
 from psmeid_ros.config import TRIGGER_NODE, split_physics
-from psmeid_ros.errors import ParameterError
+from psmeid_ros.errors import FirmwareError, ParameterError
 from psmeid_ros.interfaces.topics import RELEASE, SAMPLE, STATUS
 from psmeid_ros.model.params import PlantParams
 from psmeid_ros.ros.params import declare_node_parameters, parameter_overrides
@@ -47,7 +47,7 @@ from psmeid_ros.ros.settings import TriggerSettings
 from psmeid_ros.ros.spin import EXIT_FAULT, EXIT_OK, main_for, take_pending
 from psmeid_ros.trigger.core import ACTION_RELEASE, TriggerCore, TriggerParams
 
-__all__ = ["ACK_WAIT_S", "END_LINGER_S", "TriggerNode", "main"]
+__all__ = ["ACK_WAIT_S", "END_LINGER_S", "TriggerNode", "main", "make_core"]
 
 _RUNNING = PlantSample.STATE_RUNNING
 #: Time the node stays up after answering the last sample, s (wall).
@@ -88,7 +88,8 @@ class TriggerNode(Node):
         self.settings = TriggerSettings.from_mapping(own, source)
         declare_node_parameters(self, TRIGGER_NODE, given, on_change=self._on_parameters)
         self.set_parameters([Parameter("use_sim_time", Parameter.Type.BOOL, True)])
-        self.core = TriggerCore(self.params)
+        self.core = make_core(self.params, self.settings)
+        self.step_latency_s: list[float] = []
         self._period_ns = plant.sample_period_ns
         self._delay_s = self.params.delay_samples * plant.sample_period
         self._wave = self.params.detector_signal == "wave_force"
@@ -138,7 +139,17 @@ class TriggerNode(Node):
         self._last_rx = time.monotonic()
         stamp, k, _, _, acc, wave, _, _, _, _, _, plant_state = unpack_plant_sample(data)
         core = self.core
-        action = core.step(k, wave if self._wave else acc)
+        t0 = time.perf_counter()
+        try:
+            action = core.step(k, wave if self._wave else acc)
+        except FirmwareError as exc:  # the board in the loop went fail-safe or died
+            self.fault = str(exc)
+            self.get_logger().error(f"fault: {self.fault}")
+            print(f"{TRIGGER_NODE}: fault: {self.fault}", file=sys.stderr, flush=True)
+            self.exit_code = EXIT_FAULT
+            self.done = True
+            return
+        self.step_latency_s.append(time.perf_counter() - t0)
         if action == ACTION_RELEASE:
             cmd = ReleaseCommand()
             cmd.header.stamp.sec, cmd.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
@@ -209,9 +220,56 @@ class TriggerNode(Node):
                 self._end_timer.cancel()
             self.done = True
 
+    def latency_summary(self) -> str:
+        """One line: the decider and its answer time per sample (wall, step call only)."""
+        lat = sorted(self.step_latency_s)
+        if not lat:
+            return f"backend {self.settings.backend}: no samples"
+        p99 = lat[min(len(lat) - 1, int(0.99 * len(lat)))]
+        return (
+            f"backend {self.settings.backend}: {len(lat)} samples, step latency mean "
+            f"{1e6 * sum(lat) / len(lat):.1f} us, p99 {1e6 * p99:.1f} us, max {1e6 * lat[-1]:.1f} us"
+        )
+
     def shutdown(self) -> None:
-        """Nothing to flush; kept for the runner (idempotent)."""
+        """Log the latency line, end a firmware board in the loop (idempotent)."""
+        if not getattr(self, "_shut", False):
+            self._shut = True
+            self.get_logger().info(self.latency_summary())
+            close = getattr(self.core, "close", None)
+            if close is not None:
+                close()
         self.done = True
+
+
+class StepCore(Protocol):
+    """What the node needs of a decider: TriggerCore's step and state attributes."""
+
+    state: int
+    faults: int
+    count: int
+    k_det: int
+    k_last: int
+    value: float
+
+    def step(self, k: int, x: float) -> int: ...
+    @property
+    def delay_remaining(self) -> int: ...
+    def release_free_until(self) -> int: ...
+
+
+def make_core(params: TriggerParams, settings: TriggerSettings) -> StepCore:
+    """The decider behind the node: the Python core or the firmware board in the loop.
+
+    Every sample the node receives (one by one or, later, out of a batch) goes through
+    ``step``; the board's answers come back with the same attributes, so the node's
+    messages do not depend on the backend.
+    """
+    if settings.backend == "firmware":
+        from psmeid_ros.firmware.pil import PilBoard
+
+        return PilBoard(params, board=settings.firmware_board)  # type: ignore[return-value]
+    return TriggerCore(params)  # type: ignore[return-value]
 
 
 def main(argv: Sequence[str] | None = None) -> int:

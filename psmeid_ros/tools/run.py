@@ -20,7 +20,7 @@ from typing import Any
 
 from psmeid_ros.analysis.summary import format_table, summarize
 from psmeid_ros.bag.reader import BagRun, read_run, verify_crcs
-from psmeid_ros.config import LOGGER_NODE, PLANT_NODE, load_plant_params
+from psmeid_ros.config import LOGGER_NODE, PLANT_NODE, TRIGGER_NODE, load_plant_params
 from psmeid_ros.errors import PsmeidError
 from psmeid_ros.interfaces.rosargs import RosArgs
 from psmeid_ros.model.params import DAMPER_TYPES, PlantParams
@@ -33,7 +33,7 @@ from psmeid_ros.ros.launch import (
     private_domain,
     route_overrides,
 )
-from psmeid_ros.ros.settings import MODES
+from psmeid_ros.ros.settings import MODES, TRIGGER_BACKENDS
 from psmeid_ros.tools.common import DEFAULT_PARAMS, add_domain_argument, add_param_arguments
 
 __all__ = ["RunRecord", "add_arguments", "add_suite_arguments", "execute", "report", "run"]
@@ -65,6 +65,13 @@ def add_suite_arguments(parser: argparse.ArgumentParser, *, default_domain: str 
     parser.add_argument("--timeout", type=float, default=600.0, help="wall-time bound of a run, s")
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
     parser.add_argument("--verbose", action="store_true", help="print the nodes' logs")
+    parser.add_argument(
+        "--trigger",
+        choices=TRIGGER_BACKENDS,
+        default=None,
+        help="who decides: the Python core (default) or the firmware board under QEMU "
+        "(processor in the loop; --set firmware_board=mps2-an385 for the Cortex-M3)",
+    )
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -121,6 +128,8 @@ def plan_from_args(
         nodes[PLANT_NODE]["mode"] = args.mode
     if args.real_time_factor is not None:
         nodes[PLANT_NODE]["real_time_factor"] = args.real_time_factor
+    if getattr(args, "trigger", None) is not None:
+        nodes[TRIGGER_NODE]["backend"] = args.trigger
     if overwrite:
         nodes[LOGGER_NODE]["overwrite"] = True
     path = Path(args.params) if args.params is not None else None
