@@ -30,6 +30,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "replay": ("replay", "publish a recorded bag on the ROS graph with its timing and /clock"),
     "reference-bags": ("reference_bags", "record the reference bags in bags/ with the suite"),
     "bag": ("bag", "check a bag (info) or rebuild one cut off or damaged (repair)"),
+    "firmware": ("firmware", "the trigger firmware on the emulated Cortex-M3/M4F boards"),
 }
 
 

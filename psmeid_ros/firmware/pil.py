@@ -15,6 +15,7 @@ frame ('F'), a closed socket or a silent board is a :class:`FirmwareError`.
 
 from __future__ import annotations
 
+import contextlib
 import socket
 import struct
 import subprocess
@@ -132,7 +133,9 @@ class PilBoard:
                 s.close()
                 if time.monotonic() > deadline:
                     self.close()
-                    raise FirmwareError(f"QEMU's UART socket did not open within {_CONNECT_S} s")
+                    raise FirmwareError(
+                        f"QEMU's UART socket did not open within {_CONNECT_S} s"
+                    ) from None
                 time.sleep(0.02)
 
     def _read(self, n: int) -> bytes:
@@ -162,7 +165,7 @@ class PilBoard:
             raise FirmwareError(f"board {self.board} went fail-safe ({name}) at sample {k}")
         if head != b"D":
             raise FirmwareError(f"board {self.board}: unexpected frame {head!r}")
-        kind, action, state, faults, count, k_det, k_last, vbits, slack = _REPLY.unpack(
+        _kind, action, state, faults, count, k_det, k_last, vbits, slack = _REPLY.unpack(
             head + self._read(_REPLY.size - 1)
         )
         self.round_trip_s.append(time.perf_counter() - t0)
@@ -196,10 +199,8 @@ class PilBoard:
     def close(self) -> int | None:
         """End the run ('E' frame), wait for QEMU; returns its exit status (idempotent)."""
         if getattr(self, "_sock", None) is not None:
-            try:
+            with contextlib.suppress(OSError):
                 self._sock.sendall(b"E")
-            except OSError:
-                pass
             self._sock.close()
             self._sock = None  # type: ignore[assignment]
         status = None

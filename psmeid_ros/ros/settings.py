@@ -28,9 +28,9 @@ __all__ = [
     "IDLE_TIMEOUT_S",
     "MODES",
     "PLANT_RESULT_PREFIX",
+    "TRIGGER_BACKENDS",
     "LoggerSettings",
     "PlantSettings",
-    "TRIGGER_BACKENDS",
     "TriggerSettings",
 ]
 

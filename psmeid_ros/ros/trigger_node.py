@@ -228,7 +228,8 @@ class TriggerNode(Node):
         p99 = lat[min(len(lat) - 1, int(0.99 * len(lat)))]
         return (
             f"backend {self.settings.backend}: {len(lat)} samples, step latency mean "
-            f"{1e6 * sum(lat) / len(lat):.1f} us, p99 {1e6 * p99:.1f} us, max {1e6 * lat[-1]:.1f} us"
+            f"{1e6 * sum(lat) / len(lat):.1f} us, p99 {1e6 * p99:.1f} us,"
+            f" max {1e6 * lat[-1]:.1f} us"
         )
 
     def shutdown(self) -> None:
@@ -268,8 +269,8 @@ def make_core(params: TriggerParams, settings: TriggerSettings) -> StepCore:
     if settings.backend == "firmware":
         from psmeid_ros.firmware.pil import PilBoard
 
-        return PilBoard(params, board=settings.firmware_board)  # type: ignore[return-value]
-    return TriggerCore(params)  # type: ignore[return-value]
+        return PilBoard(params, board=settings.firmware_board)
+    return TriggerCore(params)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -16,8 +16,8 @@ import pytest
 
 from psmeid_ros.analysis.trigger_test import default_cases
 from psmeid_ros.bag import BagRun
-from psmeid_ros.tools.trigger_test import load_stream
 from psmeid_ros.firmware import toolchain as fw
+from psmeid_ros.tools.trigger_test import load_stream
 from psmeid_ros.trigger.core import ACTION_RELEASE, STATE_DETECTED, STATE_RELEASED
 from tests.bags.conftest import REFERENCE, bag_params, bag_path, trigger_params
 from tests.firmware.lockstep import lockstep

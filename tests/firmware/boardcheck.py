@@ -56,4 +56,6 @@ def assert_same_records(board: np.ndarray, segments: Sequence[Segment]) -> None:
             assert np.array_equal((got & 0x7FFFFFFF) > 0x7F800000, nan)
             got, exp = got[~nan], exp[~nan]
         bad = np.nonzero(got != exp)[0]
-        assert bad.size == 0, f"{name} differs first at sample {bad[0]}: {got[bad[0]]} vs {exp[bad[0]]}"
+        assert bad.size == 0, (
+            f"{name} differs first at sample {bad[0]}: {got[bad[0]]} vs {exp[bad[0]]}"
+        )

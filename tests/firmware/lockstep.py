@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import ArrayLike
 
-from psmeid_ros.trigger.core import ACTION_RELEASE, TriggerCore, TriggerParams
 from psmeid_ros.firmware.host import HostTrigger
+from psmeid_ros.trigger.core import ACTION_RELEASE, TriggerCore, TriggerParams
 
 FIELDS = (
     "state",

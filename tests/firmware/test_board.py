@@ -84,21 +84,41 @@ def test_reference_bags_and_perturbation_matrix_every_sample(
             for seed in range(3):
                 ticks, values = PERTURBATIONS[name](rec.ticks, rec.values, seed=seed)
                 for kw in PARAM_SETS:
-                    params = TriggerParams(detector_signal=signal, threshold=THRESHOLDS[signal], **kw)
+                    params = TriggerParams(
+                        detector_signal=signal, threshold=THRESHOLDS[signal], **kw
+                    )
                     segments.append(Segment.of(params, ticks, values))
     _run_all(board, segments)
 
 
 NEG_NAN = -math.nan
-SPECIAL = [0.0, -0.0, 2.0, -2.0, 2.0000001, 25.0, math.nan, math.inf, -math.inf, 3.4028235e38,
-           1e39, 1e-45, -1e-40, 2.0 + 2.0**-23]
+SPECIAL = [
+    0.0,
+    -0.0,
+    2.0,
+    -2.0,
+    2.0000001,
+    25.0,
+    math.nan,
+    math.inf,
+    -math.inf,
+    3.4028235e38,
+    1e39,
+    1e-45,
+    -1e-40,
+    2.0 + 2.0**-23,
+]
 stream_st = st.tuples(
     st.integers(0, 2**64 - 1),
     st.lists(
         st.tuples(
             st.one_of(st.just(1), st.just(0), st.integers(-3, 6), st.sampled_from([2**31, 2**32])),
-            st.one_of(st.none(), st.sampled_from(SPECIAL), st.floats(-40, 40),
-                      st.floats(allow_nan=True, allow_infinity=True)),
+            st.one_of(
+                st.none(),
+                st.sampled_from(SPECIAL),
+                st.floats(-40, 40),
+                st.floats(allow_nan=True, allow_infinity=True),
+            ),
         ),
         min_size=1,
         max_size=60,
@@ -116,8 +136,11 @@ stream_st = st.tuples(
 
 
 @pytest.mark.parametrize("board", BOARDS)
-@settings(max_examples=4, deadline=None, suppress_health_check=[HealthCheck.too_slow,
-          HealthCheck.function_scoped_fixture])
+@settings(
+    max_examples=4,
+    deadline=None,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture],
+)
 @given(streams=st.lists(stream_st, min_size=30, max_size=60))
 def test_generated_streams_every_sample(board: str, an385: Path, an386: Path, streams) -> None:
     segments = []
@@ -133,13 +156,16 @@ def test_generated_streams_every_sample(board: str, an385: Path, an386: Path, st
 
 
 @pytest.mark.parametrize("board", BOARDS)
-def test_instruction_budget(board: str, images: dict[str, Path],
-                            recorded: dict[tuple[str, str], Recorded]) -> None:
+def test_instruction_budget(
+    board: str, images: dict[str, Path], recorded: dict[tuple[str, str], Recorded]
+) -> None:
     """Exact counts: ARMED steps <= 50 instructions on average, no step above 80."""
     segments = []
     for signal in THRESHOLDS:
         rec = recorded["psmeid", signal]
-        params = TriggerParams(detector_signal=signal, threshold=THRESHOLDS[signal], stuck_samples=3)
+        params = TriggerParams(
+            detector_signal=signal, threshold=THRESHOLDS[signal], stuck_samples=3
+        )
         segments.append(Segment.of(params, rec.ticks, rec.values))
         for name in ("nan_burst", "drop", "duplicate", "stuck", "swap"):
             segments.append(Segment.of(params, *PERTURBATIONS[name](rec.ticks, rec.values, seed=1)))
@@ -180,7 +206,11 @@ def _release_then(kind: str, board: str, rec: Recorded, at: int) -> tuple[int, o
     [("overrun", 3, "deadline"), ("hang", 71, "watchdog"), ("busfault", 70, "cpu_fault")],
 )
 def test_failsafe_without_a_debugger(
-    board: str, kind: str, exit_status: int, why: str, images: dict[str, Path],
+    board: str,
+    kind: str,
+    exit_status: int,
+    why: str,
+    images: dict[str, Path],
     recorded: dict[tuple[str, str], Recorded],
 ) -> None:
     """A missed deadline, a hung sample interrupt (watchdog NMI) and a CPU fault each end
@@ -215,6 +245,10 @@ def test_release_output_is_the_fpgaio_led_register(images: dict[str, Path]) -> N
     seg = Segment.of(TriggerParams(), np.arange(50, dtype=np.uint64), np.zeros(50))
     status, out = run_table([seg], board="mps2-an386")
     assert (status, out.leds, int(out.records["flags"].sum())) == (0, 0, 0)
-    proc = subprocess.run(["arm-none-eabi-objdump", "-d", str(images["mps2-an385"])],
-                          capture_output=True, text=True, check=True)
+    proc = subprocess.run(
+        ["arm-none-eabi-objdump", "-d", str(images["mps2-an385"])],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
     assert "40028000" in proc.stdout or "0x40028000" in proc.stdout

@@ -15,7 +15,8 @@ import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from psmeid_ros.errors import ParameterError
+from psmeid_ros.errors import FirmwareError, ParameterError
+from psmeid_ros.firmware.host import HostTrigger
 from psmeid_ros.trigger.core import (
     ACTION_RELEASE,
     FAULT_CLOCK_BACKWARDS,
@@ -28,8 +29,6 @@ from psmeid_ros.trigger.core import (
     TriggerCore,
     TriggerParams,
 )
-from psmeid_ros.errors import FirmwareError
-from psmeid_ros.firmware.host import HostTrigger
 from psmeid_ros.trigger.perturb import PERTURBATIONS
 from tests.firmware.conftest import THRESHOLDS, Recorded
 from tests.firmware.lockstep import lockstep, snapshot

@@ -5,9 +5,7 @@ from __future__ import annotations
 import subprocess
 from pathlib import Path
 
-import pytest
-
-from psmeid_ros.trigger import firmware as fw
+from psmeid_ros.firmware import toolchain as fw
 
 SCRIPT = fw.INSTALL_SCRIPT
 
@@ -32,27 +30,3 @@ def test_script_is_a_quiet_no_op_when_installed(cross_toolchain: None) -> None:
     )
     assert (proc.returncode, proc.stdout, proc.stderr) == (0, "", "")
     assert fw.cross_toolchain_missing() is None
-
-
-def test_command_line_stream_run_measure(
-    an385: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
-    stream = tmp_path / "swap.bin"
-    assert fw.main(["stream", str(stream), "--damper", "none", "--perturb", "swap"]) == 0
-    capsys.readouterr()
-    assert fw.main(["run", str(stream)]) == 0
-    out = capsys.readouterr().out.splitlines()
-    assert out[-1] == "python core: identical decisions"
-    assert out[-2].startswith("summary samples=1001 ") and "state=FAULT faults=4" in out[-2]
-    assert fw.main(["measure", str(stream), "--board", "mps2-an386"]) == 0
-    assert "budget 1000 cycles" in capsys.readouterr().out
-
-
-def test_command_line_bad_parameter_is_one_line(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
-    assert fw.main(["run", str(tmp_path / "x.bin"), "--debounce", "0"]) == 2
-    err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "parameter 'debounce' = 0" in err
-    assert fw.main(["stream", str(tmp_path / "y.bin"), "--perturb", "gremlins"]) == 2
-    assert "--perturb" in capsys.readouterr().err

@@ -20,8 +20,18 @@ def _run(tmp: Path, name: str, *extra: str) -> tuple[dict, Path, str]:
     bag = tmp / name
     with isolated_env(tmp / f"log-{name}") as env:
         proc = psmeid(
-            ["run", "--params", str(PARAMS), "--damper", "psmeid", "--out", str(bag), "--json",
-             "--in-process", *extra],
+            [
+                "run",
+                "--params",
+                str(PARAMS),
+                "--damper",
+                "psmeid",
+                "--out",
+                str(bag),
+                "--json",
+                "--in-process",
+                *extra,
+            ],
             env,
             timeout=300,
         )
@@ -51,8 +61,13 @@ def test_pil_lockstep_bag_equals_python_trigger_bag(tmp_path: Path) -> None:
         if f.name in ("path", "custom_data"):
             continue
         assert _equal(getattr(py, f.name), getattr(fw, f.name)), f.name
-    for key in ("samples_published", "samples_recorded", "detection_time_s",
-                "release_command_time_s", "release_applied_time_s"):
+    for key in (
+        "samples_published",
+        "samples_recorded",
+        "detection_time_s",
+        "release_command_time_s",
+        "release_applied_time_s",
+    ):
         assert rep_py[key] == rep_fw[key], key
 
 
@@ -60,8 +75,17 @@ def test_pil_paced_reports_latency(tmp_path: Path) -> None:
     missing = cross_toolchain_missing()
     if missing:
         pytest.skip(f"Cortex-M toolchain {missing}")
-    rep, bag, err = _run(tmp_path, "paced", "--trigger", "firmware", "--mode", "paced",
-                         "--real-time-factor", "0.05", "--verbose")
+    rep, bag, err = _run(
+        tmp_path,
+        "paced",
+        "--trigger",
+        "firmware",
+        "--mode",
+        "paced",
+        "--real-time-factor",
+        "0.05",
+        "--verbose",
+    )
     assert len(read_run(bag).releases) == 1
     line = next(ln for ln in err.splitlines() if "backend firmware:" in ln)
     assert "step latency mean" in line and "p99" in line

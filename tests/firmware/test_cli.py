@@ -1,0 +1,59 @@
+"""``psmeid firmware``: the verbs, the trigger-test flag names, the measure JSON keys."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _psmeid(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "psmeid_ros.cli", "firmware", *args],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+    )
+
+
+def test_measure_json_per_core(cross_toolchain: None) -> None:
+    proc = _psmeid("measure", "--json")
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout)
+    assert set(out) == {"cortex-m3", "cortex-m4f"}
+    for d in out.values():
+        assert d["armed_mean_instructions"] <= 50 and d["worst_instructions"] <= 80
+        assert 0 < d["code_bytes"] < 1024
+        assert 0 < d["slack_min_us"] <= d["slack_p99_us"] < d["period_us"] == 10.0
+
+
+def test_stream_and_pil_equal_python_on_a_perturbed_bag(cross_toolchain: None) -> None:
+    bag = str(ROOT / "bags" / "psmeid")
+    for verb in ("stream", "pil"):
+        proc = _psmeid(
+            verb,
+            "--bag",
+            bag,
+            "--perturb",
+            "drop",
+            "--seed",
+            "1",
+            "--max-gap",
+            "1",
+            "--stuck-samples",
+            "3",
+            "--json",
+        )
+        assert proc.returncode == 0, proc.stderr
+        out = json.loads(proc.stdout)
+        assert all(d["identical"] and d["samples"] > 900 for d in out.values()), out
+
+
+def test_bad_flag_value_one_line_exit_2() -> None:
+    proc = _psmeid("stream", "--debounce", "0", "--board", "mps2-an385")
+    assert proc.returncode == 2
+    assert proc.stderr.strip().count("\n") == 0 and "debounce" in proc.stderr
