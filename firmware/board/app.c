@@ -371,9 +371,12 @@ int main(void)
             for (i = 0u; i < 6u; ++i) {
                 uart_put32(copy[i]);
             }
-        } else {
-            __asm__ volatile("wfi");
+        } else if (job->source == JOB_SOURCE_UART) {
+            __asm__ volatile("wfi"); /* woken by the next tick or UART byte */
         }
+        /* TABLE: no WFI, the loop polls. Under QEMU's -icount a sleeping core turns every
+         * tick into a clock warp through QEMU's main loop (3 times slower to emulate);
+         * with the UART source the WFI lets that loop deliver the bytes sooner. */
     }
     finish(board_status == BOARD_OK ? 0u : 3u);
     for (;;) {

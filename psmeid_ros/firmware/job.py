@@ -20,14 +20,17 @@ from numpy.typing import ArrayLike, NDArray
 
 from psmeid_ros.errors import FirmwareError, ParameterError
 from psmeid_ros.firmware.host import c_params
-from psmeid_ros.trigger.core import TriggerParams
+from psmeid_ros.trigger.core import TriggerCore, TriggerParams
 
 __all__ = [
     "BOARD_STATUS",
     "JOB_BASE",
     "OUT_RECORD",
+    "STATE_FIELDS",
     "OutTable",
     "Segment",
+    "expected_records",
+    "first_difference",
     "job_capacity",
     "read_out",
     "write_job",
@@ -174,3 +177,60 @@ def read_out(path: str | Path) -> OutTable:
     records = np.frombuffer(data, dtype=OUT_RECORD, offset=_OUT_HEADER.size, count=n)
     name = BOARD_STATUS[status] if status < len(BOARD_STATUS) else f"status {status}"
     return OutTable(name, status_at, leds, ticks, records)
+
+
+#: The out record's fields that are trigger state (all but slack and flags).
+STATE_FIELDS = tuple(n for n in OUT_RECORD.names if n not in ("slack", "flags"))
+_M32 = 0xFFFFFFFF
+
+
+def expected_records(segments: Sequence[Segment]) -> NDArray[np.void]:
+    """The out records the board must write, from the Python core (ticks: low 32 bits;
+    slack and flags 0)."""
+    rows = []
+    pack = struct.Struct("<f").pack
+    for seg in segments:
+        core = TriggerCore(seg.params)
+        step = core.step
+        for k, x in zip(seg.ticks.tolist(), seg.values.tolist(), strict=True):
+            action = step(k, x)
+            rows.append(
+                (
+                    action,
+                    core.state,
+                    core.faults,
+                    core.seen,
+                    core.count,
+                    core.k_det & _M32,
+                    core.k_last & _M32,
+                    core.k_release & _M32,
+                    core.same,
+                    core.duplicates,
+                    core.last_bits,
+                    int.from_bytes(pack(core.value), "little"),
+                    core.delay_remaining,
+                    0,
+                    0,
+                )
+            )
+    return np.array(rows, dtype=OUT_RECORD)
+
+
+def first_difference(board: NDArray[np.void], segments: Sequence[Segment]) -> str | None:
+    """None when every state field of every sample equals the Python core's, else where
+    the first difference is. A NaN value must be NaN on both sides (payloads may differ)."""
+    want = expected_records(segments)
+    if board.size != want.size:
+        return f"{board.size} records for {want.size} samples"
+    for name in STATE_FIELDS:
+        got, exp = board[name], want[name]
+        if name == "value_bits":
+            nan_b = (got & 0x7FFFFFFF) > 0x7F800000
+            nan_p = (exp & 0x7FFFFFFF) > 0x7F800000
+            bad = np.nonzero((nan_b != nan_p) | (~nan_p & (got != exp)))[0]
+        else:
+            bad = np.nonzero(got != exp)[0]
+        if bad.size:
+            i = int(bad[0])
+            return f"sample {i}: {name} = {got[i]} on the board, {exp[i]} in Python"
+    return None

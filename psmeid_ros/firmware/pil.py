@@ -2,9 +2,13 @@
 
 :class:`PilBoard` starts qemu-system-arm with the board's UART0 on a Unix socket (QEMU
 waits for the connection before the guest runs), the trigger parameters in a job image
-(the board's parameter block), and ``-icount shift=5,sleep=on``: the guest's clock is its
-instruction count while it runs and follows the wall clock while it waits for a sample, so
-the sample-rate timer and the deadline check behave as on a 31.25 MHz core. It then has
+(the board's parameter block), and ``-icount shift=5,sleep=off``: the guest's clock is its
+instruction count (32 ns each, a 31.25 MHz core), and while it idles QEMU skips to the next
+timer event, so the sample timer, the watchdog (4 sample periods) and the deadline check
+behave exactly as in the table runs whatever the host's load. (``sleep=on``, where idle
+virtual time follows the wall clock, makes QEMU's timers catch up in bursts after a host
+scheduling gap: the deadline check then saw the next tick pending and went fail-safe.)
+The cost: the idle guest runs its ticks as fast as the host lets it, one host core busy. It then has
 TriggerCore's API: :meth:`PilBoard.step` sends one sample frame (``'S'`` u32 tick,
 u32 float32 bits), the board's timer interrupt takes it at its next tick, steps the C core
 and answers (``'D'`` action, state, faults, count, k_det, k_last, value bits, slack).
@@ -52,11 +56,6 @@ _REPLY = struct.Struct("<cBBBIIIII")
 _M32 = 0xFFFFFFFF
 _CONNECT_S = 10.0
 _REPLY_TIMEOUT_S = 5.0
-#: The watchdog period in the loop, s. While the guest idles (waiting for a sample) QEMU's
-#: virtual clock follows the host's wall clock, so a scheduling gap of the QEMU process on a
-#: loaded host advances it in one jump; 4 sample periods (the table runs' watchdog) would
-#: read such a gap as a hung board. A hung sample interrupt is still caught within 0.1 s.
-PIL_WATCHDOG_S = 0.1
 
 
 class PilBoard:
@@ -88,7 +87,7 @@ class PilBoard:
             tmp / "job.bin",
             [Segment.of(params, np.zeros(0, dtype=np.uint64), np.zeros(0))],
             timer_reload=reload,
-            wdog_load=int(PIL_WATCHDOG_S * PCLK_HZ),
+            wdog_load=4 * (reload + 1),
             source=SOURCE_UART,
         )
         path = tmp / "uart.sock"

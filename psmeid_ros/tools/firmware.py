@@ -102,7 +102,7 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps(sizes, indent=2) if args.json else "\n".join(map(str, sizes.values())))
         return 0
     params, ticks, values = _stream(args)
-    from psmeid_ros.firmware.job import Segment
+    from psmeid_ros.firmware.job import Segment, first_difference
 
     seg = Segment.of(params, ticks, values)
     out: dict[str, Any] = {}
@@ -129,28 +129,15 @@ def run(args: argparse.Namespace) -> int:
             from psmeid_ros.firmware.qemu import run_table
 
             status, table = run_table([seg], board=board)
-            want = _python_states(params, ticks, values)
-            r = table.records
-            got = [
-                (int(a), int(s), int(f), int(c), int(kd), int(kl))
-                for a, s, f, c, kd, kl in zip(
-                    r["action"],
-                    r["state"],
-                    r["faults"],
-                    r["count"],
-                    r["k_det"],
-                    r["k_last"],
-                    strict=True,
-                )
-            ]
-            want32 = [(a, s, f, c, kd & 0xFFFFFFFF, kl & 0xFFFFFFFF) for a, s, f, c, kd, kl in want]
-            same = status == 0 and got == want32
+            diff = first_difference(table.records, [seg])
+            same = status == 0 and diff is None
             ok &= same
             out[name] = {
-                "samples": len(got),
+                "samples": int(table.records.size),
                 "identical": same,
+                "first_difference": diff,
                 "board_status": table.status,
-                "releases": int((r["action"] == 1).sum()),
+                "releases": int((table.records["action"] == 1).sum()),
             }
         else:
             from psmeid_ros.firmware.pil import PilBoard
