@@ -43,6 +43,7 @@ int trigger_init(trigger_state_t *s, const trigger_params_t *p)
     }
     s->p = *p;
     s->thr_bits = thr;
+    s->gap_limit = p->max_gap + 1u;
     s->level_mask = p->detector == TRIGGER_TIP_ACCELERATION ? 0x7fffffffu : 0xffffffffu;
     trigger_reset(s);
     return TRIGGER_OK;
@@ -79,9 +80,12 @@ int trigger_step(trigger_state_t *s, uint32_t k, float x)
      * nonzero fraction; inf: exponent all ones; zero: +0 or -0). */
     const uint32_t raw = float_bits(x);
     const uint32_t magnitude = raw & 0x7fffffffu;
-    const uint32_t bits = magnitude > 0x7f800000u ? TRIGGER_NAN_BITS : raw;
+    uint32_t bits = raw;
     uint32_t same = 0u;
 
+    if (__builtin_expect(magnitude > 0x7f800000u, 0)) {
+        bits = TRIGGER_NAN_BITS;
+    }
     if (s->seen) {
         const uint32_t d = k - s->k_last; /* modulo 2^32 */
         if (d == 0u && bits == s->last_bits) {
@@ -91,12 +95,12 @@ int trigger_step(trigger_state_t *s, uint32_t k, float x)
         if (d == 0u || d >= 0x80000000u) {
             return fault(s, TRIGGER_FAULT_CLOCK_BACKWARDS);
         }
-        if (d - 1u > s->p.max_gap) {
+        if (d > s->gap_limit) { /* d - 1 > max_gap */
             s->k_last = k;
             return fault(s, TRIGGER_FAULT_MISSING);
         }
         if (bits == s->last_bits && magnitude != 0u) {
-            same = s->same + (s->same != UINT32_MAX);
+            same = s->same + 1u; /* modulo 2^32 (trigger.h) */
         }
     } else {
         s->seen = 1u;

@@ -46,7 +46,8 @@
  *     NaN's sign and payload (x86 SSE keeps them, gcc's ARM soft-float returns 0x7fc00000).
  *   Build without -ffast-math anyway; the Makefile also sets -ffp-contract=off.
  *
- * Counters are uint32_t: same and duplicates saturate at UINT32_MAX; count stops at debounce.
+ * Counters are uint32_t: duplicates saturates at UINT32_MAX; same counts modulo 2^32 (it is
+ * only compared with stuck_samples <= 1e6, reached long before a wrap); count stops at debounce.
  *
  * Integration (ISR use): trigger_step() is not reentrant per state; call it from one context
  * (the sample interrupt). Another context (a background loop, a telemetry task) may read
@@ -113,17 +114,18 @@ typedef struct {
     trigger_params_t p;
     uint32_t thr_bits;   /* the threshold's float32 bits (set by trigger_init) */
     uint32_t level_mask; /* 0x7fffffff for |x| (tip_acceleration), else all ones */
-    uint32_t k_det;      /* detection tick */
+    uint32_t gap_limit;  /* max_gap + 1: the largest tick step accepted */
     uint32_t k_last;     /* last tick accepted */
-    uint32_t k_release;  /* tick of the release */
-    uint32_t same;       /* consecutive repeats of last_bits (nonzero values only), saturating */
-    uint32_t duplicates; /* duplicate samples ignored, saturating */
-    uint32_t state;      /* TRIGGER_ARMED ... TRIGGER_FAULT */
-    uint32_t faults;     /* TRIGGER_FAULT_* bits seen so far */
-    uint32_t count;      /* debounce counter, saturating */
-    uint32_t seen;       /* 0 before the first sample */
     uint32_t last_bits;  /* last input as float32 bits (NaN as TRIGGER_NAN_BITS) */
+    uint32_t same;       /* consecutive repeats of last_bits (nonzero values only), mod 2^32 */
     float value;         /* last input, float32 */
+    uint32_t state;      /* TRIGGER_ARMED ... TRIGGER_FAULT */
+    uint32_t count;      /* debounce counter (never above debounce) */
+    uint32_t seen;       /* 0 before the first sample */
+    uint32_t faults;     /* TRIGGER_FAULT_* bits seen so far */
+    uint32_t k_det;      /* detection tick */
+    uint32_t k_release;  /* tick of the release */
+    uint32_t duplicates; /* duplicate samples ignored, saturating */
 } trigger_state_t;
 
 /* Check `p`, copy it into `s` and reset. TRIGGER_EPARAM (s untouched) if `p` is invalid. */

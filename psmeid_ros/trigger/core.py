@@ -31,7 +31,8 @@ Ticks are compared modulo 2**32, as the firmware does with its 32-bit ticks: wit
 d = (k - k_last) mod 2**32, 1 <= d < 2**31 is a later sample, d = 0 a repeat and
 d >= 2**31 backwards. A free-running 32-bit hardware tick (wrapping after 11.9 h at
 100 kHz) therefore runs on across its wrap. The attributes keep the full ticks given.
-``same`` and ``duplicates`` saturate at 2**32 - 1 like the C uint32 ones.
+``duplicates`` saturates at 2**32 - 1 and ``same`` counts modulo 2**32, like the C uint32s
+(``same`` is only compared with ``stuck_samples`` <= 1e6).
 """
 
 from __future__ import annotations
@@ -264,7 +265,7 @@ class TriggerCore:
                 self.k_last = k
                 return self._fault(FAULT_MISSING)
             if bits == self.last_bits and v != 0.0:
-                same = min(self.same + 1, _U32_MAX)
+                same = (self.same + 1) & _U32_MASK  # as the C uint32 (trigger.h)
         self.seen = 1
         self.k_last = k
         self.last_bits = bits

@@ -17,7 +17,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from psmeid_ros.bag.reader import read_run
-from psmeid_ros.firmware.job import Segment, job_capacity
+from psmeid_ros.firmware.job import Segment, expected_records, job_capacity
 from psmeid_ros.firmware.measure import count_instructions, slack_stats
 from psmeid_ros.firmware.qemu import run_table
 from psmeid_ros.firmware.toolchain import symbols
@@ -159,19 +159,31 @@ def test_generated_streams_every_sample(board: str, an385: Path, an386: Path, st
 def test_instruction_budget(
     board: str, images: dict[str, Path], recorded: dict[tuple[str, str], Recorded]
 ) -> None:
-    """Exact counts: ARMED steps <= 50 instructions on average, no step above 80."""
+    """Exact counts: every step that stays ARMED <= 50 instructions (so the ARMED mean
+    too), no step above 80 (the ARMED -> DETECTED step is the dearest)."""
     segments = []
     for signal in THRESHOLDS:
         rec = recorded["psmeid", signal]
         params = TriggerParams(
-            detector_signal=signal, threshold=THRESHOLDS[signal], stuck_samples=3
+            detector_signal=signal, threshold=THRESHOLDS[signal], stuck_samples=3, debounce=4
         )
         segments.append(Segment.of(params, rec.ticks, rec.values))
-        for name in ("nan_burst", "drop", "duplicate", "stuck", "swap"):
+        for name in sorted(PERTURBATIONS):
             segments.append(Segment.of(params, *PERTURBATIONS[name](rec.ticks, rec.values, seed=1)))
+    quiet = read_run(ROOT / "bags" / "noslam")  # noise only: ARMED throughout
+    for signal in THRESHOLDS:
+        params = TriggerParams(detector_signal=signal, threshold=THRESHOLDS[signal])
+        segments.append(Segment.of(params, quiet.sample_index, getattr(quiet, signal)))
     ic = count_instructions(segments, board=board)
+    after = [int(s) for s in expected_records(segments)["state"]]
+    stays_armed = [
+        n
+        for n, b, a in zip(ic.per_call, ic.state_before, after, strict=True)
+        if b == a == STATE_ARMED
+    ]
     armed = ic.in_states([STATE_ARMED])
-    assert len(armed) > 500
+    assert len(stays_armed) > 2000
+    assert max(stays_armed) <= 50
     assert sum(armed) / len(armed) <= 50
     assert ic.worst <= 80
     assert min(ic.per_call) >= 10  # not vacuous: every call runs the tick checks
