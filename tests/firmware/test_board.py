@@ -264,3 +264,29 @@ def test_release_output_is_the_fpgaio_led_register(images: dict[str, Path]) -> N
         check=True,
     )
     assert "40028000" in proc.stdout or "0x40028000" in proc.stdout
+
+
+def test_production_build_has_no_semihosting(images: dict[str, Path], tmp_path: Path) -> None:
+    """-DBOARD_NO_SEMIHOSTING links no `bkpt` at all (on hardware without a debugger a
+    semihosting call would fault); the QEMU test image has them."""
+    fw = ROOT / "firmware"
+    elf = tmp_path / "prod.elf"
+    subprocess.run(
+        [
+            "arm-none-eabi-gcc", "-mcpu=cortex-m4", "-mthumb", "-mfloat-abi=hard",
+            "-mfpu=fpv4-sp-d16", "-O2", "-ffreestanding", "-fno-tree-loop-distribute-patterns",
+            "-DBOARD_NO_SEMIHOSTING", "-T", str(fw / "board" / "mps2.ld"), "-nostdlib",
+            "-nostartfiles", "-Wl,--gc-sections", str(fw / "board" / "startup.c"),
+            str(fw / "board" / "app.c"), str(fw / "trigger.c"), "-lgcc", "-o", str(elf),
+        ],
+        check=True,
+        timeout=120,
+    )  # fmt: skip
+
+    def disasm(path: Path) -> str:
+        return subprocess.run(
+            ["arm-none-eabi-objdump", "-d", str(path)], capture_output=True, text=True, check=True
+        ).stdout
+
+    assert "bkpt" not in disasm(elf)
+    assert "bkpt" in disasm(images["mps2-an386"])

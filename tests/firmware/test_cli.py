@@ -57,3 +57,25 @@ def test_bad_flag_value_one_line_exit_2() -> None:
     proc = _psmeid("stream", "--debounce", "0", "--board", "mps2-an385")
     assert proc.returncode == 2
     assert proc.stderr.strip().count("\n") == 0 and "debounce" in proc.stderr
+
+
+def test_trigger_backend_is_validated() -> None:
+    import pytest
+
+    from psmeid_ros.errors import ParameterError
+    from psmeid_ros.ros.settings import TriggerSettings
+
+    assert TriggerSettings.from_mapping({"backend": "firmware"}).backend == "firmware"
+    assert TriggerSettings.from_mapping({}).backend == "python"
+    with pytest.raises(ParameterError, match="'backend' = 'fpga'"):
+        TriggerSettings.from_mapping({"backend": "fpga"}, "--set")
+    with pytest.raises(ParameterError, match="firmware_board"):
+        TriggerSettings.from_mapping({"firmware_board": "lm3s6965evb"})
+    proc = subprocess.run(
+        [sys.executable, "-m", "psmeid_ros.cli", "run", "--out", "/tmp/x", "--trigger", "fpga"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=False,
+    )
+    assert proc.returncode == 2 and "--trigger" in proc.stderr
