@@ -10,6 +10,13 @@
 
 #include <string.h>
 
+/* A branch hint (GNU C); plain C99 elsewhere. Keeps the NaN path off the fast path. */
+#if defined(__GNUC__)
+#define UNLIKELY(c) __builtin_expect(!!(c), 0)
+#else
+#define UNLIKELY(c) (c)
+#endif
+
 /* IEEE-754 binary32 bit pattern of v. */
 static uint32_t float_bits(float v)
 {
@@ -83,7 +90,7 @@ int trigger_step(trigger_state_t *s, uint32_t k, float x)
     uint32_t bits = raw;
     uint32_t same = 0u;
 
-    if (__builtin_expect(magnitude > 0x7f800000u, 0)) {
+    if (UNLIKELY(magnitude > 0x7f800000u)) {
         bits = TRIGGER_NAN_BITS;
     }
     if (s->seen) {
