@@ -180,7 +180,7 @@ def read_out(path: str | Path) -> OutTable:
 
 
 #: The out record's fields that are trigger state (all but slack and flags).
-STATE_FIELDS = tuple(n for n in OUT_RECORD.names if n not in ("slack", "flags"))
+STATE_FIELDS = tuple(n for n in OUT_RECORD.names or () if n not in ("slack", "flags"))
 _M32 = 0xFFFFFFFF
 
 

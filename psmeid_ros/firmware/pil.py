@@ -19,7 +19,10 @@ frame ('F'), a closed socket or a silent board is a :class:`FirmwareError`.
 
 from __future__ import annotations
 
+import atexit
 import contextlib
+import ctypes
+import signal
 import socket
 import struct
 import subprocess
@@ -51,6 +54,18 @@ from psmeid_ros.trigger.core import (
 )
 
 __all__ = ["PilBoard"]
+
+
+def _die_with_parent() -> None:
+    """In the QEMU child before exec: SIGKILL it when the process that started it dies
+    (Linux prctl PR_SET_PDEATHSIG), so a node killed or failing on start leaves no
+    emulator spinning (with sleep=off an idle guest keeps a host core busy)."""
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+
 
 _REPLY = struct.Struct("<cBBBIIIII")
 _M32 = 0xFFFFFFFF
@@ -99,8 +114,14 @@ class PilBoard:
             f"shift={DEFAULT_ICOUNT_SHIFT},sleep=off",
         ]
         self._proc = subprocess.Popen(
-            cmd, cwd=tmp, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE
+            cmd,
+            cwd=tmp,
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            preexec_fn=_die_with_parent,
         )
+        atexit.register(self.close)
         self._sock = self._connect(path)
         self._buf = b""
         hello = self._read(4)
@@ -197,6 +218,7 @@ class PilBoard:
 
     def close(self) -> int | None:
         """End the run ('E' frame), wait for QEMU; returns its exit status (idempotent)."""
+        atexit.unregister(self.close)
         if getattr(self, "_sock", None) is not None:
             with contextlib.suppress(OSError):
                 self._sock.sendall(b"E")
@@ -212,7 +234,8 @@ class PilBoard:
         else:
             status = self._proc.returncode
         self._tmp.cleanup()
-        return status
+        self._status = status if status is not None else getattr(self, "_status", None)
+        return self._status
 
     def __enter__(self) -> PilBoard:
         return self
