@@ -60,7 +60,6 @@ static volatile uint32_t ticks;
  * the sample interrupt's. One slot: the host sends the next sample only after the reply. */
 static volatile uint32_t reply[6];
 static volatile uint32_t reply_full;
-static volatile uint32_t reply_overruns;
 
 static volatile uint8_t rx_ring[RX_RING];
 static volatile uint32_t rx_head; /* written by the UART RX interrupt only */
@@ -272,7 +271,6 @@ void TIMER0_Handler(void)
     } else {
         uint32_t v;
         __builtin_memcpy(&v, &trig.value, sizeof v);
-        reply_overruns += reply_full;
         reply[0] = (uint32_t)'D' | (uint32_t)action << 8 | trig.state << 16 | trig.faults << 24;
         reply[1] = trig.count;
         reply[2] = trig.k_det;
@@ -321,6 +319,7 @@ int main(void)
         out_hdr = (out_header_t *)(((uintptr_t)p + 15u) & ~(uintptr_t)15u);
         out_rec = (out_record_t *)(out_hdr + 1);
         out_cap = (uint32_t)((JOB_END - (uintptr_t)out_rec) / sizeof *out_rec);
+        out_hdr->n_records = 0u;
         if (out_cap < n_total) {
             board_failsafe(BOARD_BAD_JOB);
             finish(2u);
