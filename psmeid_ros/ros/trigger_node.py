@@ -226,11 +226,18 @@ class TriggerNode(Node):
         if not lat:
             return f"backend {self.settings.backend}: no samples"
         p99 = lat[min(len(lat) - 1, int(0.99 * len(lat)))]
-        return (
+        line = (
             f"backend {self.settings.backend}: {len(lat)} samples, step latency mean "
             f"{1e6 * sum(lat) / len(lat):.1f} us, p99 {1e6 * p99:.1f} us,"
             f" max {1e6 * lat[-1]:.1f} us"
         )
+        slack = sorted(getattr(self.core, "slack_us", []))
+        if slack:  # the board's deadline slack per sample (firmware backend)
+            line += (
+                f"; board deadline slack min {slack[0]:.2f} us,"
+                f" p99 {slack[int(0.01 * (len(slack) - 1))]:.2f} us"
+            )
+        return line
 
     def shutdown(self) -> None:
         """Log the latency line, end a firmware board in the loop (idempotent)."""

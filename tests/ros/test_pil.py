@@ -89,4 +89,6 @@ def test_pil_paced_reports_latency(tmp_path: Path) -> None:
     assert len(read_run(bag).releases) == 1
     line = next(ln for ln in err.splitlines() if "backend firmware:" in ln)
     assert "step latency mean" in line and "p99" in line
+    slack_min = float(line.split("board deadline slack min ")[1].split()[0])
+    assert 0 < slack_min < 10.0  # us of the 10 us sample period
     assert rep["samples_recorded"] == rep["samples_published"]
