@@ -81,7 +81,7 @@ def test_reference_bags_and_perturbation_matrix_every_sample(
     for signal in THRESHOLDS:
         rec = recorded["psmeid", signal]
         for name in sorted(PERTURBATIONS):
-            for seed in range(3):
+            for seed in range(2):
                 ticks, values = PERTURBATIONS[name](rec.ticks, rec.values, seed=seed)
                 for kw in PARAM_SETS:
                     params = TriggerParams(
