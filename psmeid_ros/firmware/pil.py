@@ -80,6 +80,8 @@ class PilBoard:
         params: trigger parameters (sent in the job's parameter block).
         board: ``mps2-an385`` or ``mps2-an386``.
         rate_hz: the board's sample timer rate (default 100 kHz).
+        inject: a fault to inject at sample ``inject_at`` (tests of the fail-safe paths:
+            ``overrun``, ``hang``, ``busfault``; job.INJECT).
 
     Raises:
         FirmwareError: build failed, QEMU did not start or the board did not say ready.
@@ -91,6 +93,8 @@ class PilBoard:
         *,
         board: str = "mps2-an385",
         rate_hz: float = SAMPLE_RATE_HZ,
+        inject: str = "none",
+        inject_at: int = 0,
     ) -> None:
         self.params = params
         self.board = board
@@ -104,6 +108,8 @@ class PilBoard:
             timer_reload=reload,
             wdog_load=4 * (reload + 1),
             source=SOURCE_UART,
+            inject=inject,
+            inject_at=inject_at,
         )
         path = tmp / "uart.sock"
         cmd = qemu_command(board, elf, job, icount_shift=None)

@@ -79,3 +79,21 @@ def test_trigger_backend_is_validated() -> None:
         check=False,
     )
     assert proc.returncode == 2 and "--trigger" in proc.stderr
+
+
+def test_pil_board_fail_safe_is_an_error(cross_toolchain: None) -> None:
+    """In the loop, a missed deadline and a hung sample interrupt (watchdog) each come back
+    as the board's 'F' frame: FirmwareError naming the reason, QEMU's exit status 3 / 71."""
+    import pytest
+
+    from psmeid_ros.errors import FirmwareError
+    from psmeid_ros.firmware.pil import PilBoard
+    from psmeid_ros.trigger.core import TriggerParams
+
+    for kind, why, status in (("overrun", "deadline", 3), ("hang", "watchdog", 71)):
+        board = PilBoard(TriggerParams(), board="mps2-an385", inject=kind, inject_at=5)
+        for k in range(5):
+            board.step(k, 0.5)
+        with pytest.raises(FirmwareError, match=f"fail-safe \\({why}\\) at sample 5"):
+            board.step(5, 0.5)
+        assert board.close() == status
