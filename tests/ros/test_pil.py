@@ -29,7 +29,6 @@ def _run(tmp: Path, name: str, *extra: str) -> tuple[dict, Path, str]:
                 "--out",
                 str(bag),
                 "--json",
-                "--in-process",
                 *extra,
             ],
             env,
@@ -49,18 +48,32 @@ def _equal(a: object, b: object) -> bool:
     return a == b
 
 
-def test_pil_lockstep_bag_equals_python_trigger_bag(tmp_path: Path) -> None:
+@pytest.mark.parametrize(
+    ("board", "layout"),
+    [("mps2-an386", ["--in-process"]), ("mps2-an385", [])],
+    ids=["cortex-m4f-in-process", "cortex-m3-processes"],
+)
+def test_pil_lockstep_bag_equals_python_trigger_bag(
+    tmp_path: Path, board: str, layout: list[str]
+) -> None:
     missing = cross_toolchain_missing()
     if missing:
         pytest.skip(f"Cortex-M toolchain {missing}")
-    rep_py, bag_py, _ = _run(tmp_path, "python")
-    rep_fw, bag_fw, _ = _run(tmp_path, "firmware", "--trigger", "firmware")
+    rep_py, bag_py, _ = _run(tmp_path, "python", *layout)
+    rep_fw, bag_fw, _ = _run(
+        tmp_path, "firmware", *layout, "--trigger", "firmware", "--set", f"firmware_board={board}"
+    )
     py, fw = read_run(bag_py), read_run(bag_fw)
     assert len(fw.releases) == 1 and fw.status is not None
+    # /clock is best effort (keep last 1, as ROS has it): between two separate processes
+    # the logger may miss a different few in any two runs, so it is not part of "equal"
     for f in dataclasses.fields(py):
-        if f.name in ("path", "custom_data"):
+        if f.name in ("path", "custom_data", "clock_ns", "topic_counts"):
             continue
         assert _equal(getattr(py, f.name), getattr(fw, f.name)), f.name
+    counts = {t: n for t, n in py.topic_counts.items() if t != "/clock"}
+    assert counts == {t: n for t, n in fw.topic_counts.items() if t != "/clock"}
+    assert counts["/psmeid/trigger/status"] == counts["/psmeid/plant/sample"] == 1001
     for key in (
         "samples_published",
         "samples_recorded",
@@ -78,6 +91,7 @@ def test_pil_paced_reports_latency(tmp_path: Path) -> None:
     rep, bag, err = _run(
         tmp_path,
         "paced",
+        "--in-process",
         "--trigger",
         "firmware",
         "--mode",
