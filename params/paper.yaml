@@ -27,6 +27,8 @@
     stuck_samples: 0         # frozen-input FAULT after this many samples (0: off)
     wait_for_peers: 2
     idle_timeout: 5.0        # s (wall), 0: never
+    backend: python          # python | firmware (the Cortex-M board under QEMU in the loop)
+    firmware_board: mps2-an386  # firmware backend: mps2-an386 (Cortex-M4F) | mps2-an385 (M3)
 /**/psmeid_logger:
   ros__parameters:
     chunk_size: 65536        # bytes per MCAP chunk (bag_path comes from `psmeid run --out`)
