@@ -29,6 +29,19 @@ def test_measure_json_per_core(cross_toolchain: None) -> None:
         assert d["armed_mean_instructions"] <= 50 and d["worst_instructions"] <= 80
         assert 0 < d["code_bytes"] < 1024
         assert 0 < d["slack_min_us"] <= d["slack_p99_us"] < d["period_us"] == 10.0
+    # docs/firmware.md shows these figures: under -icount they are exact and repeatable
+    doc = (ROOT / "docs" / "firmware.md").read_text()
+    for core, d in out.items():
+        board = "mps2-an385" if core == "cortex-m3" else "mps2-an386"
+        row = f"| {core} ({board}) | {d['armed_mean_instructions']:g} | "
+        row += f"{d['armed_max_instructions']} | {d['worst_instructions']} | "
+        row += f"{d['mean_instructions']:.1f} |"
+        assert row in doc, row
+        slack = f"| {core} | {d['slack_min_us']:.2f} us | {d['slack_p99_us']:.2f} us | "
+        slack += f"{d['slack_median_us']:.2f} us | {d['slack_min_instructions']:.0f} |"
+        assert slack in doc, slack
+    assert f"{out['cortex-m3']['code_bytes']} bytes of code on the M3" in doc
+    assert f"{out['cortex-m4f']['code_bytes']} on the M4F" in doc
 
 
 def test_stream_and_pil_equal_python_on_a_perturbed_bag(cross_toolchain: None) -> None:
