@@ -397,7 +397,7 @@ def c_structured_inputs(p: PlantParams) -> dict[str, Any]:
         "arrays": [
             P,
             plant.omega**2,
-            2.0 * p.zeta * plant.omega,
+            plant.modal_c,
             plant.phi_w,
             plant.phi_d,
             plant.phi_g,
@@ -520,6 +520,74 @@ def single_section(p: PlantParams, rounds: int, tmp: Path) -> dict[str, Any]:
         rows["C loop"] = {"skipped": "no gcc"}
     out["rows"] = rows
     return out
+
+
+#: n_modes of the cost-per-mode rows (5 = the paper, 20 = params/converged.yaml).
+MODES_ROWS = (5, 12, 20)
+#: n_elements of those rows (params/converged.yaml's mesh; the cost follows n_modes only).
+MODES_ELEMENTS = 48
+
+
+def modes_section(p: PlantParams, rounds: int) -> dict[str, Any]:
+    """Per-step cost against the number of modes kept (interleaved rounds): the library's
+    simulate(), its Stepper loop with the maps built, and batched configuration-steps."""
+    from psmeid_ros.model.batch import simulate_batch
+
+    bench = Interleaved()
+    models = {}
+    for n in MODES_ROWS:
+        q = PlantParams.from_mapping(
+            {"n_modes": n, "n_elements": MODES_ELEMENTS, "dt": "auto"}, base=p
+        )
+        models[n] = q
+        plant = Plant(q)
+        warm = Stepper(plant, release_step=q.release_step, locate_contacts=q.locate_contacts)
+        for _ in range(q.n_samples):
+            warm.advance_sample()
+
+        def warm_loop(q: PlantParams = q, plant: Plant = plant, warm: Stepper = warm) -> None:
+            st = Stepper(plant, release_step=q.release_step, locate_contacts=q.locate_contacts)
+            st._cache = warm._cache
+            for _ in range(q.n_samples):
+                st.advance_sample()
+
+        bench.add(f"{n} modes: simulate()", lambda q=q: simulate(q))
+        bench.add(f"{n} modes: Stepper loop (maps built)", warm_loop)
+        batch = [dataclasses.replace(q, release_delay_factor=0.05 + 0.002 * i) for i in range(64)]
+        bench.add(f"{n} modes: simulate_batch (64 configs)", lambda b=batch: simulate_batch(b))
+    bench.run(rounds)
+    rows: dict[str, Any] = {}
+    for n, q in models.items():
+        steps = q.n_samples * q.steps_per_sample
+        top = float(Plant(q).modes.frequencies_hz[-1])
+        for kind in ("simulate()", "Stepper loop (maps built)", "simulate_batch (64 configs)"):
+            name = f"{n} modes: {kind}"
+            t = bench.best[name]
+            row: dict[str, Any] = {"n_modes": n, "highest_mode_hz": top, "dt_s": q.dt}
+            if kind.startswith("simulate_batch"):
+                row.update(_rate(t, 64 * steps))
+                row["us_per_config_step"] = t.wall_s / (64 * steps) * 1e6
+            else:
+                row.update(_per_step(t, steps))
+            rows[name] = row
+    return {"n_elements": MODES_ELEMENTS, "rows": rows}
+
+
+def print_modes(m: dict[str, Any]) -> None:
+    print(
+        f"\n== Cost per mode kept: n_modes {', '.join(map(str, MODES_ROWS))} on "
+        f"{m['n_elements']} elements, dt auto, 10 ms window =="
+    )
+    base = {}
+    for name, r in m["rows"].items():
+        kind = name.split(": ", 1)[1]
+        us = r.get("us_per_step", r.get("us_per_config_step"))
+        base.setdefault(kind, us)
+        print(
+            f"{name:55s} {us:9.3f} us/{'config-' if 'batch' in kind else ''}step  "
+            f"{us / base[kind]:5.2f}x 5 modes  (highest mode {r['highest_mode_hz'] / 1e3:.1f} kHz, "
+            f"dt {r['dt_s'] * 1e6:g} us)"
+        )
 
 
 def _per_step(t: Timing, steps: int) -> dict[str, float]:
@@ -774,6 +842,8 @@ def print_table(results: dict[str, Any]) -> None:
                 )
         if "dask_cluster_start_s" in ex:
             print(f"(Dask LocalCluster start-up, not included: {ex['dask_cluster_start_s']:.1f} s)")
+    if "modes" in results:
+        print_modes(results["modes"])
     ros = results["ros"]
     print(
         f"\n== ROS 2 suite, lockstep, 100 kHz sample rate (psmeid run, "
@@ -806,14 +876,32 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-dask", action="store_true", help="skip the Dask LocalCluster row")
     ap.add_argument("--no-executors", action="store_true", help="skip the sweep executors")
     ap.add_argument("--no-ros", action="store_true", help="skip the ROS 2 suite rows")
+    ap.add_argument(
+        "--only",
+        choices=("modes",),
+        default=None,
+        help="run only these rows and update their entry in --out (the other rows kept)",
+    )
     args = ap.parse_args(argv)
     repeat = 3 if args.quick else max(1, args.rounds)
     p = PlantParams()
+    if args.only == "modes":
+        out = Path(args.out)
+        kept = json.loads(out.read_text()) if out.is_file() else {}
+        t0 = time.perf_counter()
+        kept["modes"] = modes_section(p, repeat)
+        kept["modes"]["machine"] = {**machine_info(), "load_average_end": list(os.getloadavg())}
+        kept["modes"]["total_s"] = time.perf_counter() - t0
+        out.write_text(json.dumps(kept, indent=2, default=float) + "\n")
+        print_modes(kept["modes"])
+        print(f"\nupdated 'modes' in {out} ({kept['modes']['total_s']:.0f} s)")
+        return 0
     results: dict[str, Any] = {"machine": machine_info(), "params": "PlantParams() defaults"}
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="psmeid-bench-") as tmp:
         results["single"] = single_section(p, repeat, Path(tmp))
     results["batch"] = batch_section(p, repeat)
+    results["modes"] = modes_section(p, repeat)
     if not args.no_executors:
         results["executors"] = executor_section(
             p, use_dask=not (args.quick or args.no_dask), rounds=1 if args.quick else 2

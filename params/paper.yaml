@@ -1,6 +1,6 @@
 # Table 1 of Son et al. (2020), "A Novel Boat Shock Vibration Control using Momentum
 # Exchange Principle with Pre-Straining Spring Mechanism", with the corrections of
-# PHYSICS.md. ROS 2 parameter-file format: '/**' reaches every node, the named
+# docs/physics.md. ROS 2 parameter-file format: '/**' reaches every node, the named
 # sections only that node. SI units; positions in metres from the hinge.
 
 # Node options: each node also reads its own section (rcl's matching: 'psmeid_plant',
@@ -59,6 +59,8 @@
     omega0: 1.0              # rad/s, initial hull rotation toward the wave
     g: 9.81                  # m/s^2
     zeta: 0.0                # modal damping ratio (not given by the paper)
+    rayleigh_alpha: 0.0      # 1/s, mass-proportional damping (elastic modes)
+    rayleigh_beta: 0.0       # s, stiffness-proportional damping
     n_modes: 5               # rigid + 4 elastic, as in the paper
     n_elements: 20           # Hermite-cubic elements
     x_w: 0.3                 # m, wave contact point (centre)
@@ -69,6 +71,7 @@
     t_end: 0.01              # s
     sample_rate: 100000.0    # Hz, sensor/output rate
     peak_window: [0.0, 0.01] # s
+    acc_bandwidth_hz: 1000.0 # Hz, accelerometer chain: 4th-order Butterworth corner (docs/physics.md)
     locate_contacts: true    # cut DP5 steps at located contact changes; false: the plain fixed step (docs/performance.md)
     damper: psmeid           # none | pmeid | psmeid
     damper_gravity: false    # gravity on m_c, m_d too (paper: hull only)

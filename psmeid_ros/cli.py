@@ -24,6 +24,10 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "run": ("run", "one run through the ROS 2 node suite into a bag, and its peak table"),
     "demo": ("demo", "none / PMEID / PSMEID through the ROS 2 suite: bags, table and PNG"),
     "paper": ("paper", "regenerate Table 2 and Figs. 4-10 of the paper with a report"),
+    "convergence": (
+        "convergence",
+        "every reported metric against n_modes and n_elements: CSV, JSON, PNG, verdicts",
+    ),
     "sweep": ("sweep", "sweep one parameter for PMEID / PSMEID: acceleration ratio CSV + PNG"),
     "trigger-test": ("trigger_test", "run the pure trigger core against a recorded bag"),
     "compare": ("compare", "peak table and overlay PNG of recorded bags"),

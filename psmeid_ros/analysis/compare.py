@@ -9,10 +9,11 @@ from psmeid_ros.analysis.peaks import measure_run
 from psmeid_ros.model.params import PlantParams
 from psmeid_ros.model.simulate import slam_free
 
-__all__ = ["compare_runs", "format_comparison"]
+__all__ = ["compare_runs", "format_comparison", "params_of"]
 
 
-def _params_of(run: Any) -> PlantParams:
+def params_of(run: Any) -> PlantParams:
+    """The parameters a run was made with (a bag's metadata, or ``run.params``)."""
     mapping = run.params_mapping() if hasattr(run, "params_mapping") else None
     if mapping:
         return PlantParams.from_mapping(mapping, source="bag metadata", check_stability=False)
@@ -31,7 +32,7 @@ def compare_runs(runs: Mapping[str, Any], baseline: str | None = None) -> dict[s
     rows: dict[str, Any] = {}
     measures = {}
     for label, run in runs.items():
-        params = _params_of(run)
+        params = params_of(run)
         free = slam_free(params)
         damper = params.damper
         # a recorded run knows the sample whose outgoing step first had the switch open
@@ -46,12 +47,16 @@ def compare_runs(runs: Mapping[str, Any], baseline: str | None = None) -> dict[s
             baseline_max_acc=None,
             slam_free=free,
             release_time=release,
+            acc_bandwidth_hz=params.acc_bandwidth_hz,
         )
         measures[label] = m
         rows[label] = {"damper": damper, "path": str(getattr(run, "path", label)), **m.as_dict()}
     ref = measures[base].max_abs_tip_acc_m_s2
+    ref_band = measures[base].max_abs_tip_acc_band_m_s2
     for label, m in measures.items():
         rows[label]["acc_ratio"] = m.max_abs_tip_acc_m_s2 / ref if ref else None
+        band = m.max_abs_tip_acc_band_m_s2
+        rows[label]["acc_ratio_band"] = band / ref_band if band is not None and ref_band else None
     return {"baseline": base, "runs": rows}
 
 
@@ -59,6 +64,8 @@ _COLS = (
     ("damper", "damper", None),
     ("max_abs_tip_acc_m_s2", "max|a_tip| m/s2", "{:.2f}"),
     ("acc_ratio", "ratio", "{:.3f}"),
+    ("max_abs_tip_acc_band_m_s2", "max|a_band| m/s2", "{:.2f}"),
+    ("acc_ratio_band", "band ratio", "{:.3f}"),
     ("shock_max_tip_vel_m_s", "shock v mm/s", "{:.2f}"),
     ("shock_max_tip_disp_m", "shock d um", "{:.2f}"),
     ("release_time_s", "release ms", "{:.3f}"),

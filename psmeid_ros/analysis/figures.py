@@ -28,12 +28,15 @@ from psmeid_ros.model.params import PARAMETER_SPECS
 
 __all__ = [
     "COLORS",
+    "plot_band_responses",
     "plot_fig7",
     "plot_frf",
     "plot_mode_shapes",
     "plot_responses",
     "plot_spectra",
     "plot_sweep",
+    "plot_sweep_variants",
+    "write_converged_figures",
     "write_paper_figures",
 ]
 
@@ -288,6 +291,133 @@ def plot_sweep(
     return _save(fig, path)
 
 
+def plot_band_responses(
+    models: Mapping[str, Mapping[str, RunSeries]], bandwidth_hz: float, path: str | Path
+) -> Path:
+    """Fig. 6a's tip acceleration on each model: raw (thin) and band-limited (thick)."""
+    from psmeid_ros.analysis.shock import band_limited
+
+    fig, axes = plt.subplots(len(models), 1, figsize=(7, 3.2 * len(models)), sharex=True)
+    axes = np.atleast_1d(axes)
+    for ax, (label, runs) in zip(axes, models.items(), strict=True):
+        for d, run in runs.items():
+            t = run.t * 1e3
+            ax.plot(t, run.tip_acceleration, color=COLORS.get(d), lw=0.5, alpha=0.6)
+            ax.plot(
+                t,
+                band_limited(run.t, run.tip_acceleration, bandwidth_hz),
+                color=COLORS.get(d),
+                lw=3.2 if d == "none" else 1.6,  # PMEID lies on top of none
+                label=f"{LABELS.get(d, d)}, {bandwidth_hz:g} Hz band",
+            )
+        ax.set_ylabel("tip acceleration [m/s²]")
+        ax.set_title(f"{label}: raw (thin) and band-limited (thick)", fontsize=9)
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=7, loc="best")
+    axes[-1].set_xlabel("time since first contact [ms]")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_sweep_variants(
+    curves: Sequence[tuple[SweepResult, str, str, str]],
+    path: str | Path,
+    *,
+    x_scale: float = 1.0,
+    x_label: str | None = None,
+    title: str = "",
+    markers: Mapping[str, float] | None = None,
+) -> Path:
+    """PMEID and PSMEID curves of several (sweep, metric key, line style, legend) variants."""
+    fig, ax = plt.subplots(figsize=(7.5, 4.5))
+    for sweep, key, ls, legend in curves:
+        x = sweep.x() / x_scale
+        for d in ("pmeid", "psmeid"):
+            if d in sweep.dampers:
+                ax.plot(
+                    x,
+                    sweep.column(key, d),
+                    ls=ls,
+                    lw=1.8 if "band" in key else 0.9,
+                    color=COLORS[d],
+                    label=f"{LABELS[d]}, {legend}",
+                )
+    ax.axhline(1.0, color="k", lw=0.8, ls="--", label="no damper")
+    for label, xv in (markers or {}).items():
+        ax.axvline(xv, color="tab:green", lw=1, ls="-.", label=label)
+    ax.set_xlabel(x_label or _axis_label(curves[0][0].param))
+    ax.set_ylabel("acceleration ratio damper / none", fontsize=8)
+    if title:
+        ax.set_title(title, fontsize=9)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=6, ncol=2)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def _variant_curves(
+    res: PaperResults, pick: str, index: int = 0
+) -> list[tuple[SweepResult, str, str, str]]:
+    """The four variants of one sweep: 5-mode / converged x raw / band."""
+    c = res.converged
+    paper = {"fig9": res.mass_sweep, "delay": res.delay_sweep}
+    conv = {"fig9": c.mass_sweep, "delay": c.delay_sweep}
+    if pick == "fig10":
+        paper["fig10"], conv["fig10"] = res.position_sweeps[index], c.position_sweeps[index]
+    n5, nc = res.params.n_modes, c.params.n_modes
+    band = f"{res.params.acc_bandwidth_hz:g} Hz band"
+    return [
+        (paper[pick], "acc_ratio", "--", f"{n5} modes raw"),
+        (paper[pick], "acc_ratio_band", "--", f"{n5} modes {band}"),
+        (conv[pick], "acc_ratio", "-", f"{nc} modes raw"),
+        (conv[pick], "acc_ratio_band", "-", f"{nc} modes {band}"),
+    ]
+
+
+def write_converged_figures(res: PaperResults, out: str | Path) -> dict[str, str]:
+    """The convergence section's figures; returns key -> file name."""
+    from psmeid_ros.analysis import convergence_figures as cf
+
+    d = Path(out)
+    p, c = res.params, res.converged
+    names = {
+        "convergence": cf.plot_convergence(c.study, d / "convergence.png").name,
+        "bandwidth": cf.plot_bandwidth_ratios(
+            c.bandwidth_ratios, p.acc_bandwidth_hz, d / "bandwidth.png"
+        ).name,
+        "srs": cf.plot_srs(c.srs, d / "srs.png").name,
+    }
+    models = {
+        f"{p.n_modes} modes": {dm: res.responses.run(0, dm) for dm in res.responses.dampers},
+        f"{c.params.n_modes} modes": {dm: c.responses.run(0, dm) for dm in c.responses.dampers},
+    }
+    names["fig6_converged"] = plot_band_responses(
+        models, p.acc_bandwidth_hz, d / f"fig6_converged_mr{p.mass_ratio:g}.png"
+    ).name
+    names["fig9_converged"] = plot_sweep_variants(
+        _variant_curves(res, "fig9"),
+        d / "fig9_converged.png",
+        x_label="damper mass ratio m_d / m_beam [–]",
+        title="Fig. 9 on both models, raw and band-limited acceleration ratio",
+    ).name
+    names["fig10_converged"] = plot_sweep_variants(
+        _variant_curves(res, "fig10"),
+        d / "fig10_converged.png",
+        x_scale=p.L,
+        x_label="damper position x_d / L [–]",
+        title=f"Fig. 10 (m_d = {res.plan.position_mass_ratios[0]:g} m_beam) on both models",
+        markers={f"x_w = {p.x_w_eff / p.L:g} L": p.x_w_eff / p.L},
+    ).name
+    names["delay_converged"] = plot_sweep_variants(
+        _variant_curves(res, "delay"),
+        d / "release_delay_converged.png",
+        x_label="release delay after first contact [T_w]",
+        title="Release-delay budget on both models",
+        markers={f"paper: {p.release_delay_factor:g} T_w": p.release_delay_factor},
+    ).name
+    return names
+
+
 def write_paper_figures(res: PaperResults, out: str | Path) -> dict[str, str]:
     """Write every figure of the report into ``out``; returns key -> file name."""
     d = Path(out)
@@ -385,4 +515,5 @@ def write_paper_figures(res: PaperResults, out: str | Path) -> dict[str, str]:
             log_x=True,
         ),
     )
+    names.update(write_converged_figures(res, d))
     return names

@@ -14,6 +14,7 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
+from psmeid_ros.analysis.shock import max_abs_band
 from psmeid_ros.model.pulse import first_pulse
 
 __all__ = ["RunMeasures", "Series", "first_pulse", "measure_run", "window_mask"]
@@ -58,6 +59,8 @@ class RunMeasures:
 
     max_abs_tip_acc_m_s2: float
     acc_ratio: float | None
+    max_abs_tip_acc_band_m_s2: float | None
+    acc_ratio_band: float | None
     shock_max_tip_vel_m_s: float | None
     shock_max_tip_disp_m: float | None
     max_abs_tip_vel_m_s: float
@@ -85,6 +88,8 @@ def measure_run(
     baseline_max_acc: float | None,
     slam_free: Series | None,
     release_time: float | None = None,
+    acc_bandwidth_hz: float | None = None,
+    baseline_max_acc_band: float | None = None,
 ) -> RunMeasures:
     """Peak measures of one run.
 
@@ -99,12 +104,20 @@ def measure_run(
         release_time: the exact release instant, s, when known (offline runs release on
             an integration step inside a sample); otherwise the first sample flagged
             ``switch_released`` (the plant node releases on sample boundaries).
+        acc_bandwidth_hz: the accelerometer chain's -3 dB corner, Hz: the band-limited
+            peak (:func:`~psmeid_ros.analysis.shock.band_limited`); None: not measured.
+        baseline_max_acc_band: the no-damper run's band-limited peak, m/s^2, for
+            ``acc_ratio_band``.
     """
     mask = window_mask(run.t, window)
     if not mask.any():
         raise ValueError(f"no samples in the peak window {window}")
     acc = float(np.max(np.abs(run.tip_acceleration[mask])))
     ratio = acc / baseline_max_acc if baseline_max_acc else None
+    acc_band = ratio_band = None
+    if acc_bandwidth_hz is not None:
+        acc_band = max_abs_band(run.t, run.tip_acceleration, acc_bandwidth_hz, mask)
+        ratio_band = acc_band / baseline_max_acc_band if baseline_max_acc_band else None
     shock_v = shock_d = None
     if slam_free is not None:
         n = min(run.t.size, slam_free.t.size)
@@ -125,6 +138,8 @@ def measure_run(
     return RunMeasures(
         max_abs_tip_acc_m_s2=acc,
         acc_ratio=ratio,
+        max_abs_tip_acc_band_m_s2=acc_band,
+        acc_ratio_band=ratio_band,
         shock_max_tip_vel_m_s=shock_v,
         shock_max_tip_disp_m=shock_d,
         max_abs_tip_vel_m_s=float(np.max(np.abs(run.tip_velocity[mask]))),

@@ -40,7 +40,12 @@ def summarize(
     if none_run is None:
         none_run = simulate(dataclasses.replace(params, damper="none"), modes=modes)
     base_measure = measure_run(
-        none_run, damper="none", window=params.peak_window, baseline_max_acc=None, slam_free=None
+        none_run,
+        damper="none",
+        window=params.peak_window,
+        baseline_max_acc=None,
+        slam_free=None,
+        acc_bandwidth_hz=params.acc_bandwidth_hz,
     )
     free = slam_free(params, modes)
     table: dict[str, Any] = {}
@@ -53,6 +58,8 @@ def summarize(
             baseline_max_acc=base_measure.max_abs_tip_acc_m_s2,
             slam_free=free,
             release_time=rel,
+            acc_bandwidth_hz=params.acc_bandwidth_hz,
+            baseline_max_acc_band=base_measure.max_abs_tip_acc_band_m_s2,
         )
         table[damper] = m.as_dict()
     return {
@@ -67,6 +74,9 @@ def summarize(
         "m_d_kg": params.m_d_eff,
         "damper_mass_ratio": params.mass_ratio,
         "peak_window_s": list(params.peak_window),
+        "acc_bandwidth_hz": params.acc_bandwidth_hz,
+        "n_modes": params.n_modes,
+        "n_elements": params.n_elements,
         "runs": table,
     }
 
@@ -75,6 +85,8 @@ _COLUMNS: tuple[tuple[str, str, float, str], ...] = (
     # key, header, scale, format
     ("max_abs_tip_acc_m_s2", "max|a_tip| m/s2", 1.0, "{:.2f}"),
     ("acc_ratio", "acc ratio", 1.0, "{:.3f}"),
+    ("max_abs_tip_acc_band_m_s2", "max|a_band| m/s2", 1.0, "{:.2f}"),
+    ("acc_ratio_band", "band ratio", 1.0, "{:.3f}"),
     ("shock_max_tip_vel_m_s", "shock v mm/s", 1e3, "{:.2f}"),
     ("shock_max_tip_disp_m", "shock d um", 1e6, "{:.2f}"),
     ("first_pulse_peak_N", "pulse peak N", 1.0, "{:.2f}"),
@@ -108,6 +120,7 @@ def format_table(summary: Mapping[str, Any]) -> str:
         f"at {summary['release_time_s'] * 1e3:.3f} ms, "
         f"F_w = {summary['F_w_N']:.2f} N, k_ps = {summary['k_ps_N_per_m']:.1f} N/m, "
         f"x_ps = {summary['x_ps_m'] * 1e3:.4f} mm\n"
-        f"peaks over [{t0 * 1e3:g}, {t1 * 1e3:g}] ms\n"
+        f"peaks over [{t0 * 1e3:g}, {t1 * 1e3:g}] ms; band: "
+        f"{summary.get('acc_bandwidth_hz', 0.0):g} Hz 4th-order Butterworth low-pass\n"
     )
     return intro + "\n".join(lines)

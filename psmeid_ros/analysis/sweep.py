@@ -40,6 +40,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from psmeid_ros.analysis.peaks import measure_run, window_mask
+from psmeid_ros.analysis.shock import max_abs_band
 from psmeid_ros.errors import ParameterError, PsmeidError
 from psmeid_ros.interfaces.messages import SampleSeries
 from psmeid_ros.model.beam import BeamModes, modal_reduction
@@ -97,6 +98,7 @@ STABILITY_NEUTRAL_KEYS: frozenset[str] = frozenset(
         "t_end",
         "sample_rate",
         "peak_window",
+        "acc_bandwidth_hz",
     }
 )
 #: Keys a sweep cannot vary (the damper type is the sweep's other axis).
@@ -110,6 +112,10 @@ SWEEP_COLUMNS: tuple[str, ...] = (
     "acc_ratio",
     "max_abs_tip_acc_m_s2",
     "baseline_max_abs_tip_acc_m_s2",
+    "acc_ratio_band",
+    "max_abs_tip_acc_band_m_s2",
+    "baseline_max_abs_tip_acc_band_m_s2",
+    "acc_bandwidth_hz",
     "max_abs_tip_vel_m_s",
     "max_abs_tip_disp_m",
     "shock_max_tip_vel_m_s",
@@ -478,11 +484,14 @@ def run_sweeps(
             frees.append(free)
             mask = window_mask(base_run.t, p.peak_window)
             base_acc = float(np.max(np.abs(base_run.tip_acceleration[mask])))
+            base_band = max_abs_band(
+                base_run.t, base_run.tip_acceleration, p.acc_bandwidth_hz, mask
+            )
             for d in sweep.dampers:
                 pd = dataclasses.replace(p, damper=d)
                 s = series[plan.index[_run_key(pd)]]
                 kept.append(s)
-                rows.append(_row(sweep.param, value, pd, s, base_acc, free))
+                rows.append(_row(sweep.param, value, pd, s, (base_acc, base_band), free))
         out.append(
             SweepResult(
                 param=sweep.param,
@@ -524,9 +533,10 @@ def _row(
     value: Any,
     p: PlantParams,
     run: RunSeries,
-    baseline_acc: float,
+    baselines: tuple[float, float],
     free: RunSeries,
 ) -> dict[str, Any]:
+    baseline_acc, baseline_band = baselines
     m = measure_run(
         run,
         damper=p.damper,
@@ -534,12 +544,16 @@ def _row(
         baseline_max_acc=baseline_acc,
         slam_free=free,
         release_time=run.release_time,
+        acc_bandwidth_hz=p.acc_bandwidth_hz,
+        baseline_max_acc_band=baseline_band,
     ).as_dict()
     row: dict[str, Any] = {
         "param": param,
         "value": value,
         "damper": p.damper,
         "baseline_max_abs_tip_acc_m_s2": baseline_acc,
+        "baseline_max_abs_tip_acc_band_m_s2": baseline_band,
+        "acc_bandwidth_hz": p.acc_bandwidth_hz,
         "m_d_kg": p.m_d_eff if p.damper != "none" else None,
         "mass_ratio": p.mass_ratio if p.damper != "none" else None,
         "k_ps_N_per_m": p.k_ps_eff if p.damper != "none" else None,

@@ -1,7 +1,7 @@
 """Fixed-step Dormand–Prince 5(4): the tableau as data and one pure step function.
 
 The tableau is Hairer–Nørsett–Wanner's (the same as scipy's RK45). The paper prints
-the k6 row with -46732/5247; the correct coefficient is +46732/5247 (PHYSICS.md).
+the k6 row with -46732/5247; the correct coefficient is +46732/5247 (docs/physics.md).
 """
 
 from __future__ import annotations

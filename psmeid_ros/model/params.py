@@ -20,7 +20,7 @@ import contextlib
 import dataclasses
 import difflib
 import math
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -33,6 +33,7 @@ __all__ = [
     "DamperType",
     "ParamSpec",
     "PlantParams",
+    "auto_dt",
     "parse_set_overrides",
 ]
 
@@ -110,6 +111,20 @@ PARAMETER_SPECS: dict[str, ParamSpec] = {
     "zeta": ParamSpec(
         "float", hi=0.999, unit="", doc="modal damping ratio (elastic modes)", lo=0.0
     ),
+    "rayleigh_alpha": ParamSpec(
+        "float",
+        lo=0.0,
+        hi=1e6,
+        unit="1/s",
+        doc="mass-proportional Rayleigh damping: adds alpha/(2 w_i) to each elastic mode's zeta",
+    ),
+    "rayleigh_beta": ParamSpec(
+        "float",
+        lo=0.0,
+        hi=1e-2,
+        unit="s",
+        doc="stiffness-proportional Rayleigh damping: adds beta w_i/2 to each elastic mode's zeta",
+    ),
     "n_modes": ParamSpec("int", lo=1, hi=10_000, doc="modes kept (rigid + elastic)"),
     "n_elements": ParamSpec("int", lo=1, hi=2_000, doc="FEM beam elements"),
     "x_w": ParamSpec("float_or_auto", lo=0.0, unit="m", doc="wave contact position (auto: L/2)"),
@@ -125,13 +140,26 @@ PARAMETER_SPECS: dict[str, ParamSpec] = {
         "float", lo=0.0, hi=10.0, doc="switch release delay after contact onset, in T_w"
     ),
     "dt": ParamSpec(
-        "float", hi=1e-2, unit="s", doc="fixed DP5 integration step", lo=0.0, lo_open=True
+        "float_or_auto",
+        hi=1e-2,
+        unit="s",
+        doc="fixed DP5 integration step (auto: follows the fastest dynamics kept, see auto_dt)",
+        lo=0.0,
+        lo_open=True,
     ),
     "t_end": ParamSpec("float", hi=100.0, unit="s", doc="simulated time", lo=0.0, lo_open=True),
     "sample_rate": ParamSpec(
         "float", hi=1e9, unit="Hz", doc="sensor/output sample rate", lo=0.0, lo_open=True
     ),
     "peak_window": ParamSpec("window", unit="s", doc="[t0, t1] window for peak measures"),
+    "acc_bandwidth_hz": ParamSpec(
+        "float",
+        lo=0.0,
+        lo_open=True,
+        hi=1e7,
+        unit="Hz",
+        doc="-3 dB corner of the accelerometer chain (4th-order Butterworth low-pass, causal)",
+    ),
     "sensor_noise_force": ParamSpec(
         "float", lo=0.0, hi=1e6, unit="N", doc="sigma of white noise on the published wave_force"
     ),
@@ -145,6 +173,37 @@ PARAMETER_SPECS: dict[str, ParamSpec] = {
     "damper": ParamSpec("str", choices=DAMPER_TYPES, doc="damper type"),
     "damper_gravity": ParamSpec("bool", doc="also apply gravity to m_c and m_d"),
 }
+
+
+#: ``dt: auto`` keeps h*|Im lambda| of the fastest oscillation at or below this (DP5's
+#: R(z) - e^z is about z^6/3600: 7e-8 per step, 2e-6 per cycle there) ...
+AUTO_DT_OMEGA_H = 0.25
+#: ... and the step at or below this fraction of the DP5 stability bound.
+AUTO_DT_STABILITY_FRACTION = 0.5
+#: ... and never above the paper's 1 us.
+AUTO_DT_MAX = 1e-6
+
+
+def auto_dt(params: PlantParams) -> float:
+    """The ``dt: auto`` step, s: the largest sample_period / k (k whole) with
+    h <= 1 us, h <= 0.5 h_stab and h |Im lambda|_max <= 0.25 over every contact
+    configuration (the highest mode kept sets |Im lambda|_max once modes are added)."""
+    from psmeid_ros.model.plant import fastest_dynamics
+
+    h_stab, omega_max = fastest_dynamics(params)
+    target = min(AUTO_DT_MAX, AUTO_DT_STABILITY_FRACTION * h_stab)
+    if omega_max > 0.0:
+        target = min(target, AUTO_DT_OMEGA_H / omega_max)
+    period = 1.0 / params.sample_rate
+    return float(f"{period / math.ceil(period / target * (1.0 - 1e-12)):.12g}")
+
+
+def _with_auto_dt(params: PlantParams) -> PlantParams:
+    try:
+        probe = dataclasses.replace(params, dt=1.0 / params.sample_rate)
+        return dataclasses.replace(params, dt=auto_dt(probe))
+    except (ValueError, ArithmeticError):  # the cross-field checks of validate() say why
+        return params
 
 
 def _closest(key: str) -> str:
@@ -183,7 +242,7 @@ def parse_set_overrides(items: Iterable[str]) -> dict[str, Any]:
 class PlantParams:
     """Physical and numerical parameters of one simulation (SI units).
 
-    Defaults are Table 1 of the paper with the corrections of PHYSICS.md:
+    Defaults are Table 1 of the paper with the corrections of docs/physics.md:
     ``m_d`` from ``damper_mass_ratio = 0.005``, ``k_ps``/``x_ps`` from Eqs. 16/19,
     ``k_d = c_d = c_w = 0``, ``zeta = 0``, wave and damper at L/2.
     ``None`` for ``m_d``, ``k_ps``, ``x_ps``, ``F_w``, ``x_w``, ``x_d`` means "derive".
@@ -212,6 +271,8 @@ class PlantParams:
     omega0: float = 1.0
     g: float = 9.81
     zeta: float = 0.0
+    rayleigh_alpha: float = 0.0
+    rayleigh_beta: float = 0.0
     n_modes: int = 5
     n_elements: int = 20
     x_w: float | None = None
@@ -222,6 +283,7 @@ class PlantParams:
     t_end: float = 0.01
     sample_rate: float = 100e3
     peak_window: tuple[float, float] = (0.0, 0.01)
+    acc_bandwidth_hz: float = 1000.0
     sensor_noise_force: float = 0.0
     sensor_noise_acc: float = 0.0
     sensor_seed: int = 0
@@ -230,6 +292,8 @@ class PlantParams:
     damper_gravity: bool = False
     #: Where the values came from, for error messages (not a parameter).
     source: str | None = field(default=None, compare=False, repr=False)
+    #: ``dt`` was given as ``auto``: it follows the model (:func:`auto_dt`) on every rebuild.
+    dt_auto: bool = field(default=False, compare=False, repr=False)
 
     # ------------------------------------------------------------------ building
     @classmethod
@@ -272,7 +336,26 @@ class PlantParams:
                 )
         elif "damper_mass_ratio" in changes:
             changes["m_d"] = None
+        if "dt" in changes:
+            changes["dt_auto"] = changes["dt"] is None
+            if changes["dt"] is None:
+                changes["dt"] = start.dt
         params = dataclasses.replace(start, source=source, **changes)
+        if params.dt_auto:
+            params = _with_auto_dt(params)
+        nyquist = 0.5 * params.sample_rate
+        if (
+            "sample_rate" in changes
+            and "acc_bandwidth_hz" not in changes
+            and params.acc_bandwidth_hz >= nyquist
+        ):
+            raise ParameterError(
+                "sample_rate",
+                values["sample_rate"],
+                f"a rate above 2 * acc_bandwidth_hz = {2 * params.acc_bandwidth_hz:g} Hz "
+                "(or lower acc_bandwidth_hz too)",
+                source,
+            )
         params.validate(check_stability=check_stability)
         return params
 
@@ -308,6 +391,14 @@ class PlantParams:
                 f"(at most {1.0 / self.dt:g} Hz)",
                 src,
             )
+        if self.acc_bandwidth_hz >= 0.5 * self.sample_rate:
+            raise ParameterError(
+                "acc_bandwidth_hz",
+                self.acc_bandwidth_hz,
+                f"(0, {0.5 * self.sample_rate:g}) Hz: below the Nyquist frequency of "
+                f"sample_rate = {self.sample_rate:g} Hz",
+                src,
+            )
         if self.t_end < self.sample_period:
             raise ParameterError(
                 "t_end", self.t_end, f"at least one sample period ({self.sample_period:g} s)", src
@@ -332,7 +423,9 @@ class PlantParams:
     def as_mapping(self) -> dict[str, Any]:
         """All parameters as plain values (what a parameter file would hold)."""
         out = {
-            f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "source"
+            f.name: getattr(self, f.name)
+            for f in dataclasses.fields(self)
+            if f.name not in ("source", "dt_auto")
         }
         out["peak_window"] = list(self.peak_window)
         if self.m_d is None:
@@ -342,6 +435,23 @@ class PlantParams:
         return out
 
     # ------------------------------------------------------------- derived values
+    def modal_damping_ratios(self, omega: Sequence[float]) -> list[float]:
+        """Damping ratio of each mode with natural frequency ``omega`` [rad/s].
+
+        Elastic modes (omega > 0) get ``zeta + rayleigh_alpha/(2 omega) + rayleigh_beta
+        omega/2`` (the modal form of C = alpha M + beta K plus a constant ratio); the rigid
+        mode (omega = 0) stays undamped: a hull hinged to the boat keeps its rotation.
+        """
+        out = []
+        for w in omega:
+            if w > 0.0:
+                out.append(
+                    self.zeta + self.rayleigh_alpha / (2.0 * w) + self.rayleigh_beta * w / 2.0
+                )
+            else:
+                out.append(0.0)
+        return out
+
     @property
     def area(self) -> float:
         """Cross-section area b*h, m^2."""

@@ -19,7 +19,10 @@ the paper writes them: with damping the force can change sign while the gap is c
     f_ps = k_ps (z - y - x_ps)                (Eq. 8)
     f_t  = k_ps x_ps while the switch holds, 0 after release (psmeid only)
 
-    q''  + 2 zeta w q' + w^2 q = phi_d f_d - phi_w f_w - phi_g m_beam g   (Eq. 13)
+    q''  + 2 zeta_i w q' + w^2 q = phi_d f_d - phi_w f_w - phi_g m_beam g (Eq. 13)
+
+zeta_i = zeta + rayleigh_alpha/(2 w_i) + rayleigh_beta w_i/2 on the elastic modes
+(:meth:`PlantParams.modal_damping_ratios`); the rigid mode is undamped.
     m_d z'' + c_d z' + k_d z + f_ps + f_t = 0                              (Eq. 2)
     m_c y'' + f_d - f_ps - f_t = 0                                         (Eq. 3)
     m_w x'' + c_w x' + k_w (x + wave_gap) - f_w = 0                        (Eq. 4)
@@ -48,7 +51,7 @@ from psmeid_ros.model.beam import BeamModes, modal_reduction
 from psmeid_ros.model.dp5 import stability_function
 from psmeid_ros.model.params import PlantParams
 
-__all__ = ["Plant", "stability_limit"]
+__all__ = ["Plant", "fastest_dynamics", "stability_limit"]
 
 FloatArray = NDArray[np.float64]
 
@@ -99,6 +102,9 @@ class Plant:
         )
         self.idx = StateIndex(params.n_modes)
         self.omega = self.modes.omega
+        #: modal damping coefficients 2 zeta_i w_i, 1/s (zeta, Rayleigh alpha/beta; rigid: 0)
+        zetas = params.modal_damping_ratios([float(w) for w in self.omega])
+        self.modal_c: FloatArray = 2.0 * np.array(zetas, dtype=np.float64) * self.omega
         self.phi_w = self.modes.shape_at(params.x_w_eff)
         self.phi_d = self.modes.shape_at(params.x_d_eff)
         self.phi_g = self.modes.shape_at(params.L / 2.0)
@@ -117,7 +123,7 @@ class Plant:
         """State at t = 0: rigid rotation -omega0*x about the hinge, wave mass ``wave_gap`` below.
 
         Modal velocities are Phi^T M u_dot0 for the nodal rigid-rotation field; damper masses
-        move with the hull at x_d (PHYSICS.md), the wave mass rests at the hull's position.
+        move with the hull at x_d (docs/physics.md), the wave mass rests at the hull's position.
         """
         p, i = self.p, self.idx
         n_el = p.n_elements
@@ -160,7 +166,7 @@ class Plant:
         out = np.zeros_like(s)
         out[: i.n] = qd
         out[i.n : 2 * i.n] = (
-            -2.0 * p.zeta * self.omega * qd
+            -self.modal_c * qd
             - self.omega**2 * q
             + self.phi_d * f_d
             - self.phi_w * f_w
@@ -217,7 +223,7 @@ class Plant:
         b = np.zeros(size)
         Amat[:n, n : 2 * n] = np.eye(n)
         Amat[n : 2 * n, :n] = -np.diag(self.omega**2)
-        Amat[n : 2 * n, n : 2 * n] = -np.diag(2.0 * p.zeta * self.omega)
+        Amat[n : 2 * n, n : 2 * n] = -np.diag(self.modal_c)
         b[n : 2 * n] = -self.phi_g * self.f_g
         # f_w = fw_row @ s (paper sign) while in contact.
         fw_row = np.zeros(size)
@@ -283,6 +289,13 @@ def _radii(thetas: FloatArray) -> FloatArray:
 def stability_limit(params: PlantParams) -> float:
     """Largest fixed DP5 step, s, for which every eigenvalue h*lambda of every contact
     configuration's A lies in the DP5 stability region."""
+    return fastest_dynamics(params)[0]
+
+
+def fastest_dynamics(params: PlantParams) -> tuple[float, float]:
+    """(DP5 stability bound h_max [s], largest |Im lambda| [rad/s]) over every contact
+    configuration's A: the step the fastest decay allows, and the fastest oscillation
+    (the highest mode kept, or a contact) the step must resolve."""
     probe = params
     if isinstance(params.F_w, str):  # 'measured' does not change A
         import dataclasses
@@ -290,6 +303,7 @@ def stability_limit(params: PlantParams) -> float:
         probe = dataclasses.replace(params, F_w=None)
     plant = Plant(probe)
     h_max = math.inf
+    omega_max = 0.0
     for wave, damper in plant.configurations():
         Amat, _ = plant.affine(wave, damper, switch_closed=False)
         lams = np.linalg.eigvals(Amat)
@@ -300,4 +314,5 @@ def stability_limit(params: PlantParams) -> float:
         if keep.any():
             radii = _radii(np.angle(lams[keep]))
             h_max = min(h_max, float(np.min(radii / mags[keep])))
-    return h_max
+            omega_max = max(omega_max, float(np.max(np.abs(lams[keep].imag))))
+    return h_max, omega_max

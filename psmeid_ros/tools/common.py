@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 from pathlib import Path
 
 from psmeid_ros.config import load_plant_params
@@ -17,6 +18,7 @@ __all__ = [
     "domain_id",
     "ensure_out_dir",
     "params_from_args",
+    "print_raw_peak_note",
 ]
 
 #: params/paper.yaml of the checkout when run from it, else the built-in Table 1 defaults.
@@ -87,3 +89,13 @@ def ensure_out_dir(path: str | Path) -> Path:
     if not os.access(out, os.W_OK):
         raise PsmeidError(f"output directory '{out}' is not writable")
     return out
+
+
+def print_raw_peak_note(params: PlantParams) -> None:
+    """One line on stderr when a raw peak tip acceleration was reported from a model the
+    convergence study shows unconverged (``simulate``, ``run`` and ``compare`` call it)."""
+    from psmeid_ros.analysis.convergence import raw_peak_note
+
+    note = raw_peak_note(params)
+    if note:
+        print(note, file=sys.stderr)

@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 from typing import Any
 
-from psmeid_ros.analysis.compare import compare_runs, format_comparison
+from psmeid_ros.analysis.compare import compare_runs, format_comparison, params_of
 from psmeid_ros.errors import PsmeidError
 from psmeid_ros.tools.common import ensure_out_dir
 
@@ -53,4 +54,9 @@ def run(args: argparse.Namespace) -> int:
         print(format_comparison(table))
         if args.out:
             print(f"\nwrote {args.out}/overlay.png, compare.json")
+    from psmeid_ros.analysis.convergence import raw_peak_note
+
+    # one line per distinct note (runs of one model share it)
+    for note in sorted({n for r in runs.values() if (n := raw_peak_note(params_of(r)))}):
+        print(note, file=sys.stderr)
     return 0

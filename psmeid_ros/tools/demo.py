@@ -3,7 +3,9 @@
 Three recorded runs of the same parameters (bags ``<out>/bags/{none,pmeid,psmeid}``), the
 peak table from the three bags, each bag checked sample for sample against the offline
 simulation with the release the plant applied, ``<out>/summary.json`` and
-``<out>/response.png`` (overlay of the three runs).
+``<out>/response.png`` (overlay of the three runs). Then the same three dampers offline on
+the converged model (``params/converged.yaml``): its peak table beside the paper's 5-mode
+one (``summary.json``'s ``converged``).
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ from psmeid_ros.analysis.summary import format_table, summarize
 from psmeid_ros.errors import PsmeidError
 from psmeid_ros.model.params import DAMPER_TYPES
 from psmeid_ros.model.simulate import simulate
-from psmeid_ros.tools.common import ensure_out_dir
+from psmeid_ros.tools.common import DEFAULT_PARAMS, ensure_out_dir, print_raw_peak_note
 from psmeid_ros.tools.run import (
     EXIT_FAULT,
     EXIT_INTERRUPTED,
@@ -30,7 +32,10 @@ from psmeid_ros.tools.run import (
     plan_from_args,
 )
 
-__all__ = ["add_arguments", "offline_deviation", "run"]
+__all__ = ["CONVERGED_PARAMS", "add_arguments", "converged_summary", "offline_deviation", "run"]
+
+#: The converged model shipped beside the paper's (params/converged.yaml).
+CONVERGED_PARAMS = DEFAULT_PARAMS.with_name("converged.yaml")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -50,6 +55,23 @@ def offline_deviation(record: RunRecord) -> float:
     n = min(bag.n_samples, ref.t.size)
     a, b = bag.tip_acceleration[:n], ref.tip_acceleration[:n]
     return float(np.max(np.abs(a - b)) / np.max(np.abs(b)))
+
+
+def converged_summary(overrides: list[str]) -> dict[str, Any] | None:
+    """The offline peak table of none / PMEID / PSMEID on params/converged.yaml with the
+    physics ``--set`` overrides (None when the file is not there, e.g. an installed package
+    run outside the checkout)."""
+    from psmeid_ros.config import load_plant_params
+    from psmeid_ros.ros.launch import route_overrides
+
+    if not CONVERGED_PARAMS.is_file():
+        return None
+    physics, _ = route_overrides(overrides)
+    params = load_plant_params(CONVERGED_PARAMS)
+    if physics:
+        params = params.with_overrides(physics)
+    runs = {d: simulate(dataclasses.replace(params, damper=d)) for d in DAMPER_TYPES}
+    return summarize(params, runs, release_times={d: r.release_time for d, r in runs.items()})
 
 
 def run(args: argparse.Namespace) -> int:
@@ -89,6 +111,8 @@ def run(args: argparse.Namespace) -> int:
         }
         for d, r in records.items()
     }
+    converged = converged_summary(list(getattr(args, "overrides", []) or []))
+    summary["converged"] = converged
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     png = None
     if not args.no_plot:
@@ -112,5 +136,13 @@ def run(args: argparse.Namespace) -> int:
             + (f"switch opened at {rel * 1e3:.3f} ms, " if rel is not None else "")
             + f"wall {info['wall_time_s']:.2f} s  [{info['bag_path']}]"
         )
+    if converged is not None:
+        print(
+            f"\nthe converged model offline ({CONVERGED_PARAMS.parent.name}/"
+            f"{CONVERGED_PARAMS.name}: {converged['n_modes']} modes, "
+            f"{converged['n_elements']} elements):"
+        )
+        print(format_table(converged).split("\n", 1)[1])
     print(f"\nwrote {out}/summary.json" + (f", {png}" if png else ""))
+    print_raw_peak_note(base)
     return 0

@@ -1,4 +1,5 @@
-"""``psmeid paper``: regenerate Table 2 and Figures 4–10 of the paper, plus a report."""
+"""``psmeid paper``: regenerate Table 2 and Figures 4–10 of the paper, the convergence
+study and the paper's figures on the converged model, plus a report."""
 
 from __future__ import annotations
 
@@ -66,14 +67,21 @@ def run(args: argparse.Namespace) -> int:
     start = time.perf_counter()
     res = compute(params, plan, workers=args.workers, progress=False if args.no_progress else None)
     figures = write_paper_figures(res, out)
+    c = res.converged
     for sweep in (
         res.mass_sweep,
         *res.position_sweeps,
         res.delay_sweep,
         res.x_ps_sweep,
         res.k_ps_sweep,
+        c.mass_sweep,
+        *c.position_sweeps,
+        c.delay_sweep,
     ):
         sweep.write_csv(out / f"{sweep.name}.csv")
+    from psmeid_ros.tools.convergence import write_csv
+
+    write_csv(out / "convergence.csv", c.study.csv_rows())
     elapsed = time.perf_counter() - start
     command = f"psmeid paper --out {args.out}" + (
         f" --points {args.points}" if args.points is not None else ""
@@ -88,13 +96,16 @@ def run(args: argparse.Namespace) -> int:
         },
         "frf_peaks_hz": res.frf.peaks_hz,
         "fig7": res.fig7.__dict__,
-        "findings": res.findings,
+        "findings": res.findings.as_dict() if res.findings else None,
+        "convergence": res.converged.study.as_dict(),
+        "bandwidth_ratios": res.converged.bandwidth_ratios,
         "n_runs": res.n_runs,
     }
     (out / "paper.json").write_text(
         json.dumps(_json_ready(numbers), indent=2, default=float) + "\n", encoding="utf-8"
     )
-    dl = res.findings["delay"]
+    assert res.findings is not None
+    dl = res.findings.delay
     print(f"Table 2 FEM [Hz]: {', '.join(f'{f:.3f}' for f in res.table2.fem_hz)}")
     rel = res.fig7.release_time_s
     print(
@@ -104,7 +115,15 @@ def run(args: argparse.Namespace) -> int:
     )
     print(
         f"PSMEID beats PMEID up to a release delay of "
-        f"{'-' if dl['latest_vs_pmeid'] is None else format(dl['latest_vs_pmeid'], '.3f')} T_w"
+        f"{'-' if dl.latest_vs_pmeid is None else format(dl.latest_vs_pmeid, '.3f')} T_w"
+        f" ({res.params.n_modes}-mode model, raw ratio"
+        + "; from the nominal delay on: "
+        + ", ".join(
+            f"{v.label}: "
+            + ("never" if v.delay.budget_vs_pmeid is None else f"{v.delay.budget_vs_pmeid:.3f}")
+            for v in list(res.findings.variants.values())[1:]
+        )
+        + ")"
     )
     print(f"wrote {Path(out) / 'report.md'} ({res.n_runs} runs, {elapsed:.1f} s)")
     return 0

@@ -34,7 +34,12 @@ from psmeid_ros.ros.launch import (
     route_overrides,
 )
 from psmeid_ros.ros.settings import MODES, TRIGGER_BACKENDS
-from psmeid_ros.tools.common import DEFAULT_PARAMS, add_domain_argument, add_param_arguments
+from psmeid_ros.tools.common import (
+    DEFAULT_PARAMS,
+    add_domain_argument,
+    add_param_arguments,
+    print_raw_peak_note,
+)
 
 __all__ = ["RunRecord", "add_arguments", "add_suite_arguments", "execute", "report", "run"]
 
@@ -284,6 +289,7 @@ def run(args: argparse.Namespace) -> int:
         print(format_table(summary))
         print()
         print(_facts(summary, record))
+    print_raw_peak_note(params)
     if record.launch.fault:
         print(f"psmeid: run fault: {record.launch.fault}", file=sys.stderr)
         return EXIT_FAULT

@@ -13,7 +13,12 @@ from psmeid_ros.analysis.summary import format_table, summarize
 from psmeid_ros.model.beam import modal_reduction
 from psmeid_ros.model.params import DAMPER_TYPES
 from psmeid_ros.model.simulate import SimResult, resolve_params, simulate
-from psmeid_ros.tools.common import add_param_arguments, ensure_out_dir, params_from_args
+from psmeid_ros.tools.common import (
+    add_param_arguments,
+    ensure_out_dir,
+    params_from_args,
+    print_raw_peak_note,
+)
 
 __all__ = ["add_arguments", "run", "write_result"]
 
@@ -74,4 +79,5 @@ def run(args: argparse.Namespace) -> int:
             f"\nwrote {out}/ ({', '.join(dampers)}: .npz, .csv; summary.json"
             f"{'' if args.no_plot else ', response.png'})"
         )
+    print_raw_peak_note(params)
     return 0

@@ -133,9 +133,10 @@ def run(args: argparse.Namespace) -> int:
         )
         written.append(png.name)
     elapsed = time.perf_counter() - start
-    head = [args.param, *(f"{d} ratio" for d in dampers)]
+    head = [args.param, *(f"{d} ratio" for d in dampers), *(f"{d} band" for d in dampers)]
     cols = [[_cell(v) for v in res.values]]
     cols += [[_cell(float(v)) for v in res.column("acc_ratio", d)] for d in dampers]
+    cols += [[_cell(float(v)) for v in res.column("acc_ratio_band", d)] for d in dampers]
     widths = [max(len(h), *(len(c) for c in col)) for h, col in zip(head, cols, strict=True)]
     print("  ".join(h.rjust(w) for h, w in zip(head, widths, strict=True)))
     print("  ".join("-" * w for w in widths))

@@ -1,4 +1,4 @@
-"""FEM beam against the analytic pinned–free solution (PHYSICS.md)."""
+"""FEM beam against the analytic pinned–free solution (docs/physics.md)."""
 
 from __future__ import annotations
 

@@ -20,7 +20,7 @@ def test_tableau_consistency():
 
 
 def test_paper_k6_sign_typo_corrected():
-    # PHYSICS.md: the paper prints -46732/5247; HNW and scipy's RK45 use +46732/5247.
+    # docs/physics.md: the paper prints -46732/5247; HNW and scipy's RK45 use +46732/5247.
     assert dp5.A_EXACT[5][2] == Fraction(46732, 5247)
     from scipy.integrate._ivp.rk import RK45
 

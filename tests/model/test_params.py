@@ -35,7 +35,7 @@ def test_explicit_kps_xps_override_the_rules():
     assert p.k_ps_eff == 3e5
     assert p.x_ps_eff == 0.001
     q = load_plant_params(PAPER, ["damper_mass_ratio=0.1"])
-    # Table 1's k_ps = 3e5 N/m is Eq. 16 for m_d = 0.1 m_beam (PHYSICS.md)
+    # Table 1's k_ps = 3e5 N/m is Eq. 16 for m_d = 0.1 m_beam (docs/physics.md)
     assert q.k_ps_eff == pytest.approx(3.0e5, rel=0.01)
 
 
@@ -110,7 +110,7 @@ def test_mode_count_above_fem_dofs():
 
 def test_step_above_stability_bound_is_rejected():
     h_max = stability_limit(PlantParams())
-    # PHYSICS.md: m_c on k_cd with c_cd gives lambda ~ -6e5 1/s; DP5 real-axis bound 3.3
+    # docs/physics.md: m_c on k_cd with c_cd gives lambda ~ -6e5 1/s; DP5 real-axis bound 3.3
     assert 5.0e-6 < h_max < 5.8e-6
     PlantParams.from_mapping({"dt": 5e-6, "sample_rate": 1e5})
     with pytest.raises(ParameterError, match="stability bound"):
@@ -181,3 +181,50 @@ def test_node_sections_merge_over_wildcard(tmp_path):
     p = load_plant_params(f)
     assert p.zeta == 0.02
     assert load_plant_params(f, ["zeta=0.03"]).zeta == 0.03
+
+
+def test_rayleigh_damping_is_the_modal_form_of_alpha_m_plus_beta_k():
+    import numpy as np
+
+    from psmeid_ros.model.plant import Plant
+
+    alpha, beta = 30.0, 2e-6
+    p = PlantParams.from_mapping(
+        {"rayleigh_alpha": alpha, "rayleigh_beta": beta, "zeta": 0.01, "damper": "none"}
+    )
+    plant = Plant(p)
+    phi, K, M = plant.modes.phi, plant.modes.K, plant.modes.M
+    c_modal = phi.T @ (alpha * M + beta * K) @ phi  # the FEM damping matrix, projected
+    assert np.allclose(c_modal, np.diag(np.diag(c_modal)), atol=1e-9 * np.abs(c_modal).max())
+    elastic = plant.omega > 0
+    expected = np.diag(c_modal)[elastic] + 2 * 0.01 * plant.omega[elastic]
+    assert np.allclose(plant.modal_c[elastic], expected, rtol=1e-9)
+    assert plant.modal_c[0] == 0.0  # the hinge rotation stays undamped
+    # the state matrix's eigenvalues decay at -zeta_i w_i of the elastic modes
+    A, _ = plant.affine(False, False, switch_closed=False)
+    lam = np.linalg.eigvals(A)
+    for w, c in zip(plant.omega[elastic], expected, strict=True):
+        near = lam[np.argmin(np.abs(lam.imag - w * np.sqrt(1 - (c / (2 * w)) ** 2)))]
+        assert near.real == pytest.approx(-c / 2, rel=1e-6)
+
+
+@pytest.mark.parametrize(
+    ("key", "value", "allowed"),
+    [
+        ("rayleigh_alpha", -1.0, "[0, 1e+06] 1/s"),
+        ("rayleigh_beta", 1.0, "[0, 0.01] s"),
+        ("acc_bandwidth_hz", 0.0, "(0, 1e+07] Hz"),
+        ("acc_bandwidth_hz", 60e3, "(0, 50000) Hz: below the Nyquist frequency"),
+        ("dt", "often", "or 'auto'"),
+    ],
+)
+def test_new_physics_keys_are_validated_in_one_line(key, value, allowed):
+    with pytest.raises(ParameterError) as info:
+        PlantParams.from_mapping({key: value}, source="--set")
+    msg = str(info.value)
+    assert info.value.key == key and allowed in msg and "\n" not in msg
+
+
+def test_a_sample_rate_below_twice_the_bandwidth_names_the_sample_rate():
+    with pytest.raises(ParameterError, match=r"'sample_rate' = 1000.*2 \* acc_bandwidth_hz"):
+        PlantParams.from_mapping({"sample_rate": 1000.0}, source="--set")

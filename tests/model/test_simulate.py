@@ -67,7 +67,7 @@ def test_slam_free_rigid_motion_is_analytic():
 
 def test_heavy_hull_wave_pulse_is_half_sine_of_T_w():
     # A hull 1000x heavier (and stiffer, same frequencies) barely slows down: the wave
-    # pulse tends to F_w sin(omega_w t) over T_w / 2 (PHYSICS.md's F_w formula).
+    # pulse tends to F_w sin(omega_w t) over T_w / 2 (docs/physics.md's F_w formula).
     p = dataclasses.replace(
         PlantParams(), rho=8.4e6, E=1.2e14, damper="none", g=0.0, k_w=0.0, sample_rate=1e6
     )

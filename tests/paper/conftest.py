@@ -16,7 +16,7 @@ PAPER_YAML = ROOT / "params" / "paper.yaml"
 
 @pytest.fixture(scope="session")
 def paper_params() -> PlantParams:
-    """params/paper.yaml: Table 1 with the PHYSICS.md corrections (the paper's defaults)."""
+    """params/paper.yaml: Table 1 with the docs/physics.md corrections (the paper's defaults)."""
     return load_plant_params(PAPER_YAML, [])
 
 

@@ -45,9 +45,11 @@ def test_sweep_values_writes_csv_and_png(tmp_path):
         ("0.01", "pmeid"), ("0.01", "psmeid"), ("0.1", "pmeid"), ("0.1", "psmeid"),
     ]  # fmt: skip
     assert (tmp_path / "damper_mass_ratio.png").read_bytes()[:8] == PNG_MAGIC
-    # The printed table carries the CSV's ratios.
+    # The printed table carries the CSV's ratios, raw and band-limited.
     for r in rows:
         assert f"{float(r['acc_ratio']):.4g}" in proc.stdout
+        assert f"{float(r['acc_ratio_band']):.4g}" in proc.stdout
+        assert float(r["acc_bandwidth_hz"]) == 1000.0
     assert "PSMEID beats PMEID for damper_mass_ratio in 0.01..0.1\n" in proc.stdout
     assert proc.stderr == ""  # no progress bar when stderr is not a terminal
 
@@ -94,13 +96,17 @@ def test_paper_command_writes_the_report_with_every_figure(tmp_path):
     assert proc.returncode == 0, proc.stderr
     report = (out / "report.md").read_text(encoding="utf-8")
     images = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", report)
-    prefixes = ("fig4_", "fig5_", "fig6a_", "fig6b_", "fig7_", "fig8_", "fig9_", "fig10_")
-    for prefix in (*prefixes, "release_delay", "x_ps", "k_ps"):
-        assert sum(name.startswith(prefix) for name in images) == 1, (prefix, images)
+    names = (
+        "fig4_frf", "fig5_mode_shapes", "fig6a_response_mr0.005", "fig6b_response_mr0.05",
+        "fig7_forces_damper_velocity", "fig8_spectra", "fig9_mass_ratio", "fig10_position",
+        "release_delay", "x_ps", "k_ps", "convergence", "bandwidth", "srs",
+        "fig6_converged_mr0.005", "fig9_converged", "fig10_converged", "release_delay_converged",
+    )  # fmt: skip
+    assert sorted(images) == sorted(f"{n}.png" for n in names)
     for name in images:
         assert (out / name).read_bytes()[:8] == PNG_MAGIC
     sweeps = ("fig9_mass_ratio", "fig10_position_mr0.005", "fig10_position_mr0.05", "release_delay")
-    for name in (*sweeps, "x_ps", "k_ps"):
+    for name in (*sweeps, *(f"{n}_20modes" for n in sweeps), "x_ps", "k_ps"):
         assert tuple(read_csv(out / f"{name}.csv")[0]) == SWEEP_COLUMNS
     numbers = json.loads((out / "paper.json").read_text(encoding="utf-8"))
     # The report states the model's damper velocity beside the paper's 2.4 m/s.
@@ -112,6 +118,21 @@ def test_paper_command_writes_the_report_with_every_figure(tmp_path):
     assert f"{delay['latest_vs_pmeid']:.3f} T_w" in report
     assert re.search(r"\| Mode 5 \| 688\.0\d\d \| 687\.93\d \| [^|]+ \| 688\.0 \|", report)
     assert f"({numbers['n_runs']} simulations" in report
+    # the convergence section: the study's verdicts and the conclusions, from these runs
+    variants = numbers["findings"]["variants"]
+    assert list(variants) == [
+        "5 modes, raw", "5 modes, 1000 Hz band", "20 modes, raw", "20 modes, 1000 Hz band",
+    ]  # fmt: skip
+    raw20 = variants["20 modes, raw"]["fig6"][0]["acc_ratio"]["psmeid"]
+    assert raw20 > 1.2  # the raw headline does not survive more modes
+    assert (
+        f"| 20 modes, raw | {variants['20 modes, raw']['fig6'][0]['acc_ratio']['pmeid']:.3f}"
+        in (report)
+    )
+    assert "## Convergence in the number of modes — which conclusions survive" in report
+    assert re.search(r"\| PSMEID about halves the shock velocity .*\| survives \|", report)
+    conv = numbers["convergence"]["verdicts"]
+    assert any(v["metric"] == "acc_ratio" and not v["converged"] for v in conv)
 
 
 def test_paper_rejects_bad_points(tmp_path, capsys):

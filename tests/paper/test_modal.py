@@ -24,7 +24,7 @@ from psmeid_ros.model.beam import hermite_row, modal_reduction
 def test_table2_fem_matches_analytic_and_physics_and_paper(paper_params):
     tab = table2(paper_params)
     assert tab.fem_hz[0] == 0.0 and tab.analytic_hz[0] == 0.0
-    # Analytic oracle = the numbers PHYSICS.md derives from tan(bL) = tanh(bL).
+    # Analytic oracle = the numbers docs/physics.md derives from tan(bL) = tanh(bL).
     np.testing.assert_allclose(tab.analytic_hz, PHYSICS_FREQUENCIES_HZ, atol=1e-3)
     # 20 Hermite elements converge from above (consistent mass), within 0.02 %.
     rel = (tab.fem_hz[1:] - tab.analytic_hz[1:]) / tab.analytic_hz[1:]

@@ -72,7 +72,7 @@ def test_final_damper_velocity_is_reported_not_tuned(responses):
     lo, hi = n7.damper_velocity_range_m_s
     assert lo <= n7.mean_damper_velocity_m_s <= hi
     assert hi - lo < 0.1  # near constant after the damper leaves the hull
-    # Starts with the hull (PHYSICS.md): -omega0 * x_d.
+    # Starts with the hull (docs/physics.md): -omega0 * x_d.
     assert run.damper_velocity[0] == pytest.approx(-p.omega0 * p.x_d_eff, rel=1e-9)
 
 
