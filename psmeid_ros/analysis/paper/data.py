@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from psmeid_ros.analysis.peaks import first_pulse, window_mask
+from psmeid_ros.analysis.peaks import window_mask
 from psmeid_ros.analysis.sweep import RunSeries
 from psmeid_ros.model.beam import (
     BeamModes,
@@ -29,6 +29,7 @@ from psmeid_ros.model.beam import (
     modal_reduction,
 )
 from psmeid_ros.model.params import PlantParams
+from psmeid_ros.model.pulse import first_pulse
 
 __all__ = [
     "PAPER",
