@@ -383,7 +383,12 @@ class PlantParams:
                 src,
             )
         ratio = self.sample_period / self.dt
-        if abs(ratio - round(ratio)) > 1e-6 * max(1.0, ratio) or round(ratio) < 1:
+        # A rate so small that its period overflows (1/2.2e-311 = inf) is no whole multiple.
+        if (
+            not math.isfinite(ratio)
+            or abs(ratio - round(ratio)) > 1e-6 * max(1.0, ratio)
+            or round(ratio) < 1
+        ):
             raise ParameterError(
                 "sample_rate",
                 self.sample_rate,
