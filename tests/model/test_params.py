@@ -126,7 +126,7 @@ def test_sample_period_must_be_whole_steps():
         PlantParams.from_mapping({"sample_rate": 2e6})
     # a subnormal rate: its period overflows to inf (found by the fuzz test: OverflowError)
     with pytest.raises(ParameterError, match="sample_rate"):
-        PlantParams.from_mapping({"sample_rate": 2.2e-311})
+        PlantParams.from_mapping({"sample_rate": 2.2e-311, "acc_bandwidth_hz": 1e-312})
 
 
 def test_numeric_strings_from_yaml_11_are_numbers():
