@@ -120,14 +120,15 @@ def measure_run(
         ratio_band = acc_band / baseline_max_acc_band if baseline_max_acc_band else None
     shock_v = shock_d = None
     if slam_free is not None:
-        n = min(run.t.size, slam_free.t.size)
-        if not np.allclose(run.t[:n], slam_free.t[:n], rtol=0, atol=1e-9):
+        # the reference at each of the run's instants (a run with a gap, e.g. a repaired
+        # bag missing a chunk, is matched sample by sample, not by position)
+        pos = np.minimum(np.searchsorted(slam_free.t, run.t - 1e-9), slam_free.t.size - 1)
+        match = np.abs(slam_free.t[pos] - run.t) <= 1e-9
+        if not np.all(match[mask]):
             raise ValueError("slam-free reference is not sampled at the run's instants")
-        m = mask[:n]
-        shock_v = float(np.max(np.abs(run.tip_velocity[:n] - slam_free.tip_velocity[:n])[m]))
-        shock_d = float(
-            np.max(np.abs(run.tip_displacement[:n] - slam_free.tip_displacement[:n])[m])
-        )
+        m = mask & match
+        shock_v = float(np.max(np.abs(run.tip_velocity - slam_free.tip_velocity[pos])[m]))
+        shock_d = float(np.max(np.abs(run.tip_displacement - slam_free.tip_displacement[pos])[m]))
     peak, duration, onset = first_pulse(run.t, run.wave_force)
     released = np.nonzero(run.switch_released)[0]
     release = release_time

@@ -13,14 +13,17 @@ outlives it. Importing this module does not import rclpy.
 from __future__ import annotations
 
 import contextlib
+import ctypes
+import ctypes.util
 import json
+import math
 import os
 import signal
 import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Iterable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import FrameType
@@ -71,6 +74,14 @@ DISCOVERY_RANGES = {"localhost": "LOCALHOST", "subnet": "SUBNET", "off": "OFF", 
 STOP_GRACE_S = 2.0
 #: After the plant has exited, time left to the others to end on their own, s.
 END_GRACE_S = 12.0
+#: SIGINT/SIGTERM to the launcher: time its nodes get to exit before SIGKILL, s (the
+#: launcher's own bound is 2 s; the nodes need ~0.5-0.8 s, the logger to close its bag).
+INTERRUPT_GRACE_S = 1.5
+#: A trigger that ended in lockstep: time the plant gets, beyond its status_timeout, to
+#: publish its FAULT sample and exit by itself, s.
+TRIGGER_LOSS_GRACE_S = 3.0
+#: Linux prctl option: the signal a child gets when its parent dies.
+PR_SET_PDEATHSIG = 1
 
 
 def ros_value(value: Any) -> str:
@@ -139,6 +150,8 @@ class LaunchPlan:
         log_level: rclpy log level of the nodes (None: info).
         remaps: ``-r`` arguments given to every node (``--ros-args -r a:=b``, ``__ns``).
         namespace: the nodes' namespace (from ``-r __ns:=``), for the file's sections.
+        expected_samples: samples of the whole run (None: unknown); a plant that exits
+            with status 0 before it published them all ends the run at once.
     """
 
     bag: Path
@@ -153,6 +166,7 @@ class LaunchPlan:
     log_level: str | None = None
     remaps: list[str] = field(default_factory=list)
     namespace: str = "/"
+    expected_samples: int | None = None
 
     def validate(self) -> None:
         """Check the node keys of the parameter file and of the overrides with the nodes'
@@ -163,6 +177,8 @@ class LaunchPlan:
         """
         if self.discovery not in DISCOVERY_RANGES:
             raise ParameterError("--discovery", self.discovery, ", ".join(DISCOVERY_RANGES))
+        if not (math.isfinite(self.timeout_s) and self.timeout_s > 0):
+            raise ParameterError("--timeout", self.timeout_s, "a finite number of seconds > 0")
         if self.discovery == "off" and not self.in_process:
             raise ParameterError(
                 "--discovery", "off", "localhost, subnet or system (off needs --in-process)"
@@ -195,6 +211,15 @@ class LaunchPlan:
             _check_node_keys(node, own, source, self.bag)
             merged[node] = own
         _check_idle_timeouts(merged, self.bag)
+
+    def plant_settings(self) -> PlantSettings:
+        """The plant's node settings of this run (what rcl gives it: file and overrides)."""
+        source = str(self.params_file)
+        pf = read_param_file(self.params_file) if self.params_file is not None else ParamFile("")
+        given = {**self.physics, **self.nodes.get(PLANT_NODE, {})}
+        values = pf.with_parameter_overrides(given).values_for(node_fqn(PLANT_NODE, self.namespace))
+        _, own = split_physics(values, PLANT_NODE, source)
+        return PlantSettings.from_mapping({k: v for k, v in own.items() if k != "use_sim_time"})
 
     def node_args(self, node: str) -> list[str]:
         """The ``--ros-args ...`` list of one node."""
@@ -236,6 +261,8 @@ class LaunchResult:
         killed: nodes that needed SIGKILL (did not exit within STOP_GRACE_S of SIGINT).
         interrupted: stopped by SIGINT/SIGTERM to the launcher.
         timed_out: stopped by ``timeout_s``.
+        ended: the nodes that ended by themselves (not stopped by the launcher), in the
+            order they ended: node name -> exit code (negative: killed by that signal).
     """
 
     bag: Path
@@ -246,6 +273,7 @@ class LaunchResult:
     killed: list[str] = field(default_factory=list)
     interrupted: bool = False
     timed_out: bool = False
+    ended: dict[str, int] = field(default_factory=dict)
 
     @property
     def fault(self) -> str | None:
@@ -324,11 +352,13 @@ class _Stop:
         self.signum = signum
 
 
-def _stop_all(procs: Mapping[str, subprocess.Popen[bytes]], killed: list[str]) -> None:
+def _stop_all(
+    procs: Mapping[str, subprocess.Popen[bytes]], killed: list[str], grace: float = STOP_GRACE_S
+) -> None:
     for proc in procs.values():
         if proc.poll() is None:
             proc.send_signal(signal.SIGINT)
-    deadline = time.monotonic() + STOP_GRACE_S
+    deadline = time.monotonic() + grace
     for name, proc in procs.items():
         try:
             proc.wait(timeout=max(0.0, deadline - time.monotonic()))
@@ -338,13 +368,94 @@ def _stop_all(procs: Mapping[str, subprocess.Popen[bytes]], killed: list[str]) -
             killed.append(name)
 
 
+_LIBC: Any = None
+
+
+def _follow_parent() -> Callable[[], None]:
+    """A ``preexec_fn`` giving the child SIGTERM when the launcher dies (even by SIGKILL):
+    Linux ``prctl(PR_SET_PDEATHSIG)``; a child whose launcher is already gone exits."""
+    global _LIBC
+    if _LIBC is None:  # loaded before fork: nothing but the call itself runs in the child
+        _LIBC = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+    prctl = _LIBC.prctl
+    parent = os.getpid()
+
+    def setup() -> None:
+        prctl(PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
+        if os.getppid() != parent:
+            os._exit(1)
+
+    return setup
+
+
+@dataclass
+class _Watch:
+    """The supervision state of one three-process run.
+
+    ``ended``: the nodes that ended by themselves (not stopped by the launcher), in the
+    order they ended, with their exit codes (negative: killed by that signal).
+    """
+
+    lockstep: bool
+    status_timeout: float
+    linger: float
+    expected: int | None = None
+    plant_out: Path | None = None
+    ended: dict[str, int] = field(default_factory=dict)
+    plant_end: float | None = None
+    peer_end: float | None = None
+
+    def should_stop(self, codes: Mapping[str, int | None], now: float) -> bool:
+        """Look at the nodes' exit codes: True when the rest is to be stopped now."""
+        for name, code in codes.items():
+            if code is not None and name not in self.ended:
+                self.ended[name] = code
+        plant = codes[PLANT_NODE]
+        if plant is None:
+            peers = [n for n in (LOGGER_NODE, TRIGGER_NODE) if n in self.ended]
+            if not peers:
+                return False
+            if any(self.ended[n] == 2 for n in peers):
+                return True  # refused to start: its error line says why
+            # a trigger or logger normally ends after the plant's last sample, while the
+            # plant still lingers (end_linger, acknowledgements); if the plant does not
+            # end soon, the node ended mid-run; a lost trigger in lockstep makes the plant
+            # fault after its status_timeout (its FAULT sample reaches the bag)
+            self.peer_end = self.peer_end or now
+            bound = self.linger + 3.0
+            if self.lockstep and TRIGGER_NODE in peers:
+                bound = max(bound, self.status_timeout + TRIGGER_LOSS_GRACE_S)
+            return now - self.peer_end > bound
+        if self.plant_end is None:
+            self.plant_end = now
+            if plant == 0 and self.expected is not None and self.plant_out is not None:
+                result = _parse_result(self.plant_out.read_text(errors="replace")) or {}
+                if result.get("fault") is None and result.get("samples_published") != (
+                    self.expected
+                ):
+                    return True  # stopped short (SIGTERM): nothing more will come
+        if plant not in (0, 3):
+            return True  # killed, or an error: stop the others now
+        if any(c not in (None, 0) for n, c in codes.items() if n != PLANT_NODE):
+            return True  # a node failed: stop the rest
+        return plant == 2 or now - self.plant_end > END_GRACE_S
+
+
 def _launch_processes(plan: LaunchPlan) -> LaunchResult:
     env = dict(os.environ)
     env.update(plan.environment())
     env["PYTHONUNBUFFERED"] = "1"
+    settings = plan.plant_settings()
     own_dir = plan.log_dir is None
     log_dir = Path(tempfile.mkdtemp(prefix="psmeid-run-")) if own_dir else Path(str(plan.log_dir))
     log_dir.mkdir(parents=True, exist_ok=True)
+    watch = _Watch(
+        settings.mode == "lockstep",
+        settings.status_timeout,
+        settings.end_linger,
+        plan.expected_samples,
+        log_dir / f"{PLANT_NODE}.out",
+    )
     procs: dict[str, subprocess.Popen[bytes]] = {}
     files = []
     killed: list[str] = []
@@ -352,6 +463,7 @@ def _launch_processes(plan: LaunchPlan) -> LaunchResult:
     previous = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
     t0 = time.monotonic()
     timed_out = False
+    follow = _follow_parent()
     try:
         for name, module in NODE_MODULES.items():
             out = (log_dir / f"{name}.out").open("wb")
@@ -363,27 +475,21 @@ def _launch_processes(plan: LaunchPlan) -> LaunchResult:
                 stdout=out,
                 stderr=err,
                 env=env,
+                preexec_fn=follow,  # the launcher starts no threads
             )
-        plant_end: float | None = None
-        while True:
-            codes = {n: p.poll() for n, p in procs.items()}
-            now = time.monotonic()
             if stop.signum is not None:
                 break
-            if all(c is not None for c in codes.values()):
+        while stop.signum is None:
+            codes = {n: p.poll() for n, p in procs.items()}
+            now = time.monotonic()
+            if all(c is not None for c in codes.values()) or watch.should_stop(codes, now):
                 break
-            if any(c not in (None, 0) for n, c in codes.items() if n != PLANT_NODE):
-                break  # a node failed: stop the rest
-            if codes[PLANT_NODE] is not None:
-                plant_end = plant_end or now
-                if codes[PLANT_NODE] == 2 or now - plant_end > END_GRACE_S:
-                    break
             if now - t0 > plan.timeout_s:
                 timed_out = True
                 break
             time.sleep(0.02)
     finally:
-        _stop_all(procs, killed)
+        _stop_all(procs, killed, INTERRUPT_GRACE_S if stop.signum is not None else STOP_GRACE_S)
         for s, handler in previous.items():
             signal.signal(s, handler)
         for f in files:
@@ -404,6 +510,7 @@ def _launch_processes(plan: LaunchPlan) -> LaunchResult:
         killed=killed,
         interrupted=stop.signum is not None,
         timed_out=timed_out,
+        ended=dict(watch.ended),
     )
 
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import signal
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,6 +24,7 @@ from psmeid_ros.bag.reader import BagRun, read_run, verify_crcs
 from psmeid_ros.config import LOGGER_NODE, PLANT_NODE, TRIGGER_NODE, load_plant_params
 from psmeid_ros.errors import PsmeidError
 from psmeid_ros.interfaces.rosargs import RosArgs
+from psmeid_ros.integrity import coverage_of, stream_faults
 from psmeid_ros.model.params import DAMPER_TYPES, PlantParams
 from psmeid_ros.ros.launch import (
     DISCOVERY_RANGES,
@@ -47,7 +49,7 @@ EXIT_FAULT = 3
 EXIT_INTERRUPTED = 130
 
 
-def add_suite_arguments(parser: argparse.ArgumentParser, *, default_domain: str = "env") -> None:
+def add_suite_arguments(parser: argparse.ArgumentParser, *, default_domain: str = "auto") -> None:
     """Options shared by ``psmeid run`` and ``psmeid demo``."""
     add_param_arguments(parser)
     parser.add_argument(
@@ -155,6 +157,7 @@ def plan_from_args(
         log_level="warn" if args.in_process and not args.verbose else None,
         remaps=ros.node_args(),
         namespace=ros.namespace,
+        expected_samples=params.n_samples + 1,
     )
     plan.validate()
     return params, plan
@@ -179,12 +182,14 @@ def execute(
         print(f"psmeid: warning: {name} did not exit within 2 s of SIGINT; killed", file=sys.stderr)
     bag: BagRun | None = None
     verified = 0
-    if (plan.bag / "metadata.yaml").is_file() or plan.bag.is_dir():
+    if result.interrupted:
+        pass  # exit now (<= 2 s of the signal): the bag is closed, read it later
+    elif (plan.bag / "metadata.yaml").is_file() or plan.bag.is_dir():
         try:
             verified = verify_crcs(plan.bag)
             bag = read_run(plan.bag)
         except PsmeidError:
-            if not (result.interrupted or result.fault):
+            if not (result.fault or result.ended or result.plant is None):
                 raise
     return RunRecord(params=params, launch=result, bag=bag, messages_verified=verified)
 
@@ -250,6 +255,105 @@ def _facts(summary: dict[str, Any], record: RunRecord) -> str:
     return "\n".join(lines)
 
 
+def _how(code: int) -> str:
+    if code < 0:
+        try:
+            return f"killed by {signal.Signals(-code).name}"
+        except ValueError:
+            return f"killed by signal {-code}"
+    return f"exit status {code}"
+
+
+def _holds(record: RunRecord) -> str:
+    """How much of the run the bag holds, in words."""
+    bag, path = record.bag, record.launch.bag
+    expected = record.params.n_samples + 1
+    if bag is None:
+        if path.is_dir() and any(path.glob("*.mcap")):
+            return f"the bag '{path}' is not readable (`psmeid bag repair {path}` rebuilds it)"
+        return f"no bag was written at '{path}'"
+    cov = coverage_of(bag.t, record.params.sample_period, expected)
+    last = {0: "RUNNING", 1: "FINISHED", 2: "FAULT"}.get(
+        int(bag.plant_state[-1]) if bag.n_samples else -1, "none"
+    )
+    return f"the bag '{path}' {cov.describe()}, last sample {last}"
+
+
+def run_problem(record: RunRecord) -> str | None:
+    """One line when the run lost a node, mixed with foreign traffic or covers less than
+    the run; None for a complete run (a plain plant fault is reported by the caller)."""
+    launch_ = record.launch
+    plant = launch_.plant
+    expected = record.params.n_samples + 1
+    published = None if plant is None else plant.get("samples_published")
+    bag = record.bag
+    complete = (
+        plant is not None
+        and plant.get("fault") is None
+        and published == expected
+        and bag is not None
+        and bag.complete
+        and bag.n_samples == published
+    )
+    culprit: tuple[str, int] | None = None
+    plant_short = plant is None or (plant.get("fault") is None and published != expected)
+    for name, code in launch_.ended.items():  # in the order they ended
+        if name == PLANT_NODE:
+            if code not in (0, 3) or (code == 0 and plant_short):
+                culprit = (name, code)  # killed, failed, or stopped short without a fault
+                break
+            if code == 3:
+                break  # the plant's own fault: the caller reports it
+        elif code != 0 or not complete:
+            culprit = (name, code)  # a trigger or logger failed, or ended mid-run
+            break
+    if culprit is not None:
+        name, code = culprit
+        text = f"{name} ended before the run was complete ({_how(code)}"
+        if name == PLANT_NODE and plant is not None and code >= 0:
+            text += f", after {published} of {expected} samples"
+        text += ")"
+        own = [
+            ln.strip()
+            for ln in launch_.logs.get(name, "").splitlines()
+            if ln.startswith((f"{name}: fault:", f"{name}: error:"))
+        ]
+        if own:
+            text += "; " + own[0]
+        if name != PLANT_NODE and plant is not None and plant.get("fault"):
+            text += f"; {PLANT_NODE}: fault: {plant['fault']}"
+        return f"{text}; {_holds(record)}"
+    if bag is not None:
+        faults = stream_faults(
+            bag.sample_index,
+            bag.duplicates,
+            None if bag.status is None else bag.status.sample_index,
+            [r.answers_sample for r in bag.releases],
+            complete=bag.complete,
+        )
+        if faults:
+            return f"run mixed with foreign traffic: {faults[0]}; {_holds(record)}"
+    if complete or launch_.timed_out:
+        return None
+    if plant is None:
+        return f"{PLANT_NODE} gave no report of its run; {_holds(record)}"
+    if plant.get("fault"):
+        return None  # the plant's own fault: reported with the table of what was recorded
+    recorded = None if bag is None else bag.n_samples
+    return (
+        f"the run is incomplete: {published} of {expected} samples published, {recorded} "
+        f"recorded; {_holds(record)}"
+    )
+
+
+def _interrupted_line(bag: Path) -> str:
+    if (bag / "metadata.yaml").is_file():
+        return f"interrupted; bag closed at {bag}"
+    if bag.is_dir() and any(bag.glob("*.mcap")):
+        return f"interrupted; the bag at {bag} was not closed (`psmeid bag repair {bag}`)"
+    return "interrupted before the logger wrote a bag"
+
+
 def check_bag_target(bag: Path) -> None:
     """Refuse, before any node starts, a bag path whose directory cannot be created.
 
@@ -278,10 +382,14 @@ def run(args: argparse.Namespace) -> int:
         return 0
     record = execute(params, plan, verbose=args.verbose, domain=args.domain_id)
     if record.launch.interrupted:
-        print(f"psmeid: interrupted; bag closed at {plan.bag}", file=sys.stderr)
+        print(f"psmeid: {_interrupted_line(plan.bag)}", file=sys.stderr)
         return EXIT_INTERRUPTED
     if record.launch.timed_out:
         raise PsmeidError(f"the run did not end within --timeout {args.timeout:g} s")
+    problem = run_problem(record)
+    if problem is not None:
+        print(f"psmeid: error: {problem}", file=sys.stderr)
+        return EXIT_FAULT
     summary = report(record)
     if args.json:
         print(json.dumps(summary, indent=2))

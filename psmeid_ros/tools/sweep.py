@@ -13,7 +13,11 @@ from psmeid_ros.errors import ParameterError
 from psmeid_ros.model.params import DAMPER_TYPES
 from psmeid_ros.tools.common import add_param_arguments, ensure_out_dir, params_from_args
 
-__all__ = ["add_arguments", "parse_values", "run"]
+__all__ = ["MAX_VALUES", "add_arguments", "parse_values", "run"]
+
+#: Most grid values of one sweep: each is a simulation per damper type (about 0.1-1 s
+#: each), so 10,000 values is hours of work; more is refused before anything is computed.
+MAX_VALUES = 10_000
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -72,14 +76,22 @@ def parse_values(values: list[str] | None, rng: list[str] | None) -> list[Any]:
         except ValueError:
             raise ParameterError("--range", rng, "three numbers A B N", "command line") from None
         try:
-            n = int(rng[2])
+            n = int(rng[2]) if len(rng[2]) <= 12 else 0
         except ValueError:
             n = 0
-        if n < 1 or not (math.isfinite(a) and math.isfinite(b)):
+        if not 1 <= n <= MAX_VALUES or not (math.isfinite(a) and math.isfinite(b)):
             raise ParameterError(
-                "--range", " ".join(rng), "finite A, B and an integer N >= 1", "command line"
+                "--range",
+                " ".join(v if len(v) <= 40 else v[:40] + "..." for v in rng),
+                f"finite A, B and an integer N in [1, {MAX_VALUES}] (each value is one "
+                "simulation per damper)",
+                "command line",
             )
         return [float(v) for v in np.round(np.linspace(a, b, n), 12)]
+    if values is not None and len(values) > MAX_VALUES:
+        raise ParameterError(
+            "--values", f"{len(values)} values", f"at most {MAX_VALUES}", "command line"
+        )
     out: list[Any] = []
     for text in values or []:
         try:
@@ -113,12 +125,12 @@ def run(args: argparse.Namespace) -> int:
     params = params_from_args(args)
     dampers = list(dict.fromkeys(args.damper or ("pmeid", "psmeid")))
     Sweep(params, args.param, tuple(values), tuple(dampers)).points()  # bad values: fail first
-    out = ensure_out_dir(args.out)
-    start = time.perf_counter()
     from psmeid_ros.analysis.executors import make_runner
 
     progress = False if args.no_progress else None
     runner = make_runner(args.scheduler, workers=args.workers, progress=progress)
+    out = ensure_out_dir(args.out)  # after everything that can refuse the command
+    start = time.perf_counter()
     res = run_sweep(params, args.param, values, dampers, runner=runner)
     csv_path = res.write_csv(out / f"{args.param}.csv")
     written = [csv_path.name]

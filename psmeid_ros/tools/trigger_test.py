@@ -71,13 +71,30 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--thresholds", type=float, nargs="+", default=None)
     parser.add_argument("--debounces", type=int, nargs="+", default=[1, 2, 3, 5])
     parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument(
+        "--partial",
+        action="store_true",
+        help="test a bag that does not cover the run's peak window, marked 'partial' "
+        "(default: refuse it)",
+    )
 
 
-def load_stream(path: str | Path) -> tuple[Any, PlantParams]:
-    """A recorded run as a trigger Stream, with the physics parameters stored in the bag."""
+def load_stream(
+    path: str | Path, *, partial: bool = True, coverage: list[tuple[str, str | None]] | None = None
+) -> tuple[Any, PlantParams]:
+    """A recorded run as a trigger Stream, with the physics parameters stored in the bag.
+
+    Args:
+        partial: accept a bag that does not cover its peak window (else IncompleteBagError).
+        coverage: gets (``covers ...`` text, partial mark or None) appended.
+    """
     from psmeid_ros.bag.reader import read_run
+    from psmeid_ros.tools.compare import covered
 
     run = read_run(path)
+    cov = covered(run, partial=partial)
+    if coverage is not None:
+        coverage.append(cov)
     mapping = run.params_mapping()
     params = (
         PlantParams.from_mapping(mapping, source=f"{path} metadata", check_stability=False)
@@ -121,11 +138,17 @@ def trigger_params_for(args: argparse.Namespace, plant: PlantParams) -> TriggerP
 
 
 def run(args: argparse.Namespace) -> int:
-    stream, plant = load_stream(args.bag)
+    coverage: list[tuple[str, str | None]] = []
+    stream, plant = load_stream(args.bag, partial=args.partial, coverage=coverage)
     params = trigger_params_for(args, plant)
     cases = [] if args.no_perturb else default_cases(stream, params, seed=args.seed)
     report = run_cases(stream, params, cases)
-    out: dict[str, Any] = {"bag": str(args.bag), **report.as_dict()}
+    out: dict[str, Any] = {
+        "bag": str(args.bag),
+        "coverage": coverage[0][0],
+        "partial": coverage[0][1],
+        **report.as_dict(),
+    }
     if args.sweep:
         quiet = load_stream(args.quiet_bag)[0] if args.quiet_bag else None
         thresholds = args.thresholds or [params.threshold * f for f in (0.25, 0.5, 1, 2, 5, 10)]
@@ -135,7 +158,7 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(out, indent=2))
     else:
-        print(f"bag: {args.bag}")
+        print(f"bag: {args.bag} {coverage[0][1] or coverage[0][0]}")
         print(format_report(report))
         if args.sweep:
             sw = out["sweep"]

@@ -1,0 +1,150 @@
+"""``psmeid run`` supervises its nodes: a lost node is a failed run, the nodes follow the
+launcher, and a signal ends everything within a stated bound.
+
+- A node that ends before the run is complete (trigger SIGKILL in lockstep, plant SIGKILL
+  or SIGTERM, logger SIGINT or SIGTERM) makes ``psmeid run`` exit 3 with one line naming
+  the node, how it ended and how much of the run the bag holds; no table is printed.
+  A killed trigger in lockstep makes the plant FAULT after its ``status_timeout``: the
+  bag ends on a FAULT sample.
+- SIGKILL to the launcher alone: its nodes get SIGTERM from the kernel
+  (``PR_SET_PDEATHSIG``) and end, the logger closing its bag.
+- SIGINT or SIGTERM to the launcher: the launcher and all its descendants are gone within
+  :data:`EXIT_BOUND_S` (a bound on a fault path, not a speed benchmark).
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from psmeid_ros.bag import read_run
+from psmeid_ros.bag.reader import STATE_FAULT
+from psmeid_ros.bag.repair import check_mcap
+from tests.reliability.conftest import alive, descendants, env_without_discovery
+from tests.reliability.test_launcher import NODES, _launch, _node_processes
+from tests.ros.conftest import bag_has_samples, wait_until
+
+#: the issue's bound: launcher and every descendant gone after SIGINT/SIGTERM, s
+EXIT_BOUND_S = 2.0
+#: SIGKILL to the launcher: its nodes gone within (SIGTERM + the logger closing its bag), s
+ORPHAN_BOUND_S = 5.0
+#: against hangs only
+BOUND = 90
+MEASURED: dict[str, Any] = {}
+
+PACED = ["--mode", "paced", "--real-time-factor", "0.002"]  # 200 samples/s: 5 s for 1001
+#: lockstep, long enough that a kill lands mid-run; the plant waits 0.5 s for a status
+LOCKSTEP = ["--set", "t_end=1.0", "--set", "status_timeout=0.5"]
+
+CASES = {
+    "trigger SIGKILL (lockstep)": ("trigger_node", signal.SIGKILL, LOCKSTEP),
+    "plant SIGKILL": ("plant_node", signal.SIGKILL, PACED),
+    "plant SIGTERM": ("plant_node", signal.SIGTERM, PACED),
+    "logger SIGINT": ("logger_node", signal.SIGINT, PACED),
+    "logger SIGTERM": ("logger_node", signal.SIGTERM, PACED),
+}
+
+
+def _module(short: str) -> str:
+    return next(m for m in NODES if m.endswith(short))
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_a_node_ending_mid_run_fails_the_run(
+    ros_env: dict[str, str], tmp_path: Path, case: str
+) -> None:
+    short, sig, mode = CASES[case]
+    env = env_without_discovery(ros_env, "LOCALHOST")
+    bag = tmp_path / "bag"
+    proc = _launch(["--out", str(bag), *mode], env)
+    try:
+        pids = _node_processes(proc, 60)
+        wait_until(bag_has_samples(bag), BOUND, "plant samples in a chunk on disk")
+        os.kill(pids[_module(short)], sig)
+        out, err = proc.communicate(timeout=BOUND)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    text = err.decode()
+    assert proc.returncode == 3, text
+    assert "Traceback" not in text
+    lines = [ln for ln in text.splitlines() if ln.startswith("psmeid: error:")]
+    assert len(lines) == 1, text
+    line = lines[0]
+    node = {"trigger_node": "psmeid_trigger", "plant_node": "psmeid_plant"}.get(
+        short, "psmeid_logger"
+    )
+    assert f"{node} ended before the run was complete (" in line, line
+    how = f"killed by {sig.name}" if sig == signal.SIGKILL else "exit status 0"
+    assert how in line, line
+    total = 100001 if mode is LOCKSTEP else 1001
+    assert f"the bag '{bag}' covers 0.000-" in line and f" of {total} samples" in line, line
+    assert out == b""  # no peak table for a run that lost a node
+    assert alive(set(pids.values())) == set()
+    check_mcap(bag)  # the logger closed it
+    run = read_run(bag)
+    assert run.n_samples > 0 and not run.complete
+    assert f"({run.n_samples} of {total} samples" in line
+    if short == "trigger_node":
+        # the docs' promise: the lockstep plant FAULTs after status_timeout
+        assert int(run.plant_state[-1]) == STATE_FAULT
+        assert "last sample FAULT" in line and "no trigger status for sample" in line
+    MEASURED[case] = line
+    print(f"\n{case}: {line}")
+
+
+def test_nodes_follow_a_killed_launcher(ros_env: dict[str, str], tmp_path: Path) -> None:
+    env = env_without_discovery(ros_env, "LOCALHOST")
+    bag = tmp_path / "orphan"
+    proc = _launch(["--out", str(bag), *PACED], env)
+    try:
+        pids = set(_node_processes(proc, 60).values())
+        wait_until(bag_has_samples(bag), BOUND, "plant samples in a chunk on disk")
+        proc.kill()
+        proc.wait()
+        t0 = time.monotonic()
+        wait_until(lambda: not alive(pids), ORPHAN_BOUND_S, "the nodes to follow their parent")
+        gone_s = time.monotonic() - t0
+    finally:
+        for pid in alive(pids):
+            os.kill(pid, signal.SIGKILL)
+    check_mcap(bag)  # the logger got SIGTERM and closed its bag
+    assert read_run(bag).n_samples > 0
+    MEASURED["orphans_gone_s"] = round(gone_s, 2)
+    print(f"\nlauncher SIGKILL: its 3 nodes gone {gone_s:.2f} s later, bag closed")
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_signal_to_the_launcher_ends_everything_within_the_bound(
+    ros_env: dict[str, str], tmp_path: Path, sig: signal.Signals
+) -> None:
+    env = env_without_discovery(ros_env, "LOCALHOST")
+    bag = tmp_path / "cut"
+    proc = _launch(["--out", str(bag), *PACED, "--json"], env)
+    try:
+        _node_processes(proc, 60)
+        wait_until(bag_has_samples(bag), BOUND, "plant samples in a chunk on disk")
+        tree = descendants(proc.pid)
+        proc.send_signal(sig)
+        t0 = time.monotonic()
+        _, err = proc.communicate(timeout=EXIT_BOUND_S + 3)
+        while alive(tree) and time.monotonic() - t0 < EXIT_BOUND_S + 3:
+            time.sleep(0.01)
+        gone_s = time.monotonic() - t0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 130, err.decode()
+    assert alive(tree) == set()
+    assert gone_s <= EXIT_BOUND_S, f"everything gone only {gone_s:.2f} s after {sig.name}"
+    assert err.decode().strip() == f"psmeid: interrupted; bag closed at {bag}"
+    check_mcap(bag)
+    MEASURED[f"launcher_{sig.name}_all_gone_s"] = round(gone_s, 2)
+    print(f"\nlauncher {sig.name}: launcher and {len(tree)} descendants gone in {gone_s:.2f} s")
