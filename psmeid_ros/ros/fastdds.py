@@ -11,15 +11,24 @@ and 512 messages, such a flood lost 40 % of the samples; docs/performance.md).
 
 It is read when a process creates its first DDS participant, so it must be in the
 environment before ``rclpy.init``: :func:`use_suite_profiles` does that.
+
+A participant's shared-memory segment (``/dev/shm/fastdds_<16 hex>``, with its lock file
+``..._el``; 0.5 or 4.75 MiB) is removed when the participant is destroyed; a process
+killed by SIGKILL leaves it behind. :func:`clean_stale_segments` removes those of dead
+participants (their lock file is no longer locked); ``psmeid run`` calls it at start.
 """
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import os
+import re
+import time
 from collections.abc import MutableMapping
 from pathlib import Path
 
-__all__ = ["ENV", "PROFILES", "use_suite_profiles"]
+__all__ = ["ENV", "PROFILES", "clean_stale_segments", "use_suite_profiles"]
 
 #: The suite's profile file.
 PROFILES = Path(__file__).with_name("fastdds_profiles.xml")
@@ -42,3 +51,48 @@ def use_suite_profiles(environ: MutableMapping[str, str] | None = None) -> str |
         return None
     env[ENV] = str(PROFILES)
     return str(PROFILES)
+
+
+_SEGMENT = re.compile(r"fastdds_[0-9a-f]{16}")
+
+
+def clean_stale_segments(shm: Path = Path("/dev/shm"), min_age_s: float = 10.0) -> list[str]:
+    """Remove the shared-memory segments of Fast DDS participants that are gone.
+
+    A live participant holds an exclusive ``flock`` on its segment's ``_el`` file (Fast
+    DDS's robust exclusive lock); one killed by SIGKILL holds nothing, and its segment
+    stays until removed. Only participant segments (``fastdds_<16 hex>``) whose lock file
+    is older than ``min_age_s`` (s) and can be locked are removed, under that lock; the
+    shared port segments (``fastdds_port*``) are left alone.
+
+    Returns:
+        the names of the segments removed.
+    """
+    removed: list[str] = []
+    now = time.time()
+    try:
+        locks = list(shm.glob("fastdds_*_el"))
+    except OSError:
+        return removed
+    for lock in locks:
+        name = lock.name[: -len("_el")]
+        if not _SEGMENT.fullmatch(name):
+            continue
+        try:
+            if now - lock.stat().st_mtime < min_age_s:
+                continue
+            fd = os.open(lock, os.O_RDONLY)
+        except OSError:
+            continue
+        try:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                continue  # its participant is alive
+            with contextlib.suppress(OSError):
+                (shm / name).unlink(missing_ok=True)
+                lock.unlink(missing_ok=True)
+                removed.append(name)
+        finally:
+            os.close(fd)
+    return removed

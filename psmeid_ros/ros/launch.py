@@ -446,6 +446,9 @@ def _launch_processes(plan: LaunchPlan) -> LaunchResult:
     env.update(plan.environment())
     env["PYTHONUNBUFFERED"] = "1"
     settings = plan.plant_settings()
+    from psmeid_ros.ros.fastdds import clean_stale_segments
+
+    clean_stale_segments()  # what killed participants (of any earlier run) left in /dev/shm
     own_dir = plan.log_dir is None
     log_dir = Path(tempfile.mkdtemp(prefix="psmeid-run-")) if own_dir else Path(str(plan.log_dir))
     log_dir.mkdir(parents=True, exist_ok=True)

@@ -286,4 +286,6 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from psmeid_ros.ros.spin import exit_process  # skips the interpreter's slow teardown
+
+    exit_process(main())

@@ -148,3 +148,36 @@ def test_signal_to_the_launcher_ends_everything_within_the_bound(
     check_mcap(bag)
     MEASURED[f"launcher_{sig.name}_all_gone_s"] = round(gone_s, 2)
     print(f"\nlauncher {sig.name}: launcher and {len(tree)} descendants gone in {gone_s:.2f} s")
+
+
+def test_stale_fast_dds_segments_are_cleaned(ros_env: dict[str, str], tmp_path: Path) -> None:
+    """A node killed by SIGKILL leaves its shared-memory segment in /dev/shm; the cleaner
+    ``psmeid run`` calls at start removes it, and never a live participant's."""
+    from psmeid_ros.ros.fastdds import clean_stale_segments
+    from tests.ros.conftest import PARAMS, Node
+
+    shm = Path("/dev/shm")
+
+    def locks() -> set[str]:  # participant segments' lock files (not the shared ports)
+        return {p.name for p in shm.glob("fastdds_*_el") if len(p.name) == len("fastdds_") + 19}
+
+    before = locks()
+    args = ["--params-file", str(PARAMS)]
+    killed = Node("trigger", args, ros_env, tmp_path / "a")
+    wait_until(lambda: len(locks() - before) >= 2, BOUND, "the node's segments")
+    theirs = locks() - before
+    live = Node("trigger", args, ros_env, tmp_path / "b")
+    try:
+        wait_until(lambda: len(locks() - before - theirs) >= 2, BOUND, "the live node's segments")
+        mine = locks() - before - theirs
+        killed.proc.kill()
+        killed.proc.wait()
+        assert all((shm / n).exists() for n in theirs)  # SIGKILL left them
+        removed = set(clean_stale_segments(min_age_s=0.0))
+        assert {n[: -len("_el")] for n in theirs} <= removed
+        assert not any((shm / n).exists() for n in theirs)
+        assert all((shm / n).exists() for n in mine)  # a live participant's stay
+        assert live.proc.poll() is None
+    finally:
+        killed.reap()
+        live.reap()
