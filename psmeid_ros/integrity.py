@@ -17,7 +17,7 @@ Times in s (sim time), sample indices k (sample k at ``k * sample_period``).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -29,6 +29,7 @@ __all__ = [
     "Coverage",
     "ForeignTrafficError",
     "IncompleteBagError",
+    "PublisherWatch",
     "check_window",
     "coverage_of",
     "publisher_fault",
@@ -56,6 +57,32 @@ def publisher_fault(topic: str, count: int, expected: int = 1) -> str | None:
     return (
         f"foreign traffic: {count} publishers on {topic} (the run has {expected}); {FOREIGN_HINT}"
     )
+
+
+class PublisherWatch:
+    """The publisher count of some topics, checked at most every ``period_s`` (s, wall).
+
+    Args:
+        expected: topic (as the node resolved it) -> publishers the run has on it.
+        period_s: shortest time between two graph queries.
+    """
+
+    def __init__(self, expected: Mapping[str, int], period_s: float = 0.1) -> None:
+        self.expected = dict(expected)
+        self.period_s = period_s
+        self._next = 0.0
+
+    def check(self, count: Callable[[str], int], now: float) -> str | None:
+        """A fault line when a topic has more publishers than expected (None: fine, or
+        not checked yet); ``count(topic)`` is the node's graph query, ``now`` in s."""
+        if now < self._next:
+            return None
+        self._next = now + self.period_s
+        for topic, expected in self.expected.items():
+            fault = publisher_fault(topic, count(topic), expected)
+            if fault is not None:
+                return fault
+        return None
 
 
 def status_fault(k: int, published_last: int, answered_last: int) -> str | None:

@@ -46,6 +46,7 @@ from psmeid_ros.bag.writer import BagWriter
 from psmeid_ros.config import LOGGER_NODE, split_physics
 from psmeid_ros.errors import BagError
 from psmeid_ros.interfaces.topics import SAMPLE, STATUS, TopicSpec, topic_spec
+from psmeid_ros.integrity import PublisherWatch
 from psmeid_ros.model.params import PlantParams
 from psmeid_ros.ros.params import declare_node_parameters, parameter_overrides
 from psmeid_ros.ros.qos import bag_qos, recorder_qos
@@ -147,6 +148,8 @@ class LoggerNode(Node):
             )
             self.resolved[spec.name] = sub.topic_name
             self._subs.append((spec, sub))
+        # another run or a rogue publisher on this domain: a fault, the bag closed on it
+        self._foreign = PublisherWatch({sub.topic_name: 1 for _, sub in self._subs})
         self._poll = self.create_timer(POLL_PERIOD_S, self._on_poll, clock=self._steady)
         self._timer = self.create_timer(HOUSEKEEPING_S, self._on_timer, clock=self._steady)
         self.get_logger().info(
@@ -217,6 +220,14 @@ class LoggerNode(Node):
             or now - self._last_rx > DRAIN_IDLE_S
             or now - self._end_since > DRAIN_MAX_S
         ):
+            self.shutdown()
+            return
+        foreign = self._foreign.check(self.count_publishers, now)
+        if foreign is not None:
+            self.fault = f"{foreign}; closing the bag"
+            self.get_logger().error(f"fault: {self.fault}")
+            print(f"{LOGGER_NODE}: fault: {self.fault}", file=sys.stderr, flush=True)
+            self.exit_code = EXIT_FAULT
             self.shutdown()
             return
         limit = self.settings.idle_timeout

@@ -49,6 +49,7 @@ from rosgraph_msgs.msg import Clock
 from psmeid_ros.bag.cdr import pack_clock, pack_plant_sample, status_index_state
 from psmeid_ros.config import PLANT_NODE, split_physics
 from psmeid_ros.interfaces.topics import CLOCK, RELEASE, SAMPLE, STATUS
+from psmeid_ros.integrity import PublisherWatch, release_fault, status_fault
 from psmeid_ros.model.beam import modal_reduction
 from psmeid_ros.model.params import PlantParams
 from psmeid_ros.model.plant import Plant
@@ -147,6 +148,14 @@ class PlantNode(Node):
         self._release_sub = self.create_subscription(
             ReleaseCommand, RELEASE.name, self._on_release, subscriber_qos(RELEASE)
         )
+        # another run or a rogue publisher on this domain: a fault, never a mixed run
+        self._foreign = PublisherWatch(
+            {
+                self._pub.topic_name: 1,
+                self._status_sub.topic_name: 1,
+                self._release_sub.topic_name: 1,
+            }
+        )
         self._lockstep = self.settings.mode == "lockstep"
         self._clock_every = self.settings.clock_every
         self._peer_timer = self.create_timer(0.01, self._wait_for_peers, clock=self._steady)
@@ -226,8 +235,14 @@ class PlantNode(Node):
     def _on_status(self, data: bytes) -> None:
         self.status_received += 1
         k, state, free = status_index_state(data)
-        if not self._running or k > self._k or k <= self._status_k:
-            return  # not an answer to a sample of this run, or a repeat
+        if not self._running:
+            return
+        if k > self._k or k <= self._status_k:
+            # an answer to a sample never published, or a repeated one: another trigger
+            fault = status_fault(k, self._k, self._status_k)
+            if fault is not None:
+                self._fail(fault, publish=True)
+            return
         self._status_k = k
         self._since = time.monotonic()
         self._free_until = max(self._free_until, k, free)
@@ -237,6 +252,11 @@ class PlantNode(Node):
             self._try_advance()
 
     def _on_release(self, msg: ReleaseCommand) -> None:
+        if not self._finishing:
+            fault = release_fault(int(msg.answers_sample), self._k, self.release is not None)
+            if fault is not None:
+                self._fail(fault, publish=self._running)
+                return
         if self.release is not None:
             self.get_logger().warning(
                 f"ignoring a second release command (answers sample {msg.answers_sample})"
@@ -296,6 +316,11 @@ class PlantNode(Node):
             take_pending(self._release_sub, self._on_release, RELEASE.depth)
             take_pending(self._status_sub, self._on_status, STATUS.depth)
         now = time.monotonic()
+        if not self._finishing:
+            fault = self._foreign.check(self.count_publishers, now)
+            if fault is not None:
+                self._fail(fault, publish=self._running)
+                return
         if self._finishing:
             # after end_linger, also wait (bounded) until every reader has acknowledged
             # the samples, so that a message lost in transport is repeated before we go

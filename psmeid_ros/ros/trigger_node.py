@@ -40,6 +40,7 @@ from psmeid_ros.bag.cdr import pack_trigger_status, unpack_plant_sample
 from psmeid_ros.config import TRIGGER_NODE, split_physics
 from psmeid_ros.errors import FirmwareError, ParameterError
 from psmeid_ros.interfaces.topics import RELEASE, SAMPLE, STATUS
+from psmeid_ros.integrity import PublisherWatch
 from psmeid_ros.model.params import PlantParams
 from psmeid_ros.ros.params import declare_node_parameters, parameter_overrides
 from psmeid_ros.ros.qos import publisher_qos, subscriber_qos
@@ -104,6 +105,14 @@ class TriggerNode(Node):
             ReleaseCommand, RELEASE.name, publisher_qos(RELEASE)
         )
         self._status_pub = self.create_publisher(TriggerStatus, STATUS.name, publisher_qos(STATUS))
+        # another run or a rogue publisher on this domain: a fault, never a mixed run
+        self._foreign = PublisherWatch(
+            {
+                self.resolve_topic_name(SAMPLE.name): 1,
+                self._status_pub.topic_name: 1,
+                self._release_pub.topic_name: 1,
+            }
+        )
         self._sub: Subscription[PlantSample] | None = None
         self._done_at: float | None = None
         self._end_timer: Timer | None = None
@@ -186,6 +195,15 @@ class TriggerNode(Node):
         if self._sub is not None and not self.done:
             # samples the executor has not handed over yet (see spin.take_pending)
             take_pending(self._sub, self._on_sample, SAMPLE.depth)
+        if not self.done and self._done_at is None:
+            fault = self._foreign.check(self.count_publishers, time.monotonic())
+            if fault is not None:
+                self.fault = fault
+                self.get_logger().error(f"fault: {fault}")
+                print(f"{TRIGGER_NODE}: fault: {fault}", file=sys.stderr, flush=True)
+                self.exit_code = EXIT_FAULT
+                self.done = True
+                return
         limit = self.settings.idle_timeout
         if self.done or self._done_at is not None or not self.samples_received or limit <= 0:
             return

@@ -323,6 +323,9 @@ def run_problem(record: RunRecord) -> str | None:
         if name != PLANT_NODE and plant is not None and plant.get("fault"):
             text += f"; {PLANT_NODE}: fault: {plant['fault']}"
         return f"{text}; {_holds(record)}"
+    fault = None if plant is None else plant.get("fault")
+    if fault is not None and str(fault).startswith("foreign traffic"):
+        return f"{PLANT_NODE}: fault: {fault}; {_holds(record)}"
     if bag is not None:
         faults = stream_faults(
             bag.sample_index,

@@ -1,0 +1,160 @@
+"""Two runs at once, and foreign traffic on the suite's topics.
+
+- Two ``psmeid run`` started together from one environment (the issue's reproduction: a
+  PSMEID run and a no-damper run) do not mix: by default each reserves its own ROS domain
+  (``--domain-id auto``). Each bag holds exactly its own run (1,001 samples, no index
+  twice, its own damper), and each report agrees with the offline model of its damper.
+- The same pair forced onto one domain (``--domain-id env``): no run may end with exit
+  status 0 and a mixed bag. Every run either ends 0 with a clean bag of its own run, or
+  ends 3 with one ``foreign traffic`` line (the nodes see a second publisher on a suite
+  topic, or an answer to a sample their plant never published).
+- A rogue publisher of junk ReleaseCommands on a run's domain: the run fails naming
+  foreign traffic; the junk is not recorded silently.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from psmeid_ros.bag import read_run
+from psmeid_ros.model.params import PlantParams
+from psmeid_ros.model.simulate import simulate
+from psmeid_ros.ros.topics import RELEASE
+from tests.reliability.conftest import env_without_discovery
+from tests.reliability.test_launcher import RUN
+
+BOUND = 180
+PACED = ["--mode", "paced", "--real-time-factor", "0.002"]
+
+
+def _pair(env: dict[str, str], tmp: Path, extra: list[str]) -> dict[str, Any]:
+    procs = {
+        d: subprocess.Popen(
+            [*RUN, "--damper", d, "--out", str(tmp / d), "--json", *extra],
+            env=env,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for d in ("psmeid", "none")
+    }
+    out = {}
+    for d, p in procs.items():
+        try:
+            so, se = p.communicate(timeout=BOUND)
+        finally:
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+        out[d] = (p.returncode, so, se)
+    return out
+
+
+def _offline_ratio(damper: str) -> float:
+    from psmeid_ros.analysis.summary import summarize
+    from psmeid_ros.config import load_plant_params
+    from tests.ros.conftest import PARAMS
+
+    params: PlantParams = load_plant_params(PARAMS, {"damper": damper})
+    return float(summarize(params, {damper: simulate(params)})["runs"][damper]["acc_ratio"])
+
+
+def _own_clean_run(damper: str, bag: Path, report: dict[str, Any]) -> None:
+    run = read_run(bag)
+    assert run.complete and run.duplicates == 0
+    assert run.sample_index.tolist() == list(range(1001))
+    assert report["samples_published"] == report["samples_recorded"] == 1001
+    assert run.params_mapping()["damper"] == damper  # type: ignore[index]
+    assert len(run.releases) == 1 and run.topic_counts[RELEASE.name] == 1
+    if damper == "none":
+        assert not np.any(run.damper_force)  # no damper in this run's samples
+    else:
+        assert np.any(run.damper_force)
+
+
+def test_two_runs_at_once_do_not_mix_by_default(ros_env: dict[str, str], tmp_path: Path) -> None:
+    env = env_without_discovery(ros_env, "LOCALHOST")
+    results = _pair(env, tmp_path, [])
+    for damper, (code, out, err) in results.items():
+        assert code == 0, err
+        report = json.loads(out)
+        _own_clean_run(damper, tmp_path / damper, report)
+        ratio = report["runs"][damper]["acc_ratio"]
+        # the offline model of the same damper (the node run releases on a sample
+        # boundary: within 2 %); the mixed runs of the issue gave 1.000 for PSMEID
+        assert abs(ratio - _offline_ratio(damper)) < 0.02, (damper, ratio)
+    print(f"\ntwo runs at once, default domains: both clean ({list(results)})")
+
+
+def test_two_runs_forced_onto_one_domain_never_mix_silently(
+    ros_env: dict[str, str], tmp_path: Path
+) -> None:
+    env = env_without_discovery(ros_env, "LOCALHOST")
+    results = _pair(env, tmp_path, ["--domain-id", "env"])
+    outcomes = {}
+    for damper, (code, out, err) in results.items():
+        assert "Traceback" not in err, err
+        if code == 0:
+            _own_clean_run(damper, tmp_path / damper, json.loads(out))
+            outcomes[damper] = "clean"
+            continue
+        assert code == 3, err
+        lines = [ln for ln in err.splitlines() if ln.startswith("psmeid: error:")]
+        assert len(lines) == 1 and "foreign traffic" in lines[0], err
+        assert out == ""  # no table of a mixed run
+        outcomes[damper] = "refused"
+    # two full runs on one domain overlap: at least one must have seen the other
+    assert "refused" in outcomes.values(), outcomes
+    print(f"\ntwo runs on one domain: {outcomes}")
+
+
+def test_junk_release_commands_fail_the_run(ros_env: dict[str, str], tmp_path: Path) -> None:
+    import rclpy
+    from psmeid_msgs.msg import ReleaseCommand
+    from rclpy.context import Context
+    from rclpy.signals import SignalHandlerOptions
+
+    from psmeid_ros.ros.qos import publisher_qos
+
+    env = env_without_discovery(ros_env, "LOCALHOST")
+    bag = tmp_path / "bag"
+    proc = subprocess.Popen(
+        [*RUN, "--out", str(bag), "--domain-id", "env", *PACED],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    context = Context()
+    try:
+        rclpy.init(
+            context=context,
+            domain_id=int(env["ROS_DOMAIN_ID"]),
+            signal_handler_options=SignalHandlerOptions.NO,
+        )
+        node = rclpy.create_node("rogue", context=context)
+        pub = node.create_publisher(ReleaseCommand, RELEASE.name, publisher_qos(RELEASE))
+        junk = ReleaseCommand()
+        junk.answers_sample = 999_999
+        deadline = time.monotonic() + 60
+        while proc.poll() is None and time.monotonic() < deadline:
+            pub.publish(junk)
+            time.sleep(0.05)
+        out, err = proc.communicate(timeout=BOUND)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        if context.ok():
+            rclpy.shutdown(context=context)
+    assert proc.returncode == 3, err
+    lines = [ln for ln in err.splitlines() if ln.startswith("psmeid: error:")]
+    assert len(lines) == 1 and "foreign traffic" in lines[0], err
+    assert "Traceback" not in err and out == ""
+    print(f"\nrogue release publisher: {lines[0][:200]}")
