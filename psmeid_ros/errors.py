@@ -13,6 +13,19 @@ class PsmeidError(Exception):
     """Root of every error raised on purpose by psmeid_ros."""
 
 
+def shown(value: object, limit: int = 120) -> str:
+    """``repr(value)`` for an error line: cut to about ``limit`` characters (an integer of
+    thousands of digits, whose repr Python refuses past 4,300 digits, by its size)."""
+    try:
+        text = repr(value)
+    except ValueError:
+        digits = int(getattr(value, "bit_length", lambda: 0)() * 0.30103) + 1
+        return f"<an integer of about {digits} digits>"
+    if len(text) > limit:
+        text = f"{text[: limit - 20]}... ({len(text)} characters)"
+    return text
+
+
 class ParameterError(PsmeidError, ValueError):
     """A parameter has a bad name, type or value.
 
@@ -29,7 +42,10 @@ class ParameterError(PsmeidError, ValueError):
         self.allowed = allowed
         self.source = source
         where = f" (from {source})" if source else ""
-        super().__init__(f"parameter '{key}' = {value!r}{where} is invalid: allowed {allowed}")
+        name = key if len(key) <= 80 else key[:60] + "..."
+        super().__init__(
+            f"parameter '{name}' = {shown(value)}{where} is invalid: allowed {allowed}"
+        )
 
 
 class BagError(PsmeidError):

@@ -487,11 +487,17 @@ def run_sweeps(
             base_band = max_abs_band(
                 base_run.t, base_run.tip_acceleration, p.acc_bandwidth_hz, mask
             )
+            resolved = p
+            if p.F_w == "measured":  # the row's derived values need the measured F_w
+                from psmeid_ros.model.simulate import resolve_params
+
+                resolved = resolve_params(p)
             for d in sweep.dampers:
                 pd = dataclasses.replace(p, damper=d)
                 s = series[plan.index[_run_key(pd)]]
                 kept.append(s)
-                rows.append(_row(sweep.param, value, pd, s, (base_acc, base_band), free))
+                row_p = dataclasses.replace(resolved, damper=d)
+                rows.append(_row(sweep.param, value, row_p, s, (base_acc, base_band), free))
         out.append(
             SweepResult(
                 param=sweep.param,

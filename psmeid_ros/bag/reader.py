@@ -226,6 +226,15 @@ def read_run(
             raise BagError(
                 f"bag '{p}': topic {ch.topic} is encoded '{ch.message_encoding}', not cdr"
             )
+    if p.is_dir():
+        from psmeid_ros.bag.repair import metadata_problem
+
+        problem = metadata_problem(p)
+        if problem is not None:
+            raise BagError(
+                f"bag '{p}': its metadata.yaml {problem}; `psmeid bag repair {p}` writes a "
+                "new bag with a good one"
+            )
     where = locate_bag(p)
     target = p if where.directory is None or where.metadata else where.mcap
     samples: dict[int, tuple[Any, ...]] = {}

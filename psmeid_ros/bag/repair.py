@@ -46,7 +46,7 @@ import yaml
 import psmeid_ros
 from psmeid_ros.bag.layout import CUSTOM_DATA_RECORD, custom_data, find_mcap, read_metadata
 from psmeid_ros.bag.writer import prepare_bag_dir
-from psmeid_ros.errors import BagError
+from psmeid_ros.errors import BagError, shown
 
 __all__ = [
     "PROFILE",
@@ -209,6 +209,43 @@ class _Item:
     record: Any
     inner: list[Any] | None = None  # records of a kept chunk
     unfinished: bool = False  # inner: the complete records of the unfinished last chunk
+
+
+#: Fields of ``rosbag2_bagfile_information`` the readers need, with their types.
+_METADATA_FIELDS: dict[str, type | tuple[type, ...]] = {
+    "version": int,
+    "storage_identifier": str,
+    "relative_file_paths": list,
+    "message_count": int,
+    "topics_with_message_count": list,
+}
+
+
+def metadata_problem(directory: Path) -> str | None:
+    """What is wrong with a bag directory's ``metadata.yaml`` (None: fine, or absent).
+
+    A zeroed, garbage or list-valued file, or one without the fields the readers need,
+    is a problem: the bag needs repair (``psmeid bag repair`` writes a new one).
+    """
+    meta = directory / "metadata.yaml"
+    if not meta.exists():
+        return None
+    try:
+        text = meta.read_text(encoding="utf-8")
+        data = yaml.safe_load(text)
+    except (OSError, UnicodeDecodeError) as exc:
+        return f"cannot be read ({getattr(exc, 'strerror', None) or type(exc).__name__})"
+    except (yaml.YAMLError, ValueError, RecursionError):
+        return "is not valid YAML"
+    if not isinstance(data, dict) or not isinstance(data.get("rosbag2_bagfile_information"), dict):
+        found = type(data).__name__ if data is not None else "empty"
+        return f"is not rosbag2 metadata (no 'rosbag2_bagfile_information' mapping; {found})"
+    info = data["rosbag2_bagfile_information"]
+    for key, want in _METADATA_FIELDS.items():
+        value = info.get(key)
+        if not isinstance(value, want) or isinstance(value, bool):
+            return f"has no valid '{key}' (found {shown(value, 40)})"
+    return None
 
 
 # --------------------------------------------------------------------------- scanning
@@ -997,9 +1034,12 @@ def info_lines(path: str | Path) -> tuple[list[str], bool]:
         + ("closed" if scan.closed else "NOT closed")
     )
     bag_dir = Path(path) if Path(path).is_dir() else None
+    meta_problem = None if bag_dir is None else metadata_problem(bag_dir)
     if bag_dir is not None:
         info = read_metadata(bag_dir, strict=False)
-        if info is None:
+        if meta_problem is not None:
+            lines.append(f"metadata.yaml: {meta_problem}")
+        elif info is None:
             state = "missing" if not (bag_dir / "metadata.yaml").exists() else "present, unreadable"
         else:
             said = info.get("message_count")
@@ -1009,14 +1049,16 @@ def info_lines(path: str | Path) -> tuple[list[str], bool]:
             custom = info.get("custom_data") or {}
             if isinstance(custom, dict) and custom:
                 state += f"; custom_data: {', '.join(sorted(map(str, custom)))}"
-        lines.append(f"metadata.yaml: {state}")
+        if meta_problem is None:
+            lines.append(f"metadata.yaml: {state}")
     for c in scan.dropped:
         label = "unfinished:" if c.unfinished else "damaged:  "
         lines.append(f"{label} {scan.describe_dropped(c)}")
     for p in scan.problems:
         lines.append(f"problem:   {p}")
-    if scan.intact:
+    intact = scan.intact and meta_problem is None
+    if intact:
         lines.append("state:     intact")
     else:
         lines.append(f"state:     needs repair: psmeid bag repair {path}")
-    return lines, scan.intact
+    return lines, intact

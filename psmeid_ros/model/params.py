@@ -229,11 +229,13 @@ def parse_set_overrides(items: Iterable[str]) -> dict[str, Any]:
             raise ParameterError(item, item, "the form key=value", "--set")
         try:
             value = yaml.safe_load(text) if text.strip() else None
-        except yaml.YAMLError:
+        except (yaml.YAMLError, ValueError, RecursionError):  # 5,000 digits, 2,000 deep
             value = text
         if isinstance(value, str):  # YAML 1.1 reads 1e-6 (no dot) as a string
             with contextlib.suppress(ValueError):
-                value = float(value)
+                number = float(value)
+                if math.isfinite(number) or "inf" in value.lower():
+                    value = number  # (not 5,000 digits read as inf)
         out[key] = value
     return out
 
@@ -407,6 +409,14 @@ class PlantParams:
         if self.t_end < self.sample_period:
             raise ParameterError(
                 "t_end", self.t_end, f"at least one sample period ({self.sample_period:g} s)", src
+            )
+        if self.peak_window[0] > self.t_end:
+            raise ParameterError(
+                "peak_window",
+                list(self.peak_window),
+                f"[t0, t1] with 0 <= t0 < t1 and t0 <= t_end = {self.t_end:g} s (the window "
+                "must hold samples of the run)",
+                src,
             )
         if self.damper == "psmeid" and self.k_ps_eff <= 0:
             raise ParameterError("k_ps", self.k_ps, "a positive stiffness for psmeid", src)

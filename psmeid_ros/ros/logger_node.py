@@ -45,8 +45,8 @@ from psmeid_ros.bag.cdr import header_u64, plant_sample_index_state, plant_sampl
 from psmeid_ros.bag.writer import BagWriter
 from psmeid_ros.config import LOGGER_NODE, split_physics
 from psmeid_ros.errors import BagError
-from psmeid_ros.interfaces.topics import SAMPLE, STATUS, TopicSpec, topic_spec
 from psmeid_ros.integrity import PublisherWatch
+from psmeid_ros.interfaces.topics import SAMPLE, STATUS, TopicSpec, topic_spec
 from psmeid_ros.model.params import PlantParams
 from psmeid_ros.ros.params import declare_node_parameters, parameter_overrides
 from psmeid_ros.ros.qos import bag_qos, recorder_qos

@@ -48,8 +48,8 @@ from rosgraph_msgs.msg import Clock
 
 from psmeid_ros.bag.cdr import pack_clock, pack_plant_sample, status_index_state
 from psmeid_ros.config import PLANT_NODE, split_physics
-from psmeid_ros.interfaces.topics import CLOCK, RELEASE, SAMPLE, STATUS
 from psmeid_ros.integrity import PublisherWatch, release_fault, status_fault
+from psmeid_ros.interfaces.topics import CLOCK, RELEASE, SAMPLE, STATUS
 from psmeid_ros.model.beam import modal_reduction
 from psmeid_ros.model.params import PlantParams
 from psmeid_ros.model.plant import Plant

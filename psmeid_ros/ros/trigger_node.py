@@ -39,8 +39,8 @@ from rclpy.timer import Timer
 from psmeid_ros.bag.cdr import pack_trigger_status, unpack_plant_sample
 from psmeid_ros.config import TRIGGER_NODE, split_physics
 from psmeid_ros.errors import FirmwareError, ParameterError
-from psmeid_ros.interfaces.topics import RELEASE, SAMPLE, STATUS
 from psmeid_ros.integrity import PublisherWatch
+from psmeid_ros.interfaces.topics import RELEASE, SAMPLE, STATUS
 from psmeid_ros.model.params import PlantParams
 from psmeid_ros.ros.params import declare_node_parameters, parameter_overrides
 from psmeid_ros.ros.qos import publisher_qos, subscriber_qos

@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
+import shutil
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 
 from psmeid_ros.config import load_plant_params
@@ -15,11 +18,16 @@ __all__ = [
     "DEFAULT_PARAMS",
     "add_domain_argument",
     "add_param_arguments",
+    "check_path",
     "domain_id",
     "ensure_out_dir",
     "params_from_args",
     "print_raw_peak_note",
+    "staged_output",
 ]
+
+#: Longest file name (one path component) and path Linux takes, bytes.
+NAME_MAX, PATH_MAX = 255, 4096
 
 #: params/paper.yaml of the checkout when run from it, else the built-in Table 1 defaults.
 DEFAULT_PARAMS = Path(__file__).resolve().parents[2] / "params" / "paper.yaml"
@@ -79,9 +87,28 @@ def params_from_args(args: argparse.Namespace, **extra: object) -> PlantParams:
     return load_plant_params(path, overrides)
 
 
+def check_path(path: str | Path, what: str) -> Path:
+    """Refuse a path the OS cannot take (a name over 255 bytes, a path over 4,096), in one
+    line, before anything is started or written."""
+    p = Path(path)
+    raw = os.fsencode(str(p))
+    shown = str(p) if len(str(p)) <= 80 else f"{str(p)[:60]}... ({len(str(p))} characters)"
+    if len(raw) >= PATH_MAX:
+        raise PsmeidError(
+            f"{what} '{shown}' is too long: {len(raw)} bytes (at most {PATH_MAX - 1})"
+        )
+    for part in p.parts:
+        if len(os.fsencode(part)) > NAME_MAX:
+            raise PsmeidError(
+                f"{what} '{shown}' has a name of {len(os.fsencode(part))} bytes (at most "
+                f"{NAME_MAX} per name)"
+            )
+    return p
+
+
 def ensure_out_dir(path: str | Path) -> Path:
     """Create an output directory, or fail with one clear line."""
-    out = Path(path)
+    out = check_path(path, "output directory")
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -99,3 +126,31 @@ def print_raw_peak_note(params: PlantParams) -> None:
     note = raw_peak_note(params)
     if note:
         print(note, file=sys.stderr)
+
+
+@contextlib.contextmanager
+def staged_output(out: Path, *, created: bool) -> Iterator[Path]:
+    """Write a command's files into a staging directory inside ``out``, then move them in.
+
+    If writing fails (a full disk, ENOSPC; any OSError), the staging directory is removed,
+    and ``out`` too when this command ``created`` it and it is empty, so nothing
+    half-written stays; the error is one line naming the cause.
+
+    Raises:
+        PsmeidError: a write failed.
+    """
+    stage = out / f".psmeid-partial-{os.getpid()}"
+    try:
+        stage.mkdir()
+        yield stage
+        for f in sorted(stage.iterdir()):
+            os.replace(f, out / f.name)
+        stage.rmdir()
+    except OSError as exc:
+        shutil.rmtree(stage, ignore_errors=True)
+        if created:
+            with contextlib.suppress(OSError):
+                out.rmdir()  # only if empty
+        cause = exc.strerror or str(exc)
+        where = f" ({Path(str(exc.filename)).name})" if exc.filename else ""
+        raise PsmeidError(f"cannot write the output into '{out}'{where}: {cause}") from None

@@ -23,8 +23,8 @@ from psmeid_ros.analysis.summary import format_table, summarize
 from psmeid_ros.bag.reader import BagRun, read_run, verify_crcs
 from psmeid_ros.config import LOGGER_NODE, PLANT_NODE, TRIGGER_NODE, load_plant_params
 from psmeid_ros.errors import PsmeidError
-from psmeid_ros.interfaces.rosargs import RosArgs
 from psmeid_ros.integrity import coverage_of, stream_faults
+from psmeid_ros.interfaces.rosargs import RosArgs
 from psmeid_ros.model.params import DAMPER_TYPES, PlantParams
 from psmeid_ros.ros.launch import (
     DISCOVERY_RANGES,
@@ -40,6 +40,7 @@ from psmeid_ros.tools.common import (
     DEFAULT_PARAMS,
     add_domain_argument,
     add_param_arguments,
+    check_path,
     print_raw_peak_note,
 )
 
@@ -374,7 +375,8 @@ def check_bag_target(bag: Path) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    bag = Path(args.out)
+    bag = check_path(args.out, "bag directory")
+    check_path(bag / f"{bag.name}_0.mcap", "bag file")  # the logger's file name in it
     if bag.exists() and not args.overwrite and (not bag.is_dir() or any(bag.iterdir())):
         raise PsmeidError(f"bag '{bag}' already exists (use --overwrite to replace it)")
     if not bag.exists():

@@ -15,9 +15,11 @@ from psmeid_ros.model.params import DAMPER_TYPES
 from psmeid_ros.model.simulate import SimResult, resolve_params, simulate
 from psmeid_ros.tools.common import (
     add_param_arguments,
+    check_path,
     ensure_out_dir,
     params_from_args,
     print_raw_peak_note,
+    staged_output,
 )
 
 __all__ = ["add_arguments", "run", "write_result"]
@@ -54,6 +56,7 @@ def write_result(result: SimResult, path: Path) -> None:
 
 def run(args: argparse.Namespace) -> int:
     params = params_from_args(args, t_end=args.t_end)
+    created = not check_path(args.out, "output directory").exists()
     out = ensure_out_dir(args.out)
     dampers = list(dict.fromkeys(args.damper or DAMPER_TYPES))
     modes = modal_reduction(
@@ -64,13 +67,15 @@ def run(args: argparse.Namespace) -> int:
     summary = summarize(
         params, results, release_times={d: r.release_time for d, r in results.items()}
     )
-    for damper, result in results.items():
-        write_result(result, out / damper)
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    if not args.no_plot:
-        from psmeid_ros.analysis.plots import plot_runs
+    with staged_output(out, created=created) as stage:  # a full disk leaves nothing
+        for damper, result in results.items():
+            write_result(result, stage / damper)
+        (stage / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+        if not args.no_plot:
+            from psmeid_ros.analysis.plots import plot_runs
 
-        plot_runs(results, out / "response.png", title=f"m_d/m_beam = {params.mass_ratio:g}")
+            title = f"m_d/m_beam = {params.mass_ratio:g}"
+            plot_runs(results, stage / "response.png", title=title)
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
