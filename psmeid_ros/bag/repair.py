@@ -145,6 +145,8 @@ class McapScan:
             (a writer stopped while filling it; counted in ``counts``, no CRC to check).
         salvage_tail: bytes after those records in that chunk (part of one record).
         unfinished_at: byte offset of that chunk (None: there is none, or it was dropped).
+        salvage_cut: that chunk was cut short by the end of the file (its writer had
+            closed it; the rest of the file is lost), not left unfinished by its writer.
     """
 
     path: Path
@@ -167,6 +169,7 @@ class McapScan:
     salvaged: int = 0
     salvage_tail: int = 0
     unfinished_at: int | None = None
+    salvage_cut: bool = False
 
     @property
     def intact(self) -> bool:
@@ -427,18 +430,29 @@ def _walk(f: IO[bytes], size: int, scan: McapScan) -> Iterator[_Item]:
                     pos = nxt
                     continue
                 unfinished = length == _UNFINISHED
-                if op == _OP_CHUNK and unfinished:
+                if op == _OP_CHUNK:
+                    # an uncompressed chunk streams to disk as it fills: the complete
+                    # records of one the writer never closed, or of one the file is cut
+                    # short in (a copy or a disk that stopped), are there as written
                     start, end, _, raw = _chunk_head(buf, pos, avail)
                     inner, used = _salvage(raw)
-                    if inner:  # an uncompressed chunk streams to disk as it fills
+                    if inner:
                         scan.salvaged = sum(type(r).__name__ == "Message" for r in inner)
                         scan.salvage_tail = len(raw) - used
                         scan.unfinished_at = pos
+                        scan.salvage_cut = not unfinished
                         scan.problems.append(
-                            f"the file ends in an unfinished Chunk record at byte {pos} (its "
-                            "length is still the writer's placeholder: the writer stopped "
-                            f"before closing it); its {scan.salvaged} complete message "
-                            "record(s) are read without a CRC (the writer never computed one)"
+                            (
+                                f"the file ends in an unfinished Chunk record at byte {pos} "
+                                "(its length is still the writer's placeholder: the writer "
+                                "stopped before closing it)"
+                                if unfinished
+                                else f"the file is cut short in a Chunk record at byte {pos} "
+                                f"({avail} of {9 + length} bytes present)"
+                            )
+                            + f"; its {scan.salvaged} complete message record(s) are read "
+                            "without a CRC ("
+                            + ("the writer never computed one)" if unfinished else "it is cut off)")
                         )
                         yield _Item(pos, avail, op, None, inner, unfinished=True)
                         return
@@ -769,7 +783,8 @@ class RepairReport:
             f"  recovered {self.messages_recovered} message(s) from {sc.chunks_ok} intact "
             f"chunk(s)"
             + (
-                f" and the unfinished last chunk ({sc.salvaged} of them, its complete records)"
+                f" and the {'cut-short' if sc.salvage_cut else 'unfinished'} last chunk "
+                f"({sc.salvaged} of them, its complete records)"
                 if sc.unfinished_at is not None
                 else ""
             )
@@ -784,8 +799,12 @@ class RepairReport:
             )
         if sc.salvage_tail:
             out.append(
-                f"  dropped the last {sc.salvage_tail} byte(s) of the unfinished chunk "
-                "(the start of a record its writer did not finish)"
+                f"  dropped the last {sc.salvage_tail} byte(s) of the "
+                + (
+                    "cut-short chunk (the start of a record cut by the end of the file)"
+                    if sc.salvage_cut
+                    else "unfinished chunk (the start of a record its writer did not finish)"
+                )
             )
         if not sc.dropped and not sc.orphans and not sc.salvage_tail:
             out.append("  dropped nothing that was on disk")
@@ -868,6 +887,12 @@ def repair_bag(
     ):
         raise BagError(f"--out '{target}' is the bag being repaired: choose another directory")
     scan = _scan(src)  # first pass: definitions, counts, damage (raises on unusable input)
+    if scan.message_count == 0:
+        raise BagError(
+            f"bag file '{src}' holds no message that can be recovered ("
+            + ("; ".join(scan.problems[:2]) or "it holds none")
+            + "): nothing written"
+        )
     custom, custom_from = custom_data(scan.metadata, bag_dir)
     prepare_bag_dir(target, overwrite=overwrite)
     mcap_out = target / f"{target.name}_0.mcap"
@@ -1026,7 +1051,7 @@ def info_lines(path: str | Path) -> tuple[list[str], bool]:
         kind = "(no schema)" if schema is None else f"{schema.name} [{schema.encoding}]"
         lines.append(f"  {ch.topic:<28} {counts.get(cid, 0):>8}  {kind}")
     dropped_open = sum(d.unfinished for d in scan.dropped)
-    open_chunks = dropped_open + (scan.unfinished_at is not None)
+    open_chunks = dropped_open + (scan.unfinished_at is not None and not scan.salvage_cut)
     lines.append(
         f"chunks:    {scan.chunks_ok} intact, {len(scan.dropped) - dropped_open} damaged"
         + (f", {open_chunks} unfinished" if open_chunks else "")
@@ -1059,6 +1084,8 @@ def info_lines(path: str | Path) -> tuple[list[str], bool]:
     intact = scan.intact and meta_problem is None
     if intact:
         lines.append("state:     intact")
+    elif scan.message_count == 0 and not scan.intact:
+        lines.append("state:     unrecoverable: no complete message record (nothing to repair)")
     else:
         lines.append(f"state:     needs repair: psmeid bag repair {path}")
     return lines, intact

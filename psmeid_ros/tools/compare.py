@@ -98,9 +98,9 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(table, indent=2))
     else:
+        print(format_comparison(table))
         for label, (coverage, mark) in marks.items():
             print(f"{label}: {mark or coverage}")
-        print(format_comparison(table))
         if args.out:
             print(f"\nwrote {args.out}/overlay.png, compare.json")
     from psmeid_ros.analysis.convergence import raw_peak_note

@@ -81,7 +81,13 @@ def test_text_table_lists_every_run(capsys: pytest.CaptureFixture[str]) -> None:
     lines = capsys.readouterr().out.splitlines()
     assert lines[0].split()[0] == "run"
     assert [ln.split()[0] for ln in lines[2 : 2 + len(names)]] == list(names)
-    assert lines[-1] == "(* = baseline of the ratios)"
+    end = lines.index("(* = baseline of the ratios)")
+    assert end == 2 + len(names)
+    # then what each bag covers: all four reference bags hold their whole run
+    for name, line in zip(names, lines[end + 1 :], strict=True):
+        assert line.startswith(f"{name}: covers 0.000-") and "partial" not in line, line
+        n = line.split("(")[1].split()[0]
+        assert f"({n} of {n} samples)" in line, line
 
 
 def test_a_bare_mcap_is_read_with_its_recorded_parameters(

@@ -99,7 +99,8 @@ def _foreign(
 
 
 def bad_bags(good: Path, tmp: Path) -> dict[str, tuple[Path, str]]:
-    """name -> (path, kind): kind 'damaged' (repair recovers), 'unusable' (every consumer
+    """name -> (path, kind): kind 'damaged' (repair recovers), 'nothing' (damaged before its
+    first message: info says so, exit 1; readers and repair refuse it), 'unusable' (every consumer
     refuses), 'foreign' (readers refuse; repair keeps it as it is)."""
     data = _mcap(good).read_bytes()
     scan = scan_mcap(good)
@@ -131,7 +132,10 @@ def bad_bags(good: Path, tmp: Path) -> dict[str, tuple[Path, str]]:
         }
     )
     for cut in cuts:
-        variant(f"truncated-at-{cut}", data[:cut], "damaged")
+        # cut inside the first records (before any message): nothing to recover, so repair
+        # refuses it too (exit 2, nothing written) instead of writing an empty bag
+        kind = "nothing" if cut == after_header + 50 else "damaged"
+        variant(f"truncated-at-{cut}", data[:cut], kind)
     variant("truncated-no-metadata", data[: len(data) // 2], "damaged", with_meta=False)
     for where in (after_header + 40, len(data) // 2, len(data) - 60):
         flipped = bytearray(data)
@@ -208,10 +212,12 @@ def test_cli_readers_refuse_each_bad_bag(
         out, err = capsys.readouterr()
         if command == "info" and kind != "unusable":
             # info describes what it can read; damage is exit status 1
-            assert code == (1 if kind == "damaged" else 0), (name, out, err)
+            assert code == (1 if kind in ("damaged", "nothing") else 0), (name, out, err)
             assert "Traceback" not in err
             if kind == "damaged":
                 assert "needs repair" in out
+            if kind == "nothing":
+                assert "state:     unrecoverable: no complete message" in out, out
             continue
         assert code == 2, (command, name, out, err)
         _one_error_line(err)
@@ -229,7 +235,7 @@ def test_bag_repair_of_each_bad_bag(
         out_dir = tmp_path / f"{name}-fixed"
         code = main(["bag", "repair", str(path), "--out", str(out_dir)])
         out, err = capsys.readouterr()
-        if kind == "unusable":
+        if kind in ("unusable", "nothing"):
             assert code == 2, (name, out, err)
             _one_error_line(err)
             assert not out_dir.exists(), name  # nothing written
