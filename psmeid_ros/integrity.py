@@ -133,7 +133,8 @@ def stream_faults(
 
     A status or release answering a sample after the last one recorded is foreign only
     in a ``complete`` bag: a run cut short can hold the answer to a sample that was in
-    flight to the logger when it ended.
+    flight to the logger when it ended. In a bag with samples missing, answers to the
+    missing ones are lost data (the sample index jump is reported), not foreign.
 
     Args:
         sample_index: recorded sample indices, sorted, duplicates already dropped.
@@ -153,11 +154,13 @@ def stream_faults(
             i = int(gaps[0])
             where = f"sample {int(sample_index[i])} is followed by {int(sample_index[i + 1])}"
         out.append(f"sample indices jump: {where} ({n} samples recorded)")
-    recorded = set(sample_index.tolist())
     last = int(sample_index[-1]) if n else -1
+    gapless = bool(n) and int(sample_index[0]) == 0 and last == n - 1
 
     def stray(k: int) -> bool:
-        return k not in recorded and (complete or k < last)
+        # only a gapless bag tells: with samples missing (a dropped chunk), an answer to
+        # a missing sample is lost data, not foreign traffic
+        return gapless and (k < 0 or (complete and k > last))
 
     if status_index is not None and status_index.size:
         uniq, counts = np.unique(status_index, return_counts=True)

@@ -22,6 +22,7 @@ records of that one.
 
 from __future__ import annotations
 
+import os
 import shutil
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -366,11 +367,25 @@ class BagWriter:
             self._start = min(self._start, min(log_times_ns))
             self._end = max(self._end, max(log_times_ns))
 
+    def _disk_full(self) -> str:
+        """``: the disk is full ...`` when the bag's file system has no space left."""
+        try:
+            st = os.statvfs(self.path)
+        except OSError:
+            return ""
+        if st.f_bavail * st.f_frsize < 64 * 1024:
+            free = st.f_bavail * st.f_frsize
+            return f": the disk is full (No space left on device; {free} bytes free)"
+        return ""
+
     def _finish(self) -> None:
         try:
             self._writer.close()
         except OSError as exc:
             raise BagError(f"cannot finish bag file '{self.mcap_path}': {exc.strerror}") from None
+        except RuntimeError as exc:  # foxglove's writer: a failed write, e.g. ENOSPC
+            cause = self._disk_full() or f": {str(exc).splitlines()[0][:160]}"
+            raise BagError(f"cannot finish bag file '{self.mcap_path}'{cause}") from None
         finally:
             for t in self._topics.values():
                 t.channel.close()

@@ -292,7 +292,13 @@ class LoggerNode(Node):
             if drained:
                 self.get_logger().info(f"recorded {drained} queued message(s) before closing")
             self.done = True
-            self.writer.close()
+            try:
+                self.writer.close()
+            except BagError as exc:  # e.g. a full disk: the cause, on the launcher's line
+                self.fault = str(exc)
+                print(f"{LOGGER_NODE}: fault: {exc}", file=sys.stderr, flush=True)
+                self.exit_code = EXIT_ERROR
+                return
             counts = ", ".join(f"{t} {n}" for t, n in self.writer.topics.items()) or "nothing"
             self.get_logger().info(f"closed bag {self.writer.path}: {counts}")
 

@@ -48,6 +48,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     if args.bag_command == "repair":
+        if args.out is not None:
+            from psmeid_ros.tools.common import check_path
+
+            check_path(args.out, "--out")
         report = repair_bag(args.bag, args.out, overwrite=args.overwrite)
         if args.json:
             print(json.dumps(report.as_dict(), indent=2))

@@ -336,7 +336,8 @@ def run_problem(record: RunRecord) -> str | None:
             complete=bag.complete,
         )
         if faults:
-            return f"run mixed with foreign traffic: {faults[0]}; {_holds(record)}"
+            what = "run mixed with" if faults[0].startswith("foreign") else "bad recording:"
+            return f"{what} {faults[0]}; {_holds(record)}"
     if complete or launch_.timed_out:
         return None
     if plant is None:
