@@ -279,7 +279,32 @@ def _result(
         "first_ack_wait_s": stats.first_ack_wait_s,
         "first_unacknowledged_topics": list(stats.first_unacked),
         "damage": damage,
+        "coverage": _coverage(pb, stats),
     }
+
+
+def _coverage(pb: BagPlayback, stats: Any) -> str | None:
+    """What of its run the replayed bag held: ``covers N of M samples ...`` from the run's
+    parameters stored in the bag (None: no parameters, or no sample topic replayed)."""
+    from psmeid_ros.integrity import Coverage
+    from psmeid_ros.model.params import PlantParams
+    from psmeid_ros.ros.topics import SAMPLE
+
+    custom = pb.metadata.get("custom_data")
+    text = custom.get("psmeid.params") if isinstance(custom, dict) else None
+    n = stats.published.get(SAMPLE.name)
+    if not text or not n or stats.loops != 1:
+        return None
+    try:
+        params = PlantParams.from_mapping(json.loads(text), check_stability=False)
+    except (ValueError, TypeError):
+        return None
+    # the span replayed (log time = sim time in the suite's bags), s
+    first = (pb.start_time_ns or 0) * 1e-9
+    expected = params.n_samples + 1
+    end = params.n_samples * params.sample_period
+    cov = Coverage(first, first + stats.bag_span_ns * 1e-9, int(n), expected, end)
+    return ("" if cov.complete else "partial: ") + f"the bag {cov.describe()}"
 
 
 def _text(r: dict[str, Any]) -> str:
@@ -291,6 +316,8 @@ def _text(r: dict[str, Any]) -> str:
         f"{r['messages_published']} messages ({per}) over {r['bag_span_s'] * 1e3:.3f} ms of "
         f"bag time in {r['wall_time_s']:.3f} s{loops}"
     )
+    if r.get("coverage"):
+        line += f"; {r['coverage']}"
     if r["stopped_by_signal"]:
         line += f"; stopped by {r['stopped_by_signal']}"
     if r["unacknowledged_topics"]:

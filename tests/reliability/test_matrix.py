@@ -297,3 +297,19 @@ def test_compare_on_the_issue_bag(
         assert code == 2 and out == ""
         assert "the peak window 0-10 ms lacks" in err and "--partial" in err
         print(f"\n{err.strip()}")
+
+
+def test_replay_states_what_the_bag_covers(ros_env: dict[str, str], tmp_path: Path) -> None:
+    """``psmeid replay`` says what of its run a bag held: the whole run for a reference
+    bag, ``partial`` for the repaired 0-5.49 ms bag."""
+    from tests.ros.conftest import psmeid
+
+    cut = _cut_and_repair(tmp_path, "cut", 150_190)
+    said = {}
+    for name, bag in {"whole": bag_path("psmeid"), "cut": cut}.items():
+        proc = psmeid(["replay", str(bag), "--rate", "1000", "--json"], ros_env, timeout=90)
+        assert proc.returncode == 0 and "Traceback" not in proc.stderr, proc.stderr
+        said[name] = json.loads(proc.stdout)["coverage"]
+    assert said["whole"] == "the bag covers 0.000-10.000 ms of 0-10.000 ms (1001 of 1001 samples)"
+    assert said["cut"].startswith("partial: the bag covers 0.000-5.490 ms of 0-10.000 ms (550 of")
+    print(f"\nreplay: {said}")

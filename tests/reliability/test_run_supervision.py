@@ -181,3 +181,28 @@ def test_stale_fast_dds_segments_are_cleaned(ros_env: dict[str, str], tmp_path: 
     finally:
         killed.reap()
         live.reap()
+
+
+def test_an_early_sigint_names_only_a_bag_that_exists(
+    ros_env: dict[str, str], tmp_path: Path
+) -> None:
+    """SIGINT before the logger has opened its bag: the launcher must not say "bag closed
+    at" a directory that does not exist (the issue: SIGINT 1.3 s in)."""
+    env = env_without_discovery(ros_env, "LOCALHOST")
+    bag = tmp_path / "early"
+    proc = _launch(["--out", str(bag), *PACED], env)
+    try:
+        _node_processes(proc, 60)  # the nodes are starting; the bag does not exist yet
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=BOUND)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    line = err.decode().strip().splitlines()[-1]
+    assert proc.returncode == 130, err.decode()
+    if (bag / "metadata.yaml").is_file():
+        assert line == f"psmeid: interrupted; bag closed at {bag}"
+    else:
+        assert "bag closed" not in line and line.startswith("psmeid: interrupted"), line
+    print(f"\nearly SIGINT: {line}")
