@@ -30,6 +30,7 @@ from psmeid_ros.tools.run import (
     add_suite_arguments,
     execute,
     plan_from_args,
+    run_problem,
 )
 
 __all__ = ["CONVERGED_PARAMS", "add_arguments", "converged_summary", "offline_deviation", "run"]
@@ -87,6 +88,10 @@ def run(args: argparse.Namespace) -> int:
         if record.launch.interrupted:
             print("psmeid: interrupted", file=sys.stderr)
             return EXIT_INTERRUPTED
+        problem = None if record.launch.timed_out else run_problem(record)
+        if problem is not None:  # a lost node or foreign traffic: never a demo table
+            print(f"psmeid: error: {damper} run: {problem}", file=sys.stderr)
+            return EXIT_FAULT
         if record.launch.timed_out or record.bag is None:
             raise PsmeidError(f"the {damper} run produced no readable bag at {plan.bag}")
         if record.launch.fault:

@@ -44,7 +44,15 @@ from psmeid_ros.tools.common import (
     print_raw_peak_note,
 )
 
-__all__ = ["RunRecord", "add_arguments", "add_suite_arguments", "execute", "report", "run"]
+__all__ = [
+    "RunRecord",
+    "add_arguments",
+    "add_suite_arguments",
+    "execute",
+    "report",
+    "run",
+    "run_problem",
+]
 
 EXIT_FAULT = 3
 EXIT_INTERRUPTED = 130
