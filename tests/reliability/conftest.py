@@ -264,7 +264,10 @@ def cmdline_of(pid: int) -> list[str]:
 def write_suite_bag(path: Path, order: list[int] | None = None, n: int = 200) -> Path:
     """A bag of an ``n``-sample run on the four suite topics, written by ``BagWriter`` from
     rosbags-serialized messages (log time = sim stamp; 4 KiB chunks), in ``order``."""
-    params = json.dumps(PlantParams().as_mapping(), sort_keys=True)
+    # the parameters of an n-sample run (the readers check a bag against its own run)
+    t_end = (n - 1) * 10e-6
+    run_params = PlantParams(t_end=t_end, peak_window=(0.0, t_end))
+    params = json.dumps(run_params.as_mapping(), sort_keys=True)
     with BagWriter(path, chunk_size=4096, custom_data={"psmeid.params": params}) as w:
         w.add_topic(SAMPLE.name, PS, offered_qos_profiles=[make_qos(reliable=True, depth=4096)])
         w.add_topic(STATUS.name, TSTAT)
