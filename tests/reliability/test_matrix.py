@@ -313,3 +313,34 @@ def test_replay_states_what_the_bag_covers(ros_env: dict[str, str], tmp_path: Pa
     assert said["whole"] == "the bag covers 0.000-10.000 ms of 0-10.000 ms (1001 of 1001 samples)"
     assert said["cut"].startswith("partial: the bag covers 0.000-5.490 ms of 0-10.000 ms (550 of")
     print(f"\nreplay: {said}")
+
+
+def test_a_failed_write_in_simulate_leaves_nothing(tmp_path: Path) -> None:
+    """A write that fails half-way (here the OS refuses to grow a file past 64 KiB:
+    RLIMIT_FSIZE, EFBIG; a full disk, ENOSPC, takes the same path and was checked by hand
+    on a tiny tmpfs): one line naming the cause, exit 2, and no output directory left."""
+    import resource
+    import signal
+    import subprocess
+    import sys
+
+    def limit() -> None:
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # a write fails instead of a kill
+        resource.setrlimit(resource.RLIMIT_FSIZE, (64 * 1024, 64 * 1024))
+
+    out = tmp_path / "sim"
+    cli = [sys.executable, "-m", "psmeid_ros.cli", "simulate", "--params", str(PARAMS)]
+    done = subprocess.run(
+        [*cli, "--out", str(out), "--no-plot"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+        preexec_fn=limit,
+    )
+    lines = done.stderr.strip().splitlines()
+    assert done.returncode == 2 and len(lines) == 1, done.stderr
+    assert lines[0].startswith(f"psmeid: error: cannot write the output into '{out}'")
+    assert "File too large" in lines[0]
+    assert not out.exists()  # nothing half-written
+    print(f"\n{lines[0]}")
