@@ -735,7 +735,8 @@ def check_mcap(path: str | Path) -> McapScan:
         first = scan.problems[0] if scan.problems else "it is not closed"
         more = f" (+{len(scan.problems) - 1} more)" if len(scan.problems) > 1 else ""
         damaged = [d for d in scan.dropped if not d.unfinished]
-        verb = "was not closed" if not scan.closed and not damaged else "is damaged"
+        cut = scan.salvage_cut  # cut short by the end of the file: damage, not an open file
+        verb = "was not closed" if not scan.closed and not damaged and not cut else "is damaged"
         raise BagError(
             f"bag file '{scan.path}' {verb}: {first}{more}; `psmeid bag repair {path}` "
             "rebuilds a bag from its intact chunks"

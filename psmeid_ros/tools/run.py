@@ -198,8 +198,16 @@ def execute(
             verified = verify_crcs(plan.bag)
             bag = read_run(plan.bag)
         except PsmeidError:
-            if not (result.fault or result.ended or result.plant is None):
-                raise
+            published = (result.plant or {}).get("samples_published")
+            abnormal = (
+                result.fault is not None
+                or result.plant is None
+                or published != params.n_samples + 1
+                or any(code != 0 for code in result.ended.values())
+            )
+            if not abnormal:
+                raise  # a finished run with a bag that cannot be read: its own line
+            # else the line names what went wrong first (run_problem)
     return RunRecord(params=params, launch=result, bag=bag, messages_verified=verified)
 
 
@@ -313,7 +321,7 @@ def run_problem(record: RunRecord) -> str | None:
                 break
             if code == 3:
                 break  # the plant's own fault: the caller reports it
-        elif code != 0 or not complete:
+        elif code != 0 or (not complete and plant_short):
             culprit = (name, code)  # a trigger or logger failed, or ended mid-run
             break
     if culprit is not None:
