@@ -319,6 +319,10 @@ def parse_param_text(text: str, source: str) -> ParamFile:
         ) from None
     except RecursionError:
         raise PsmeidError(f"parameter file '{source}' is nested too deeply") from None
+    except ValueError as exc:  # an integer of more than 4,300 digits (Python's int limit)
+        raise PsmeidError(
+            f"parameter file '{source}' cannot be read: {str(exc).split(';')[0][:120]}"
+        ) from None
     if data is None:
         data = {}
     if not isinstance(data, dict):
