@@ -17,6 +17,7 @@ fixed DP5 with h = 1 us, i.e. 10,000 steps in 1,000 samples of 10 steps):
    ~1e-10), at the 1,001 sample instants.
 2. Batched: configuration-steps per second of ``simulate_batch`` vs single ``simulate`` calls.
 3. Executors: the paper's Fig. 9 and Fig. 10 sweeps through the sweep library with each runner.
+4. Real time (benchmarks/realtime.py): the suite paced at real-time factor 1, 100 kHz.
 
 Times are the best of ``--rounds`` interleaved rounds (wall clock, ``time.perf_counter``;
 every item is timed once per round, so a busy spell of the shared machine spoils a round of
@@ -882,6 +883,11 @@ def main(argv: list[str] | None = None) -> int:
         default=None,
         help="run only these rows and update their entry in --out (the other rows kept)",
     )
+    ap.add_argument(
+        "--no-realtime",
+        action="store_true",
+        help="skip the real-time rows (benchmarks/realtime.py)",
+    )
     args = ap.parse_args(argv)
     repeat = 3 if args.quick else max(1, args.rounds)
     p = PlantParams()
@@ -909,6 +915,13 @@ def main(argv: list[str] | None = None) -> int:
     results["ros"] = (
         ros_section(1 if args.quick else 3) if not args.no_ros else {"status": "skipped"}
     )
+    if not (args.no_ros or args.no_realtime):
+        sys.path.insert(0, str(HERE))
+        from realtime import plot, realtime_section, table
+
+        results["realtime"] = realtime_section(args.quick)
+        plot(results["realtime"]["slams"], HERE.parent / "docs" / "img" / "realtime-lateness.png")
+        print(table(results["realtime"]))
     results["machine"]["load_average_end"] = list(os.getloadavg())
     results["total_s"] = time.perf_counter() - t0
     Path(args.out).write_text(json.dumps(results, indent=2, default=float) + "\n")

@@ -14,6 +14,7 @@ find_package(std_msgs REQUIRED)
 
 rosidl_generate_interfaces(${PROJECT_NAME}
   msg/PlantSample.msg
+  msg/PlantSampleBatch.msg
   msg/ReleaseCommand.msg
   msg/TriggerStatus.msg
   DEPENDENCIES builtin_interfaces std_msgs

@@ -3,6 +3,7 @@
 uint8 STATE_RUNNING=0
 uint8 STATE_FINISHED=1
 uint8 STATE_FAULT=2
+uint8 STATE_EPISODE=3            # first sample of a new episode (episodes > 1): the plant was reset, the trigger re-arms
 std_msgs/Header header          # stamp = sim time of the sample = sample_index * sample_period
 uint64 sample_index             # k, samples since the start of the run (t = 0 at first contact)
 float64 tip_displacement        # m, hull displacement at the free tip x = L, +up

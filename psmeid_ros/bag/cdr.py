@@ -19,6 +19,13 @@ accept any ``frame_id`` and either byte order; writers use an empty ``frame_id``
     28..84 7 x float64 (tip_displacement .. damper_velocity) | 84 bool switch_released
     85 7 pad | 92 float64 local_error | 100 uint8 plant_state
 
+``PlantSampleBatch`` (N samples, struct of arrays; offsets from the end of the
+encapsulation header, the 8 float64 sequences 4-byte length + 8-aligned data)::
+
+    16 uint64 first_sample_index | 24 uint64 sample_period_ns | 32 uint32 count
+    36 8 x float64[N] (tip_displacement .. damper_velocity, local_error)
+    bool[N] switch_released | uint8[N] plant_state
+
 ``TriggerStatus`` (empty frame_id, 68 bytes)::
 
     ... 20 uint64 sample_index | 28 uint8 state + 7 pad | 36 float64 detector_value
@@ -29,6 +36,10 @@ accept any ``frame_id`` and either byte order; writers use an empty ``frame_id``
 from __future__ import annotations
 
 import struct
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
 
 from psmeid_ros.errors import BagError
 from psmeid_ros.interfaces.messages import (
@@ -38,14 +49,20 @@ from psmeid_ros.interfaces.messages import (
 )
 
 __all__ = [
+    "BATCH_FLOATS",
+    "PlantBatch",
     "header_u64",
     "pack_clock",
+    "pack_plant_batch",
     "pack_plant_sample",
     "pack_trigger_status",
+    "plant_batch_end",
     "plant_sample_index_state",
     "plant_sample_state",
     "stamp_ns",
     "status_index_state",
+    "unbatch_plant_samples",
+    "unpack_plant_batch",
     "unpack_plant_sample",
 ]
 
@@ -243,3 +260,200 @@ def pack_clock(stamp: int) -> bytes:
     """A serialized ``rosgraph_msgs/Clock`` (ns)."""
     sec, nsec = divmod(stamp, _NS)
     return _CLOCK.pack(_ENCAP_LE, sec, nsec)
+
+
+#: The float64 sequences of ``PlantSampleBatch``, in message order (= ``FLOAT_FIELDS``).
+BATCH_FLOATS: tuple[str, ...] = (
+    "tip_displacement",
+    "tip_velocity",
+    "tip_acceleration",
+    "wave_force",
+    "damper_force",
+    "spring_force",
+    "damper_velocity",
+    "local_error",
+)
+_BATCH_HEAD = struct.Struct("<4siIIx3xQQI")
+assert _BATCH_HEAD.size == 40
+
+
+@dataclass(frozen=True)
+class PlantBatch:
+    """A decoded ``psmeid_msgs/PlantSampleBatch``.
+
+    Attributes:
+        stamp_ns: sim time of the first sample, ns.
+        first_sample_index: k of the first sample.
+        sample_period_ns: ns between two samples.
+        floats: (8, N) float64 in :data:`BATCH_FLOATS` order (SI, as PlantSample).
+        switch_released: (N,) bool.
+        plant_state: (N,) uint8.
+    """
+
+    stamp_ns: int
+    first_sample_index: int
+    sample_period_ns: int
+    floats: NDArray[np.float64]
+    switch_released: NDArray[np.bool_]
+    plant_state: NDArray[np.uint8]
+
+    @property
+    def count(self) -> int:
+        """Samples in the batch."""
+        return int(self.plant_state.size)
+
+    @property
+    def sample_index(self) -> NDArray[np.int64]:
+        """k of each sample."""
+        return np.arange(self.count, dtype=np.int64) + self.first_sample_index
+
+
+def pack_plant_batch(
+    stamp: int,
+    first_sample_index: int,
+    sample_period_ns: int,
+    outputs: NDArray[np.float64],
+    local_error: NDArray[np.float64],
+    switch_released: NDArray[np.bool_],
+    plant_state: NDArray[np.uint8],
+) -> bytes:
+    """A serialized ``psmeid_msgs/PlantSampleBatch`` (little-endian, empty frame_id).
+
+    Args:
+        stamp: sim time of the first sample, ns.
+        first_sample_index: k of the first sample.
+        sample_period_ns: ns between two samples.
+        outputs: (N, 7) in OUTPUT_NAMES order.
+        local_error: (N,).
+        switch_released: (N,) bool.
+        plant_state: (N,) uint8.
+    """
+    n = len(local_error)
+    sec, nsec = divmod(stamp, _NS)
+    floats = np.empty((8, n))
+    floats[:7] = np.asarray(outputs, dtype=np.float64).T
+    floats[7] = local_error
+    length = struct.pack("<I", n)
+    parts = [_BATCH_HEAD.pack(_ENCAP_LE, sec, nsec, 1, first_sample_index, sample_period_ns, n)]
+    # body offset 36: the first length, data at 40; each next length sits 8-aligned,
+    # so its data needs 4 bytes of padding
+    for i in range(8):
+        parts.append(length if i == 0 else length + b"\0\0\0\0")
+        parts.append(floats[i].tobytes())
+    parts.append(length)
+    parts.append(np.asarray(switch_released, dtype=np.bool_).tobytes())
+    pad = -n % 4  # the bool data starts 4-aligned (body offset 100 + 64 n)
+    parts.append(b"\0" * pad + length)
+    parts.append(np.asarray(plant_state, dtype=np.uint8).tobytes())
+    return b"".join(parts)
+
+
+def unpack_plant_batch(data: bytes | memoryview) -> PlantBatch:
+    """All fields of a serialized ``psmeid_msgs/PlantSampleBatch`` (either byte order,
+    any frame_id).
+
+    Raises:
+        BagError: the data is too short or inconsistent for a PlantSampleBatch.
+    """
+    if len(data) >= 40 and data[1] == 1 and data[12] == 1:  # the suite's own layout
+        _, sec, nsec, _, first, period, count = _BATCH_HEAD.unpack_from(data)
+        n = count
+        end = 104 + 64 * n  # the bool data, after 8 sequences and its length
+        if len(data) >= end + 2 * n + (-n % 4) + 4:
+            # the 8 float sequences are 8 (n + 1) bytes apart: one (8, n + 1) view, whose
+            # last column is each next sequence's length and padding
+            floats = np.frombuffer(data, dtype="<f8", count=8 * (n + 1), offset=44)
+            flags = np.frombuffer(data, dtype=np.uint8, count=n, offset=end)
+            pad = -n % 4
+            return PlantBatch(
+                int(sec) * _NS + int(nsec),
+                int(first),
+                int(period),
+                floats.reshape(8, n + 1)[:, :n],
+                flags.astype(bool),
+                np.frombuffer(data, dtype=np.uint8, count=n, offset=end + n + pad + 4).copy(),
+            )
+    try:
+        e = _endian(data)
+        sec, nsec = (_BE if e == ">" else _LE).unpack_from(data, 4)
+        off = _after_header(data, e)  # body offset of first_sample_index
+        first, period, count = struct.unpack_from(e + "QQI", data, 4 + off)
+        off += 20
+        f8 = np.dtype(e + "f8")
+        floats = np.empty((8, count))
+        for i in range(8):
+            off = _align(off, 4)
+            (n,) = struct.unpack_from(e + "I", data, 4 + off)
+            off = _align(off + 4, 8)
+            if n != count or 4 + off + 8 * n > len(data):
+                raise BagError(f"PlantSampleBatch sequence {BATCH_FLOATS[i]} holds {n} of {count}")
+            floats[i] = np.frombuffer(data, dtype=f8, count=n, offset=4 + off)
+            off += 8 * n
+        small = []
+        for name in ("switch_released", "plant_state"):
+            off = _align(off, 4)
+            (n,) = struct.unpack_from(e + "I", data, 4 + off)
+            off += 4
+            if n != count or 4 + off + n > len(data):
+                raise BagError(f"PlantSampleBatch sequence {name} holds {n} of {count}")
+            small.append(np.frombuffer(data, dtype=np.uint8, count=n, offset=4 + off).copy())
+            off += n
+    except (struct.error, IndexError, ValueError):
+        raise BagError(
+            f"CDR message of {len(data)} bytes is too short for a PlantSampleBatch"
+        ) from None
+    return PlantBatch(
+        int(sec) * _NS + int(nsec),
+        int(first),
+        int(period),
+        floats,
+        small[0].astype(bool),
+        small[1],
+    )
+
+
+_PLANT_DTYPE = np.dtype(
+    {
+        "names": ["encap", "sec", "nsec", "flen", "frame", "k", "f", "rel", "err", "state"],
+        "formats": ["V4", "<i4", "<u4", "<u4", "V4", "<u8", ("<f8", 7), "?", "<f8", "u1"],
+        "offsets": [0, 4, 8, 12, 16, 20, 28, 84, 92, 100],
+        "itemsize": 101,
+    }
+)
+
+
+def unbatch_plant_samples(data: bytes | memoryview) -> tuple[list[bytes], list[int]]:
+    """The samples of a serialized ``PlantSampleBatch`` as serialized ``PlantSample``
+    messages (the bytes :func:`pack_plant_sample` makes), with their stamps in ns.
+
+    Raises:
+        BagError: the data is not a PlantSampleBatch.
+    """
+    b = unpack_plant_batch(data)
+    n = b.count
+    stamps = b.stamp_ns + np.arange(n, dtype=np.int64) * b.sample_period_ns
+    rec = np.zeros(n, dtype=_PLANT_DTYPE)
+    rec["encap"] = np.frombuffer(_ENCAP_LE, dtype="V4")[0]
+    rec["sec"], rec["nsec"] = np.divmod(stamps, _NS)
+    rec["flen"] = 1
+    rec["k"] = b.sample_index
+    rec["f"] = b.floats[:7].T
+    rec["rel"] = b.switch_released
+    rec["err"] = b.floats[7]
+    rec["state"] = b.plant_state
+    buf = rec.tobytes()
+    size = _PLANT.size
+    return [buf[i * size : (i + 1) * size] for i in range(n)], stamps.tolist()
+
+
+def plant_batch_end(data: bytes | memoryview) -> tuple[int, int, int]:
+    """``(first_sample_index, last_sample_index, plant_state of the last sample)`` of a
+    serialized ``psmeid_msgs/PlantSampleBatch`` (what the logger needs per message).
+
+    Raises:
+        BagError: the data is too short for a PlantSampleBatch.
+    """
+    b = unpack_plant_batch(data)
+    if b.count == 0:
+        return b.first_sample_index, b.first_sample_index - 1, 0
+    return b.first_sample_index, b.first_sample_index + b.count - 1, int(b.plant_state[-1])

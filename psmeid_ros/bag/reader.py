@@ -10,6 +10,11 @@ CRCs checked. Both first check the whole file with
 CRCs, a footer): a damaged or unclosed file raises ``BagError`` naming the defect and
 ``psmeid bag repair``, so a flipped bit is never decoded into a plausible wrong number.
 
+A run's samples come from whichever sample topic the bag holds: ``PlantSample`` per
+sample on ``/psmeid/plant/sample`` (every bag before batches, and batch size 1), or the
+``PlantSampleBatch`` messages on ``/psmeid/plant/samples``; the logger's one-by-one copy of
+the batches (``/psmeid/logger/sample``) must then agree with them, sample for sample.
+
 ``switch_released`` is as published: the state of the switch when sample k was taken.
 The plant applies a release command *after* publishing the sample it answers (before
 integrating on), so the first sample flagged is the one after the release instant;
@@ -18,6 +23,7 @@ integrating on), so the first sample flagged is the one after the release instan
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import struct
 from dataclasses import dataclass, field
@@ -30,7 +36,7 @@ from numpy.typing import NDArray
 from psmeid_ros.bag.layout import custom_data, find_mcap, locate_bag
 from psmeid_ros.errors import BagError
 from psmeid_ros.interfaces.messages import FLOAT_FIELDS, SampleSeries
-from psmeid_ros.interfaces.topics import CLOCK, RELEASE, SAMPLE, STATUS
+from psmeid_ros.interfaces.topics import CLOCK, LOGGER_SAMPLE, RELEASE, SAMPLE, SAMPLES, STATUS
 
 __all__ = ["BagRun", "ReleaseRecord", "StatusSeries", "find_mcap", "read_run", "verify_crcs"]
 
@@ -51,6 +57,9 @@ class ReleaseRecord:
         detection_stamp_ns: sim time of detection, ns.
         delay_samples: samples counted from detection to the command.
         delay_s: delay_samples * sample period, s.
+        sent_sample: the sample at which the trigger sent it: the recorded sample stamped
+            like the command (-1 when none is; bags of triggers that sent it when due:
+            answers_sample).
     """
 
     stamp_ns: int
@@ -59,6 +68,7 @@ class ReleaseRecord:
     detection_stamp_ns: int
     delay_samples: int
     delay_s: float
+    sent_sample: int = -1
 
 
 @dataclass
@@ -189,6 +199,7 @@ def read_run(
     path: str | Path,
     *,
     sample_topic: str = SAMPLE.name,
+    batch_topic: str = SAMPLES.name,
     release_topic: str = RELEASE.name,
     status_topic: str = STATUS.name,
     clock_topic: str = CLOCK.name,
@@ -197,9 +208,9 @@ def read_run(
 
     Args:
         path: a bag directory (rosbag2 layout) or a ``.mcap`` file.
-        sample_topic, release_topic, status_topic, clock_topic: topic names (remapped);
-            a default name the bag lacks is its only topic of that type (a bag recorded
-            under ``-r``, whose channels carry the resolved names).
+        sample_topic, batch_topic, release_topic, status_topic, clock_topic: topic names
+            (remapped); a default name the bag lacks is its only topic of that type (a bag
+            recorded under ``-r``, whose channels carry the resolved names).
 
     Raises:
         BagError: the bag cannot be opened or decoded, or holds no plant sample.
@@ -229,13 +240,18 @@ def read_run(
     where = locate_bag(p)
     target = p if where.directory is None or where.metadata else where.mcap
     samples: dict[int, tuple[Any, ...]] = {}
+    batched: dict[int, tuple[Any, ...]] = {}
+    copies: dict[int, tuple[Any, ...]] = {}
     duplicates = 0
+    batch_duplicates = 0
     releases: list[ReleaseRecord] = []
     status_rows: list[tuple[int, int, float, int, int, int, int]] = []
     clock: list[int] = []
     counts: dict[str, int] = {}
     expected = {
         sample_topic: "psmeid_msgs/msg/PlantSample",
+        batch_topic: "psmeid_msgs/msg/PlantSampleBatch",
+        LOGGER_SAMPLE.name: "psmeid_msgs/msg/PlantSample",
         release_topic: "psmeid_msgs/msg/ReleaseCommand",
         status_topic: "psmeid_msgs/msg/TriggerStatus",
         clock_topic: "rosgraph_msgs/msg/Clock",
@@ -248,7 +264,11 @@ def read_run(
             for default in (SAMPLE, RELEASE, STATUS, CLOCK):
                 name = next(k for k, v in expected.items() if v == default.msgtype)
                 if name == default.name and name not in topics:
-                    same = {c.topic for c in reader.connections if c.msgtype == default.msgtype}
+                    same = {
+                        c.topic
+                        for c in reader.connections
+                        if c.msgtype == default.msgtype and c.topic != LOGGER_SAMPLE.name
+                    }
                     if len(same) == 1:
                         del expected[name]
                         expected[same.pop()] = default.msgtype
@@ -267,15 +287,40 @@ def read_run(
                 if conn.topic not in expected:
                     continue
                 msg: Any = reader.deserialize(raw, conn.msgtype)
-                if conn.topic == sample_topic:
+                if conn.topic == batch_topic:
+                    first = int(msg.first_sample_index)
+                    stamp0 = int(msg.header.stamp.sec) * 1_000_000_000 + int(
+                        msg.header.stamp.nanosec
+                    )
+                    period = int(msg.sample_period_ns)
+                    arrays = [np.asarray(getattr(msg, f), dtype=np.float64) for f in FLOAT_FIELDS]
+                    rel = np.asarray(msg.switch_released, dtype=bool)
+                    pst = np.frombuffer(bytes(msg.plant_state), dtype=np.uint8)
+                    count = int(msg.count)
+                    if any(c.size != count for c in arrays) or rel.size != count:
+                        raise BagError(
+                            f"bag '{p}': a PlantSampleBatch of {count} samples holds arrays "
+                            f"of {sorted({c.size for c in arrays})}"
+                        )
+                    values = np.column_stack(arrays).tolist()
+                    for i in range(count):
+                        k = first + i
+                        if k in batched:
+                            batch_duplicates += 1
+                            continue
+                        batched[k] = (stamp0 + i * period, *values[i], bool(rel[i]), int(pst[i]))
+                    continue
+                if conn.topic in (sample_topic, LOGGER_SAMPLE.name):
                     k = int(msg.sample_index)
-                    if k in samples:
-                        duplicates += 1
+                    target_rows = samples if conn.topic == sample_topic else copies
+                    if k in target_rows:
+                        if conn.topic == sample_topic:
+                            duplicates += 1
                         continue
                     stamp = int(msg.header.stamp.sec) * 1_000_000_000 + int(
                         msg.header.stamp.nanosec
                     )
-                    samples[k] = (
+                    target_rows[k] = (
                         stamp,
                         *(float(getattr(msg, f)) for f in FLOAT_FIELDS),
                         bool(msg.switch_released),
@@ -323,8 +368,20 @@ def read_run(
         UnicodeDecodeError,
     ) as exc:
         raise BagError(f"bag '{p}' cannot be read: {_reason(exc)}") from None
+    if batched:
+        if samples:
+            raise BagError(f"bag '{p}' holds samples on both {sample_topic} and {batch_topic}")
+        for k, row in copies.items():
+            if batched.get(k) != row:
+                raise BagError(
+                    f"bag '{p}': the logger's copy of sample {k} on {LOGGER_SAMPLE.name} "
+                    f"differs from the batch on {batch_topic}"
+                )
+        samples, duplicates = batched, batch_duplicates
+    elif not samples and copies:
+        samples = copies
     if not samples:
-        raise BagError(f"bag '{p}' holds no message on {sample_topic}")
+        raise BagError(f"bag '{p}' holds no message on {sample_topic} or {batch_topic}")
     order = sorted(samples)
     rows = [samples[k] for k in order]
     stamp_ns = np.array([r[0] for r in rows], dtype=np.int64)
@@ -349,6 +406,8 @@ def read_run(
             release_free_until=np.array(cols[6], dtype=np.uint64),
         )
     series = {name: floats[:, i].copy() for i, name in enumerate(FLOAT_FIELDS)}
+    by_stamp = dict(zip(stamp_ns.tolist(), order, strict=True))
+    releases = [dataclasses.replace(r, sent_sample=by_stamp.get(r.stamp_ns, -1)) for r in releases]
     return BagRun(
         path=where.mcap,
         t=stamp_ns.astype(np.float64) * 1e-9,

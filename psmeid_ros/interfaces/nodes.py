@@ -24,6 +24,7 @@ from psmeid_ros.interfaces.spec import ParamSpec, coerce
 from psmeid_ros.interfaces.topics import SUITE_TOPICS
 
 __all__ = [
+    "ACTUATION_MODES",
     "DETECTOR_SIGNALS",
     "FIRMWARE_BOARDS",
     "IDLE_TIMEOUT_S",
@@ -32,6 +33,7 @@ __all__ = [
     "NODE_NAMES",
     "NODE_PARAMS",
     "PLANT_NODE",
+    "SEND_RELEASE",
     "TRIGGER_BACKENDS",
     "TRIGGER_NODE",
     "NodeParam",
@@ -46,8 +48,9 @@ NODE_NAMES: tuple[str, ...] = (PLANT_NODE, TRIGGER_NODE, LOGGER_NODE)
 
 MODES = ("lockstep", "paced")
 DETECTOR_SIGNALS = ("wave_force", "tip_acceleration")
-#: Trigger-node deciders: the Python core, or the firmware board under QEMU in the loop.
-TRIGGER_BACKENDS = ("python", "firmware")
+#: Trigger-node deciders: the Python core, the firmware board under QEMU in the loop, or
+#: the firmware's C core built for the host (ctypes).
+TRIGGER_BACKENDS = ("python", "firmware", "c99")
 #: QEMU boards of the firmware backend.
 FIRMWARE_BOARDS = ("mps2-an386", "mps2-an385")
 
@@ -85,6 +88,16 @@ _IDLE = _p(
     unit="s",
     read_only=False,
 )
+ACTUATION_MODES = ("at_due", "on_arrival")
+SEND_RELEASE = ("at_detection", "when_due")
+#: Real-time hygiene, the same three keys on every node (psmeid_ros.rt).
+_REALTIME: dict[str, NodeParam] = {
+    "cpu_affinity": _p("int", -1, "pin the process to this CPU (-1: no pinning)", lo=-1, hi=1023),
+    "thread_priority": _p(
+        "int", 0, "SCHED_FIFO priority of every thread of the process (0: normal)", lo=0, hi=99
+    ),
+    "lock_memory": _p("bool", False, "lock the process's memory (mlockall)"),
+}
 _PEERS = _p(
     "int",
     2,
@@ -148,6 +161,28 @@ NODE_PARAMS: dict[str, dict[str, NodeParam]] = {
             lo=1,
             hi=1_000_000,
         ),
+        "samples_per_message": _p(
+            "int",
+            1,
+            "samples per message: 1 PlantSample each, N > 1 PlantSampleBatch of N",
+            lo=1,
+            hi=10_000,
+        ),
+        "actuation": _p(
+            "str",
+            "at_due",
+            "at_due: a release at the sample it names when it came in time, else on arrival; "
+            "on_arrival: always on arrival",
+            choices=ACTUATION_MODES,
+        ),
+        "episodes": _p(
+            "int",
+            1,
+            "paced: slams back to back in one run (the plant resets, the trigger re-arms)",
+            lo=1,
+            hi=100_000,
+        ),
+        **_REALTIME,
     },
     TRIGGER_NODE: {
         "detector_signal": _p(
@@ -196,6 +231,13 @@ NODE_PARAMS: dict[str, dict[str, NodeParam]] = {
             "QEMU board of the firmware backend (mps2-an386 Cortex-M4F, mps2-an385 Cortex-M3)",
             choices=FIRMWARE_BOARDS,
         ),
+        "send_release": _p(
+            "str",
+            "at_detection",
+            "at_detection: the command at the detection, naming its due sample; when_due: at it",
+            choices=SEND_RELEASE,
+        ),
+        **_REALTIME,
     },
     LOGGER_NODE: {
         "bag_path": _p("text", None, "bag directory to create"),
@@ -208,6 +250,10 @@ NODE_PARAMS: dict[str, dict[str, NodeParam]] = {
         ),
         "overwrite": _p("bool", False, "replace an existing bag at bag_path"),
         "idle_timeout": _IDLE,
+        "unbatch": _p(
+            "bool", True, "also write each batch's samples one by one on /psmeid/logger/sample"
+        ),
+        **_REALTIME,
     },
 }
 

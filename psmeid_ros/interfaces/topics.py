@@ -6,10 +6,17 @@ Topics (remappable as usual with ``--ros-args -r``):
 topic                      type                         QoS (publisher offer)
 ========================== ============================ ===================================
 ``/psmeid/plant/sample``   ``psmeid_msgs/PlantSample``  reliable, volatile, keep last 4096
+``/psmeid/plant/samples``  ``psmeid_msgs/PlantSampleBatch`` reliable, volatile, keep last 1024
 ``/psmeid/trigger/release`` ``psmeid_msgs/ReleaseCommand`` reliable, volatile, keep last 16
 ``/psmeid/trigger/status`` ``psmeid_msgs/TriggerStatus`` reliable, volatile, keep last 4096
 ``/clock``                 ``rosgraph_msgs/Clock``      best effort, volatile, keep last 1
 ========================== ============================ ===================================
+
+The plant publishes one of the two sample topics: ``PlantSample`` per sample
+(``samples_per_message`` = 1) or ``PlantSampleBatch`` with N samples per message (N > 1).
+The logger also writes each batch's samples one by one as ``PlantSample`` on
+``/psmeid/logger/sample`` (``LOGGER_SAMPLE``; nobody subscribes to it), so that a bag of a
+batched run plots as a time series in Foxglove.
 
 ``/clock`` is offered as ROS does (rclcpp's ``ClockQoS``); the logger asks for it best
 effort with a deeper queue so that it records what arrives. The logger's queues for the
@@ -25,8 +32,10 @@ from dataclasses import dataclass
 
 __all__ = [
     "CLOCK",
+    "LOGGER_SAMPLE",
     "RELEASE",
     "SAMPLE",
+    "SAMPLES",
     "STATUS",
     "SUITE_TOPICS",
     "TopicSpec",
@@ -54,17 +63,20 @@ class TopicSpec:
 
 
 SAMPLE = TopicSpec("/psmeid/plant/sample", "psmeid_msgs/msg/PlantSample", True, 4096, 16384)
+SAMPLES = TopicSpec("/psmeid/plant/samples", "psmeid_msgs/msg/PlantSampleBatch", True, 1024, 4096)
+#: The samples of a batched run one by one, written by the logger (not on the wire).
+LOGGER_SAMPLE = TopicSpec("/psmeid/logger/sample", "psmeid_msgs/msg/PlantSample", True, 1, 1)
 RELEASE = TopicSpec("/psmeid/trigger/release", "psmeid_msgs/msg/ReleaseCommand", True, 16, 16)
 STATUS = TopicSpec("/psmeid/trigger/status", "psmeid_msgs/msg/TriggerStatus", True, 4096, 16384)
 CLOCK = TopicSpec("/clock", "rosgraph_msgs/msg/Clock", False, 1, 4096)
 
 #: Every topic of the suite, in recording order.
-SUITE_TOPICS: tuple[TopicSpec, ...] = (SAMPLE, RELEASE, STATUS, CLOCK)
+SUITE_TOPICS: tuple[TopicSpec, ...] = (SAMPLE, SAMPLES, RELEASE, STATUS, CLOCK)
 
 
 def topic_spec(name: str) -> TopicSpec | None:
     """The suite topic called ``name`` (None: not a suite topic)."""
-    for spec in SUITE_TOPICS:
+    for spec in (*SUITE_TOPICS, LOGGER_SAMPLE):
         if spec.name == name:
             return spec
     return None

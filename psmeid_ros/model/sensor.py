@@ -31,6 +31,17 @@ class SensorModel:
         n = np.random.default_rng([self.seed, k]).standard_normal(2)
         return float(self.sigma_force * n[0]), float(self.sigma_acc * n[1])
 
+    def apply_batch(self, first: int, outputs: np.ndarray) -> None:
+        """Add the noise of samples first, first + 1, ... to (N, 7) outputs in place
+        (OUTPUT_NAMES order: tip_acceleration column 2, wave_force column 3); the same
+        numbers as :meth:`apply` sample by sample."""
+        if not self.active:
+            return
+        for i in range(outputs.shape[0]):
+            df, da = self.noise(first + i)
+            outputs[i, 3] = outputs[i, 3] + df
+            outputs[i, 2] = outputs[i, 2] + da
+
     def apply(self, k: int, out: SampleOutput) -> SampleOutput:
         """The sample as the sensors report it."""
         if not self.active:

@@ -22,6 +22,18 @@ step whose every stage takes the affine derivative of the configuration its own 
 state is in (the plain step, with Plant.rhs evaluated in matrix form). A release inside a
 sample sends that sample to single steps.
 
+Segments: in the steady state one map covers ``SEGMENT_SAMPLES`` samples at once
+(:class:`_Segment`): the states ahead are one product with the stacked powers of the
+sample map, and the outputs, the step errors and a certificate that every stage keeps the
+contact configuration are fixed rows applied to each sample's start state (one matrix
+product for the whole segment). A segment runs from the current sample until the first
+sample it cannot certify, the release instant, or ``SEGMENT_SAMPLES``; samples integrated
+ahead are handed out by :meth:`Stepper.advance_sample` and :meth:`Stepper.advance_batch`
+alike, and redone from the release instant when a release is set after they were
+integrated. So the numbers depend only on the trajectory and the release, not on how many
+samples a caller takes at a time: the plant node with any batch size and the offline
+``simulate`` give the same bits.
+
 Profile (pyinstrument, docs/performance.md): with the block map the time per sample is
 Python/numpy call overhead (about 1-2 us per call on the reference machine), not
 arithmetic; the layout above keeps it to two numpy calls per sample.
@@ -200,6 +212,7 @@ class AffineMaps(NamedTuple):
         block_errors: the step_error rows of the m steps, (..., 4 m, size + 2).
         block: m steps, (..., size + 2, size + 2).
         block_outputs: the 7 outputs at the block's end state, (..., 7, size + 2).
+        stage_maps: the stage maps S_j of one step (stage state = S_j y), (7, ..., k, k).
     """
 
     stage_gaps: FloatArray
@@ -209,6 +222,7 @@ class AffineMaps(NamedTuple):
     block_errors: FloatArray
     block: FloatArray
     block_outputs: FloatArray
+    stage_maps: FloatArray
 
 
 def affine_maps(
@@ -270,6 +284,7 @@ def affine_maps(
         block_errors=block_errors,
         block=powers[m],
         block_outputs=outputs @ powers[m],
+        stage_maps=S,
     )
 
 
@@ -438,6 +453,72 @@ class _Affine:
         self.block_idx = np.array([0, ng, e1, *range(o0, o0 + 7)])
         self.block_state = slice(e1, o0)
         self.out_W, self.out_w = out_W, out_w
+        # for the segment path (_Segment)
+        self.ncheck = ncheck
+        self.m = m
+        self.signed_gaps = G
+        self.n_err = 4 * m
+        self.stage_maps = maps.stage_maps
+
+
+#: Samples one segment map covers (see :class:`_Segment`); the decomposition of a run
+#: into segments depends only on the trajectory and the release, never on how many
+#: samples a caller asks for at a time.
+SEGMENT_SAMPLES = 100
+
+
+class _Segment:
+    """Maps of one contact configuration over ``K`` samples, for the segment path.
+
+    With the augmented state y_0 = [s; 1; f] at a sample, y_j = Q^j y_0 (Q the m-step map of
+    one sample), so the K states ahead are one product with the stacked powers, and each
+    sample's outputs, step errors and certificate are fixed rows applied to the state it
+    starts from.
+
+    Certificate: every stage state of the m steps leaving a sample y is S y for one of the
+    7 m stage maps S of that sample (S = S_j P^i), so a stage gap is g S y = g y + g (S - I) y
+    and ``|g (S - I) y| <= C |y|`` with ``C = max_S |g (S - I)|`` (elementwise). A sample
+    whose signed gaps exceed ``C |y| + GAP_MARGIN`` keeps the configuration through every
+    stage, as the per-sample block check requires; the bound is conservative (near a contact
+    change a sample goes to the per-sample path instead).
+
+    Attributes:
+        powers: rows of Q^1 .. Q^K stacked, (K * k, k).
+        rows: per-sample rows applied to the start state: signed gaps (ncheck), the m steps'
+            error rows (4 m), the outputs at the sample's end state (7); (ncheck + 4 m + 7, k).
+        bound: C above, (ncheck, k).
+        gaps: the signed gaps of every stage of the sample's steps, ((6 m + 1) ncheck, k):
+            the exact check where the bound is too coarse.
+    """
+
+    def __init__(self, aff: _Affine, K: int):
+        Q = aff.block[aff.block_state]
+        k = Q.shape[0]
+        pw = [Q]
+        for _ in range(K - 1):
+            pw.append(Q @ pw[-1])
+        self.K = K
+        self.k = k
+        self.powers = np.ascontiguousarray(np.vstack(pw))
+        nc = aff.ncheck
+        G = aff.signed_gaps
+        # stage maps of the m steps of one sample: S_j P^i, i < m, j < 7
+        stage = aff.stage_maps  # (7, k, k) stage maps S_j of one step
+        P = aff.single[aff.single_idx[2] :]
+        C = np.zeros((nc, k))
+        eye = np.eye(k)
+        Pi = eye
+        for _ in range(aff.m):
+            for Sj in stage:
+                C = np.maximum(C, np.abs(G @ (Sj @ Pi - eye)))
+            Pi = P @ Pi
+        self.bound = C
+        # the signed gaps of every distinct stage of the sample's m steps (exact check)
+        self.gaps = np.ascontiguousarray(aff.block[: aff.block_idx[1]])
+        self.ncheck = nc
+        E = aff.block[aff.block_idx[1] : aff.block_idx[1] + aff.n_err]
+        self.n_err = E.shape[0]
+        self.rows = np.ascontiguousarray(np.vstack([G, E, aff.block[aff.block_idx[3] :]]))
 
 
 class Stepper:
@@ -461,7 +542,11 @@ class Stepper:
             allowed.
         step_index: integration steps taken; time = step_index * dt.
         sample_index: samples produced after the t = 0 sample.
-        block_samples: samples done by one block map (for profiling).
+        block_samples: samples done by a map over whole samples (block or segment; for
+            profiling).
+        segment_done: of those, samples done by a segment map (:class:`_Segment`).
+        segment_samples: samples one segment map covers (0: no segments, the per-sample
+            block map only).
         fallback_steps: steps done one at a time (single affine map, or stage by stage).
         plain_steps: of those, steps done stage by stage (fast: each stage's derivative from
             its own configuration's affine form; not fast: Plant.rhs).
@@ -475,6 +560,7 @@ class Stepper:
         fast: bool = True,
         release_step: int | None = None,
         locate_contacts: bool = False,
+        segment_samples: int = SEGMENT_SAMPLES,
     ):
         self.plant = plant
         self.h = plant.p.dt
@@ -488,7 +574,8 @@ class Stepper:
         self.step_index = 0
         self.sample_index = 0
         self._psmeid = plant.p.damper == "psmeid"
-        self.release_step = release_step if self._psmeid else None
+        self._rs = release_step if self._psmeid else None
+        self._len = 0
         self.block_samples = 0
         self.fallback_steps = 0
         self.plain_steps = 0
@@ -502,6 +589,18 @@ class Stepper:
         # Contact configuration the state was last verified to be in (by a block's
         # end-stage gaps); only a hint: every block re-checks the gaps of its stage 0.
         self._cfg: tuple[bool, bool] | None = None
+        self.segment_samples = segment_samples if fast else 0
+        self.segment_done = 0
+        self._segs: dict[tuple[bool, bool], _Segment] = {}
+        # samples integrated ahead by a segment map, not handed out yet: rows
+        # [_pos, _len) of (_p_state, _p_out, _p_err); row i is sample _p_first + i - _pos
+        self._p_state = np.zeros((0, self._size + 2))
+        self._p_out = np.zeros((0, 7))
+        self._p_err = np.zeros(0)
+        self._p_closed = False
+        self._p_cfg: tuple[bool, bool] | None = None
+        self._pos = 0
+        self._len = 0
 
     # ------------------------------------------------------------------- state
     @property
@@ -517,6 +616,25 @@ class Stepper:
         s[-1] = self._s[-1]
         self._s = s
         self._cfg = None
+        self._len = self._pos = 0
+
+    @property
+    def release_step(self) -> int | None:
+        """Integration step from which the switch is open (None: not yet)."""
+        return self._rs
+
+    @release_step.setter
+    def release_step(self, value: int | None) -> None:
+        self._rs = value
+        if self._pos >= self._len:
+            return
+        if value is None or not self._p_closed:
+            self._len = self._pos = 0
+            return
+        # keep the samples integrated ahead whose steps all had the switch closed
+        first = self.sample_index + 1
+        keep = max(0, value // self.m - first + 1)
+        self._len = min(self._len, self._pos + keep)
 
     # ----------------------------------------------------------------- control
     @property
@@ -609,8 +727,160 @@ class Stepper:
                 return err
         return self._stagewise_step()
 
+    def reset(self, release_step: int | None = None) -> None:
+        """Back to the initial state at t = 0 (a new episode), keeping the maps built."""
+        self.state = self.plant.initial_state()
+        self._s[-1] = 0.0
+        self.step_index = 0
+        self.sample_index = 0
+        self._rs = release_step if self._psmeid else None
+        self._last_error = 0.0
+        self._cfg = None
+        self._len = self._pos = 0
+
+    def prepare(self) -> None:
+        """Build every contact configuration's maps now (a few ms each), so that the first
+        samples of a real-time run do not pay for them."""
+        for cfg in CONFIGS:
+            self._affine(*cfg)
+            if self.segment_samples > 0:
+                self._segment(cfg)
+
+    def _segment(self, cfg: tuple[bool, bool]) -> _Segment:
+        seg = self._segs.get(cfg)
+        if seg is None:
+            seg = _Segment(self._affine(*cfg), self.segment_samples)
+            self._segs[cfg] = seg
+        return seg
+
+    def _fill(self) -> bool:
+        """Integrate ahead with a segment map from the current sample (see :class:`_Segment`).
+
+        Returns whether at least one sample was certified (else the caller takes the
+        per-sample path for this sample). The samples certified depend only on the state,
+        the contact configuration and the release step, so every caller, whatever it asks
+        for at a time, gets the same numbers.
+        """
+        K = self.segment_samples
+        if K <= 0:
+            return False
+        start, m = self.step_index, self.m
+        rs = self._rs
+        closed = self._psmeid and (rs is None or start < rs)
+        limit = K
+        if closed and rs is not None:
+            limit = min(K, (rs - start) // m)  # samples whose steps all precede rs
+            if limit <= 0:
+                return False
+        cfg = self._cfg or self._config(self._s[:-2])
+        if cfg is None:
+            return False
+        seg = self._segs.get(cfg) or self._segment(cfg)
+        y = self._s
+        y[-1] = 1.0 if closed else 0.0
+        nc = seg.ncheck
+        if not (
+            np.all(seg.rows[:nc].dot(y) - seg.bound.dot(np.abs(y)) > GAP_MARGIN)
+            or seg.gaps.dot(y).min() > GAP_MARGIN
+        ):
+            return False
+        buf = np.empty((K + 1, seg.k))
+        buf[0] = y
+        np.dot(seg.powers, y, out=buf[1:].reshape(-1))  # the K states ahead
+        starts = buf[:-1]
+        # per-sample rows applied to the start states, laid out (row, sample) so that the
+        # reductions below run along contiguous samples
+        RT = seg.rows @ starts.T
+        margin = (RT[:nc] - seg.bound @ np.abs(starts).T).min(axis=0)
+        ok = margin > GAP_MARGIN
+        if not ok.all():
+            # where the bound is too coarse, the stage gaps themselves decide
+            unsure = np.nonzero(~ok)[0]
+            ok[unsure] = (starts[unsure] @ seg.gaps.T).min(axis=1) > GAP_MARGIN
+        n_ok = K if ok.all() else int(np.argmin(ok))
+        n = min(n_ok, limit)
+        e0 = nc + seg.n_err
+        self._p_state = buf[1:]
+        self._p_out = RT[e0:].T
+        self._p_err = np.abs(RT[nc:e0]).max(axis=0)
+        self._p_closed = closed
+        self._p_cfg = cfg
+        self._pos, self._len = 0, n
+        return True
+
+    def _take(self, count: int) -> tuple[FloatArray, FloatArray, int, int]:
+        """Hand out up to ``count`` samples integrated ahead: (outputs, errors, first, n)."""
+        pos = self._pos
+        n = min(count, self._len - pos)
+        end = pos + n
+        first = self.sample_index + 1
+        self._s = self._p_state[end - 1]
+        self._pos = end
+        self.step_index += n * self.m
+        self.sample_index += n
+        self.segment_done += n
+        self.block_samples += n
+        self._cfg = self._p_cfg
+        self._last_error = float(self._p_err[end - 1])
+        return self._p_out[pos:end], self._p_err[pos:end], first, n
+
+    def _released_from(self, first: int, n: int) -> NDArray[np.bool_]:
+        rs = self._rs
+        if not self._psmeid or rs is None:
+            return np.zeros(n, dtype=bool)
+        return (np.arange(first, first + n) * self.m) >= rs
+
     def advance_sample(self) -> SampleOutput:
         """Integrate the m steps of one sample period and return the outputs at its end."""
+        if self._pos < self._len or (self.fast and self._fill()):
+            out, err, first, _ = self._take(1)
+            rs = self._rs
+            released = self._psmeid and rs is not None and first * self.m >= rs
+            return _make_output(out[0].tolist(), released, float(err[0]))
+        return self._advance_one()
+
+    def advance_batch(
+        self, count: int
+    ) -> tuple[FloatArray, NDArray[np.bool_], FloatArray, FloatArray]:
+        """Integrate ``count`` samples; the same numbers as ``count`` :meth:`advance_sample`.
+
+        Returns:
+            (outputs (count, 7) in OUTPUT_NAMES order, switch_released (count,),
+            local_error (count,), states (count, size) at each sample).
+        """
+        outs = np.empty((count, 7))
+        rel = np.empty(count, dtype=bool)
+        errs = np.empty(count)
+        states = np.empty((count, self._size))
+        i = 0
+        while i < count:
+            if self._pos < self._len or (self.fast and self._fill()):
+                pos = self._pos
+                out, err, first, n = self._take(count - i)
+                outs[i : i + n] = out
+                errs[i : i + n] = err
+                rel[i : i + n] = self._released_from(first, n)
+                states[i : i + n] = self._p_state[pos : pos + n, :-2]
+                i += n
+            else:
+                o = self._advance_one()
+                outs[i] = (
+                    o.tip_displacement,
+                    o.tip_velocity,
+                    o.tip_acceleration,
+                    o.wave_force,
+                    o.damper_force,
+                    o.spring_force,
+                    o.damper_velocity,
+                )
+                rel[i] = o.switch_released
+                errs[i] = o.local_error
+                states[i] = self._s[:-2]
+                i += 1
+        return outs, rel, errs, states
+
+    def _advance_one(self) -> SampleOutput:
+        """One sample on the per-sample path (block map, else single steps)."""
         start = self.step_index
         m = self.m
         rs = self.release_step

@@ -33,7 +33,7 @@ from collections.abc import Iterator, Sequence
 from functools import partial
 from typing import Any
 
-from psmeid_msgs.msg import PlantSample, ReleaseCommand, TriggerStatus
+from psmeid_msgs.msg import PlantSample, PlantSampleBatch, ReleaseCommand, TriggerStatus
 from rclpy.clock import Clock as RosClock
 from rclpy.clock_type import ClockType
 from rclpy.context import Context
@@ -41,11 +41,25 @@ from rclpy.node import Node
 from rclpy.subscription import Subscription
 from rosgraph_msgs.msg import Clock
 
-from psmeid_ros.bag.cdr import header_u64, plant_sample_index_state, plant_sample_state, stamp_ns
+from psmeid_ros.bag.cdr import (
+    header_u64,
+    plant_batch_end,
+    plant_sample_index_state,
+    plant_sample_state,
+    stamp_ns,
+    unbatch_plant_samples,
+)
 from psmeid_ros.bag.writer import BagWriter
 from psmeid_ros.config import LOGGER_NODE, split_physics
 from psmeid_ros.errors import BagError
-from psmeid_ros.interfaces.topics import SAMPLE, STATUS, TopicSpec, topic_spec
+from psmeid_ros.interfaces.topics import (
+    LOGGER_SAMPLE,
+    SAMPLE,
+    SAMPLES,
+    STATUS,
+    TopicSpec,
+    topic_spec,
+)
 from psmeid_ros.model.params import PlantParams
 from psmeid_ros.ros.params import declare_node_parameters, parameter_overrides
 from psmeid_ros.ros.qos import bag_qos, recorder_qos
@@ -57,6 +71,7 @@ from psmeid_ros.ros.spin import (
     main_for,
     take_raw,
 )
+from psmeid_ros.rt import apply_realtime
 
 __all__ = ["DRAIN_IDLE_S", "DRAIN_MAX_S", "FLUSH_INTERVAL_S", "POLL_PERIOD_S", "LoggerNode", "main"]
 
@@ -70,6 +85,8 @@ DRAIN_IDLE_S = 0.3
 #: After the end sample: close at the latest after this long, s (wall).
 DRAIN_MAX_S = 10.0
 _RUNNING = PlantSample.STATE_RUNNING
+#: plant_state values that end a run (an episode start, STATE_EPISODE, does not)
+_END_STATES = (PlantSample.STATE_FINISHED, PlantSample.STATE_FAULT)
 #: Close the open chunk at least this often, s (wall).
 FLUSH_INTERVAL_S = 1.0
 #: An idle_timeout must hold this much longer before the node acts on it, s (wall).
@@ -77,6 +94,7 @@ CONFIRM_S = 0.1
 
 _TYPES: dict[str, Any] = {
     "psmeid_msgs/msg/PlantSample": PlantSample,
+    "psmeid_msgs/msg/PlantSampleBatch": PlantSampleBatch,
     "psmeid_msgs/msg/ReleaseCommand": ReleaseCommand,
     "psmeid_msgs/msg/TriggerStatus": TriggerStatus,
     "rosgraph_msgs/msg/Clock": Clock,
@@ -106,6 +124,10 @@ class LoggerNode(Node):
         given = parameter_overrides(self)
         physics, own = split_physics(given, LOGGER_NODE, source)
         self.settings = LoggerSettings.from_mapping(own, source)
+        for line in apply_realtime(
+            self.settings.cpu_affinity, self.settings.thread_priority, self.settings.lock_memory
+        ):
+            self.get_logger().info(line)
         custom: dict[str, str] = {}
         if physics:
             params = PlantParams.from_mapping(physics, source=source, check_stability=False)
@@ -189,10 +211,33 @@ class LoggerNode(Node):
             if spec is SAMPLE:
                 if self.end_sample is None:
                     for data in messages:
-                        if plant_sample_state(data) != _RUNNING:
+                        if plant_sample_state(data) in _END_STATES:
                             self.end_sample, self.end_state = plant_sample_index_state(data)
                             self._end_since = time.monotonic()
                             break
+            elif spec is SAMPLES:
+                unbatched: list[bytes] = []
+                stamps: list[int] = []
+                for data in messages:
+                    if self.end_sample is None:
+                        _, last, state = plant_batch_end(data)
+                        if state in _END_STATES:
+                            self.end_sample, self.end_state = last, state
+                            self._end_since = time.monotonic()
+                    if self.settings.unbatch:
+                        msgs, ts = unbatch_plant_samples(data)
+                        unbatched += msgs
+                        stamps += ts
+                if unbatched:
+                    if not self.writer.has_topic(LOGGER_SAMPLE.name):
+                        offers = [
+                            bag_qos(i.qos_profile)
+                            for i in self.get_publishers_info_by_topic(SAMPLES.name)
+                        ]
+                        self.writer.add_topic(
+                            LOGGER_SAMPLE.name, LOGGER_SAMPLE.msgtype, offered_qos_profiles=offers
+                        )
+                    self.writer.write_batch(LOGGER_SAMPLE.name, unbatched, stamps)
             elif spec is STATUS:
                 self._status_max = max(self._status_max, *map(header_u64, messages))
         except BagError as exc:

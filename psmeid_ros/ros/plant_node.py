@@ -1,9 +1,13 @@
 """The plant node ``psmeid_plant``: the beam–wave–damper model on fixed DP5 steps.
 
-Publishes ``/psmeid/plant/sample`` (psmeid_msgs/PlantSample) once per sample and
-``/clock`` with every ``clock_every``-th sample (default 10: a 10 kHz sim clock) and the
-last; sample k is stamped k * sample_period_ns (integer ns of sim time, t = 0 at first
-contact). Listens to ``/psmeid/trigger/status`` and ``/psmeid/trigger/release``.
+Publishes ``/psmeid/plant/sample`` (psmeid_msgs/PlantSample) once per sample, or with
+``samples_per_message`` = N > 1 ``/psmeid/plant/samples`` (psmeid_msgs/PlantSampleBatch)
+with N consecutive samples per message, and ``/clock`` with every ``clock_every``-th sample
+(default 10: a 10 kHz sim clock) and the last; sample k is stamped k * sample_period_ns
+(integer ns of sim time, t = 0 at first contact). Listens to ``/psmeid/trigger/status`` and
+``/psmeid/trigger/release``. The protocol (lockstep gate, lookahead, late statuses, the
+actuator that applies a time-stamped release) is the pure
+:class:`~psmeid_ros.model.protocol.PlantProtocol`; this node translates messages.
 
 Modes (parameter ``mode``):
 
@@ -15,12 +19,19 @@ Modes (parameter ``mode``):
   whatever the CPU speed, while up to ``LOOKAHEAD_MAX`` samples are in flight. A silent
   trigger for ``status_timeout`` s ends the run: one more sample flagged STATE_FAULT, a
   clear log line, exit code 3.
-- ``paced``: free-running at ``real_time_factor`` sim seconds per wall second; a release
-  is applied when it arrives and its lateness (applied vs commanded sample) is reported.
+- ``paced``: free-running at ``real_time_factor`` sim seconds per wall second, in a thread
+  of its own: each message goes out at its due wall time, t0 + (last sample's sim time) /
+  real_time_factor, from absolute deadlines on the monotonic clock (no drift, no bursts).
+  A message published later than one message period after its deadline is a deadline miss
+  (counted); the achieved real-time factor is sim time over wall time from sample 0 to the
+  last sample.
 
-A release command answering sample k is applied before integrating from the sample the
-plant is at (k in lockstep): the switch is open for the step leaving it, as in
-``simulate(params, release_step=k * steps_per_sample)``. The last sample carries
+A release command names its due sample (``answers_sample``): the switch opens for the step
+leaving it, as in ``simulate(params, release_step=due * steps_per_sample)``, when the
+command arrived while the plant was at or before that sample (``actuation: at_due``);
+otherwise it is applied on arrival, leaving the sample the plant is at, and the lateness is
+counted and reported (``actuation: on_arrival`` always applies on arrival). Command slack =
+due sample - sample at arrival. The last sample carries
 STATE_FINISHED. Before sample 0 the node waits for ``wait_for_peers`` subscriptions of the
 sample topic (trigger and logger), at most ``peer_timeout`` s. After the last sample it
 stays up ``end_linger`` s and then until every reader has acknowledged every sample (at
@@ -34,11 +45,13 @@ from __future__ import annotations
 import dataclasses
 import json
 import sys
+import threading
 import time
 from collections.abc import Sequence
 from typing import Any
 
-from psmeid_msgs.msg import PlantSample, ReleaseCommand, TriggerStatus
+import numpy as np
+from psmeid_msgs.msg import PlantSample, PlantSampleBatch, ReleaseCommand, TriggerStatus
 from rclpy.clock import Clock as RosClock
 from rclpy.clock_type import ClockType
 from rclpy.context import Context
@@ -46,15 +59,21 @@ from rclpy.duration import Duration
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
-from psmeid_ros.bag.cdr import pack_clock, pack_plant_sample, status_index_state
+from psmeid_ros.bag.cdr import (
+    pack_clock,
+    pack_plant_batch,
+    pack_plant_sample,
+    status_index_state,
+)
 from psmeid_ros.config import PLANT_NODE, split_physics
-from psmeid_ros.interfaces.topics import CLOCK, RELEASE, SAMPLE, STATUS
+from psmeid_ros.interfaces.topics import CLOCK, RELEASE, SAMPLE, SAMPLES, STATUS
 from psmeid_ros.model.beam import modal_reduction
 from psmeid_ros.model.params import PlantParams
 from psmeid_ros.model.plant import Plant
+from psmeid_ros.model.protocol import PlantProtocol
 from psmeid_ros.model.sensor import SensorModel
 from psmeid_ros.model.simulate import resolve_params
-from psmeid_ros.model.stepper import SampleOutput, Stepper
+from psmeid_ros.model.stepper import OUTPUT_NAMES, Stepper
 from psmeid_ros.ros.params import declare_node_parameters, parameter_overrides
 from psmeid_ros.ros.qos import publisher_qos, subscriber_qos
 from psmeid_ros.ros.settings import PLANT_RESULT_PREFIX, PlantSettings
@@ -65,27 +84,37 @@ from psmeid_ros.ros.spin import (
     main_for,
     take_pending,
 )
+from psmeid_ros.rt import apply_realtime, set_timer_slack
 
 __all__ = ["ACK_WAIT_S", "LOOKAHEAD_MAX", "PlantNode", "main"]
 
 _RUNNING = PlantSample.STATE_RUNNING
 _FINISHED = PlantSample.STATE_FINISHED
 _FAULT = PlantSample.STATE_FAULT
-_TRIGGER_RELEASED = TriggerStatus.STATE_RELEASED
-#: Timer period of paced mode, s (wall).
-_PACED_TICK_S = 0.001
+_EPISODE = PlantSample.STATE_EPISODE
 #: Longest wait, after end_linger, for the readers to acknowledge every sample, s (wall).
 ACK_WAIT_S = 2.0
 _NO_WAIT = Duration(seconds=0)
 #: A timeout must hold this much longer before the node acts on it, s (wall).
 _CONFIRM_S = 0.05
 #: Lockstep: at most this many samples published beyond the last trigger status received
-#: (so that the plant cannot run away from its readers after the release).
+#: (so that the plant cannot run away from its readers after the release); at least two
+#: messages' worth.
 LOOKAHEAD_MAX = 64
+#: Paced: start integrating a message this long before its deadline (plus the time the
+#: last one took), s (wall); a command that arrives before that is still in time for it.
+_COMPUTE_LEAD_S = 50e-6
+#: Paced: longest wait for every reader to acknowledge sample 0 before the clock starts, s.
+_START_ACK_S = 2.0
+#: Paced: the interpreter's thread switch interval, s (Python's default 5 ms would hold a
+#: release command up to that long while the pacing thread computes).
+_SWITCH_INTERVAL_S = 1e-4
+#: Paced: then this pause before the clock starts, s (wall).
+_START_SETTLE_S = 0.1
 
 
 class PlantNode(Node):
-    """Integrates one run and publishes it sample by sample (see the module docstring).
+    """Integrates one run and publishes it (see the module docstring).
 
     Args:
         context: rclpy context (default: the global one).
@@ -115,31 +144,63 @@ class PlantNode(Node):
         self._stepper = Stepper(
             Plant(self.params, modes), fast=True, locate_contacts=self.params.locate_contacts
         )
+        self._stepper.prepare()  # every configuration's maps before sample 0
         self._sensor = SensorModel(self.params)  # seeded noise on what the sensors report
         self._n = self.params.n_samples
+        self._m = self.params.steps_per_sample
         self._period_ns = self.params.sample_period_ns
+        self._batch = self.settings.samples_per_message
+        self._lockstep = self.settings.mode == "lockstep"
+        self.protocol = PlantProtocol(
+            self._n,
+            lockstep=self._lockstep,
+            lookahead_max=max(LOOKAHEAD_MAX, 2 * self._batch),
+            status_timeout=self.settings.status_timeout,
+            confirm_s=_CONFIRM_S,
+            actuation=self.settings.actuation,
+        )
         self.done = False
         self.exit_code = EXIT_OK
         self.fault: str | None = None
         self.samples_published = 0
+        self.messages_published = 0
         self.release: ReleaseCommand | None = None
         self.release_applied_sample: int | None = None
         self.status_received = 0
-        #: most samples published beyond the trigger's last answer (lockstep lookahead)
-        self.max_lead = 0
         self.run_wall_time_s = 0.0
-        self._k = -1
-        self._status_k = -1  # last sample the trigger answered
-        self._free_until = -1  # no release answers a sample <= this
-        self._released_at: int | None = None  # first status saying RELEASED
+        #: paced: messages published later than one message period after their deadline
+        self.deadline_misses = 0
+        #: paced: how late each message went out after its deadline, s (wall)
+        self.publish_lateness_s: list[float] = []
+        self.achieved_real_time_factor: float | None = None
+        self.realtime_lines = apply_realtime(
+            self.settings.cpu_affinity, self.settings.thread_priority, self.settings.lock_memory
+        )
+        for line in self.realtime_lines:
+            self.get_logger().info(line)
+        self._k = -1  # the sample the plant is at (last published), in the episode
+        self._episodes = self.settings.episodes
+        self._episode = 0
+        self._base = 0  # global index of the episode's sample 0
+        #: per finished episode: its release command and what the actuator did
+        self.episode_results: list[dict[str, Any]] = []
+        self._lock = threading.RLock()  # paced: the pacing thread vs the executor's callbacks
         self._running = False
         self._finishing = False
-        self._late_since: float | None = None
         self._done_at = 0.0
         self._since = time.monotonic()
         self._t_start = 0.0
-        self._t_paced0 = 0.0
-        self._pub = self.create_publisher(PlantSample, SAMPLE.name, publisher_qos(SAMPLE))
+        self._t_last = 0.0
+        self._paced_thread: threading.Thread | None = None
+        self._t0 = 0.0  # paced: wall time of sample 0 (monotonic clock)
+        self._wall_per_sample = 0.0
+        self._stop = threading.Event()  # ends the pacing thread's waits at once
+        if self._batch == 1:
+            self._pub = self.create_publisher(PlantSample, SAMPLE.name, publisher_qos(SAMPLE))
+        else:
+            self._pub = self.create_publisher(
+                PlantSampleBatch, SAMPLES.name, publisher_qos(SAMPLES)
+            )
         self._clock_pub = self.create_publisher(Clock, CLOCK.name, publisher_qos(CLOCK))
         self._status_sub = self.create_subscription(
             TriggerStatus, STATUS.name, self._on_status, subscriber_qos(STATUS), raw=True
@@ -147,15 +208,13 @@ class PlantNode(Node):
         self._release_sub = self.create_subscription(
             ReleaseCommand, RELEASE.name, self._on_release, subscriber_qos(RELEASE)
         )
-        self._lockstep = self.settings.mode == "lockstep"
         self._clock_every = self.settings.clock_every
         self._peer_timer = self.create_timer(0.01, self._wait_for_peers, clock=self._steady)
-        self._tick = self.create_timer(
-            _PACED_TICK_S if not self._lockstep else 0.02, self._on_tick, clock=self._steady
-        )
+        self._tick = self.create_timer(0.02, self._on_tick, clock=self._steady)
         self.get_logger().info(
             f"{self.settings.mode} run: damper {self.params.damper}, {self._n + 1} samples at "
-            f"{self.params.sample_rate:g} Hz, dt {self.params.dt:g} s; waiting for "
+            f"{self.params.sample_rate:g} Hz, {self._batch} per message on "
+            f"{self._pub.topic_name}, dt {self.params.dt:g} s; waiting for "
             f"{self.settings.wait_for_peers} subscriber(s) of {self._pub.topic_name}"
         )
 
@@ -163,9 +222,13 @@ class PlantNode(Node):
         """Run-time sets accepted by the declared parameters' check (status_timeout,
         end_linger, real_time_factor: the pace changes from the current sample on)."""
         if "real_time_factor" in changed and self._running:
-            rate = changed["real_time_factor"] * self.params.sample_rate
-            self._t_paced0 = time.monotonic() - self._k / rate
+            with self._lock:  # the pace changes from the current sample on
+                wps = self.params.sample_period / changed["real_time_factor"]
+                self._wall_per_sample = wps
+                self._t0 = time.monotonic() - (self._base + self._k) * wps
         self.settings = dataclasses.replace(self.settings, **changed)
+        if "status_timeout" in changed:
+            self.protocol.status_timeout = self.settings.status_timeout
         self.get_logger().info(f"parameters set: {changed}")
 
     # ------------------------------------------------------------------ start
@@ -194,101 +257,269 @@ class PlantNode(Node):
     def _start(self) -> None:
         self._running = True
         self._t_start = time.monotonic()
-        self._since = self._t_start  # waiting for the trigger from here on
-        self._t_paced0 = self._t_start
+        self._since = self._t_start
+        outs, rel, err = self._initial_sample()
         self._k = 0
-        self._publish(self._stepper.output(), _RUNNING if self._n > 0 else _FINISHED)
+        self.protocol.start(self._t_start)
+        last = self._n == 0 and self._episodes == 1
+        self._publish(0, outs, rel, err, _FINISHED if last else _RUNNING)
+        self._t_last = self._t_start
+        if not self._lockstep and self._n > 0:
+            # the executor's thread (release commands) must get the interpreter within
+            # 0.1 ms of asking, not the default 5 ms, while the pacing thread is busy
+            sys.setswitchinterval(_SWITCH_INTERVAL_S)
+            self._paced_thread = threading.Thread(
+                target=self._paced_loop, name="psmeid_plant_paced", daemon=True
+            )
+            self._paced_thread.start()
 
     # --------------------------------------------------------------- messages
-    def _publish(self, out: SampleOutput, state: int) -> None:
-        out = self._sensor.apply(self._k, out)
-        ns = self._k * self._period_ns
-        self._pub.publish(
-            pack_plant_sample(
-                ns,
-                self._k,
-                out.tip_displacement,
-                out.tip_velocity,
-                out.tip_acceleration,
-                out.wave_force,
-                out.damper_force,
-                out.spring_force,
-                out.damper_velocity,
-                out.switch_released,
-                out.local_error,
-                state,
-            )
-        )
-        if self._k % self._clock_every == 0 or state != _RUNNING:
-            self._clock_pub.publish(pack_clock(ns))
-        self.samples_published += 1
+    def _publish(
+        self,
+        first: int,
+        outs: np.ndarray,
+        rel: np.ndarray,
+        err: np.ndarray,
+        last_state: int,
+    ) -> None:
+        """Publish samples first .. first + len - 1 of the episode (the last one flagged
+        ``last_state``); on the wire their index runs on across episodes."""
+        count = len(err)
+        self._sensor.apply_batch(first, outs)
+        # published flag: the switch opened before the sample was taken (it opens for the
+        # step leaving apply_sample, so sample apply_sample + 1 is the first one flagged),
+        # whether the command came early or late
+        applied = self.release_applied_sample
+        if self.params.damper == "psmeid" and applied is not None:
+            rel = np.arange(first, first + count) > applied
+        else:
+            rel = np.zeros(count, dtype=bool)
+        period = self._period_ns
+        base = self._base
+        states = np.zeros(count, dtype=np.uint8)
+        states[-1] = last_state
+        if first == 0 and self._episode > 0:
+            states[0] = _EPISODE
+        if self._batch == 1:
+            for i in range(count):
+                k = base + first + i
+                o = outs[i]
+                self._pub.publish(
+                    pack_plant_sample(
+                        k * period,
+                        k,
+                        float(o[0]),
+                        float(o[1]),
+                        float(o[2]),
+                        float(o[3]),
+                        float(o[4]),
+                        float(o[5]),
+                        float(o[6]),
+                        bool(rel[i]),
+                        float(err[i]),
+                        int(states[i]),
+                    )
+                )
+                if k % self._clock_every == 0 or (i == count - 1 and last_state != _RUNNING):
+                    self._clock_pub.publish(pack_clock(k * period))
+            self.messages_published += count
+        else:
+            g = base + first
+            self._pub.publish(pack_plant_batch(g * period, g, period, outs, err, rel, states))
+            first = g
+            last = first + count - 1
+            every = self._clock_every
+            if last // every != (first - 1) // every or first == 0 or last_state != _RUNNING:
+                self._clock_pub.publish(pack_clock(last * period))
+            self.messages_published += 1
+        self.samples_published += count
 
     def _on_status(self, data: bytes) -> None:
         self.status_received += 1
         k, state, free = status_index_state(data)
-        if not self._running or k > self._k or k <= self._status_k:
-            return  # not an answer to a sample of this run, or a repeat
-        self._status_k = k
-        self._since = time.monotonic()
-        self._free_until = max(self._free_until, k, free)
-        if state == _TRIGGER_RELEASED and self._released_at is None:
-            self._released_at = k
-        if self._lockstep:
-            self._try_advance()
+        with self._lock:
+            if not self._running:
+                return
+            if self.protocol.on_status(k, state, free, time.monotonic()) and self._lockstep:
+                self._try_advance()
 
     def _on_release(self, msg: ReleaseCommand) -> None:
-        if self.release is not None:
-            self.get_logger().warning(
-                f"ignoring a second release command (answers sample {msg.answers_sample})"
+        with self._lock:
+            if int(msg.answers_sample) < self._base:
+                return  # a command of an earlier episode, arriving late
+            act = self.protocol.on_command(int(msg.answers_sample) - self._base)
+            if act is None:
+                self.get_logger().warning(
+                    f"ignoring a second release command (answers sample {msg.answers_sample})"
+                )
+                return
+            self.release = msg
+            self.release_applied_sample = act.apply_sample
+            if self.params.damper == "psmeid":
+                # the switch opens for the step leaving apply_sample (samples integrated
+                # ahead of it are redone by the stepper)
+                self._stepper.release_step = act.apply_sample * self._m
+            self.get_logger().info(
+                f"release command for sample {act.due_sample} (detected at "
+                f"{msg.detection_sample}, sent at sample {self._sent_sample(msg)}) "
+                f"arrived at sample {act.arrival_sample}: slack {act.slack_samples} sample(s); "
+                f"applied leaving sample {act.apply_sample}, {act.late_samples} sample(s) late"
+                + (
+                    ""
+                    if self.params.damper == "psmeid"
+                    else f" (damper {self.params.damper}: no switch)"
+                )
             )
-            return
-        self.release = msg
-        if self._lockstep and self._running:
-            self._try_advance()
+            if self._lockstep and self._running:
+                self._try_advance()
+
+    def _sent_sample(self, msg: ReleaseCommand) -> int:
+        """The sample at which the trigger sent ``msg`` (its header stamp), in the episode."""
+        ns = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+        return ns // self._period_ns - self._base
 
     # --------------------------------------------------------------- stepping
-    def _may_leave(self, k: int) -> bool:
-        """Lockstep: may the plant integrate on from sample k (or, k = n: finish)?"""
-        if k > self._free_until or k - self._status_k >= LOOKAHEAD_MAX:
-            return False
-        if k >= self._n:
-            return self._status_k >= k  # the trigger answered the last sample
-        # a status said RELEASED: the command answering it must be here first
-        return self._released_at is None or k < self._released_at or self.release is not None
-
     def _try_advance(self) -> None:
-        while self._running and self._may_leave(self._k):
-            self._step()
+        """Lockstep: publish what the gate allows, up to samples_per_message at a time."""
+        while self._running:
+            if self._k >= self._n:
+                if self.protocol.may_leave(self._k):
+                    self._finish()
+                return
+            count = self.protocol.budget(min(self._batch, self._n - self._k))
+            if count <= 0:
+                return
+            self._step(count)
 
-    def _apply_release(self) -> None:
-        rel = self.release
-        if rel is None or self.release_applied_sample is not None:
+    def _step(self, count: int) -> None:
+        """Integrate ``count`` samples and publish them."""
+        first = self._k + 1
+        outs, rel, err, _ = self._stepper.advance_batch(count)
+        self._k += count
+        self.protocol.advanced(self._k)
+        self._publish(first, outs, rel, err, _FINISHED if self._k == self._n else _RUNNING)
+
+    def _paced_loop(self) -> None:
+        """Paced mode: each message at its due wall time, from absolute deadlines."""
+        set_timer_slack(1000)
+        # sample 0 is out: start the clock once every reader has it (a reader can match
+        # the plant's writer a little after the plant saw its subscription; what went out
+        # before that reaches it only through the reliable protocol's repair, 0.1 s and
+        # more later), then a short settle for the answers' way back
+        # (polled: a blocking wait_for_all_acked holds the interpreter, and with it the
+        # executor's thread and the signal handlers, for as long as it waits)
+        give_up = time.monotonic() + _START_ACK_S
+        while (
+            self._running
+            and not self._pub.wait_for_all_acked(_NO_WAIT)
+            and time.monotonic() < give_up
+        ):
+            self._stop.wait(0.002)
+        self._stop.wait(_START_SETTLE_S)
+        if not self._running:
             return
-        k = self._k
-        self.release_applied_sample = k
-        if self.params.damper == "psmeid":
-            self._stepper.release()
-        late = k - int(rel.answers_sample)
+        with self._lock:
+            self._wall_per_sample = self.params.sample_period / self.settings.real_time_factor
+            self._t0 = self._t_start = self._t_last = time.monotonic()
         self.get_logger().info(
-            f"release command for sample {rel.answers_sample} (detected at "
-            f"{rel.detection_sample}) applied leaving sample {k}: {late} sample(s) late"
-            + (
-                ""
-                if self.params.damper == "psmeid"
-                else f" (damper {self.params.damper}: no switch)"
-            )
+            f"paced clock started: real-time factor {self.settings.real_time_factor:g}, "
+            f"{self._batch} sample(s) per message"
+        )
+        batch_wall = self._wall_per_sample * self._batch
+        compute = 0.0
+        try:
+            while self._running:
+                last_episode = self._episode + 1 >= self._episodes
+                if self._k >= self._n:
+                    if last_episode:
+                        break
+                    # the next episode: its sample 0 at its own deadline
+                    with self._lock:
+                        self._next_episode()
+                        outs, rel, err = self._initial_sample()
+                    due = self._t0 + self._base * self._wall_per_sample
+                    self._publish_at(due, 0, outs, rel, err, _RUNNING, batch_wall)
+                    continue
+                count = min(self._batch, self._n - self._k)
+                due = self._t0 + (self._base + self._k + count) * self._wall_per_sample
+                wait = due - compute - _COMPUTE_LEAD_S - time.monotonic()
+                if wait > 0:
+                    self._stop.wait(wait)
+                with self._lock:
+                    if not self._running:
+                        return
+                    c0 = time.monotonic()
+                    first = self._k + 1
+                    outs, rel, err, _ = self._stepper.advance_batch(count)
+                    self._k += count
+                    self.protocol.advanced(self._k)
+                    compute = 0.8 * compute + 0.2 * (time.monotonic() - c0)
+                end = _FINISHED if self._k == self._n and last_episode else _RUNNING
+                self._publish_at(due, first, outs, rel, err, end, batch_wall)
+        except Exception as exc:  # a failing pacing thread must end the run, not hang it
+            with self._lock:
+                self._fail(f"paced loop: {type(exc).__name__}: {exc}", publish=False)
+            return
+        with self._lock:
+            if self._running and self._k >= self._n:
+                self._finish()
+
+    def _publish_at(
+        self,
+        due: float,
+        first: int,
+        outs: np.ndarray,
+        rel: np.ndarray,
+        err: np.ndarray,
+        state: int,
+        batch_wall: float,
+    ) -> None:
+        """Paced: publish at the wall time ``due`` (monotonic clock), count a miss."""
+        wait = due - time.monotonic()
+        if wait > 0:
+            self._stop.wait(wait)
+        with self._lock:
+            if not self._running:
+                return
+            self._publish(first, outs, rel, err, state)
+        now = time.monotonic()
+        late = now - due
+        self.publish_lateness_s.append(late)
+        if late > batch_wall:
+            self.deadline_misses += 1
+        self._t_last = now
+
+    def _initial_sample(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        out = self._stepper.output()
+        outs = np.array([[getattr(out, f) for f in OUTPUT_NAMES]])
+        return outs, np.array([out.switch_released]), np.array([out.local_error])
+
+    def _record_episode(self) -> None:
+        rel, act = self.release, self.protocol.actuation
+        self.episode_results.append(
+            {
+                "episode": self._episode,
+                "first_sample": self._base,
+                "detection_sample": None if rel is None else int(rel.detection_sample) - self._base,
+                "due_sample": None if act is None else act.due_sample,
+                "arrival_sample": None if act is None else act.arrival_sample,
+                "applied_sample": None if act is None else act.apply_sample,
+                "command_slack_samples": None if act is None else act.slack_samples,
+                "late_samples": None if act is None else act.late_samples,
+            }
         )
 
-    def _step(self) -> None:
-        """Apply a pending release, integrate one sample period, publish the sample."""
-        if self._k >= self._n:
-            self._finish()
-            return
-        self._apply_release()
-        out = self._stepper.advance_sample()
-        self._k += 1
-        self.max_lead = max(self.max_lead, self._k - self._status_k)
-        self._publish(out, _FINISHED if self._k == self._n else _RUNNING)
+    def _next_episode(self) -> None:
+        """Reset the plant for the next slam (indices and stamps run on)."""
+        self._record_episode()
+        self._episode += 1
+        self._base += self._n + 1
+        self._stepper.reset()
+        self.protocol.reset()
+        self.protocol.start(time.monotonic())
+        self._k = 0
+        self.release = None
+        self.release_applied_sample = None
 
     def _on_tick(self) -> None:
         if self._running and self._lockstep:
@@ -305,48 +536,17 @@ class PlantNode(Node):
                 self._tick.cancel()
                 self.done = True
             return
-        if not self._running:
+        if not self._running or not self._lockstep:
             return
-        if not self._lockstep:
-            self._paced(now)
-            return
-        if self._may_leave(self._k) or now - self._since <= self.settings.status_timeout:
-            self._late_since = None
-            return
-        if self._late_since is None or now - self._late_since < _CONFIRM_S:
-            # confirm a little later: after a stall of this process, a status waiting in
-            # its queue is taken first
-            self._late_since = self._late_since or now
-            return
-        k = self._k
-        if self._status_k >= k:
-            what = (
-                f"the trigger reported RELEASED for sample {self._released_at} but no "
-                "release command arrived within status_timeout = "
-                f"{self.settings.status_timeout:g} s"
-            )
-        else:
-            what = (
-                f"no trigger status for sample {k} within status_timeout = "
-                f"{self.settings.status_timeout:g} s (is psmeid_trigger running?)"
-            )
-        if k >= self._n:
-            self.get_logger().warning(f"lockstep: {what}; the run is complete anyway")
-            self._finish()
-            return
-        self._fail(f"lockstep: {what}", publish=True)
-
-    def _paced(self, now: float) -> None:
-        rate = self.settings.real_time_factor * self.params.sample_rate  # samples per wall s
-        due = int((now - self._t_paced0) * rate)
-        # at most twice the nominal samples of one tick, so that the other callbacks
-        # (status, release; in one process: the trigger and logger too) run in between
-        budget = max(4, int(2 * rate * _PACED_TICK_S))
-        while self._k < min(due, self._n) and budget > 0:
-            self._step()
-            budget -= 1
-        if self._k >= self._n and not self._finishing:
-            self._finish()
+        with self._lock:
+            reason = self.protocol.overdue(now)
+            if reason is None:
+                return
+            if self._k >= self._n:
+                self.get_logger().warning(f"lockstep: {reason}; the run is complete anyway")
+                self._finish()
+                return
+            self._fail(f"lockstep: {reason}", publish=True)
 
     # ----------------------------------------------------------------- ending
     def _fail(self, reason: str, *, publish: bool) -> None:
@@ -354,23 +554,37 @@ class PlantNode(Node):
         self.exit_code = EXIT_FAULT
         self.get_logger().error(f"fault: {reason}")
         print(f"{PLANT_NODE}: fault: {reason}", file=sys.stderr, flush=True)
-        if publish and self._k < self._n:
-            out = self._stepper.advance_sample()
+        if publish and 0 <= self._k < self._n:
+            first = self._k + 1
+            outs, rel, err, _ = self._stepper.advance_batch(1)
             self._k += 1
-            self._publish(out, _FAULT)
+            self._publish(first, outs, rel, err, _FAULT)
         self._finish()
 
     def _finish(self) -> None:
         if self._finishing:
             return
+        if len(self.episode_results) == self._episode:
+            self._record_episode()
         self._running = False
         self._finishing = True
-        wall = time.monotonic() - self._t_start if self._t_start else 0.0
+        end = self._t_last if not self._lockstep else time.monotonic()
+        wall = end - self._t_start if self._t_start else 0.0
+        if self._t_start and wall > 0 and self._k > 0:
+            sim = (self._base + self._k) * self.params.sample_period  # every episode
+            self.achieved_real_time_factor = sim / wall
         if self.fault is None:
             rate = self.samples_published / wall if wall > 0 else 0.0
             self.get_logger().info(
-                f"run finished: {self.samples_published} samples in {wall:.3f} s wall "
+                f"run finished: {self.samples_published} samples in "
+                f"{self.messages_published} messages in {wall:.3f} s wall "
                 f"({rate:.0f} samples/s)"
+                + (
+                    ""
+                    if self._lockstep
+                    else f"; achieved real-time factor {self.achieved_real_time_factor or 0:.4f}, "
+                    f"{self.deadline_misses} deadline miss(es)"
+                )
             )
         self.run_wall_time_s = wall
         self._done_at = time.monotonic() + self.settings.end_linger
@@ -378,22 +592,46 @@ class PlantNode(Node):
     def result(self) -> dict[str, Any]:
         """End-of-run report (what the launcher reads)."""
         rel = self.release
+        act = self.protocol.actuation
+        late = self.publish_lateness_s
         return {
             "samples_published": self.samples_published,
+            "messages_published": self.messages_published,
+            "samples_per_message": self._batch,
             "release_answers_sample": None if rel is None else int(rel.answers_sample),
             "release_detection_sample": None if rel is None else int(rel.detection_sample),
+            "release_sent_sample": None if rel is None else self._sent_sample(rel),
             "release_applied_sample": self.release_applied_sample,
+            "release_arrival_sample": None if act is None else act.arrival_sample,
+            "command_slack_samples": None if act is None else act.slack_samples,
+            "actuation": self.settings.actuation,
             "fault": self.fault,
             "mode": self.settings.mode,
             "run_wall_time_s": self.run_wall_time_s,
-            "max_lead": self.max_lead,
+            "max_lead": self.protocol.max_lead,
+            "achieved_real_time_factor": self.achieved_real_time_factor,
+            "deadline_misses": self.deadline_misses if not self._lockstep else None,
+            "publish_lateness_us": None
+            if not late
+            else {
+                "p50": float(np.percentile(late, 50)) * 1e6,
+                "p99": float(np.percentile(late, 99)) * 1e6,
+                "max": float(np.max(late)) * 1e6,
+            },
+            "realtime": self.realtime_lines,
+            "episodes": self.episode_results,
         }
 
     def shutdown(self) -> None:
         """Stop stepping (idempotent)."""
-        self._running = False
-        if not self._finishing:
-            self._finishing = True
+        self._stop.set()
+        with self._lock:
+            self._running = False
+            if not self._finishing:
+                self._finishing = True
+        t = self._paced_thread
+        if t is not None and t is not threading.current_thread():
+            t.join(timeout=1.0)
 
 
 def _print_result(nodes: Sequence[SuiteNode]) -> None:

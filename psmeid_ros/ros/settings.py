@@ -38,7 +38,16 @@ __all__ = [
 PLANT_RESULT_PREFIX = "PSMEID_PLANT_RESULT "
 
 #: The trigger node's keys that are not the trigger core's.
-_TRIGGER_SETTINGS = ("wait_for_peers", "idle_timeout", "backend", "firmware_board")
+_TRIGGER_SETTINGS = (
+    "wait_for_peers",
+    "idle_timeout",
+    "backend",
+    "firmware_board",
+    "send_release",
+    "cpu_affinity",
+    "thread_priority",
+    "lock_memory",
+)
 
 
 def _default(node: str, key: str) -> Any:
@@ -61,6 +70,16 @@ class PlantSettings:
         peer_timeout: longest wait for those peers, s (wall); then a fault.
         clock_every: publish ``/clock`` with every this many samples (and with the last):
             10 = 10 kHz sim clock at the 100 kHz sample rate; 1 = with every sample.
+        samples_per_message: N samples per message: 1 publishes ``PlantSample`` on
+            ``/psmeid/plant/sample``, N > 1 ``PlantSampleBatch`` on ``/psmeid/plant/samples``.
+        actuation: ``at_due`` (a release command is applied at the sample it names when it
+            arrives in time, else on arrival) or ``on_arrival`` (always on arrival).
+        episodes: paced: run the slam this many times back to back (one long-lived suite):
+            after an episode's last sample the plant resets to t = 0 and flags the next
+            sample STATE_EPISODE (the trigger re-arms); indices and stamps run on.
+        cpu_affinity: the CPU the process is pinned to (-1: none).
+        thread_priority: SCHED_FIFO priority 1..99 of every thread (0: normal scheduling).
+        lock_memory: lock the process's memory (mlockall) against page faults.
     """
 
     mode: str = _default(PLANT_NODE, "mode")
@@ -70,6 +89,12 @@ class PlantSettings:
     wait_for_peers: int = _default(PLANT_NODE, "wait_for_peers")
     peer_timeout: float = _default(PLANT_NODE, "peer_timeout")
     clock_every: int = _default(PLANT_NODE, "clock_every")
+    samples_per_message: int = _default(PLANT_NODE, "samples_per_message")
+    actuation: str = _default(PLANT_NODE, "actuation")
+    episodes: int = _default(PLANT_NODE, "episodes")
+    cpu_affinity: int = _default(PLANT_NODE, "cpu_affinity")
+    thread_priority: int = _default(PLANT_NODE, "thread_priority")
+    lock_memory: bool = _default(PLANT_NODE, "lock_memory")
 
     @classmethod
     def from_mapping(cls, values: Mapping[str, Any], source: str | None = None) -> PlantSettings:
@@ -84,6 +109,8 @@ class PlantSettings:
             raise ParameterError(
                 "use_sim_time", True, "false (the plant publishes /clock itself)", source
             )
+        if kw["episodes"] > 1 and kw["mode"] != "paced":
+            raise ParameterError("episodes", kw["episodes"], "1 unless mode is 'paced'", source)
         return cls(**kw)
 
 
@@ -102,12 +129,19 @@ class TriggerSettings:
             application under QEMU, processor in the loop: psmeid_ros.firmware.pil).
         firmware_board: the QEMU board of the firmware backend (mps2-an385: Cortex-M3,
             mps2-an386: Cortex-M4F).
+        send_release: ``at_detection`` (the command goes out at detection, naming the due
+            sample detection + delay_samples: the plant applies it then) or ``when_due``.
+        cpu_affinity, thread_priority, lock_memory: as the plant's.
     """
 
     wait_for_peers: int = _default(TRIGGER_NODE, "wait_for_peers")
     idle_timeout: float = _default(TRIGGER_NODE, "idle_timeout")
     backend: str = _default(TRIGGER_NODE, "backend")
     firmware_board: str = _default(TRIGGER_NODE, "firmware_board")
+    send_release: str = _default(TRIGGER_NODE, "send_release")
+    cpu_affinity: int = _default(TRIGGER_NODE, "cpu_affinity")
+    thread_priority: int = _default(TRIGGER_NODE, "thread_priority")
+    lock_memory: bool = _default(TRIGGER_NODE, "lock_memory")
 
     @classmethod
     def from_mapping(cls, values: Mapping[str, Any], source: str | None = None) -> TriggerSettings:
@@ -130,6 +164,9 @@ class LoggerSettings:
         idle_timeout: once messages have arrived, close the bag and end the node (exit
             status 3, one fault line) when nothing has arrived for this long, s (wall;
             0: wait forever).
+        unbatch: also write the samples of each ``PlantSampleBatch`` one by one as
+            ``PlantSample`` on ``/psmeid/logger/sample`` (a time series in Foxglove).
+        cpu_affinity, thread_priority, lock_memory: as the plant's.
     """
 
     bag_path: str
@@ -137,6 +174,10 @@ class LoggerSettings:
     topics: tuple[str, ...] = _default(LOGGER_NODE, "topics")
     overwrite: bool = _default(LOGGER_NODE, "overwrite")
     idle_timeout: float = _default(LOGGER_NODE, "idle_timeout")
+    unbatch: bool = _default(LOGGER_NODE, "unbatch")
+    cpu_affinity: int = _default(LOGGER_NODE, "cpu_affinity")
+    thread_priority: int = _default(LOGGER_NODE, "thread_priority")
+    lock_memory: bool = _default(LOGGER_NODE, "lock_memory")
 
     @classmethod
     def from_mapping(cls, values: Mapping[str, Any], source: str | None = None) -> LoggerSettings:

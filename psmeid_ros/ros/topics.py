@@ -2,12 +2,24 @@
 
 from psmeid_ros.interfaces.topics import (
     CLOCK,
+    LOGGER_SAMPLE,
     RELEASE,
     SAMPLE,
+    SAMPLES,
     STATUS,
     SUITE_TOPICS,
     TopicSpec,
     topic_spec,
 )
 
-__all__ = ["CLOCK", "RELEASE", "SAMPLE", "STATUS", "SUITE_TOPICS", "TopicSpec", "topic_spec"]
+__all__ = [
+    "CLOCK",
+    "LOGGER_SAMPLE",
+    "RELEASE",
+    "SAMPLE",
+    "SAMPLES",
+    "STATUS",
+    "SUITE_TOPICS",
+    "TopicSpec",
+    "topic_spec",
+]

@@ -1,11 +1,17 @@
 """The trigger node ``psmeid_trigger``: a thin adapter over the pure ``TriggerCore``.
 
-Per received ``/psmeid/plant/sample`` it steps the core with the sample index and the
-detector input (``wave_force`` in N or ``tip_acceleration`` in m/s^2), publishes exactly
-one ``/psmeid/trigger/release`` when the core returns ACTION_RELEASE (answers_sample = k,
-detection_sample = the core's k_det, delay_samples), then one ``/psmeid/trigger/status``
-for the sample. The status carries ``release_free_until``, the last sample no release can
-answer given what the core has seen (:meth:`TriggerCore.release_free_until`, >= k):
+Per received sample (``/psmeid/plant/sample``, or every sample of a
+``/psmeid/plant/samples`` batch, in order) it steps the core with the sample index and the
+detector input (``wave_force`` in N or ``tip_acceleration`` in m/s^2). It publishes exactly
+one ``/psmeid/trigger/release`` per run: with ``send_release: at_detection`` (default) at
+the sample the core detects the slam, naming the due sample answers_sample = k_det +
+delay_samples (the plant applies it then: time-stamped actuation); with ``when_due`` when
+the core returns ACTION_RELEASE (answers_sample = that sample). Then one
+``/psmeid/trigger/status`` per message, for its last sample. ``backend: c99`` runs the
+firmware's C core (host build, ctypes) instead of the Python one: the same decisions
+(``backend: firmware``: the board under QEMU in the loop).
+The status carries ``release_free_until``, the last sample no release can answer given
+what the core has seen (:meth:`TriggerCore.release_free_until`, >= k):
 a lockstep plant integrates on up to it without waiting (lookahead). Stamps are the
 sample's own (sim time), so decisions never depend on
 the node clock; the node still runs with ``use_sim_time`` on (``/clock``).
@@ -26,7 +32,8 @@ import time
 from collections.abc import Sequence
 from typing import Any, Protocol
 
-from psmeid_msgs.msg import PlantSample, ReleaseCommand, TriggerStatus
+import numpy as np
+from psmeid_msgs.msg import PlantSample, PlantSampleBatch, ReleaseCommand, TriggerStatus
 from rclpy.clock import Clock as RosClock
 from rclpy.clock_type import ClockType
 from rclpy.context import Context
@@ -36,20 +43,29 @@ from rclpy.parameter import Parameter
 from rclpy.subscription import Subscription
 from rclpy.timer import Timer
 
-from psmeid_ros.bag.cdr import pack_trigger_status, unpack_plant_sample
+from psmeid_ros.bag.cdr import pack_trigger_status, unpack_plant_batch, unpack_plant_sample
 from psmeid_ros.config import TRIGGER_NODE, split_physics
 from psmeid_ros.errors import FirmwareError, ParameterError
-from psmeid_ros.interfaces.topics import RELEASE, SAMPLE, STATUS
+from psmeid_ros.interfaces.topics import RELEASE, SAMPLE, SAMPLES, STATUS
 from psmeid_ros.model.params import PlantParams
 from psmeid_ros.ros.params import declare_node_parameters, parameter_overrides
 from psmeid_ros.ros.qos import publisher_qos, subscriber_qos
 from psmeid_ros.ros.settings import TriggerSettings
 from psmeid_ros.ros.spin import EXIT_FAULT, EXIT_OK, main_for, take_pending
-from psmeid_ros.trigger.core import ACTION_RELEASE, TriggerCore, TriggerParams
+from psmeid_ros.rt import apply_realtime
+from psmeid_ros.trigger.core import (
+    ACTION_RELEASE,
+    STATE_ARMED,
+    STATE_DETECTED,
+    STATE_RELEASED,
+    TriggerCore,
+    TriggerParams,
+)
 
 __all__ = ["ACK_WAIT_S", "END_LINGER_S", "TriggerNode", "main", "make_core"]
 
 _RUNNING = PlantSample.STATE_RUNNING
+_EPISODE = PlantSample.STATE_EPISODE
 #: Time the node stays up after answering the last sample, s (wall).
 END_LINGER_S = 0.2
 #: Then the longest wait for the readers to acknowledge every answer, s (wall).
@@ -87,9 +103,14 @@ class TriggerNode(Node):
             raise ParameterError(exc.key, exc.value, exc.allowed, source) from None
         self.settings = TriggerSettings.from_mapping(own, source)
         declare_node_parameters(self, TRIGGER_NODE, given, on_change=self._on_parameters)
+        for line in apply_realtime(
+            self.settings.cpu_affinity, self.settings.thread_priority, self.settings.lock_memory
+        ):
+            self.get_logger().info(line)
         self.set_parameters([Parameter("use_sim_time", Parameter.Type.BOOL, True)])
         self.core = make_core(self.params, self.settings)
         self.step_latency_s: list[float] = []
+        self._at_detection = self.settings.send_release == "at_detection"
         self._period_ns = plant.sample_period_ns
         self._delay_s = self.params.delay_samples * plant.sample_period
         self._wave = self.params.detector_signal == "wave_force"
@@ -105,6 +126,7 @@ class TriggerNode(Node):
         )
         self._status_pub = self.create_publisher(TriggerStatus, STATUS.name, publisher_qos(STATUS))
         self._sub: Subscription[PlantSample] | None = None
+        self._batch_sub: Subscription[PlantSampleBatch] | None = None
         self._done_at: float | None = None
         self._end_timer: Timer | None = None
         self._wait_timer = self.create_timer(0.01, self._wait_for_peers, clock=self._steady)
@@ -131,6 +153,13 @@ class TriggerNode(Node):
             self._sub = self.create_subscription(
                 PlantSample, SAMPLE.name, self._on_sample, subscriber_qos(SAMPLE), raw=True
             )
+            self._batch_sub = self.create_subscription(
+                PlantSampleBatch,
+                SAMPLES.name,
+                self._on_batch,
+                subscriber_qos(SAMPLES),
+                raw=True,
+            )
 
     def _on_sample(self, data: bytes) -> None:
         if self.done:
@@ -138,33 +167,96 @@ class TriggerNode(Node):
         self.samples_received += 1
         self._last_rx = time.monotonic()
         stamp, k, _, _, acc, wave, _, _, _, _, _, plant_state = unpack_plant_sample(data)
+        if plant_state == _EPISODE:
+            self._rearm()  # a new episode: the plant was reset
+        if self._decide(k, wave if self._wave else acc):
+            self._answer(stamp, k, plant_state)
+
+    def _on_batch(self, data: bytes) -> None:
+        if self.done:
+            return
+        b = unpack_plant_batch(data)
+        if b.count == 0:
+            return
+        self.samples_received += b.count
+        self._last_rx = time.monotonic()
+        column = b.floats[3 if self._wave else 2]
+        values = column.tolist()
+        first = b.first_sample_index
+        skip = getattr(self.core, "skip_quiet", None)  # the Python core's quiet stretches
+        i, n = 0, len(values)
+        episode = set(np.nonzero(b.plant_state == _EPISODE)[0].tolist())
+        while i < n:
+            if i in episode:
+                self._rearm()  # a new episode from this sample on
+                episode.discard(i)
+                if not self._decide(first + i, values[i]):
+                    return
+                i += 1
+                continue
+            if skip is not None:
+                stop = min((e for e in episode if e > i), default=n)
+                j = skip(first + i, column[i:stop])
+                if j:
+                    i += j
+                    continue
+            if not self._decide(first + i, values[i]):
+                return
+            i += 1
+        last = first + b.count - 1
+        self._answer(b.stamp_ns + (b.count - 1) * b.sample_period_ns, last, int(b.plant_state[-1]))
+
+    def _rearm(self) -> None:
+        """A new episode: back to ARMED with no history."""
+        reset = getattr(self.core, "reset", None)
+        if reset is None:
+            raise FirmwareError(f"backend {self.settings.backend} cannot re-arm for episodes")
+        reset()
+
+    def _decide(self, k: int, x: float) -> bool:
+        """Step the core with sample k; send the release command when it is time to.
+        Returns False when the decider failed (the node then ends with a fault)."""
         core = self.core
+        before = core.state
         t0 = time.perf_counter()
         try:
-            action = core.step(k, wave if self._wave else acc)
+            action = core.step(k, x)
         except FirmwareError as exc:  # the board in the loop went fail-safe or died
             self.fault = str(exc)
             self.get_logger().error(f"fault: {self.fault}")
             print(f"{TRIGGER_NODE}: fault: {self.fault}", file=sys.stderr, flush=True)
             self.exit_code = EXIT_FAULT
             self.done = True
-            return
+            return False
         self.step_latency_s.append(time.perf_counter() - t0)
-        if action == ACTION_RELEASE:
-            cmd = ReleaseCommand()
-            cmd.header.stamp.sec, cmd.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
-            cmd.answers_sample = k
-            cmd.detection_sample = core.k_det
-            sec, nsec = divmod(core.k_det * self._period_ns, 1_000_000_000)
-            cmd.detection_stamp.sec = sec
-            cmd.detection_stamp.nanosec = nsec
-            cmd.delay_samples = self.params.delay_samples
-            cmd.delay = self._delay_s
-            self._release_pub.publish(cmd)
-            self.releases_sent += 1
-            self.get_logger().info(
-                f"slam detected at sample {core.k_det}; release command at sample {k}"
-            )
+        if self._at_detection:
+            if before == STATE_ARMED and core.state in (STATE_DETECTED, STATE_RELEASED):
+                self._send(core.k_det + self.params.delay_samples, k)
+        elif action == ACTION_RELEASE:
+            self._send(k, k)
+        return True
+
+    def _send(self, due: int, k: int) -> None:
+        core = self.core
+        cmd = ReleaseCommand()
+        cmd.header.stamp.sec, cmd.header.stamp.nanosec = divmod(k * self._period_ns, 1_000_000_000)
+        cmd.answers_sample = due  # sent at sample k: the header stamp says so
+        cmd.detection_sample = core.k_det
+        sec, nsec = divmod(core.k_det * self._period_ns, 1_000_000_000)
+        cmd.detection_stamp.sec = sec
+        cmd.detection_stamp.nanosec = nsec
+        cmd.delay_samples = self.params.delay_samples
+        cmd.delay = self._delay_s
+        self._release_pub.publish(cmd)
+        self.releases_sent += 1
+        self.get_logger().info(
+            f"slam detected at sample {core.k_det}; release command for sample {due} "
+            f"sent at sample {k}"
+        )
+
+    def _answer(self, stamp: int, k: int, plant_state: int) -> None:
+        """The status for sample k (the last of a message) and the end of the run."""
+        core = self.core
         self._status_pub.publish(
             pack_trigger_status(
                 stamp,
@@ -177,7 +269,7 @@ class TriggerNode(Node):
                 core.release_free_until(),
             )
         )
-        if plant_state != _RUNNING and self._done_at is None:
+        if plant_state not in (_RUNNING, _EPISODE) and self._done_at is None:
             # stay up a little so that the reliable writers can repeat what was lost
             self._done_at = time.monotonic() + END_LINGER_S
             self._end_timer = self.create_timer(0.02, self._on_end_timer, clock=self._steady)
@@ -186,6 +278,8 @@ class TriggerNode(Node):
         if self._sub is not None and not self.done:
             # samples the executor has not handed over yet (see spin.take_pending)
             take_pending(self._sub, self._on_sample, SAMPLE.depth)
+        if self._batch_sub is not None and not self.done:
+            take_pending(self._batch_sub, self._on_batch, SAMPLES.depth)
         limit = self.settings.idle_timeout
         if self.done or self._done_at is not None or not self.samples_received or limit <= 0:
             return
@@ -277,6 +371,10 @@ def make_core(params: TriggerParams, settings: TriggerSettings) -> StepCore:
         from psmeid_ros.firmware.pil import PilBoard
 
         return PilBoard(params, board=settings.firmware_board)
+    if settings.backend == "c99":  # the firmware's C core built for the host, ctypes
+        from psmeid_ros.firmware.host import FirmwareTrigger
+
+        return FirmwareTrigger(params)
     return TriggerCore(params)
 
 

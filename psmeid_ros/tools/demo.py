@@ -5,12 +5,16 @@ peak table from the three bags, each bag checked sample for sample against the o
 simulation with the release the plant applied, ``<out>/summary.json`` and
 ``<out>/response.png`` (overlay of the three runs). Then the same three dampers offline on
 the converged model (``params/converged.yaml``): its peak table beside the paper's 5-mode
-one (``summary.json``'s ``converged``).
+one (``summary.json``'s ``converged``). With ``--realtime``, PSMEID once more in real time
+(paced, real-time factor 1, 10 samples per message): the
+achieved real-time factor, deadline misses, the command slack and the release lateness,
+and its acc ratio against the lockstep run's.
 """
 
 from __future__ import annotations
 
 import argparse
+import copy
 import dataclasses
 import json
 import sys
@@ -30,6 +34,7 @@ from psmeid_ros.tools.run import (
     add_suite_arguments,
     execute,
     plan_from_args,
+    report,
 )
 
 __all__ = ["CONVERGED_PARAMS", "add_arguments", "converged_summary", "offline_deviation", "run"]
@@ -42,6 +47,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_suite_arguments(parser, default_domain="auto")
     parser.add_argument("--out", default="results/demo", help="output directory")
     parser.add_argument("--no-plot", action="store_true", help="skip the PNG")
+    parser.add_argument(
+        "--realtime",
+        action="store_true",
+        help="also run PSMEID in real time (paced, RTF 1, 10 samples per message)",
+    )
 
 
 def offline_deviation(record: RunRecord) -> float:
@@ -113,6 +123,34 @@ def run(args: argparse.Namespace) -> int:
     }
     converged = converged_summary(list(getattr(args, "overrides", []) or []))
     summary["converged"] = converged
+    if args.realtime:
+        rt_args = copy.copy(args)
+        rt_args.mode, rt_args.real_time_factor = "paced", 1.0
+        rt_args.overrides = [*args.overrides, "samples_per_message=10"]
+        params, plan = plan_from_args(
+            rt_args, bag=bags / "psmeid-realtime", damper="psmeid", overwrite=True
+        )
+        if not args.json:
+            print("running psmeid in real time (paced, RTF 1) ...", file=sys.stderr, flush=True)
+        record = execute(params, plan, verbose=args.verbose, domain=args.domain_id)
+        if record.bag is None or record.launch.interrupted:
+            raise PsmeidError(f"the real-time run produced no readable bag at {plan.bag}")
+        r = report(record)
+        summary["realtime"] = {
+            k: r[k]
+            for k in (
+                "bag_path",
+                "samples_per_message",
+                "achieved_real_time_factor",
+                "deadline_misses",
+                "command_slack_samples",
+                "release_lateness_samples",
+                "release_applied_time_s",
+                "samples_published",
+                "samples_recorded",
+            )
+        }
+        summary["realtime"]["acc_ratio"] = r["runs"]["psmeid"]["acc_ratio"]
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     png = None
     if not args.no_plot:
@@ -143,6 +181,18 @@ def run(args: argparse.Namespace) -> int:
             f"{converged['n_elements']} elements):"
         )
         print(format_table(converged).split("\n", 1)[1])
+    rt = summary.get("realtime")
+    if rt is not None:
+        on_time = summary["runs"]["psmeid"]["acc_ratio"]
+        print(
+            f"\npsmeid in real time (paced, real-time factor 1, {rt['samples_per_message']} "
+            f"samples per message): achieved real-time factor "
+            f"{rt['achieved_real_time_factor']:.4f}, {rt['deadline_misses']} deadline "
+            f"miss(es), {rt['samples_recorded']} of {rt['samples_published']} samples "
+            f"recorded; command slack {rt['command_slack_samples']} samples, switch opened "
+            f"{rt['release_lateness_samples']} samples late; acc ratio {rt['acc_ratio']:.3f} "
+            f"(lockstep {on_time:.3f})  [{rt['bag_path']}]"
+        )
     print(f"\nwrote {out}/summary.json" + (f", {png}" if png else ""))
     print_raw_peak_note(base)
     return 0

@@ -204,11 +204,20 @@ def report(record: RunRecord) -> dict[str, Any]:
             "bag_path": str(record.launch.bag),
             "mode": plant.get("mode"),
             "detection_time_s": None if rel is None else rel.detection_stamp_ns * 1e-9,
-            "release_command_time_s": None if rel is None else rel.stamp_ns * 1e-9,
+            "release_command_time_s": None
+            if rel is None
+            else rel.answers_sample * params.sample_period,
+            "release_sent_time_s": None if rel is None else rel.stamp_ns * 1e-9,
             "release_applied_time_s": record.release_applied_time_s,
             "release_lateness_samples": None
             if rel is None or record.release_applied_sample is None
             else record.release_applied_sample - rel.answers_sample,
+            "command_slack_samples": plant.get("command_slack_samples"),
+            "achieved_real_time_factor": plant.get("achieved_real_time_factor"),
+            "deadline_misses": plant.get("deadline_misses"),
+            "publish_lateness_us": plant.get("publish_lateness_us"),
+            "samples_per_message": plant.get("samples_per_message"),
+            "episodes": plant.get("episodes"),
             "samples_published": plant.get("samples_published"),
             "samples_recorded": bag.n_samples,
             "messages_recorded": dict(bag.topic_counts),
@@ -231,10 +240,14 @@ def _facts(summary: dict[str, Any], record: RunRecord) -> str:
     ]
     if summary["detection_time_s"] is not None:
         det, cmd = summary["detection_time_s"], summary["release_command_time_s"]
+        sent = summary["release_sent_time_s"]
         text = (
             f"slam detected at {det * 1e3:.3f} ms (sample {round(det / period)}), release "
-            f"command at {cmd * 1e3:.3f} ms (sample {round(cmd / period)})"
+            f"command sent at sample {round(sent / period)} for {cmd * 1e3:.3f} ms "
+            f"(sample {round(cmd / period)})"
         )
+        if summary.get("command_slack_samples") is not None:
+            text += f", arrived {summary['command_slack_samples']} samples ahead"
         if summary["release_applied_time_s"] is not None:
             text += (
                 f", switch opened at {summary['release_applied_time_s'] * 1e3:.3f} ms "
@@ -243,10 +256,20 @@ def _facts(summary: dict[str, Any], record: RunRecord) -> str:
         lines.append(text)
     run_wall = summary.get("run_wall_time_s") or 0.0
     rate = f" ({summary['samples_published'] / run_wall:.0f} samples/s)" if run_wall > 0 else ""
+    n = summary.get("samples_per_message") or 1
     lines.append(
-        f"{summary['mode']} run: sample 0 to the end in {run_wall:.3f} s{rate}; "
-        f"wall time with start-up and shut-down {summary['wall_time_s']:.2f} s"
+        f"{summary['mode']} run, {n} sample(s) per message: sample 0 to the end in "
+        f"{run_wall:.3f} s{rate}; wall time with start-up and shut-down "
+        f"{summary['wall_time_s']:.2f} s"
     )
+    if summary.get("achieved_real_time_factor") is not None and summary["mode"] == "paced":
+        late = summary.get("publish_lateness_us") or {}
+        lines.append(
+            f"paced: achieved real-time factor {summary['achieved_real_time_factor']:.4f}, "
+            f"{summary['deadline_misses']} deadline miss(es); messages out after their "
+            f"deadline by p50 {late.get('p50', 0):.0f} us, p99 {late.get('p99', 0):.0f} us, "
+            f"max {late.get('max', 0):.0f} us"
+        )
     return "\n".join(lines)
 
 

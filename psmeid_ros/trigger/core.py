@@ -238,6 +238,62 @@ class TriggerCore:
             self.state, self.seen, self.k_last, self.k_det, self.count, self.params
         )
 
+    def skip_quiet(self, first: int, values: Any) -> int:
+        """Step the longest prefix of samples first, first + 1, ... (inputs ``values``, a
+        float64 array) in which nothing can happen, all at once; return its length.
+
+        Nothing happens to a sample that is the next tick (or within ``max_gap``, for the
+        first), finite, and: ARMED, at or below the threshold (stuck detection off);
+        DETECTED, before the release tick (stuck detection off); RELEASED or FAULT, any.
+        The state afterwards is bit for bit what :meth:`step` sample by sample leaves
+        (tests check it): the per-sample path of a batch for the quiet stretches between
+        events. Returns 0 when the first sample is not quiet (step it one by one).
+        """
+        import numpy as np
+
+        n = len(values)
+        if n == 0:
+            return 0
+        p = self.params
+        if self.seen and (first <= self.k_last or first - self.k_last - 1 > p.max_gap):
+            return 0
+        state = self.state
+        with np.errstate(over="ignore", invalid="ignore"):
+            v32 = np.asarray(values, dtype=np.float64).astype(np.float32)
+        if state < STATE_RELEASED:
+            if p.stuck_samples:
+                return 0
+            ok = np.isfinite(v32)
+            if state == STATE_ARMED:
+                level = np.abs(v32) if self._abs else v32
+                ok &= level <= np.float32(self._thr)
+            else:  # DETECTED: up to the tick before the release
+                left = self.k_det + p.delay_samples - first
+                ok[max(0, left) :] = False
+            m = n if ok.all() else int(np.argmin(ok))
+        else:
+            m = n
+        if m == 0:
+            return 0
+        v32 = v32[:m]
+        bits = v32.view(np.uint32).copy()
+        bits[np.isnan(v32)] = _NAN_BITS
+        prev = np.empty(m, dtype=np.uint32)
+        prev[0] = self.last_bits
+        prev[1:] = bits[:-1]
+        eq = (bits == prev) & (v32 != 0)
+        if not self.seen:
+            eq[0] = False
+        same = self.same + m if eq.all() else m - 1 - int(np.nonzero(~eq)[0][-1])
+        self.seen = 1
+        self.k_last = first + m - 1
+        self.last_bits = int(bits[-1])
+        self.same = same
+        self.value = float(v32[-1])
+        if state == STATE_ARMED:
+            self.count = 0
+        return m
+
     def _fault(self, bit: int) -> int:
         self.faults |= bit
         self.state = STATE_FAULT

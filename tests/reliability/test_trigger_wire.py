@@ -197,6 +197,9 @@ def wired(
                     *("-p", f"threshold:={THRESHOLD}", "-p", f"debounce:={DEBOUNCE}"),
                     *("-p", f"delay_samples:={DELAY}", "-p", f"max_gap:={MAX_GAP}"),
                     *("-p", "wait_for_peers:=1"),  # the injector is the only subscriber
+                    # the command when due (as the oracle): sent at the detection it could
+                    # not be taken back by a later fault (test_batches covers at_detection)
+                    *("-p", "send_release:=when_due"),
                     *("-r", f"{SAMPLE.name}:={ns}/sample"),
                     *("-r", f"{STATUS.name}:={ns}/status"),
                     *("-r", f"{RELEASE.name}:={ns}/release"),

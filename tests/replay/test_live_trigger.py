@@ -116,7 +116,10 @@ def test_replay_drives_live_trigger_to_recorded_release(
     assert int(got.answers_sample) == want.answers_sample
     assert int(got.detection_sample) == want.detection_sample
     assert int(got.delay_samples) == want.delay_samples
-    assert _stamp(got.header.stamp) == want.stamp_ns
+    # the reference bag's trigger sent its command when due (stamped then); the live one
+    # sends it at detection, naming the same due sample, stamped with the detection
+    assert want.sent_sample == want.answers_sample and want.stamp_ns == want.answers_sample * 10_000
+    assert _stamp(got.header.stamp) == want.detection_stamp_ns  # sent at the detection
     assert _stamp(got.detection_stamp) == want.detection_stamp_ns
     # not vacuous: the recorded release is a real slam decision, 28 samples after detection
     assert want.answers_sample - want.detection_sample == want.delay_samples == 28

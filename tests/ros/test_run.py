@@ -1,7 +1,8 @@
 """Whole runs through the real node suite, read back from the bags they recorded.
 
 Each run is ``psmeid run ... --json`` (the real command line), on a private ROS domain:
-PSMEID in lockstep as three processes and in one process, and PSMEID paced. The bag must
+PSMEID in lockstep as three processes (one sample per message, and batches of 10) and in
+one process, and PSMEID paced. The bag must
 equal, sample for sample, the offline simulation given the release instant the plant
 applied, whatever the transport.
 """
@@ -32,6 +33,7 @@ FIELDS = OUTPUT_NAMES
 
 RUNS = {
     "processes": [],
+    "processes-batch": ["--set", "samples_per_message=10"],
     "in-process": ["--in-process"],
     "paced": ["--in-process", "--mode", "paced", "--real-time-factor", "0.05"],
 }
@@ -104,7 +106,9 @@ def test_release_command_stamped_detection_plus_delay(recorded: Recorded) -> Non
     assert p.release_delay_samples == round(0.1 * p.T_w / p.sample_period)
     assert rel.delay_samples == p.release_delay_samples
     assert rel.answers_sample == rel.detection_sample + p.release_delay_samples
-    assert rel.stamp_ns == rel.answers_sample * p.sample_period_ns
+    # sent at detection (time-stamped actuation), stamped with that sample
+    assert rel.sent_sample == rel.detection_sample
+    assert rel.stamp_ns == rel.sent_sample * p.sample_period_ns
     assert rel.detection_stamp_ns == rel.detection_sample * p.sample_period_ns
     # the detection is what the pure trigger core finds on the recorded wave force
     core = TriggerCore(TriggerParams(delay_samples=p.release_delay_samples))
@@ -122,12 +126,21 @@ def test_release_command_stamped_detection_plus_delay(recorded: Recorded) -> Non
 def test_every_sample_answered_and_recorded(recorded: Recorded) -> None:
     bag = recorded.bag
     assert bag.status is not None
+    rel = bag.releases[0]
+    if recorded.kind == "processes-batch":
+        # one status per message, answering its last sample; every sample in a message
+        k = bag.status.sample_index
+        assert np.all(np.diff(k) >= 1) and np.all(np.diff(k) <= 10) and k[-1] == bag.n_samples - 1
+        assert np.all(bag.status.state[k < rel.detection_sample] == 0)  # ARMED
+        assert np.all(bag.status.state[k >= rel.answers_sample] == 2)  # RELEASED
+        assert bag.topic_counts["/psmeid/plant/samples"] == k.size
+        assert bag.topic_counts["/psmeid/logger/sample"] == bag.n_samples
+        return
     if recorded.kind != "paced":
         np.testing.assert_array_equal(bag.status.sample_index, np.arange(bag.n_samples))
     else:
         assert set(bag.status.sample_index.tolist()) == set(range(bag.n_samples))
     states = bag.status.state[np.argsort(bag.status.sample_index)]
-    rel = bag.releases[0]
     assert np.all(states[: rel.detection_sample] == 0)  # ARMED
     assert np.all(states[rel.answers_sample :] == 2)  # RELEASED
     assert bag.topic_counts["/psmeid/plant/sample"] == bag.n_samples
@@ -141,19 +154,23 @@ def test_both_independent_readers_decode_the_bag(recorded: Recorded) -> None:
         for conn, t, raw in reader.messages():
             msg: Any = reader.deserialize(raw, conn.msgtype)
             counts[conn.topic] = counts.get(conn.topic, 0) + 1
-            if conn.topic == "/psmeid/plant/sample":
+            if conn.topic in ("/psmeid/plant/sample", "/psmeid/plant/samples"):
                 assert t == msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
         qos = {c.topic: c.ext.offered_qos_profiles for c in reader.connections}  # type: ignore[union-attr]
     assert n_mcap == sum(counts.values())
+    batched = recorded.kind == "processes-batch"
+    sample_topics = (
+        {"/psmeid/plant/samples", "/psmeid/logger/sample"} if batched else {"/psmeid/plant/sample"}
+    )
     assert set(counts) == {
-        "/psmeid/plant/sample",
+        *sample_topics,
         "/psmeid/trigger/release",
         "/psmeid/trigger/status",
         "/clock",
     }
     # the offered QoS recorded are the publishers' real ones, as the ROS graph reports them
     # (DDS discovery does not carry history and depth: rosbag2 records them the same way)
-    (sample_qos,) = qos["/psmeid/plant/sample"]
+    (sample_qos,) = qos["/psmeid/plant/samples" if batched else "/psmeid/plant/sample"]
     assert sample_qos.reliability.name == "RELIABLE"
     assert sample_qos.durability.name == "VOLATILE"
     (status_qos,) = qos["/psmeid/trigger/status"]
@@ -181,11 +198,15 @@ def test_json_report_matches_the_bag(recorded: Recorded) -> None:
     assert r["runs"]["psmeid"] == pytest.approx(want["runs"]["psmeid"], rel=1e-9, abs=1e-12)
     for key in ("frequencies_hz", "T_w_s", "F_w_N", "k_ps_N_per_m", "x_ps_m", "m_beam_kg"):
         assert r[key] == pytest.approx(want[key])
+    assert r["command_slack_samples"] is not None
     if recorded.kind != "paced":
         assert r["release_lateness_samples"] == 0
+        assert r["command_slack_samples"] >= 0  # lockstep: always in time
+        assert r["achieved_real_time_factor"] > 0 and r["deadline_misses"] is None
         assert 0.5 < r["runs"]["psmeid"]["acc_ratio"] < 0.8  # the paper's effect
     else:
         assert r["release_lateness_samples"] == applied - rel.answers_sample >= 0
+        assert r["deadline_misses"] >= 0 and 0 < r["achieved_real_time_factor"] <= 0.05 * 1.01
 
 
 def test_lockstep_runs_ahead_of_the_trigger_only_within_the_lookahead(recorded: Recorded) -> None:
@@ -197,7 +218,7 @@ def test_lockstep_runs_ahead_of_the_trigger_only_within_the_lookahead(recorded: 
     if recorded.kind == "paced":
         assert lead >= 1  # free-running: whatever the machine gives
         return
-    assert 1 < lead <= LOOKAHEAD_MAX
+    assert 1 < lead <= max(LOOKAHEAD_MAX, 2 * (recorded.report["samples_per_message"] or 1))
     # each status promises what the core promises for the samples it has seen
     bag = recorded.bag
     assert bag.status is not None

@@ -1,0 +1,509 @@
+"""Real time: the suite at 100 kHz and real-time factor 1 (issue 13), table + JSON + PNG.
+
+Run from the repository root (part of ``benchmarks/run.py``, or alone)::
+
+    .venv/bin/python benchmarks/realtime.py            # the full run, a few minutes
+    .venv/bin/python benchmarks/realtime.py --quick    # shorter runs, fewer slams
+
+Every run is the real launcher (``psmeid_ros.ros.launch``, what ``psmeid run`` uses), paced
+at real-time factor 1 with ``thread_priority`` (SCHED_FIFO on every thread: trigger 70,
+plant 60, logger 40; in one process the three nodes share one priority, the last applied)
+and ``lock_memory``, in three processes and in one, with 1, 10, 50 and 100 samples per
+message:
+
+1. Sustained: a 1 s run (100,001 samples): achieved real-time factor (sim time / wall
+   time from sample 0 to the last sample), deadline misses (messages out more than one
+   message period after their deadline), how late messages went out (p50/p99/max),
+   samples published and recorded (read back from the bag's MCAP statistics).
+2. Slams: 100 episodes of one long-lived suite for the default configuration (three
+   processes, 10 samples per message) and 20 for each other one (``episodes``: the plant
+   resets for the next slam, the trigger re-arms on the STATE_EPISODE sample). Per
+   episode: the release lateness (applied - commanded sample; the actuator applies an
+   early command exactly at its sample), the command slack (commanded sample - sample at
+   arrival), and the acc ratio from the bag against the lockstep run's (the offline run
+   released at the commanded sample). Histograms of the lateness in a PNG.
+3. Lockstep throughput with batches: samples/s of a 10,001-sample lockstep run.
+4. Where the time goes: the plant's integration per sample (segment maps), the trigger's
+   decision per sample (Python core with its quiet-stretch skip, the C99 core through
+   ctypes), the logger's cost per sample (batch in, per-sample copy, MCAP write).
+
+The machine is shared: the load average before and after is recorded with the results.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import random
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+REPO = HERE.parent
+sys.path.insert(0, str(REPO))
+
+from psmeid_ros.bag.cdr import unpack_plant_batch, unpack_plant_sample  # noqa: E402
+from psmeid_ros.config import load_plant_params  # noqa: E402
+from psmeid_ros.model.simulate import simulate  # noqa: E402
+
+PARAMS = REPO / "params" / "paper.yaml"
+BATCHES = (1, 10, 50, 100)
+DEFAULT = ("three processes", 10)
+#: SCHED_FIFO priorities: the trigger (the latency path) above the plant above the logger
+#: (equal FIFO priorities would let a busy node hold a core from the others)
+PRIORITY = {"psmeid_plant": 60, "psmeid_trigger": 70, "psmeid_logger": 40}
+RT = {"lock_memory": True}
+WAVE, ACC = 3, 2  # columns of the outputs
+
+
+def _launch(
+    tmp: Path, *, in_process: bool, plant: dict[str, Any], physics: dict[str, Any]
+) -> tuple[dict[str, Any], Path, float]:
+    from psmeid_ros.ros.launch import LaunchPlan, launch
+
+    bag = tmp / "bag"
+    plan = LaunchPlan(
+        bag=bag,
+        params_file=PARAMS,
+        physics=physics,
+        nodes={
+            "psmeid_plant": {**plant, **RT, "thread_priority": PRIORITY["psmeid_plant"]},
+            "psmeid_trigger": {**RT, "thread_priority": PRIORITY["psmeid_trigger"]},
+            "psmeid_logger": {**RT, "thread_priority": PRIORITY["psmeid_logger"]},
+        },
+        in_process=in_process,
+        discovery="localhost",
+        domain_id=random.randint(110, 190),
+        timeout_s=600.0,
+        log_dir=tmp / "logs",
+        log_level="warn" if in_process else None,
+    )
+    w0 = time.perf_counter()
+    res = launch(plan)
+    wall = time.perf_counter() - w0
+    if res.plant is None or any(res.exit_codes.values()):
+        raise RuntimeError(f"run failed: {res.error_lines()}")
+    return dict(res.plant), bag, wall
+
+
+def _counts(bag: Path) -> dict[str, int]:
+    """Messages per topic, from the MCAP summary statistics."""
+    from mcap.reader import make_reader
+
+    (mcap,) = sorted(bag.glob("*.mcap"))
+    with mcap.open("rb") as f:
+        summary = make_reader(f).get_summary()
+    assert summary is not None and summary.statistics is not None
+    by_id = {c.id: c.topic for c in summary.channels.values()}
+    return {by_id[k]: v for k, v in summary.statistics.channel_message_counts.items()}
+
+
+def _samples(bag: Path) -> tuple[np.ndarray, np.ndarray]:
+    """(sample index, (n, 7) outputs) of every recorded sample, in index order."""
+    from mcap.reader import make_reader
+
+    (mcap,) = sorted(bag.glob("*.mcap"))
+    idx: list[np.ndarray] = []
+    cols: list[np.ndarray] = []
+    with mcap.open("rb") as f:
+        for _, channel, message in make_reader(f).iter_messages(
+            topics=["/psmeid/plant/samples", "/psmeid/plant/sample"]
+        ):
+            if channel.topic.endswith("samples"):
+                b = unpack_plant_batch(message.data)
+                idx.append(b.sample_index)
+                cols.append(b.floats[:7].T.copy())
+            else:
+                f_ = unpack_plant_sample(message.data)
+                idx.append(np.array([f_[1]]))
+                cols.append(np.array([f_[2:9]]))
+    k = np.concatenate(idx)
+    out = np.concatenate(cols)
+    order = np.argsort(k, kind="stable")
+    return k[order], out[order]
+
+
+def _late(plant: dict[str, Any]) -> dict[str, float] | None:
+    return plant.get("publish_lateness_us")
+
+
+def sustained(quick: bool) -> list[dict[str, Any]]:
+    t_end = 0.2 if quick else 1.0
+    rows = []
+    for in_process in (False, True):
+        for n in BATCHES:
+            with tempfile.TemporaryDirectory(prefix="psmeid-rt-") as d:
+                plant, bag, wall = _launch(
+                    Path(d),
+                    in_process=in_process,
+                    plant={"mode": "paced", "real_time_factor": 1.0, "samples_per_message": n},
+                    physics={"t_end": t_end},
+                )
+                counts = _counts(bag)
+            recorded = counts.get("/psmeid/logger/sample" if n > 1 else "/psmeid/plant/sample", 0)
+            rows.append(
+                {
+                    "processes": "one process" if in_process else "three processes",
+                    "samples_per_message": n,
+                    "samples": int(plant["samples_published"]),
+                    "achieved_real_time_factor": plant["achieved_real_time_factor"],
+                    "deadline_misses": plant["deadline_misses"],
+                    "messages": plant["messages_published"],
+                    "publish_lateness_us": _late(plant),
+                    "samples_recorded": recorded,
+                    "published_equals_recorded": recorded == plant["samples_published"],
+                    "launch_wall_s": wall,
+                    "realtime": plant.get("realtime"),
+                }
+            )
+            print(_row_text(rows[-1]), flush=True)
+    return rows
+
+
+def _row_text(r: dict[str, Any]) -> str:
+    late = r.get("publish_lateness_us") or {}
+    return (
+        f"  {r['processes']:15s} N={r['samples_per_message']:3d}: RTF "
+        f"{r['achieved_real_time_factor']:.4f}, {r['deadline_misses']} misses of "
+        f"{r['messages']} messages, late p50 {late.get('p50', 0):.0f} us p99 "
+        f"{late.get('p99', 0):.0f} us, {r['samples_recorded']} of {r['samples']} recorded"
+    )
+
+
+def slams(quick: bool) -> list[dict[str, Any]]:
+    p = load_plant_params(PARAMS, ["damper=psmeid"])
+    m = p.steps_per_sample
+    none = simulate(load_plant_params(PARAMS, ["damper=none"]))
+    window = (none.t >= p.peak_window[0] - 1e-9) & (none.t <= p.peak_window[1] + 1e-9)
+    a_none = float(np.max(np.abs(none.tip_acceleration[window])))
+    lockstep: dict[int, float] = {}
+    rows = []
+    for in_process in (False, True):
+        for n in BATCHES:
+            name = ("one process" if in_process else "three processes", n)
+            episodes = (100 if name == DEFAULT else 20) // (5 if quick else 1)
+            with tempfile.TemporaryDirectory(prefix="psmeid-rt-") as d:
+                plant, bag, wall = _launch(
+                    Path(d),
+                    in_process=in_process,
+                    plant={
+                        "mode": "paced",
+                        "real_time_factor": 1.0,
+                        "samples_per_message": n,
+                        "episodes": episodes,
+                    },
+                    physics={},
+                )
+                k, outs = _samples(bag)
+            per = p.n_samples + 1
+            eps = plant["episodes"]
+            late, slack, ratio, dratio = [], [], [], []
+            for e in eps:
+                first = e["first_sample"]
+                sel = (k >= first) & (k < first + per)
+                acc = outs[sel, ACC]
+                got = float(np.max(np.abs(acc[window[: acc.size]]))) / a_none
+                due = e["due_sample"]
+                if due is None:
+                    continue
+                if due not in lockstep:
+                    lockstep[due] = _acc_ratio(p, due * m, window, a_none)
+                late.append(e["late_samples"])
+                slack.append(e["command_slack_samples"])
+                ratio.append(got)
+                dratio.append(got - lockstep[due])
+            lat = np.array(late)
+            rows.append(
+                {
+                    "processes": name[0],
+                    "samples_per_message": n,
+                    "episodes": len(eps),
+                    "released": len(late),
+                    "on_time": int(np.sum(lat == 0)),
+                    "late_p50": float(np.percentile(lat, 50)) if lat.size else None,
+                    "late_p99": float(np.percentile(lat, 99)) if lat.size else None,
+                    "late_max": int(lat.max()) if lat.size else None,
+                    "late_over_10": int(np.sum(lat > 10)),
+                    "lateness_samples": late,
+                    "command_slack_samples": slack,
+                    "slack_min": int(min(slack)) if slack else None,
+                    "slack_p50": float(np.median(slack)) if slack else None,
+                    "acc_ratio": ratio,
+                    "acc_ratio_minus_lockstep": dratio,
+                    "within_0_005": int(np.sum(np.abs(np.array(dratio)) <= 0.005)),
+                    "achieved_real_time_factor": plant["achieved_real_time_factor"],
+                    "deadline_misses": plant["deadline_misses"],
+                    "launch_wall_s": wall,
+                }
+            )
+            r = rows[-1]
+            print(
+                f"  {name[0]:15s} N={n:3d}: {r['released']}/{r['episodes']} released, "
+                f"{r['on_time']} at the commanded sample, late p50/p99/max "
+                f"{r['late_p50']}/{r['late_p99']}/{r['late_max']}, slack min "
+                f"{r['slack_min']}, acc ratio within 0.005 of lockstep {r['within_0_005']}",
+                flush=True,
+            )
+    return rows
+
+
+def _acc_ratio(p: Any, release_step: int, window: np.ndarray, a_none: float) -> float:
+    res = simulate(p, release_step=release_step)
+    return float(np.max(np.abs(res.tip_acceleration[window]))) / a_none
+
+
+def lockstep(quick: bool) -> list[dict[str, Any]]:
+    rows = []
+    for in_process in (False, True):
+        for n in BATCHES:
+            with tempfile.TemporaryDirectory(prefix="psmeid-rt-") as d:
+                plant, _bag, _wall = _launch(
+                    Path(d),
+                    in_process=in_process,
+                    plant={"mode": "lockstep", "samples_per_message": n},
+                    physics={"t_end": 0.1},
+                )
+            s = int(plant["samples_published"])
+            rows.append(
+                {
+                    "processes": "one process" if in_process else "three processes",
+                    "samples_per_message": n,
+                    "samples": s,
+                    "run_wall_time_s": plant["run_wall_time_s"],
+                    "samples_per_s": s / plant["run_wall_time_s"],
+                    "messages": plant["messages_published"],
+                }
+            )
+            r = rows[-1]
+            print(
+                f"  {r['processes']:15s} N={n:3d}: {r['samples_per_s']:,.0f} samples/s "
+                f"({r['messages']} messages)",
+                flush=True,
+            )
+    return rows
+
+
+def costs() -> dict[str, Any]:
+    """Per-sample costs of the parts, in one process, best of 3 (wall clock)."""
+    from psmeid_ros.bag.cdr import pack_plant_batch, unbatch_plant_samples
+    from psmeid_ros.bag.writer import BagWriter
+    from psmeid_ros.model.beam import modal_reduction
+    from psmeid_ros.model.plant import Plant
+    from psmeid_ros.model.simulate import resolve_params
+    from psmeid_ros.model.stepper import Stepper
+    from psmeid_ros.ros.topics import LOGGER_SAMPLE, SAMPLES
+    from psmeid_ros.trigger.core import TriggerCore, TriggerParams
+
+    p = load_plant_params(PARAMS, ["t_end=1.0"])
+    modes = modal_reduction(p.EI, p.rho * p.area, p.L, p.n_elements, p.n_modes)
+    p = resolve_params(p, modes)
+    out: dict[str, Any] = {}
+
+    def best(fn: Any, repeat: int = 3) -> float:
+        ts = []
+        for _ in range(repeat):
+            t0 = time.perf_counter()
+            fn()
+            ts.append(time.perf_counter() - t0)
+        return min(ts)
+
+    # plant: a whole 1 s run in batches of 100 (contacts and all), and its steady state
+    def plant_run() -> Stepper:
+        st = Stepper(Plant(p, modes), locate_contacts=p.locate_contacts, release_step=310)
+        st.prepare()
+        for _ in range(p.n_samples // 100):
+            st.advance_batch(100)
+        return st
+
+    t = best(plant_run, 1)
+    st = plant_run()
+    out["plant_us_per_sample_whole_run"] = t / p.n_samples * 1e6
+    out["plant_segment_share"] = st.segment_done / p.n_samples
+    out["plant_fallback_samples"] = p.n_samples - st.block_samples
+    steady = Stepper(Plant(p, modes), locate_contacts=p.locate_contacts)
+    steady.prepare()
+    steady.advance_batch(2000)
+    cfg = steady._cfg
+    n = 0
+    t0 = time.perf_counter()
+    while n < 5000 and steady._cfg == cfg:
+        steady.advance_batch(100)
+        n += 100
+    out["plant_us_per_sample_steady"] = (time.perf_counter() - t0) / max(n, 1) * 1e6
+    # trigger: a slam-free stream of batches of 100 (the common case), then the C core
+    params = TriggerParams()
+    values = np.full(100_000, 0.5)
+    core = TriggerCore(params)
+
+    def py_trigger() -> None:
+        core.reset()
+        for b in range(1000):
+            i, k = 0, b * 100
+            chunk = values[k : k + 100]
+            while i < 100:
+                j = core.skip_quiet(k + i, chunk[i:])
+                if j:
+                    i += j
+                    continue
+                core.step(k + i, float(chunk[i]))
+                i += 1
+
+    out["trigger_python_us_per_sample"] = best(py_trigger) / values.size * 1e6
+    vals = values[:20_000].tolist()
+
+    def py_steps() -> None:
+        c = TriggerCore(params)
+        for k, x in enumerate(vals):
+            c.step(k, x)
+
+    out["trigger_python_step_us_per_sample"] = best(py_steps) / len(vals) * 1e6
+    try:
+        from psmeid_ros.trigger.firmware import FirmwareTrigger
+
+        fw = FirmwareTrigger(params)
+
+        def c_steps() -> None:
+            fw.reset()
+            for k, x in enumerate(vals):
+                fw.step(k, x)
+
+        out["trigger_c99_ctypes_us_per_sample"] = best(c_steps) / len(vals) * 1e6
+    except Exception as exc:  # no compiler: say so
+        out["trigger_c99_ctypes_us_per_sample"] = f"not measured: {exc}"
+    # logger: 100,000 samples in batches of 100 through the writer, with the copies
+    rng = np.random.default_rng(0)
+    batches = [
+        pack_plant_batch(
+            k * 10_000,
+            k,
+            10_000,
+            rng.standard_normal((100, 7)),
+            rng.random(100),
+            np.zeros(100, bool),
+            np.zeros(100, np.uint8),
+        )
+        for k in range(0, 100_000, 100)
+    ]
+
+    def logger(unbatch: bool) -> None:
+        with tempfile.TemporaryDirectory() as d, BagWriter(Path(d) / "b") as w:
+            w.add_topic(SAMPLES.name, SAMPLES.msgtype)
+            w.add_topic(LOGGER_SAMPLE.name, LOGGER_SAMPLE.msgtype)
+            for i in range(0, len(batches), 10):
+                group = batches[i : i + 10]
+                w.write_batch(SAMPLES.name, group, [i * 1_000_000] * len(group))
+                if unbatch:
+                    for data in group:
+                        msgs, stamps = unbatch_plant_samples(data)
+                        w.write_batch(LOGGER_SAMPLE.name, msgs, stamps)
+
+    out["logger_samples_per_s_batches_only"] = 100_000 / best(lambda: logger(False))
+    out["logger_samples_per_s_with_copies"] = 100_000 / best(lambda: logger(True))
+    return out
+
+
+def plot(rows: list[dict[str, Any]], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, 4, figsize=(14, 6), sharey=False)
+    for ax, r in zip(axes.ravel(), rows, strict=False):
+        lat = np.array(r["lateness_samples"])
+        hi = max(11, int(lat.max()) + 2 if lat.size else 11)
+        ax.hist(lat, bins=np.arange(-0.5, hi + 0.5, max(1, hi // 30)), color="tab:blue")
+        ax.axvline(10.5, color="tab:red", lw=0.8)
+        ax.set_title(f"{r['processes']}, N={r['samples_per_message']}", fontsize=9)
+        ax.set_xlabel("release lateness [samples]")
+        ax.set_ylabel("episodes")
+    fig.suptitle("Release lateness at real-time factor 1, 100 kHz (red: 10 samples)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def table(results: dict[str, Any]) -> str:
+    """The Markdown table for README / docs/performance.md."""
+    lines = [
+        "| processes | N | achieved RTF (1 s) | deadline misses | recorded = published "
+        "| slams | at commanded sample | lateness p50/p99/max | command slack min "
+        "| acc ratio within 0.005 | lockstep samples/s |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    sus = {(r["processes"], r["samples_per_message"]): r for r in results["sustained"]}
+    sl = {(r["processes"], r["samples_per_message"]): r for r in results["slams"]}
+    lk = {(r["processes"], r["samples_per_message"]): r for r in results["lockstep"]}
+    for key in sus:
+        s, e, q = sus[key], sl.get(key), lk.get(key)
+        lines.append(
+            f"| {key[0]} | {key[1]} | {s['achieved_real_time_factor']:.4f} "
+            f"| {s['deadline_misses']} of {s['messages']} "
+            f"| {'yes' if s['published_equals_recorded'] else 'no'} ({s['samples_recorded']:,}) "
+            + (
+                f"| {e['episodes']} | {e['on_time']} | {e['late_p50']:.0f}/{e['late_p99']:.0f}"
+                f"/{e['late_max']} | {e['slack_min']} | {e['within_0_005']} "
+                if e and e["released"]
+                else "| - | - | - | - | - "
+            )
+            + (f"| {q['samples_per_s']:,.0f} |" if q else "| - |")
+        )
+    return "\n".join(lines)
+
+
+def realtime_section(quick: bool = False) -> dict[str, Any]:
+    """Everything above; what benchmarks/run.py stores under ``realtime``."""
+    results: dict[str, Any] = {
+        "machine": {
+            "platform": platform.platform(),
+            "cpus": os.cpu_count(),
+            "load_average_start": list(os.getloadavg()),
+        },
+        "settings": {
+            "real_time_factor": 1.0,
+            "sample_rate_hz": 100_000,
+            "thread_priority": PRIORITY,
+            **RT,
+        },
+    }
+    print("real time: sustained 1 s runs", flush=True)
+    results["sustained"] = sustained(quick)
+    print("real time: slams (episodes)", flush=True)
+    results["slams"] = slams(quick)
+    print("real time: lockstep throughput with batches", flush=True)
+    results["lockstep"] = lockstep(quick)
+    print("real time: where the time goes", flush=True)
+    results["costs"] = costs()
+    results["machine"]["load_average_end"] = list(os.getloadavg())
+    return results
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", default=str(HERE / "results-realtime.json"), help="JSON to write")
+    ap.add_argument("--png", default=str(REPO / "docs" / "img" / "realtime-lateness.png"))
+    ap.add_argument("--quick", action="store_true", help="0.2 s runs, a fifth of the slams")
+    args = ap.parse_args(argv)
+    os.environ.setdefault("ROS_LOG_DIR", tempfile.mkdtemp(prefix="psmeid-rt-roslog-"))
+    t0 = time.perf_counter()
+    results = realtime_section(args.quick)
+    results["total_s"] = time.perf_counter() - t0
+    Path(args.out).write_text(json.dumps(results, indent=2, default=float) + "\n")
+    plot(results["slams"], Path(args.png))
+    print()
+    print(table(results))
+    print()
+    print(json.dumps(results["costs"], indent=2, default=float))
+    print(f"\nwrote {args.out} and {args.png} ({results['total_s']:.0f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,76 @@
+"""PlantSampleBatch CDR: the packer and reader here against rosbags' serializer.
+
+rosbags serializes from the message definition in msg_defs (independent of the struct
+layout written by hand in psmeid_ros.bag.cdr): its bytes must decode here to the same
+values, our bytes must deserialize in rosbags to the same values, for batch sizes that
+exercise every padding case; and the logger's one-by-one copies must be the PlantSample
+bytes the per-sample path packs.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from psmeid_ros.bag.cdr import (
+    BATCH_FLOATS,
+    pack_plant_batch,
+    pack_plant_sample,
+    unbatch_plant_samples,
+    unpack_plant_batch,
+)
+from psmeid_ros.bag.types import suite_typestore
+
+TS = suite_typestore()
+PSB = "psmeid_msgs/msg/PlantSampleBatch"
+
+
+def _values(n: int):
+    rng = np.random.default_rng(n)
+    outs = rng.standard_normal((n, 7))
+    err = rng.random(n)
+    rel = rng.random(n) > 0.5
+    states = rng.integers(0, 4, n).astype(np.uint8)
+    return outs, err, rel, states
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 4, 5, 7, 10, 100, 101])
+def test_packed_batch_round_trips_through_rosbags(n):
+    outs, err, rel, states = _values(n)
+    stamp, first, period = 3 * 10**9 + 70_000, 300_007, 10_000
+    ours = pack_plant_batch(stamp, first, period, outs, err, rel, states)
+    msg = TS.deserialize_cdr(ours, PSB)
+    assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (3, 70_000)
+    assert (msg.first_sample_index, msg.sample_period_ns, msg.count) == (first, period, n)
+    for i, name in enumerate(BATCH_FLOATS[:7]):
+        assert np.array_equal(getattr(msg, name), outs[:, i]), name
+    assert np.array_equal(msg.local_error, err)
+    assert np.array_equal(np.asarray(msg.switch_released, dtype=bool), rel)
+    assert np.array_equal(np.asarray(msg.plant_state, dtype=np.uint8), states)
+    # rosbags' own bytes decode here to the same values
+    theirs = TS.serialize_cdr(msg, PSB)
+    assert len(theirs) == len(ours)
+    for data in (ours, bytes(theirs)):
+        b = unpack_plant_batch(data)
+        assert (b.stamp_ns, b.first_sample_index, b.sample_period_ns, b.count) == (
+            stamp,
+            first,
+            period,
+            n,
+        )
+        assert np.array_equal(b.floats[:7].T, outs) and np.array_equal(b.floats[7], err)
+        assert np.array_equal(b.switch_released, rel)
+        assert np.array_equal(b.plant_state, states)
+
+
+@pytest.mark.parametrize("n", [1, 3, 10])
+def test_unbatched_copies_are_the_per_sample_messages(n):
+    outs, err, rel, states = _values(n)
+    data = pack_plant_batch(50_000, 5, 10_000, outs, err, rel, states)
+    msgs, stamps = unbatch_plant_samples(data)
+    assert stamps == [50_000 + 10_000 * i for i in range(n)]
+    for i in range(n):
+        want = pack_plant_sample(
+            stamps[i], 5 + i, *outs[i].tolist(), bool(rel[i]), float(err[i]), int(states[i])
+        )
+        assert msgs[i] == want

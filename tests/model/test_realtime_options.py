@@ -1,0 +1,55 @@
+"""The real-time node options: validation (one clear line) and what the OS answers (pure)."""
+
+from __future__ import annotations
+
+import os
+
+import pytest
+
+from psmeid_ros.errors import ParameterError
+from psmeid_ros.ros.settings import LoggerSettings, PlantSettings, TriggerSettings
+from psmeid_ros.rt import apply_realtime
+
+
+@pytest.mark.parametrize(
+    ("values", "key"),
+    [
+        ({"samples_per_message": 0}, "samples_per_message"),
+        ({"samples_per_message": 2.5}, "samples_per_message"),
+        ({"actuation": "now"}, "actuation"),
+        ({"episodes": 3}, "episodes"),  # lockstep: one episode only
+        ({"thread_priority": 100}, "thread_priority"),
+        ({"cpu_affinity": [-1, 2]}, "cpu_affinity"),
+        ({"lock_memory": "maybe"}, "lock_memory"),
+    ],
+)
+def test_bad_plant_options_name_key_value_and_range(values, key):
+    with pytest.raises(ParameterError) as exc:
+        PlantSettings.from_mapping(values, "test")
+    text = str(exc.value)
+    assert f"'{key}'" in text and "allowed" in text and "\n" not in text
+
+
+def test_good_options_parse():
+    s = PlantSettings.from_mapping(
+        {"samples_per_message": 10, "mode": "paced", "episodes": 5, "cpu_affinity": "0,1"}
+    )
+    assert (s.samples_per_message, s.episodes, s.cpu_affinity) == (10, 5, (0, 1))
+    t = TriggerSettings.from_mapping({"send_release": "when_due", "trigger_core": "c99"})
+    assert (t.send_release, t.trigger_core) == ("when_due", "c99")
+    with pytest.raises(ParameterError, match="send_release"):
+        TriggerSettings.from_mapping({"send_release": "later"})
+    assert LoggerSettings.from_mapping({"bag_path": "x", "unbatch": False}).unbatch is False
+
+
+def test_each_option_answers_one_line_and_a_refusal_says_so():
+    before = os.sched_getaffinity(0)
+    try:
+        lines = apply_realtime(cpu_affinity=[1023])  # no such CPU: the OS refuses
+        assert len(lines) == 1 and "the OS refused" in lines[0] and "cpu_affinity" in lines[0]
+        assert os.sched_getaffinity(0) == before  # unchanged
+        lines = apply_realtime(cpu_affinity=sorted(before))
+        assert len(lines) == 1 and lines[0].startswith("cpu_affinity: pinned to CPU(s)")
+        assert apply_realtime() == []  # nothing asked, nothing said
+    finally:
+        os.sched_setaffinity(0, before)

@@ -1,0 +1,95 @@
+"""The stepper's segment path (maps over many samples) and its batch interface.
+
+Correctness only: no timing (speed is measured by benchmarks/). The segment path must give
+the per-step result to rounding, and the same numbers, bit for bit, however the samples
+are asked for (one at a time, in batches of any size) and whether the release was known
+from the start or set while samples were already integrated ahead.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from psmeid_ros.model.params import PlantParams
+from psmeid_ros.model.plant import Plant
+from psmeid_ros.model.simulate import simulate
+from psmeid_ros.model.stepper import OUTPUT_NAMES, SEGMENT_SAMPLES, Stepper
+
+# 20 ms: contact, release, separation, then free flight long enough for whole segments
+P = dataclasses.replace(PlantParams(), t_end=0.02)
+
+
+def _singles(st: Stepper, n: int):
+    outs = np.empty((n, 7))
+    rel = np.empty(n, dtype=bool)
+    err = np.empty(n)
+    for i in range(n):
+        o = st.advance_sample()
+        outs[i] = [getattr(o, f) for f in OUTPUT_NAMES]
+        rel[i], err[i] = o.switch_released, o.local_error
+    return outs, rel, err
+
+
+def _batches(st: Stepper, n: int, size: int):
+    parts = []
+    done = 0
+    while done < n:
+        c = min(size, n - done)
+        parts.append(st.advance_batch(c))
+        done += c
+    return tuple(np.concatenate([p[i] for p in parts]) for i in range(4))
+
+
+@pytest.mark.parametrize("damper", ["none", "psmeid"])
+def test_segments_equal_plain_dp5_to_rounding(damper):
+    p = dataclasses.replace(P, damper=damper, locate_contacts=False)
+    plant = Plant(p)
+    rs = p.release_step if damper == "psmeid" else None
+    seg = Stepper(plant, release_step=rs)
+    plain = Stepper(plant, fast=False, release_step=rs)
+    a, ra, ea = _singles(seg, p.n_samples)
+    b, rb, eb = _singles(plain, p.n_samples)
+    scale = np.max(np.abs(b), axis=0)
+    assert np.all(np.max(np.abs(a - b), axis=0) <= 1e-9 * scale)
+    assert np.array_equal(ra, rb)
+    np.testing.assert_allclose(ea, eb, rtol=1e-6, atol=1e-6 * float(eb.max()))
+    # the segment path carried most of the run (else this proves nothing)
+    assert seg.segment_done > 0.5 * p.n_samples
+
+
+@pytest.mark.parametrize("size", [1, 7, 10, 50, 100, 333])
+def test_batches_of_any_size_are_bit_identical_to_single_samples(size):
+    plant = Plant(P)
+    n = P.n_samples
+    a, ra, ea = _singles(Stepper(plant, release_step=P.release_step, locate_contacts=True), n)
+    st = Stepper(plant, release_step=P.release_step, locate_contacts=True)
+    b, rb, eb, sb = _batches(st, n, size)
+    assert np.array_equal(a, b) and np.array_equal(ra, rb) and np.array_equal(ea, eb)
+    assert st.segment_done > 0.5 * n
+    # and simulate() (the offline run) gives the same numbers
+    sim = simulate(P, release_step=P.release_step)
+    for i, name in enumerate(OUTPUT_NAMES):
+        assert np.array_equal(getattr(sim, name)[1:], b[:, i]), name
+    assert np.array_equal(sim.states[1:], sb)
+    assert np.array_equal(sim.switch_released[1:], rb)
+
+
+@pytest.mark.parametrize("ahead", [1, 5, SEGMENT_SAMPLES - 1])
+def test_release_set_while_integrated_ahead_equals_release_known_from_start(ahead):
+    # the plant node learns the release while samples are already integrated ahead: the
+    # samples after the release instant are redone, and the run equals the offline one
+    plant = Plant(P)
+    m = P.steps_per_sample
+    r = 600  # release leaving sample 600, in free flight
+    ref = _batches(Stepper(plant, release_step=r * m, locate_contacts=True), 900, 900)
+    st = Stepper(plant, locate_contacts=True)
+    parts = [st.advance_batch(r - ahead)]
+    assert st._len > st._pos  # samples really were integrated ahead
+    st.release_step = r * m
+    parts.append(st.advance_batch(900 - (r - ahead)))
+    for i in range(4):
+        assert np.array_equal(np.concatenate([p[i] for p in parts]), ref[i])
+    assert parts[1][1][ahead - 1] and not parts[0][1][-1]  # the flag flips at sample r
