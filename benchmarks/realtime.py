@@ -365,9 +365,9 @@ def costs() -> dict[str, Any]:
 
     out["trigger_python_step_us_per_sample"] = best(py_steps) / len(vals) * 1e6
     try:
-        from psmeid_ros.trigger.firmware import FirmwareTrigger
+        from psmeid_ros.firmware.host import load_host_core
 
-        fw = FirmwareTrigger(params)
+        fw = load_host_core(params)
 
         def c_steps() -> None:
             fw.reset()

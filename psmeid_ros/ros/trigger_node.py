@@ -372,9 +372,9 @@ def make_core(params: TriggerParams, settings: TriggerSettings) -> StepCore:
 
         return PilBoard(params, board=settings.firmware_board)
     if settings.backend == "c99":  # the firmware's C core built for the host, ctypes
-        from psmeid_ros.firmware.host import FirmwareTrigger
+        from psmeid_ros.firmware.host import load_host_core
 
-        return FirmwareTrigger(params)
+        return load_host_core(params)
     return TriggerCore(params)
 
 

@@ -244,7 +244,7 @@ class TriggerCore:
 
         Nothing happens to a sample that is the next tick (or within ``max_gap``, for the
         first), finite, and: ARMED, at or below the threshold (stuck detection off);
-        DETECTED, before the release tick (stuck detection off); RELEASED or FAULT, any.
+        DETECTED, before the release tick (stuck detection off); RELEASED or FAULT.
         The state afterwards is bit for bit what :meth:`step` sample by sample leaves
         (tests check it): the per-sample path of a batch for the quiet stretches between
         events. Returns 0 when the first sample is not quiet (step it one by one).
@@ -260,19 +260,17 @@ class TriggerCore:
         state = self.state
         with np.errstate(over="ignore", invalid="ignore"):
             v32 = np.asarray(values, dtype=np.float64).astype(np.float32)
+        ok = np.isfinite(v32)  # a non-finite input is a fault in every state
         if state < STATE_RELEASED:
             if p.stuck_samples:
                 return 0
-            ok = np.isfinite(v32)
             if state == STATE_ARMED:
                 level = np.abs(v32) if self._abs else v32
                 ok &= level <= np.float32(self._thr)
             else:  # DETECTED: up to the tick before the release
                 left = self.k_det + p.delay_samples - first
                 ok[max(0, left) :] = False
-            m = n if ok.all() else int(np.argmin(ok))
-        else:
-            m = n
+        m = n if ok.all() else int(np.argmin(ok))
         if m == 0:
             return 0
         v32 = v32[:m]
@@ -285,6 +283,7 @@ class TriggerCore:
         if not self.seen:
             eq[0] = False
         same = self.same + m if eq.all() else m - 1 - int(np.nonzero(~eq)[0][-1])
+        same &= _U32_MASK  # as the C uint32
         self.seen = 1
         self.k_last = first + m - 1
         self.last_bits = int(bits[-1])

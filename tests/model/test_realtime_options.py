@@ -19,7 +19,7 @@ from psmeid_ros.rt import apply_realtime
         ({"actuation": "now"}, "actuation"),
         ({"episodes": 3}, "episodes"),  # lockstep: one episode only
         ({"thread_priority": 100}, "thread_priority"),
-        ({"cpu_affinity": [-1, 2]}, "cpu_affinity"),
+        ({"cpu_affinity": -2}, "cpu_affinity"),
         ({"lock_memory": "maybe"}, "lock_memory"),
     ],
 )
@@ -32,11 +32,11 @@ def test_bad_plant_options_name_key_value_and_range(values, key):
 
 def test_good_options_parse():
     s = PlantSettings.from_mapping(
-        {"samples_per_message": 10, "mode": "paced", "episodes": 5, "cpu_affinity": "0,1"}
+        {"samples_per_message": 10, "mode": "paced", "episodes": 5, "cpu_affinity": 1}
     )
-    assert (s.samples_per_message, s.episodes, s.cpu_affinity) == (10, 5, (0, 1))
-    t = TriggerSettings.from_mapping({"send_release": "when_due", "trigger_core": "c99"})
-    assert (t.send_release, t.trigger_core) == ("when_due", "c99")
+    assert (s.samples_per_message, s.episodes, s.cpu_affinity) == (10, 5, 1)
+    t = TriggerSettings.from_mapping({"send_release": "when_due", "backend": "c99"})
+    assert (t.send_release, t.backend) == ("when_due", "c99")
     with pytest.raises(ParameterError, match="send_release"):
         TriggerSettings.from_mapping({"send_release": "later"})
     assert LoggerSettings.from_mapping({"bag_path": "x", "unbatch": False}).unbatch is False

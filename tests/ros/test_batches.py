@@ -44,7 +44,7 @@ RUNS = {
         "--set",
         "samples_per_message=7",
         "--set",
-        "trigger_core=c99",
+        "backend=c99",
     ],
     "paced-early": [  # three processes; due 200 samples after detection: 0.2 s of margin
         "--set",
