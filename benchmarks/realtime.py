@@ -205,14 +205,18 @@ def slams(quick: bool) -> list[dict[str, Any]]:
             per = p.n_samples + 1
             eps = plant["episodes"]
             late, slack, ratio, dratio = [], [], [], []
+            missing = 0
             for e in eps:
                 first = e["first_sample"]
                 sel = (k >= first) & (k < first + per)
                 acc = outs[sel, ACC]
-                got = float(np.max(np.abs(acc[window[: acc.size]]))) / a_none
                 due = e["due_sample"]
                 if due is None:
                     continue
+                if acc.size != per:  # samples of this episode missing from the bag
+                    missing += 1
+                    continue
+                got = float(np.max(np.abs(acc[window]))) / a_none
                 if due not in lockstep:
                     lockstep[due] = _acc_ratio(p, due * m, window, a_none)
                 late.append(e["late_samples"])
@@ -226,6 +230,7 @@ def slams(quick: bool) -> list[dict[str, Any]]:
                     "samples_per_message": n,
                     "episodes": len(eps),
                     "released": len(late),
+                    "episodes_with_samples_missing": missing,
                     "on_time": int(np.sum(lat == 0)),
                     "late_p50": float(np.percentile(lat, 50)) if lat.size else None,
                     "late_p99": float(np.percentile(lat, 99)) if lat.size else None,
