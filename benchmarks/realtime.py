@@ -88,9 +88,11 @@ def _launch(
     w0 = time.perf_counter()
     res = launch(plan)
     wall = time.perf_counter() - w0
-    if res.plant is None or any(res.exit_codes.values()):
-        raise RuntimeError(f"run failed: {res.error_lines()}")
-    return dict(res.plant), bag, wall
+    if res.plant is None:
+        raise RuntimeError(f"run failed: {res.error_lines()} (exit codes {res.exit_codes})")
+    plant = dict(res.plant)
+    plant["exit_codes"] = dict(res.exit_codes)  # a node that gave up is reported, not hidden
+    return plant, bag, wall
 
 
 def _counts(bag: Path) -> dict[str, int]:
@@ -246,6 +248,7 @@ def slams(quick: bool) -> list[dict[str, Any]]:
                     "achieved_real_time_factor": plant["achieved_real_time_factor"],
                     "deadline_misses": plant["deadline_misses"],
                     "launch_wall_s": wall,
+                    "exit_codes": plant["exit_codes"],
                 }
             )
             r = rows[-1]
@@ -463,7 +466,9 @@ def table(results: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def realtime_section(quick: bool = False) -> dict[str, Any]:
+def realtime_section(
+    quick: bool = False, sustained_rows: list[dict[str, Any]] | None = None
+) -> dict[str, Any]:
     """Everything above; what benchmarks/run.py stores under ``realtime``."""
     results: dict[str, Any] = {
         "machine": {
@@ -479,7 +484,7 @@ def realtime_section(quick: bool = False) -> dict[str, Any]:
         },
     }
     print("real time: sustained 1 s runs", flush=True)
-    results["sustained"] = sustained(quick)
+    results["sustained"] = sustained(quick) if sustained_rows is None else sustained_rows
     print("real time: slams (episodes)", flush=True)
     results["slams"] = slams(quick)
     print("real time: lockstep throughput with batches", flush=True)
@@ -495,10 +500,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", default=str(HERE / "results-realtime.json"), help="JSON to write")
     ap.add_argument("--png", default=str(REPO / "docs" / "img" / "realtime-lateness.png"))
     ap.add_argument("--quick", action="store_true", help="0.2 s runs, a fifth of the slams")
+    ap.add_argument(
+        "--sustained-from",
+        help="take the sustained rows from this JSON list instead of running them again",
+    )
     args = ap.parse_args(argv)
     os.environ.setdefault("ROS_LOG_DIR", tempfile.mkdtemp(prefix="psmeid-rt-roslog-"))
     t0 = time.perf_counter()
-    results = realtime_section(args.quick)
+    rows = json.loads(Path(args.sustained_from).read_text()) if args.sustained_from else None
+    results = realtime_section(args.quick, rows)
     results["total_s"] = time.perf_counter() - t0
     Path(args.out).write_text(json.dumps(results, indent=2, default=float) + "\n")
     plot(results["slams"], Path(args.png))
