@@ -215,14 +215,14 @@ def slams(quick: bool) -> list[dict[str, Any]]:
                 due = e["due_sample"]
                 if due is None:
                     continue
+                late.append(e["late_samples"])  # the plant's own report
+                slack.append(e["command_slack_samples"])
                 if acc.size != per:  # samples of this episode missing from the bag
                     missing += 1
                     continue
                 got = float(np.max(np.abs(acc[window]))) / a_none
                 if due not in lockstep:
                     lockstep[due] = _acc_ratio(p, due * m, window, a_none)
-                late.append(e["late_samples"])
-                slack.append(e["command_slack_samples"])
                 ratio.append(got)
                 dratio.append(got - lockstep[due])
             lat = np.array(late)
