@@ -262,7 +262,11 @@ def read_run(
             # asked for by its default name is the bag's only topic of that type
             topics = {c.topic for c in reader.connections}
             for default in (SAMPLE, RELEASE, STATUS, CLOCK):
-                name = next(k for k, v in expected.items() if v == default.msgtype)
+                name = next(
+                    k
+                    for k, v in expected.items()
+                    if v == default.msgtype and k != LOGGER_SAMPLE.name
+                )
                 if name == default.name and name not in topics:
                     same = {
                         c.topic
@@ -273,7 +277,7 @@ def read_run(
                         del expected[name]
                         expected[same.pop()] = default.msgtype
             sample_topic, release_topic, status_topic, clock_topic = (
-                next(k for k, v in expected.items() if v == t.msgtype)
+                next(k for k, v in expected.items() if v == t.msgtype and k != LOGGER_SAMPLE.name)
                 for t in (SAMPLE, RELEASE, STATUS, CLOCK)
             )
             for conn in reader.connections:
