@@ -17,6 +17,12 @@
     wait_for_peers: 2        # subscriptions of the sample topic before sample 0
     peer_timeout: 30.0       # s (wall)
     clock_every: 10          # /clock with every 10th sample (and the last)
+    samples_per_message: 1   # N consecutive samples per message (1: PlantSample; >1: PlantSampleBatch)
+    actuation: at_due        # at_due: a release applied at its commanded sample | on_arrival
+    episodes: 1              # paced: slams back to back in one suite (the plant resets, the trigger re-arms)
+    cpu_affinity: -1         # CPU to pin the node's threads to (-1: none)
+    thread_priority: 0       # SCHED_FIFO priority 1-99 (0: the normal scheduler)
+    lock_memory: false       # mlockall against page faults
 /**/psmeid_trigger:
   ros__parameters:
     detector_signal: wave_force  # wave_force (N) | tip_acceleration (m/s^2)
@@ -27,13 +33,21 @@
     stuck_samples: 0         # frozen-input FAULT after this many samples (0: off)
     wait_for_peers: 2
     idle_timeout: 5.0        # s (wall), 0: never
-    backend: python          # python | firmware (the Cortex-M board under QEMU in the loop)
+    backend: python          # python | c99 (the C core through ctypes) | firmware (the Cortex-M board under QEMU in the loop)
     firmware_board: mps2-an386  # firmware backend: mps2-an386 (Cortex-M4F) | mps2-an385 (M3)
+    send_release: at_detection  # at_detection: the command names its due sample | when_due
+    cpu_affinity: -1         # CPU to pin the node's threads to (-1: none)
+    thread_priority: 0       # SCHED_FIFO priority 1-99 (0: the normal scheduler)
+    lock_memory: false       # mlockall against page faults
 /**/psmeid_logger:
   ros__parameters:
     chunk_size: 65536        # bytes per MCAP chunk (bag_path comes from `psmeid run --out`)
     overwrite: false
     idle_timeout: 5.0        # s (wall), 0: never
+    unbatch: true            # also write batches' samples one by one on /psmeid/logger/sample
+    cpu_affinity: -1         # CPU to pin the node's threads to (-1: none)
+    thread_priority: 0       # SCHED_FIFO priority 1-99 (0: the normal scheduler)
+    lock_memory: false       # mlockall against page faults
 
 /**:
   ros__parameters:

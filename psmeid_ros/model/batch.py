@@ -44,6 +44,7 @@ from psmeid_ros.model.simulate import (
     SimResult,
     measured_force,
     measurement_params,
+    simulate,
     slam_free_params,
 )
 from psmeid_ros.model.stepper import (
@@ -173,16 +174,23 @@ def _resolve_measured(
     cache: dict[tuple[float, float, float, int, int], BeamModes],
     chunk_size: int,
 ) -> list[PlantParams]:
-    """``F_w='measured'``: the first-pulse peak of the no-damper run (batched)."""
-    todo = [i for i, p in enumerate(params) if p.F_w == "measured"]
-    if not todo:
-        return params
-    bases = [measurement_params(params[i]) for i in todo]
-    runs = simulate_batch(bases, keep_states=False, chunk_size=chunk_size, modes=cache)
-    # (as simulate(): F_w is measured on the default integrator, noise-free)
+    """``F_w='measured'``: the first-pulse peak of the no-damper run, measured by the one
+    rule (:func:`~psmeid_ros.model.simulate.resolve_params`, the single-run integrator),
+    so that a batched run and ``simulate()`` resolve the same F_w to the last bit; one
+    measurement per distinct measurement run (a mass-ratio sweep shares one)."""
+    del chunk_size  # the measurement runs are single runs
+    measured: dict[PlantParams, float] = {}
     out = list(params)
-    for i, run in zip(todo, runs, strict=True):
-        out[i] = dataclasses.replace(params[i], F_w=measured_force(run))
+    for i, p in enumerate(params):
+        if p.F_w != "measured":
+            continue
+        base = measurement_params(p)
+        if base not in measured:
+            key = _beam_key(p)
+            if key not in cache:
+                cache[key] = modal_reduction(*key)
+            measured[base] = measured_force(simulate(base, modes=cache[key]))
+        out[i] = dataclasses.replace(p, F_w=measured[base])
     return out
 
 

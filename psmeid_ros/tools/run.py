@@ -268,8 +268,13 @@ def _facts(summary: dict[str, Any], record: RunRecord) -> str:
             f"command sent at sample {round(sent / period)} for {cmd * 1e3:.3f} ms "
             f"(sample {round(cmd / period)})"
         )
-        if summary.get("command_slack_samples") is not None:
-            text += f", arrived {summary['command_slack_samples']} samples ahead"
+        slack = summary.get("command_slack_samples")
+        if slack is not None:
+            text += (
+                f", arrived {slack} samples ahead"
+                if slack >= 0
+                else f", arrived {-slack} samples after its due sample"
+            )
         if summary["release_applied_time_s"] is not None:
             text += (
                 f", switch opened at {summary['release_applied_time_s'] * 1e3:.3f} ms "

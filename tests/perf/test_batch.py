@@ -39,9 +39,11 @@ def assert_same_run(a: SimResult, b: SimResult) -> None:
     np.testing.assert_array_equal(a.t, b.t)
     for name in SIGNALS:
         x, y = getattr(a, name), getattr(b, name)
-        # every real signal here peaks above 1e-3 (SI); below that it is rounding noise,
-        # e.g. the spring force of a run without a spring, ~1e-13 N
-        scale = max(float(np.max(np.abs(y))), 1e-3)
+        # every real signal here peaks above 1e-2 (SI); below that it is rounding noise,
+        # e.g. the spring force of a PMEID run whose slam comes late: k_ps * eps * |y|
+        # ~ 15120 N/m * 2.2e-16 * 0.05 m = 1.7e-13 N, which two integration paths (segment
+        # maps, batched block maps) round differently
+        scale = max(float(np.max(np.abs(y))), 1e-2)
         assert np.max(np.abs(x - y)) <= 1e-10 * scale, name
     np.testing.assert_array_equal(a.switch_released, b.switch_released)
     assert a.release_step == b.release_step
