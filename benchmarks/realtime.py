@@ -23,9 +23,14 @@ message:
    arrival), and the acc ratio from the bag against the lockstep run's (the offline run
    released at the commanded sample). Histograms of the lateness in a PNG.
 3. Lockstep throughput with batches: samples/s of a 10,001-sample lockstep run.
-4. Where the time goes: the plant's integration per sample (segment maps), the trigger's
-   decision per sample (Python core with its quiet-stretch skip, the C99 core through
-   ctypes), the logger's cost per sample (batch in, per-sample copy, MCAP write).
+4. Where the time goes: the plant's integration per sample with each kernel of the
+   segment path (the C sample map and numpy; the steady state, and the calls that meet a
+   contact change), the trigger's decision per sample (Python core with its quiet-stretch
+   skip, the C99 core through ctypes), the logger's cost per sample (batch in, per-sample
+   copy, MCAP write).
+5. The wire's floor (``dds_floor.py``): three processes that only publish, take and answer
+   the suite's messages in the leanest rclpy loop, per batch size: CPU per message per
+   process and the round trip. No node with more work can do better.
 
 The machine is shared: the load average before and after is recorded with the results.
 """
@@ -322,29 +327,42 @@ def costs() -> dict[str, Any]:
             ts.append(time.perf_counter() - t0)
         return min(ts)
 
-    # plant: a whole 1 s run in batches of 100 (contacts and all), and its steady state
-    def plant_run() -> Stepper:
-        st = Stepper(Plant(p, modes), locate_contacts=p.locate_contacts, release_step=310)
+    # plant: a whole 1 s run in batches of 10 (the real-time default), with each kernel of
+    # the segment path; calls are split into those the segment path did alone (the steady
+    # state) and those with a sample on the per-sample path (a contact change: located
+    # steps in Python)
+    for kern in ("c", "numpy"):
+        st = Stepper(
+            Plant(p, modes), locate_contacts=p.locate_contacts, release_step=310, kernel=kern
+        )
         st.prepare()
-        for _ in range(p.n_samples // 100):
-            st.advance_batch(100)
-        return st
-
-    t = best(plant_run, 1)
-    st = plant_run()
-    out["plant_us_per_sample_whole_run"] = t / p.n_samples * 1e6
+        steady_t = steady_n = 0.0
+        event_t: list[float] = []
+        perf = time.perf_counter
+        t_all = perf()
+        for _ in range(p.n_samples // 10):
+            fb = st.fallback_steps
+            t0 = perf()
+            st.advance_batch(10)
+            dt = perf() - t0
+            if st.fallback_steps == fb:
+                steady_t += dt
+                steady_n += 10
+            else:
+                event_t.append(dt)
+        t_all = perf() - t_all
+        key = f"plant_{kern}"
+        out[f"{key}_kernel"] = st.kernel
+        out[f"{key}_us_per_sample_whole_run"] = t_all / p.n_samples * 1e6
+        out[f"{key}_us_per_sample_steady"] = steady_t / max(steady_n, 1) * 1e6
+        out[f"{key}_event_calls"] = len(event_t)
+        out[f"{key}_event_call_us_p50"] = float(np.median(event_t)) * 1e6 if event_t else 0.0
+        out[f"{key}_event_call_us_max"] = float(max(event_t)) * 1e6 if event_t else 0.0
+        out[f"{key}_event_share_of_time"] = sum(event_t) / t_all
     out["plant_segment_share"] = st.segment_done / p.n_samples
     out["plant_fallback_samples"] = p.n_samples - st.block_samples
-    steady = Stepper(Plant(p, modes), locate_contacts=p.locate_contacts)
-    steady.prepare()
-    steady.advance_batch(2000)
-    cfg = steady._cfg
-    n = 0
-    t0 = time.perf_counter()
-    while n < 5000 and steady._cfg == cfg:
-        steady.advance_batch(100)
-        n += 100
-    out["plant_us_per_sample_steady"] = (time.perf_counter() - t0) / max(n, 1) * 1e6
+    out["plant_us_per_sample_steady"] = out["plant_c_us_per_sample_steady"]
+    out["plant_us_per_sample_whole_run"] = out["plant_c_us_per_sample_whole_run"]
     # trigger: a slam-free stream of batches of 100 (the common case), then the C core
     params = TriggerParams()
     values = np.full(100_000, 0.5)
@@ -491,6 +509,10 @@ def realtime_section(
     results["lockstep"] = lockstep(quick)
     print("real time: where the time goes", flush=True)
     results["costs"] = costs()
+    print("real time: the wire's floor (rclpy + Fast DDS alone, three processes)", flush=True)
+    from dds_floor import floor
+
+    results["dds_floor"] = floor(seconds=0.5 if quick else 1.0)
     results["machine"]["load_average_end"] = list(os.getloadavg())
     return results
 

@@ -41,6 +41,7 @@ arithmetic; the layout above keeps it to two numpy calls per sample.
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -48,11 +49,13 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from psmeid_ros.errors import ParameterError
 from psmeid_ros.interfaces.messages import FLOAT_FIELDS, OUTPUT_FIELDS, OUTPUT_NAMES
 from psmeid_ros.model.dp5 import N_STAGES, dp5_step
 from psmeid_ros.model.dp5 import A as DP_A
 from psmeid_ros.model.dp5 import B as DP_B
 from psmeid_ros.model.dp5 import E as DP_E
+from psmeid_ros.model.native import SegmentKernel, segment_kernel, unavailable_reason
 from psmeid_ros.model.plant import Plant
 
 __all__ = ["FLOAT_FIELDS", "GAP_MARGIN", "OUTPUT_FIELDS", "OUTPUT_NAMES", "SampleOutput", "Stepper"]
@@ -461,6 +464,10 @@ class _Affine:
         self.stage_maps = maps.stage_maps
 
 
+#: Implementations of the segment path: "auto" (C when it builds here, else numpy), "c",
+#: "numpy"; the default comes from $PSMEID_PLANT_KERNEL, else "auto".
+KERNELS = ("auto", "c", "numpy")
+
 #: Samples one segment map covers (see :class:`_Segment`); the decomposition of a run
 #: into segments depends only on the trajectory and the release, never on how many
 #: samples a caller asks for at a time.
@@ -491,7 +498,7 @@ class _Segment:
             the exact check where the bound is too coarse.
     """
 
-    def __init__(self, aff: _Affine, K: int):
+    def __init__(self, aff: _Affine, K: int, lib: object = None):
         Q = aff.block[aff.block_state]
         k = Q.shape[0]
         pw = [Q]
@@ -519,6 +526,32 @@ class _Segment:
         E = aff.block[aff.block_idx[1] : aff.block_idx[1] + aff.n_err]
         self.n_err = E.shape[0]
         self.rows = np.ascontiguousarray(np.vstack([G, E, aff.block[aff.block_idx[3] :]]))
+        #: the same maps for the C kernel (None: the numpy path)
+        self.native: SegmentKernel | None = None
+        if lib is not None:
+            self.native = SegmentKernel(
+                Q,
+                G,
+                E,
+                aff.block[aff.block_idx[3] :],
+                C,
+                self.gaps,
+                lib,  # type: ignore[arg-type]
+            )
+
+
+class _Work:
+    """Output buffers of the C segment path, with their addresses (taken once)."""
+
+    def __init__(self, K: int, k: int):
+        self.y = np.zeros(k)
+        self.states = np.zeros((K, k))
+        self.outs = np.zeros((K, 7))
+        self.errs = np.zeros(K)
+        self.y_at = self.y.ctypes.data
+        self.s_at = self.states.ctypes.data
+        self.o_at = self.outs.ctypes.data
+        self.e_at = self.errs.ctypes.data
 
 
 class Stepper:
@@ -561,6 +594,7 @@ class Stepper:
         release_step: int | None = None,
         locate_contacts: bool = False,
         segment_samples: int = SEGMENT_SAMPLES,
+        kernel: str | None = None,
     ):
         self.plant = plant
         self.h = plant.p.dt
@@ -590,6 +624,19 @@ class Stepper:
         # end-stage gaps); only a hint: every block re-checks the gaps of its stage 0.
         self._cfg: tuple[bool, bool] | None = None
         self.segment_samples = segment_samples if fast else 0
+        kernel = kernel or os.environ.get("PSMEID_PLANT_KERNEL", "auto")
+        if kernel not in KERNELS:
+            raise ParameterError("kernel", kernel, "one of " + ", ".join(KERNELS))
+        lib = None if kernel == "numpy" or self.segment_samples <= 0 else segment_kernel()
+        if kernel == "c" and lib is None and self.segment_samples > 0:
+            raise ParameterError("kernel", kernel, f"numpy or auto here ({unavailable_reason()})")
+        self._lib = lib
+        self._work = tuple(
+            _Work(self.segment_samples, self._size + 2) for _ in range(2 if lib else 0)
+        )
+        self._turn = 0
+        #: the segment path's implementation: "c" (segment.c through ctypes) or "numpy"
+        self.kernel = "c" if lib is not None else "numpy"
         self.segment_done = 0
         self._segs: dict[tuple[bool, bool], _Segment] = {}
         # samples integrated ahead by a segment map, not handed out yet: rows
@@ -749,7 +796,7 @@ class Stepper:
     def _segment(self, cfg: tuple[bool, bool]) -> _Segment:
         seg = self._segs.get(cfg)
         if seg is None:
-            seg = _Segment(self._affine(*cfg), self.segment_samples)
+            seg = _Segment(self._affine(*cfg), self.segment_samples, self._lib)
             self._segs[cfg] = seg
         return seg
 
@@ -778,6 +825,19 @@ class Stepper:
         seg = self._segs.get(cfg) or self._segment(cfg)
         y = self._s
         y[-1] = 1.0 if closed else 0.0
+        if seg.native is not None:
+            # two buffer sets in turn: the current state is a view into the other one
+            w = self._work[self._turn]
+            w.y[:] = y
+            n = seg.native.run_at(w.y_at, min(K, limit), GAP_MARGIN, w.s_at, w.o_at, w.e_at)
+            if n <= 0:
+                return False
+            self._turn ^= 1
+            self._p_state, self._p_out, self._p_err = w.states, w.outs, w.errs
+            self._p_closed = closed
+            self._p_cfg = cfg
+            self._pos, self._len = 0, n
+            return True
         nc = seg.ncheck
         if not (
             np.all(seg.rows[:nc].dot(y) - seg.bound.dot(np.abs(y)) > GAP_MARGIN)

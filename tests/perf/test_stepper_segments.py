@@ -3,7 +3,9 @@
 Correctness only: no timing (speed is measured by benchmarks/). The segment path must give
 the per-step result to rounding, and the same numbers, bit for bit, however the samples
 are asked for (one at a time, in batches of any size) and whether the release was known
-from the start or set while samples were already integrated ahead.
+from the start or set while samples were already integrated ahead. Every test runs with
+both implementations of the segment path (the C sample map and numpy), and the two agree
+with each other to rounding.
 """
 
 from __future__ import annotations
@@ -17,6 +19,14 @@ from psmeid_ros.model.params import PlantParams
 from psmeid_ros.model.plant import Plant
 from psmeid_ros.model.simulate import simulate
 from psmeid_ros.model.stepper import OUTPUT_NAMES, SEGMENT_SAMPLES, Stepper
+
+
+@pytest.fixture(params=["c", "numpy"])
+def kernel(request, monkeypatch):
+    """The segment path's implementation for every Stepper of the test (simulate's too)."""
+    monkeypatch.setenv("PSMEID_PLANT_KERNEL", request.param)
+    return request.param
+
 
 # 20 ms: contact, release, separation, then free flight long enough for whole segments
 P = dataclasses.replace(PlantParams(), t_end=0.02)
@@ -44,7 +54,7 @@ def _batches(st: Stepper, n: int, size: int):
 
 
 @pytest.mark.parametrize("damper", ["none", "psmeid"])
-def test_segments_equal_plain_dp5_to_rounding(damper):
+def test_segments_equal_plain_dp5_to_rounding(damper, kernel):
     p = dataclasses.replace(P, damper=damper, locate_contacts=False)
     plant = Plant(p)
     rs = p.release_step if damper == "psmeid" else None
@@ -61,7 +71,7 @@ def test_segments_equal_plain_dp5_to_rounding(damper):
 
 
 @pytest.mark.parametrize("size", [1, 7, 10, 50, 100, 333])
-def test_batches_of_any_size_are_bit_identical_to_single_samples(size):
+def test_batches_of_any_size_are_bit_identical_to_single_samples(size, kernel):
     plant = Plant(P)
     n = P.n_samples
     a, ra, ea = _singles(Stepper(plant, release_step=P.release_step, locate_contacts=True), n)
@@ -78,7 +88,7 @@ def test_batches_of_any_size_are_bit_identical_to_single_samples(size):
 
 
 @pytest.mark.parametrize("ahead", [1, 5, SEGMENT_SAMPLES - 1])
-def test_release_set_while_integrated_ahead_equals_release_known_from_start(ahead):
+def test_release_set_while_integrated_ahead_equals_release_known_from_start(ahead, kernel):
     # the plant node learns the release while samples are already integrated ahead: the
     # samples after the release instant are redone, and the run equals the offline one
     plant = Plant(P)
@@ -93,3 +103,28 @@ def test_release_set_while_integrated_ahead_equals_release_known_from_start(ahea
     for i in range(4):
         assert np.array_equal(np.concatenate([p[i] for p in parts]), ref[i])
     assert parts[1][1][ahead - 1] and not parts[0][1][-1]  # the flag flips at sample r
+
+
+@pytest.mark.parametrize("damper", ["none", "psmeid"])
+def test_c_sample_map_equals_numpy_segments_to_rounding(damper):
+    p = dataclasses.replace(P, damper=damper)
+    plant = Plant(p)
+    rs = p.release_step if damper == "psmeid" else None
+    c = Stepper(plant, release_step=rs, locate_contacts=True, kernel="c")
+    npy = Stepper(plant, release_step=rs, locate_contacts=True, kernel="numpy")
+    assert (c.kernel, npy.kernel) == ("c", "numpy")
+    a = _batches(c, p.n_samples, 10)
+    b = _batches(npy, p.n_samples, 10)
+    scale = np.max(np.abs(b[0]), axis=0)
+    # rounding only: 2,000 samples of contacts apart by about 1e-12 of each signal's peak
+    # (a k_cw * (1 + 1e-9) change moves a_tip by 1e-9 of its peak)
+    assert np.all(np.max(np.abs(a[0] - b[0]), axis=0) <= 1e-10 * scale)
+    assert np.array_equal(a[1], b[1])  # the same switch flags
+    assert c.segment_done == npy.segment_done > 0.9 * p.n_samples  # the same certificates
+
+
+def test_unknown_kernel_is_refused_with_its_name():
+    from psmeid_ros.errors import ParameterError
+
+    with pytest.raises(ParameterError, match="kernel"):
+        Stepper(Plant(P), kernel="fortran")
