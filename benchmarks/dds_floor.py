@@ -4,6 +4,9 @@ Three processes with the suite's message types, QoS depth and Fast DDS profile, 
 leanest loop rclpy allows (a wait set on its subscriptions and ``take_message``: no
 executor, no callbacks):
 
+Also :func:`parts`: single rclpy calls in one process (a wait, a take, a publish with no
+reader, the batch's pack and unpack).
+
 - ``plant``: publishes a PlantSampleBatch of N zero samples at each absolute deadline
   (100 kHz, real-time factor 1: one message per N * 10 us) and waits for the answers
   in between;
@@ -110,13 +113,17 @@ def _role(role: str, n: int, seconds: float) -> None:  # pragma: no cover - subp
                 if t is not None:
                     rtt.append(time.monotonic() - t)
 
+        publish_s = 0.0
         c0, t0 = cpu(), time.monotonic()
         for j in range(batches):
             due = t0 + (j + 1) * wall
             while (w := due - time.monotonic()) > 0:
                 answers(int(w * 1e9))
             g = j * n
-            pub.publish(pack_plant_batch(g * PERIOD_NS, g, PERIOD_NS, outs, err, rel, state))
+            msg = pack_plant_batch(g * PERIOD_NS, g, PERIOD_NS, outs, err, rel, state)
+            tp = time.perf_counter()
+            pub.publish(msg)
+            publish_s += time.perf_counter() - tp
             sent[g + n - 1] = time.monotonic()
         t1, c1 = time.monotonic(), cpu()
         end = time.monotonic() + 1.0
@@ -126,6 +133,7 @@ def _role(role: str, n: int, seconds: float) -> None:  # pragma: no cover - subp
         out.update(
             achieved_real_time_factor=seconds / (t1 - t0),
             cpu_us_per_message=(c1 - c0) / batches * 1e6,
+            publish_us_per_message=publish_s / batches * 1e6,
             round_trip_us={
                 "p50": float(np.percentile(r, 50)) if r.size else None,
                 "p99": float(np.percentile(r, 99)) if r.size else None,
@@ -171,6 +179,84 @@ def _role(role: str, n: int, seconds: float) -> None:  # pragma: no cover - subp
     rclpy.shutdown()
 
 
+def parts(repeat: int = 2000) -> dict[str, float]:
+    """What one rclpy call costs here, in one process, us per call: a wait on a wait set
+    of two subscriptions with nothing to do (the executor's step), a take from an empty
+    subscription (a poll), a publish of a 10-sample batch with no reader, and the
+    suite's pack / unpack of that batch."""
+    import rclpy
+    from psmeid_msgs.msg import PlantSampleBatch
+    from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+
+    from psmeid_ros.bag.cdr import pack_plant_batch, unpack_plant_batch
+    from psmeid_ros.interfaces.topics import SAMPLES
+    from psmeid_ros.ros.launch import private_domain
+    from psmeid_ros.ros.qos import publisher_qos
+
+    out: dict[str, float] = {}
+    with private_domain():
+        ctx = rclpy.Context()
+        rclpy.init(context=ctx)
+        try:
+            node = rclpy.create_node("floor_parts", context=ctx)
+            qos = publisher_qos(SAMPLES)
+            a = node.create_subscription(
+                PlantSampleBatch, "/floor/a", lambda _m: None, qos, raw=True
+            )
+            b = node.create_subscription(
+                PlantSampleBatch, "/floor/b", lambda _m: None, qos, raw=True
+            )
+            pub = node.create_publisher(PlantSampleBatch, "/floor/c", qos)
+            ws = _rclpy.WaitSet(2, 0, 0, 0, 0, 0, ctx.handle)
+            n = 10
+            data = pack_plant_batch(
+                0,
+                0,
+                PERIOD_NS,
+                np.zeros((n, 7)),
+                np.zeros(n),
+                np.zeros(n, bool),
+                np.zeros(n, np.uint8),
+            )
+
+            def timed(fn: Any) -> float:
+                fn()
+                t0 = time.perf_counter()
+                for _ in range(repeat):
+                    fn()
+                return (time.perf_counter() - t0) / repeat * 1e6
+
+            def wait0() -> None:
+                ws.clear_entities()
+                ws.add_subscription(a.handle)
+                ws.add_subscription(b.handle)
+                ws.wait(0)
+
+            def take() -> None:
+                with a.handle:
+                    a.handle.take_message(a.msg_type, True)
+
+            out["wait_on_two_subscriptions_us"] = timed(wait0)
+            out["take_from_empty_subscription_us"] = timed(take)
+            out["publish_batch_no_reader_us"] = timed(lambda: pub.publish(data))
+            out["pack_batch_us"] = timed(
+                lambda: pack_plant_batch(
+                    0,
+                    0,
+                    PERIOD_NS,
+                    np.zeros((n, 7)),
+                    np.zeros(n),
+                    np.zeros(n, bool),
+                    np.zeros(n, np.uint8),
+                )
+            )
+            out["unpack_batch_us"] = timed(lambda: unpack_plant_batch(data))
+            node.destroy_node()
+        finally:
+            rclpy.shutdown(context=ctx)
+    return out
+
+
 def floor(sizes: tuple[int, ...] = (10, 20, 50), seconds: float = 1.0) -> list[dict[str, Any]]:
     """One three-process run per batch size N; a row per N."""
     from psmeid_ros.ros.launch import private_domain
@@ -207,6 +293,7 @@ def floor(sizes: tuple[int, ...] = (10, 20, 50), seconds: float = 1.0) -> list[d
                 "answered": plant.get("answered"),
                 "messages": plant.get("messages"),
                 "cpu_us_per_message": {r: res[r].get("cpu_us_per_message") for r in res},
+                "plant_publish_us_per_message": plant.get("publish_us_per_message"),
                 "cpu_share_of_two_cores": sum(
                     (res[r].get("cpu_us_per_message") or 0.0) for r in res
                 )
@@ -223,4 +310,5 @@ if __name__ == "__main__":
     if len(sys.argv) > 1 and sys.argv[1] == "--role":
         _role(sys.argv[2], int(sys.argv[3]), float(sys.argv[4]))
     else:
+        print(json.dumps(parts()))
         floor()

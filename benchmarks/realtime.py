@@ -327,11 +327,11 @@ def costs() -> dict[str, Any]:
             ts.append(time.perf_counter() - t0)
         return min(ts)
 
-    # plant: a whole 1 s run in batches of 10 (the real-time default), with each kernel of
-    # the segment path; calls are split into those the segment path did alone (the steady
-    # state) and those with a sample on the per-sample path (a contact change: located
-    # steps in Python)
-    for kern in ("c", "numpy"):
+    # plant: a whole 1 s run in batches of 10 (the real-time default) and of 100, with
+    # each kernel of the segment path; calls are split into those the segment path did
+    # alone (the steady state) and those with a sample on the per-sample path (a contact
+    # change: located steps in Python)
+    for kern, size in (("c", 10), ("numpy", 10), ("c", 100), ("numpy", 100)):
         st = Stepper(
             Plant(p, modes), locate_contacts=p.locate_contacts, release_step=310, kernel=kern
         )
@@ -340,18 +340,18 @@ def costs() -> dict[str, Any]:
         event_t: list[float] = []
         perf = time.perf_counter
         t_all = perf()
-        for _ in range(p.n_samples // 10):
+        for _ in range(p.n_samples // size):
             fb = st.fallback_steps
             t0 = perf()
-            st.advance_batch(10)
+            st.advance_batch(size)
             dt = perf() - t0
             if st.fallback_steps == fb:
                 steady_t += dt
-                steady_n += 10
+                steady_n += size
             else:
                 event_t.append(dt)
         t_all = perf() - t_all
-        key = f"plant_{kern}"
+        key = f"plant_{kern}" if size == 10 else f"plant_{kern}_n{size}"
         out[f"{key}_kernel"] = st.kernel
         out[f"{key}_us_per_sample_whole_run"] = t_all / p.n_samples * 1e6
         out[f"{key}_us_per_sample_steady"] = steady_t / max(steady_n, 1) * 1e6
@@ -510,8 +510,9 @@ def realtime_section(
     print("real time: where the time goes", flush=True)
     results["costs"] = costs()
     print("real time: the wire's floor (rclpy + Fast DDS alone, three processes)", flush=True)
-    from dds_floor import floor
+    from dds_floor import floor, parts
 
+    results["dds_calls"] = parts()
     results["dds_floor"] = floor(seconds=0.5 if quick else 1.0)
     results["machine"]["load_average_end"] = list(os.getloadavg())
     return results
