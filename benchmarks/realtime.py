@@ -484,6 +484,97 @@ def table(results: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def costs_table(results: dict[str, Any]) -> str:
+    """Where the time goes, as a Markdown table (from ``costs`` and ``dds_calls``)."""
+    c = results["costs"]
+    rows = [
+        (
+            "plant, steady state, N = 10, C sample map",
+            f"{c['plant_c_us_per_sample_steady']:.2f} µs",
+        ),
+        ("plant, steady state, N = 10, numpy", f"{c['plant_numpy_us_per_sample_steady']:.2f} µs"),
+        (
+            "plant, steady state, N = 100, C sample map",
+            f"{c['plant_c_n100_us_per_sample_steady']:.2f} µs",
+        ),
+        (
+            "plant, steady state, N = 100, numpy",
+            f"{c['plant_numpy_n100_us_per_sample_steady']:.2f} µs",
+        ),
+        (
+            "plant, a whole 1 s run, N = 10, C (contact changes included)",
+            f"{c['plant_c_us_per_sample_whole_run']:.2f} µs",
+        ),
+        (
+            "plant, a call that meets a contact change (N = 10, C): p50 / max per call",
+            f"{c['plant_c_event_call_us_p50']:.0f} / {c['plant_c_event_call_us_max']:.0f} µs "
+            f"({c['plant_c_event_calls']} calls, "
+            f"{c['plant_c_event_share_of_time']:.0%} of the time)",
+        ),
+        (
+            "trigger, Python core with quiet-stretch skip",
+            f"{c['trigger_python_us_per_sample']:.2f} µs",
+        ),
+        ("trigger, Python core step by step", f"{c['trigger_python_step_us_per_sample']:.2f} µs"),
+        (
+            "trigger, C99 core through ctypes, step by step",
+            f"{c['trigger_c99_ctypes_us_per_sample']:.2f} µs"
+            if isinstance(c["trigger_c99_ctypes_us_per_sample"], float)
+            else str(c["trigger_c99_ctypes_us_per_sample"]),
+        ),
+        (
+            "logger, writer with the one-by-one copies",
+            f"{c['logger_samples_per_s_with_copies']:,.0f} samples/s",
+        ),
+        (
+            "logger, writer, batches only",
+            f"{c['logger_samples_per_s_batches_only']:,.0f} samples/s",
+        ),
+    ]
+    calls = results.get("dds_calls")
+    if calls:
+        rows += [
+            (
+                "rclpy: a wait on two subscriptions, nothing ready",
+                f"{calls['wait_on_two_subscriptions_us']:.1f} µs per call",
+            ),
+            (
+                "rclpy: a take from an empty subscription",
+                f"{calls['take_from_empty_subscription_us']:.1f} µs per call",
+            ),
+            (
+                "rclpy: publish a 10-sample batch, no reader",
+                f"{calls['publish_batch_no_reader_us']:.1f} µs per call",
+            ),
+            (
+                "pack / unpack a 10-sample batch",
+                f"{calls['pack_batch_us']:.1f} / {calls['unpack_batch_us']:.1f} µs",
+            ),
+        ]
+    lines = ["| part | cost |", "|---|---|"]
+    lines += [f"| {a} | {b} |" for a, b in rows]
+    return "\n".join(lines)
+
+
+def floor_table(results: dict[str, Any]) -> str:
+    """The wire's floor (``dds_floor``) as a Markdown table."""
+    lines = [
+        "| N | messages/s | achieved RTF | round trip p50 / p99 | CPU per message: plant / "
+        "trigger / logger | plant's publish per message | CPU of the two cores |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in results.get("dds_floor", []):
+        cpu = r["cpu_us_per_message"]
+        rt = r["round_trip_us"]
+        lines.append(
+            f"| {r['samples_per_message']} | {r['messages_per_s']:,.0f} "
+            f"| {r['achieved_real_time_factor']:.3f} | {rt['p50']:.0f} / {rt['p99']:.0f} µs "
+            f"| {cpu['plant']:.0f} / {cpu['trigger']:.0f} / {cpu['logger']:.0f} µs "
+            f"| {r['plant_publish_us_per_message']:.0f} µs | {r['cpu_share_of_two_cores']:.0%} |"
+        )
+    return "\n".join(lines)
+
+
 def realtime_section(
     quick: bool = False, sustained_rows: list[dict[str, Any]] | None = None
 ) -> dict[str, Any]:
@@ -538,7 +629,9 @@ def main(argv: list[str] | None = None) -> int:
     print()
     print(table(results))
     print()
-    print(json.dumps(results["costs"], indent=2, default=float))
+    print(costs_table(results))
+    print()
+    print(floor_table(results))
     print(f"\nwrote {args.out} and {args.png} ({results['total_s']:.0f} s)")
     return 0
 
