@@ -911,21 +911,12 @@ class Stepper:
         pos = self._pos
         if self._len - pos >= count > 0:
             # the common case: every sample asked for is integrated ahead already
-            end = pos + count
-            first = self.sample_index + 1
-            self._s = self._p_state[end - 1]
-            self._pos = end
-            self.step_index += count * self.m
-            self.sample_index += count
-            self.segment_done += count
-            self.block_samples += count
-            self._cfg = self._p_cfg
-            self._last_error = float(self._p_err[end - 1])
+            out, err, first, n = self._take(count)
             return (
-                self._p_out[pos:end].copy(),
-                self._released_from(first, count),
-                self._p_err[pos:end].copy(),
-                self._p_state[pos:end, :-2].copy(),
+                out.copy(),
+                self._released_from(first, n),
+                err.copy(),
+                self._p_state[pos : pos + n, :-2].copy(),
             )
         outs = np.empty((count, 7))
         rel = np.empty(count, dtype=bool)
