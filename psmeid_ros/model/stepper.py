@@ -34,9 +34,16 @@ integrated. So the numbers depend only on the trajectory and the release, not on
 samples a caller takes at a time: the plant node with any batch size and the offline
 ``simulate`` give the same bits.
 
+The segment path has two implementations (``kernel``): the C sample map of
+:mod:`psmeid_ros.model.native` (the same certificate and rows, one sample after the other,
+in one foreign call per segment; the default where a C compiler exists) and numpy (one
+product with the stacked powers). They agree to rounding (about 1e-12 of each signal's
+peak); one process always uses one, so the plant node and the offline run agree to the bit.
+
 Profile (pyinstrument, docs/performance.md): with the block map the time per sample is
 Python/numpy call overhead (about 1-2 us per call on the reference machine), not
-arithmetic; the layout above keeps it to two numpy calls per sample.
+arithmetic; the layout above keeps it to two numpy calls per sample, and the C sample map
+to one foreign call per segment.
 """
 
 from __future__ import annotations
