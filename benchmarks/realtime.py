@@ -445,8 +445,20 @@ def plot(rows: list[dict[str, Any]], path: Path) -> None:
     for ax, r in zip(axes.ravel(), rows, strict=False):
         lat = np.array(r["lateness_samples"])
         hi = max(11, int(lat.max()) + 2 if lat.size else 11)
-        ax.hist(lat, bins=np.arange(-0.5, hi + 0.5, max(1, hi // 30)), color="tab:blue")
+        step = max(1, hi // 30)
+        # edges past the largest value (an arange short of it would drop it from the plot)
+        ax.hist(lat, bins=np.arange(-0.5, hi + step + 0.5, step), color="tab:blue")
         ax.axvline(10.5, color="tab:red", lw=0.8)
+        if not lat.size:
+            ax.text(
+                0.5,
+                0.5,
+                f"no release in its own episode\n(0 of {r['episodes']})",
+                transform=ax.transAxes,
+                ha="center",
+                va="center",
+                fontsize=9,
+            )
         ax.set_title(f"{r['processes']}, N={r['samples_per_message']}", fontsize=9)
         ax.set_xlabel("release lateness [samples]")
         ax.set_ylabel("episodes")
