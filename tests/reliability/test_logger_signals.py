@@ -27,6 +27,7 @@ import random
 import re
 import signal
 import subprocess
+import time
 from collections.abc import Callable
 from functools import partial
 from pathlib import Path
@@ -63,6 +64,9 @@ RECORD = 1 + 8 + 2 + 4 + 8 + 8
 RELIABLE = (SAMPLE, STATUS, RELEASE)
 KILLS = (("sigint", signal.SIGINT), ("sigterm", signal.SIGTERM), ("sigkill", signal.SIGKILL))
 
+#: Longest a reliable message lost to one reader waits for its repair: Fast DDS's default
+#: writer heartbeat period (3 s) and a margin, s.
+REPAIR_S = 3.5
 #: filled by the test, printed in the report
 MEASURED: dict[str, Any] = {}
 
@@ -125,6 +129,11 @@ def test_logger_signals_mid_run(
         plant.proc.send_signal(signal.SIGSTOP)
         try:
             wait_lockstep_settled(w, 0.3, 60)  # a bound against hangs
+            # the witness is complete, but a logger may still miss a burst lost in transport
+            # (seen once on a clean clone: 23 statuses): the writer repeats it only after its
+            # next heartbeat (Fast DDS's default period is 3 s), so give that time before
+            # comparing what the logger had with what the witness had
+            time.sleep(REPAIR_S)
             seen[name] = w.snapshot()
             logger = loggers[name]
             logger.proc.send_signal(signum)
