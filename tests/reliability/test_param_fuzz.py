@@ -18,6 +18,7 @@ from hypothesis import strategies as st
 
 from psmeid_ros.config import NODE_KEYS, load_plant_params
 from psmeid_ros.errors import ParameterError, PsmeidError
+from psmeid_ros.interfaces.paramfile import _RCL_FALSE, _RCL_TRUE
 from psmeid_ros.model.params import PARAMETER_SPECS, PlantParams
 
 NUMERIC = sorted(k for k, s in PARAMETER_SPECS.items() if s.kind in ("float", "int"))
@@ -91,6 +92,8 @@ def test_bad_values_in_a_parameter_file(tmp_path: Path, key, value):
     spec = PARAMETER_SPECS[key]
     if spec.kind == "str" and isinstance(value, str) and value in spec.choices:
         return
+    if spec.kind == "bool" and isinstance(value, str) and value in _RCL_TRUE | _RCL_FALSE:
+        return  # a boolean in a parameter file, as rcl reads it (y, n, on, off, ...)
     f = tmp_path / "bad.yaml"
     f.write_text(yaml.safe_dump({"/**": {"ros__parameters": {key: value}}}))
     with pytest.raises(ParameterError) as info:
