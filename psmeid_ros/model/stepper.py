@@ -39,6 +39,11 @@ The segment path has two implementations (``kernel``): the C sample map of
 in one foreign call per segment; the default where a C compiler exists) and numpy (one
 product with the stacked powers). They agree to rounding (about 1e-12 of each signal's
 peak); one process always uses one, so the plant node and the offline run agree to the bit.
+With the C kernel the steps taken one at a time (a contact change or the release inside a
+sample: single-step maps, then located contact changes) run in C too
+(:class:`~psmeid_ros.model.native.FallbackKernel`, ``contact.c``: the same decisions as
+:meth:`Stepper._single_step` and :func:`located_step`, about 30 µs instead of 300-750 µs
+per sample); only a sliding contact's stage-by-stage step stays in Python.
 
 Profile (pyinstrument, docs/performance.md): with the block map the time per sample is
 Python/numpy call overhead (about 1-2 us per call on the reference machine), not
@@ -62,7 +67,12 @@ from psmeid_ros.model.dp5 import N_STAGES, dp5_step
 from psmeid_ros.model.dp5 import A as DP_A
 from psmeid_ros.model.dp5 import B as DP_B
 from psmeid_ros.model.dp5 import E as DP_E
-from psmeid_ros.model.native import SegmentKernel, segment_kernel, unavailable_reason
+from psmeid_ros.model.native import (
+    FallbackKernel,
+    SegmentKernel,
+    segment_kernel,
+    unavailable_reason,
+)
 from psmeid_ros.model.plant import Plant
 
 __all__ = ["FLOAT_FIELDS", "GAP_MARGIN", "OUTPUT_FIELDS", "OUTPUT_NAMES", "SampleOutput", "Stepper"]
@@ -638,6 +648,7 @@ class Stepper:
         if kernel == "c" and lib is None and self.segment_samples > 0:
             raise ParameterError("kernel", kernel, f"numpy or auto here ({unavailable_reason()})")
         self._lib = lib
+        self._fb: FallbackKernel | None = None  # the C step path, built on first use
         self._work = tuple(
             _Work(self.segment_samples, self._size + 2) for _ in range(2 if lib else 0)
         )
@@ -780,6 +791,60 @@ class Stepper:
                 self.located_steps += 1
                 return err
         return self._stagewise_step()
+
+    def _fallback_kernel(self) -> FallbackKernel | None:
+        """The C step-by-step path (None: the numpy one), built on first use."""
+        fb = self._fb
+        if fb is None and self._lib is not None and self.fast:
+            ncheck = 2 if self.plant.has_damper else 1
+            ng = N_STAGES * ncheck
+            affs = [self._affine(*cfg) for cfg in CONFIGS]
+            fb = self._fb = FallbackKernel(
+                [a.Aa for a in affs],
+                [np.vstack([a.single[: ng + 4], a.single[ng + 8 :]]) for a in affs],
+                self._Ga,
+                self._D,
+                _G_POLY,
+                _E_POLY,
+                ncheck,
+                self.h,
+                self._lib,
+            )
+        return fb
+
+    def _native_steps(self, fb: FallbackKernel, count: int) -> float:
+        """``count`` steps one at a time through ``contact.c`` (:meth:`_single_step`'s
+        decisions: single map, else located step, else the stage-by-stage step here).
+
+        Returns:
+            the largest error estimate of the steps, m.
+        """
+        err = 0.0
+        y = fb.y
+        while count > 0:
+            start = self.step_index
+            rs = self._rs
+            if not self._psmeid:
+                n_closed = 0
+            elif rs is None:
+                n_closed = count
+            else:
+                n_closed = min(max(rs - start, 0), count)
+            y[:] = self._s
+            n, e, located = fb.run(count, n_closed, self.locate_contacts, GAP_MARGIN, _ROUNDING)
+            self._s = y.copy()
+            err = max(err, e)
+            self.step_index += n
+            self.fallback_steps += n
+            self.located_steps += located
+            count -= n
+            if count > 0:
+                # a sliding contact (or no location): this step stage by stage
+                self.fallback_steps += 1
+                self._s[-1] = 1.0 if self.switch_closed_at(self.step_index) else 0.0
+                err = max(err, self._stagewise_step())
+                count -= 1
+        return err
 
     def reset(self, release_step: int | None = None) -> None:
         """Back to the initial state at t = 0 (a new episode), keeping the maps built."""
@@ -981,8 +1046,12 @@ class Stepper:
                     released = self._psmeid and not (rs is None or start + m < rs)
                     return _make_output(v[3:], released, err)
         err = 0.0
-        for k in range(start, start + m):
-            err = max(err, self._single_step(self.switch_closed_at(k)))
+        fb = self._fallback_kernel()
+        if fb is not None:
+            err = self._native_steps(fb, m)
+        else:
+            for k in range(start, start + m):
+                err = max(err, self._single_step(self.switch_closed_at(k)))
         self._cfg = None
         self.sample_index += 1
         self._last_error = err

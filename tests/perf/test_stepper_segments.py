@@ -121,6 +121,44 @@ def test_c_sample_map_equals_numpy_segments_to_rounding(damper):
     assert np.all(np.max(np.abs(a[0] - b[0]), axis=0) <= 1e-10 * scale)
     assert np.array_equal(a[1], b[1])  # the same switch flags
     assert c.segment_done == npy.segment_done > 0.9 * p.n_samples  # the same certificates
+    # the steps across contact changes went through contact.c, with the same decisions
+    assert c._fb is not None and npy._fb is None
+    assert c.located_steps == npy.located_steps > 0
+    assert (c.fallback_steps, c.plain_steps) == (npy.fallback_steps, npy.plain_steps)
+
+
+@pytest.mark.parametrize("damper", ["none", "pmeid", "psmeid"])
+def test_c_located_step_equals_python_located_step(damper, monkeypatch):
+    # every step the numpy path locates, taken again by contact.c from the same state
+    import psmeid_ros.model.stepper as stepper_mod
+
+    seen = []
+    real = stepper_mod.located_step
+
+    def recording(y, *args):
+        done = real(y.copy(), *args)
+        seen.append((y.copy(), done))
+        return done
+
+    monkeypatch.setattr(stepper_mod, "located_step", recording)
+    p = dataclasses.replace(P, damper=damper)
+    plant = Plant(p)
+    rs = p.release_step if damper == "psmeid" else None
+    npy = Stepper(plant, release_step=rs, locate_contacts=True, kernel="numpy")
+    npy.advance_batch(p.n_samples)
+    assert len(seen) == npy.located_steps > 0
+    fb = Stepper(plant, release_step=rs, locate_contacts=True, kernel="c")._fallback_kernel()
+    assert fb is not None
+    for y0, done in seen:
+        assert done is not None
+        fb.y[:] = y0
+        closed = int(y0[-1] == 1.0)
+        n, err, located = fb.run(1, closed, True, stepper_mod.GAP_MARGIN, stepper_mod._ROUNDING)
+        assert (n, located) == (1, 1)  # the single map refused it in C too, and C located it
+        y_py, err_py = done
+        scale = np.abs(y_py) + np.abs(y0)
+        assert np.all(np.abs(fb.y - y_py) <= 1e-12 * scale + 1e-300)
+        assert err == pytest.approx(err_py, rel=1e-9, abs=1e-22)
 
 
 def test_unknown_kernel_is_refused_with_its_name():

@@ -1,11 +1,14 @@
-"""The plant's steady-state sample map compiled from C (``segment.c``), through ctypes.
+"""The plant's hot paths compiled from C, through ctypes: the steady-state sample map
+(``segment.c``, :class:`SegmentKernel`) and the step-by-step path where a contact changes
+inside a sample (``contact.c``, :class:`FallbackKernel`: single-step maps and located
+contact changes).
 
-:func:`segment_kernel` builds ``libpsmeid_segment.so`` once with the host C compiler
-(``cc``, else ``gcc``) into ``$PSMEID_NATIVE_BUILD`` or ``build/native`` of the source tree
-(a per-user cache directory when that is not writable), rebuilding when ``segment.c``
-changes, and returns a :class:`SegmentKernel`, or None with the reason in
+:func:`segment_kernel` builds ``libpsmeid_segment.so`` from both files once with the host C
+compiler (``cc``, else ``gcc``) into ``$PSMEID_NATIVE_BUILD`` or ``build/native`` of the
+source tree (a per-user cache directory when that is not writable), rebuilding when a
+source changes, and returns the library, or None with the reason in
 :func:`unavailable_reason` when there is no compiler or the build failed. The stepper then
-stays on its numpy segment path: same certificate, the same results up to rounding.
+stays on its numpy paths: the same decisions, the same results up to rounding.
 
 Compiled with ``-O3 -march=native -ffp-contract=off``: every row of the product sums its
 terms in one fixed order with no fused multiply-add, so the bits do not depend on the
@@ -28,9 +31,19 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["SOURCE", "SegmentKernel", "build_dir", "segment_kernel", "unavailable_reason"]
+__all__ = [
+    "SOURCE",
+    "SOURCES",
+    "FallbackKernel",
+    "SegmentKernel",
+    "build_dir",
+    "segment_kernel",
+    "unavailable_reason",
+]
 
 SOURCE = Path(__file__).resolve().parent / "segment.c"
+#: Every C file of the library.
+SOURCES = (SOURCE, SOURCE.with_name("contact.c"))
 _FLAGS = (
     "-std=c99",
     "-O3",
@@ -80,7 +93,7 @@ def _compile(out: Path) -> str | None:
         return "no C compiler (cc or gcc) on PATH"
     tmp = out.with_suffix(f".{os.getpid()}.tmp")
     proc = subprocess.run(
-        [cc, *_FLAGS, *_WARN, "-o", str(tmp), str(SOURCE)],
+        [cc, *_FLAGS, *_WARN, "-o", str(tmp), *map(str, SOURCES), "-lm"],
         capture_output=True,
         text=True,
         check=False,
@@ -88,7 +101,8 @@ def _compile(out: Path) -> str | None:
     )
     if proc.returncode != 0:
         tmp.unlink(missing_ok=True)
-        return f"{cc} failed on {SOURCE.name}: {(proc.stdout + proc.stderr).strip()[-800:]}"
+        names = " ".join(p.name for p in SOURCES)
+        return f"{cc} failed on {names}: {(proc.stdout + proc.stderr).strip()[-800:]}"
     os.replace(tmp, out)
     return None
 
@@ -100,7 +114,9 @@ def _library() -> ctypes.CDLL | None:
     reason: str | None = None
     try:
         digest = hashlib.sha256(
-            SOURCE.read_bytes() + " ".join(_FLAGS).encode() + _cpu_flags().encode()
+            b"".join(p.read_bytes() for p in SOURCES)
+            + " ".join(_FLAGS).encode()
+            + _cpu_flags().encode()
         ).hexdigest()
         bdir = build_dir()
         bdir.mkdir(parents=True, exist_ok=True)
@@ -116,6 +132,10 @@ def _library() -> ctypes.CDLL | None:
             i, d = ctypes.c_int, ctypes.c_double
             fn.argtypes = (i, i, _P, i, i, _P, i, _P, d, i, _P, _P, _P, _P)
             lib.psmeid_segment_max_k.restype = ctypes.c_int
+            fb = lib.psmeid_fallback
+            fb.restype = ctypes.c_int
+            fb.argtypes = (i, i, i, i, i, d, d, d, _P, _P, _P, _P, _P, _P, _P, _P, _P)
+            lib.psmeid_fallback_max_k.restype = ctypes.c_int
     except (OSError, subprocess.SubprocessError) as exc:
         lib, reason = None, f"cannot build or load the C sample map: {exc}"
     _state["lib"] = lib
@@ -212,6 +232,104 @@ class SegmentKernel:
         if n < 0:
             raise ValueError("the C sample map refused its sizes")
         return int(n)
+
+
+class FallbackKernel:
+    """The step-by-step path of ``contact.c`` for one plant: the maps of its four contact
+    configurations, laid out once.
+
+    Args:
+        generators: the augmented generators Aa of the configurations (wave, damper) =
+            (0,0), (0,1), (1,0), (1,1), each (k, k), 1/s.
+        singles: their single-step maps, each (7 nc + 4 + k, k): signed stage gaps (m),
+            error-estimate rows (m), the step.
+        gap_rows: augmented gap rows, (2, k), m (contact while <= 0).
+        displacement: (tip displacement, x, y, z) rows on the state, (4, k - 2).
+        g_poly, e_poly: the DP5 step and error polynomials (7 each).
+        nc: gaps checked (1: wave only; 2: wave and damper).
+        h: step, s.
+        lib: the loaded library.
+    """
+
+    def __init__(
+        self,
+        generators: list[NDArray[np.float64]],
+        singles: list[NDArray[np.float64]],
+        gap_rows: NDArray[np.float64],
+        displacement: NDArray[np.float64],
+        g_poly: NDArray[np.float64],
+        e_poly: NDArray[np.float64],
+        nc: int,
+        h: float,
+        lib: ctypes.CDLL,
+    ):
+        k = gap_rows.shape[1]
+        if k > lib.psmeid_fallback_max_k():
+            raise ValueError(
+                f"augmented state of {k} entries: the C kernel takes at most "
+                f"{lib.psmeid_fallback_max_k()}"
+            )
+        rows = 7 * nc + 4 + k
+        for S in singles:
+            if S.shape != (rows, k):
+                raise ValueError(f"single-step map of shape {S.shape}: need {(rows, k)}")
+        self.k, self.nc, self.h = k, nc, h
+        self._aa = np.ascontiguousarray(np.stack(generators))
+        self._single = np.ascontiguousarray(np.stack(singles))
+        self._ga = np.ascontiguousarray(gap_rows)
+        self._d = np.ascontiguousarray(displacement)
+        self._g = np.ascontiguousarray(g_poly, dtype=np.float64)
+        self._e = np.ascontiguousarray(e_poly, dtype=np.float64)
+        self.y = np.zeros(k)
+        self._err = ctypes.c_double()
+        self._located = ctypes.c_int()
+        self._fn = lib.psmeid_fallback
+        self._fixed = (
+            self._aa.ctypes.data,
+            self._single.ctypes.data,
+            self._ga.ctypes.data,
+            self._d.ctypes.data,
+            self._g.ctypes.data,
+            self._e.ctypes.data,
+            self.y.ctypes.data,
+            ctypes.byref(self._err),
+            ctypes.byref(self._located),
+        )
+
+    def run(
+        self, count: int, n_closed: int, locate: bool, margin: float, rounding: float
+    ) -> tuple[int, float, int]:
+        """Take up to ``count`` steps from :attr:`y` (the augmented state, overwritten);
+        steps ``0 .. n_closed - 1`` with the switch holding.
+
+        Returns:
+            (steps done, largest error estimate of those steps (m), how many were
+            located); fewer than ``count`` steps: the next one needs the stage-by-stage
+            step.
+        """
+        aa, single, ga, d, g, e, y, err, located = self._fixed
+        n = self._fn(
+            self.k,
+            self.nc,
+            count,
+            n_closed,
+            int(locate),
+            self.h,
+            margin,
+            rounding,
+            aa,
+            single,
+            ga,
+            d,
+            g,
+            e,
+            y,
+            err,
+            located,
+        )
+        if n < 0:
+            raise ValueError("the C step path refused its sizes")
+        return int(n), self._err.value, self._located.value
 
 
 def segment_kernel() -> ctypes.CDLL | None:
