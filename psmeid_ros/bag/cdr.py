@@ -256,6 +256,36 @@ def pack_trigger_status(
     )
 
 
+_RELEASE = struct.Struct("<4siIIB3xQQiII4xd")
+
+
+def pack_release_command(
+    stamp: int,
+    answers_sample: int,
+    detection_sample: int,
+    detection_stamp: int,
+    delay_samples: int,
+    delay: float,
+) -> bytes:
+    """A serialized ``psmeid_msgs/ReleaseCommand`` (little-endian, empty frame_id, zero
+    padding: the bytes Fast DDS carries for the same message).
+
+    Args:
+        stamp: sim time of the sample the command was sent at, ns.
+        answers_sample: the due sample.
+        detection_sample: the sample of the detection.
+        detection_stamp: its sim time, ns.
+        delay_samples: samples from detection to the release.
+        delay: the same in s.
+    """
+    sec, nsec = divmod(stamp, _NS)
+    dsec, dnsec = divmod(detection_stamp, _NS)
+    return _RELEASE.pack(
+        _ENCAP_LE, sec, nsec, 1, 0, answers_sample, detection_sample, dsec, dnsec,
+        delay_samples, delay,
+    )  # fmt: skip
+
+
 def pack_clock(stamp: int) -> bytes:
     """A serialized ``rosgraph_msgs/Clock`` (ns)."""
     sec, nsec = divmod(stamp, _NS)

@@ -1,7 +1,11 @@
 """The three nodes in one process on one executor (``psmeid run --in-process``).
 
 Same nodes, same parameters (each gets its own ``--ros-args`` list), one rclpy context
-and one ``EventsExecutor``: no inter-process hops, the fastest way to run the suite.
+and one ``EventsExecutor``: no inter-process hops, the fastest way to run the suite. With
+``intra_process`` (the default) the nodes hand their messages to each other on a
+:class:`~psmeid_ros.ros.intra.LocalBus`, in the publishing thread, and use the middleware
+only for readers outside the process: the trigger decides on a batch, and its release
+command reaches the plant's actuator, before the plant integrates the next batch.
 """
 
 from __future__ import annotations
@@ -11,6 +15,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from psmeid_ros.config import LOGGER_NODE, PLANT_NODE, TRIGGER_NODE
+from psmeid_ros.ros.intra import LocalBus
 from psmeid_ros.ros.logger_node import LoggerNode
 from psmeid_ros.ros.plant_node import PlantNode
 from psmeid_ros.ros.spin import SpinResult, SuiteNode, run_nodes
@@ -40,6 +45,7 @@ def run_suite(
     domain_id: int | None = None,
     executor: str = "events",
     log_level: str | None = None,
+    intra_process: bool = True,
 ) -> SuiteOutcome:
     """Run logger, trigger and plant (created in that order) until the run is over.
 
@@ -48,6 +54,8 @@ def run_suite(
         domain_id: ROS domain (default: ``ROS_DOMAIN_ID``).
         executor: ``events`` or ``single``.
         log_level: rclpy log level for the process (None: info).
+        intra_process: the nodes' messages to each other on a LocalBus (False: through
+            the middleware, as between processes).
 
     Raises:
         PsmeidError: a node refused to start (bad parameter, existing bag).
@@ -61,20 +69,26 @@ def run_suite(
             elif isinstance(node, LoggerNode):
                 outcome.logger_topics = node.writer.topics
 
+    bus = LocalBus() if intra_process else None
+
     def make(cls: Any, name: str) -> Any:
-        return lambda ctx: cls(context=ctx, cli_args=list(node_args.get(name, ())))
+        return lambda ctx: cls(context=ctx, cli_args=list(node_args.get(name, ())), bus=bus)
 
     factories: list[Any] = [
         make(LoggerNode, LOGGER_NODE),
         make(TriggerNode, TRIGGER_NODE),
         make(PlantNode, PLANT_NODE),
     ]
-    outcome.spin = run_nodes(
-        factories,
-        args=["--ros-args", "--log-level", log_level] if log_level else [],
-        domain_id=domain_id,
-        executor=executor,
-        on_nodes=grab,
-        raise_errors=True,
-    )
+    try:
+        outcome.spin = run_nodes(
+            factories,
+            args=["--ros-args", "--log-level", log_level] if log_level else [],
+            domain_id=domain_id,
+            executor=executor,
+            on_nodes=grab,
+            raise_errors=True,
+        )
+    finally:
+        if bus is not None:
+            bus.close()
     return outcome

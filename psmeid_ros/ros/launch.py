@@ -143,6 +143,8 @@ class LaunchPlan:
         physics: validated physics overrides (key -> canonical value), to every node.
         nodes: node name -> node-key overrides (validated).
         in_process: one process, one executor, instead of three processes.
+        intra_process: in one process, the nodes' messages to each other on the
+            intra-process bus (:mod:`psmeid_ros.ros.intra`; False: through the middleware).
         discovery: key of :data:`DISCOVERY_RANGES`.
         domain_id: ROS_DOMAIN_ID for the run (None: inherit).
         timeout_s: wall-time bound of the whole run.
@@ -159,6 +161,7 @@ class LaunchPlan:
     physics: dict[str, Any] = field(default_factory=dict)
     nodes: dict[str, dict[str, Any]] = field(default_factory=dict)
     in_process: bool = False
+    intra_process: bool = True
     discovery: str = "localhost"
     domain_id: int | None = None
     timeout_s: float = 600.0
@@ -542,6 +545,7 @@ def _launch_in_process(plan: LaunchPlan) -> LaunchResult:
             {n: plan.node_args(n) for n in NODE_MODULES},
             domain_id=plan.domain_id,
             log_level=plan.log_level,
+            intra_process=plan.intra_process,
         )
     code = outcome.spin.code
     return LaunchResult(

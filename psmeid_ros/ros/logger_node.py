@@ -28,6 +28,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import sys
+import threading
 import time
 from collections.abc import Iterator, Sequence
 from functools import partial
@@ -62,6 +63,7 @@ from psmeid_ros.interfaces.topics import (
     topic_spec,
 )
 from psmeid_ros.model.params import PlantParams
+from psmeid_ros.ros.intra import LocalBus
 from psmeid_ros.ros.params import declare_node_parameters, parameter_overrides
 from psmeid_ros.ros.qos import bag_qos, recorder_qos
 from psmeid_ros.ros.settings import LoggerSettings
@@ -114,7 +116,13 @@ class LoggerNode(Node):
         BagError: the bag exists (without ``overwrite``) or cannot be created.
     """
 
-    def __init__(self, *, context: Context | None = None, cli_args: Sequence[str] | None = None):
+    def __init__(
+        self,
+        *,
+        context: Context | None = None,
+        cli_args: Sequence[str] | None = None,
+        bus: LocalBus | None = None,
+    ):
         super().__init__(
             LOGGER_NODE,
             context=context,
@@ -158,9 +166,19 @@ class LoggerNode(Node):
         #: suite topic -> its resolved name (remapping, namespace): what the bag records,
         #: as ``ros2 bag record`` does
         self.resolved: dict[str, str] = {}
+        #: intra-process delivery (one process; see psmeid_ros.ros.intra): the messages
+        #: come in the publisher's thread, the writer is shared with this node's timers
+        self._bus = bus
+        self._wlock = threading.RLock()
+        self._offers_cache: dict[str, list[Any]] = {}
         for name in self.settings.topics:
             spec = topic_spec(name)
             assert spec is not None  # LoggerSettings accepts suite topics only
+            if bus is not None:
+                topic = self.resolve_topic_name(spec.name)
+                self.resolved[spec.name] = topic
+                bus.subscribe(topic, partial(self._on_bus, spec))
+                continue
             sub = self.create_subscription(
                 _TYPES[spec.msgtype],
                 spec.name,
@@ -171,7 +189,7 @@ class LoggerNode(Node):
             self.resolved[spec.name] = sub.topic_name
             self._subs.append((spec, sub))
         # another run or a rogue publisher on this domain: a fault, the bag closed on it
-        self._foreign = PublisherWatch({sub.topic_name: 1 for _, sub in self._subs})
+        self._foreign = PublisherWatch({topic: 1 for topic in self.resolved.values()})
         self._poll = self.create_timer(POLL_PERIOD_S, self._on_poll, clock=self._steady)
         self._timer = self.create_timer(HOUSEKEEPING_S, self._on_timer, clock=self._steady)
         self.get_logger().info(
@@ -194,15 +212,35 @@ class LoggerNode(Node):
         self.settings = dataclasses.replace(self.settings, **fields)
         self.get_logger().info(f"parameters set: {changed}")
 
+    def _offers(self, name: str) -> list[Any]:
+        """The QoS the publishers of ``name`` offer (from the ROS graph; on the bus read
+        once for every topic at the first message, so that a first release command does
+        not wait for a graph query)."""
+        cached = self._offers_cache.get(name)
+        if cached is not None:
+            return cached
+        if self._bus is not None:
+            for topic in (*self.resolved.values(), self.resolve_topic_name(SAMPLES.name)):
+                self._offers_cache[topic] = [
+                    bag_qos(i.qos_profile) for i in self.get_publishers_info_by_topic(topic)
+                ]
+            return self._offers_cache[name]
+        return [bag_qos(i.qos_profile) for i in self.get_publishers_info_by_topic(name)]
+
     def _register(self, spec: TopicSpec) -> None:
         name = self.resolved[spec.name]
-        offers = [bag_qos(i.qos_profile) for i in self.get_publishers_info_by_topic(name)]
-        self.writer.add_topic(name, spec.msgtype, offered_qos_profiles=offers)
+        self.writer.add_topic(name, spec.msgtype, offered_qos_profiles=self._offers(name))
 
     def _on_raw(self, spec: TopicSpec, data: bytes) -> None:
         """One message handed over by an executor (not the node's path: it polls)."""
         if not self.done:
             self._write(spec, [data])
+
+    def _on_bus(self, spec: TopicSpec, data: bytes) -> None:
+        """One message on the intra-process bus (in the publisher's thread)."""
+        with self._wlock:
+            if not self.done and not self._closing:
+                self._write(spec, [data])
 
     def _write(self, spec: TopicSpec, messages: list[bytes]) -> None:
         """Record ``messages`` of ``spec`` (in arrival order) and note the end of the run."""
@@ -233,12 +271,12 @@ class LoggerNode(Node):
                         stamps += ts
                 if unbatched:
                     if not self.writer.has_topic(LOGGER_SAMPLE.name):
-                        offers = [
-                            bag_qos(i.qos_profile)
-                            for i in self.get_publishers_info_by_topic(SAMPLES.name)
-                        ]
                         self.writer.add_topic(
-                            LOGGER_SAMPLE.name, LOGGER_SAMPLE.msgtype, offered_qos_profiles=offers
+                            LOGGER_SAMPLE.name,
+                            LOGGER_SAMPLE.msgtype,
+                            offered_qos_profiles=self._offers(
+                                self.resolve_topic_name(SAMPLES.name)
+                            ),
                         )
                     self.writer.write_batch(LOGGER_SAMPLE.name, unbatched, stamps)
             elif spec is STATUS:
@@ -300,7 +338,9 @@ class LoggerNode(Node):
             self.shutdown()
             return
         if self._dirty and now - self._last_flush > FLUSH_INTERVAL_S:
-            self.writer.flush()
+            with self._wlock:
+                if not self.done:
+                    self.writer.flush()
             self._dirty = False
             self._last_flush = now
 
@@ -336,7 +376,8 @@ class LoggerNode(Node):
                 self.get_logger().warning(f"could not take the queued messages: {exc}")
             if drained:
                 self.get_logger().info(f"recorded {drained} queued message(s) before closing")
-            self.done = True
+            with self._wlock:  # a message on the bus is written whole or not at all
+                self.done = True
             try:
                 self.writer.close()
             except BagError as exc:  # e.g. a full disk: the cause, on the launcher's line

@@ -57,6 +57,8 @@ from rclpy.clock_type import ClockType
 from rclpy.context import Context
 from rclpy.duration import Duration
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
+from rclpy.subscription import Subscription
 from rosgraph_msgs.msg import Clock
 
 from psmeid_ros.bag.cdr import (
@@ -75,6 +77,7 @@ from psmeid_ros.model.protocol import PlantProtocol
 from psmeid_ros.model.sensor import SensorModel
 from psmeid_ros.model.simulate import resolve_params
 from psmeid_ros.model.stepper import OUTPUT_NAMES, Stepper
+from psmeid_ros.ros.intra import LocalBus
 from psmeid_ros.ros.params import declare_node_parameters, parameter_overrides
 from psmeid_ros.ros.qos import publisher_qos, subscriber_qos
 from psmeid_ros.ros.settings import PLANT_RESULT_PREFIX, PlantSettings
@@ -112,6 +115,10 @@ _START_ACK_S = 2.0
 _SWITCH_INTERVAL_S = 1e-4
 #: Paced: then this pause before the clock starts, s (wall).
 _START_SETTLE_S = 0.1
+#: Lockstep on the bus: the longest the run goes on in one executor turn, s (wall).
+_BUS_SLICE_S = 0.02
+#: ... and the next slice this long after, s (wall).
+_KICK_S = 1e-4
 
 
 class PlantNode(Node):
@@ -125,7 +132,13 @@ class PlantNode(Node):
         ParameterError: a bad physics or node parameter (the node must not start).
     """
 
-    def __init__(self, *, context: Context | None = None, cli_args: Sequence[str] | None = None):
+    def __init__(
+        self,
+        *,
+        context: Context | None = None,
+        cli_args: Sequence[str] | None = None,
+        bus: LocalBus | None = None,
+    ):
         super().__init__(
             PLANT_NODE,
             context=context,
@@ -203,20 +216,35 @@ class PlantNode(Node):
                 PlantSampleBatch, SAMPLES.name, publisher_qos(SAMPLES)
             )
         self._clock_pub = self.create_publisher(Clock, CLOCK.name, publisher_qos(CLOCK))
-        self._status_sub = self.create_subscription(
-            TriggerStatus, STATUS.name, self._on_status, subscriber_qos(STATUS), raw=True
-        )
-        self._release_sub = self.create_subscription(
-            ReleaseCommand, RELEASE.name, self._on_release, subscriber_qos(RELEASE)
-        )
+        #: intra-process delivery (one process: the trigger and the logger read the
+        #: samples on the bus, the answers come back on it; see psmeid_ros.ros.intra)
+        self._bus = bus
+        self._topic = self._pub.topic_name  # (the property asks rcl each time)
+        self._clock_topic = self._clock_pub.topic_name
+        self._remote = 0  # bus: readers of the samples outside it (refreshed by the tick)
+        self._remote_clock = 0
+        self._advancing = False  # lockstep: _try_advance is on the stack (bus delivery)
+        status_topic = self.resolve_topic_name(STATUS.name)
+        release_topic = self.resolve_topic_name(RELEASE.name)
+        self._status_sub: Subscription[TriggerStatus] | None = None
+        self._release_sub: Subscription[ReleaseCommand] | None = None
+        if bus is None:
+            self._status_sub = self.create_subscription(
+                TriggerStatus, STATUS.name, self._on_status, subscriber_qos(STATUS), raw=True
+            )
+            self._release_sub = self.create_subscription(
+                ReleaseCommand, RELEASE.name, self._on_release, subscriber_qos(RELEASE)
+            )
+        else:
+            bus.subscribe(status_topic, self._on_status)
+            bus.subscribe(release_topic, self._on_release_bytes)
+            # lockstep on the bus: the run goes on in slices, one executor turn each
+            # (a timer, not a guard condition: the EventsExecutor takes no guard conditions)
+            self._kick = self.create_timer(
+                _KICK_S, self._advance_slice, clock=self._steady, autostart=False
+            )
         # another run or a rogue publisher on this domain: a fault, never a mixed run
-        self._foreign = PublisherWatch(
-            {
-                self._pub.topic_name: 1,
-                self._status_sub.topic_name: 1,
-                self._release_sub.topic_name: 1,
-            }
-        )
+        self._foreign = PublisherWatch({self._pub.topic_name: 1, status_topic: 1, release_topic: 1})
         self._clock_every = self.settings.clock_every
         self._peer_timer = self.create_timer(0.01, self._wait_for_peers, clock=self._steady)
         self._tick = self.create_timer(0.02, self._on_tick, clock=self._steady)
@@ -244,7 +272,7 @@ class PlantNode(Node):
     def _wait_for_peers(self) -> None:
         if self._running or self._finishing:
             return
-        if self._pub.get_subscription_count() >= self.settings.wait_for_peers:
+        if self._readers() >= self.settings.wait_for_peers:
             self._peer_timer.cancel()
             self._start()
         elif time.monotonic() - self._since > self.settings.peer_timeout:
@@ -256,14 +284,48 @@ class PlantNode(Node):
                 }
             )
             self._fail(
-                f"only {self._pub.get_subscription_count()} of {self.settings.wait_for_peers} "
+                f"only {self._readers()} of {self.settings.wait_for_peers} "
                 f"subscriber(s) of {self._pub.topic_name} found within peer_timeout = "
                 f"{self.settings.peer_timeout:g} s (seen: {', '.join(names) or 'none'}); are "
                 "psmeid_trigger and psmeid_logger running on this ROS_DOMAIN_ID?",
                 publish=False,
             )
 
+    def _readers(self) -> int:
+        """Readers of the sample topic: through the middleware, and on the bus."""
+        n = self._pub.get_subscription_count()
+        if self._bus is not None:
+            n += self._bus.count(self._pub.topic_name)
+        return n
+
+    def _refresh_remote(self) -> None:
+        """Bus: whether readers outside the bus want the samples and the clock."""
+        self._remote = self._pub.get_subscription_count()
+        self._remote_clock = self._clock_pub.get_subscription_count()
+
+    def _out(self, data: bytes) -> None:
+        """Publish one sample message: on the bus, and through the middleware when a reader
+        there wants it (without a bus: through the middleware)."""
+        bus = self._bus
+        if bus is None:
+            self._pub.publish(data)
+            return
+        bus.publish(self._topic, data)
+        if self._remote:
+            self._pub.publish(data)
+
+    def _out_clock(self, data: bytes) -> None:
+        bus = self._bus
+        if bus is None:
+            self._clock_pub.publish(data)
+            return
+        bus.publish(self._clock_topic, data)
+        if self._remote_clock:
+            self._clock_pub.publish(data)
+
     def _start(self) -> None:
+        if self._bus is not None:
+            self._refresh_remote()
         self._running = True
         self._t_start = time.monotonic()
         self._since = self._t_start
@@ -313,7 +375,7 @@ class PlantNode(Node):
             for i in range(count):
                 k = base + first + i
                 o = outs[i]
-                self._pub.publish(
+                self._out(
                     pack_plant_sample(
                         k * period,
                         k,
@@ -330,16 +392,16 @@ class PlantNode(Node):
                     )
                 )
                 if k % self._clock_every == 0 or (i == count - 1 and last_state != _RUNNING):
-                    self._clock_pub.publish(pack_clock(k * period))
+                    self._out_clock(pack_clock(k * period))
             self.messages_published += count
         else:
             g = base + first
-            self._pub.publish(pack_plant_batch(g * period, g, period, outs, err, rel, states))
+            self._out(pack_plant_batch(g * period, g, period, outs, err, rel, states))
             first = g
             last = first + count - 1
             every = self._clock_every
             if last // every != (first - 1) // every or first == 0 or last_state != _RUNNING:
-                self._clock_pub.publish(pack_clock(last * period))
+                self._out_clock(pack_clock(last * period))
             self.messages_published += 1
         self.samples_published += count
 
@@ -398,6 +460,10 @@ class PlantNode(Node):
             if self._lockstep and self._running:
                 self._try_advance()
 
+    def _on_release_bytes(self, data: bytes) -> None:
+        """A release command on the bus (CDR bytes)."""
+        self._on_release(deserialize_message(data, ReleaseCommand))
+
     def _sent_sample(self, msg: ReleaseCommand) -> int:
         """The sample at which the trigger sent ``msg`` (its header stamp), in the episode."""
         ns = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
@@ -405,16 +471,38 @@ class PlantNode(Node):
 
     # --------------------------------------------------------------- stepping
     def _try_advance(self) -> None:
-        """Lockstep: publish what the gate allows, up to samples_per_message at a time."""
-        while self._running:
-            if self._k >= self._n:
-                if self.protocol.may_leave(self._k):
-                    self._finish()
-                return
-            count = self.protocol.budget(min(self._batch, self._n - self._k))
-            if count <= 0:
-                return
-            self._step(count)
+        """Lockstep: publish what the gate allows, up to samples_per_message at a time.
+
+        On the bus the trigger's status for a message arrives while that message is being
+        published (a nested call): the loop here goes on with it, and a slice of
+        ``_BUS_SLICE_S`` ends with a trigger of the guard condition, so that the
+        executor's timers and the signal checks get their turn.
+        """
+        if self._advancing:
+            return  # called back from inside our own publish: the loop below goes on
+        self._advancing = True
+        try:
+            until = time.monotonic() + _BUS_SLICE_S
+            while self._running:
+                if self._k >= self._n:
+                    if self.protocol.may_leave(self._k):
+                        self._finish()
+                    return
+                count = self.protocol.budget(min(self._batch, self._n - self._k))
+                if count <= 0:
+                    return
+                self._step(count)
+                if self._bus is not None and time.monotonic() > until:
+                    self._kick.reset()  # the next slice on the next executor turn
+                    return
+        finally:
+            self._advancing = False
+
+    def _advance_slice(self) -> None:
+        self._kick.cancel()
+        with self._lock:
+            if self._running and self._lockstep:
+                self._try_advance()
 
     def _step(self, count: int) -> None:
         """Integrate ``count`` samples and publish them."""
@@ -547,7 +635,9 @@ class PlantNode(Node):
         self.release_applied_sample = None
 
     def _on_tick(self) -> None:
-        if self._running and self._lockstep:
+        if self._bus is not None:
+            self._refresh_remote()
+        if self._running and self._lockstep and self._release_sub and self._status_sub:
             # answers the executor has not handed over yet (see spin.take_pending)
             take_pending(self._release_sub, self._on_release, RELEASE.depth)
             take_pending(self._status_sub, self._on_status, STATUS.depth)

@@ -43,12 +43,18 @@ from rclpy.parameter import Parameter
 from rclpy.subscription import Subscription
 from rclpy.timer import Timer
 
-from psmeid_ros.bag.cdr import pack_trigger_status, unpack_plant_batch, unpack_plant_sample
+from psmeid_ros.bag.cdr import (
+    pack_release_command,
+    pack_trigger_status,
+    unpack_plant_batch,
+    unpack_plant_sample,
+)
 from psmeid_ros.config import TRIGGER_NODE, split_physics
 from psmeid_ros.errors import FirmwareError, ParameterError
 from psmeid_ros.integrity import PublisherWatch
 from psmeid_ros.interfaces.topics import RELEASE, SAMPLE, SAMPLES, STATUS
 from psmeid_ros.model.params import PlantParams
+from psmeid_ros.ros.intra import LocalBus
 from psmeid_ros.ros.params import declare_node_parameters, parameter_overrides
 from psmeid_ros.ros.qos import publisher_qos, subscriber_qos
 from psmeid_ros.ros.settings import TriggerSettings
@@ -87,7 +93,13 @@ class TriggerNode(Node):
         ParameterError: a bad trigger or physics parameter.
     """
 
-    def __init__(self, *, context: Context | None = None, cli_args: Sequence[str] | None = None):
+    def __init__(
+        self,
+        *,
+        context: Context | None = None,
+        cli_args: Sequence[str] | None = None,
+        bus: LocalBus | None = None,
+    ):
         super().__init__(
             TRIGGER_NODE,
             context=context,
@@ -126,6 +138,10 @@ class TriggerNode(Node):
             ReleaseCommand, RELEASE.name, publisher_qos(RELEASE)
         )
         self._status_pub = self.create_publisher(TriggerStatus, STATUS.name, publisher_qos(STATUS))
+        #: intra-process delivery (one process; see psmeid_ros.ros.intra)
+        self._bus = bus
+        self._remote_status = self._remote_release = 0  # bus: readers outside it
+        self._status_topic = self._status_pub.topic_name
         # another run or a rogue publisher on this domain: a fault, never a mixed run
         self._foreign = PublisherWatch(
             {
@@ -153,13 +169,26 @@ class TriggerNode(Node):
         self.settings = dataclasses.replace(self.settings, **fields)
         self.get_logger().info(f"parameters set: {changed}")
 
+    def _readers(self, pub: Any) -> int:
+        n = int(pub.get_subscription_count())
+        if self._bus is not None:
+            n += self._bus.count(pub.topic_name)
+        return n
+
+    def _refresh_remote(self) -> None:
+        """Bus: whether readers outside the bus want the answers."""
+        self._remote_status = self._status_pub.get_subscription_count()
+        self._remote_release = self._release_pub.get_subscription_count()
+
     def _wait_for_peers(self) -> None:
         need = self.settings.wait_for_peers
-        if (
-            self._status_pub.get_subscription_count() >= need
-            and self._release_pub.get_subscription_count() >= need
-        ):
+        if self._readers(self._status_pub) >= need and self._readers(self._release_pub) >= need:
             self._wait_timer.cancel()
+            if self._bus is not None:
+                self._refresh_remote()
+                self._bus.subscribe(self.resolve_topic_name(SAMPLE.name), self._on_sample)
+                self._bus.subscribe(self.resolve_topic_name(SAMPLES.name), self._on_batch)
+                return
             self._sub = self.create_subscription(
                 PlantSample, SAMPLE.name, self._on_sample, subscriber_qos(SAMPLE), raw=True
             )
@@ -257,7 +286,20 @@ class TriggerNode(Node):
         cmd.detection_stamp.nanosec = nsec
         cmd.delay_samples = self.params.delay_samples
         cmd.delay = self._delay_s
-        self._release_pub.publish(cmd)
+        if self._bus is None:
+            self._release_pub.publish(cmd)
+        else:
+            data = pack_release_command(
+                k * self._period_ns,
+                due,
+                core.k_det,
+                core.k_det * self._period_ns,
+                self.params.delay_samples,
+                self._delay_s,
+            )
+            self._bus.publish(self._release_pub.topic_name, data)
+            if self._remote_release:
+                self._release_pub.publish(cmd)
         self.releases_sent += 1
         self.get_logger().info(
             f"slam detected at sample {core.k_det}; release command for sample {due} "
@@ -267,24 +309,30 @@ class TriggerNode(Node):
     def _answer(self, stamp: int, k: int, plant_state: int) -> None:
         """The status for sample k (the last of a message) and the end of the run."""
         core = self.core
-        self._status_pub.publish(
-            pack_trigger_status(
-                stamp,
-                k,
-                core.state,
-                core.value,
-                core.count,
-                core.delay_remaining,
-                core.faults,
-                core.release_free_until(),
-            )
+        data = pack_trigger_status(
+            stamp,
+            k,
+            core.state,
+            core.value,
+            core.count,
+            core.delay_remaining,
+            core.faults,
+            core.release_free_until(),
         )
+        if self._bus is None:
+            self._status_pub.publish(data)
+        else:
+            self._bus.publish(self._status_topic, data)
+            if self._remote_status:
+                self._status_pub.publish(data)
         if plant_state not in (_RUNNING, _EPISODE) and self._done_at is None:
             # stay up a little so that the reliable writers can repeat what was lost
             self._done_at = time.monotonic() + END_LINGER_S
             self._end_timer = self.create_timer(0.02, self._on_end_timer, clock=self._steady)
 
     def _check_idle(self) -> None:
+        if self._bus is not None and self._wait_timer.is_canceled():
+            self._refresh_remote()
         if self._sub is not None and not self.done:
             # samples the executor has not handed over yet (see spin.take_pending)
             take_pending(self._sub, self._on_sample, SAMPLE.depth)

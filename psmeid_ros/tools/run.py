@@ -71,6 +71,13 @@ def add_suite_arguments(parser: argparse.ArgumentParser, *, default_domain: str 
         "--in-process", action="store_true", help="one process, one executor for the three nodes"
     )
     parser.add_argument(
+        "--no-intra-process",
+        dest="intra_process",
+        action="store_false",
+        help="with --in-process: the nodes talk through the middleware, not the "
+        "intra-process bus (for comparison)",
+    )
+    parser.add_argument(
         "--discovery",
         choices=tuple(DISCOVERY_RANGES),
         default="localhost",
@@ -160,6 +167,7 @@ def plan_from_args(
         physics=physics,
         nodes=nodes,
         in_process=args.in_process,
+        intra_process=args.intra_process,
         discovery=args.discovery,
         domain_id=args.domain_id if isinstance(args.domain_id, int) else None,
         timeout_s=args.timeout,

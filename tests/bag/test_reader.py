@@ -21,6 +21,7 @@ from psmeid_ros.bag.cdr import (
     header_u64,
     pack_clock,
     pack_plant_sample,
+    pack_release_command,
     pack_trigger_status,
     plant_sample_index_state,
     plant_sample_state,
@@ -180,6 +181,20 @@ def test_packed_messages_decode_with_rosbags() -> None:
     assert smsg.release_free_until == 2**64 - 1
     assert status == cdr(smsg) and status_index_state(status) == (7, 2, 2**64 - 1)
     assert ts.deserialize_cdr(pack_clock(3 * 10**9 + 1), "rosgraph_msgs/msg/Clock").clock.sec == 3
+    release = pack_release_command(2 * 10**9 + 30_000, 31, 3, 2 * 10**9 + 30_000, 28, 2.8e-4)
+    rmsg = ts.deserialize_cdr(release, RC)
+    assert (rmsg.header.stamp.sec, rmsg.header.stamp.nanosec, rmsg.header.frame_id) == (
+        2,
+        30_000,
+        "",
+    )
+    assert (rmsg.answers_sample, rmsg.detection_sample, rmsg.delay_samples) == (31, 3, 28)
+    assert (rmsg.detection_stamp.sec, rmsg.detection_stamp.nanosec, rmsg.delay) == (
+        2,
+        30_000,
+        2.8e-4,
+    )
+    assert release == cdr(rmsg)  # the bytes rosbags (and Fast DDS) carry: zero padding
 
 
 @pytest.mark.parametrize("little", [True, False])

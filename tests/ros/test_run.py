@@ -218,7 +218,13 @@ def test_lockstep_runs_ahead_of_the_trigger_only_within_the_lookahead(recorded: 
     if recorded.kind == "paced":
         assert lead >= 1  # free-running: whatever the machine gives
         return
-    assert 1 < lead <= max(LOOKAHEAD_MAX, 2 * (recorded.report["samples_per_message"] or 1))
+    bound = max(LOOKAHEAD_MAX, 2 * (recorded.report["samples_per_message"] or 1))
+    if recorded.kind == "in-process":
+        # on the intra-process bus the trigger answers each message while it is being
+        # published: the plant never has to run ahead of it
+        assert lead == (recorded.report["samples_per_message"] or 1)
+    else:
+        assert 1 < lead <= bound
     # each status promises what the core promises for the samples it has seen
     bag = recorded.bag
     assert bag.status is not None

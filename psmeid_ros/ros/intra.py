@@ -1,0 +1,70 @@
+"""Intra-process delivery between the suite's nodes in one process (``--in-process``).
+
+rclcpp hands a message from a publisher to the subscriptions of the same process without
+the middleware (intra-process communication); rclpy has no such path, and through Fast
+DDS every message costs a write, a wake-up of the executor, a take and a callback in each
+reader (about 45 µs for a publish and its answer in one process, issue 13). In a composed
+suite the nodes share a :class:`LocalBus` instead: a publish calls the local readers'
+handlers at once, in the publishing thread, with the same CDR bytes the middleware would
+carry. So the plant's pacing thread runs, for each message, what ros2_control's
+controller manager runs in each cycle: the plant (the hardware's read), the trigger's
+decision on every sample of the batch (the controller's update), and the release command
+into the plant's actuator (the write) before the next batch is integrated; the logger
+records the same bytes. Nothing on that path waits for the middleware, so a command can
+only be late when the process itself falls behind its deadlines (counted as misses).
+
+The nodes still create their middleware publishers (the ROS graph shows them, the foreign
+traffic checks see them) and publish on them only while a reader outside the bus is
+subscribed (a recorder or Foxglove in another process): the node's local readers do not
+subscribe through the middleware, so such a reader's message is never delivered twice.
+
+Pure Python, no rclpy.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Callable
+
+__all__ = ["Handler", "LocalBus"]
+
+#: A local reader: called with the message's CDR bytes, in the publishing thread.
+Handler = Callable[[bytes], None]
+
+
+class LocalBus:
+    """Topic name (resolved) -> the local readers' handlers, called in subscription order.
+
+    A handler runs in the publisher's thread and may publish in turn (the trigger answers a
+    batch with its status and a release command): delivery is depth first, like a chain of
+    function calls. Handlers guard their own node's state; the bus only keeps the lists.
+    """
+
+    def __init__(self) -> None:
+        self._handlers: dict[str, tuple[Handler, ...]] = {}
+        self._lock = threading.Lock()
+        #: messages delivered per topic (each local reader counts once)
+        self.delivered: dict[str, int] = {}
+
+    def subscribe(self, topic: str, handler: Handler) -> None:
+        """Add a local reader of ``topic`` (a resolved name, e.g. ``/psmeid/plant/samples``)."""
+        with self._lock:
+            self._handlers[topic] = (*self._handlers.get(topic, ()), handler)
+
+    def count(self, topic: str) -> int:
+        """Local readers of ``topic``."""
+        return len(self._handlers.get(topic, ()))
+
+    def publish(self, topic: str, data: bytes) -> int:
+        """Hand ``data`` to every local reader of ``topic``; returns how many there were."""
+        handlers = self._handlers.get(topic, ())
+        for handler in handlers:
+            handler(data)
+        if handlers:
+            self.delivered[topic] = self.delivered.get(topic, 0) + len(handlers)
+        return len(handlers)
+
+    def close(self) -> None:
+        """Drop every reader (the process is shutting down: nothing is delivered after)."""
+        with self._lock:
+            self._handlers = {}

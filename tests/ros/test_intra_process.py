@@ -1,0 +1,141 @@
+"""One process on the intra-process bus (``psmeid run --in-process``), real nodes.
+
+- lockstep on the bus and lockstep through the middleware in one process
+  (``--no-intra-process``) record the same samples, bit for bit, and both equal the
+  offline run;
+- paced at real-time factor 1 with several slams: on the bus the trigger's command reaches
+  the plant's actuator before the plant integrates the next batch, so every episode's
+  release is applied exactly at its commanded sample whatever the machine's speed (a
+  slow machine misses deadlines, counted; it cannot release late): not a timing test;
+- a reader outside the process (a probe node in this test process) gets every sample of an
+  in-process run through the middleware, while the nodes inside read them on the bus.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import threading
+from pathlib import Path
+
+import numpy as np
+
+from psmeid_ros.bag import read_run
+from psmeid_ros.config import load_plant_params
+from psmeid_ros.model.simulate import simulate
+from psmeid_ros.model.stepper import FLOAT_FIELDS
+from tests.ros.conftest import PARAMS, probe_node, psmeid
+
+
+def _run(tmp: Path, env: dict[str, str], name: str, *extra: str) -> tuple[dict, Path]:
+    out = tmp / name
+    args = ["run", "--params", str(PARAMS), "--damper", "psmeid", "--out", str(out)]
+    proc = psmeid([*args, "--json", "--in-process", *extra], env)
+    assert proc.returncode == 0, proc.stderr
+    return json.loads(proc.stdout), out
+
+
+def test_bus_and_middleware_in_one_process_record_the_same_run(tmp_path, ros_env):
+    batch = ["--set", "samples_per_message=10", "--set", "t_end=0.004"]
+    bus, bus_bag = _run(tmp_path, ros_env, "bus", *batch)
+    dds, dds_bag = _run(tmp_path, ros_env, "dds", "--no-intra-process", *batch)
+    a, b = read_run(bus_bag), read_run(dds_bag)
+    p = load_plant_params(PARAMS, ["damper=psmeid", "t_end=0.004"])
+    rel = a.releases[0].answers_sample
+    ref = simulate(p, release_step=rel * p.steps_per_sample)
+    for name in FLOAT_FIELDS:
+        assert np.array_equal(getattr(a, name), getattr(b, name)), name
+        assert np.array_equal(getattr(a, name), getattr(ref, name)), name
+    assert a.releases == b.releases and a.release_applied_sample == rel
+    assert bus["samples_recorded"] == bus["samples_published"] == p.n_samples + 1
+    assert dds["samples_recorded"] == dds["samples_published"]
+
+
+def test_paced_slams_on_the_bus_release_at_the_commanded_sample(tmp_path, ros_env):
+    report, _ = _run(
+        tmp_path,
+        ros_env,
+        "paced",
+        "--mode",
+        "paced",
+        "--real-time-factor",
+        "1",
+        "--set",
+        "samples_per_message=10",
+        "--set",
+        "episodes=5",
+    )
+    episodes = report["episodes"]
+    assert len(episodes) == 5
+    for e in episodes:
+        assert e["due_sample"] == e["detection_sample"] + 28, e
+        assert e["late_samples"] == 0, e
+        assert e["applied_sample"] == e["due_sample"], e
+        assert e["command_slack_samples"] > 0, e
+    assert report["samples_recorded"] == report["samples_published"] == 5 * 1001
+
+
+def test_a_reader_outside_the_process_gets_every_sample(tmp_path, ros_env):
+    from psmeid_msgs.msg import PlantSampleBatch, ReleaseCommand, TriggerStatus
+
+    from psmeid_ros.bag.cdr import unpack_plant_batch
+    from psmeid_ros.interfaces.topics import RELEASE, SAMPLES, STATUS
+    from psmeid_ros.ros.qos import subscriber_qos
+
+    got: list[int] = []
+    statuses: list[bytes] = []
+    releases: list[bytes] = []
+
+    def on_batch(data: bytes) -> None:
+        b = unpack_plant_batch(data)
+        got.extend(range(b.first_sample_index, b.first_sample_index + b.count))
+
+    with probe_node(ros_env, "outside_reader") as (node, executor):
+        node.create_subscription(  # type: ignore[attr-defined]
+            PlantSampleBatch,
+            SAMPLES.name,
+            on_batch,
+            subscriber_qos(SAMPLES),
+            raw=True,
+        )
+        for msgtype, spec, into in (
+            (TriggerStatus, STATUS, statuses),
+            (ReleaseCommand, RELEASE, releases),
+        ):
+            node.create_subscription(  # type: ignore[attr-defined]
+                msgtype, spec.name, into.append, subscriber_qos(spec), raw=True
+            )
+        stop = threading.Event()
+
+        def spin() -> None:
+            while not stop.is_set():
+                executor.spin_once(timeout_sec=0.05)  # type: ignore[attr-defined]
+
+        t = threading.Thread(target=spin, daemon=True)
+        t.start()
+        try:
+            # the probe must be matched before sample 0: the plant (samples) and the
+            # trigger (status, release) wait for one more reader than the bus holds
+            out = tmp_path / "outside"
+            args = ["--damper", "psmeid", "--out", str(out), "--json", "--in-process"]
+            args += ["--domain-id", "env"]  # the probe's domain
+            sets = ["samples_per_message=10", "t_end=0.004", "wait_for_peers=3"]
+            proc = subprocess.run(
+                [sys.executable, "-m", "psmeid_ros.cli", "run", "--params", str(PARAMS), *args]
+                + [a for s in sets for a in ("--set", s)],
+                env=ros_env,
+                capture_output=True,
+                text=True,
+                timeout=120,
+                check=False,
+            )
+        finally:
+            stop.set()
+            t.join(timeout=5)
+    assert proc.returncode == 0, proc.stderr
+    report = json.loads(proc.stdout)
+    assert sorted(got) == list(range(report["samples_published"]))
+    assert report["samples_recorded"] == report["samples_published"]
+    assert len(statuses) == len(got) // 10 + 1  # one per message (sample 0 alone)
+    assert len(releases) == 1
