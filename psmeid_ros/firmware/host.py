@@ -68,7 +68,7 @@ _LIBS: dict[Path, ctypes.CDLL] = {}
 
 def _load(path: Path) -> ctypes.CDLL:
     if path not in _LIBS:
-        lib = ctypes.CDLL(str(path))
+        lib = ctypes.PyDLL(str(path))  # short calls: keep the interpreter (no GIL convoy)
         lib.trigger_init.argtypes = (ctypes.POINTER(_State), ctypes.POINTER(_Params))
         lib.trigger_init.restype = ctypes.c_int
         lib.trigger_reset.argtypes = (ctypes.POINTER(_State),)

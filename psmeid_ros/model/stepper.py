@@ -1021,6 +1021,15 @@ class Stepper:
                 i += 1
         return outs, rel, errs, states
 
+    def advance_outputs(self, count: int) -> tuple[FloatArray, FloatArray]:
+        """:meth:`advance_batch` without the switch flags and states: (outputs (count, 7),
+        local_error (count,)), the same numbers (the plant node's path)."""
+        if self._len - self._pos >= count > 0:
+            out, err, _, _ = self._take(count)
+            return out.copy(), err.copy()
+        outs, _, errs, _ = self.advance_batch(count)
+        return outs, errs
+
     def _advance_one(self) -> SampleOutput:
         """One sample on the per-sample path (block map, else single steps)."""
         start = self.step_index

@@ -43,6 +43,7 @@ class LocalBus:
     def __init__(self) -> None:
         self._handlers: dict[str, tuple[Handler, ...]] = {}
         self._lock = threading.Lock()
+        self._middleware: dict[str, int] = {}
         #: messages delivered per topic (each local reader counts once)
         self.delivered: dict[str, int] = {}
 
@@ -54,6 +55,16 @@ class LocalBus:
     def count(self, topic: str) -> int:
         """Local readers of ``topic``."""
         return len(self._handlers.get(topic, ()))
+
+    def note_middleware_reader(self, topic: str) -> None:
+        """A node of this process reads ``topic`` through the middleware although it gets
+        it on the bus (rclpy's own /clock subscription of a node with use_sim_time)."""
+        with self._lock:
+            self._middleware[topic] = self._middleware.get(topic, 0) + 1
+
+    def remote(self, topic: str, subscriptions: int) -> int:
+        """Of the middleware's ``subscriptions`` of ``topic``, those outside the bus."""
+        return max(0, subscriptions - self._middleware.get(topic, 0))
 
     def publish(self, topic: str, data: bytes) -> int:
         """Hand ``data`` to every local reader of ``topic``; returns how many there were."""

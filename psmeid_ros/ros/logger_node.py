@@ -166,10 +166,15 @@ class LoggerNode(Node):
         #: suite topic -> its resolved name (remapping, namespace): what the bag records,
         #: as ``ros2 bag record`` does
         self.resolved: dict[str, str] = {}
-        #: intra-process delivery (one process; see psmeid_ros.ros.intra): the messages
-        #: come in the publisher's thread, the writer is shared with this node's timers
+        #: intra-process delivery (one process; see psmeid_ros.ros.intra): a message
+        #: on the bus goes into an inbox in the publisher's thread (an append), and the
+        #: poll timer records the inboxes as it records the subscriptions' queues, so
+        #: the writer is only ever used from this node's own timers
         self._bus = bus
-        self._wlock = threading.RLock()
+        self._inlock = threading.Lock()
+        self._inbox: dict[str, list[bytes]] = {}
+        self._inbox_closed = False
+        self._bus_specs: list[TopicSpec] = []
         self._offers_cache: dict[str, list[Any]] = {}
         for name in self.settings.topics:
             spec = topic_spec(name)
@@ -177,7 +182,9 @@ class LoggerNode(Node):
             if bus is not None:
                 topic = self.resolve_topic_name(spec.name)
                 self.resolved[spec.name] = topic
-                bus.subscribe(topic, partial(self._on_bus, spec))
+                self._inbox[spec.name] = []
+                self._bus_specs.append(spec)
+                bus.subscribe(topic, partial(self._on_bus, spec.name))
                 continue
             sub = self.create_subscription(
                 _TYPES[spec.msgtype],
@@ -236,11 +243,11 @@ class LoggerNode(Node):
         if not self.done:
             self._write(spec, [data])
 
-    def _on_bus(self, spec: TopicSpec, data: bytes) -> None:
-        """One message on the intra-process bus (in the publisher's thread)."""
-        with self._wlock:
-            if not self.done and not self._closing:
-                self._write(spec, [data])
+    def _on_bus(self, name: str, data: bytes) -> None:
+        """One message on the intra-process bus (in the publisher's thread): to the inbox."""
+        with self._inlock:
+            if not self._inbox_closed:
+                self._inbox[name].append(data)
 
     def _write(self, spec: TopicSpec, messages: list[bytes]) -> None:
         """Record ``messages`` of ``spec`` (in arrival order) and note the end of the run."""
@@ -338,9 +345,7 @@ class LoggerNode(Node):
             self.shutdown()
             return
         if self._dirty and now - self._last_flush > FLUSH_INTERVAL_S:
-            with self._wlock:
-                if not self.done:
-                    self.writer.flush()
+            self.writer.flush()
             self._dirty = False
             self._last_flush = now
 
@@ -356,6 +361,18 @@ class LoggerNode(Node):
             how many messages were recorded here.
         """
         taken = 0
+        if self._bus is not None:
+            with self._inlock:
+                boxes = self._inbox
+                self._inbox = {name: [] for name in boxes}
+            for spec in self._bus_specs:
+                if self.exit_code == EXIT_ERROR or self.done:
+                    break
+                messages = boxes[spec.name]
+                if messages:
+                    self._write(spec, messages)
+                    taken += len(messages)
+            return taken
         for spec, sub in self._subs:
             if self.exit_code == EXIT_ERROR or self.done:
                 break
@@ -369,6 +386,8 @@ class LoggerNode(Node):
         """Record what waits in the queues, then close the bag (idempotent)."""
         if not self.done and not self._closing:
             self._closing = True
+            with self._inlock:  # what the bus brought until now is recorded, no more
+                self._inbox_closed = True
             try:
                 drained = self.drain()
             except Exception as exc:  # the context may already be gone
@@ -376,8 +395,7 @@ class LoggerNode(Node):
                 self.get_logger().warning(f"could not take the queued messages: {exc}")
             if drained:
                 self.get_logger().info(f"recorded {drained} queued message(s) before closing")
-            with self._wlock:  # a message on the bus is written whole or not at all
-                self.done = True
+            self.done = True
             try:
                 self.writer.close()
             except BagError as exc:  # e.g. a full disk: the cause, on the launcher's line

@@ -300,8 +300,11 @@ class PlantNode(Node):
 
     def _refresh_remote(self) -> None:
         """Bus: whether readers outside the bus want the samples and the clock."""
+        assert self._bus is not None
         self._remote = self._pub.get_subscription_count()
-        self._remote_clock = self._clock_pub.get_subscription_count()
+        # (the trigger's own /clock subscription, for use_sim_time, gets it on the bus)
+        clock = self._clock_pub.get_subscription_count()
+        self._remote_clock = self._bus.remote(self._clock_topic, clock)
 
     def _out(self, data: bytes) -> None:
         """Publish one sample message: on the bus, and through the middleware when a reader
@@ -329,16 +332,18 @@ class PlantNode(Node):
         self._running = True
         self._t_start = time.monotonic()
         self._since = self._t_start
-        outs, rel, err = self._initial_sample()
+        outs, err = self._initial_sample()
         self._k = 0
         self.protocol.start(self._t_start)
         last = self._n == 0 and self._episodes == 1
-        self._publish(0, outs, rel, err, _FINISHED if last else _RUNNING)
+        self._publish(0, outs, err, _FINISHED if last else _RUNNING)
         self._t_last = self._t_start
         if not self._lockstep and self._n > 0:
-            # the executor's thread (release commands) must get the interpreter within
-            # 0.1 ms of asking, not the default 5 ms, while the pacing thread is busy
-            sys.setswitchinterval(_SWITCH_INTERVAL_S)
+            if self._bus is None:
+                # the executor's thread (release commands) must get the interpreter within
+                # 0.1 ms of asking, not the default 5 ms, while the pacing thread is busy
+                # (on the bus the commands come in the pacing thread itself)
+                sys.setswitchinterval(_SWITCH_INTERVAL_S)
             self._paced_thread = threading.Thread(
                 target=self._paced_loop, name="psmeid_plant_paced", daemon=True
             )
@@ -349,7 +354,6 @@ class PlantNode(Node):
         self,
         first: int,
         outs: np.ndarray,
-        rel: np.ndarray,
         err: np.ndarray,
         last_state: int,
     ) -> None:
@@ -507,10 +511,10 @@ class PlantNode(Node):
     def _step(self, count: int) -> None:
         """Integrate ``count`` samples and publish them."""
         first = self._k + 1
-        outs, rel, err, _ = self._stepper.advance_batch(count)
+        outs, err = self._stepper.advance_outputs(count)
         self._k += count
         self.protocol.advanced(self._k)
-        self._publish(first, outs, rel, err, _FINISHED if self._k == self._n else _RUNNING)
+        self._publish(first, outs, err, _FINISHED if self._k == self._n else _RUNNING)
 
     def _paced_loop(self) -> None:
         """Paced mode: each message at its due wall time, from absolute deadlines."""
@@ -549,9 +553,9 @@ class PlantNode(Node):
                     # the next episode: its sample 0 at its own deadline
                     with self._lock:
                         self._next_episode()
-                        outs, rel, err = self._initial_sample()
+                        outs, err = self._initial_sample()
                     due = self._t0 + self._base * self._wall_per_sample
-                    self._publish_at(due, 0, outs, rel, err, _RUNNING, batch_wall)
+                    self._publish_at(due, 0, outs, err, _RUNNING, batch_wall)
                     continue
                 count = min(self._batch, self._n - self._k)
                 due = self._t0 + (self._base + self._k + count) * self._wall_per_sample
@@ -563,12 +567,12 @@ class PlantNode(Node):
                         return
                     c0 = time.monotonic()
                     first = self._k + 1
-                    outs, rel, err, _ = self._stepper.advance_batch(count)
+                    outs, err = self._stepper.advance_outputs(count)
                     self._k += count
                     self.protocol.advanced(self._k)
                     compute = 0.8 * compute + 0.2 * (time.monotonic() - c0)
                 end = _FINISHED if self._k == self._n and last_episode else _RUNNING
-                self._publish_at(due, first, outs, rel, err, end, batch_wall)
+                self._publish_at(due, first, outs, err, end, batch_wall)
         except Exception as exc:  # a failing pacing thread must end the run, not hang it
             with self._lock:
                 self._fail(f"paced loop: {type(exc).__name__}: {exc}", publish=False)
@@ -582,7 +586,6 @@ class PlantNode(Node):
         due: float,
         first: int,
         outs: np.ndarray,
-        rel: np.ndarray,
         err: np.ndarray,
         state: int,
         batch_wall: float,
@@ -594,7 +597,7 @@ class PlantNode(Node):
         with self._lock:
             if not self._running:
                 return
-            self._publish(first, outs, rel, err, state)
+            self._publish(first, outs, err, state)
         now = time.monotonic()
         late = now - due
         self.publish_lateness_s.append(late)
@@ -602,10 +605,10 @@ class PlantNode(Node):
             self.deadline_misses += 1
         self._t_last = now
 
-    def _initial_sample(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _initial_sample(self) -> tuple[np.ndarray, np.ndarray]:
         out = self._stepper.output()
         outs = np.array([[getattr(out, f) for f in OUTPUT_NAMES]])
-        return outs, np.array([out.switch_released]), np.array([out.local_error])
+        return outs, np.array([out.local_error])
 
     def _record_episode(self) -> None:
         rel, act = self.release, self.protocol.actuation
@@ -676,9 +679,9 @@ class PlantNode(Node):
         print(f"{PLANT_NODE}: fault: {reason}", file=sys.stderr, flush=True)
         if publish and 0 <= self._k < self._n:
             first = self._k + 1
-            outs, rel, err, _ = self._stepper.advance_batch(1)
+            outs, err = self._stepper.advance_outputs(1)
             self._k += 1
-            self._publish(first, outs, rel, err, _FAULT)
+            self._publish(first, outs, err, _FAULT)
         self._finish()
 
     def _finish(self) -> None:

@@ -35,24 +35,27 @@ from typing import Any, Protocol
 import numpy as np
 from psmeid_msgs.msg import PlantSample, PlantSampleBatch, ReleaseCommand, TriggerStatus
 from rclpy.clock import Clock as RosClock
+from rclpy.clock import ROSClock
 from rclpy.clock_type import ClockType
 from rclpy.context import Context
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.subscription import Subscription
+from rclpy.time import Time
 from rclpy.timer import Timer
 
 from psmeid_ros.bag.cdr import (
     pack_release_command,
     pack_trigger_status,
+    stamp_ns,
     unpack_plant_batch,
     unpack_plant_sample,
 )
 from psmeid_ros.config import TRIGGER_NODE, split_physics
 from psmeid_ros.errors import FirmwareError, ParameterError
 from psmeid_ros.integrity import PublisherWatch
-from psmeid_ros.interfaces.topics import RELEASE, SAMPLE, SAMPLES, STATUS
+from psmeid_ros.interfaces.topics import CLOCK, RELEASE, SAMPLE, SAMPLES, STATUS
 from psmeid_ros.model.params import PlantParams
 from psmeid_ros.ros.intra import LocalBus
 from psmeid_ros.ros.params import declare_node_parameters, parameter_overrides
@@ -80,6 +83,8 @@ ACK_WAIT_S = 2.0
 _NO_WAIT = Duration(seconds=0)
 #: An idle_timeout must hold this much longer before the node acts on it, s (wall).
 CONFIRM_S = 0.1
+#: On the intra-process bus the node clock follows /clock in steps of this much sim time.
+_BUS_CLOCK_NS = 1_000_000
 
 
 class TriggerNode(Node):
@@ -142,6 +147,14 @@ class TriggerNode(Node):
         self._bus = bus
         self._remote_status = self._remote_release = 0  # bus: readers outside it
         self._status_topic = self._status_pub.topic_name
+        self._clock_ns = -_BUS_CLOCK_NS
+        if bus is not None:
+            # the node clock follows /clock from the bus (rclpy's TimeSource subscription
+            # stays, and gets nothing: the plant publishes /clock to the middleware only
+            # for readers outside the bus)
+            clock_topic = self.resolve_topic_name(CLOCK.name)
+            bus.note_middleware_reader(clock_topic)
+            bus.subscribe(clock_topic, self._on_clock)
         # another run or a rogue publisher on this domain: a fault, never a mixed run
         self._foreign = PublisherWatch(
             {
@@ -179,6 +192,17 @@ class TriggerNode(Node):
         """Bus: whether readers outside the bus want the answers."""
         self._remote_status = self._status_pub.get_subscription_count()
         self._remote_release = self._release_pub.get_subscription_count()
+
+    def _on_clock(self, data: bytes) -> None:
+        """/clock on the bus: the node's sim time (what rclpy's TimeSource would set), at
+        most every ``_BUS_CLOCK_NS`` of sim time (the node clock only stamps log lines:
+        decisions go by the samples' own stamps)."""
+        ns = stamp_ns(data)
+        if ns - self._clock_ns >= _BUS_CLOCK_NS or ns < self._clock_ns:
+            self._clock_ns = ns
+            clock = self.get_clock()
+            if isinstance(clock, ROSClock):
+                clock.set_ros_time_override(Time(nanoseconds=ns, clock_type=ClockType.ROS_TIME))
 
     def _wait_for_peers(self) -> None:
         need = self.settings.wait_for_peers

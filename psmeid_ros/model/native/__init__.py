@@ -126,7 +126,9 @@ def _library() -> ctypes.CDLL | None:
             if not out.exists():
                 reason = _compile(out)
         if reason is None:
-            lib = ctypes.CDLL(str(out))
+            # PyDLL: the calls keep the interpreter (a few µs each; releasing it would let
+            # another thread hold it for a whole switch interval before the plant goes on)
+            lib = ctypes.PyDLL(str(out))
             fn = lib.psmeid_segment
             fn.restype = ctypes.c_int
             i, d = ctypes.c_int, ctypes.c_double
