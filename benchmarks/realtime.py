@@ -8,15 +8,16 @@ Run from the repository root (part of ``benchmarks/run.py``, or alone)::
 Every run is the real launcher (``psmeid_ros.ros.launch``, what ``psmeid run`` uses), paced
 at real-time factor 1 with ``thread_priority`` (SCHED_FIFO on every thread: trigger 70,
 plant 60, logger 40; in one process the three nodes share one priority, the last applied)
-and ``lock_memory``, in three processes and in one, with 1, 10, 50 and 100 samples per
-message:
+and ``lock_memory``, in three processes and in one (``--in-process``: the nodes on the
+intra-process bus), with 1, 10, 20, 50 and 100 samples per message:
 
 1. Sustained: a 1 s run (100,001 samples): achieved real-time factor (sim time / wall
    time from sample 0 to the last sample), deadline misses (messages out more than one
    message period after their deadline), how late messages went out (p50/p99/max),
    samples published and recorded (read back from the bag's MCAP statistics).
-2. Slams: 100 episodes of one long-lived suite for the default configuration (three
-   processes, 10 samples per message) and 20 for each other one (``episodes``: the plant
+2. Slams: 100 episodes of one long-lived suite for three processes with 10 samples per
+   message and for one process with 20 (``HUNDRED``), 20 for each other configuration
+   (``episodes``: the plant
    resets for the next slam, the trigger re-arms on the STATE_EPISODE sample). Per
    episode: the release lateness (applied - commanded sample; the actuator applies an
    early command exactly at its sample), the command slack (commanded sample - sample at
@@ -59,8 +60,12 @@ from psmeid_ros.config import load_plant_params  # noqa: E402
 from psmeid_ros.model.simulate import simulate  # noqa: E402
 
 PARAMS = REPO / "params" / "paper.yaml"
-BATCHES = (1, 10, 50, 100)
-DEFAULT = ("three processes", 10)
+BATCHES = (1, 10, 20, 50, 100)
+#: the configurations with 100 slams (20 for every other one): the default layout of
+#: ``psmeid run`` (three processes) with 10 samples per message, and one process on the
+#: intra-process bus with 20 (the largest batch under the 28-sample release delay that
+#: one interpreter keeps near real time here)
+HUNDRED = (("three processes", 10), ("one process", 20))
 #: SCHED_FIFO priorities: the trigger (the latency path) above the plant above the logger
 #: (equal FIFO priorities would let a busy node hold a core from the others)
 PRIORITY = {"psmeid_plant": 60, "psmeid_trigger": 70, "psmeid_logger": 40}
@@ -195,7 +200,7 @@ def slams(quick: bool) -> list[dict[str, Any]]:
     for in_process in (False, True):
         for n in BATCHES:
             name = ("one process" if in_process else "three processes", n)
-            episodes = (100 if name == DEFAULT else 20) // (5 if quick else 1)
+            episodes = (100 if name in HUNDRED else 20) // (5 if quick else 1)
             with tempfile.TemporaryDirectory(prefix="psmeid-rt-") as d:
                 plant, bag, wall = _launch(
                     Path(d),
@@ -441,7 +446,7 @@ def plot(rows: list[dict[str, Any]], path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(2, 4, figsize=(14, 6), sharey=False)
+    fig, axes = plt.subplots(2, len(BATCHES), figsize=(3.5 * len(BATCHES), 6), sharey=False)
     for ax, r in zip(axes.ravel(), rows, strict=False):
         lat = np.array(r["lateness_samples"])
         hi = max(11, int(lat.max()) + 2 if lat.size else 11)
@@ -473,8 +478,8 @@ def table(results: dict[str, Any]) -> str:
     lines = [
         "| processes | N | achieved RTF (1 s) | deadline misses | recorded = published "
         "| slams | at commanded sample | lateness p50/p99/max | command slack min "
-        "| acc ratio within 0.005 | lockstep samples/s |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "| acc ratio within 0.005 | slams' RTF | lockstep samples/s |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     sus = {(r["processes"], r["samples_per_message"]): r for r in results["sustained"]}
     sl = {(r["processes"], r["samples_per_message"]): r for r in results["slams"]}
@@ -488,8 +493,9 @@ def table(results: dict[str, Any]) -> str:
             + (
                 f"| {e['episodes']} | {e['on_time']} | {e['late_p50']:.0f}/{e['late_p99']:.0f}"
                 f"/{e['late_max']} | {e['slack_min']} | {e['within_0_005']} "
+                f"| {e['achieved_real_time_factor']:.3f} "
                 if e and e["released"]
-                else "| - | - | - | - | - "
+                else "| - | - | - | - | - | - "
             )
             + (f"| {q['samples_per_s']:,.0f} |" if q else "| - |")
         )

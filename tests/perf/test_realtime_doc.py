@@ -27,6 +27,6 @@ def test_performance_doc_shows_the_committed_realtime_results():
     for render in (bench.table, bench.costs_table, bench.floor_table):
         assert render(results) in doc, render.__name__
     # and the results are a full run: every configuration, the floor, the call costs
-    assert len(results["sustained"]) == len(results["slams"]) == len(results["lockstep"]) == 8
+    assert len(results["sustained"]) == len(results["slams"]) == len(results["lockstep"]) == 10
     assert [r["samples_per_message"] for r in results["dds_floor"]] == [10, 20, 50]
     assert results["costs"]["plant_c_kernel"] == "c"
