@@ -61,6 +61,7 @@ __all__ = [
     "plant_sample_state",
     "stamp_ns",
     "status_index_state",
+    "unbatch_plant_batch",
     "unbatch_plant_samples",
     "unpack_plant_batch",
     "unpack_plant_sample",
@@ -459,14 +460,26 @@ def unbatch_plant_samples(data: bytes | memoryview) -> tuple[list[bytes], list[i
     Raises:
         BagError: the data is not a PlantSampleBatch.
     """
-    b = unpack_plant_batch(data)
+    return unbatch_plant_batch(unpack_plant_batch(data))
+
+
+#: samples -> the bytes of that many PlantSample records with their constant fields set
+_UNBATCH_TEMPLATES: dict[int, bytes] = {}
+
+
+def unbatch_plant_batch(b: PlantBatch) -> tuple[list[bytes], list[int]]:
+    """:func:`unbatch_plant_samples` of a batch already decoded."""
     n = b.count
+    tmpl = _UNBATCH_TEMPLATES.get(n)
+    if tmpl is None:
+        base = np.zeros(n, dtype=_PLANT_DTYPE)
+        base["encap"] = np.frombuffer(_ENCAP_LE, dtype="V4")[0]
+        base["flen"] = 1
+        tmpl = _UNBATCH_TEMPLATES[n] = base.tobytes()
+    rec = np.frombuffer(bytearray(tmpl), dtype=_PLANT_DTYPE)  # a writable copy
     stamps = b.stamp_ns + np.arange(n, dtype=np.int64) * b.sample_period_ns
-    rec = np.zeros(n, dtype=_PLANT_DTYPE)
-    rec["encap"] = np.frombuffer(_ENCAP_LE, dtype="V4")[0]
     rec["sec"], rec["nsec"] = np.divmod(stamps, _NS)
-    rec["flen"] = 1
-    rec["k"] = b.sample_index
+    rec["k"] = np.arange(b.first_sample_index, b.first_sample_index + n, dtype=np.int64)
     rec["f"] = b.floats[:7].T
     rec["rel"] = b.switch_released
     rec["err"] = b.floats[7]

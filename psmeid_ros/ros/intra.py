@@ -44,6 +44,7 @@ class LocalBus:
         self._handlers: dict[str, tuple[Handler, ...]] = {}
         self._lock = threading.Lock()
         self._middleware: dict[str, int] = {}
+        self._decoded: dict[str, tuple[bytes, object]] = {}
         #: messages delivered per topic (each local reader counts once)
         self.delivered: dict[str, int] = {}
 
@@ -66,8 +67,14 @@ class LocalBus:
         """Of the middleware's ``subscriptions`` of ``topic``, those outside the bus."""
         return max(0, subscriptions - self._middleware.get(topic, 0))
 
-    def publish(self, topic: str, data: bytes) -> int:
-        """Hand ``data`` to every local reader of ``topic``; returns how many there were."""
+    def publish(self, topic: str, data: bytes, decoded: object = None) -> int:
+        """Hand ``data`` to every local reader of ``topic``; returns how many there were.
+
+        ``decoded``: the message as the publisher has it already decoded (the plant's
+        batch arrays), which a reader may take with :meth:`decoded` instead of decoding
+        ``data`` again; it must describe exactly the same message.
+        """
+        self._decoded[topic] = (data, decoded)
         handlers = self._handlers.get(topic, ())
         for handler in handlers:
             handler(data)
@@ -75,7 +82,15 @@ class LocalBus:
             self.delivered[topic] = self.delivered.get(topic, 0) + len(handlers)
         return len(handlers)
 
+    def decoded(self, topic: str, data: bytes) -> object:
+        """What the publisher gave as ``decoded`` with ``data`` (the very object), else None."""
+        got = self._decoded.get(topic)
+        if got is None or got[0] is not data:
+            return None
+        return got[1]
+
     def close(self) -> None:
         """Drop every reader (the process is shutting down: nothing is delivered after)."""
         with self._lock:
             self._handlers = {}
+            self._decoded = {}

@@ -43,12 +43,13 @@ from rclpy.subscription import Subscription
 from rosgraph_msgs.msg import Clock
 
 from psmeid_ros.bag.cdr import (
+    PlantBatch,
     header_u64,
-    plant_batch_end,
     plant_sample_index_state,
     plant_sample_state,
     stamp_ns,
-    unbatch_plant_samples,
+    unbatch_plant_batch,
+    unpack_plant_batch,
 )
 from psmeid_ros.bag.writer import BagWriter
 from psmeid_ros.config import LOGGER_NODE, split_physics
@@ -176,6 +177,8 @@ class LoggerNode(Node):
         self._inbox_closed = False
         self._bus_specs: list[TopicSpec] = []
         self._offers_cache: dict[str, list[Any]] = {}
+        #: bus: id(message) -> its decoded batch, while the message waits in the inbox
+        self._decoded: dict[int, PlantBatch] = {}
         for name in self.settings.topics:
             spec = topic_spec(name)
             assert spec is not None  # LoggerSettings accepts suite topics only
@@ -244,10 +247,15 @@ class LoggerNode(Node):
             self._write(spec, [data])
 
     def _on_bus(self, name: str, data: bytes) -> None:
-        """One message on the intra-process bus (in the publisher's thread): to the inbox."""
+        """One message on the intra-process bus (in the publisher's thread): to the inbox,
+        with the publisher's decoded batch where it gave one."""
+        assert self._bus is not None
+        decoded = self._bus.decoded(self.resolved[name], data) if name == SAMPLES.name else None
         with self._inlock:
             if not self._inbox_closed:
                 self._inbox[name].append(data)
+                if isinstance(decoded, PlantBatch):
+                    self._decoded[id(data)] = decoded  # popped with the message in _write
 
     def _write(self, spec: TopicSpec, messages: list[bytes]) -> None:
         """Record ``messages`` of ``spec`` (in arrival order) and note the end of the run."""
@@ -266,14 +274,18 @@ class LoggerNode(Node):
             elif spec is SAMPLES:
                 unbatched: list[bytes] = []
                 stamps: list[int] = []
+                decoded = self._decoded
                 for data in messages:
-                    if self.end_sample is None:
-                        _, last, state = plant_batch_end(data)
+                    # once: the end check and the copies (the plant's own arrays on the bus)
+                    b = decoded.pop(id(data), None) or unpack_plant_batch(data)
+                    if self.end_sample is None and b.count:
+                        state = int(b.plant_state[-1])
                         if state in _END_STATES:
-                            self.end_sample, self.end_state = last, state
+                            self.end_sample = b.first_sample_index + b.count - 1
+                            self.end_state = state
                             self._end_since = time.monotonic()
                     if self.settings.unbatch:
-                        msgs, ts = unbatch_plant_samples(data)
+                        msgs, ts = unbatch_plant_batch(b)
                         unbatched += msgs
                         stamps += ts
                 if unbatched:

@@ -62,6 +62,7 @@ from rclpy.subscription import Subscription
 from rosgraph_msgs.msg import Clock
 
 from psmeid_ros.bag.cdr import (
+    PlantBatch,
     pack_clock,
     pack_plant_batch,
     pack_plant_sample,
@@ -400,7 +401,19 @@ class PlantNode(Node):
             self.messages_published += count
         else:
             g = base + first
-            self._out(pack_plant_batch(g * period, g, period, outs, err, rel, states))
+            data = pack_plant_batch(g * period, g, period, outs, err, rel, states)
+            if self._bus is None:
+                self._pub.publish(data)
+            else:
+                floats = np.empty((8, count))
+                floats[:7] = outs.T
+                floats[7] = err
+                # the same message decoded, for the readers on the bus (no second decode)
+                self._bus.publish(
+                    self._topic, data, PlantBatch(g * period, g, period, floats, rel, states)
+                )
+                if self._remote:
+                    self._pub.publish(data)
             first = g
             last = first + count - 1
             every = self._clock_every

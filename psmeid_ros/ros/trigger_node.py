@@ -46,6 +46,7 @@ from rclpy.time import Time
 from rclpy.timer import Timer
 
 from psmeid_ros.bag.cdr import (
+    PlantBatch,
     pack_release_command,
     pack_trigger_status,
     stamp_ns,
@@ -147,6 +148,7 @@ class TriggerNode(Node):
         self._bus = bus
         self._remote_status = self._remote_release = 0  # bus: readers outside it
         self._status_topic = self._status_pub.topic_name
+        self._batch_topic = self.resolve_topic_name(SAMPLES.name)
         self._clock_ns = -_BUS_CLOCK_NS
         if bus is not None:
             # the node clock follows /clock from the bus (rclpy's TimeSource subscription
@@ -238,7 +240,9 @@ class TriggerNode(Node):
     def _on_batch(self, data: bytes) -> None:
         if self.done:
             return
-        b = unpack_plant_batch(data)
+        b = self._bus.decoded(self._batch_topic, data) if self._bus is not None else None
+        if not isinstance(b, PlantBatch):
+            b = unpack_plant_batch(data)
         if b.count == 0:
             return
         self.samples_received += b.count

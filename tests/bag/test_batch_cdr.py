@@ -65,12 +65,17 @@ def test_packed_batch_round_trips_through_rosbags(n):
 
 @pytest.mark.parametrize("n", [1, 3, 10])
 def test_unbatched_copies_are_the_per_sample_messages(n):
-    outs, err, rel, states = _values(n)
-    data = pack_plant_batch(50_000, 5, 10_000, outs, err, rel, states)
-    msgs, stamps = unbatch_plant_samples(data)
-    assert stamps == [50_000 + 10_000 * i for i in range(n)]
-    for i in range(n):
-        want = pack_plant_sample(
-            stamps[i], 5 + i, *outs[i].tolist(), bool(rel[i]), float(err[i]), int(states[i])
-        )
-        assert msgs[i] == want
+    # twice per size: the second batch reuses the first one's record template
+    for shift in (0, 1):
+        outs, err, rel, states = _values(n)
+        outs, err, rel = outs + shift, err * (1 + shift), rel ^ bool(shift)
+        first = 5 + 1000 * shift
+        data = pack_plant_batch(50_000 + shift, first, 10_000, outs, err, rel, states)
+        msgs, stamps = unbatch_plant_samples(data)
+        assert stamps == [50_000 + shift + 10_000 * i for i in range(n)]
+        for i in range(n):
+            want = pack_plant_sample(
+                stamps[i], first + i, *outs[i].tolist(), bool(rel[i]), float(err[i]),
+                int(states[i]),
+            )  # fmt: skip
+            assert msgs[i] == want
