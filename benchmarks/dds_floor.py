@@ -26,6 +26,7 @@ from __future__ import annotations
 import json
 import os
 import resource
+import signal
 import subprocess
 import sys
 import time
@@ -57,6 +58,7 @@ def _role(role: str, n: int, seconds: float) -> None:  # pragma: no cover - subp
     from psmeid_ros.ros.qos import publisher_qos
 
     fastdds.use_suite_profiles(os.environ)
+    signal.alarm(int(seconds) + 100)  # a role that hangs ends itself (SIGALRM)
     rclpy.init()
     node = rclpy.create_node(f"floor_{role}")
     batches = int(seconds * 100_000 / n)
@@ -279,10 +281,22 @@ def floor(sizes: tuple[int, ...] = (10, 20, 50), seconds: float = 1.0) -> list[d
                 for role in ("logger", "trigger", "plant")
             }
             res = {}
-            for role, p in procs.items():
-                stdout, _ = p.communicate(timeout=120)
-                lines = [ln for ln in stdout.splitlines() if ln.startswith("{")]
-                res[role] = json.loads(lines[-1]) if lines else {"error": f"exit {p.returncode}"}
+            try:
+                for role, p in procs.items():
+                    try:
+                        stdout, _ = p.communicate(timeout=120)
+                    except subprocess.TimeoutExpired:
+                        res[role] = {"error": "no answer within 120 s (killed)"}
+                        continue
+                    lines = [ln for ln in stdout.splitlines() if ln.startswith("{")]
+                    res[role] = (
+                        json.loads(lines[-1]) if lines else {"error": f"exit {p.returncode}"}
+                    )
+            finally:
+                for p in procs.values():  # none may outlive its row (a spinning one would
+                    if p.poll() is None:  # load the machine for every later measurement)
+                        p.kill()
+                        p.wait()
         plant = res["plant"]
         rows.append(
             {

@@ -173,6 +173,8 @@ def sustained(quick: bool) -> list[dict[str, Any]]:
                     "published_equals_recorded": recorded == plant["samples_published"],
                     "launch_wall_s": wall,
                     "realtime": plant.get("realtime"),
+                    "fault": plant.get("fault"),
+                    "exit_codes": plant["exit_codes"],
                 }
             )
             print(_row_text(rows[-1]), flush=True)
@@ -181,6 +183,12 @@ def sustained(quick: bool) -> list[dict[str, Any]]:
 
 def _row_text(r: dict[str, Any]) -> str:
     late = r.get("publish_lateness_us") or {}
+    if r["achieved_real_time_factor"] is None:
+        return (
+            f"  {r['processes']:15s} N={r['samples_per_message']:3d}: no real-time factor "
+            f"(fault {r.get('fault')!r}, exit codes {r.get('exit_codes')}), "
+            f"{r['samples_recorded']} of {r['samples']} recorded"
+        )
     return (
         f"  {r['processes']:15s} N={r['samples_per_message']:3d}: RTF "
         f"{r['achieved_real_time_factor']:.4f}, {r['deadline_misses']} misses of "
@@ -473,6 +481,11 @@ def plot(rows: list[dict[str, Any]], path: Path) -> None:
     plt.close(fig)
 
 
+def _rtf_text(r: dict[str, Any]) -> str:
+    x = r["achieved_real_time_factor"]
+    return "none (the run failed)" if x is None else f"{x:.4f}"
+
+
 def table(results: dict[str, Any]) -> str:
     """The Markdown table for README / docs/performance.md."""
     lines = [
@@ -487,7 +500,7 @@ def table(results: dict[str, Any]) -> str:
     for key in sus:
         s, e, q = sus[key], sl.get(key), lk.get(key)
         lines.append(
-            f"| {key[0]} | {key[1]} | {s['achieved_real_time_factor']:.4f} "
+            f"| {key[0]} | {key[1]} | {_rtf_text(s)} "
             f"| {s['deadline_misses']} of {s['messages']} "
             f"| {'yes' if s['published_equals_recorded'] else 'no'} ({s['samples_recorded']:,}) "
             + (
@@ -584,6 +597,9 @@ def floor_table(results: dict[str, Any]) -> str:
     for r in results.get("dds_floor", []):
         cpu = r["cpu_us_per_message"]
         rt = r["round_trip_us"]
+        if rt is None or None in cpu.values() or r["plant_publish_us_per_message"] is None:
+            lines.append(f"| {r['samples_per_message']} | the run failed: {r} |")
+            continue
         lines.append(
             f"| {r['samples_per_message']} | {r['messages_per_s']:,.0f} "
             f"| {r['achieved_real_time_factor']:.3f} | {rt['p50']:.0f} / {rt['p99']:.0f} µs "
