@@ -307,25 +307,23 @@ class PlantNode(Node):
         clock = self._clock_pub.get_subscription_count()
         self._remote_clock = self._bus.remote(self._clock_topic, clock)
 
-    def _out(self, data: bytes) -> None:
-        """Publish one sample message: on the bus, and through the middleware when a reader
-        there wants it (without a bus: through the middleware)."""
+    def _send(self, pub: Any, topic: str, remote: int, data: bytes, decoded: object = None) -> None:
+        """Publish one message: on the bus (with the publisher's ``decoded`` form, if any),
+        and through the middleware while ``remote`` readers there want it; without a bus,
+        through the middleware."""
         bus = self._bus
         if bus is None:
-            self._pub.publish(data)
+            pub.publish(data)
             return
-        bus.publish(self._topic, data)
-        if self._remote:
-            self._pub.publish(data)
+        bus.publish(topic, data, decoded)
+        if remote:
+            pub.publish(data)
+
+    def _out(self, data: bytes) -> None:
+        self._send(self._pub, self._topic, self._remote, data)
 
     def _out_clock(self, data: bytes) -> None:
-        bus = self._bus
-        if bus is None:
-            self._clock_pub.publish(data)
-            return
-        bus.publish(self._clock_topic, data)
-        if self._remote_clock:
-            self._clock_pub.publish(data)
+        self._send(self._clock_pub, self._clock_topic, self._remote_clock, data)
 
     def _start(self) -> None:
         if self._bus is not None:
@@ -402,18 +400,14 @@ class PlantNode(Node):
         else:
             g = base + first
             data = pack_plant_batch(g * period, g, period, outs, err, rel, states)
-            if self._bus is None:
-                self._pub.publish(data)
-            else:
+            decoded = None
+            if self._bus is not None:
+                # the same message decoded, for the readers on the bus (no second decode)
                 floats = np.empty((8, count))
                 floats[:7] = outs.T
                 floats[7] = err
-                # the same message decoded, for the readers on the bus (no second decode)
-                self._bus.publish(
-                    self._topic, data, PlantBatch(g * period, g, period, floats, rel, states)
-                )
-                if self._remote:
-                    self._pub.publish(data)
+                decoded = PlantBatch(g * period, g, period, floats, rel, states)
+            self._send(self._pub, self._topic, self._remote, data, decoded)
             first = g
             last = first + count - 1
             every = self._clock_every

@@ -151,6 +151,11 @@ def unavailable_reason() -> str | None:
     return _state.get("reason")  # type: ignore[return-value]
 
 
+def _check_size(k: int, limit: int) -> None:
+    if k > limit:
+        raise ValueError(f"augmented state of {k} entries: the C kernel takes at most {limit}")
+
+
 class SegmentKernel:
     """The sample maps of one contact configuration, laid out for ``segment.c``.
 
@@ -175,11 +180,7 @@ class SegmentKernel:
         lib: ctypes.CDLL,
     ):
         k = Q.shape[0]
-        if k > lib.psmeid_segment_max_k():
-            raise ValueError(
-                f"augmented state of {k} entries: the C kernel takes at most "
-                f"{lib.psmeid_segment_max_k()}"
-            )
+        _check_size(k, lib.psmeid_segment_max_k())
         M = np.vstack([Q, gap_rows, error_rows, output_rows])
         self.k = k
         self.R = M.shape[0]
@@ -266,11 +267,7 @@ class FallbackKernel:
         lib: ctypes.CDLL,
     ):
         k = gap_rows.shape[1]
-        if k > lib.psmeid_fallback_max_k():
-            raise ValueError(
-                f"augmented state of {k} entries: the C kernel takes at most "
-                f"{lib.psmeid_fallback_max_k()}"
-            )
+        _check_size(k, lib.psmeid_fallback_max_k())
         rows = 7 * nc + 4 + k
         for S in singles:
             if S.shape != (rows, k):
