@@ -864,6 +864,7 @@ class Stepper:
             self._affine(*cfg)
             if self.segment_samples > 0:
                 self._segment(cfg)
+        self._fallback_kernel()  # the C step path too (None without it)
 
     def _segment(self, cfg: tuple[bool, bool]) -> _Segment:
         seg = self._segs.get(cfg)

@@ -66,6 +66,7 @@ from psmeid_ros.bag.cdr import (
     pack_clock,
     pack_plant_batch,
     pack_plant_sample,
+    pack_release_command,
     status_index_state,
 )
 from psmeid_ros.config import PLANT_NODE, split_physics
@@ -225,6 +226,7 @@ class PlantNode(Node):
         self._remote = 0  # bus: readers of the samples outside it (refreshed by the tick)
         self._remote_clock = 0
         self._advancing = False  # lockstep: _try_advance is on the stack (bus delivery)
+        self._pending_logs: list[str] = []  # bus: info lines the tick writes (_log)
         status_topic = self.resolve_topic_name(STATUS.name)
         release_topic = self.resolve_topic_name(RELEASE.name)
         self._status_sub: Subscription[TriggerStatus] | None = None
@@ -239,6 +241,8 @@ class PlantNode(Node):
         else:
             bus.subscribe(status_topic, self._on_status)
             bus.subscribe(release_topic, self._on_release_bytes)
+            # the first deserialization loads the type support (milliseconds): not at the slam
+            deserialize_message(pack_release_command(0, 0, 0, 0, 0, 0.0), ReleaseCommand)
             # lockstep on the bus: the run goes on in slices, one executor turn each
             # (a timer, not a guard condition: the EventsExecutor takes no guard conditions)
             self._kick = self.create_timer(
@@ -457,7 +461,7 @@ class PlantNode(Node):
                 # the switch opens for the step leaving apply_sample (samples integrated
                 # ahead of it are redone by the stepper)
                 self._stepper.release_step = act.apply_sample * self._m
-            self.get_logger().info(
+            self._log(
                 f"release command for sample {act.due_sample} (detected at "
                 f"{msg.detection_sample}, sent at sample {self._sent_sample(msg)}) "
                 f"arrived at sample {act.arrival_sample}: slack {act.slack_samples} sample(s); "
@@ -474,6 +478,19 @@ class PlantNode(Node):
     def _on_release_bytes(self, data: bytes) -> None:
         """A release command on the bus (CDR bytes)."""
         self._on_release(deserialize_message(data, ReleaseCommand))
+
+    def _log(self, text: str) -> None:
+        """An info line from the command's path: on the bus it is written by the tick
+        (rclpy's logger looks up its caller's source line, about a millisecond, which would
+        hold up the plant's pacing thread at the slam)."""
+        if self._bus is None:
+            self.get_logger().info(text)
+        else:
+            self._pending_logs.append(text)
+
+    def _flush_logs(self) -> None:
+        while self._pending_logs:
+            self.get_logger().info(self._pending_logs.pop(0))
 
     def _sent_sample(self, msg: ReleaseCommand) -> int:
         """The sample at which the trigger sent ``msg`` (its header stamp), in the episode."""
@@ -647,6 +664,7 @@ class PlantNode(Node):
     def _on_tick(self) -> None:
         if self._bus is not None:
             self._refresh_remote()
+            self._flush_logs()
         if self._running and self._lockstep and self._release_sub and self._status_sub:
             # answers the executor has not handed over yet (see spin.take_pending)
             take_pending(self._release_sub, self._on_release, RELEASE.depth)
@@ -721,6 +739,7 @@ class PlantNode(Node):
 
     def result(self) -> dict[str, Any]:
         """End-of-run report (what the launcher reads)."""
+        self._flush_logs()
         rel = self.release
         act = self.protocol.actuation
         late = self.publish_lateness_s

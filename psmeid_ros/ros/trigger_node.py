@@ -150,6 +150,7 @@ class TriggerNode(Node):
         self._status_topic = self._status_pub.topic_name
         self._batch_topic = self.resolve_topic_name(SAMPLES.name)
         self._clock_ns = -_BUS_CLOCK_NS
+        self._pending_logs: list[str] = []  # bus: info lines the idle check writes
         if bus is not None:
             # the node clock follows /clock from the bus (rclpy's TimeSource subscription
             # stays, and gets nothing: the plant publishes /clock to the middleware only
@@ -194,6 +195,10 @@ class TriggerNode(Node):
         """Bus: whether readers outside the bus want the answers."""
         self._remote_status = self._status_pub.get_subscription_count()
         self._remote_release = self._release_pub.get_subscription_count()
+
+    def _flush_logs(self) -> None:
+        while self._pending_logs:
+            self.get_logger().info(self._pending_logs.pop(0))
 
     def _on_clock(self, data: bytes) -> None:
         """/clock on the bus: the node's sim time (what rclpy's TimeSource would set), at
@@ -329,10 +334,14 @@ class TriggerNode(Node):
             if self._remote_release:
                 self._release_pub.publish(cmd)
         self.releases_sent += 1
-        self.get_logger().info(
+        line = (
             f"slam detected at sample {core.k_det}; release command for sample {due} "
             f"sent at sample {k}"
         )
+        if self._bus is None:
+            self.get_logger().info(line)
+        else:  # written by the idle check (see PlantNode._log)
+            self._pending_logs.append(line)
 
     def _answer(self, stamp: int, k: int, plant_state: int) -> None:
         """The status for sample k (the last of a message) and the end of the run."""
@@ -359,6 +368,7 @@ class TriggerNode(Node):
             self._end_timer = self.create_timer(0.02, self._on_end_timer, clock=self._steady)
 
     def _check_idle(self) -> None:
+        self._flush_logs()
         if self._bus is not None and self._wait_timer.is_canceled():
             self._refresh_remote()
         if self._sub is not None and not self.done:
@@ -432,6 +442,7 @@ class TriggerNode(Node):
         """Log the latency line, end a firmware board in the loop (idempotent)."""
         if not getattr(self, "_shut", False):
             self._shut = True
+            self._flush_logs()
             self.get_logger().info(self.latency_summary())
             close = getattr(self.core, "close", None)
             if close is not None:
