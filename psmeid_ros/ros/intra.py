@@ -26,7 +26,7 @@ from __future__ import annotations
 import threading
 from collections.abc import Callable
 
-__all__ = ["Handler", "LocalBus"]
+__all__ = ["Handler", "LocalBus", "PendingLines"]
 
 #: A local reader: called with the message's CDR bytes, in the publishing thread.
 Handler = Callable[[bytes], None]
@@ -45,8 +45,6 @@ class LocalBus:
         self._lock = threading.Lock()
         self._middleware: dict[str, int] = {}
         self._decoded: dict[str, tuple[bytes, object]] = {}
-        #: messages delivered per topic (each local reader counts once)
-        self.delivered: dict[str, int] = {}
 
     def subscribe(self, topic: str, handler: Handler) -> None:
         """Add a local reader of ``topic`` (a resolved name, e.g. ``/psmeid/plant/samples``)."""
@@ -78,8 +76,6 @@ class LocalBus:
         handlers = self._handlers.get(topic, ())
         for handler in handlers:
             handler(data)
-        if handlers:
-            self.delivered[topic] = self.delivered.get(topic, 0) + len(handlers)
         return len(handlers)
 
     def decoded(self, topic: str, data: bytes) -> object:
@@ -94,3 +90,23 @@ class LocalBus:
         with self._lock:
             self._handlers = {}
             self._decoded = {}
+
+
+class PendingLines:
+    """Info lines held back from the publishing thread and written later by a timer.
+
+    rclpy's logger looks up its caller's source line on every call (about a millisecond),
+    which on the bus would hold up the plant's pacing thread at the slam. Appends and the
+    flush may come from different threads (a list's append and pop are atomic).
+    """
+
+    def __init__(self) -> None:
+        self._lines: list[str] = []
+
+    def add(self, text: str) -> None:
+        self._lines.append(text)
+
+    def flush(self, write: Callable[[str], object]) -> None:
+        """Write every held line, in order, with ``write`` (a logger's ``info``)."""
+        while self._lines:
+            write(self._lines.pop(0))

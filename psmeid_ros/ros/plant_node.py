@@ -79,7 +79,7 @@ from psmeid_ros.model.protocol import PlantProtocol
 from psmeid_ros.model.sensor import SensorModel
 from psmeid_ros.model.simulate import resolve_params
 from psmeid_ros.model.stepper import OUTPUT_NAMES, Stepper
-from psmeid_ros.ros.intra import LocalBus
+from psmeid_ros.ros.intra import LocalBus, PendingLines
 from psmeid_ros.ros.params import declare_node_parameters, parameter_overrides
 from psmeid_ros.ros.qos import publisher_qos, subscriber_qos
 from psmeid_ros.ros.settings import PLANT_RESULT_PREFIX, PlantSettings
@@ -226,7 +226,7 @@ class PlantNode(Node):
         self._remote = 0  # bus: readers of the samples outside it (refreshed by the tick)
         self._remote_clock = 0
         self._advancing = False  # lockstep: _try_advance is on the stack (bus delivery)
-        self._pending_logs: list[str] = []  # bus: info lines the tick writes (_log)
+        self._pending_logs = PendingLines()  # bus: info lines the tick writes (_log)
         status_topic = self.resolve_topic_name(STATUS.name)
         release_topic = self.resolve_topic_name(RELEASE.name)
         self._status_sub: Subscription[TriggerStatus] | None = None
@@ -480,17 +480,15 @@ class PlantNode(Node):
         self._on_release(deserialize_message(data, ReleaseCommand))
 
     def _log(self, text: str) -> None:
-        """An info line from the command's path: on the bus it is written by the tick
-        (rclpy's logger looks up its caller's source line, about a millisecond, which would
-        hold up the plant's pacing thread at the slam)."""
+        """An info line from the command's path: on the bus the tick writes it
+        (:class:`~psmeid_ros.ros.intra.PendingLines`)."""
         if self._bus is None:
             self.get_logger().info(text)
         else:
-            self._pending_logs.append(text)
+            self._pending_logs.add(text)
 
     def _flush_logs(self) -> None:
-        while self._pending_logs:
-            self.get_logger().info(self._pending_logs.pop(0))
+        self._pending_logs.flush(self.get_logger().info)
 
     def _sent_sample(self, msg: ReleaseCommand) -> int:
         """The sample at which the trigger sent ``msg`` (its header stamp), in the episode."""

@@ -58,7 +58,7 @@ from psmeid_ros.errors import FirmwareError, ParameterError
 from psmeid_ros.integrity import PublisherWatch
 from psmeid_ros.interfaces.topics import CLOCK, RELEASE, SAMPLE, SAMPLES, STATUS
 from psmeid_ros.model.params import PlantParams
-from psmeid_ros.ros.intra import LocalBus
+from psmeid_ros.ros.intra import LocalBus, PendingLines
 from psmeid_ros.ros.params import declare_node_parameters, parameter_overrides
 from psmeid_ros.ros.qos import publisher_qos, subscriber_qos
 from psmeid_ros.ros.settings import TriggerSettings
@@ -150,7 +150,7 @@ class TriggerNode(Node):
         self._status_topic = self._status_pub.topic_name
         self._batch_topic = self.resolve_topic_name(SAMPLES.name)
         self._clock_ns = -_BUS_CLOCK_NS
-        self._pending_logs: list[str] = []  # bus: info lines the idle check writes
+        self._pending_logs = PendingLines()  # bus: info lines the idle check writes
         if bus is not None:
             # the node clock follows /clock from the bus (rclpy's TimeSource subscription
             # stays, and gets nothing: the plant publishes /clock to the middleware only
@@ -197,8 +197,7 @@ class TriggerNode(Node):
         self._remote_release = self._release_pub.get_subscription_count()
 
     def _flush_logs(self) -> None:
-        while self._pending_logs:
-            self.get_logger().info(self._pending_logs.pop(0))
+        self._pending_logs.flush(self.get_logger().info)
 
     def _on_clock(self, data: bytes) -> None:
         """/clock on the bus: the node's sim time (what rclpy's TimeSource would set), at
@@ -341,7 +340,7 @@ class TriggerNode(Node):
         if self._bus is None:
             self.get_logger().info(line)
         else:  # written by the idle check (see PlantNode._log)
-            self._pending_logs.append(line)
+            self._pending_logs.add(line)
 
     def _answer(self, stamp: int, k: int, plant_state: int) -> None:
         """The status for sample k (the last of a message) and the end of the run."""

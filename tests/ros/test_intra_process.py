@@ -28,18 +28,18 @@ from psmeid_ros.model.stepper import FLOAT_FIELDS
 from tests.ros.conftest import PARAMS, probe_node, psmeid
 
 
-def _run(tmp: Path, env: dict[str, str], name: str, *extra: str) -> tuple[dict, Path]:
+def _run(tmp: Path, env: dict[str, str], name: str, *extra: str) -> tuple[dict, Path, str]:
     out = tmp / name
     args = ["run", "--params", str(PARAMS), "--damper", "psmeid", "--out", str(out)]
     proc = psmeid([*args, "--json", "--in-process", *extra], env)
     assert proc.returncode == 0, proc.stderr
-    return json.loads(proc.stdout), out
+    return json.loads(proc.stdout), out, proc.stderr
 
 
 def test_bus_and_middleware_in_one_process_record_the_same_run(tmp_path, ros_env):
     batch = ["--set", "samples_per_message=10", "--set", "t_end=0.004"]
-    bus, bus_bag = _run(tmp_path, ros_env, "bus", *batch)
-    dds, dds_bag = _run(tmp_path, ros_env, "dds", "--no-intra-process", *batch)
+    bus, bus_bag, _ = _run(tmp_path, ros_env, "bus", *batch)
+    dds, dds_bag, _ = _run(tmp_path, ros_env, "dds", "--no-intra-process", *batch)
     a, b = read_run(bus_bag), read_run(dds_bag)
     p = load_plant_params(PARAMS, ["damper=psmeid", "t_end=0.004"])
     rel = a.releases[0].answers_sample
@@ -53,7 +53,7 @@ def test_bus_and_middleware_in_one_process_record_the_same_run(tmp_path, ros_env
 
 
 def test_paced_slams_on_the_bus_release_at_the_commanded_sample(tmp_path, ros_env):
-    report, _ = _run(
+    report, _, log = _run(
         tmp_path,
         ros_env,
         "paced",
@@ -65,6 +65,7 @@ def test_paced_slams_on_the_bus_release_at_the_commanded_sample(tmp_path, ros_en
         "samples_per_message=10",
         "--set",
         "episodes=5",
+        "--verbose",
     )
     episodes = report["episodes"]
     assert len(episodes) == 5
@@ -74,6 +75,8 @@ def test_paced_slams_on_the_bus_release_at_the_commanded_sample(tmp_path, ros_en
         assert e["applied_sample"] == e["due_sample"], e
         assert e["command_slack_samples"] > 0, e
     assert report["samples_recorded"] == report["samples_published"] == 5 * 1001
+    # the detection and command lines, held off the command's path, are still written
+    assert log.count("slam detected at sample") == log.count(") arrived at sample") == 5
 
 
 def test_a_reader_outside_the_process_gets_every_sample(tmp_path, ros_env):
