@@ -166,3 +166,15 @@ def test_unknown_kernel_is_refused_with_its_name():
 
     with pytest.raises(ParameterError, match="kernel"):
         Stepper(Plant(P), kernel="fortran")
+
+
+def test_advance_outputs_gives_advance_batchs_numbers(kernel):
+    # the plant node's path: the same outputs and errors, whatever the batch sizes
+    plant = Plant(P)
+    a = Stepper(plant, release_step=P.release_step, locate_contacts=True)
+    b = Stepper(plant, release_step=P.release_step, locate_contacts=True)
+    for size in (1, 7, 20, 100, 333, 1):
+        outs, _, err, _ = a.advance_batch(size)
+        outs2, err2 = b.advance_outputs(size)
+        assert np.array_equal(outs, outs2) and np.array_equal(err, err2)
+    assert a.sample_index == b.sample_index and a.located_steps == b.located_steps > 0
