@@ -25,6 +25,7 @@ from psmeid_ros.interfaces.topics import SUITE_TOPICS
 
 __all__ = [
     "ACTUATION_MODES",
+    "BAG_WRITERS",
     "DETECTOR_SIGNALS",
     "FIRMWARE_BOARDS",
     "IDLE_TIMEOUT_S",
@@ -90,6 +91,7 @@ _IDLE = _p(
 )
 ACTUATION_MODES = ("at_due", "on_arrival")
 SEND_RELEASE = ("at_detection", "when_due")
+BAG_WRITERS = ("auto", "node", "process")
 #: Real-time hygiene, the same three keys on every node (psmeid_ros.rt).
 _REALTIME: dict[str, NodeParam] = {
     "cpu_affinity": _p("int", -1, "pin the process to this CPU (-1: no pinning)", lo=-1, hi=1023),
@@ -252,6 +254,13 @@ NODE_PARAMS: dict[str, dict[str, NodeParam]] = {
         "idle_timeout": _IDLE,
         "unbatch": _p(
             "bool", True, "also write each batch's samples one by one on /psmeid/logger/sample"
+        ),
+        "bag_writer": _p(
+            "str",
+            "auto",
+            "process: the bag written by a child process; node: by the node; auto: process "
+            "when the logger shares its process with other nodes (--in-process)",
+            choices=BAG_WRITERS,
         ),
         **_REALTIME,
     },

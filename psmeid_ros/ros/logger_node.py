@@ -52,6 +52,7 @@ from psmeid_ros.bag.cdr import (
     unpack_plant_batch,
 )
 from psmeid_ros.bag.writer import BagWriter
+from psmeid_ros.bag.writer_process import WriterProcess
 from psmeid_ros.config import LOGGER_NODE, split_physics
 from psmeid_ros.errors import BagError
 from psmeid_ros.integrity import PublisherWatch
@@ -145,7 +146,14 @@ class LoggerNode(Node):
         declare_node_parameters(
             self, LOGGER_NODE, given, physics=bool(physics), on_change=self._on_parameters
         )
-        self.writer = BagWriter(
+        writer = self.settings.bag_writer
+        if writer == "auto":
+            writer = "process" if bus is not None else "node"
+        #: the bag's writer: this node's (BagWriter) or a child process's (WriterProcess,
+        #: where the node shares an interpreter with the plant's pacing thread)
+        self.writer: BagWriter | WriterProcess = (
+            WriterProcess if writer == "process" else BagWriter
+        )(
             self.settings.bag_path,
             chunk_size=self.settings.chunk_size,
             overwrite=self.settings.overwrite,
@@ -202,8 +210,13 @@ class LoggerNode(Node):
         self._foreign = PublisherWatch({topic: 1 for topic in self.resolved.values()})
         self._poll = self.create_timer(POLL_PERIOD_S, self._on_poll, clock=self._steady)
         self._timer = self.create_timer(HOUSEKEEPING_S, self._on_timer, clock=self._steady)
+        away = (
+            f" (written by a child process, pid {self.writer.pid})"
+            if isinstance(self.writer, WriterProcess)
+            else ""
+        )
         self.get_logger().info(
-            f"recording {', '.join(self.resolved.values())} into {self.writer.path}"
+            f"recording {', '.join(self.resolved.values())} into {self.writer.path}{away}"
         )
 
     @property
@@ -263,7 +276,11 @@ class LoggerNode(Node):
             name = self.resolved[spec.name]
             if not self.writer.has_topic(name):
                 self._register(spec)
-            self.writer.write_batch(name, messages, [stamp_ns(d) for d in messages])
+            stamps = [stamp_ns(d) for d in messages]
+            if spec is SAMPLES:
+                self._write_batches(name, messages, stamps)
+            else:
+                self.writer.write_batch(name, messages, stamps)
             if spec is SAMPLE:
                 if self.end_sample is None:
                     for data in messages:
@@ -271,33 +288,6 @@ class LoggerNode(Node):
                             self.end_sample, self.end_state = plant_sample_index_state(data)
                             self._end_since = time.monotonic()
                             break
-            elif spec is SAMPLES:
-                unbatched: list[bytes] = []
-                stamps: list[int] = []
-                decoded = self._decoded
-                for data in messages:
-                    # once: the end check and the copies (the plant's own arrays on the bus)
-                    b = decoded.pop(id(data), None) or unpack_plant_batch(data)
-                    if self.end_sample is None and b.count:
-                        state = int(b.plant_state[-1])
-                        if state in _END_STATES:
-                            self.end_sample = b.first_sample_index + b.count - 1
-                            self.end_state = state
-                            self._end_since = time.monotonic()
-                    if self.settings.unbatch:
-                        msgs, ts = unbatch_plant_batch(b)
-                        unbatched += msgs
-                        stamps += ts
-                if unbatched:
-                    if not self.writer.has_topic(LOGGER_SAMPLE.name):
-                        self.writer.add_topic(
-                            LOGGER_SAMPLE.name,
-                            LOGGER_SAMPLE.msgtype,
-                            offered_qos_profiles=self._offers(
-                                self.resolve_topic_name(SAMPLES.name)
-                            ),
-                        )
-                    self.writer.write_batch(LOGGER_SAMPLE.name, unbatched, stamps)
             elif spec is STATUS:
                 self._status_max = max(self._status_max, *map(header_u64, messages))
         except BagError as exc:
@@ -307,6 +297,49 @@ class LoggerNode(Node):
             return
         self._last_rx = time.monotonic()
         self._dirty = True
+
+    def _register_unbatched(self) -> None:
+        if not self.writer.has_topic(LOGGER_SAMPLE.name):
+            self.writer.add_topic(
+                LOGGER_SAMPLE.name,
+                LOGGER_SAMPLE.msgtype,
+                offered_qos_profiles=self._offers(self.resolve_topic_name(SAMPLES.name)),
+            )
+
+    def _write_batches(self, name: str, messages: list[bytes], stamps: list[int]) -> None:
+        """Record ``PlantSampleBatch`` messages, note the end sample, and (``unbatch``)
+        write each batch's samples one by one; with a writer process the copies are made
+        there. Each batch is decoded once here (on the bus: the plant's own arrays)."""
+        decoded = self._decoded
+        batches: list[PlantBatch] = []
+        for data in messages:
+            b = decoded.pop(id(data), None)
+            batches.append(b if b is not None else unpack_plant_batch(data))
+        if self.end_sample is None:
+            for b in batches:
+                if b.count and int(b.plant_state[-1]) in _END_STATES:
+                    self.end_sample = b.first_sample_index + b.count - 1
+                    self.end_state = int(b.plant_state[-1])
+                    self._end_since = time.monotonic()
+                    break
+        samples = sum(b.count for b in batches)
+        unbatch = self.settings.unbatch and samples > 0
+        if unbatch:
+            self._register_unbatched()
+        if isinstance(self.writer, WriterProcess):
+            self.writer.write_plant_batches(
+                name, messages, stamps, LOGGER_SAMPLE.name if unbatch else None, samples
+            )
+            return
+        self.writer.write_batch(name, messages, stamps)
+        if unbatch:
+            copies: list[bytes] = []
+            times: list[int] = []
+            for b in batches:
+                m, t = unbatch_plant_batch(b)
+                copies += m
+                times += t
+            self.writer.write_batch(LOGGER_SAMPLE.name, copies, times)
 
     def _on_poll(self) -> None:
         if not self.done:

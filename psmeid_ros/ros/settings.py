@@ -166,6 +166,9 @@ class LoggerSettings:
             0: wait forever).
         unbatch: also write the samples of each ``PlantSampleBatch`` one by one as
             ``PlantSample`` on ``/psmeid/logger/sample`` (a time series in Foxglove).
+        bag_writer: who writes the bag: ``node`` (the node's own thread), ``process`` (a
+            child process, :class:`~psmeid_ros.bag.writer_process.WriterProcess`), or
+            ``auto``: ``process`` when the logger shares its process with other nodes.
         cpu_affinity, thread_priority, lock_memory: as the plant's.
     """
 
@@ -175,6 +178,7 @@ class LoggerSettings:
     overwrite: bool = _default(LOGGER_NODE, "overwrite")
     idle_timeout: float = _default(LOGGER_NODE, "idle_timeout")
     unbatch: bool = _default(LOGGER_NODE, "unbatch")
+    bag_writer: str = _default(LOGGER_NODE, "bag_writer")
     cpu_affinity: int = _default(LOGGER_NODE, "cpu_affinity")
     thread_priority: int = _default(LOGGER_NODE, "thread_priority")
     lock_memory: bool = _default(LOGGER_NODE, "lock_memory")

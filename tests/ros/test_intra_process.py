@@ -36,10 +36,22 @@ def _run(tmp: Path, env: dict[str, str], name: str, *extra: str) -> tuple[dict, 
     return json.loads(proc.stdout), out, proc.stderr
 
 
+def _messages(bag: Path) -> list[tuple[str, int, bytes]]:
+    from rosbags.highlevel import AnyReader
+
+    with AnyReader([bag]) as reader:
+        return sorted((c.topic, t, bytes(raw)) for c, t, raw in reader.messages())
+
+
 def test_bus_and_middleware_in_one_process_record_the_same_run(tmp_path, ros_env):
     batch = ["--set", "samples_per_message=10", "--set", "t_end=0.004"]
-    bus, bus_bag, _ = _run(tmp_path, ros_env, "bus", *batch)
+    bus, bus_bag, log = _run(tmp_path, ros_env, "bus", *batch, "--verbose")
     dds, dds_bag, _ = _run(tmp_path, ros_env, "dds", "--no-intra-process", *batch)
+    _, node_bag, _ = _run(tmp_path, ros_env, "node", "--set", "bag_writer=node", *batch)
+    # on the bus the bag is written by a child process (bag_writer: auto), and it is the
+    # bag the logger node writes itself, message for message
+    assert "written by a child process" in log
+    assert _messages(bus_bag) == _messages(node_bag)
     a, b = read_run(bus_bag), read_run(dds_bag)
     p = load_plant_params(PARAMS, ["damper=psmeid", "t_end=0.004"])
     rel = a.releases[0].answers_sample

@@ -84,8 +84,9 @@ def test_launcher_stops_its_nodes_on_sigterm(
     proc = subprocess.Popen(cmd, env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     try:
         wait_until(bag_has_samples(bag), 60, "plant samples in a chunk on disk")
-        # the launcher, plus three node processes unless in-process
-        assert len(domain_processes(ros_env["ROS_DOMAIN_ID"])) == (1 if in_process else 4)
+        # the launcher, plus three node processes; in one process, the launcher and the
+        # logger's bag writer process (bag_writer: auto)
+        assert len(domain_processes(ros_env["ROS_DOMAIN_ID"])) == (2 if in_process else 4)
         proc.send_signal(signal.SIGTERM)
         _, err = proc.communicate(timeout=EXIT_BOUND_S + 1.0)
     finally:
