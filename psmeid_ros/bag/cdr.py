@@ -360,22 +360,41 @@ def pack_plant_batch(
         plant_state: (N,) uint8.
     """
     n = len(local_error)
+    tmpl = _BATCH_TEMPLATES.get(n)
+    if tmpl is None:
+        tmpl = _BATCH_TEMPLATES[n] = _batch_template(n)
+    buf = bytearray(tmpl)
     sec, nsec = divmod(stamp, _NS)
-    floats = np.empty((8, n))
-    floats[:7] = np.asarray(outputs, dtype=np.float64).T
-    floats[7] = local_error
+    _BATCH_HEAD.pack_into(buf, 0, _ENCAP_LE, sec, nsec, 1, first_sample_index, sample_period_ns, n)
+    # the 8 float sequences as one (8, n + 1) view: the last column holds each next
+    # sequence's length and padding (the template's), the data goes into the first n
+    floats = np.frombuffer(buf, dtype="<f8", count=8 * (n + 1), offset=44).reshape(8, n + 1)
+    floats[:7, :n] = np.asarray(outputs, dtype=np.float64).T
+    floats[7, :n] = local_error
+    end = 104 + 64 * n  # the bool data
+    np.frombuffer(buf, dtype=np.uint8, count=n, offset=end)[:] = switch_released
+    np.frombuffer(buf, dtype=np.uint8, count=n, offset=end + n + (-n % 4) + 4)[:] = plant_state
+    return bytes(buf)
+
+
+#: batch size -> a serialized batch of that size with every length and padding set
+_BATCH_TEMPLATES: dict[int, bytes] = {}
+
+
+def _batch_template(n: int) -> bytes:
+    """A ``PlantSampleBatch`` of ``n`` samples, all zero but its counts (the layout
+    :func:`pack_plant_batch` fills in: body offset 36 the first sequence length, data at
+    40; each next length sits 8-aligned, so its data follows 4 bytes of padding)."""
     length = struct.pack("<I", n)
-    parts = [_BATCH_HEAD.pack(_ENCAP_LE, sec, nsec, 1, first_sample_index, sample_period_ns, n)]
-    # body offset 36: the first length, data at 40; each next length sits 8-aligned,
-    # so its data needs 4 bytes of padding
+    zeros = bytes(8 * n)
+    parts = [_BATCH_HEAD.pack(_ENCAP_LE, 0, 0, 1, 0, 0, n)]
     for i in range(8):
         parts.append(length if i == 0 else length + b"\0\0\0\0")
-        parts.append(floats[i].tobytes())
+        parts.append(zeros)
     parts.append(length)
-    parts.append(np.asarray(switch_released, dtype=np.bool_).tobytes())
-    pad = -n % 4  # the bool data starts 4-aligned (body offset 100 + 64 n)
-    parts.append(b"\0" * pad + length)
-    parts.append(np.asarray(plant_state, dtype=np.uint8).tobytes())
+    parts.append(bytes(n))
+    parts.append(b"\0" * (-n % 4) + length)  # the bool data starts 4-aligned
+    parts.append(bytes(n))
     return b"".join(parts)
 
 

@@ -62,12 +62,12 @@ from rclpy.subscription import Subscription
 from rosgraph_msgs.msg import Clock
 
 from psmeid_ros.bag.cdr import (
-    PlantBatch,
     pack_clock,
     pack_plant_batch,
     pack_plant_sample,
     pack_release_command,
     status_index_state,
+    unpack_plant_batch,
 )
 from psmeid_ros.config import PLANT_NODE, split_physics
 from psmeid_ros.integrity import PublisherWatch, release_fault, status_fault
@@ -112,6 +112,8 @@ LOOKAHEAD_MAX = 64
 _COMPUTE_LEAD_S = 50e-6
 #: Paced: longest wait for every reader to acknowledge sample 0 before the clock starts, s.
 _START_ACK_S = 2.0
+#: Paced: waits shorter than this sleep instead of waiting on the stop event, s.
+_SHORT_WAIT_S = 2e-3
 #: Paced: the interpreter's thread switch interval, s (Python's default 5 ms would hold a
 #: release command up to that long while the pacing thread computes).
 _SWITCH_INTERVAL_S = 1e-4
@@ -404,13 +406,8 @@ class PlantNode(Node):
         else:
             g = base + first
             data = pack_plant_batch(g * period, g, period, outs, err, rel, states)
-            decoded = None
-            if self._bus is not None:
-                # the same message decoded, for the readers on the bus (no second decode)
-                floats = np.empty((8, count))
-                floats[:7] = outs.T
-                floats[7] = err
-                decoded = PlantBatch(g * period, g, period, floats, rel, states)
+            # the same message decoded (views of its bytes), for every reader on the bus
+            decoded = unpack_plant_batch(data) if self._bus is not None else None
             self._send(self._pub, self._topic, self._remote, data, decoded)
             first = g
             last = first + count - 1
@@ -583,7 +580,7 @@ class PlantNode(Node):
                 due = self._t0 + (self._base + self._k + count) * self._wall_per_sample
                 wait = due - compute - _COMPUTE_LEAD_S - time.monotonic()
                 if wait > 0:
-                    self._stop.wait(wait)
+                    self._sleep(wait)
                 with self._lock:
                     if not self._running:
                         return
@@ -603,6 +600,15 @@ class PlantNode(Node):
             if self._running and self._k >= self._n:
                 self._finish()
 
+    def _sleep(self, wait: float) -> None:
+        """Paced: wait ``wait`` s, or less if the run is stopped. A short wait sleeps
+        (about 1 µs of CPU; an Event's wait builds a lock and a condition for each call,
+        tens of µs at every batch); a long one waits on the stop event."""
+        if wait < _SHORT_WAIT_S:
+            time.sleep(wait)
+        else:
+            self._stop.wait(wait)
+
     def _publish_at(
         self,
         due: float,
@@ -615,7 +621,7 @@ class PlantNode(Node):
         """Paced: publish at the wall time ``due`` (monotonic clock), count a miss."""
         wait = due - time.monotonic()
         if wait > 0:
-            self._stop.wait(wait)
+            self._sleep(wait)
         with self._lock:
             if not self._running:
                 return
