@@ -2,7 +2,7 @@
 # images for QEMU's mps2 boards. Outputs go under $(BUILD) (default ../build/firmware).
 #
 #   make -C firmware               all: host library + mps2-an385 + mps2-an386 images
-#   make -C firmware host          $(BUILD)/host/libtrigger.so
+#   make -C firmware host          $(BUILD)/host/libtrigger.so (trigger.c + host_batch.c)
 #   make -C firmware an385         $(BUILD)/mps2-an385/trigger.elf  (Cortex-M3, soft float ABI)
 #   make -C firmware an386         $(BUILD)/mps2-an386/trigger.elf  (Cortex-M4F, hard float ABI)
 #   make -C firmware size          arm-none-eabi-size of both images and of trigger.o
@@ -36,9 +36,9 @@ host: $(BUILD)/host/libtrigger.so
 an385: $(BUILD)/mps2-an385/trigger.elf
 an386: $(BUILD)/mps2-an386/trigger.elf
 
-$(BUILD)/host/libtrigger.so: $(CORE) Makefile
+$(BUILD)/host/libtrigger.so: $(CORE) host_batch.c Makefile
 	@mkdir -p $(@D)
-	$(HOSTCC) $(HOSTFLAGS) -o $@.tmp trigger.c && mv $@.tmp $@
+	$(HOSTCC) $(HOSTFLAGS) -o $@.tmp trigger.c host_batch.c && mv $@.tmp $@
 
 # $(1) board dir, $(2) CPU flags
 define cross_image

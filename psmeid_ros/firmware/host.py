@@ -15,6 +15,8 @@ import ctypes
 import struct
 from pathlib import Path
 
+import numpy as np
+
 from psmeid_ros.errors import FirmwareError, ParameterError
 from psmeid_ros.trigger.core import (
     ACTION_RELEASE,
@@ -77,6 +79,14 @@ def _load(path: Path) -> ctypes.CDLL:
         lib.trigger_step.restype = ctypes.c_int
         lib.trigger_delay_remaining.argtypes = (ctypes.POINTER(_State),)
         lib.trigger_delay_remaining.restype = ctypes.c_uint32
+        lib.trigger_step_run.argtypes = (
+            ctypes.POINTER(_State),
+            ctypes.c_uint32,
+            ctypes.c_void_p,
+            ctypes.c_uint32,
+            ctypes.POINTER(ctypes.c_int),
+        )
+        lib.trigger_step_run.restype = ctypes.c_uint32
         _LIBS[path] = lib
     return _LIBS[path]
 
@@ -127,6 +137,8 @@ class HostTrigger:
         ) or self._s.thr_bits != bits:
             raise FirmwareError("trigger_state_t layout differs from the ctypes mirror")
         self._k_last = self._k_det = self._k_release = 0
+        self._act = ctypes.c_int(0)
+        self._act_p = ctypes.byref(self._act)
 
     def reset(self) -> None:
         """Back to ARMED with no history."""
@@ -147,6 +159,36 @@ class HostTrigger:
         if action == ACTION_RELEASE:
             self._k_release = k
         return action
+
+    def run(self, first: int, values: np.ndarray) -> tuple[int, int]:
+        """Step ticks ``first``, ``first + 1``, ... with ``values`` (float64) in one C call,
+        up to and including the first sample that changes the state or asks for an action.
+
+        The same decisions as :meth:`step` sample by sample (``trigger_step_run`` calls
+        ``trigger_step`` on each); the trigger node's batch path.
+
+        Returns:
+            ``(m, action)``: samples stepped (1 .. len(values); 0 for none) and the last
+            one's ACTION_*.
+        """
+        n = len(values)
+        if n == 0:
+            return 0, 0
+        if first < 0 or first + n - 1 > _U64_MAX:
+            raise ParameterError("k", first, "a tick in [0, 2**64)")
+        x = np.ascontiguousarray(values, dtype=np.float64)
+        s = self._s
+        before, k_last0, seen0 = s.state, s.k_last, s.seen
+        m = int(self._lib.trigger_step_run(self._ref, first & _M32, x.ctypes.data, n, self._act_p))
+        action = self._act.value
+        k = first + m - 1
+        if s.k_last != k_last0 or s.seen != seen0:  # accepted (or a gap fault)
+            self._k_last = extend_tick(k, s.k_last)
+        if before == STATE_ARMED and s.state in (STATE_DETECTED, STATE_RELEASED):
+            self._k_det = k
+        if action == ACTION_RELEASE:
+            self._k_release = k
+        return m, action
 
     @property
     def delay_remaining(self) -> int:

@@ -29,7 +29,7 @@ from __future__ import annotations
 import dataclasses
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any, Protocol
 
 import numpy as np
@@ -252,11 +252,20 @@ class TriggerNode(Node):
         self.samples_received += b.count
         self._last_rx = time.monotonic()
         column = b.floats[3 if self._wave else 2]
-        values = column.tolist()
         first = b.first_sample_index
+        episode = set(np.nonzero(b.plant_state == _EPISODE)[0].tolist())
+        run = getattr(self.core, "run", None)  # the C core: a batch per call
+        if run is not None:
+            if not self._run_batch(run, first, column, episode):
+                return
+            last = first + b.count - 1
+            self._answer(
+                b.stamp_ns + (b.count - 1) * b.sample_period_ns, last, int(b.plant_state[-1])
+            )
+            return
+        values = column.tolist()
         skip = getattr(self.core, "skip_quiet", None)  # the Python core's quiet stretches
         i, n = 0, len(values)
-        episode = set(np.nonzero(b.plant_state == _EPISODE)[0].tolist())
         while i < n:
             if i in episode:
                 self._rearm()  # a new episode from this sample on
@@ -276,6 +285,32 @@ class TriggerNode(Node):
             i += 1
         last = first + b.count - 1
         self._answer(b.stamp_ns + (b.count - 1) * b.sample_period_ns, last, int(b.plant_state[-1]))
+
+    def _run_batch(
+        self, run: Callable[[int, Any], tuple[int, int]], first: int, column: Any, episode: set[int]
+    ) -> bool:
+        """Step a batch's samples through ``run`` (the C core's ``trigger_step_run``): a
+        call steps on to the first sample that changes the state or asks for an action,
+        which is then acted on as :meth:`_decide` acts on it. Returns False on a fault."""
+        core = self.core
+        i, n = 0, len(column)
+        while i < n:
+            if i in episode:
+                self._rearm()
+                episode.discard(i)
+                if not self._decide(first + i, float(column[i])):
+                    return False
+                i += 1
+                continue
+            stop = min((e for e in episode if e > i), default=n)
+            before = core.state
+            t0 = time.perf_counter()
+            m, action = run(first + i, column[i:stop])
+            dt = (time.perf_counter() - t0) / m
+            self.step_latency_s.extend([dt] * m)  # per sample: the call's mean
+            i += m
+            self._acted(before, action, first + i - 1)
+        return True
 
     def _rearm(self) -> None:
         """A new episode: back to ARMED with no history."""
@@ -300,12 +335,17 @@ class TriggerNode(Node):
             self.done = True
             return False
         self.step_latency_s.append(time.perf_counter() - t0)
+        self._acted(before, action, k)
+        return True
+
+    def _acted(self, before: int, action: int, k: int) -> None:
+        """After the core stepped sample ``k`` from state ``before``: the release command,
+        at the detection (naming its due sample) or when due (``send_release``)."""
         if self._at_detection:
-            if before == STATE_ARMED and core.state in (STATE_DETECTED, STATE_RELEASED):
-                self._send(core.k_det + self.params.delay_samples, k)
+            if before == STATE_ARMED and self.core.state in (STATE_DETECTED, STATE_RELEASED):
+                self._send(self.core.k_det + self.params.delay_samples, k)
         elif action == ACTION_RELEASE:
             self._send(k, k)
-        return True
 
     def _send(self, due: int, k: int) -> None:
         core = self.core

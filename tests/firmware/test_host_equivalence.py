@@ -314,3 +314,60 @@ def test_random_streams_identical(
         ticks.append(k)
         values.append(x)
     lockstep(params, np.array(ticks, dtype=np.uint64), values, host_lib)
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    start=st.one_of(st.just(0), st.integers(0, U64_MAX - 200), st.just(2**32 - 7)),
+    values=st.lists(values_st, min_size=1, max_size=120),
+    cuts=st.lists(st.integers(1, 40), min_size=1, max_size=20),
+    kw=params_st,
+)
+def test_batch_runs_decide_as_steps(
+    host_lib: Path,
+    start: int,
+    values: list[float | None],
+    cuts: list[int],
+    kw: dict[str, Any],
+) -> None:
+    """HostTrigger.run (one C call over consecutive ticks, the trigger node's batch path)
+    leaves the state step() leaves, and stops exactly at each state change or action."""
+    try:
+        params = TriggerParams(**kw)
+    except ParameterError:
+        assume(False)
+        return
+    xs, x = [], 0.0
+    for value in values:
+        x = x if value is None else value
+        xs.append(x)
+    one, batch = HostTrigger(params, host_lib), HostTrigger(params, host_lib)
+    events = []
+    for i, v in enumerate(xs):
+        before = one.state
+        action = one.step(start + i, v)
+        if action or one.state != before:
+            events.append((start + i, action, one.state))
+    got, i, c = [], 0, 0
+    arr = np.array(xs, dtype=np.float64)
+    while i < len(xs):
+        before = batch.state
+        m, action = batch.run(start + i, arr[i : i + cuts[c % len(cuts)]])
+        c += 1
+        assert 1 <= m <= cuts[(c - 1) % len(cuts)]
+        i += m
+        if action or batch.state != before:
+            got.append((start + i - 1, action, batch.state))
+    assert got == events
+    assert snapshot(batch) == snapshot(one)
+
+
+def test_batch_run_reaches_the_release(host_lib: Path) -> None:
+    """A slam in one batch: the run stops at the detection and at the release tick."""
+    params = TriggerParams(threshold=2.0, debounce=2, delay_samples=5)
+    core = HostTrigger(params, host_lib)
+    x = np.array([0.0, 0.0, 3.0, 3.0, 3.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    assert core.run(100, x) == (4, 0) and core.state == STATE_DETECTED and core.k_det == 103
+    assert core.run(104, x[4:]) == (5, ACTION_RELEASE) and core.k_release == 108
+    assert core.run(109, x[9:]) == (3, 0) and core.state == STATE_RELEASED
+    assert core.run(112, x[:0]) == (0, 0)
