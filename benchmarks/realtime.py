@@ -414,8 +414,19 @@ def costs() -> dict[str, Any]:
                 fw.step(k, x)
 
         out["trigger_c99_ctypes_us_per_sample"] = best(c_steps) / len(vals) * 1e6
+
+        def c_batches() -> None:  # the trigger node's batch path: one C call per batch
+            fw.reset()
+            for b in range(1000):
+                i, k = 0, b * 100
+                chunk = values[k : k + 100]
+                while i < 100:
+                    i += fw.run(k + i, chunk[i:])[0]
+
+        out["trigger_c99_batch_us_per_sample"] = best(c_batches) / values.size * 1e6
     except Exception as exc:  # no compiler: say so
         out["trigger_c99_ctypes_us_per_sample"] = f"not measured: {exc}"
+        out["trigger_c99_batch_us_per_sample"] = f"not measured: {exc}"
     # logger: 100,000 samples in batches of 100 through the writer, with the copies
     rng = np.random.default_rng(0)
     batches = [
@@ -445,6 +456,29 @@ def costs() -> dict[str, Any]:
 
     out["logger_samples_per_s_batches_only"] = 100_000 / best(lambda: logger(False))
     out["logger_samples_per_s_with_copies"] = 100_000 / best(lambda: logger(True))
+
+    # the writer process (bag_writer: process, the default in one process): what the
+    # logger's thread spends handing the batches over, and the whole bag until closed
+    from psmeid_ros.bag.writer_process import WriterProcess
+
+    def handed() -> tuple[float, float]:
+        with tempfile.TemporaryDirectory() as d:
+            w = WriterProcess(Path(d) / "b")
+            w.add_topic(SAMPLES.name, SAMPLES.msgtype)
+            w.add_topic(LOGGER_SAMPLE.name, LOGGER_SAMPLE.msgtype)
+            t0 = time.perf_counter()
+            for i in range(0, len(batches), 10):
+                group = batches[i : i + 10]
+                w.write_plant_batches(
+                    SAMPLES.name, group, [i * 1_000_000] * len(group), LOGGER_SAMPLE.name, 1000
+                )
+            t1 = time.perf_counter()
+            w.close()
+            return t1 - t0, time.perf_counter() - t0
+
+    runs = [handed() for _ in range(3)]
+    out["logger_process_hand_over_us_per_sample"] = min(r[0] for r in runs) / 100_000 * 1e6
+    out["logger_process_samples_per_s_until_closed"] = 100_000 / min(r[1] for r in runs)
     return out
 
 
@@ -554,6 +588,12 @@ def costs_table(results: dict[str, Any]) -> str:
             else str(c["trigger_c99_ctypes_us_per_sample"]),
         ),
         (
+            "trigger, C99 core through ctypes, a batch per call (run)",
+            f"{c['trigger_c99_batch_us_per_sample']:.3f} µs"
+            if isinstance(c.get("trigger_c99_batch_us_per_sample"), float)
+            else str(c.get("trigger_c99_batch_us_per_sample", "not measured")),
+        ),
+        (
             "logger, writer with the one-by-one copies",
             f"{c['logger_samples_per_s_with_copies']:,.0f} samples/s",
         ),
@@ -562,6 +602,17 @@ def costs_table(results: dict[str, Any]) -> str:
             f"{c['logger_samples_per_s_batches_only']:,.0f} samples/s",
         ),
     ]
+    if "logger_process_hand_over_us_per_sample" in c:
+        rows += [
+            (
+                "logger, writer process: the node's hand-over (a pipe write per poll)",
+                f"{c['logger_process_hand_over_us_per_sample']:.3f} µs per sample",
+            ),
+            (
+                "logger, writer process: copies and bag, until closed",
+                f"{c['logger_process_samples_per_s_until_closed']:,.0f} samples/s",
+            ),
+        ]
     calls = results.get("dds_calls")
     if calls:
         rows += [
