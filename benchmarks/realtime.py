@@ -169,6 +169,7 @@ def sustained(quick: bool) -> list[dict[str, Any]]:
                     "deadline_misses": plant["deadline_misses"],
                     "messages": plant["messages_published"],
                     "publish_lateness_us": _late(plant),
+                    "pacing_us_per_message": plant.get("pacing_us_per_message"),
                     "samples_recorded": recorded,
                     "published_equals_recorded": recorded == plant["samples_published"],
                     "launch_wall_s": wall,
@@ -265,6 +266,7 @@ def slams(quick: bool) -> list[dict[str, Any]]:
                     "within_0_005": int(np.sum(np.abs(np.array(dratio)) <= 0.005)),
                     "achieved_real_time_factor": plant["achieved_real_time_factor"],
                     "deadline_misses": plant["deadline_misses"],
+                    "pacing_us_per_message": plant.get("pacing_us_per_message"),
                     "launch_wall_s": wall,
                     "exit_codes": plant["exit_codes"],
                 }
@@ -549,6 +551,38 @@ def table(results: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def _pace_text(r: dict[str, Any] | None) -> str:
+    pace = (r or {}).get("pacing_us_per_message")
+    if not pace:
+        return "| - | - | - "
+    return (
+        f"| {pace['compute_mean']:.0f} | {pace['publish_mean']:.0f} "
+        f"| {pace['busy_share']:.0%} "
+    )
+
+
+def pacing_table(results: dict[str, Any]) -> str:
+    """Where the plant's pacing thread spends each message's wall time (Markdown): the
+    integration, the publish (in one process: with the trigger's decisions and the
+    logger's inbox, run by the bus in the publishing thread), and the share of the run
+    the two took, for the 1 s runs and the slams."""
+    lines = [
+        "| processes | N | wall per message | 1 s: integrate µs | publish µs | busy "
+        "| slams: integrate µs | publish µs | busy |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    sl = {(r["processes"], r["samples_per_message"]): r for r in results["slams"]}
+    for s in results["sustained"]:
+        key = (s["processes"], s["samples_per_message"])
+        lines.append(
+            f"| {key[0]} | {key[1]} | {10 * key[1]} µs "
+            + _pace_text(s)
+            + _pace_text(sl.get(key))
+            + "|"
+        )
+    return "\n".join(lines)
+
+
 def costs_table(results: dict[str, Any]) -> str:
     """Where the time goes, as a Markdown table (from ``costs`` and ``dds_calls``)."""
     c = results["costs"]
@@ -713,6 +747,8 @@ def main(argv: list[str] | None = None) -> int:
     plot(results["slams"], Path(args.png))
     print()
     print(table(results))
+    print()
+    print(pacing_table(results))
     print()
     print(costs_table(results))
     print()

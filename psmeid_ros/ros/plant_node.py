@@ -190,6 +190,10 @@ class PlantNode(Node):
         self.deadline_misses = 0
         #: paced: how late each message went out after its deadline, s (wall)
         self.publish_lateness_s: list[float] = []
+        #: paced: wall time of each message's integration and of its publish (on the bus
+        #: the publish includes the trigger's decisions and the logger's inbox), s
+        self.compute_s: list[float] = []
+        self.publish_s: list[float] = []
         self.achieved_real_time_factor: float | None = None
         self.realtime_lines = apply_realtime(
             self.settings.cpu_affinity, self.settings.thread_priority, self.settings.lock_memory
@@ -571,8 +575,10 @@ class PlantNode(Node):
                         break
                     # the next episode: its sample 0 at its own deadline
                     with self._lock:
+                        c0 = time.monotonic()
                         self._next_episode()
                         outs, err = self._initial_sample()
+                        self.compute_s.append(time.monotonic() - c0)
                     due = self._t0 + self._base * self._wall_per_sample
                     self._publish_at(due, 0, outs, err, _RUNNING, batch_wall)
                     continue
@@ -589,7 +595,9 @@ class PlantNode(Node):
                     outs, err = self._stepper.advance_outputs(count)
                     self._k += count
                     self.protocol.advanced(self._k)
-                    compute = 0.8 * compute + 0.2 * (time.monotonic() - c0)
+                    spent = time.monotonic() - c0
+                    compute = 0.8 * compute + 0.2 * spent
+                    self.compute_s.append(spent)
                 end = _FINISHED if self._k == self._n and last_episode else _RUNNING
                 self._publish_at(due, first, outs, err, end, batch_wall)
         except Exception as exc:  # a failing pacing thread must end the run, not hang it
@@ -622,11 +630,13 @@ class PlantNode(Node):
         wait = due - time.monotonic()
         if wait > 0:
             self._sleep(wait)
+        p0 = time.monotonic()
         with self._lock:
             if not self._running:
                 return
             self._publish(first, outs, err, state)
         now = time.monotonic()
+        self.publish_s.append(now - p0)
         late = now - due
         self.publish_lateness_s.append(late)
         if late > batch_wall:
@@ -762,6 +772,7 @@ class PlantNode(Node):
             "mode": self.settings.mode,
             "run_wall_time_s": self.run_wall_time_s,
             "max_lead": self.protocol.max_lead,
+            "real_time_factor": None if self._lockstep else self.settings.real_time_factor,
             "achieved_real_time_factor": self.achieved_real_time_factor,
             "deadline_misses": self.deadline_misses if not self._lockstep else None,
             "publish_lateness_us": None
@@ -771,6 +782,9 @@ class PlantNode(Node):
                 "p99": float(np.percentile(late, 99)) * 1e6,
                 "max": float(np.max(late)) * 1e6,
             },
+            "pacing_us_per_message": _pacing_summary(
+                self.compute_s, self.publish_s, self.run_wall_time_s
+            ),
             "realtime": self.realtime_lines,
             "episodes": self.episode_results,
         }
@@ -785,6 +799,29 @@ class PlantNode(Node):
         t = self._paced_thread
         if t is not None and t is not threading.current_thread():
             t.join(timeout=1.0)
+
+
+def _pacing_summary(
+    compute: list[float], publish: list[float], wall: float | None
+) -> dict[str, float] | None:
+    """Where the pacing thread's time goes, µs per message: integration (``compute``),
+    publish (with the bus readers' work in one process), their sum, and the share of the
+    run's wall time they took (``busy_share``: above about 0.9 the thread cannot wait for
+    its deadlines any more)."""
+    if not compute or not publish:
+        return None
+    n = min(len(compute), len(publish))  # a message stopped between the two is left out
+    c, p = np.asarray(compute[:n]), np.asarray(publish[:n])
+    both = c + p
+    return {
+        "compute_mean": float(c.mean()) * 1e6,
+        "compute_p99": float(np.percentile(c, 99)) * 1e6,
+        "publish_mean": float(p.mean()) * 1e6,
+        "publish_p99": float(np.percentile(p, 99)) * 1e6,
+        "busy_mean": float(both.mean()) * 1e6,
+        "busy_p99": float(np.percentile(both, 99)) * 1e6,
+        "busy_share": float(both.sum() / wall) if wall else 0.0,
+    }
 
 
 def _print_result(nodes: Sequence[SuiteNode]) -> None:

@@ -243,9 +243,11 @@ def report(record: RunRecord) -> dict[str, Any]:
             if rel is None or record.release_applied_sample is None
             else record.release_applied_sample - rel.answers_sample,
             "command_slack_samples": plant.get("command_slack_samples"),
+            "real_time_factor": plant.get("real_time_factor"),
             "achieved_real_time_factor": plant.get("achieved_real_time_factor"),
             "deadline_misses": plant.get("deadline_misses"),
             "publish_lateness_us": plant.get("publish_lateness_us"),
+            "pacing_us_per_message": plant.get("pacing_us_per_message"),
             "samples_per_message": plant.get("samples_per_message"),
             "episodes": plant.get("episodes"),
             "samples_published": plant.get("samples_published"),
@@ -305,7 +307,44 @@ def _facts(summary: dict[str, Any], record: RunRecord) -> str:
             f"deadline by p50 {late.get('p50', 0):.0f} us, p99 {late.get('p99', 0):.0f} us, "
             f"max {late.get('max', 0):.0f} us"
         )
+        pace = summary.get("pacing_us_per_message")
+        if pace:
+            lines.append(
+                f"paced: per message {pace['compute_mean']:.0f} us integrating and "
+                f"{pace['publish_mean']:.0f} us publishing (mean; p99 of both "
+                f"{pace['busy_p99']:.0f} us): the pacing thread busy "
+                f"{pace['busy_share']:.0%} of the run"
+            )
     return "\n".join(lines)
+
+
+#: A paced run that kept less than this share of its real-time factor fell behind.
+BEHIND_SHARE = 0.99
+#: The layout that keeps 100 kHz at real-time factor 1 here (docs/performance.md).
+REALTIME_HINT = "--in-process --set samples_per_message=20"
+
+
+def behind_note(summary: dict[str, Any]) -> str | None:
+    """One line for a paced run that fell behind its real-time factor or released late:
+    what happened, and the layout that keeps real time (None for a run that kept it)."""
+    if summary.get("mode") != "paced":
+        return None
+    got = summary.get("achieved_real_time_factor")
+    late = summary.get("release_lateness_samples")
+    rtf = summary.get("real_time_factor")
+    slow = got is not None and rtf is not None and got < BEHIND_SHARE * rtf
+    if not slow and not late:
+        return None
+    what = []
+    if slow:
+        what.append(f"kept {got:.3f} of the asked real-time factor {rtf:g}")
+    if late:
+        what.append(f"released {late} sample(s) after the commanded one")
+    return (
+        f"this paced run {' and '.join(what)}; at real-time factor 1, "
+        f"`{REALTIME_HINT}` keeps the pace and releases on time on a 2-core machine "
+        "(docs/performance.md, 'Real time')"
+    )
 
 
 def _how(code: int) -> str:
@@ -458,6 +497,9 @@ def run(args: argparse.Namespace) -> int:
         print()
         print(_facts(summary, record))
     print_raw_peak_note(params)
+    behind = behind_note(summary)
+    if behind is not None:
+        print(f"psmeid: note: {behind}", file=sys.stderr)
     if record.launch.fault:
         print(f"psmeid: run fault: {record.launch.fault}", file=sys.stderr)
         return EXIT_FAULT

@@ -53,3 +53,44 @@ def test_each_option_answers_one_line_and_a_refusal_says_so():
         assert apply_realtime() == []  # nothing asked, nothing said
     finally:
         os.sched_setaffinity(0, before)
+
+
+def test_bad_bag_writer_names_key_value_and_choices():
+    with pytest.raises(ParameterError) as exc:
+        LoggerSettings.from_mapping({"bag_path": "b", "bag_writer": "disk"}, "test")
+    text = str(exc.value)
+    assert "'bag_writer'" in text and "'disk'" in text and "process" in text
+    assert LoggerSettings.from_mapping({"bag_path": "b"}, "test").bag_writer == "auto"
+
+
+@pytest.mark.parametrize(
+    ("summary", "says"),
+    [
+        ({"mode": "lockstep", "achieved_real_time_factor": None}, None),
+        (  # kept the pace, on time
+            {"mode": "paced", "real_time_factor": 1.0, "achieved_real_time_factor": 0.995},
+            None,
+        ),
+        (
+            {"mode": "paced", "real_time_factor": 1.0, "achieved_real_time_factor": 0.085},
+            "kept 0.085 of the asked real-time factor 1",
+        ),
+        (
+            {
+                "mode": "paced",
+                "real_time_factor": 0.01,
+                "achieved_real_time_factor": 0.01,
+                "release_lateness_samples": 39,
+            },
+            "released 39 sample(s) after the commanded one",
+        ),
+    ],
+)
+def test_a_paced_run_that_fell_behind_gets_one_line_saying_so(summary, says):
+    from psmeid_ros.tools.run import REALTIME_HINT, behind_note
+
+    line = behind_note(summary)
+    if says is None:
+        assert line is None
+    else:
+        assert line is not None and says in line and REALTIME_HINT in line and "\n" not in line
