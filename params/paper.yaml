@@ -11,13 +11,13 @@
 /**/psmeid_plant:
   ros__parameters:
     mode: lockstep           # lockstep (deterministic, equals the offline run) | paced
-    real_time_factor: 0.01   # paced: sim s per wall s
+    real_time_factor: 1.0    # paced: sim s per wall s
     status_timeout: 2.0      # s (wall), lockstep: longest wait for a sample's trigger status
     end_linger: 0.2          # s (wall), time up after the last sample
     wait_for_peers: 2        # subscriptions of the sample topic before sample 0
     peer_timeout: 30.0       # s (wall)
     clock_every: 10          # /clock with every 10th sample (and the last)
-    samples_per_message: 1   # N consecutive samples per message (1: PlantSample; >1: PlantSampleBatch)
+    samples_per_message: 0   # N consecutive samples per message (1: PlantSample; >1: PlantSampleBatch; 0: auto, 20 paced in one process, else 1)
     actuation: at_due        # at_due: a release applied at its commanded sample | on_arrival
     episodes: 1              # paced: slams back to back in one suite (the plant resets, the trigger re-arms)
     cpu_affinity: -1         # CPU to pin the node's threads to (-1: none)
@@ -45,6 +45,7 @@
     overwrite: false
     idle_timeout: 5.0        # s (wall), 0: never
     unbatch: true            # also write batches' samples one by one on /psmeid/logger/sample
+    bag_writer: auto         # auto: a child process writes the bag when the nodes share one | node | process
     cpu_affinity: -1         # CPU to pin the node's threads to (-1: none)
     thread_priority: 0       # SCHED_FIFO priority 1-99 (0: the normal scheduler)
     lock_memory: false       # mlockall against page faults

@@ -25,6 +25,7 @@ from psmeid_ros.interfaces.topics import SUITE_TOPICS
 
 __all__ = [
     "ACTUATION_MODES",
+    "AUTO_PACED_BATCH",
     "BAG_WRITERS",
     "DETECTOR_SIGNALS",
     "FIRMWARE_BOARDS",
@@ -38,6 +39,7 @@ __all__ = [
     "TRIGGER_BACKENDS",
     "TRIGGER_NODE",
     "NodeParam",
+    "auto_batch",
     "node_defaults",
     "validate_node_values",
 ]
@@ -120,7 +122,7 @@ NODE_PARAMS: dict[str, dict[str, NodeParam]] = {
         ),
         "real_time_factor": _p(
             "float",
-            0.01,
+            1.0,
             "paced mode: sim seconds per wall second",
             lo=0.0,
             lo_open=True,
@@ -165,9 +167,10 @@ NODE_PARAMS: dict[str, dict[str, NodeParam]] = {
         ),
         "samples_per_message": _p(
             "int",
-            1,
-            "samples per message: 1 PlantSample each, N > 1 PlantSampleBatch of N",
-            lo=1,
+            0,
+            "samples per message: 1 PlantSample each, N > 1 PlantSampleBatch of N; 0: auto "
+            "(paced in one process: 20, at most the release delay; else 1)",
+            lo=0,
             hi=10_000,
         ),
         "actuation": _p(
@@ -265,6 +268,25 @@ NODE_PARAMS: dict[str, dict[str, NodeParam]] = {
         **_REALTIME,
     },
 }
+
+
+#: ``samples_per_message: 0`` paced on the bus: samples per message. One interpreter runs
+#: the three nodes: 20 per message keeps 100 kHz at real-time factor 1 on a 2-core machine
+#: (docs/performance.md), and stays under the paper's release delay (28 samples).
+AUTO_PACED_BATCH = 20
+
+
+def auto_batch(mode: str, on_bus: bool, release_delay_samples: int) -> int:
+    """``samples_per_message: 0``: the batch size a plant chooses itself.
+
+    Paced on the intra-process bus, :data:`AUTO_PACED_BATCH` samples, but never more than
+    the release delay (a batch that outlasts the delay releases late by construction:
+    the command can only be applied from the next batch on); otherwise 1 (PlantSample
+    messages, as every run before batches).
+    """
+    if mode == "paced" and on_bus:
+        return max(1, min(AUTO_PACED_BATCH, release_delay_samples))
+    return 1
 
 
 def node_defaults(node: str) -> dict[str, Any]:

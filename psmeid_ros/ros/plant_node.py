@@ -71,6 +71,7 @@ from psmeid_ros.bag.cdr import (
 )
 from psmeid_ros.config import PLANT_NODE, split_physics
 from psmeid_ros.integrity import PublisherWatch, release_fault, status_fault
+from psmeid_ros.interfaces.nodes import auto_batch
 from psmeid_ros.interfaces.topics import CLOCK, RELEASE, SAMPLE, SAMPLES, STATUS
 from psmeid_ros.model.beam import modal_reduction
 from psmeid_ros.model.params import PlantParams
@@ -167,7 +168,9 @@ class PlantNode(Node):
         self._n = self.params.n_samples
         self._m = self.params.steps_per_sample
         self._period_ns = self.params.sample_period_ns
-        self._batch = self.settings.samples_per_message
+        self._batch = self.settings.samples_per_message or auto_batch(
+            self.settings.mode, bus is not None, self.params.release_delay_samples
+        )
         self._lockstep = self.settings.mode == "lockstep"
         self.protocol = PlantProtocol(
             self._n,

@@ -6,7 +6,7 @@ simulation with the release the plant applied, ``<out>/summary.json`` and
 ``<out>/response.png`` (overlay of the three runs). Then the same three dampers offline on
 the converged model (``params/converged.yaml``): its peak table beside the paper's 5-mode
 one (``summary.json``'s ``converged``). With ``--realtime``, PSMEID once more in real time
-(paced, real-time factor 1, 10 samples per message): the
+(paced, real-time factor 1: by default one process, 20 samples per message): the
 achieved real-time factor, deadline misses, the command slack and the release lateness,
 and its acc ratio against the lockstep run's.
 """
@@ -51,7 +51,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--realtime",
         action="store_true",
-        help="also run PSMEID in real time (paced, RTF 1, 10 samples per message)",
+        help="also run PSMEID in real time (paced, RTF 1; one process unless --processes)",
     )
 
 
@@ -92,7 +92,7 @@ def run(args: argparse.Namespace) -> int:
     for damper in DAMPER_TYPES:
         params, plan = plan_from_args(args, bag=bags / damper, damper=damper, overwrite=True)
         if not args.json:
-            how = "one process" if args.in_process else "three processes"
+            how = "one process" if plan.in_process else "three processes"
             print(f"running {damper} through the suite ({how}) ...", file=sys.stderr, flush=True)
         record = execute(params, plan, verbose=args.verbose, domain=args.domain_id)
         if record.launch.interrupted:
@@ -131,12 +131,16 @@ def run(args: argparse.Namespace) -> int:
     if args.realtime:
         rt_args = copy.copy(args)
         rt_args.mode, rt_args.real_time_factor = "paced", 1.0
-        rt_args.overrides = [*args.overrides, "samples_per_message=10"]
         params, plan = plan_from_args(
             rt_args, bag=bags / "psmeid-realtime", damper="psmeid", overwrite=True
         )
         if not args.json:
-            print("running psmeid in real time (paced, RTF 1) ...", file=sys.stderr, flush=True)
+            how = "one process" if plan.in_process else "three processes"
+            print(
+                f"running psmeid in real time (paced, RTF 1, {how}) ...",
+                file=sys.stderr,
+                flush=True,
+            )
         record = execute(params, plan, verbose=args.verbose, domain=args.domain_id)
         if record.bag is None or record.launch.interrupted:
             raise PsmeidError(f"the real-time run produced no readable bag at {plan.bag}")

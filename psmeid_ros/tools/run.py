@@ -24,6 +24,7 @@ from psmeid_ros.bag.reader import BagRun, read_run, verify_crcs
 from psmeid_ros.config import LOGGER_NODE, PLANT_NODE, TRIGGER_NODE, load_plant_params
 from psmeid_ros.errors import PsmeidError
 from psmeid_ros.integrity import coverage_of, stream_faults
+from psmeid_ros.interfaces.nodes import AUTO_PACED_BATCH
 from psmeid_ros.interfaces.rosargs import RosArgs
 from psmeid_ros.model.params import DAMPER_TYPES, PlantParams
 from psmeid_ros.ros.launch import (
@@ -67,8 +68,19 @@ def add_suite_arguments(parser: argparse.ArgumentParser, *, default_domain: str 
     parser.add_argument(
         "--real-time-factor", type=float, default=None, help="paced mode: sim s per wall s"
     )
-    parser.add_argument(
-        "--in-process", action="store_true", help="one process, one executor for the three nodes"
+    layout = parser.add_mutually_exclusive_group()
+    layout.add_argument(
+        "--in-process",
+        action="store_true",
+        default=None,
+        help="one process, one executor for the three nodes (the default in paced mode)",
+    )
+    layout.add_argument(
+        "--processes",
+        dest="in_process",
+        action="store_false",
+        default=None,
+        help="a process per node (the default in lockstep mode)",
     )
     parser.add_argument(
         "--no-intra-process",
@@ -166,16 +178,21 @@ def plan_from_args(
         params_file=path,
         physics=physics,
         nodes=nodes,
-        in_process=args.in_process,
+        in_process=bool(args.in_process),
         intra_process=args.intra_process,
         discovery=args.discovery,
         domain_id=args.domain_id if isinstance(args.domain_id, int) else None,
         timeout_s=args.timeout,
-        log_level="warn" if args.in_process and not args.verbose else None,
         remaps=ros.node_args(),
         namespace=ros.namespace,
         expected_samples=params.n_samples + 1,
     )
+    if args.in_process is None:
+        # the layout the mode needs: paced runs in one process, on the intra-process bus
+        # (the only layout that keeps 100 kHz at real-time factor 1 and releases on time
+        # on a 2-core machine); lockstep a process per node
+        plan.in_process = plan.plant_settings().mode == "paced"
+    plan.log_level = "warn" if plan.in_process and not args.verbose else None
     plan.validate()
     return params, plan
 
@@ -321,12 +338,13 @@ def _facts(summary: dict[str, Any], record: RunRecord) -> str:
 #: A paced run that kept less than this share of its real-time factor fell behind.
 BEHIND_SHARE = 0.99
 #: The layout that keeps 100 kHz at real-time factor 1 here (docs/performance.md).
-REALTIME_HINT = "--in-process --set samples_per_message=20"
+REALTIME_HINT = f"--in-process --set samples_per_message={AUTO_PACED_BATCH}"
 
 
-def behind_note(summary: dict[str, Any]) -> str | None:
+def behind_note(summary: dict[str, Any], *, in_process: bool) -> str | None:
     """One line for a paced run that fell behind its real-time factor or released late:
-    what happened, and the layout that keeps real time (None for a run that kept it)."""
+    what happened and, unless the run already had it, the layout that keeps real time
+    (None for a run that kept it)."""
     if summary.get("mode") != "paced":
         return None
     got = summary.get("achieved_real_time_factor")
@@ -340,9 +358,16 @@ def behind_note(summary: dict[str, Any]) -> str | None:
         what.append(f"kept {got:.3f} of the asked real-time factor {rtf:g}")
     if late:
         what.append(f"released {late} sample(s) after the commanded one")
+    head = f"this paced run {' and '.join(what)}"
+    n = summary.get("samples_per_message") or 1
+    if in_process and 1 < n <= AUTO_PACED_BATCH:
+        return (
+            f"{head}: the machine fell behind the deadlines (the 'paced: per message' "
+            "line says where the pacing thread's time went)"
+        )
     return (
-        f"this paced run {' and '.join(what)}; at real-time factor 1, "
-        f"`{REALTIME_HINT}` keeps the pace and releases on time on a 2-core machine "
+        f"{head}; at real-time factor 1, `{REALTIME_HINT}` (the default layout of paced "
+        "runs) keeps the pace and releases on time on a 2-core machine "
         "(docs/performance.md, 'Real time')"
     )
 
@@ -497,7 +522,7 @@ def run(args: argparse.Namespace) -> int:
         print()
         print(_facts(summary, record))
     print_raw_peak_note(params)
-    behind = behind_note(summary)
+    behind = behind_note(summary, in_process=plan.in_process)
     if behind is not None:
         print(f"psmeid: note: {behind}", file=sys.stderr)
     if record.launch.fault:

@@ -48,7 +48,7 @@ def test_ros_args_reach_the_nodes_beside_set(
     capsys: pytest.CaptureFixture[str], tmp_path: Path
 ) -> None:
     out = str(tmp_path / "bag")
-    argv = ["run", "--out", out, "--dry-run", "--set", "zeta=0.01", "--ros-args"]
+    argv = ["run", "--out", out, "--dry-run", "--processes", "--set", "zeta=0.01", "--ros-args"]
     argv += ["-p", "threshold:=3.5", "-p", "mode:=paced"]
     argv += ["-r", "/psmeid/plant/sample:=/hull/sample"]
     code = main(argv)

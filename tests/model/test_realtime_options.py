@@ -14,7 +14,7 @@ from psmeid_ros.rt import apply_realtime
 @pytest.mark.parametrize(
     ("values", "key"),
     [
-        ({"samples_per_message": 0}, "samples_per_message"),
+        ({"samples_per_message": -1}, "samples_per_message"),
         ({"samples_per_message": 2.5}, "samples_per_message"),
         ({"actuation": "now"}, "actuation"),
         ({"episodes": 3}, "episodes"),  # lockstep: one episode only
@@ -89,8 +89,43 @@ def test_bad_bag_writer_names_key_value_and_choices():
 def test_a_paced_run_that_fell_behind_gets_one_line_saying_so(summary, says):
     from psmeid_ros.tools.run import REALTIME_HINT, behind_note
 
-    line = behind_note(summary)
+    line = behind_note(summary, in_process=False)
     if says is None:
         assert line is None
     else:
         assert line is not None and says in line and REALTIME_HINT in line and "\n" not in line
+        # a run already in the real-time layout is not told to use it
+        again = behind_note({**summary, "samples_per_message": 20}, in_process=True)
+        assert again is not None and says in again and REALTIME_HINT not in again
+
+
+def test_auto_batch_is_20_paced_on_the_bus_never_past_the_release_delay():
+    from psmeid_ros.interfaces.nodes import auto_batch
+
+    assert auto_batch("paced", True, 28) == 20
+    assert auto_batch("paced", True, 7) == 7  # a batch must not outlast the delay
+    assert auto_batch("paced", True, 0) == 1
+    assert auto_batch("paced", False, 28) == 1  # three processes: PlantSample as before
+    assert auto_batch("lockstep", True, 28) == 1
+
+
+@pytest.mark.parametrize(
+    ("flags", "one_process"),
+    [
+        (["--mode", "paced"], True),  # the real-time layout by default
+        (["--mode", "paced", "--processes"], False),
+        ([], False),  # lockstep: a process per node
+        (["--in-process"], True),
+    ],
+)
+def test_the_layout_follows_the_mode_unless_chosen(tmp_path, capsys, flags, one_process):
+    from psmeid_ros.cli import main
+
+    assert main(["run", "--out", str(tmp_path / "b"), "--dry-run", *flags]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert len(lines) == 3
+    assert all(line.startswith("(in-process)") for line in lines) == one_process
+    with pytest.raises(SystemExit) as exc:  # one layout or the other, said in one line
+        main(["run", "--out", str(tmp_path / "b"), "--in-process", "--processes"])
+    assert exc.value.code == 2
+    assert "--processes: not allowed with argument --in-process" in capsys.readouterr().err

@@ -30,7 +30,7 @@ from tests.reliability.conftest import env_without_discovery
 from tests.reliability.test_launcher import RUN
 
 BOUND = 180
-PACED = ["--mode", "paced", "--real-time-factor", "0.002"]
+PACED = ["--mode", "paced", "--real-time-factor", "0.002", "--processes"]
 
 
 def _pair(env: dict[str, str], tmp: Path, extra: list[str]) -> dict[str, Any]:

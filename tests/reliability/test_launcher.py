@@ -144,7 +144,7 @@ def test_launcher_sigint_stops_everything_and_keeps_the_bag(
 ) -> None:
     env = env_without_discovery(ros_env, "LOCALHOST")
     bag = tmp_path / "cut"
-    paced = ["--mode", "paced", "--real-time-factor", "0.002"]
+    paced = ["--mode", "paced", "--real-time-factor", "0.002", "--processes"]
     proc = _launch(["--out", str(bag), *paced, "--discovery", "subnet"], env)
     try:
         pids = _node_processes(proc, 60)

@@ -37,7 +37,7 @@ ORPHAN_BOUND_S = 5.0
 BOUND = 90
 MEASURED: dict[str, Any] = {}
 
-PACED = ["--mode", "paced", "--real-time-factor", "0.002"]  # 200 samples/s: 5 s for 1001
+PACED = ["--mode", "paced", "--real-time-factor", "0.002", "--processes"]  # 200 samples/s
 #: lockstep, long enough that a kill lands mid-run; the plant waits 0.5 s for a status
 LOCKSTEP = ["--set", "t_end=1.0", "--set", "status_timeout=0.5"]
 

@@ -159,7 +159,8 @@ def wait_until(pred: Callable[[], bool], timeout: float, what: str) -> None:
 
 
 def bag_has_samples(bag: Path) -> Callable[[], bool]:
-    """For :func:`wait_until`: the bag being written holds plant samples in a chunk on disk.
+    """For :func:`wait_until`: the bag being written holds plant samples (single or batched)
+    in a chunk on disk.
 
     A first chunk can hold trigger statuses only: in paced mode the plant starts once it
     has matched its two readers, but the logger's reader matches the plant's writer on
@@ -168,7 +169,7 @@ def bag_has_samples(bag: Path) -> Callable[[], bool]:
     after the first chunk, measured; docs/reliability.md).
     """
     from psmeid_ros.bag.repair import scan_mcap
-    from psmeid_ros.interfaces.topics import SAMPLE
+    from psmeid_ros.interfaces.topics import SAMPLE, SAMPLES
 
     mcap = bag / f"{bag.name}_0.mcap"
 
@@ -176,7 +177,7 @@ def bag_has_samples(bag: Path) -> Callable[[], bool]:
         if not (mcap.is_file() and mcap.stat().st_size > 4096):
             return False
         scan = scan_mcap(mcap)
-        ids = [i for i, ch in scan.channels.items() if ch.topic == SAMPLE.name]
+        ids = [i for i, ch in scan.channels.items() if ch.topic in (SAMPLE.name, SAMPLES.name)]
         return any(scan.counts.get(i, 0) > 0 for i in ids)
 
     return has

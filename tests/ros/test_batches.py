@@ -47,6 +47,7 @@ RUNS = {
         "backend=c99",
     ],
     "paced-early": [  # three processes; due 200 samples after detection: 0.2 s of margin
+        "--processes",
         "--set",
         "delay_samples=200",
         "--mode",

@@ -35,7 +35,11 @@ RUNS = {
     "processes": [],
     "processes-batch": ["--set", "samples_per_message=10"],
     "in-process": ["--in-process"],
-    "paced": ["--in-process", "--mode", "paced", "--real-time-factor", "0.05"],
+    # one sample per message: every sample answered on its own (batches: test_batches.py)
+    "paced": [
+        *("--in-process", "--mode", "paced", "--real-time-factor", "0.05"),
+        *("--set", "samples_per_message=1"),
+    ],
 }
 
 

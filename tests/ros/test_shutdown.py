@@ -80,7 +80,7 @@ def test_launcher_stops_its_nodes_on_sigterm(
     cmd = [sys.executable, "-m", "psmeid_ros.cli", "run", "--params", str(PARAMS)]
     cmd += ["--out", str(bag), "--mode", "paced", "--real-time-factor", "0.002"]
     cmd += ["--domain-id", "env"]  # the test's domain, where it counts the processes
-    cmd += ["--in-process"] if in_process else []
+    cmd += ["--in-process"] if in_process else ["--processes"]
     proc = subprocess.Popen(cmd, env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     try:
         wait_until(bag_has_samples(bag), 60, "plant samples in a chunk on disk")
