@@ -15,8 +15,9 @@ intra-process bus), with 1, 10, 20, 50 and 100 samples per message:
    time from sample 0 to the last sample), deadline misses (messages out more than one
    message period after their deadline), how late messages went out (p50/p99/max),
    samples published and recorded (read back from the bag's MCAP statistics).
-2. Slams: 100 episodes of one long-lived suite for three processes with 10 samples per
-   message and for one process with 20 (``HUNDRED``), 20 for each other configuration
+2. Slams: 100 episodes of one long-lived suite for one process with 20 samples per message
+   (the default of a paced ``psmeid run``) and for three processes with 10 (``HUNDRED``),
+   20 for each other configuration
    (``episodes``: the plant
    resets for the next slam, the trigger re-arms on the STATE_EPISODE sample). Per
    episode: the release lateness (applied - commanded sample; the actuator applies an
@@ -27,8 +28,11 @@ intra-process bus), with 1, 10, 20, 50 and 100 samples per message:
 4. Where the time goes: the plant's integration per sample with each kernel of the
    segment path (the C sample map and numpy; the steady state, and the calls that meet a
    contact change), the trigger's decision per sample (Python core with its quiet-stretch
-   skip, the C99 core through ctypes), the logger's cost per sample (batch in, per-sample
-   copy, MCAP write).
+   skip, the C99 core through ctypes a sample or a batch per call), the logger's cost per
+   sample (batch in, per-sample copy, MCAP write; the writer process's hand-over). Beside
+   the rows of 1. and 2., each run's pacing thread: wall time per message integrating and
+   publishing (in one process the publish runs the trigger and the logger's inbox too) and
+   the share of the run it was busy (``pacing_table``).
 5. The wire's floor (``dds_floor.py``): three processes that only publish, take and answer
    the suite's messages in the leanest rclpy loop, per batch size: CPU per message per
    process and the round trip. No node with more work can do better.
@@ -61,10 +65,10 @@ from psmeid_ros.model.simulate import simulate  # noqa: E402
 
 PARAMS = REPO / "params" / "paper.yaml"
 BATCHES = (1, 10, 20, 50, 100)
-#: the configurations with 100 slams (20 for every other one): the default layout of
-#: ``psmeid run`` (three processes) with 10 samples per message, and one process on the
-#: intra-process bus with 20 (the largest batch under the 28-sample release delay that
-#: one interpreter keeps near real time here)
+#: the configurations with 100 slams (20 for every other one): the default layout of a
+#: paced ``psmeid run`` (one process on the intra-process bus, 20 samples per message:
+#: ``samples_per_message: 0``, auto), and three processes (the layout of ``--processes``
+#: and of lockstep runs) with 10
 HUNDRED = (("three processes", 10), ("one process", 20))
 #: SCHED_FIFO priorities: the trigger (the latency path) above the plant above the logger
 #: (equal FIFO priorities would let a busy node hold a core from the others)
@@ -555,10 +559,7 @@ def _pace_text(r: dict[str, Any] | None) -> str:
     pace = (r or {}).get("pacing_us_per_message")
     if not pace:
         return "| - | - | - "
-    return (
-        f"| {pace['compute_mean']:.0f} | {pace['publish_mean']:.0f} "
-        f"| {pace['busy_share']:.0%} "
-    )
+    return f"| {pace['compute_mean']:.0f} | {pace['publish_mean']:.0f} | {pace['busy_share']:.0%} "
 
 
 def pacing_table(results: dict[str, Any]) -> str:

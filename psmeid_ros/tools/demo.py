@@ -5,8 +5,8 @@ peak table from the three bags, each bag checked sample for sample against the o
 simulation with the release the plant applied, ``<out>/summary.json`` and
 ``<out>/response.png`` (overlay of the three runs). Then the same three dampers offline on
 the converged model (``params/converged.yaml``): its peak table beside the paper's 5-mode
-one (``summary.json``'s ``converged``). With ``--realtime``, PSMEID once more in real time
-(paced, real-time factor 1: by default one process, 20 samples per message): the
+one (``summary.json``'s ``converged``). Then (unless ``--no-realtime``) PSMEID once more
+in real time (paced, real-time factor 1: by default one process, 20 samples per message): the
 achieved real-time factor, deadline misses, the command slack and the release lateness,
 and its acc ratio against the lockstep run's.
 """
@@ -49,9 +49,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", default="results/demo", help="output directory")
     parser.add_argument("--no-plot", action="store_true", help="skip the PNG")
     parser.add_argument(
-        "--realtime",
-        action="store_true",
-        help="also run PSMEID in real time (paced, RTF 1; one process unless --processes)",
+        "--no-realtime",
+        dest="realtime",
+        action="store_false",
+        help="skip the real-time run of PSMEID (paced, RTF 1; one process unless --processes)",
     )
 
 
@@ -160,6 +161,7 @@ def run(args: argparse.Namespace) -> int:
             )
         }
         summary["realtime"]["acc_ratio"] = r["runs"]["psmeid"]["acc_ratio"]
+        summary["realtime"]["layout"] = "one process" if plan.in_process else "three processes"
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     png = None
     if not args.no_plot:
@@ -194,8 +196,8 @@ def run(args: argparse.Namespace) -> int:
     if rt is not None:
         on_time = summary["runs"]["psmeid"]["acc_ratio"]
         print(
-            f"\npsmeid in real time (paced, real-time factor 1, {rt['samples_per_message']} "
-            f"samples per message): achieved real-time factor "
+            f"\npsmeid in real time (paced, real-time factor 1, {rt['layout']}, "
+            f"{rt['samples_per_message']} samples per message): achieved real-time factor "
             f"{rt['achieved_real_time_factor']:.4f}, {rt['deadline_misses']} deadline "
             f"miss(es), {rt['samples_recorded']} of {rt['samples_published']} samples "
             f"recorded; command slack {rt['command_slack_samples']} samples, switch opened "

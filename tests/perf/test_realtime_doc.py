@@ -1,5 +1,5 @@
-"""docs/performance.md's real-time tables are the committed benchmark results, rendered
-by the benchmark's own functions (so the document cannot drift from the JSON)."""
+"""docs/performance.md's real-time tables (and README's) are the committed benchmark results,
+rendered by the benchmark's own functions (so the documents cannot drift from the JSON)."""
 
 from __future__ import annotations
 
@@ -24,8 +24,10 @@ def test_performance_doc_shows_the_committed_realtime_results():
     bench = _benchmark()
     results = json.loads((REPO / "benchmarks" / "results-realtime.json").read_text())
     doc = (REPO / "docs" / "performance.md").read_text()
-    for render in (bench.table, bench.costs_table, bench.floor_table):
+    for render in (bench.table, bench.pacing_table, bench.costs_table, bench.floor_table):
         assert render(results) in doc, render.__name__
+    # README shows the main table of the same run
+    assert bench.table(results) in (REPO / "README.md").read_text()
     # and the results are a full run: every configuration, the floor, the call costs
     assert len(results["sustained"]) == len(results["slams"]) == len(results["lockstep"]) == 10
     assert [r["samples_per_message"] for r in results["dds_floor"]] == [10, 20, 50]

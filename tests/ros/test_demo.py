@@ -18,7 +18,11 @@ def _normal(text: str) -> list[str]:
         if line.startswith(("running ", "$ ")):
             continue
         line = re.sub(r"wall \d+\.\d+ s", "wall <s>", line)
-        line = re.sub(r"\[[^\]]*/bags/(\w+)\]", r"[<out>/bags/\1]", line)
+        line = re.sub(r"\[[^\]]*/bags/([\w-]+)\]", r"[<out>/bags/\1]", line)
+        # the real-time run: how well the machine kept the pace varies, the release does not
+        line = re.sub(
+            r"real-time factor \d\.\d{4}, \d+ deadline", "real-time factor <x>, <n> deadline", line
+        )
         line = re.sub(r"wrote \S*/summary\.json, \S*/response\.png", "wrote <out>/...", line)
         out.append(line.rstrip())
     while out and not out[0]:
@@ -50,6 +54,11 @@ def test_demo_compares_three_recorded_runs(ros_env: dict[str, str], tmp_path: Pa
     assert runs["psmeid"]["acc_ratio"] < 0.8 < runs["pmeid"]["acc_ratio"]
     assert summary["bags"]["psmeid"]["release_applied_time_s"] is not None
     assert summary["bags"]["none"]["release_applied_time_s"] is None
+    # the real-time run (paced at real-time factor 1, one process): released on time
+    rt = summary["realtime"]
+    assert rt["release_lateness_samples"] == 0 and rt["command_slack_samples"] > 0
+    assert abs(rt["acc_ratio"] - runs["psmeid"]["acc_ratio"]) <= 0.005
+    assert rt["samples_recorded"] == rt["samples_published"] == 1001
     png = (out / "response.png").read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 20_000
     table = proc.stdout.splitlines()

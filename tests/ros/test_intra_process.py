@@ -154,3 +154,31 @@ def test_a_reader_outside_the_process_gets_every_sample(tmp_path, ros_env):
     assert report["samples_recorded"] == report["samples_published"]
     assert len(statuses) == len(got) // 10 + 1  # one per message (sample 0 alone)
     assert len(releases) == 1
+
+
+def test_readme_real_time_run_is_what_the_command_prints(tmp_path, ros_env):
+    """README's `psmeid run --mode paced --real-time-factor 1` block: the default paced
+    layout (one process, 20 per message) and the release at its commanded sample, line for
+    line; the lines with wall times and how well the machine kept the pace, by their shape."""
+    import re
+
+    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
+    start = readme.index("$ .venv/bin/psmeid run --params params/paper.yaml --damper psmeid --out")
+    block = readme[start : readme.index("```", start)].splitlines()
+    argv = block[0].split()[2:]
+    assert argv[argv.index("--out") + 1] == "results/realtime"
+    argv[argv.index("--out") + 1] = str(tmp_path / "realtime")
+    argv[argv.index("--params") + 1] = str(PARAMS)
+    proc = psmeid(argv, ros_env)
+    assert proc.returncode == 0, proc.stderr
+    here, there = str(tmp_path / "realtime"), "results/realtime"
+    behind = "psmeid: note: this paced run kept"  # only when the machine fell behind
+    got = [x.replace(here, there) for x in (proc.stdout + proc.stderr).splitlines()]
+    got = [x for x in got if not x.startswith(behind)]
+    shown = [x for x in block[1:] if not x.startswith(behind)]
+    varies = re.compile(r"\b\d+(\.\d+)? (s|us|samples/s)\b|\b\d+ deadline|\b\d+%|factor \d\.\d+")
+    assert [varies.sub("<n>", x) for x in got] == [varies.sub("<n>", x) for x in shown]
+    # the lines that do not vary are equal as they are: the table, the bag, the release
+    fixed = [x for x in shown if varies.sub("<n>", x) == x]
+    assert any("(0 samples late)" in x for x in fixed) and any("0.637" in x for x in fixed)
+    assert all(x in got for x in fixed)
