@@ -9,13 +9,13 @@ Every run is the real launcher (``psmeid_ros.ros.launch``, what ``psmeid run`` u
 at real-time factor 1 with ``thread_priority`` (SCHED_FIFO on every thread: trigger 70,
 plant 60, logger 40; in one process the three nodes share one priority, the last applied)
 and ``lock_memory``, in three processes and in one (``--in-process``: the nodes on the
-intra-process bus), with 1, 10, 20, 50 and 100 samples per message:
+intra-process bus), with 1, 10, 20, 25, 50 and 100 samples per message:
 
 1. Sustained: a 1 s run (100,001 samples): achieved real-time factor (sim time / wall
    time from sample 0 to the last sample), deadline misses (messages out more than one
    message period after their deadline), how late messages went out (p50/p99/max),
    samples published and recorded (read back from the bag's MCAP statistics).
-2. Slams: 100 episodes of one long-lived suite for one process with 20 samples per message
+2. Slams: 100 episodes of one long-lived suite for one process with 25 samples per message
    (the default of a paced ``psmeid run``) and for three processes with 10 (``HUNDRED``),
    20 for each other configuration
    (``episodes``: the plant
@@ -64,12 +64,12 @@ from psmeid_ros.config import load_plant_params  # noqa: E402
 from psmeid_ros.model.simulate import simulate  # noqa: E402
 
 PARAMS = REPO / "params" / "paper.yaml"
-BATCHES = (1, 10, 20, 50, 100)
+BATCHES = (1, 10, 20, 25, 50, 100)
 #: the configurations with 100 slams (20 for every other one): the default layout of a
-#: paced ``psmeid run`` (one process on the intra-process bus, 20 samples per message:
+#: paced ``psmeid run`` (one process on the intra-process bus, 25 samples per message:
 #: ``samples_per_message: 0``, auto), and three processes (the layout of ``--processes``
 #: and of lockstep runs) with 10
-HUNDRED = (("three processes", 10), ("one process", 20))
+HUNDRED = (("three processes", 10), ("one process", 25))
 #: SCHED_FIFO priorities: the trigger (the latency path) above the plant above the logger
 #: (equal FIFO priorities would let a busy node hold a core from the others)
 PRIORITY = {"psmeid_plant": 60, "psmeid_trigger": 70, "psmeid_logger": 40}

@@ -169,7 +169,7 @@ NODE_PARAMS: dict[str, dict[str, NodeParam]] = {
             "int",
             0,
             "samples per message: 1 PlantSample each, N > 1 PlantSampleBatch of N; 0: auto "
-            "(paced in one process: 20, at most the release delay; else 1)",
+            "(paced in one process: 25, at most the release delay; else 1)",
             lo=0,
             hi=10_000,
         ),
@@ -271,9 +271,11 @@ NODE_PARAMS: dict[str, dict[str, NodeParam]] = {
 
 
 #: ``samples_per_message: 0`` paced on the bus: samples per message. One interpreter runs
-#: the three nodes: 20 per message keeps 100 kHz at real-time factor 1 on a 2-core machine
-#: (docs/performance.md), and stays under the paper's release delay (28 samples).
-AUTO_PACED_BATCH = 20
+#: the three nodes, and its cost per message is mostly fixed (the publish with the trigger's
+#: decisions and the logger's inbox): 25 per message keeps 100 kHz at real-time factor 1 on
+#: a 2-core machine with its pacing thread busy about 60 % of the time, 20 about 75 %
+#: (docs/performance.md); it stays under the paper's release delay (28 samples).
+AUTO_PACED_BATCH = 25
 
 
 def auto_batch(mode: str, on_bus: bool, release_delay_samples: int) -> int:

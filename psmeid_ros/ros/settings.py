@@ -73,7 +73,7 @@ class PlantSettings:
         samples_per_message: N samples per message: 1 publishes ``PlantSample`` on
             ``/psmeid/plant/sample``, N > 1 ``PlantSampleBatch`` on ``/psmeid/plant/samples``;
             0 (the default) lets the plant choose (:func:`~psmeid_ros.interfaces.nodes.
-            auto_batch`): 20, at most the release delay, when paced on the intra-process
+            auto_batch`): 25, at most the release delay, when paced on the intra-process
             bus, else 1.
         actuation: ``at_due`` (a release command is applied at the sample it names when it
             arrives in time, else on arrival) or ``on_arrival`` (always on arrival).

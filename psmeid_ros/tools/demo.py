@@ -6,7 +6,7 @@ simulation with the release the plant applied, ``<out>/summary.json`` and
 ``<out>/response.png`` (overlay of the three runs). Then the same three dampers offline on
 the converged model (``params/converged.yaml``): its peak table beside the paper's 5-mode
 one (``summary.json``'s ``converged``). Then (unless ``--no-realtime``) PSMEID once more
-in real time (paced, real-time factor 1: by default one process, 20 samples per message): the
+in real time (paced, real-time factor 1: by default one process, 25 samples per message): the
 achieved real-time factor, deadline misses, the command slack and the release lateness,
 and its acc ratio against the lockstep run's.
 """

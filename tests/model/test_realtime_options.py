@@ -95,14 +95,14 @@ def test_a_paced_run_that_fell_behind_gets_one_line_saying_so(summary, says):
     else:
         assert line is not None and says in line and REALTIME_HINT in line and "\n" not in line
         # a run already in the real-time layout is not told to use it
-        again = behind_note({**summary, "samples_per_message": 20}, in_process=True)
+        again = behind_note({**summary, "samples_per_message": 25}, in_process=True)
         assert again is not None and says in again and REALTIME_HINT not in again
 
 
-def test_auto_batch_is_20_paced_on_the_bus_never_past_the_release_delay():
+def test_auto_batch_is_25_paced_on_the_bus_never_past_the_release_delay():
     from psmeid_ros.interfaces.nodes import auto_batch
 
-    assert auto_batch("paced", True, 28) == 20
+    assert auto_batch("paced", True, 28) == 25
     assert auto_batch("paced", True, 7) == 7  # a batch must not outlast the delay
     assert auto_batch("paced", True, 0) == 1
     assert auto_batch("paced", False, 28) == 1  # three processes: PlantSample as before

@@ -29,6 +29,6 @@ def test_performance_doc_shows_the_committed_realtime_results():
     # README shows the main table of the same run
     assert bench.table(results) in (REPO / "README.md").read_text()
     # and the results are a full run: every configuration, the floor, the call costs
-    assert len(results["sustained"]) == len(results["slams"]) == len(results["lockstep"]) == 10
+    assert len(results["sustained"]) == len(results["slams"]) == len(results["lockstep"]) == 12
     assert [r["samples_per_message"] for r in results["dds_floor"]] == [10, 20, 50]
     assert results["costs"]["plant_c_kernel"] == "c"

@@ -158,7 +158,7 @@ def test_a_reader_outside_the_process_gets_every_sample(tmp_path, ros_env):
 
 def test_readme_real_time_run_is_what_the_command_prints(tmp_path, ros_env):
     """README's `psmeid run --mode paced --real-time-factor 1` block: the default paced
-    layout (one process, 20 per message) and the release at its commanded sample, line for
+    layout (one process, 25 per message) and the release at its commanded sample, line for
     line; the lines with wall times and how well the machine kept the pace, by their shape."""
     import re
 
