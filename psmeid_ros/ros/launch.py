@@ -440,6 +440,11 @@ class _Watch:
         if plant not in (0, 3):
             return True  # killed, or an error: stop the others now
         if any(c not in (None, 0) for n, c in codes.items() if n != PLANT_NODE):
+            if plant == 3 and codes.get(LOGGER_NODE) is None:
+                # the plant faulted on the node it lost (a trigger in lockstep): its FAULT
+                # sample may still be behind a backlog on the way to the logger, which
+                # closes the bag by itself once it has recorded it
+                return now - self.plant_end > END_GRACE_S
             return True  # a node failed: stop the rest
         return plant == 2 or now - self.plant_end > END_GRACE_S
 

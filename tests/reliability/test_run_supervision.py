@@ -206,3 +206,24 @@ def test_an_early_sigint_names_only_a_bag_that_exists(
     else:
         assert "bag closed" not in line and line.startswith("psmeid: interrupted"), line
     print(f"\nearly SIGINT: {line}")
+
+
+def test_a_plant_that_faulted_on_a_lost_trigger_leaves_the_logger_time_to_record_it() -> None:
+    """The supervision rule behind the FAULT promise above (pure): once the plant has
+    faulted on a lost trigger, the logger (its FAULT sample may still be behind a backlog)
+    ends by itself, within END_GRACE_S; any other failure stops the rest at once."""
+    from psmeid_ros.ros.launch import END_GRACE_S, _Watch
+
+    lost = {"psmeid_trigger": -signal.SIGKILL, "psmeid_logger": None}
+    w = _Watch(lockstep=True, status_timeout=0.5, linger=0.2)
+    assert not w.should_stop({**lost, "psmeid_plant": None}, 0.0)  # the plant waits, faults
+    assert not w.should_stop({**lost, "psmeid_plant": 3}, 1.0)
+    assert not w.should_stop({**lost, "psmeid_plant": 3}, 1.0 + END_GRACE_S - 0.1)
+    assert w.should_stop({**lost, "psmeid_plant": 3}, 1.0 + END_GRACE_S + 0.1)
+    # the logger itself failed: nothing is left to record, stop the trigger now
+    w = _Watch(lockstep=True, status_timeout=0.5, linger=0.2)
+    gone = {"psmeid_trigger": None, "psmeid_logger": 1, "psmeid_plant": 3}
+    assert w.should_stop(gone, 1.0)
+    # a plant that finished while the trigger failed: stop the rest at once
+    w = _Watch(lockstep=True, status_timeout=0.5, linger=0.2)
+    assert w.should_stop({**lost, "psmeid_plant": 0}, 1.0)
