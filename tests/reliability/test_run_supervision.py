@@ -158,18 +158,30 @@ def test_stale_fast_dds_segments_are_cleaned(ros_env: dict[str, str], tmp_path: 
 
     shm = Path("/dev/shm")
 
-    def locks() -> set[str]:  # participant segments' lock files (not the shared ports)
-        return {p.name for p in shm.glob("fastdds_*_el") if len(p.name) == len("fastdds_") + 19}
+    def held(pid: int) -> set[str]:
+        """The participant segments' lock files (not the shared ports) a process has open:
+        its own segments, whatever other processes create meanwhile."""
+        names = set()
+        for fd in Path(f"/proc/{pid}/fd").iterdir():
+            try:
+                target = Path(os.readlink(fd))
+            except OSError:
+                continue
+            name = target.name
+            ours = name.startswith("fastdds_") and name.endswith("_el")
+            if target.parent == shm and ours and len(name) == len("fastdds_") + 19:
+                names.add(name)
+        return names
 
-    before = locks()
     args = ["--params-file", str(PARAMS)]
     killed = Node("trigger", args, ros_env, tmp_path / "a")
-    wait_until(lambda: len(locks() - before) >= 2, BOUND, "the node's segments")
-    theirs = locks() - before
+    wait_until(lambda: len(held(killed.proc.pid)) >= 2, BOUND, "the node's segments")
+    theirs = held(killed.proc.pid)
     live = Node("trigger", args, ros_env, tmp_path / "b")
     try:
-        wait_until(lambda: len(locks() - before - theirs) >= 2, BOUND, "the live node's segments")
-        mine = locks() - before - theirs
+        wait_until(lambda: len(held(live.proc.pid)) >= 2, BOUND, "the live node's segments")
+        mine = held(live.proc.pid)
+        assert not mine & theirs
         killed.proc.kill()
         killed.proc.wait()
         assert all((shm / n).exists() for n in theirs)  # SIGKILL left them
