@@ -14,7 +14,7 @@ import os
 import threading
 from collections.abc import Sequence
 
-__all__ = ["apply_realtime", "set_timer_slack"]
+__all__ = ["apply_realtime", "pacing_summary", "set_timer_slack"]
 
 _MCL_CURRENT, _MCL_FUTURE = 1, 2
 _PR_SET_TIMERSLACK = 29
@@ -94,3 +94,29 @@ def apply_realtime(
                 "(needs a memlock limit of unlimited, `ulimit -l`, or CAP_IPC_LOCK)"
             )
     return lines
+
+
+def pacing_summary(
+    compute: Sequence[float], publish: Sequence[float], wall: float | None
+) -> dict[str, float] | None:
+    """Where a paced loop's time goes, µs per message: the integration of each message
+    (``compute``, s), its publish (``publish``, s; in one process with the bus readers'
+    work), their sum, and the share of the run's wall time (``wall``, s) the two took
+    (``busy_share``: near 1 the loop no longer waits for any deadline). A message stopped
+    between its integration and its publish is left out. None without messages."""
+    import numpy as np
+
+    n = min(len(compute), len(publish))
+    if n == 0:
+        return None
+    c, p = np.asarray(compute[:n]), np.asarray(publish[:n])
+    both = c + p
+    return {
+        "compute_mean": float(c.mean()) * 1e6,
+        "compute_p99": float(np.percentile(c, 99)) * 1e6,
+        "publish_mean": float(p.mean()) * 1e6,
+        "publish_p99": float(np.percentile(p, 99)) * 1e6,
+        "busy_mean": float(both.mean()) * 1e6,
+        "busy_p99": float(np.percentile(both, 99)) * 1e6,
+        "busy_share": float(both.sum() / wall) if wall else 0.0,
+    }

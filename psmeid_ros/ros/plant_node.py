@@ -91,7 +91,7 @@ from psmeid_ros.ros.spin import (
     main_for,
     take_pending,
 )
-from psmeid_ros.rt import apply_realtime, set_timer_slack
+from psmeid_ros.rt import apply_realtime, pacing_summary, set_timer_slack
 
 __all__ = ["ACK_WAIT_S", "LOOKAHEAD_MAX", "PlantNode", "main"]
 
@@ -785,7 +785,7 @@ class PlantNode(Node):
                 "p99": float(np.percentile(late, 99)) * 1e6,
                 "max": float(np.max(late)) * 1e6,
             },
-            "pacing_us_per_message": _pacing_summary(
+            "pacing_us_per_message": pacing_summary(
                 self.compute_s, self.publish_s, self.run_wall_time_s
             ),
             "realtime": self.realtime_lines,
@@ -802,29 +802,6 @@ class PlantNode(Node):
         t = self._paced_thread
         if t is not None and t is not threading.current_thread():
             t.join(timeout=1.0)
-
-
-def _pacing_summary(
-    compute: list[float], publish: list[float], wall: float | None
-) -> dict[str, float] | None:
-    """Where the pacing thread's time goes, µs per message: integration (``compute``),
-    publish (with the bus readers' work in one process), their sum, and the share of the
-    run's wall time they took (``busy_share``: above about 0.9 the thread cannot wait for
-    its deadlines any more)."""
-    if not compute or not publish:
-        return None
-    n = min(len(compute), len(publish))  # a message stopped between the two is left out
-    c, p = np.asarray(compute[:n]), np.asarray(publish[:n])
-    both = c + p
-    return {
-        "compute_mean": float(c.mean()) * 1e6,
-        "compute_p99": float(np.percentile(c, 99)) * 1e6,
-        "publish_mean": float(p.mean()) * 1e6,
-        "publish_p99": float(np.percentile(p, 99)) * 1e6,
-        "busy_mean": float(both.mean()) * 1e6,
-        "busy_p99": float(np.percentile(both, 99)) * 1e6,
-        "busy_share": float(both.sum() / wall) if wall else 0.0,
-    }
 
 
 def _print_result(nodes: Sequence[SuiteNode]) -> None:

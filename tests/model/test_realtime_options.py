@@ -129,3 +129,20 @@ def test_the_layout_follows_the_mode_unless_chosen(tmp_path, capsys, flags, one_
         main(["run", "--out", str(tmp_path / "b"), "--in-process", "--processes"])
     assert exc.value.code == 2
     assert "--processes: not allowed with argument --in-process" in capsys.readouterr().err
+
+
+def test_pacing_summary_says_where_the_loop_time_went():
+    from psmeid_ros.rt import pacing_summary
+
+    compute = [10e-6, 30e-6, 20e-6, 40e-6]
+    publish = [90e-6, 70e-6, 80e-6]  # the last message was stopped before its publish
+    s = pacing_summary(compute, publish, wall=600e-6)
+    assert s is not None
+    assert s["compute_mean"] == pytest.approx(20.0)  # µs, of the three published messages
+    assert s["publish_mean"] == pytest.approx(80.0)
+    assert s["busy_mean"] == pytest.approx(100.0)  # every message took 100 µs in all
+    assert s["busy_p99"] == pytest.approx(100.0)
+    assert s["busy_share"] == pytest.approx(0.5)  # 300 µs of a 600 µs run
+    assert s["compute_p99"] == pytest.approx(29.8)  # between 20 and 30, numpy's default
+    assert pacing_summary([], [], 1.0) is None
+    assert pacing_summary([1e-6], [1e-6], None)["busy_share"] == 0.0  # type: ignore[index]
