@@ -475,16 +475,18 @@ def costs() -> dict[str, Any]:
             t0 = time.perf_counter()
             for i in range(0, len(batches), 10):
                 group = batches[i : i + 10]
+                n = sum(unpack_plant_batch(d).count for d in group)
                 w.write_plant_batches(
-                    SAMPLES.name, group, [i * 1_000_000] * len(group), LOGGER_SAMPLE.name, 1000
+                    SAMPLES.name, group, [i * 1_000_000] * len(group), LOGGER_SAMPLE.name, n
                 )
             t1 = time.perf_counter()
             w.close()
             return t1 - t0, time.perf_counter() - t0
 
     runs = [handed() for _ in range(3)]
-    out["logger_process_hand_over_us_per_sample"] = min(r[0] for r in runs) / 100_000 * 1e6
-    out["logger_process_samples_per_s_until_closed"] = 100_000 / min(r[1] for r in runs)
+    total = sum(unpack_plant_batch(d).count for d in batches)
+    out["logger_process_hand_over_us_per_sample"] = min(r[0] for r in runs) / total * 1e6
+    out["logger_process_samples_per_s_until_closed"] = total / min(r[1] for r in runs)
     return out
 
 
@@ -573,10 +575,11 @@ def pacing_table(results: dict[str, Any]) -> str:
         "|---|---|---|---|---|---|---|---|---|",
     ]
     sl = {(r["processes"], r["samples_per_message"]): r for r in results["slams"]}
+    period_us = 1e6 / results["settings"]["sample_rate_hz"]
     for s in results["sustained"]:
         key = (s["processes"], s["samples_per_message"])
         lines.append(
-            f"| {key[0]} | {key[1]} | {10 * key[1]} µs "
+            f"| {key[0]} | {key[1]} | {period_us * key[1]:.0f} µs "
             + _pace_text(s)
             + _pace_text(sl.get(key))
             + "|"

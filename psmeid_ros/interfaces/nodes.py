@@ -272,9 +272,10 @@ NODE_PARAMS: dict[str, dict[str, NodeParam]] = {
 
 #: ``samples_per_message: 0`` paced on the bus: samples per message. One interpreter runs
 #: the three nodes, and its cost per message is mostly fixed (the publish with the trigger's
-#: decisions and the logger's inbox): 25 per message keeps 100 kHz at real-time factor 1 on
-#: a 2-core machine with its pacing thread busy about 60 % of the time, 20 about 75 %
-#: (docs/performance.md); it stays under the paper's release delay (28 samples).
+#: decisions and the logger's inbox), so fewer, larger messages leave it more room: with 25
+#: per message it keeps 100 kHz at real-time factor 1 on a 2-core machine and was busy
+#: about half the time, with 20 up to 84 % (the pacing table of docs/performance.md); and
+#: 25 stays under the paper's release delay (28 samples).
 AUTO_PACED_BATCH = 25
 
 

@@ -25,6 +25,7 @@ from psmeid_ros.bag import read_run
 from psmeid_ros.config import load_plant_params
 from psmeid_ros.model.simulate import simulate
 from psmeid_ros.model.stepper import FLOAT_FIELDS
+from tests.reliability.conftest import raw_messages
 from tests.ros.conftest import PARAMS, probe_node, psmeid
 
 
@@ -36,13 +37,6 @@ def _run(tmp: Path, env: dict[str, str], name: str, *extra: str) -> tuple[dict, 
     return json.loads(proc.stdout), out, proc.stderr
 
 
-def _messages(bag: Path) -> list[tuple[str, int, bytes]]:
-    from rosbags.highlevel import AnyReader
-
-    with AnyReader([bag]) as reader:
-        return sorted((c.topic, t, bytes(raw)) for c, t, raw in reader.messages())
-
-
 def test_bus_and_middleware_in_one_process_record_the_same_run(tmp_path, ros_env):
     batch = ["--set", "samples_per_message=10", "--set", "t_end=0.004"]
     bus, bus_bag, log = _run(tmp_path, ros_env, "bus", *batch, "--verbose")
@@ -51,7 +45,7 @@ def test_bus_and_middleware_in_one_process_record_the_same_run(tmp_path, ros_env
     # on the bus the bag is written by a child process (bag_writer: auto), and it is the
     # bag the logger node writes itself, message for message
     assert "written by a child process" in log
-    assert _messages(bus_bag) == _messages(node_bag)
+    assert raw_messages(bus_bag) == raw_messages(node_bag)
     a, b = read_run(bus_bag), read_run(dds_bag)
     p = load_plant_params(PARAMS, ["damper=psmeid", "t_end=0.004"])
     rel = a.releases[0].answers_sample
