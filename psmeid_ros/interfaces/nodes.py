@@ -94,6 +94,14 @@ _IDLE = _p(
 ACTUATION_MODES = ("at_due", "on_arrival")
 SEND_RELEASE = ("at_detection", "when_due")
 BAG_WRITERS = ("auto", "node", "process")
+#: ``samples_per_message: 0`` paced on the bus: samples per message. One interpreter runs
+#: the three nodes, and its cost per message is mostly fixed (the publish with the trigger's
+#: decisions and the logger's inbox), so fewer, larger messages leave it more room: with 25
+#: per message it keeps 100 kHz at real-time factor 1 on a 2-core machine and was busy
+#: about half the time, with 20 up to 84 % (the pacing table of docs/performance.md); and
+#: 25 stays under the paper's release delay (28 samples).
+AUTO_PACED_BATCH = 25
+
 #: Real-time hygiene, the same three keys on every node (psmeid_ros.rt).
 _REALTIME: dict[str, NodeParam] = {
     "cpu_affinity": _p("int", -1, "pin the process to this CPU (-1: no pinning)", lo=-1, hi=1023),
@@ -169,7 +177,7 @@ NODE_PARAMS: dict[str, dict[str, NodeParam]] = {
             "int",
             0,
             "samples per message: 1 PlantSample each, N > 1 PlantSampleBatch of N; 0: auto "
-            "(paced in one process: 25, at most the release delay; else 1)",
+            f"(paced in one process: {AUTO_PACED_BATCH}, at most the release delay; else 1)",
             lo=0,
             hi=10_000,
         ),
@@ -268,15 +276,6 @@ NODE_PARAMS: dict[str, dict[str, NodeParam]] = {
         **_REALTIME,
     },
 }
-
-
-#: ``samples_per_message: 0`` paced on the bus: samples per message. One interpreter runs
-#: the three nodes, and its cost per message is mostly fixed (the publish with the trigger's
-#: decisions and the logger's inbox), so fewer, larger messages leave it more room: with 25
-#: per message it keeps 100 kHz at real-time factor 1 on a 2-core machine and was busy
-#: about half the time, with 20 up to 84 % (the pacing table of docs/performance.md); and
-#: 25 stays under the paper's release delay (28 samples).
-AUTO_PACED_BATCH = 25
 
 
 def auto_batch(mode: str, on_bus: bool, release_delay_samples: int) -> int:

@@ -10,7 +10,7 @@ import pytest
 
 from psmeid_ros.config import load_plant_params
 from psmeid_ros.interfaces.docs import generated_blocks, node_table
-from psmeid_ros.interfaces.nodes import NODE_PARAMS
+from psmeid_ros.interfaces.nodes import AUTO_PACED_BATCH, NODE_PARAMS
 from psmeid_ros.model.params import PARAMETER_SPECS
 
 REPO = Path(__file__).resolve().parents[2]
@@ -36,6 +36,8 @@ def test_readme_node_rows_list_every_node_key() -> None:
     for node, table in NODE_PARAMS.items():
         named = set(re.findall(r"`(\w+)`", _row(f"`{node}`"))) & every
         assert named == set(table), node
+    # the one default README states in words
+    assert f"the default: {AUTO_PACED_BATCH} when paced in one process" in _row("`psmeid_plant`")
 
 
 def _physics_rows() -> list[tuple[list[str], str]]:

@@ -133,7 +133,7 @@ def test_lockstep_runs_are_byte_identical_local_and_counted(
         for t, data in recorded.get(CLOCK.name, []):
             assert data == pack_clock(t) and t % 10_000 == 0 and t <= 10_000_000
     MEASURED["determinism"] = {
-        spec.name: len(a[spec.name]) for spec in (SAMPLE, STATUS, RELEASE, CLOCK)
+        spec.name: len(a.get(spec.name, [])) for spec in (SAMPLE, STATUS, RELEASE, CLOCK)
     }
     MEASURED["transport_padded_payloads"] = padded
     print(f"\nbyte-identical per topic, processes vs in-process: {MEASURED['determinism']}")
