@@ -47,7 +47,7 @@ import json
 import sys
 import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -217,16 +217,19 @@ class PlantNode(Node):
         self._t_start = 0.0
         self._t_last = 0.0
         self._paced_thread: threading.Thread | None = None
+        self._clock0_deferred = False  # sample 0's /clock waits for the readers (_start)
         self._t0 = 0.0  # paced: wall time of sample 0 (monotonic clock)
         self._wall_per_sample = 0.0
         self._stop = threading.Event()  # ends the pacing thread's waits at once
+        # /clock's writer first: a reader learns of a participant's writers in the order
+        # they were created, so a reader that acknowledges sample 0 knows this one too
+        self._clock_pub = self.create_publisher(Clock, CLOCK.name, publisher_qos(CLOCK))
         if self._batch == 1:
             self._pub = self.create_publisher(PlantSample, SAMPLE.name, publisher_qos(SAMPLE))
         else:
             self._pub = self.create_publisher(
                 PlantSampleBatch, SAMPLES.name, publisher_qos(SAMPLES)
             )
-        self._clock_pub = self.create_publisher(Clock, CLOCK.name, publisher_qos(CLOCK))
         #: intra-process delivery (one process: the trigger and the logger read the
         #: samples on the bus, the answers come back on it; see psmeid_ros.ros.intra)
         self._bus = bus
@@ -348,7 +351,17 @@ class PlantNode(Node):
         self._k = 0
         self.protocol.start(self._t_start)
         last = self._n == 0 and self._episodes == 1
-        self._publish(0, outs, err, _FINISHED if last else _RUNNING)
+        # between processes, sample 0's /clock waits for every reader's acknowledgement of
+        # sample 0: /clock is best effort, and what goes out before a reader has matched
+        # the writer never reaches it (a lockstep run can be over by then: its bag would
+        # have none of the first clock messages)
+        self._clock0_deferred = self._bus is None and not last
+        self._publish(
+            0, outs, err, _FINISHED if last else _RUNNING, clock=not self._clock0_deferred
+        )
+        if self._clock0_deferred and self._lockstep:
+            self._await_first_ack(time.monotonic() + _START_ACK_S, time.sleep)
+            self._send_clock0()
         self._t_last = self._t_start
         if not self._lockstep and self._n > 0:
             if self._bus is None:
@@ -361,6 +374,24 @@ class PlantNode(Node):
             )
             self._paced_thread.start()
 
+    def _await_first_ack(self, give_up: float, pause: Callable[[float], object]) -> None:
+        """Until every reader has acknowledged sample 0, or the monotonic time
+        ``give_up`` (polled: a blocking wait_for_all_acked holds the interpreter, and with
+        it the executor's thread and the signal handlers, for as long as it waits)."""
+        while (
+            self._running
+            and not self._pub.wait_for_all_acked(_NO_WAIT)
+            and time.monotonic() < give_up
+        ):
+            pause(0.002)
+
+    def _send_clock0(self) -> None:
+        """Sample 0's /clock, held back by :meth:`_start`."""
+        with self._lock:
+            if self._running and self._clock0_deferred:
+                self._clock0_deferred = False
+                self._out_clock(pack_clock(0))
+
     # --------------------------------------------------------------- messages
     def _publish(
         self,
@@ -368,9 +399,12 @@ class PlantNode(Node):
         outs: np.ndarray,
         err: np.ndarray,
         last_state: int,
+        *,
+        clock: bool = True,
     ) -> None:
         """Publish samples first .. first + len - 1 of the episode (the last one flagged
-        ``last_state``); on the wire their index runs on across episodes."""
+        ``last_state``); on the wire their index runs on across episodes. ``clock``:
+        with their /clock message(s)."""
         count = len(err)
         self._sensor.apply_batch(first, outs)
         # published flag: the switch opened before the sample was taken (it opens for the
@@ -407,7 +441,9 @@ class PlantNode(Node):
                         int(states[i]),
                     )
                 )
-                if k % self._clock_every == 0 or (i == count - 1 and last_state != _RUNNING):
+                if clock and (
+                    k % self._clock_every == 0 or (i == count - 1 and last_state != _RUNNING)
+                ):
                     self._out_clock(pack_clock(k * period))
             self.messages_published += count
         else:
@@ -419,7 +455,9 @@ class PlantNode(Node):
             first = g
             last = first + count - 1
             every = self._clock_every
-            if last // every != (first - 1) // every or first == 0 or last_state != _RUNNING:
+            if clock and (
+                last // every != (first - 1) // every or first == 0 or last_state != _RUNNING
+            ):
                 self._out_clock(pack_clock(last * period))
             self.messages_published += 1
         self.samples_published += count
@@ -549,15 +587,8 @@ class PlantNode(Node):
         # the plant's writer a little after the plant saw its subscription; what went out
         # before that reaches it only through the reliable protocol's repair, 0.1 s and
         # more later), then a short settle for the answers' way back
-        # (polled: a blocking wait_for_all_acked holds the interpreter, and with it the
-        # executor's thread and the signal handlers, for as long as it waits)
-        give_up = time.monotonic() + _START_ACK_S
-        while (
-            self._running
-            and not self._pub.wait_for_all_acked(_NO_WAIT)
-            and time.monotonic() < give_up
-        ):
-            self._stop.wait(0.002)
+        self._await_first_ack(time.monotonic() + _START_ACK_S, self._stop.wait)
+        self._send_clock0()
         self._stop.wait(_START_SETTLE_S)
         if not self._running:
             return

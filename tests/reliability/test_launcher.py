@@ -2,8 +2,10 @@
 
 - Two lockstep runs of the same parameters, one as three processes and one in-process,
   record byte-identical message payloads and log times per topic (samples, statuses,
-  release; ``/clock`` is best effort, so only what was recorded of it is compared with
-  the sample stamps). The one transport difference allowed: between processes Fast DDS
+  release). ``/clock`` is best effort, but sample 0's clock waits for every reader's
+  acknowledgement of sample 0, so both bags hold every clock message (before that, a
+  three-process lockstep bag could lack the first ones, or all: its logger's /clock
+  reader matched the plant after the short run); they equal the sample stamps. The one transport difference allowed: between processes Fast DDS
   pads a payload with zero bytes to a multiple of 4 (the 101-byte PlantSample is
   recorded as 104 bytes); the CDR message itself is identical. Every run's report says
   samples published == samples recorded, and the bag's counts agree.
@@ -130,10 +132,12 @@ def test_lockstep_runs_are_byte_identical_local_and_counted(
     # log time is sim time: sample k at k * 10 us
     assert [t for t, _ in a[SAMPLE.name]] == [k * 10_000 for k in range(1001)]
     for recorded in (a, b):
-        for t, data in recorded.get(CLOCK.name, []):
-            assert data == pack_clock(t) and t % 10_000 == 0 and t <= 10_000_000
+        clock = [t for t, _ in recorded[CLOCK.name]]
+        assert clock == [k * 100_000 for k in range(101)]  # every 10th sample's stamp
+        for t, data in recorded[CLOCK.name]:
+            assert data == pack_clock(t)
     MEASURED["determinism"] = {
-        spec.name: len(a.get(spec.name, [])) for spec in (SAMPLE, STATUS, RELEASE, CLOCK)
+        spec.name: len(a[spec.name]) for spec in (SAMPLE, STATUS, RELEASE, CLOCK)
     }
     MEASURED["transport_padded_payloads"] = padded
     print(f"\nbyte-identical per topic, processes vs in-process: {MEASURED['determinism']}")
