@@ -177,7 +177,8 @@ NODE_PARAMS: dict[str, dict[str, NodeParam]] = {
             "int",
             0,
             "samples per message: 1 PlantSample each, N > 1 PlantSampleBatch of N; 0: auto "
-            f"(paced in one process: {AUTO_PACED_BATCH}, at most the release delay; else 1)",
+            f"(paced in one process: {AUTO_PACED_BATCH}, at most the trigger's release "
+            "delay; else 1)",
             lo=0,
             hi=10_000,
         ),

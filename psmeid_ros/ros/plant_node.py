@@ -168,8 +168,13 @@ class PlantNode(Node):
         self._n = self.params.n_samples
         self._m = self.params.steps_per_sample
         self._period_ns = self.params.sample_period_ns
+        # auto: under the release delay of the trigger on the bus (its delay_samples may
+        # be set apart from the physics), else under the physics' delay
+        delay = self.params.release_delay_samples
+        if bus is not None and bus.release_delay_samples is not None:
+            delay = bus.release_delay_samples
         self._batch = self.settings.samples_per_message or auto_batch(
-            self.settings.mode, bus is not None, self.params.release_delay_samples
+            self.settings.mode, bus is not None, delay
         )
         self._lockstep = self.settings.mode == "lockstep"
         self.protocol = PlantProtocol(

@@ -152,6 +152,7 @@ class TriggerNode(Node):
         self._clock_ns = -_BUS_CLOCK_NS
         self._pending_logs = PendingLines()  # bus: info lines the idle check writes
         if bus is not None:
+            bus.release_delay_samples = self.params.delay_samples
             # the node clock follows /clock from the bus (rclpy's TimeSource subscription
             # stays, and gets nothing: the plant publishes /clock to the middleware only
             # for readers outside the bus)

@@ -4,11 +4,11 @@
   record byte-identical message payloads and log times per topic (samples, statuses,
   release). ``/clock`` is best effort, but sample 0's clock waits for every reader's
   acknowledgement of sample 0, so both bags hold every clock message (before that, a
-  three-process lockstep bag could lack the first ones, or all: its logger's /clock
-  reader matched the plant after the short run); they equal the sample stamps. The one transport difference allowed: between processes Fast DDS
-  pads a payload with zero bytes to a multiple of 4 (the 101-byte PlantSample is
-  recorded as 104 bytes); the CDR message itself is identical. Every run's report says
-  samples published == samples recorded, and the bag's counts agree.
+  three-process lockstep bag could lack the first ones, or all: its logger's /clock reader matched
+  the plant after the short run); they equal the sample stamps. The one transport difference
+  allowed: between processes Fast DDS pads a payload with zero bytes to a multiple of 4 (the
+  101-byte PlantSample is recorded as 104 bytes); the CDR message itself is identical. Every
+  run's report says samples published == samples recorded, and the bag's counts agree.
 - Exposure: the launcher gives its node processes ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``
   by default, whatever its own environment says (checked in /proc/<pid>/environ), and
   ``SUBNET`` only with ``--discovery subnet``.

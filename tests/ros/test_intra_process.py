@@ -176,3 +176,23 @@ def test_readme_real_time_run_is_what_the_command_prints(tmp_path, ros_env):
     fixed = [x for x in shown if varies.sub("<n>", x) == x]
     assert any("(0 samples late)" in x for x in fixed) and any("0.637" in x for x in fixed)
     assert all(x in got for x in fixed)
+
+
+def test_auto_batch_stays_under_the_trigger_delay_set_apart_from_the_physics(tmp_path, ros_env):
+    """``delay_samples: 10`` on the trigger (the physics says 28) with the auto batch: the
+    plant takes the delay from the trigger on its bus, so its messages are 10 samples, not
+    25 (a batch of 25 would outlast the delay and release late by construction), and the
+    release is applied at its commanded sample, 10 after the detection."""
+    report, bag, _ = _run(
+        tmp_path,
+        ros_env,
+        "delay10",
+        *("--mode", "paced", "--real-time-factor", "0.2", "--set", "delay_samples=10"),
+    )
+    assert report["samples_per_message"] == 10
+    (episode,) = report["episodes"]
+    assert episode["due_sample"] == episode["detection_sample"] + 10
+    assert episode["applied_sample"] == episode["due_sample"]
+    assert report["release_lateness_samples"] == 0
+    run = read_run(bag)
+    assert run.release_applied_sample == episode["due_sample"]
