@@ -181,12 +181,11 @@ class LoggerNode(Node):
         #: the writer is only ever used from this node's own timers
         self._bus = bus
         self._inlock = threading.Lock()
-        self._inbox: dict[str, list[bytes]] = {}
+        #: bus: per topic, the messages and (a sample batch) the publisher's decoded form
+        self._inbox: dict[str, list[tuple[bytes, PlantBatch | None]]] = {}
         self._inbox_closed = False
         self._bus_specs: list[TopicSpec] = []
         self._offers_cache: dict[str, list[Any]] = {}
-        #: bus: id(message) -> its decoded batch, while the message waits in the inbox
-        self._decoded: dict[int, PlantBatch] = {}
         for name in self.settings.topics:
             spec = topic_spec(name)
             assert spec is not None  # LoggerSettings accepts suite topics only
@@ -266,19 +265,24 @@ class LoggerNode(Node):
         decoded = self._bus.decoded(self.resolved[name], data) if name == SAMPLES.name else None
         with self._inlock:
             if not self._inbox_closed:
-                self._inbox[name].append(data)
-                if isinstance(decoded, PlantBatch):
-                    self._decoded[id(data)] = decoded  # popped with the message in _write
+                batch = decoded if isinstance(decoded, PlantBatch) else None
+                self._inbox[name].append((data, batch))
 
-    def _write(self, spec: TopicSpec, messages: list[bytes]) -> None:
-        """Record ``messages`` of ``spec`` (in arrival order) and note the end of the run."""
+    def _write(
+        self,
+        spec: TopicSpec,
+        messages: list[bytes],
+        decoded: Sequence[PlantBatch | None] = (),
+    ) -> None:
+        """Record ``messages`` of ``spec`` (in arrival order) and note the end of the run;
+        ``decoded``: sample batches as their publisher decoded them (None: decode here)."""
         try:
             name = self.resolved[spec.name]
             if not self.writer.has_topic(name):
                 self._register(spec)
             stamps = [stamp_ns(d) for d in messages]
             if spec is SAMPLES:
-                self._write_batches(name, messages, stamps)
+                self._write_batches(name, messages, stamps, decoded)
             else:
                 self.writer.write_batch(name, messages, stamps)
             if spec is SAMPLE:
@@ -306,15 +310,21 @@ class LoggerNode(Node):
                 offered_qos_profiles=self._offers(self.resolve_topic_name(SAMPLES.name)),
             )
 
-    def _write_batches(self, name: str, messages: list[bytes], stamps: list[int]) -> None:
+    def _write_batches(
+        self,
+        name: str,
+        messages: list[bytes],
+        stamps: list[int],
+        decoded: Sequence[PlantBatch | None] = (),
+    ) -> None:
         """Record ``PlantSampleBatch`` messages, note the end sample, and (``unbatch``)
         write each batch's samples one by one; with a writer process the copies are made
         there. Each batch is decoded once here (on the bus: the plant's own arrays)."""
-        decoded = self._decoded
-        batches: list[PlantBatch] = []
-        for data in messages:
-            b = decoded.pop(id(data), None)
-            batches.append(b if b is not None else unpack_plant_batch(data))
+        given = list(decoded) or [None] * len(messages)
+        batches = [
+            b if b is not None else unpack_plant_batch(data)
+            for data, b in zip(messages, given, strict=True)
+        ]
         if self.end_sample is None:
             for b in batches:
                 if b.count and int(b.plant_state[-1]) in _END_STATES:
@@ -413,10 +423,10 @@ class LoggerNode(Node):
             for spec in self._bus_specs:
                 if self.exit_code == EXIT_ERROR or self.done:
                     break
-                messages = boxes[spec.name]
-                if messages:
-                    self._write(spec, messages)
-                    taken += len(messages)
+                pairs = boxes[spec.name]
+                if pairs:
+                    self._write(spec, [m for m, _ in pairs], [b for _, b in pairs])
+                    taken += len(pairs)
             return taken
         for spec, sub in self._subs:
             if self.exit_code == EXIT_ERROR or self.done:
