@@ -113,6 +113,9 @@ LOOKAHEAD_MAX = 64
 _COMPUTE_LEAD_S = 50e-6
 #: Paced: longest wait for every reader to acknowledge sample 0 before the clock starts, s.
 _START_ACK_S = 2.0
+#: Lockstep between processes: longest wait for the readers' acknowledgement of sample 0
+#: before its /clock goes out, s (in the executor's thread: short, it holds the node up).
+_CLOCK0_ACK_S = 0.5
 #: Paced: waits shorter than this sleep instead of waiting on the stop event, s.
 _SHORT_WAIT_S = 2e-3
 #: Paced: the interpreter's thread switch interval, s (Python's default 5 ms would hold a
@@ -365,7 +368,7 @@ class PlantNode(Node):
             0, outs, err, _FINISHED if last else _RUNNING, clock=not self._clock0_deferred
         )
         if self._clock0_deferred and self._lockstep:
-            self._await_first_ack(time.monotonic() + _START_ACK_S, time.sleep)
+            self._await_first_ack(time.monotonic() + _CLOCK0_ACK_S, time.sleep)
             self._send_clock0()
         self._t_last = self._t_start
         if not self._lockstep and self._n > 0:
