@@ -12,6 +12,12 @@
   With the defaults a 50,000 msg/s flood lost 40 % of the samples to the logger; with
   these sizes nothing (docs/performance.md).
 
+  Writers: heartbeat_period 20 ms (default 3 s). A reliable reader acknowledges what it
+  has only when a heartbeat asks, so with the default a writer learnt that its readers had
+  a sample up to 3 s later: wait_for_all_acked could not tell within a run's start or end
+  whether the readers were there (it always ran to its bound), and a lost sample waited as
+  long for its repair. With 20 ms an acknowledgement takes about 25 ms here.
+
   Readers: max_samples 16,384 (default 5,000), the most a reader's keep-last queue can hold
   whatever depth it asks for: the logger asks for 16,384 (psmeid_ros/interfaces/topics.py).
 -->
@@ -38,6 +44,14 @@
         <useBuiltinTransports>false</useBuiltinTransports>
       </rtps>
     </participant>
+    <data_writer profile_name="psmeid_writer" is_default_profile="true">
+      <times>
+        <heartbeat_period>
+          <sec>0</sec>
+          <nanosec>20000000</nanosec>
+        </heartbeat_period>
+      </times>
+    </data_writer>
     <data_reader profile_name="psmeid_reader" is_default_profile="true">
       <topic>
         <resourceLimitsQos>

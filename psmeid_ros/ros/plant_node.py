@@ -231,6 +231,7 @@ class PlantNode(Node):
         self._stop = threading.Event()  # ends the pacing thread's waits at once
         # /clock's writer first: a reader learns of a participant's writers in the order
         # they were created, so a reader that acknowledges sample 0 knows this one too
+        # (see _start)
         self._clock_pub = self.create_publisher(Clock, CLOCK.name, publisher_qos(CLOCK))
         if self._batch == 1:
             self._pub = self.create_publisher(PlantSample, SAMPLE.name, publisher_qos(SAMPLE))
@@ -361,8 +362,12 @@ class PlantNode(Node):
         last = self._n == 0 and self._episodes == 1
         # between processes, sample 0's /clock waits for every reader's acknowledgement of
         # sample 0: /clock is best effort, and what goes out before a reader has matched
-        # the writer never reaches it (a lockstep run can be over by then: its bag would
-        # have none of the first clock messages)
+        # the writer never reaches it (a reader matches the plant's writers up to a second
+        # after the plant saw it: a short lockstep run could be over by then, and its bag
+        # lacked the first clock messages, or all). A reader that has acknowledged sample
+        # 0 knows the /clock writer too (created first: a reader learns of a
+        # participant's writers in that order). The acknowledgement takes about 25 ms
+        # (the heartbeat period of psmeid_ros/ros/fastdds_profiles.xml)
         self._clock0_deferred = self._bus is None and not last
         self._publish(
             0, outs, err, _FINISHED if last else _RUNNING, clock=not self._clock0_deferred
@@ -370,6 +375,8 @@ class PlantNode(Node):
         if self._clock0_deferred and self._lockstep:
             self._await_first_ack(time.monotonic() + _CLOCK0_ACK_S, time.sleep)
             self._send_clock0()
+            # the run's wall time counts from here, as paced runs count from their clock
+            self._t_start = time.monotonic()
         self._t_last = self._t_start
         if not self._lockstep and self._n > 0:
             if self._bus is None:

@@ -91,7 +91,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=DEFAULT_ACK_TIMEOUT_S,
         help="at the end, wait up to this long until reliable subscribers acknowledged "
         f"everything, s (default {DEFAULT_ACK_TIMEOUT_S:g}: Fast DDS acknowledges a burst on "
-        "its next heartbeat, up to ~3 s; 0: do not wait)",
+        "its next heartbeat, every 20 ms with the suite's Fast DDS profile, 3 s without; "
+        "0: do not wait)",
     )
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
 
