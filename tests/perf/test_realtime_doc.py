@@ -20,15 +20,60 @@ def _benchmark():
     return mod
 
 
+def _results() -> dict:
+    return json.loads((REPO / "benchmarks" / "results-realtime.json").read_text())
+
+
 def test_performance_doc_shows_the_committed_realtime_results():
     bench = _benchmark()
-    results = json.loads((REPO / "benchmarks" / "results-realtime.json").read_text())
-    doc = (REPO / "docs" / "performance.md").read_text()
-    for render in (bench.table, bench.pacing_table, bench.costs_table, bench.floor_table):
-        assert render(results) in doc, render.__name__
-    # README shows the main table of the same run
-    assert bench.table(results) in (REPO / "README.md").read_text()
+    results = _results()
+    for rel, blocks in bench.doc_blocks(results).items():
+        shown = bench.rendered_blocks((REPO / rel).read_text())
+        assert set(shown) == set(blocks), rel
+        for name, text in blocks.items():
+            assert shown[name] == text, (
+                f"{rel} '{name}': run .venv/bin/python benchmarks/realtime.py --render-docs"
+            )
     # and the results are a full run: every configuration, the floor, the call costs
     assert len(results["sustained"]) == len(results["slams"]) == len(results["lockstep"]) == 12
     assert [r["samples_per_message"] for r in results["dds_floor"]] == [10, 20, 50]
     assert results["costs"]["plant_c_kernel"] == "c"
+
+
+def test_the_prose_judges_by_the_numbers():
+    """The generated "against the targets" text says met / not met from the data: the
+    committed run's judgements, and each turned by changing the one number it rests on."""
+    import copy
+
+    bench = _benchmark()
+    results = _results()
+    text = bench.targets_text(results)
+    d = next(
+        e for e in results["slams"] if (e["processes"], e["samples_per_message"]) == bench.DEFAULT
+    )
+    default_ok = bench._slams_ok(d)
+    assert (f"(the default of a paced run): {'met' if default_ok else 'not met'}**") in " ".join(
+        text.split()
+    )
+    # one slam late by more than 10 samples: the default configuration's target is not met
+    worse = copy.deepcopy(results)
+    w = next(
+        e for e in worse["slams"] if (e["processes"], e["samples_per_message"]) == bench.DEFAULT
+    )
+    w["late_max"] = bench.TARGET_LATE_MAX + 1
+    assert "(the default of a paced run): not met**" in " ".join(bench.targets_text(worse).split())
+    # no three-process run keeps 0.99 with every sample: the sustained target is not met
+    worse = copy.deepcopy(results)
+    for r in worse["sustained"]:
+        if r["processes"] == "three processes":
+            r["achieved_real_time_factor"] = 0.98
+    flat = " ".join(bench.targets_text(worse).split())
+    assert "over 1 s, three processes: not met**;" in flat
+    # the plant over 1 µs per sample
+    worse = copy.deepcopy(results)
+    worse["costs"]["plant_c_us_per_sample_steady"] = 1.5
+    assert "steady state: not met**: 1.50 µs" in " ".join(bench.targets_text(worse).split())
+    # every number of the README paragraph comes from the results
+    summary = " ".join(bench.summary_text(results).split())
+    assert f"{d['on_time']} of {d['episodes']} slams are released" in summary
+    assert f"{results['costs']['plant_c_us_per_sample_steady']:.2f} µs per sample" in summary
