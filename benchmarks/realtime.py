@@ -838,10 +838,17 @@ def _lateness(e: dict[str, Any]) -> str:
 def machine_text(results: dict[str, Any]) -> str:
     """Where the run ran: the machine and its load average before and after."""
     m = results["machine"]
-    return (
+    text = (
         f"a {_cpu(m)} VM at a load average of {m['load_average_start'][0]:.1f} at the start "
         f"and {m['load_average_end'][0]:.1f} at the end"
     )
+    if "speed_gauge_start_s" in m:
+        text += (
+            f", its speed gauge (`speed_gauge`: a fixed pure-Python loop, lower is faster) "
+            f"{m['speed_gauge_start_s']:.3f} s at the start and {m['speed_gauge_end_s']:.3f} s "
+            "at the end"
+        )
+    return _wrap(text)
 
 
 def targets_text(results: dict[str, Any]) -> str:
@@ -1037,6 +1044,7 @@ def realtime_section(
             "cpus": os.cpu_count(),
             "cpu_model": _cpu_model(),
             "load_average_start": list(os.getloadavg()),
+            "speed_gauge_start_s": speed_gauge(),
         },
         "settings": {
             "real_time_factor": 1.0,
@@ -1059,7 +1067,23 @@ def realtime_section(
     results["dds_calls"] = parts()
     results["dds_floor"] = floor(seconds=0.5 if quick else 1.0)
     results["machine"]["load_average_end"] = list(os.getloadavg())
+    results["machine"]["speed_gauge_end_s"] = speed_gauge()
     return results
+
+
+def speed_gauge() -> float:
+    """The machine's speed at this moment: the best of three runs of a fixed pure-Python
+    loop, s (a VM's speed moves: this one measured 0.16 s and, throttled, 0.62 s within
+    minutes). Taken before and after the benchmark, so that a run can be told apart from
+    the machine it ran on."""
+    best = float("inf")
+    for _ in range(3):
+        t0 = time.perf_counter()
+        s = 0
+        for i in range(2_000_000):
+            s += i
+        best = min(best, time.perf_counter() - t0)
+    return best
 
 
 def _cpu_model() -> str | None:
