@@ -4,7 +4,8 @@
   PSMEID run and a no-damper run) do not mix: by default each reserves its own ROS domain
   (``--domain-id auto``). Each bag holds exactly its own run (1,001 samples, no index
   twice, its own damper), and each report agrees with the offline model of its damper.
-- The same pair forced onto one domain (``--domain-id env``): no run may end with exit
+- The same pair forced onto one domain (``--domain-id env``; paced, so that the two runs
+  overlap): no run may end with exit
   status 0 and a mixed bag. Every run either ends 0 with a clean bag of its own run, or
   ends 3 with one ``foreign traffic`` line (the nodes see a second publisher on a suite
   topic, or an answer to a sample their plant never published).
@@ -96,7 +97,9 @@ def test_two_runs_forced_onto_one_domain_never_mix_silently(
     ros_env: dict[str, str], tmp_path: Path
 ) -> None:
     env = env_without_discovery(ros_env, "LOCALHOST")
-    results = _pair(env, tmp_path, ["--domain-id", "env"])
+    # paced, 5 s of run each: the two runs surely overlap (two lockstep runs are over in
+    # about 0.1 s each, and one could end before the other's nodes were up)
+    results = _pair(env, tmp_path, ["--domain-id", "env", *PACED])
     outcomes = {}
     for damper, (code, out, err) in results.items():
         assert "Traceback" not in err, err
