@@ -108,6 +108,7 @@ def _launch(
         raise RuntimeError(f"run failed: {res.error_lines()} (exit codes {res.exit_codes})")
     plant = dict(res.plant)
     plant["exit_codes"] = dict(res.exit_codes)  # a node that gave up is reported, not hidden
+    plant["error_lines"] = res.error_lines()  # and what it said
     return plant, bag, wall
 
 
@@ -182,6 +183,7 @@ def sustained(quick: bool) -> list[dict[str, Any]]:
                     "realtime": plant.get("realtime"),
                     "fault": plant.get("fault"),
                     "exit_codes": plant["exit_codes"],
+                    "error_lines": plant["error_lines"],
                 }
             )
             print(_row_text(rows[-1]), flush=True)
@@ -195,6 +197,7 @@ def _row_text(r: dict[str, Any]) -> str:
             f"  {r['processes']:15s} N={r['samples_per_message']:3d}: no real-time factor "
             f"(fault {r.get('fault')!r}, exit codes {r.get('exit_codes')}), "
             f"{r['samples_recorded']} of {r['samples']} recorded"
+            + "".join(f"\n    {line}" for line in r.get("error_lines", []))
         )
     return (
         f"  {r['processes']:15s} N={r['samples_per_message']:3d}: RTF "
