@@ -3,7 +3,9 @@
 A logger process started the suite's way (``python -m psmeid_ros.ros.logger_node``) maps a
 shared-memory send segment of the profile's 4 MiB (Fast DDS's default is 512 KiB) and
 prints no XML parser error; with a profile of the user's own in the environment that one
-is loaded instead, and nothing of 4 MiB is mapped.
+is loaded instead, and nothing of 4 MiB is mapped. A writer's heartbeat comes every 20 ms:
+a sample is acknowledged by the logger's reader well within a second (Fast DDS's 3 s
+default: about 3 s after the previous acknowledgement).
 """
 
 from __future__ import annotations
@@ -15,10 +17,11 @@ from pathlib import Path
 
 from psmeid_ros.interfaces.topics import SUITE_TOPICS
 from psmeid_ros.ros.fastdds import ENV, PROFILES, use_suite_profiles
-from tests.ros.conftest import Node, wait_until
+from tests.ros.conftest import Node, probe_node, wait_until
 
 NS = {"f": "http://www.eprosima.com"}
 SEGMENT = 4 * 1024 * 1024
+HEARTBEAT_NS = 20_000_000  # the writers' heartbeat period (Fast DDS's default: 3 s)
 
 
 def test_profile_file_is_fast_dds_xml_with_the_documented_sizes() -> None:
@@ -40,6 +43,12 @@ def test_profile_file_is_fast_dds_xml_with_the_documented_sizes() -> None:
     limit = int(reader.findtext(".//f:resourceLimitsQos/f:max_samples", namespaces=NS) or 0)
     # a reader's keep-last queue holds at most max_samples: the logger's depth must fit
     assert limit >= max(s.record_depth for s in SUITE_TOPICS) > 5000  # Fast DDS's default
+    (writer,) = root.iterfind(".//f:data_writer", NS)
+    assert writer.get("is_default_profile") == "true"
+    period = writer.find("f:times/f:heartbeat_period", NS)
+    assert period is not None
+    sec, nsec = (int(period.findtext(f"f:{k}", namespaces=NS) or 0) for k in ("sec", "nanosec"))
+    assert (sec, nsec) == (0, HEARTBEAT_NS)
 
 
 def test_which_profile_a_process_loads() -> None:
@@ -94,3 +103,40 @@ def test_a_profile_of_the_users_own_wins(
     assert maps and max(maps.values()) < SEGMENT, maps  # Fast DDS's default 512 KiB
     logger.proc.terminate()
     assert logger.wait(timeout=10) == 0, logger.stderr
+
+
+def test_a_sample_is_acknowledged_within_the_profiles_heartbeat(
+    ros_env: dict[str, str], start_node: Callable[..., Node], tmp_path: Path
+) -> None:
+    """A reliable reader acknowledges only when the writer's heartbeat asks. After one
+    acknowledgement, the next periodic heartbeat comes one period later: a second sample
+    published 0.1 s after the first was acknowledged waits for it, about 3 s with Fast
+    DDS's default, one 20 ms period with the profile (this test process loads it too)."""
+    import time
+
+    from psmeid_msgs.msg import TriggerStatus
+    from rclpy.duration import Duration
+
+    from psmeid_ros.bag.cdr import pack_trigger_status
+    from psmeid_ros.interfaces.topics import STATUS
+    from psmeid_ros.ros.qos import publisher_qos
+
+    logger, _ = _started_logger(start_node, ros_env, tmp_path / "acks")
+    with probe_node(ros_env, "ack_probe") as (node, _executor):
+        pub = node.create_publisher(TriggerStatus, STATUS.name, publisher_qos(STATUS))  # type: ignore[attr-defined]
+        wait_until(lambda: pub.get_subscription_count() >= 1, 30, "the logger's reader")
+
+        def acked_after(k: int, bound_s: float) -> float:
+            pub.publish(pack_trigger_status(k * 10_000, k, 0, 0.0, 0, 0, 0, k))
+            t0 = time.monotonic()
+            while not pub.wait_for_all_acked(Duration(seconds=0)):
+                assert time.monotonic() - t0 < bound_s, f"sample {k} not acknowledged"
+                time.sleep(0.002)
+            return time.monotonic() - t0
+
+        acked_after(0, 10.0)  # the reader matched on its side: it has acknowledged once
+        time.sleep(0.1)
+        second = acked_after(1, 10.0)
+    logger.proc.terminate()
+    logger.wait(timeout=10)
+    assert second < 1.0, f"acknowledged after {second:.3f} s: the 3 s default heartbeat?"
