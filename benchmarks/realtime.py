@@ -788,7 +788,8 @@ def summary_text(results: dict[str, Any]) -> str:
     m = results["machine"]
     text = (
         "**Real time** (`benchmarks/realtime.py`, "
-        "[docs/performance.md](docs/performance.md#real-time-issue-13-100-khz-at-real-time-factor-1);\n"
+        "[docs/performance.md]"
+        "(docs/performance.md#real-time-issue-13-100-khz-at-real-time-factor-1); "
         f"a {_cpu(m)} VM, load average {m['load_average_start'][0]:.1f} at the start; every "
         "run: `benchmarks/results-realtime-runs.md`). A paced run is by default one process on "
         f"an intra-process bus with {DEFAULT[1]} samples per message, at real-time factor 1: "
@@ -817,7 +818,7 @@ def summary_text(results: dict[str, Any]) -> str:
         f"{best3['samples_per_message']}). The plant costs "
         f"{results['costs']['plant_c_us_per_sample_steady']:.2f} µs per sample in the steady "
         "state (N = 10, the C sample map)."
-    ).replace(";\n", "; ")
+    )
     return _wrap(text)
 
 
@@ -873,7 +874,8 @@ def targets_text(results: dict[str, Any]) -> str:
         + (
             f" with {_ns(ok3)} (RTF "
             + _and([_rtf_text(sus[("three processes", n)]) for n in ok3])
-            + ", every one of the 100,001 samples recorded)"
+            + f", every one of the {sus[('three processes', ok3[0])]['samples']:,} samples "
+            "recorded)"
             if ok3
             else ""
         )
@@ -1076,9 +1078,9 @@ def realtime_section(
 
 def speed_gauge() -> float:
     """The machine's speed at this moment: the best of three runs of a fixed pure-Python
-    loop, s (a VM's speed moves: this one measured 0.16 s and, throttled, 0.62 s within
-    minutes). Taken before and after the benchmark, so that a run can be told apart from
-    the machine it ran on."""
+    loop, s (a VM's speed moves: on 2026-12-21 such a loop ran 4x slower at the start of a
+    run than at its end). Taken before and after the benchmark, so that a run can be told
+    apart from the machine it ran on."""
     best = float("inf")
     for _ in range(3):
         t0 = time.perf_counter()

@@ -97,9 +97,11 @@ BAG_WRITERS = ("auto", "node", "process")
 #: ``samples_per_message: 0`` paced on the bus: samples per message. One interpreter runs
 #: the three nodes, and its cost per message is mostly fixed (the publish with the trigger's
 #: decisions and the logger's inbox), so fewer, larger messages leave it more room: with 25
-#: per message it keeps 100 kHz at real-time factor 1 on a 2-core machine and was busy
-#: about half the time, with 20 up to 84 % (the pacing table of docs/performance.md); and
-#: 25 stays under the paper's release delay (28 samples).
+#: per message it kept 100 kHz at real-time factor 1 on a 2-core machine in every recorded
+#: run, busy 44-50 % of the time on a fast VM and up to 97 % on a throttled one, where 20
+#: per message was up to 84 % busy already on the fast one
+#: (benchmarks/results-realtime-runs.md); and 25 stays under the paper's release delay
+#: (28 samples).
 AUTO_PACED_BATCH = 25
 
 #: Real-time hygiene, the same three keys on every node (psmeid_ros.rt).

@@ -73,8 +73,9 @@ class PlantSettings:
         samples_per_message: N samples per message: 1 publishes ``PlantSample`` on
             ``/psmeid/plant/sample``, N > 1 ``PlantSampleBatch`` on ``/psmeid/plant/samples``;
             0 (the default) lets the plant choose (:func:`~psmeid_ros.interfaces.nodes.
-            auto_batch`): 25, at most the release delay (of the trigger on the bus, which
-            may be set apart from the physics), when paced on the intra-process bus, else 1.
+            auto_batch`): ``AUTO_PACED_BATCH`` (25), at most the release delay (of the
+            trigger on the bus, which may be set apart from the physics), when paced on the
+            intra-process bus, else 1.
         actuation: ``at_due`` (a release command is applied at the sample it names when it
             arrives in time, else on arrival) or ``on_arrival`` (always on arrival).
         episodes: paced: run the slam this many times back to back (one long-lived suite):
