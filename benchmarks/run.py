@@ -67,16 +67,16 @@ import scipy  # noqa: E402
 from scipy.integrate import solve_ivp  # noqa: E402
 
 from psmeid_ros.model import batch as batch_mod  # noqa: E402
-from psmeid_ros.model.params import PlantParams  # noqa: E402
-from psmeid_ros.model.plant import Plant  # noqa: E402
-from psmeid_ros.model.simulate import SimResult, simulate  # noqa: E402
-from psmeid_ros.model.stepper import (  # noqa: E402
+from psmeid_ros.model.maps import (  # noqa: E402
     CONFIGS,
-    Stepper,
     displacement_rows,
     output_rows,
     switch_column,
 )
+from psmeid_ros.model.params import PlantParams  # noqa: E402
+from psmeid_ros.model.plant import Plant  # noqa: E402
+from psmeid_ros.model.simulate import SimResult, simulate  # noqa: E402
+from psmeid_ros.model.stepper import Stepper  # noqa: E402
 
 FloatArray = np.ndarray
 

@@ -3,7 +3,7 @@
 :func:`simulate_batch` runs B parameter sets ("configurations") side by side with numpy
 arrays of shape (B, ...). It uses the same exact affine maps as the single-run
 :class:`~psmeid_ros.model.stepper.Stepper` (built by the same
-:func:`~psmeid_ros.model.stepper.affine_maps`, stacked over configurations and contact
+:func:`~psmeid_ros.model.maps.affine_maps`, stacked over configurations and contact
 configurations) and the same decisions, so a batched run equals the single run to
 rounding (tests check it).
 
@@ -33,10 +33,22 @@ from contextlib import AbstractContextManager
 import numpy as np
 from numpy.typing import NDArray
 
+from psmeid_ros.interfaces.messages import OUTPUT_NAMES
 from psmeid_ros.model.beam import BeamModes, modal_reduction
 from psmeid_ros.model.dp5 import N_STAGES
 from psmeid_ros.model.dp5 import A as DP_A
 from psmeid_ros.model.dp5 import E as DP_E
+from psmeid_ros.model.events import located_step
+from psmeid_ros.model.maps import (
+    CONFIGS,
+    GAP_MARGIN,
+    affine_maps,
+    augmented_gap_rows,
+    augmented_generator,
+    displacement_rows,
+    output_rows,
+    switch_column,
+)
 from psmeid_ros.model.params import PlantParams
 from psmeid_ros.model.plant import Plant
 from psmeid_ros.model.sensor import SensorModel
@@ -46,16 +58,6 @@ from psmeid_ros.model.simulate import (
     measurement_params,
     simulate,
     slam_free_params,
-)
-from psmeid_ros.model.stepper import (
-    CONFIGS,
-    GAP_MARGIN,
-    OUTPUT_NAMES,
-    affine_maps,
-    augmented_gap_rows,
-    displacement_rows,
-    located_step,
-    output_rows,
 )
 
 __all__ = ["DEFAULT_CHUNK", "simulate_batch", "slam_free_batch"]
@@ -198,7 +200,7 @@ class _Chunk:
     """B plants with equal array shapes, integrated together.
 
     Array names: B configurations, C = 4 contact configurations (order of
-    :data:`~psmeid_ros.model.stepper.CONFIGS`), k = size + 2 (augmented state), R rows of
+    :data:`~psmeid_ros.model.maps.CONFIGS`), k = size + 2 (augmented state), R rows of
     the block map = signed gaps (ng) | errors (4 m) | end state (k) | outputs (7).
     """
 
@@ -217,15 +219,9 @@ class _Chunk:
         G = np.zeros((B, 2, k))
         D = np.zeros((B, 1, 4, k))
         for b, plant in enumerate(plants):
-            _, b_closed = plant.affine(False, False, True)
-            switch = None
+            switch = switch_column(plant)
             for c, (wave, damper) in enumerate(CONFIGS):
-                Amat, vec = plant.affine(wave, damper, False)
-                if switch is None:
-                    switch = b_closed - vec  # what the holding switch adds to ds/dt
-                Aa[b, c, :N, :N] = Amat
-                Aa[b, c, :N, N] = vec
-                Aa[b, c, :N, N + 1] = switch
+                Aa[b, c], Amat, vec = augmented_generator(plant, wave, damper, switch)
                 W, w = output_rows(plant, Amat, vec, wave, damper)
                 out[b, c, :, :N] = W
                 out[b, c, :, N] = w

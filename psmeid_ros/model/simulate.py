@@ -103,6 +103,7 @@ def simulate(
     modes: BeamModes | None = None,
     wave_contact: bool = True,
     locate_contacts: bool | None = None,
+    kernel: str = "auto",
 ) -> SimResult:
     """Integrate one run over [0, t_end].
 
@@ -118,6 +119,8 @@ def simulate(
         locate_contacts: cut steps at located contact changes (see
             :class:`~psmeid_ros.model.stepper.Stepper`; not the plain DP5 at those steps);
             None: the parameter ``locate_contacts``.
+        kernel: the Stepper's segment-path implementation ("auto", "c" or "numpy"; see
+            :class:`~psmeid_ros.model.stepper.Stepper`).
     """
     modes = modes or _modes(params)
     params = resolve_params(params, modes)
@@ -127,7 +130,7 @@ def simulate(
     rs = (None if onset_pending else params.release_step) if auto else release_step
     assert not isinstance(rs, str)
     locate = params.locate_contacts if locate_contacts is None else locate_contacts
-    stepper = Stepper(plant, fast=fast, release_step=rs, locate_contacts=locate)
+    stepper = Stepper(plant, fast=fast, release_step=rs, locate_contacts=locate, kernel=kernel)
     n = params.n_samples + 1
     cols = np.empty((n, 7))
     released = np.zeros(n, dtype=bool)

@@ -71,6 +71,7 @@ from psmeid_ros.bag.cdr import (
 )
 from psmeid_ros.config import PLANT_NODE, split_physics
 from psmeid_ros.integrity import PublisherWatch, release_fault, status_fault
+from psmeid_ros.interfaces.messages import OUTPUT_NAMES
 from psmeid_ros.interfaces.nodes import auto_batch
 from psmeid_ros.interfaces.topics import CLOCK, RELEASE, SAMPLE, SAMPLES, STATUS
 from psmeid_ros.model.beam import modal_reduction
@@ -79,7 +80,7 @@ from psmeid_ros.model.plant import Plant
 from psmeid_ros.model.protocol import PlantProtocol
 from psmeid_ros.model.sensor import SensorModel
 from psmeid_ros.model.simulate import resolve_params
-from psmeid_ros.model.stepper import OUTPUT_NAMES, Stepper
+from psmeid_ros.model.stepper import Stepper
 from psmeid_ros.ros.intra import LocalBus, PendingLines
 from psmeid_ros.ros.params import declare_node_parameters, parameter_overrides
 from psmeid_ros.ros.qos import publisher_qos, subscriber_qos

@@ -33,9 +33,9 @@ from psmeid_ros.bag.playback import BagPlayback
 from psmeid_ros.bag.repair import repair_bag, scan_mcap
 from psmeid_ros.bag.types import suite_typestore
 from psmeid_ros.errors import BagError
+from psmeid_ros.interfaces.messages import FLOAT_FIELDS
 from psmeid_ros.model.params import PlantParams
 from psmeid_ros.model.simulate import simulate
-from psmeid_ros.model.stepper import FLOAT_FIELDS
 from tests.bag.conftest import (
     PS,
     RC,

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from psmeid_ros.bag import BagRun, verify_crcs
+from psmeid_ros.interfaces.messages import OUTPUT_NAMES
 from psmeid_ros.model.simulate import SimResult, simulate
-from psmeid_ros.model.stepper import OUTPUT_NAMES
 from psmeid_ros.tools.reference_bags import CASES
 from tests.bags.conftest import REFERENCE, SLAMS, bag_params, bag_path
 

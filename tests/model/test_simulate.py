@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 from psmeid_ros.analysis.peaks import first_pulse
+from psmeid_ros.interfaces.messages import OUTPUT_NAMES
 from psmeid_ros.model.params import PlantParams
 from psmeid_ros.model.plant import Plant
 from psmeid_ros.model.simulate import simulate, slam_free
-from psmeid_ros.model.stepper import OUTPUT_NAMES
 from tests.reference import BLAS_KERNELS, dop853_reference, with_blas_kernel
 
 SIGNALS = OUTPUT_NAMES

@@ -7,11 +7,11 @@ import dataclasses
 import numpy as np
 import pytest
 
+from psmeid_ros.interfaces.messages import OUTPUT_NAMES
 from psmeid_ros.model import batch
 from psmeid_ros.model.params import PlantParams
 from psmeid_ros.model.plant import Plant
 from psmeid_ros.model.simulate import SimResult, simulate, slam_free
-from psmeid_ros.model.stepper import OUTPUT_NAMES
 
 SIGNALS = OUTPUT_NAMES
 

@@ -10,9 +10,10 @@ import dataclasses
 import numpy as np
 import pytest
 
+from psmeid_ros.interfaces.messages import OUTPUT_NAMES
 from psmeid_ros.model.params import PlantParams
 from psmeid_ros.model.plant import Plant
-from psmeid_ros.model.stepper import OUTPUT_NAMES, SampleOutput, Stepper, _make_output
+from psmeid_ros.model.stepper import SampleOutput, Stepper, _make_output
 
 FIELDS = OUTPUT_NAMES
 

@@ -4,8 +4,8 @@ Correctness only: no timing (speed is measured by benchmarks/). The segment path
 the per-step result to rounding, and the same numbers, bit for bit, however the samples
 are asked for (one at a time, in batches of any size) and whether the release was known
 from the start or set while samples were already integrated ahead. Every test runs with
-both implementations of the segment path (the C sample map and numpy), and the two agree
-with each other to rounding.
+both implementations of the segment path (the ``kernel`` fixture passes "c" and "numpy"
+to every Stepper), and the two agree with each other to rounding.
 """
 
 from __future__ import annotations
@@ -15,16 +15,18 @@ import dataclasses
 import numpy as np
 import pytest
 
+from psmeid_ros.interfaces.messages import OUTPUT_NAMES
 from psmeid_ros.model.params import PlantParams
 from psmeid_ros.model.plant import Plant
+from psmeid_ros.model.segments import SEGMENT_SAMPLES
 from psmeid_ros.model.simulate import simulate
-from psmeid_ros.model.stepper import OUTPUT_NAMES, SEGMENT_SAMPLES, Stepper
+from psmeid_ros.model.stepper import Stepper
 
 
 @pytest.fixture(params=["c", "numpy"])
-def kernel(request, monkeypatch):
-    """The segment path's implementation for every Stepper of the test (simulate's too)."""
-    monkeypatch.setenv("PSMEID_PLANT_KERNEL", request.param)
+def kernel(request):
+    """The segment path's implementation, passed to every Stepper of the test (and to
+    simulate)."""
     return request.param
 
 
@@ -58,8 +60,8 @@ def test_segments_equal_plain_dp5_to_rounding(damper, kernel):
     p = dataclasses.replace(P, damper=damper, locate_contacts=False)
     plant = Plant(p)
     rs = p.release_step if damper == "psmeid" else None
-    seg = Stepper(plant, release_step=rs)
-    plain = Stepper(plant, fast=False, release_step=rs)
+    seg = Stepper(plant, release_step=rs, kernel=kernel)
+    plain = Stepper(plant, fast=False, release_step=rs, kernel=kernel)
     a, ra, ea = _singles(seg, p.n_samples)
     b, rb, eb = _singles(plain, p.n_samples)
     scale = np.max(np.abs(b), axis=0)
@@ -74,13 +76,15 @@ def test_segments_equal_plain_dp5_to_rounding(damper, kernel):
 def test_batches_of_any_size_are_bit_identical_to_single_samples(size, kernel):
     plant = Plant(P)
     n = P.n_samples
-    a, ra, ea = _singles(Stepper(plant, release_step=P.release_step, locate_contacts=True), n)
-    st = Stepper(plant, release_step=P.release_step, locate_contacts=True)
+    a, ra, ea = _singles(
+        Stepper(plant, release_step=P.release_step, locate_contacts=True, kernel=kernel), n
+    )
+    st = Stepper(plant, release_step=P.release_step, locate_contacts=True, kernel=kernel)
     b, rb, eb, sb = _batches(st, n, size)
     assert np.array_equal(a, b) and np.array_equal(ra, rb) and np.array_equal(ea, eb)
     assert st.segment_done > 0.5 * n
     # and simulate() (the offline run) gives the same numbers
-    sim = simulate(P, release_step=P.release_step)
+    sim = simulate(P, release_step=P.release_step, kernel=kernel)
     for i, name in enumerate(OUTPUT_NAMES):
         assert np.array_equal(getattr(sim, name)[1:], b[:, i]), name
     assert np.array_equal(sim.states[1:], sb)
@@ -94,8 +98,10 @@ def test_release_set_while_integrated_ahead_equals_release_known_from_start(ahea
     plant = Plant(P)
     m = P.steps_per_sample
     r = 600  # release leaving sample 600, in free flight
-    ref = _batches(Stepper(plant, release_step=r * m, locate_contacts=True), 900, 900)
-    st = Stepper(plant, locate_contacts=True)
+    ref = _batches(
+        Stepper(plant, release_step=r * m, locate_contacts=True, kernel=kernel), 900, 900
+    )
+    st = Stepper(plant, locate_contacts=True, kernel=kernel)
     parts = [st.advance_batch(r - ahead)]
     assert st._len > st._pos  # samples really were integrated ahead
     st.release_step = r * m
@@ -131,6 +137,8 @@ def test_c_sample_map_equals_numpy_segments_to_rounding(damper):
 def test_c_located_step_equals_python_located_step(damper, monkeypatch):
     # every step the numpy path locates, taken again by contact.c from the same state
     import psmeid_ros.model.stepper as stepper_mod
+    from psmeid_ros.model.events import ROUNDING
+    from psmeid_ros.model.maps import GAP_MARGIN
 
     seen = []
     real = stepper_mod.located_step
@@ -153,7 +161,7 @@ def test_c_located_step_equals_python_located_step(damper, monkeypatch):
         assert done is not None
         fb.y[:] = y0
         closed = int(y0[-1] == 1.0)
-        n, err, located = fb.run(1, closed, True, stepper_mod.GAP_MARGIN, stepper_mod._ROUNDING)
+        n, err, located = fb.run(1, closed, True, GAP_MARGIN, ROUNDING)
         assert (n, located) == (1, 1)  # the single map refused it in C too, and C located it
         y_py, err_py = done
         scale = np.abs(y_py) + np.abs(y0)
@@ -171,8 +179,8 @@ def test_unknown_kernel_is_refused_with_its_name():
 def test_advance_outputs_gives_advance_batchs_numbers(kernel):
     # the plant node's path: the same outputs and errors, whatever the batch sizes
     plant = Plant(P)
-    a = Stepper(plant, release_step=P.release_step, locate_contacts=True)
-    b = Stepper(plant, release_step=P.release_step, locate_contacts=True)
+    a = Stepper(plant, release_step=P.release_step, locate_contacts=True, kernel=kernel)
+    b = Stepper(plant, release_step=P.release_step, locate_contacts=True, kernel=kernel)
     for size in (1, 7, 20, 100, 333, 1):
         outs, _, err, _ = a.advance_batch(size)
         outs2, err2 = b.advance_outputs(size)

@@ -35,7 +35,7 @@ from psmeid_ros.bag.repair import check_mcap, repair_bag, scan_mcap
 from psmeid_ros.bag.types import message_definition
 from psmeid_ros.cli import main
 from psmeid_ros.errors import BagError
-from psmeid_ros.model.stepper import FLOAT_FIELDS
+from psmeid_ros.interfaces.messages import FLOAT_FIELDS
 from tests.bag.conftest import PS, cdr, plant_sample
 from tests.reliability.conftest import write_suite_bag
 

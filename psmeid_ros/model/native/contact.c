@@ -1,6 +1,7 @@
 /*
  * psmeid_ros: the plant's step-by-step path in C (the per-step fallback of
- * psmeid_ros/model/stepper.py: Stepper._single_step and located_step).
+ * psmeid_ros/model/stepper.py: Stepper._single_step, and located_step of
+ * psmeid_ros/model/events.py).
  *
  * Where the sample map cannot be certified (a contact changes inside the sample, or the
  * switch releases), the sample's m DP5 steps are taken one at a time. For each step:
@@ -77,7 +78,7 @@ static double first_root(const double *cs, int n, double lo, double hi)
 }
 
 /*
- * One step of length h with its contact changes located (located_step of stepper.py).
+ * One step of length h with its contact changes located (located_step of events.py).
  * Returns 1 and updates y and err4 (the 4 error estimates, summed in absolute value over
  * the pieces), or 0 when more than MAX_EVENTS switches would be needed (y untouched).
  */

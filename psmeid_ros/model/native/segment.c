@@ -1,6 +1,6 @@
 /*
  * psmeid_ros: the plant's steady-state sample map in C (the segment path of
- * psmeid_ros/model/stepper.py, one sample after the other).
+ * psmeid_ros/model/segments.py, one sample after the other).
  *
  * Between contact changes one output sample of the plant (m fixed DP5 steps) is an
  * affine map on the augmented state y = [s; 1; f] (s the state, SI; 1 the affine part;
@@ -19,7 +19,7 @@
  * vector width the compiler picks, and the numbers are the same on every x86-64 build
  * (no FMA contraction: -ffp-contract=off).
  *
- * Certificate (as in the Python _Segment): the sample keeps its contact configuration
+ * Certificate (as in the Python Segment): the sample keeps its contact configuration
  * through every DP5 stage when each signed gap exceeds bound_i . |y| + margin; where that
  * conservative bound fails, the exact signed gaps of every stage (gapsT) decide. A
  * sample that is not certified ends the call: the caller takes it on its per-sample path.
