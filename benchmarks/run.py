@@ -917,7 +917,8 @@ def main(argv: list[str] | None = None) -> int:
     )
     if not (args.no_ros or args.no_realtime):
         sys.path.insert(0, str(HERE))
-        from realtime import plot, realtime_section, table
+        from realtime import realtime_section
+        from realtime_render import plot, table
 
         results["realtime"] = realtime_section(args.quick)
         plot(results["realtime"]["slams"], HERE.parent / "docs" / "img" / "realtime-lateness.png")

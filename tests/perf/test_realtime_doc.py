@@ -1,5 +1,6 @@
 """docs/performance.md's real-time tables (and README's) are the committed benchmark results,
-rendered by the benchmark's own functions (so the documents cannot drift from the JSON)."""
+rendered by the benchmark's own functions (benchmarks/realtime_render.py), so the documents
+cannot drift from the JSON."""
 
 from __future__ import annotations
 
@@ -10,14 +11,17 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[2]
 
 
-def _benchmark():
-    spec = importlib.util.spec_from_file_location(
-        "realtime_bench", REPO / "benchmarks" / "realtime.py"
-    )
+def _load(name: str):
+    spec = importlib.util.spec_from_file_location(name, REPO / "benchmarks" / f"{name}.py")
     assert spec is not None and spec.loader is not None
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     return mod
+
+
+def _benchmark():
+    """The render module (tables, prose, docs): it runs nothing."""
+    return _load("realtime_render")
 
 
 def _results() -> dict:
@@ -32,7 +36,7 @@ def test_performance_doc_shows_the_committed_realtime_results():
         assert set(shown) == set(blocks), rel
         for name, text in blocks.items():
             assert shown[name] == text, (
-                f"{rel} '{name}': run .venv/bin/python benchmarks/realtime.py --render-docs"
+                f"{rel} '{name}': run .venv/bin/python benchmarks/realtime_render.py"
             )
     # and the results are a full run: every configuration, the floor, the call costs
     assert len(results["sustained"]) == len(results["slams"]) == len(results["lockstep"]) == 12
@@ -77,3 +81,13 @@ def test_the_prose_judges_by_the_numbers():
     summary = " ".join(bench.summary_text(results).split())
     assert f"{d['on_time']} of {d['episodes']} slams are released" in summary
     assert f"{results['costs']['plant_c_us_per_sample_steady']:.2f} µs per sample" in summary
+
+
+def test_the_measurement_cli_renders_through_the_render_module():
+    """benchmarks/realtime.py (the measurement) loads, and its ``--render-docs`` and its
+    printed tables are the render module's."""
+    bench = _load("realtime")
+    render = REPO / "benchmarks" / "realtime_render.py"
+    for fn in (bench.render_main, bench.table, bench.plot):
+        assert Path(fn.__code__.co_filename) == render, fn
+    assert bench.DEFAULT in bench.HUNDRED
