@@ -212,8 +212,8 @@ class Stepper:
         self.kernel = "c" if lib is not None else "numpy"
         self.segment_done = 0
         self._segs: dict[tuple[bool, bool], Segment] = {}
-        # samples integrated ahead by a segment map, not handed out yet: rows
-        # [_pos, _len) of (_p_state, _p_out, _p_err); row i is sample _p_first + i - _pos
+        # samples integrated ahead by a segment map, not handed out yet: rows [_pos, _len)
+        # of (_p_state, _p_out, _p_err); row i is sample sample_index + 1 + i - _pos
         self._p_state = np.zeros((0, self._size + 2))
         self._p_out = np.zeros((0, 7))
         self._p_err = np.zeros(0)
