@@ -67,16 +67,16 @@ import scipy  # noqa: E402
 from scipy.integrate import solve_ivp  # noqa: E402
 
 from psmeid_ros.model import batch as batch_mod  # noqa: E402
-from psmeid_ros.model.params import PlantParams  # noqa: E402
-from psmeid_ros.model.plant import Plant  # noqa: E402
-from psmeid_ros.model.simulate import SimResult, simulate  # noqa: E402
-from psmeid_ros.model.stepper import (  # noqa: E402
+from psmeid_ros.model.maps import (  # noqa: E402
     CONFIGS,
-    Stepper,
     displacement_rows,
     output_rows,
     switch_column,
 )
+from psmeid_ros.model.params import PlantParams  # noqa: E402
+from psmeid_ros.model.plant import Plant  # noqa: E402
+from psmeid_ros.model.simulate import SimResult, simulate  # noqa: E402
+from psmeid_ros.model.stepper import Stepper  # noqa: E402
 
 FloatArray = np.ndarray
 
@@ -917,7 +917,8 @@ def main(argv: list[str] | None = None) -> int:
     )
     if not (args.no_ros or args.no_realtime):
         sys.path.insert(0, str(HERE))
-        from realtime import plot, realtime_section, table
+        from realtime import realtime_section
+        from realtime_render import plot, table
 
         results["realtime"] = realtime_section(args.quick)
         plot(results["realtime"]["slams"], HERE.parent / "docs" / "img" / "realtime-lateness.png")
