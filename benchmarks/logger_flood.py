@@ -1,4 +1,4 @@
-"""Logger throughput (issue 6): PlantSample messages per second the logger records, no drops.
+"""Logger throughput: PlantSample messages per second the logger records, no drops.
 
 Run from the repository root::
 

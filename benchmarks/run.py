@@ -1,4 +1,5 @@
-"""Every performance comparison of issue 6 in one run: a table of times and ratios + JSON.
+"""Every performance comparison of docs/performance.md in one run: a table of times and
+ratios + JSON.
 
 Run from the repository root::
 
@@ -778,7 +779,7 @@ def ros_section(repeat: int) -> dict[str, Any]:
     sys.path.insert(0, str(HERE))
     from logger_flood import logger_flood
 
-    # a steady 25,000 and the issue's 50,000 msg/s, and as fast as the publisher goes
+    # a steady 25,000 and the target's 50,000 msg/s, and as fast as the publisher goes
     out["logger_flood"] = logger_flood([25_000.0, 50_000.0, math.inf], duration_s=2.0)
     return out
 

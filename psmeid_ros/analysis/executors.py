@@ -79,8 +79,8 @@ def stability_limits(params_list: Sequence[PlantParams]) -> list[float]:
 
     The same computation (every contact configuration's eigenvalues, the DP5 stability
     radius along each eigenvalue's direction, tiny rigid-body eigenvalues skipped), with one
-    stacked eigenvalue call and one radius bisection for all of them; a sweep's per-point
-    stability checks were two thirds of its time one by one. Tests check equality with
+    stacked eigenvalue call and one radius bisection for all of them; one by one, a sweep's
+    per-point stability checks take two thirds of its time. Tests check equality with
     ``stability_limit``.
     """
     from psmeid_ros.model.plant import _radii

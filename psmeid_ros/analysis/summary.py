@@ -1,6 +1,6 @@
 """The peak table of several runs of one parameter set, as JSON and as text.
 
-The JSON layout is a stable interface (issue: physics core):
+The JSON layout is a stable interface:
 ``frequencies_hz, T_w_s, release_time_s, F_w_N, k_ps_N_per_m, x_ps_m, m_beam_kg`` and
 ``runs`` keyed by damper type with the :class:`~psmeid_ros.analysis.peaks.RunMeasures`
 fields. Extra keys may be added; these stay.

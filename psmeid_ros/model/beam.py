@@ -140,7 +140,7 @@ def modal_reduction(EI: float, rho_a: float, L: float, n_elements: int, n_modes:
     # Mode 0 of a pinned-free beam is the rigid rotation about the hinge, lambda = 0. eigh
     # returns it only to rounding, of the order of eps * lambda_max of the whole FEM problem
     # (3.4e11 at 20 elements): -2.6e-6 to +3.4e-5 rad^2/s^2 seen, by the CPU's BLAS kernels,
-    # i.e. up to 6e-3 rad/s, which a threshold relative to omega.max() did not catch.
+    # i.e. up to 6e-3 rad/s, which a threshold relative to omega.max() would not catch.
     # Make it exact; anything but a rounding-size eigenvalue there is a bug in assemble().
     if n_modes > 1 and not abs(lam[0]) <= 1e-6 * lam[1]:
         raise ValueError(f"FEM beam: lowest eigenvalue {lam[0]:.3g} is not the rigid rotation")

@@ -15,7 +15,7 @@ from psmeid_ros.model.stepper import OUTPUT_NAMES
 from psmeid_ros.tools.reference_bags import CASES
 from tests.bags.conftest import REFERENCE, SLAMS, bag_params, bag_path
 
-#: The bound the issue sets for one reference bag.
+#: The size bound for one reference bag, bytes.
 MAX_BYTES = 2_000_000
 FIELDS = OUTPUT_NAMES
 #: How closely today's offline run must reproduce a bag, relative to each signal's peak.

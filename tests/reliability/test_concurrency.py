@@ -1,7 +1,7 @@
 """Two runs at once, and foreign traffic on the suite's topics.
 
-- Two ``psmeid run`` started together from one environment (the issue's reproduction: a
-  PSMEID run and a no-damper run) do not mix: by default each reserves its own ROS domain
+- Two ``psmeid run`` started together from one environment (a PSMEID run and a
+  no-damper run) do not mix: by default each reserves its own ROS domain
   (``--domain-id auto``). Each bag holds exactly its own run (1,001 samples, no index
   twice, its own damper), and each report agrees with the offline model of its damper.
 - The same pair forced onto one domain (``--domain-id env``; paced, so that the two runs
@@ -88,7 +88,7 @@ def test_two_runs_at_once_do_not_mix_by_default(ros_env: dict[str, str], tmp_pat
         _own_clean_run(damper, tmp_path / damper, report)
         ratio = report["runs"][damper]["acc_ratio"]
         # the offline model of the same damper (the node run releases on a sample
-        # boundary: within 2 %); the mixed runs of the issue gave 1.000 for PSMEID
+        # boundary: within 2 %); a run mixed with the no-damper run's samples gives 1.000
         assert abs(ratio - _offline_ratio(damper)) < 0.02, (damper, ratio)
     print(f"\ntwo runs at once, default domains: both clean ({list(results)})")
 

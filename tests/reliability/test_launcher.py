@@ -41,7 +41,7 @@ from tests.reliability.conftest import (
 from tests.ros.conftest import PARAMS, bag_has_samples, wait_until
 
 NODES = ("psmeid_ros.ros.logger_node", "psmeid_ros.ros.trigger_node", "psmeid_ros.ros.plant_node")
-#: what the issue asks of every node and of the launcher after SIGINT/SIGTERM, s
+#: the guaranteed bound for every node and the launcher after SIGINT/SIGTERM, s
 EXIT_BOUND_S = 2.0
 MEASURED: dict[str, Any] = {}
 RUN = [sys.executable, "-m", "psmeid_ros.cli", "run", "--params", str(PARAMS)]
@@ -157,7 +157,7 @@ def test_launcher_sigint_stops_everything_and_keeps_the_bag(
         tree = descendants(proc.pid)
         proc.send_signal(signal.SIGINT)
         t0 = time.monotonic()
-        # the bound of the issue: the launcher, nodes stopped and bag closed, is gone
+        # within the bound: the launcher, nodes stopped and bag closed, is gone
         _, err = proc.communicate(timeout=EXIT_BOUND_S)
         exit_s = time.monotonic() - t0
     finally:

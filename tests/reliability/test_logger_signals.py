@@ -55,7 +55,7 @@ SEED = 20240807
 #: Run length, s of sim time: N samples at 100 kHz.
 T_END = 0.1
 N = 10001
-#: The bound the issue sets for a node to exit after SIGINT/SIGTERM, s.
+#: The bound for a node to exit after SIGINT/SIGTERM (README, "Guarantees"), s.
 EXIT_BOUND_S = 2.0
 #: The logger's chunk bound (LoggerSettings.chunk_size default), bytes.
 CHUNK = 64 * 1024

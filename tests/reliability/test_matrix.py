@@ -1,4 +1,4 @@
-"""A generated matrix of the issue's bad inputs, each through the real entry point, counted.
+"""A generated matrix of bad inputs, each through the real entry point, counted.
 
 Every case is a command line built from the cross product of commands x bad values (bad
 parameter values from a file and from ``--set``, output paths the OS cannot take, bad
@@ -81,8 +81,8 @@ def _copy_bag(src: Path, dest: Path) -> Path:
 
 
 def _cut_and_repair(tmp: Path, name: str, cut: int) -> Path:
-    """The reference PSMEID bag cut at byte ``cut``, repaired (what the issue's 0-5.37 ms
-    bag was)."""
+    """The reference PSMEID bag cut at byte ``cut``, repaired (a cut at 150,190 bytes keeps
+    0-5.37 ms)."""
     d = tmp / name
     d.mkdir()
     data = next(bag_path("psmeid").glob("*.mcap")).read_bytes()
@@ -281,11 +281,11 @@ def test_repair_keeps_the_records_of_a_cut_first_chunk(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize("with_partial", [False, True])
-def test_compare_on_the_issue_bag(
+def test_compare_on_a_repaired_bag_that_misses_the_peak(
     tmp_path: Path, with_partial: bool, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    """The issue's case: a repaired bag that keeps 0-5.37 ms; compare gave 54.42 m/s^2
-    (ratio 0.575) against the true 94.64 with exit 0. Now refused, or marked."""
+    """A repaired bag that keeps 0-5.37 ms: its peak would read 54.42 m/s^2 (ratio 0.575)
+    against the true 94.64, so compare refuses it, or marks it as partial."""
     cut = _cut_and_repair(tmp_path, "cut", 150_190)
     capsys.readouterr()
     code = main(["compare", str(cut), *(["--partial"] if with_partial else [])])

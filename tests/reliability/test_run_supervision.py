@@ -29,7 +29,7 @@ from tests.reliability.conftest import alive, descendants, env_without_discovery
 from tests.reliability.test_launcher import NODES, _launch, _node_processes
 from tests.ros.conftest import bag_has_samples, wait_until
 
-#: the issue's bound: launcher and every descendant gone after SIGINT/SIGTERM, s
+#: the guaranteed bound: launcher and every descendant gone after SIGINT/SIGTERM, s
 EXIT_BOUND_S = 2.0
 #: SIGKILL to the launcher: its nodes gone within (SIGTERM + the logger closing its bag), s
 ORPHAN_BOUND_S = 5.0
@@ -199,7 +199,7 @@ def test_an_early_sigint_names_only_a_bag_that_exists(
     ros_env: dict[str, str], tmp_path: Path
 ) -> None:
     """SIGINT before the logger has opened its bag: the launcher must not say "bag closed
-    at" a directory that does not exist (the issue: SIGINT 1.3 s in)."""
+    at" a directory that does not exist (SIGINT 1.3 s in)."""
     env = env_without_discovery(ros_env, "LOCALHOST")
     bag = tmp_path / "early"
     proc = _launch(["--out", str(bag), *PACED], env)

@@ -6,10 +6,10 @@ parameters and ``use_sim_time``, on a private domain. What it published is recei
 listener in the test process and decoded with rosbags.
 
 The replay runs at rate 0.05 (the 10 ms bag over 0.2 s of wall time). At rates 1 and 0.1,
-on a loaded machine, the listener was seen now and then to miss a few of the trigger's
-1001 status messages: the trigger answers every sample at once and leaves 0.2 s after the
-last one, likely too soon for Fast DDS to repair a message lost in a burst (repairs wait
-for a heartbeat, ~3 s apart).
+on a loaded machine, the listener can miss a few of the trigger's 1001 status messages:
+the trigger answers every sample at once and leaves 0.2 s after the last one, which can be
+too soon for Fast DDS to repair a message lost in a burst (a repair waits for the writer's
+next heartbeat).
 """
 
 from __future__ import annotations

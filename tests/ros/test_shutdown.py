@@ -20,7 +20,7 @@ from psmeid_ros.errors import BagError
 from tests.ros.conftest import PARAMS, Node, bag_has_samples, domain_processes, wait_until
 
 BASE = ["--params-file", str(PARAMS)]
-#: The bound the issue sets for a node to exit after SIGINT/SIGTERM, s.
+#: The bound for a node to exit after SIGINT/SIGTERM (README, "Guarantees"), s.
 EXIT_BOUND_S = 2.0
 
 
