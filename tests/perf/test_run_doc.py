@@ -63,8 +63,8 @@ def _shown(doc: str, after: str) -> list[str]:
 @pytest.mark.parametrize(
     ("results", "doc", "after"),
     [
-        ("results.json", PERFORMANCE, "## Latest table"),
-        ("results-amd-epyc.json", README, "The latest table, `.venv/bin/python benchmarks/run.py"),
+        ("results.json", PERFORMANCE, "## The full table"),
+        ("results-amd-epyc.json", README, "The table of `.venv/bin/python benchmarks/run.py"),
     ],
 )
 def test_the_shown_table_is_what_the_benchmark_prints(
