@@ -7,7 +7,7 @@ instruction count (32 ns each, a 31.25 MHz core), and while it idles QEMU skips 
 timer event, so the sample timer, the watchdog (4 sample periods) and the deadline check
 behave exactly as in the table runs whatever the host's load. (``sleep=on``, where idle
 virtual time follows the wall clock, makes QEMU's timers catch up in bursts after a host
-scheduling gap: the deadline check then saw the next tick pending and went fail-safe.)
+scheduling gap: the deadline check then sees the next tick pending and goes fail-safe.)
 The cost: the idle guest runs its ticks as fast as the host lets it, one host core busy. It then has
 TriggerCore's API: :meth:`PilBoard.step` sends one sample frame (``'S'`` u32 tick,
 u32 float32 bits), the board's timer interrupt takes it at its next tick, steps the C core
