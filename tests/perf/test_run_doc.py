@@ -114,3 +114,49 @@ def test_readme_quotes_the_committed_results() -> None:
     ]
     missing = [q for q in quoted if q not in text]
     assert not missing, (missing, FIX)
+
+
+def _flood_rates(res: dict[str, Any]) -> list[float]:
+    """Achieved source rates of the logger flood, msg/s, in the order of the runs."""
+    return [r["achieved_rate_msg_per_s"] for r in res["ros"]["logger_flood"]["runs"]]
+
+
+def test_the_lockstep_and_flood_figures_quoted_are_the_committed_results() -> None:
+    """README's AMD EPYC paragraph and docs/ros.md's performance list quote both files."""
+    intel, amd = _results("results.json"), _results("results-amd-epyc.json")
+    ros_doc = (REPO / "docs" / "ros.md").read_text(encoding="utf-8")
+    ros_text = " ".join(ros_doc[ros_doc.index("## Performance") :].split())
+    start = README.index("Those numbers are from an Intel Xeon")
+    amd_text = " ".join(README[start : README.index("```", start)].split())
+    one, three = "in one process (EventsExecutor)", "three processes"
+    rows, batch = amd["single"]["rows"], amd["batch"]
+    lib = rows["library simulate()"]["us_per_step"]
+    rk45 = rows["solve_ivp RK45 rtol=1e-06 atol=1e-06"]["us_per_step"]
+    chunk = batch["batched simulate_batch (64 configs, chunk 64)"]["config_steps_per_s"]
+    fast_amd = _flood_rates(amd)[1:]  # the 50,000 msg/s schedule and the unpaced source
+    quoted = {
+        "docs/ros.md": (
+            ros_text,
+            [
+                f"{intel['ros'][one]['samples_per_s']:,.0f} samples/s in the committed",
+                f"{intel['ros'][three]['samples_per_s']:,.0f} samples/s in the committed results",
+                f"{amd['ros'][one]['samples_per_s']:,.0f} samples/s in one process",
+                f"{amd['ros'][three]['samples_per_s']:,.0f} across three processes",
+                f"reaches only {round(min(fast_amd), -2):,.0f}–{round(max(fast_amd), -2):,.0f}"
+                " msg/s",
+            ],
+        ),
+        "README.md": (
+            amd_text,
+            [
+                f"({lib:.2f} µs/step, {rk45 / lib:.0f}× RK45, {chunk / 1e6:.1f} M",
+                f"{round(amd['ros'][one]['samples_per_s'], -3):,.0f} samples/s in one process",
+                f"{round(amd['ros'][three]['samples_per_s'], -2):,.0f} across three processes",
+                f"reaches only {round(min(fast_amd), -3):,.0f}–{round(max(fast_amd), -3):,.0f}"
+                " msg/s",
+            ],
+        ),
+    }
+    for doc, (text, figures) in quoted.items():
+        missing = [q for q in figures if q not in text]
+        assert not missing, (doc, missing, FIX)
