@@ -548,8 +548,8 @@ def realtime_section(
 
 def speed_gauge() -> float:
     """The machine's speed at this moment: the best of three runs of a fixed pure-Python
-    loop, s (a VM's speed moves: on 2026-12-21 such a loop ran 4x slower at the start of a
-    run than at its end). Taken before and after the benchmark, so that a run can be told
+    loop, s (a VM's speed moves: such a loop ran 4x slower at the start of run I than at its
+    end, benchmarks/results-realtime-runs.md). Taken before and after the benchmark, so that a run can be told
     apart from the machine it ran on."""
     best = float("inf")
     for _ in range(3):

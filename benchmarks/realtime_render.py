@@ -336,7 +336,7 @@ def summary_text(results: dict[str, Any]) -> str:
     text = (
         "**Real time** (`benchmarks/realtime.py`, "
         "[docs/performance.md]"
-        "(docs/performance.md#real-time-issue-13-100-khz-at-real-time-factor-1); "
+        "(docs/performance.md#real-time-100-khz-at-real-time-factor-1); "
         f"a {_cpu(m)} VM, load average {m['load_average_start'][0]:.1f} at the start; every "
         "run: `benchmarks/results-realtime-runs.md`). A paced run is by default one process on "
         f"an intra-process bus with {DEFAULT[1]} samples per message, at real-time factor 1: "
