@@ -77,7 +77,7 @@ def _node_args(bag: Path, extra: dict[str, str]) -> dict[str, list[str]]:
 
 def soak_runs(n_runs: int, work: Path) -> dict[str, Any]:
     from psmeid_ros.bag import read_run
-    from psmeid_ros.bag.repair import check_mcap
+    from psmeid_ros.bag.scan import check_mcap
     from psmeid_ros.interfaces.topics import RELEASE, SAMPLE, STATUS
     from psmeid_ros.ros.composed import run_suite
 

@@ -1,8 +1,12 @@
 """Where a bag's parts are: its ``.mcap``, its ``metadata.yaml``, its run parameters (pure).
 
-One place for what the reader, the replay and the repair all need:
+One place for what the writer, the reader, the replay and the repair all need:
 
-* :func:`read_metadata` reads ``rosbag2_bagfile_information`` from a bag directory;
+* the file layout the suite writes: :func:`mcap_file` (``<bag>/<bag>_0.mcap``),
+  :data:`PROFILE`, :data:`ROS2_SCHEMA_ENCODINGS`, :data:`CHUNK_SIZE`, and
+  :data:`UNFINISHED_LENGTH`, the length a chunk keeps until its writer closes it;
+* :func:`read_metadata` reads ``rosbag2_bagfile_information`` from a bag directory and
+  :func:`metadata_problem` says what is wrong with one;
 * :func:`locate_bag` finds the ``.mcap`` of a bag directory (from its metadata, else the only
   one) or takes a plain ``.mcap``;
 * :func:`custom_data` gives the run's ``custom_data`` (``psmeid.params`` ...). The writer
@@ -17,19 +21,41 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from psmeid_ros.errors import BagError
+from psmeid_ros.errors import BagError, shown
 
 __all__ = [
+    "CHUNK_SIZE",
     "CUSTOM_DATA_RECORD",
+    "PROFILE",
+    "ROS2_SCHEMA_ENCODINGS",
+    "UNFINISHED_LENGTH",
     "BagLocation",
     "custom_data",
     "find_mcap",
     "locate_bag",
+    "mcap_file",
+    "metadata_problem",
     "read_metadata",
 ]
 
 #: MCAP metadata record written right after the header with ``custom_data``.
 CUSTOM_DATA_RECORD = "psmeid.custom_data"
+#: MCAP header profile of ROS 2 bags.
+PROFILE = "ros2"
+#: Schema encodings whose messages are ROS 2 types named by the schema.
+ROS2_SCHEMA_ENCODINGS = ("ros2msg", "ros2idl")
+#: Chunk bound of the bags the suite writes (and repairs), bytes of records.
+CHUNK_SIZE = 64 * 1024
+#: The record length an MCAP writer leaves in a chunk it has not closed yet (mcap-rust,
+#: the suite's writer): it seeks back and fills in the real one when it closes the chunk.
+UNFINISHED_LENGTH = 2**64 - 1
+
+
+def mcap_file(directory: str | Path) -> Path:
+    """The ``.mcap`` of a bag directory as the suite writes it: ``<bag>/<bag>_0.mcap``
+    (rosbag2's name for the first file of a bag)."""
+    d = Path(directory)
+    return d / f"{d.name}_0.mcap"
 
 
 def read_metadata(directory: str | Path, *, strict: bool = True) -> dict[str, Any] | None:
@@ -68,6 +94,45 @@ def read_metadata(directory: str | Path, *, strict: bool = True) -> dict[str, An
             "`psmeid bag repair` rewrites it from the .mcap"
         ) from None
     return info
+
+
+#: Fields of ``rosbag2_bagfile_information`` the readers need, with their types.
+_METADATA_FIELDS: dict[str, type | tuple[type, ...]] = {
+    "version": int,
+    "storage_identifier": str,
+    "relative_file_paths": list,
+    "message_count": int,
+    "topics_with_message_count": list,
+}
+
+
+def metadata_problem(directory: Path) -> str | None:
+    """What is wrong with a bag directory's ``metadata.yaml`` (None: fine, or absent).
+
+    A zeroed, garbage or list-valued file, or one without the fields the readers need,
+    is a problem: the bag needs repair (``psmeid bag repair`` writes a new one).
+    """
+    import yaml
+
+    meta = directory / "metadata.yaml"
+    if not meta.exists():
+        return None
+    try:
+        text = meta.read_text(encoding="utf-8")
+        data = yaml.safe_load(text)
+    except (OSError, UnicodeDecodeError) as exc:
+        return f"cannot be read ({getattr(exc, 'strerror', None) or type(exc).__name__})"
+    except (yaml.YAMLError, ValueError, RecursionError):
+        return "is not valid YAML"
+    if not isinstance(data, dict) or not isinstance(data.get("rosbag2_bagfile_information"), dict):
+        found = type(data).__name__ if data is not None else "empty"
+        return f"is not rosbag2 metadata (no 'rosbag2_bagfile_information' mapping; {found})"
+    info = data["rosbag2_bagfile_information"]
+    for key, want in _METADATA_FIELDS.items():
+        value = info.get(key)
+        if not isinstance(value, want) or isinstance(value, bool):
+            return f"has no valid '{key}' (found {shown(value, 40)})"
+    return None
 
 
 @dataclass(frozen=True)

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
 
-from psmeid_ros.bag.layout import locate_bag
+from psmeid_ros.bag.layout import PROFILE, ROS2_SCHEMA_ENCODINGS, UNFINISHED_LENGTH, locate_bag
 from psmeid_ros.errors import BagError
 from psmeid_ros.interfaces.topics import CLOCK, topic_spec
 
@@ -45,14 +45,8 @@ __all__ = [
     "replay_qos",
 ]
 
-#: MCAP header profile of ROS 2 bags.
-PROFILE = "ros2"
 #: Keep-last depth when the bag does not say (rclcpp's default QoS is 10; a replay bursts).
 DEFAULT_DEPTH = 1000
-#: Schema encodings whose messages are ROS 2 types named by the schema.
-ROS2_SCHEMA_ENCODINGS = ("ros2msg", "ros2idl")
-
-_MAGIC = b"\x89MCAP0\r\n"
 
 
 @dataclass(frozen=True)
@@ -273,9 +267,10 @@ class BagPlayback:
     def _read_header(self) -> tuple[str, str]:
         from mcap.records import Header
         from mcap.stream_reader import StreamReader
+        from mcap.writer import MCAP0_MAGIC
 
         with self._open() as f:
-            if f.read(len(_MAGIC)) != _MAGIC:
+            if f.read(len(MCAP0_MAGIC)) != MCAP0_MAGIC:
                 raise BagError(f"'{self.mcap_path}' is not an MCAP file (no MCAP magic)")
             f.seek(0)
             try:
@@ -446,10 +441,12 @@ class BagPlayback:
 
     def _unfinished_at(self, offset: int) -> bool:
         """Whether a chunk record with the writer's placeholder length starts at ``offset``."""
+        from mcap.opcode import Opcode
+
         with self.mcap_path.open("rb") as f:
             f.seek(offset)
             head = f.read(9)
-        return len(head) == 9 and head[0] == 0x06 and head[1:] == b"\xff" * 8
+        return head == struct.pack("<BQ", Opcode.CHUNK, UNFINISHED_LENGTH)
 
     def messages(self) -> Iterator[RawMessage]:
         """The selected topics' messages in log-time order (a new pass over the file each call).

@@ -5,10 +5,12 @@ the bag, hashes checked against them) and returns :class:`BagRun`, whose sample 
 have ``SimResult``'s names and units so that the analysis functions
 (``psmeid_ros.analysis.summary.summarize``, ``plots.plot_runs``) take it as they take an
 offline run. :func:`verify_crcs` reads every chunk with the ``mcap`` library's reader,
-CRCs checked. Both first check the whole file with
-:func:`psmeid_ros.bag.repair.check_mcap` (record framing, chunk, data-section and summary
+CRCs checked. Both first check the whole file with the scanner,
+:func:`psmeid_ros.bag.scan.check_mcap` (record framing, chunk, data-section and summary
 CRCs, a footer): a damaged or unclosed file raises ``BagError`` naming the defect and
 ``psmeid bag repair``, so a flipped bit is never decoded into a plausible wrong number.
+A caller that has checked the file already passes its scan to :func:`read_run`, which
+then decodes it without scanning it again.
 
 A run's samples come from whichever sample topic the bag holds: ``PlantSample`` per
 sample on ``/psmeid/plant/sample`` (every bag before batches, and batch size 1), or the
@@ -28,15 +30,24 @@ import json
 import struct
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from psmeid_ros.bag.layout import custom_data, find_mcap, locate_bag
+from psmeid_ros.bag.layout import (
+    ROS2_SCHEMA_ENCODINGS,
+    custom_data,
+    find_mcap,
+    locate_bag,
+    metadata_problem,
+)
 from psmeid_ros.errors import BagError
 from psmeid_ros.interfaces.messages import FLOAT_FIELDS, SampleSeries
 from psmeid_ros.interfaces.topics import CLOCK, LOGGER_SAMPLE, RELEASE, SAMPLE, SAMPLES, STATUS
+
+if TYPE_CHECKING:
+    from psmeid_ros.bag.scan import McapScan
 
 __all__ = ["BagRun", "ReleaseRecord", "StatusSeries", "find_mcap", "read_run", "verify_crcs"]
 
@@ -163,7 +174,7 @@ def verify_crcs(path: str | Path) -> int:
     from mcap.reader import make_reader
     from mcap.stream_reader import CRCValidationError
 
-    from psmeid_ros.bag.repair import check_mcap
+    from psmeid_ros.bag.scan import check_mcap
 
     check_mcap(path)  # framing, every CRC (chunks, data section, summary), closed
     mcap_path = find_mcap(path)
@@ -198,6 +209,7 @@ def _reason(exc: BaseException) -> str:
 def read_run(
     path: str | Path,
     *,
+    scan: McapScan | None = None,
     sample_topic: str = SAMPLE.name,
     batch_topic: str = SAMPLES.name,
     release_topic: str = RELEASE.name,
@@ -208,6 +220,8 @@ def read_run(
 
     Args:
         path: a bag directory (rosbag2 layout) or a ``.mcap`` file.
+        scan: ``check_mcap(path)``'s result when the caller has checked the file already
+            (it is not scanned again); None: it is checked here.
         sample_topic, batch_topic, release_topic, status_topic, clock_topic: topic names
             (remapped); a default name the bag lacks is its only topic of that type (a bag
             recorded under ``-r``, whose channels carry the resolved names).
@@ -221,16 +235,19 @@ def read_run(
     from rosbags.serde.errors import SerdeError
     from rosbags.typesys.base import TypesysError
 
-    from psmeid_ros.bag.repair import check_mcap
+    from psmeid_ros.bag.scan import check_mcap
 
     p = Path(path)
     if not p.exists():
         raise BagError(f"bag '{p}' does not exist")
     # every CRC and the framing first: a damaged file is refused, never decoded
-    scan = check_mcap(p)
+    if scan is None:
+        scan = check_mcap(p)
+    elif not scan.intact or scan.path != find_mcap(p, strict=False):
+        raise ValueError(f"read_run: the scan given is not a check of the intact bag '{p}'")
     for ch in scan.channels.values():
         schema = scan.schemas.get(ch.schema_id)
-        if schema is None or schema.encoding not in ("ros2msg", "ros2idl"):
+        if schema is None or schema.encoding not in ROS2_SCHEMA_ENCODINGS:
             kind = "no schema" if schema is None else f"a '{schema.encoding}' schema"
             raise BagError(f"bag '{p}': topic {ch.topic} has {kind}, not a ROS 2 message type")
         if ch.message_encoding != "cdr":
@@ -238,8 +255,6 @@ def read_run(
                 f"bag '{p}': topic {ch.topic} is encoded '{ch.message_encoding}', not cdr"
             )
     if p.is_dir():
-        from psmeid_ros.bag.repair import metadata_problem
-
         problem = metadata_problem(p)
         if problem is not None:
             raise BagError(

@@ -15,7 +15,8 @@ the publishers really offered) and ``topic_type_hash``. Chunks are bounded
 the writer's 8 KiB buffer; uncompressed chunks) and reaches the OS in full when it is
 closed (the writer seeks back to fill in its header). A writer killed before
 :meth:`BagWriter.close` loses at most its open chunk: the file then ends in a chunk whose
-length is still the writer's placeholder (``2**64 - 1``), and
+length is still the writer's placeholder
+(:data:`~psmeid_ros.bag.layout.UNFINISHED_LENGTH`), and
 :func:`~psmeid_ros.bag.repair.repair_bag` keeps every closed chunk and the complete
 records of that one.
 """
@@ -44,7 +45,7 @@ from rosbags.interfaces import (
 from rosbags.rosbag2.metadata import dump_qos_v9
 from rosbags.typesys.store import Typestore
 
-from psmeid_ros.bag.layout import CUSTOM_DATA_RECORD
+from psmeid_ros.bag.layout import CHUNK_SIZE, CUSTOM_DATA_RECORD, PROFILE, mcap_file
 from psmeid_ros.bag.types import message_definition, suite_typestore
 from psmeid_ros.errors import BagError
 
@@ -183,7 +184,7 @@ class BagWriter:
         self,
         path: str | Path,
         *,
-        chunk_size: int = 64 * 1024,
+        chunk_size: int = CHUNK_SIZE,
         compression: Literal["none", "zstd", "lz4"] = "none",
         overwrite: bool = False,
         typestore: Typestore | None = None,
@@ -195,7 +196,7 @@ class BagWriter:
         if compression not in _COMPRESSION:
             raise BagError(f"compression = {compression!r} is invalid: allowed none, zstd, lz4")
         self.path = Path(path)
-        self.mcap_path = self.path / f"{self.path.name}_0.mcap"
+        self.mcap_path = mcap_file(self.path)
         self.compression = compression
         self.chunk_size = chunk_size
         self.typestore = typestore or suite_typestore()
@@ -212,7 +213,7 @@ class BagWriter:
         self._context = Context()
         options = MCAPWriteOptions(
             compression=_COMPRESSION[compression],
-            profile="ros2",
+            profile=PROFILE,
             chunk_size=chunk_size,
             calculate_chunk_crcs=True,
             calculate_data_section_crc=True,

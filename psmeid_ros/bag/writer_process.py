@@ -37,6 +37,7 @@ from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Any
 
+from psmeid_ros.bag.layout import CHUNK_SIZE
 from psmeid_ros.errors import BagError
 
 __all__ = ["WriterProcess"]
@@ -78,7 +79,7 @@ class WriterProcess:
         self,
         path: str | Path,
         *,
-        chunk_size: int = 64 * 1024,
+        chunk_size: int = CHUNK_SIZE,
         overwrite: bool = False,
         custom_data: dict[str, str] | None = None,
     ) -> None:

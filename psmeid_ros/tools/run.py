@@ -20,7 +20,8 @@ from pathlib import Path
 from typing import Any
 
 from psmeid_ros.analysis.summary import format_table, summarize
-from psmeid_ros.bag.reader import BagRun, read_run, verify_crcs
+from psmeid_ros.bag.layout import mcap_file
+from psmeid_ros.bag.reader import BagRun, read_run
 from psmeid_ros.config import LOGGER_NODE, PLANT_NODE, TRIGGER_NODE, load_plant_params
 from psmeid_ros.errors import PsmeidError
 from psmeid_ros.integrity import coverage_of, stream_faults
@@ -50,6 +51,7 @@ __all__ = [
     "add_arguments",
     "add_suite_arguments",
     "execute",
+    "read_recorded",
     "report",
     "run",
     "run_problem",
@@ -197,6 +199,15 @@ def plan_from_args(
     return params, plan
 
 
+def read_recorded(path: Path) -> tuple[BagRun, int]:
+    """A recorded bag checked and decoded once: one scan (framing, every CRC, closed) whose
+    result the decoding takes, and the number of messages that scan checked."""
+    from psmeid_ros.bag.scan import check_mcap
+
+    scan = check_mcap(path)
+    return read_run(path, scan=scan), scan.message_count
+
+
 def execute(
     params: PlantParams, plan: LaunchPlan, *, verbose: bool = False, domain: object = "env"
 ) -> RunRecord:
@@ -220,8 +231,7 @@ def execute(
         pass  # exit now (<= 2 s of the signal): the bag is closed, read it later
     elif (plan.bag / "metadata.yaml").is_file() or plan.bag.is_dir():
         try:
-            verified = verify_crcs(plan.bag)
-            bag = read_run(plan.bag)
+            bag, verified = read_recorded(plan.bag)
         except PsmeidError:
             published = (result.plant or {}).get("samples_published")
             abnormal = (
@@ -495,7 +505,7 @@ def check_bag_target(bag: Path) -> None:
 
 def run(args: argparse.Namespace) -> int:
     bag = check_path(args.out, "bag directory")
-    check_path(bag / f"{bag.name}_0.mcap", "bag file")  # the logger's file name in it
+    check_path(mcap_file(bag), "bag file")  # the logger's file name in it
     if bag.exists() and not args.overwrite and (not bag.is_dir() or any(bag.iterdir())):
         raise PsmeidError(f"bag '{bag}' already exists (use --overwrite to replace it)")
     if not bag.exists():

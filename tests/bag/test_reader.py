@@ -30,7 +30,8 @@ from psmeid_ros.bag.cdr import (
     unpack_plant_sample,
 )
 from psmeid_ros.bag.playback import BagPlayback
-from psmeid_ros.bag.repair import repair_bag, scan_mcap
+from psmeid_ros.bag.repair import repair_bag
+from psmeid_ros.bag.scan import scan_mcap
 from psmeid_ros.bag.types import suite_typestore
 from psmeid_ros.errors import BagError
 from psmeid_ros.model.params import PlantParams

@@ -31,7 +31,8 @@ from mcap.reader import make_reader
 from mcap.writer import Writer
 
 from psmeid_ros.bag import BagWriter, read_run
-from psmeid_ros.bag.repair import check_mcap, repair_bag, scan_mcap
+from psmeid_ros.bag.repair import repair_bag
+from psmeid_ros.bag.scan import check_mcap, scan_mcap
 from psmeid_ros.bag.types import message_definition
 from psmeid_ros.cli import main
 from psmeid_ros.errors import BagError

@@ -28,7 +28,7 @@ from typing import Any
 
 from psmeid_ros.bag import read_run
 from psmeid_ros.bag.cdr import pack_clock
-from psmeid_ros.bag.repair import check_mcap
+from psmeid_ros.bag.scan import check_mcap
 from psmeid_ros.interfaces.topics import CLOCK, RELEASE, SAMPLE, STATUS
 from tests.reliability.conftest import (
     alive,

@@ -24,7 +24,7 @@ import pytest
 
 from psmeid_ros.bag import read_run
 from psmeid_ros.bag.reader import STATE_FAULT
-from psmeid_ros.bag.repair import check_mcap
+from psmeid_ros.bag.scan import check_mcap
 from tests.reliability.conftest import alive, descendants, env_without_discovery
 from tests.reliability.test_launcher import NODES, _launch, _node_processes
 from tests.ros.conftest import bag_has_samples, wait_until

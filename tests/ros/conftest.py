@@ -168,7 +168,7 @@ def bag_has_samples(bag: Path) -> Callable[[], bool]:
     sent before that reaches the logger through the reliable protocol's repair (37-136 ms
     after the first chunk, measured; docs/reliability.md).
     """
-    from psmeid_ros.bag.repair import scan_mcap
+    from psmeid_ros.bag.scan import scan_mcap
     from psmeid_ros.interfaces.topics import SAMPLE, SAMPLES
 
     mcap = bag / f"{bag.name}_0.mcap"
