@@ -482,7 +482,8 @@ def _walk(f: IO[bytes], size: int, scan: McapScan) -> Iterator[_Item]:
                 yield _Item(pos, item_len, op, rec)
             elif op == Opcode.FOOTER:
                 end = pos + item_len
-                if bytes(buf[end : end + 8]) != MCAP0_MAGIC or end + 8 != size:
+                closing = end + len(MCAP0_MAGIC)
+                if bytes(buf[end:closing]) != MCAP0_MAGIC or closing != size:
                     scan.problems.append(f"the footer at byte {pos} is not followed by the magic")
                 else:
                     scan.closed = True

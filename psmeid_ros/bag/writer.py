@@ -58,6 +58,9 @@ __all__ = ["CUSTOM_DATA_RECORD", "INFINITE", "BagWriter", "make_qos", "prepare_b
 #: rmw's RMW_DURATION_INFINITE as rosbag2 writes it.
 INFINITE = QosTime(9223372036, 854775807)
 
+#: Free bytes below which a failed write is put down to a full disk.
+_FULL_BELOW = 64 * 1024
+
 _COMPRESSION: dict[str, MCAPCompression | None] = {
     "none": None,
     "zstd": MCAPCompression.Zstd,
@@ -374,7 +377,7 @@ class BagWriter:
             st = os.statvfs(self.path)
         except OSError:
             return ""
-        if st.f_bavail * st.f_frsize < 64 * 1024:
+        if st.f_bavail * st.f_frsize < _FULL_BELOW:
             free = st.f_bavail * st.f_frsize
             return f": the disk is full (No space left on device; {free} bytes free)"
         return ""

@@ -27,7 +27,7 @@ from psmeid_ros.model.params import PlantParams
 from psmeid_ros.model.simulate import SimResult, simulate
 from psmeid_ros.model.stepper import OUTPUT_NAMES
 from psmeid_ros.trigger.core import ACTION_RELEASE, TriggerCore, TriggerParams
-from tests.ros.conftest import PARAMS, isolated_env, psmeid
+from tests.ros.conftest import PARAMS, REPO, isolated_env, psmeid
 
 FIELDS = OUTPUT_NAMES
 
@@ -248,3 +248,38 @@ def test_bag_stores_its_parameters(recorded: Recorded) -> None:
     mapping = recorded.bag.params_mapping()
     assert mapping is not None
     assert PlantParams.from_mapping(mapping, check_stability=False) == recorded.params
+
+
+def test_a_run_scans_and_decodes_its_bag_once(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``psmeid run`` (in this process, its nodes in theirs) checks its bag with one scan
+    and decodes it once; the counts wrap the real scanner and readers."""
+    import mcap.reader
+    import rosbags.highlevel
+
+    from psmeid_ros.bag import scan as scanner
+    from psmeid_ros.cli import main
+
+    calls: dict[str, int] = {}
+
+    def counting(name: str, real: Any) -> Any:
+        def call(*args: Any, **kwargs: Any) -> Any:
+            calls[name] = calls.get(name, 0) + 1
+            return real(*args, **kwargs)
+
+        return call
+
+    monkeypatch.setattr(scanner, "_scan", counting("scan", scanner._scan))
+    monkeypatch.setattr(rosbags.highlevel, "AnyReader", counting("decode", AnyReader))
+    monkeypatch.setattr(mcap.reader, "make_reader", counting("mcap", mcap.reader.make_reader))
+    # the run reserves a private ROS domain of its own (--domain-id auto)
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    monkeypatch.setenv("ROS_LOG_DIR", str(tmp_path / "roslog"))
+    monkeypatch.setenv("PYTHONPATH", str(REPO))
+    bag = tmp_path / "psmeid"
+    argv = ["run", "--params", str(PARAMS), "--damper", "psmeid", "--out", str(bag)]
+    code = main([*argv, "--json", "--domain-id", "auto"])
+    assert code == 0, capsys.readouterr().err
+    assert calls == {"scan": 1, "decode": 1}
+    assert json.loads(capsys.readouterr().out)["samples_recorded"] == read_run(bag).n_samples
