@@ -15,7 +15,8 @@ the publishers really offered) and ``topic_type_hash``. Chunks are bounded
 the writer's 8 KiB buffer; uncompressed chunks) and reaches the OS in full when it is
 closed (the writer seeks back to fill in its header). A writer killed before
 :meth:`BagWriter.close` loses at most its open chunk: the file then ends in a chunk whose
-length is still the writer's placeholder (``2**64 - 1``), and
+length is still the writer's placeholder
+(:data:`~psmeid_ros.bag.layout.UNFINISHED_LENGTH`), and
 :func:`~psmeid_ros.bag.repair.repair_bag` keeps every closed chunk and the complete
 records of that one.
 """
@@ -44,7 +45,7 @@ from rosbags.interfaces import (
 from rosbags.rosbag2.metadata import dump_qos_v9
 from rosbags.typesys.store import Typestore
 
-from psmeid_ros.bag.layout import CUSTOM_DATA_RECORD
+from psmeid_ros.bag.layout import CHUNK_SIZE, CUSTOM_DATA_RECORD, PROFILE, mcap_file
 from psmeid_ros.bag.types import message_definition, suite_typestore
 from psmeid_ros.errors import BagError
 
@@ -56,6 +57,9 @@ __all__ = ["CUSTOM_DATA_RECORD", "INFINITE", "BagWriter", "make_qos", "prepare_b
 
 #: rmw's RMW_DURATION_INFINITE as rosbag2 writes it.
 INFINITE = QosTime(9223372036, 854775807)
+
+#: Free bytes below which a failed write is put down to a full disk.
+_FULL_BELOW = 64 * 1024
 
 _COMPRESSION: dict[str, MCAPCompression | None] = {
     "none": None,
@@ -183,7 +187,7 @@ class BagWriter:
         self,
         path: str | Path,
         *,
-        chunk_size: int = 64 * 1024,
+        chunk_size: int = CHUNK_SIZE,
         compression: Literal["none", "zstd", "lz4"] = "none",
         overwrite: bool = False,
         typestore: Typestore | None = None,
@@ -195,7 +199,7 @@ class BagWriter:
         if compression not in _COMPRESSION:
             raise BagError(f"compression = {compression!r} is invalid: allowed none, zstd, lz4")
         self.path = Path(path)
-        self.mcap_path = self.path / f"{self.path.name}_0.mcap"
+        self.mcap_path = mcap_file(self.path)
         self.compression = compression
         self.chunk_size = chunk_size
         self.typestore = typestore or suite_typestore()
@@ -212,7 +216,7 @@ class BagWriter:
         self._context = Context()
         options = MCAPWriteOptions(
             compression=_COMPRESSION[compression],
-            profile="ros2",
+            profile=PROFILE,
             chunk_size=chunk_size,
             calculate_chunk_crcs=True,
             calculate_data_section_crc=True,
@@ -373,7 +377,7 @@ class BagWriter:
             st = os.statvfs(self.path)
         except OSError:
             return ""
-        if st.f_bavail * st.f_frsize < 64 * 1024:
+        if st.f_bavail * st.f_frsize < _FULL_BELOW:
             free = st.f_bavail * st.f_frsize
             return f": the disk is full (No space left on device; {free} bytes free)"
         return ""
