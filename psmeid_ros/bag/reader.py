@@ -13,7 +13,7 @@ A caller that has checked the file already passes its scan to :func:`read_run`, 
 then decodes it without scanning it again.
 
 A run's samples come from whichever sample topic the bag holds: ``PlantSample`` per
-sample on ``/psmeid/plant/sample`` (every bag before batches, and batch size 1), or the
+sample on ``/psmeid/plant/sample`` (batch size 1: lockstep runs and the reference bags), or the
 ``PlantSampleBatch`` messages on ``/psmeid/plant/samples``; the logger's one-by-one copy of
 the batches (``/psmeid/logger/sample``) must then agree with them, sample for sample.
 

@@ -8,7 +8,7 @@ The layout is rosbag2's (storage ``mcap``, metadata version 9)::
 Foxglove's MCAP writer (``foxglove-sdk``, the Rust ``mcap`` crate under Python) writes the
 file: it computes chunk, data and summary CRCs (rosbags' own MCAP writer leaves every CRC
 at 0) and costs about 1.5 us per message, against about 8 us for the pure-Python ``mcap``
-writer (the logger's hot path, issue 6). rosbags supplies the schemas, type hashes and
+writer; this is the logger's hot path. rosbags supplies the schemas, type hashes and
 the QoS records. Every channel carries ``offered_qos_profiles`` (rosbag2's YAML, the QoS
 the publishers really offered) and ``topic_type_hash``. Chunks are bounded
 (``chunk_size`` bytes of records); the open chunk streams to disk as it fills (through

@@ -2,7 +2,8 @@
 
 In one process (``psmeid run --in-process``) the logger shares an interpreter, and so a
 lock, with the plant's pacing thread; the bag's writes and the per-sample copies of every
-batch (``unbatch``) take about a fifth of that interpreter at 100 kHz (issue 13), and
+batch (``unbatch``) take about 2 us of every 10 us sample at 100 kHz (the writer
+process's copies and bag run at about 520,000 samples/s, docs/performance.md), and
 every one of them holds off the pacing thread's next deadline. :class:`WriterProcess`
 keeps the logger's side to one pipe write per poll: a child interpreter (no rclpy, normal
 scheduling, so it runs on the core the pacing thread leaves) unpacks, copies and writes,
