@@ -62,8 +62,8 @@ REPO = HERE.parent
 sys.path.insert(0, str(REPO))
 
 from psmeid_ros.bag.cdr import unpack_plant_batch, unpack_plant_sample  # noqa: E402
-from psmeid_ros.config import load_plant_params  # noqa: E402
 from psmeid_ros.model.simulate import simulate  # noqa: E402
+from psmeid_ros.params.run_config import load_plant_params  # noqa: E402
 
 PARAMS = REPO / "params" / "paper.yaml"
 BATCHES = (1, 10, 20, 25, 50, 100)

@@ -67,7 +67,6 @@ import scipy  # noqa: E402
 from scipy.integrate import solve_ivp  # noqa: E402
 
 from psmeid_ros.model import batch as batch_mod  # noqa: E402
-from psmeid_ros.model.params import PlantParams  # noqa: E402
 from psmeid_ros.model.plant import Plant  # noqa: E402
 from psmeid_ros.model.simulate import SimResult, simulate  # noqa: E402
 from psmeid_ros.model.stepper import (  # noqa: E402
@@ -77,6 +76,7 @@ from psmeid_ros.model.stepper import (  # noqa: E402
     output_rows,
     switch_column,
 )
+from psmeid_ros.params.physics import PlantParams  # noqa: E402
 
 FloatArray = np.ndarray
 

@@ -66,13 +66,14 @@ def slope(ys: list[float]) -> float:
     return num / den
 
 
-def _node_args(bag: Path, extra: dict[str, str]) -> dict[str, list[str]]:
-    from psmeid_ros.ros.launch import NODE_MODULES, LaunchPlan
+def _plan(bag: Path, extra: dict[str, str]) -> Any:
+    from psmeid_ros.ros.launch import LaunchPlan
 
     plan = LaunchPlan(
         bag=bag, params_file=REPO / "params" / "paper.yaml", physics=dict(extra), in_process=True
     )
-    return {n: plan.node_args(n) for n in NODE_MODULES}
+    plan.validate()
+    return plan
 
 
 def soak_runs(n_runs: int, work: Path) -> dict[str, Any]:
@@ -80,12 +81,16 @@ def soak_runs(n_runs: int, work: Path) -> dict[str, Any]:
     from psmeid_ros.bag.repair import check_mcap
     from psmeid_ros.interfaces.topics import RELEASE, SAMPLE, STATUS
     from psmeid_ros.ros.composed import run_suite
+    from psmeid_ros.ros.launch import NODE_MODULES
 
     rows = []
     t0 = time.monotonic()
     for i in range(n_runs):
         bag = work / f"run{i}"
-        outcome = run_suite(_node_args(bag, {}), log_level="warn")
+        plan = _plan(bag, {})
+        outcome = run_suite(
+            {n: plan.node_args(n) for n in NODE_MODULES}, config=plan.config, log_level="warn"
+        )
         plant = outcome.plant or {}
         # counted with the pure MCAP scan (every CRC checked): read_run's rosbags reader
         # regenerates its message classes at each call, which would be measured too
@@ -158,12 +163,12 @@ def soak_long(t_end: float, work: Path) -> dict[str, Any]:
 
     bag = work / "long"
     extra = {"t_end": repr(t_end), "peak_window": f"[0.0, {t_end!r}]"}
-    args = _node_args(bag, extra)
+    plan = _plan(bag, extra)
     nodes: dict[str, Any] = {}
 
     def make(cls: Any, name: str) -> Any:
         def factory(ctx: Any) -> Any:
-            nodes[name] = cls(context=ctx, cli_args=args[name])
+            nodes[name] = cls(context=ctx, cli_args=plan.node_args(name), config=plan.config)
             return nodes[name]
 
         return factory

@@ -7,7 +7,6 @@ User mistakes (bad parameters, missing files, unwritable outputs) end with one l
 from __future__ import annotations
 
 import argparse
-import difflib
 import importlib
 import os
 import sys
@@ -15,6 +14,7 @@ from collections.abc import Sequence
 
 from psmeid_ros.errors import PsmeidError
 from psmeid_ros.interfaces.rosargs import parse_ros_args, split_ros_args
+from psmeid_ros.params.spec import closest
 
 __all__ = ["main"]
 
@@ -73,9 +73,9 @@ def _unknown(parser: argparse.ArgumentParser, extras: list[str]) -> None:
     flags = [e.split("=", 1)[0] for e in extras if e.startswith("-")]
     hints = []
     for flag in flags:
-        near = difflib.get_close_matches(flag, options, n=1, cutoff=0.6)
+        near = closest(flag, options)
         if near:
-            hints.append(f"{flag}: did you mean {near[0]}?")
+            hints.append(f"{flag}: did you mean {near}?")
     hint = f" ({'; '.join(hints)})" if hints else ""
     parser.error(f"unrecognized arguments: {' '.join(extras)}{hint}")
 

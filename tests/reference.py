@@ -11,8 +11,8 @@ from typing import Any
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from psmeid_ros.model.params import PlantParams
 from psmeid_ros.model.plant import Plant
+from psmeid_ros.params.physics import PlantParams
 
 __all__ = ["BLAS_KERNELS", "dop853_reference", "with_blas_kernel"]
 

@@ -6,8 +6,8 @@ from collections.abc import Mapping
 from typing import Any
 
 from psmeid_ros.analysis.peaks import measure_run
-from psmeid_ros.model.params import PlantParams
 from psmeid_ros.model.simulate import slam_free
+from psmeid_ros.params.physics import PlantParams
 
 __all__ = ["compare_runs", "format_comparison", "params_of"]
 

@@ -30,9 +30,9 @@ from psmeid_ros.analysis.peaks import measure_run, window_mask
 from psmeid_ros.analysis.shock import ShockSpectrum, band_limited, shock_response_spectrum
 from psmeid_ros.model.batch import simulate_batch
 from psmeid_ros.model.beam import modal_reduction
-from psmeid_ros.model.params import PlantParams
 from psmeid_ros.model.plant import fastest_dynamics
 from psmeid_ros.model.simulate import SimResult
+from psmeid_ros.params.physics import PlantParams
 
 __all__ = [
     "CONVERGED_N_ELEMENTS",

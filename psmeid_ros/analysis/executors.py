@@ -31,9 +31,9 @@ from psmeid_ros.analysis.sweep import RunSeries, RunSpec
 from psmeid_ros.errors import ParameterError, PsmeidError
 from psmeid_ros.model.batch import DEFAULT_CHUNK, simulate_batch
 from psmeid_ros.model.beam import BeamModes, modal_reduction
-from psmeid_ros.model.params import PlantParams
 from psmeid_ros.model.plant import Plant
 from psmeid_ros.model.simulate import slam_free_params
+from psmeid_ros.params.physics import PlantParams
 
 __all__ = [
     "DaskRunner",

@@ -24,7 +24,7 @@ from psmeid_ros.analysis.paper import (
     Spectrum,
 )
 from psmeid_ros.analysis.sweep import RunSeries, SweepResult
-from psmeid_ros.model.params import PARAMETER_SPECS
+from psmeid_ros.params.physics import PARAMETER_SPECS
 
 __all__ = [
     "COLORS",

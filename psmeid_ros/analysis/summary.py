@@ -14,8 +14,8 @@ from typing import Any
 
 from psmeid_ros.analysis.peaks import RunMeasures, Series, measure_run
 from psmeid_ros.model.beam import modal_reduction
-from psmeid_ros.model.params import PlantParams
 from psmeid_ros.model.simulate import resolve_params, simulate, slam_free
+from psmeid_ros.params.physics import PlantParams
 
 __all__ = ["format_table", "summarize"]
 

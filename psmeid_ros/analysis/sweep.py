@@ -1,6 +1,6 @@
 """Design sweeps: the acceleration ratio and peak measures over one parameter.
 
-A sweep varies one :class:`~psmeid_ros.model.params.PlantParams` key over a list of values
+A sweep varies one :class:`~psmeid_ros.params.physics.PlantParams` key over a list of values
 for one or more damper types. Every point is compared with a no-damper run of the *same*
 parameters (the paper's acceleration ratio, max |a_tip| with damper / without) and with the
 slam-free motion (shock velocity and displacement), all over the point's ``peak_window``.
@@ -44,8 +44,16 @@ from psmeid_ros.analysis.shock import max_abs_band
 from psmeid_ros.errors import ParameterError, PsmeidError
 from psmeid_ros.interfaces.messages import SampleSeries
 from psmeid_ros.model.beam import BeamModes, modal_reduction
-from psmeid_ros.model.params import DAMPER_TYPES, PARAMETER_SPECS, PlantParams
 from psmeid_ros.model.simulate import SimResult, simulate, slam_free
+from psmeid_ros.params.physics import PARAMETER_SPECS, PlantParams
+from psmeid_ros.params.table import (
+    DAMPER_ONLY,
+    DAMPER_TYPES,
+    NOT_SWEPT,
+    STABILITY_NEUTRAL,
+    SWITCH_ONLY,
+    tagged,
+)
 
 __all__ = [
     "SWEEP_COLUMNS",
@@ -68,41 +76,14 @@ __all__ = [
 FloatArray = NDArray[np.float64]
 
 #: Parameters the no-damper run ignores (the damper hardware, its place and its switch).
-DAMPER_ONLY_KEYS: tuple[str, ...] = (
-    "m_d",
-    "damper_mass_ratio",
-    "m_c",
-    "k_cd",
-    "c_cd",
-    "k_d",
-    "c_d",
-    "k_ps",
-    "x_ps",
-    "F_w",
-    "x_d",
-    "release_delay_factor",
-    "damper_gravity",
-)
+DAMPER_ONLY_KEYS: tuple[str, ...] = tagged(DAMPER_ONLY)
 #: Parameters a PMEID run ignores (it has the spring but no pre-strain and no switch).
-SWITCH_ONLY_KEYS: tuple[str, ...] = ("x_ps", "F_w", "release_delay_factor")
+SWITCH_ONLY_KEYS: tuple[str, ...] = tagged(SWITCH_ONLY)
 #: Parameters that do not enter the linearised system matrices, so cannot change the DP5
 #: stability bound (a sweep over them skips the per-point stability check).
-STABILITY_NEUTRAL_KEYS: frozenset[str] = frozenset(
-    {
-        "x_ps",
-        "F_w",
-        "release_delay_factor",
-        "omega0",
-        "g",
-        "damper_gravity",
-        "t_end",
-        "sample_rate",
-        "peak_window",
-        "acc_bandwidth_hz",
-    }
-)
+STABILITY_NEUTRAL_KEYS: frozenset[str] = frozenset(tagged(STABILITY_NEUTRAL))
 #: Keys a sweep cannot vary (the damper type is the sweep's other axis).
-_NOT_SWEEPABLE = frozenset({"damper"})
+_NOT_SWEEPABLE = frozenset(tagged(NOT_SWEPT))
 
 #: Columns of a sweep CSV, in order (SI units in the names).
 SWEEP_COLUMNS: tuple[str, ...] = (

@@ -1,4 +1,4 @@
-"""The parameter tables of the docs, generated from the interface tables (pure).
+"""The parameter tables of the docs, generated from the parameter table (pure).
 
 ``docs/ros.md`` holds one generated table per node between the markers
 ``<!-- generated: psmeid_plant parameters -->`` and ``<!-- end generated -->``;
@@ -12,7 +12,7 @@ import re
 import sys
 from pathlib import Path
 
-from psmeid_ros.interfaces.nodes import NODE_PARAMS, NodeParam
+from psmeid_ros.params.table import NODE_PARAMS, Param
 
 __all__ = ["node_table", "render_default", "update_file"]
 
@@ -21,7 +21,7 @@ _BLOCK = re.compile(
 )
 
 
-def render_default(param: NodeParam) -> str:
+def render_default(param: Param) -> str:
     """A default as the docs write it."""
     value = param.default
     unit = f" {param.spec.unit}" if param.spec.unit and param.spec.unit != "B" else ""

@@ -4,7 +4,7 @@
 ``-p`` values beside ``--set`` (the same keys, the same checks: a physics key to every node,
 a node key to its node) and ``-r`` rules to every node, as ``ros2 run`` would. ``-r
 __ns:=/boat`` puts the nodes in a namespace. Values are read as rcl reads a ``-p`` value
-(:func:`~psmeid_ros.interfaces.paramfile.parse_param_value`).
+(:func:`~psmeid_ros.params.sources.parse_param_value`).
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from psmeid_ros.errors import ParameterError
-from psmeid_ros.interfaces.paramfile import parse_param_value
+from psmeid_ros.params.sources import parse_param_value
 
 __all__ = ["RosArgs", "parse_ros_args", "resolve_name", "split_ros_args"]
 

@@ -37,7 +37,6 @@ from psmeid_ros.model.beam import BeamModes, modal_reduction
 from psmeid_ros.model.dp5 import N_STAGES
 from psmeid_ros.model.dp5 import A as DP_A
 from psmeid_ros.model.dp5 import E as DP_E
-from psmeid_ros.model.params import PlantParams
 from psmeid_ros.model.plant import Plant
 from psmeid_ros.model.sensor import SensorModel
 from psmeid_ros.model.simulate import (
@@ -57,6 +56,7 @@ from psmeid_ros.model.stepper import (
     located_step,
     output_rows,
 )
+from psmeid_ros.params.physics import PlantParams
 
 __all__ = ["DEFAULT_CHUNK", "simulate_batch", "slam_free_batch"]
 

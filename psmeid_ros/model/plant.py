@@ -49,7 +49,7 @@ from numpy.typing import NDArray
 
 from psmeid_ros.model.beam import BeamModes, modal_reduction
 from psmeid_ros.model.dp5 import stability_function
-from psmeid_ros.model.params import PlantParams
+from psmeid_ros.params.physics import PlantParams, register_dynamics
 
 __all__ = ["Plant", "fastest_dynamics", "stability_limit"]
 
@@ -316,3 +316,6 @@ def fastest_dynamics(params: PlantParams) -> tuple[float, float]:
             h_max = min(h_max, float(np.min(radii / mags[keep])))
             omega_max = max(omega_max, float(np.max(np.abs(lams[keep].imag))))
     return h_max, omega_max
+
+
+register_dynamics(fastest_dynamics)  # the parameters' step checks (dt bound, dt: auto)

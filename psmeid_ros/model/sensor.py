@@ -11,8 +11,8 @@ import dataclasses
 
 import numpy as np
 
-from psmeid_ros.model.params import PlantParams
 from psmeid_ros.model.stepper import SampleOutput
+from psmeid_ros.params.physics import PlantParams
 
 __all__ = ["SensorModel"]
 

@@ -14,11 +14,11 @@ from numpy.typing import NDArray
 
 from psmeid_ros.interfaces.messages import OUTPUT_NAMES, SampleSeries
 from psmeid_ros.model.beam import BeamModes, modal_reduction
-from psmeid_ros.model.params import PlantParams
 from psmeid_ros.model.plant import Plant
 from psmeid_ros.model.pulse import first_pulse
 from psmeid_ros.model.sensor import SensorModel
 from psmeid_ros.model.stepper import Stepper
+from psmeid_ros.params.physics import PlantParams
 
 __all__ = [
     "SimResult",

@@ -1,7 +1,9 @@
 """The three nodes in one process on one executor (``psmeid run --in-process``).
 
-Same nodes, same parameters (each gets its own ``--ros-args`` list), one rclpy context
-and one ``EventsExecutor``: no inter-process hops, the fastest way to run the suite. With
+Same nodes, same parameters (each takes its part of the run's
+:class:`~psmeid_ros.params.run_config.RunConfig`, or parses its own ``--ros-args`` list
+when none is given), one rclpy context and one ``EventsExecutor``: no inter-process hops,
+the fastest way to run the suite. With
 ``intra_process`` (the default) the nodes hand their messages to each other on a
 :class:`~psmeid_ros.ros.intra.LocalBus`, in the publishing thread, and use the middleware
 only for readers outside the process: the trigger decides on a batch, and its release
@@ -14,7 +16,8 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from psmeid_ros.config import LOGGER_NODE, PLANT_NODE, TRIGGER_NODE
+from psmeid_ros.params.run_config import RunConfig
+from psmeid_ros.params.table import LOGGER_NODE, PLANT_NODE, TRIGGER_NODE
 from psmeid_ros.ros.intra import LocalBus
 from psmeid_ros.ros.logger_node import LoggerNode
 from psmeid_ros.ros.plant_node import PlantNode
@@ -42,6 +45,7 @@ class SuiteOutcome:
 def run_suite(
     node_args: Mapping[str, Sequence[str]],
     *,
+    config: RunConfig | None = None,
     domain_id: int | None = None,
     executor: str = "events",
     log_level: str | None = None,
@@ -51,6 +55,8 @@ def run_suite(
 
     Args:
         node_args: node name -> its ROS arguments (``--ros-args ...``).
+        config: the run's configuration, given to every node (then ``node_args`` hold only
+            remapping rules); None: each node reads its parameters from its arguments.
         domain_id: ROS domain (default: ``ROS_DOMAIN_ID``).
         executor: ``events`` or ``single``.
         log_level: rclpy log level for the process (None: info).
@@ -72,7 +78,8 @@ def run_suite(
     bus = LocalBus() if intra_process else None
 
     def make(cls: Any, name: str) -> Any:
-        return lambda ctx: cls(context=ctx, cli_args=list(node_args.get(name, ())), bus=bus)
+        args = list(node_args.get(name, ()))
+        return lambda ctx: cls(context=ctx, cli_args=args, bus=bus, config=config)
 
     factories: list[Any] = [
         make(LoggerNode, LOGGER_NODE),

@@ -45,9 +45,6 @@ class LocalBus:
         self._lock = threading.Lock()
         self._middleware: dict[str, int] = {}
         self._decoded: dict[str, tuple[bytes, object]] = {}
-        #: the release delay of the trigger on this bus, samples (None: no trigger yet);
-        #: a plant choosing its own batch size (``samples_per_message: 0``) stays under it
-        self.release_delay_samples: int | None = None
 
     def subscribe(self, topic: str, handler: Handler) -> None:
         """Add a local reader of ``topic`` (a resolved name, e.g. ``/psmeid/plant/samples``)."""

@@ -1,9 +1,12 @@
-"""Launcher internals of ``psmeid run``: plan the nodes' arguments, start, supervise, stop.
+"""Launcher internals of ``psmeid run``: configure the run once, start, supervise, stop.
 
-The suite has no ``ros2 launch`` here (no launch package in the PyPI wheels), so this
-module does its job with :mod:`subprocess`: logger, trigger and plant each run as
-``<this python> -m psmeid_ros.ros.<node> --ros-args --params-file FILE -p key:=value ...``
-(or, in-process, as three nodes on one executor). Discovery is limited to this host
+The run is read and validated once into a :class:`~psmeid_ros.params.run_config.RunConfig`
+(:meth:`LaunchPlan.validate`). The suite has no ``ros2 launch`` here (no launch package in
+the PyPI wheels), so this module does its job with :mod:`subprocess`: logger, trigger and
+plant each run as ``<this python> -m psmeid_ros.ros.<node> --ros-args --params-file RUN``,
+``RUN`` the one parameter file the configuration writes for them (what each node receives,
+in a section of its own); or, in-process, as three nodes on one executor that take the
+configuration object itself. Discovery is limited to this host
 (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``) unless asked otherwise. The launcher waits
 for the run to end (the plant's last sample; the logger closes the bag on it), then stops
 whatever is left with SIGINT, and SIGKILL after :data:`STOP_GRACE_S`, so no process
@@ -23,32 +26,22 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import FrameType
 from typing import Any
 
-from psmeid_ros.config import (
-    LOGGER_NODE,
-    NODE_KEYS,
-    PLANT_NODE,
-    TRIGGER_NODE,
-    split_physics,
-)
 from psmeid_ros.errors import ParameterError, PsmeidError
-from psmeid_ros.interfaces.paramfile import ParamFile, node_fqn, read_param_file
-from psmeid_ros.model.params import PlantParams, parse_set_overrides
-from psmeid_ros.ros.settings import (
-    PLANT_RESULT_PREFIX,
-    LoggerSettings,
-    PlantSettings,
-    TriggerSettings,
-)
+from psmeid_ros.params.nodes import PlantSettings
+from psmeid_ros.params.run_config import RunConfig
+from psmeid_ros.params.table import LOGGER_NODE, PLANT_NODE, TRIGGER_NODE
 
 __all__ = [
     "DISCOVERY_RANGES",
     "NODE_MODULES",
+    "PLANT_RESULT_PREFIX",
+    "RUN_PARAMS_FILE",
     "STOP_GRACE_S",
     "LaunchPlan",
     "LaunchResult",
@@ -56,8 +49,6 @@ __all__ = [
     "environ",
     "launch",
     "private_domain",
-    "ros_value",
-    "route_overrides",
 ]
 
 #: Node name -> module run with ``python -m``; also the start order (plant last).
@@ -66,6 +57,11 @@ NODE_MODULES: dict[str, str] = {
     TRIGGER_NODE: "psmeid_ros.ros.trigger_node",
     PLANT_NODE: "psmeid_ros.ros.plant_node",
 }
+
+#: Line prefix of the plant process's end-of-run report on stdout (then one JSON object).
+PLANT_RESULT_PREFIX = "PSMEID_PLANT_RESULT "
+#: Name of the run's parameter file in the log directory (a process per node).
+RUN_PARAMS_FILE = "run_params.yaml"
 
 #: ``--discovery`` choices -> ROS_AUTOMATIC_DISCOVERY_RANGE.
 DISCOVERY_RANGES = {"localhost": "LOCALHOST", "subnet": "SUBNET", "off": "OFF", "system": None}
@@ -82,55 +78,6 @@ INTERRUPT_GRACE_S = 1.5
 TRIGGER_LOSS_GRACE_S = 3.0
 #: Linux prctl option: the signal a child gets when its parent dies.
 PR_SET_PDEATHSIG = 1
-
-
-def ros_value(value: Any) -> str:
-    """A value as rcl's ``-p key:=value`` YAML parses it back to the same type."""
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, int):
-        return str(value)
-    if isinstance(value, float):
-        text = repr(value)
-        if "e" in text and "." not in text.split("e")[0]:
-            mant, exp = text.split("e")
-            text = f"{mant}.0e{exp}"
-        elif "." not in text and "e" not in text and text not in ("inf", "-inf", "nan"):
-            text += ".0"
-        return text
-    if value is None:
-        return "auto"
-    if isinstance(value, (list, tuple)):
-        return "[" + ",".join(ros_value(v) for v in value) + "]"
-    return str(value)
-
-
-def route_overrides(
-    items: Iterable[str] | Mapping[str, Any],
-) -> tuple[dict[str, Any], dict[str, dict[str, Any]]]:
-    """Split ``--set key=value`` overrides into physics keys and node keys.
-
-    Returns:
-        (physics: key -> raw value, nodes: node name -> key -> raw value); a key owned by
-        a node (``NODE_KEYS``) goes to every node owning it, anything else is physics.
-    """
-    values = dict(items) if isinstance(items, Mapping) else parse_set_overrides(items)
-    physics: dict[str, Any] = {}
-    nodes: dict[str, dict[str, Any]] = {n: {} for n in NODE_MODULES}
-    for key, value in values.items():
-        owners = [n for n, keys in NODE_KEYS.items() if key in keys]
-        if key == "use_sim_time":
-            raise ParameterError(
-                key, value, "set by the suite (plant false, trigger true)", "--set"
-            )
-        if key == "bag_path":
-            raise ParameterError(key, value, "given with --out", "--set")
-        if owners:
-            for n in owners:
-                nodes[n][key] = value
-        else:
-            physics[key] = value
-    return physics, nodes
 
 
 @dataclass
@@ -154,6 +101,7 @@ class LaunchPlan:
         namespace: the nodes' namespace (from ``-r __ns:=``), for the file's sections.
         expected_samples: samples of the whole run (None: unknown); a plant that exits
             with status 0 before it published them all ends the run at once.
+        config: the run's configuration, once :meth:`validate` has read it.
     """
 
     bag: Path
@@ -170,13 +118,14 @@ class LaunchPlan:
     remaps: list[str] = field(default_factory=list)
     namespace: str = "/"
     expected_samples: int | None = None
+    config: RunConfig | None = None
 
-    def validate(self) -> None:
-        """Check the node keys of the parameter file and of the overrides with the nodes'
-        own validators, before anything starts.
+    def validate(self) -> RunConfig:
+        """Read the parameter file and check everything every node will receive, before
+        anything starts; the configuration is kept (read once, validated once).
 
         Raises:
-            ParameterError / PsmeidError: the first bad node key (or unreadable file).
+            ParameterError / PsmeidError: the first bad key (or unreadable file).
         """
         if self.discovery not in DISCOVERY_RANGES:
             raise ParameterError("--discovery", self.discovery, ", ".join(DISCOVERY_RANGES))
@@ -186,58 +135,31 @@ class LaunchPlan:
             raise ParameterError(
                 "--discovery", "off", "localhost, subnet or system (off needs --in-process)"
             )
-        source = str(self.params_file)
-        pf = read_param_file(self.params_file) if self.params_file is not None else ParamFile("")
-        pf.check_reaches(NODE_MODULES, self.namespace)
-        merged: dict[str, dict[str, Any]] = {}
-        for node in NODE_MODULES:
-            _check_node_keys(node, self.nodes.get(node, {}), "--set", self.bag)
-            given = {**self.physics, **self.nodes.get(node, {})}
-            if node == LOGGER_NODE:
-                given["bag_path"] = str(self.bag)
-            # what rcl gives the node: the file's sections it matches, -p in '/**'
-            values = pf.with_parameter_overrides(given).values_for(node_fqn(node, self.namespace))
-            for key, value in given.items():
-                if values.get(key) != value:
-                    raise ParameterError(
-                        key,
-                        value,
-                        f"a value that reaches {node}: a section of {source} matching it comes "
-                        "after '/**' and sets this key, and rcl applies sections in file "
-                        "order (put the node sections before '/**')",
-                        "--set",
-                    )
-            physics, own = split_physics(values, node, source)
-            # what a node's section holds besides its own keys must be physics (the node
-            # would refuse it at start): e.g. the plant's 'mode' under psmeid_trigger
-            PlantParams.from_mapping(physics, source=source, check_stability=False)
-            _check_node_keys(node, own, source, self.bag)
-            merged[node] = own
-        _check_idle_timeouts(merged, self.bag)
+        if self.config is None:
+            self.config = RunConfig.load(
+                self.params_file,
+                self.physics,
+                nodes=self.nodes,
+                namespace=self.namespace,
+                bag_path=self.bag,
+            )
+        return self.config
 
     def plant_settings(self) -> PlantSettings:
-        """The plant's node settings of this run (what rcl gives it: file and overrides)."""
-        source = str(self.params_file)
-        pf = read_param_file(self.params_file) if self.params_file is not None else ParamFile("")
-        given = {**self.physics, **self.nodes.get(PLANT_NODE, {})}
-        values = pf.with_parameter_overrides(given).values_for(node_fqn(PLANT_NODE, self.namespace))
-        _, own = split_physics(values, PLANT_NODE, source)
-        return PlantSettings.from_mapping({k: v for k, v in own.items() if k != "use_sim_time"})
+        """The plant's node settings of this run."""
+        return self.validate().plant
 
-    def node_args(self, node: str) -> list[str]:
-        """The ``--ros-args ...`` list of one node."""
+    def node_args(self, node: str, run_params: Path | None = None) -> list[str]:
+        """The ``--ros-args ...`` list of one node: in one process the remapping rules
+        (the node takes the configuration object), else also ``--params-file`` of the
+        run's parameter file ``run_params`` (:meth:`RunConfig.write_param_file`)."""
         args = ["--ros-args"]
         if self.log_level is not None and not self.in_process:
             args += ["--log-level", self.log_level]
-        if self.params_file is not None:
-            args += ["--params-file", str(self.params_file)]
+        if not self.in_process:
+            path = run_params if run_params is not None else Path(RUN_PARAMS_FILE)
+            args += ["--params-file", str(path)]
         args += self.remaps
-        values: dict[str, Any] = dict(self.physics)
-        values.update(self.nodes.get(node, {}))
-        if node == LOGGER_NODE:
-            values["bag_path"] = str(self.bag)
-        for key, value in values.items():
-            args += ["-p", f"{key}:={ros_value(value)}"]
         return args
 
     def environment(self) -> dict[str, str]:
@@ -293,48 +215,6 @@ class LaunchResult:
                 if ": error: " in ln
             ]
         return lines
-
-
-def _check_node_keys(node: str, values: Mapping[str, Any], source: str, bag: Path) -> None:
-    values = {k: v for k, v in values.items() if k != "use_sim_time"}
-    if node == PLANT_NODE:
-        PlantSettings.from_mapping(values, source)
-    elif node == LOGGER_NODE:
-        LoggerSettings.from_mapping({**values, "bag_path": str(bag)}, source)
-    else:
-        from psmeid_ros.trigger.core import TriggerParams
-
-        TriggerSettings.from_mapping(values, source)
-        try:
-            TriggerParams.from_mapping(dict(values), default_delay=0)
-        except ParameterError as exc:
-            raise ParameterError(exc.key, exc.value, exc.allowed, source) from None
-
-
-def _check_idle_timeouts(merged: Mapping[str, Mapping[str, Any]], bag: Path) -> None:
-    """In lockstep the plant may pause up to ``status_timeout`` between two samples: the
-    trigger's and the logger's ``idle_timeout`` must be longer (or 0, off)."""
-
-    def own(node: str) -> dict[str, Any]:
-        return {k: v for k, v in merged[node].items() if k != "use_sim_time"}
-
-    plant = PlantSettings.from_mapping(own(PLANT_NODE))
-    if plant.mode != "lockstep":
-        return
-    idle = {
-        TRIGGER_NODE: TriggerSettings.from_mapping(own(TRIGGER_NODE)).idle_timeout,
-        LOGGER_NODE: LoggerSettings.from_mapping(
-            {**own(LOGGER_NODE), "bag_path": str(bag)}
-        ).idle_timeout,
-    }
-    for node, value in idle.items():
-        if 0 < value <= plant.status_timeout:
-            raise ParameterError(
-                "idle_timeout",
-                value,
-                f"0 (off) or more than the plant's status_timeout = {plant.status_timeout:g} s",
-                node,
-            )
 
 
 def _parse_result(text: str) -> dict[str, Any] | None:
@@ -453,13 +333,15 @@ def _launch_processes(plan: LaunchPlan) -> LaunchResult:
     env = dict(os.environ)
     env.update(plan.environment())
     env["PYTHONUNBUFFERED"] = "1"
-    settings = plan.plant_settings()
+    config = plan.validate()
+    settings = config.plant
     from psmeid_ros.ros.fastdds import clean_stale_segments
 
     clean_stale_segments()  # what killed participants (of any earlier run) left in /dev/shm
     own_dir = plan.log_dir is None
     log_dir = Path(tempfile.mkdtemp(prefix="psmeid-run-")) if own_dir else Path(str(plan.log_dir))
     log_dir.mkdir(parents=True, exist_ok=True)
+    run_params = config.write_param_file(log_dir / RUN_PARAMS_FILE)
     watch = _Watch(
         settings.mode == "lockstep",
         settings.status_timeout,
@@ -481,7 +363,7 @@ def _launch_processes(plan: LaunchPlan) -> LaunchResult:
             err = (log_dir / f"{name}.err").open("wb")
             files += [out, err]
             procs[name] = subprocess.Popen(
-                [sys.executable, "-m", module, *plan.node_args(name)],
+                [sys.executable, "-m", module, *plan.node_args(name, run_params)],
                 stdin=subprocess.DEVNULL,
                 stdout=out,
                 stderr=err,
@@ -548,6 +430,7 @@ def _launch_in_process(plan: LaunchPlan) -> LaunchResult:
 
         outcome = run_suite(
             {n: plan.node_args(n) for n in NODE_MODULES},
+            config=plan.validate(),
             domain_id=plan.domain_id,
             log_level=plan.log_level,
             intra_process=plan.intra_process,
@@ -626,8 +509,9 @@ def private_domain() -> Iterator[int]:
             os.environ["ROS_DOMAIN_ID"] = saved
 
 
-def command_lines(plan: LaunchPlan) -> Sequence[str]:
-    """The shell command of each node process (for documentation and ``--dry-run``)."""
+def command_lines(plan: LaunchPlan, run_params: Path | None = None) -> Sequence[str]:
+    """The shell command of each node process (for documentation and ``--dry-run``);
+    ``run_params``: where the run's parameter file is (or would be) written."""
     import shlex
 
     env = " ".join(f"{k}={v}" for k, v in plan.environment().items())
@@ -638,6 +522,6 @@ def command_lines(plan: LaunchPlan) -> Sequence[str]:
         ]
     return [
         f"{env} {shlex.quote(sys.executable)} -m {m} "
-        + " ".join(shlex.quote(a) for a in plan.node_args(n))
+        + " ".join(shlex.quote(a) for a in plan.node_args(n, run_params))
         for n, m in NODE_MODULES.items()
     ]

@@ -53,7 +53,6 @@ from psmeid_ros.bag.cdr import (
 )
 from psmeid_ros.bag.writer import BagWriter
 from psmeid_ros.bag.writer_process import WriterProcess
-from psmeid_ros.config import LOGGER_NODE, split_physics
 from psmeid_ros.errors import BagError
 from psmeid_ros.integrity import PublisherWatch
 from psmeid_ros.interfaces.topics import (
@@ -64,11 +63,14 @@ from psmeid_ros.interfaces.topics import (
     TopicSpec,
     topic_spec,
 )
-from psmeid_ros.model.params import PlantParams
+from psmeid_ros.params.nodes import LoggerSettings
+from psmeid_ros.params.physics import PlantParams
+from psmeid_ros.params.run_config import RunConfig
+from psmeid_ros.params.sources import split_physics
+from psmeid_ros.params.table import LOGGER_NODE
 from psmeid_ros.ros.intra import LocalBus
-from psmeid_ros.ros.params import declare_node_parameters, parameter_overrides
+from psmeid_ros.ros.params import declare_node_parameters, received_parameters
 from psmeid_ros.ros.qos import bag_qos, recorder_qos
-from psmeid_ros.ros.settings import LoggerSettings
 from psmeid_ros.ros.spin import (
     EXIT_ERROR,
     EXIT_FAULT,
@@ -112,6 +114,7 @@ class LoggerNode(Node):
     Args:
         context: rclpy context (default: the global one).
         cli_args: this node's ROS arguments (``-p bag_path:=...`` at least).
+        config: the run's configuration (then the arguments' parameters are not read).
 
     Raises:
         ParameterError: bad logger/physics parameters.
@@ -124,17 +127,24 @@ class LoggerNode(Node):
         context: Context | None = None,
         cli_args: Sequence[str] | None = None,
         bus: LocalBus | None = None,
+        config: RunConfig | None = None,
     ):
         super().__init__(
             LOGGER_NODE,
             context=context,
             cli_args=list(cli_args) if cli_args is not None else None,
+            automatically_declare_parameters_from_overrides=config is None,
         )
         self._steady = RosClock(clock_type=ClockType.STEADY_TIME)
         source = f"ROS parameters of {LOGGER_NODE}"
-        given = parameter_overrides(self)
-        physics, own = split_physics(given, LOGGER_NODE, source)
-        self.settings = LoggerSettings.from_mapping(own, source)
+        if config is None:
+            given = received_parameters(self)
+            physics, own = split_physics(given, LOGGER_NODE, source)
+            self.settings = LoggerSettings.from_mapping(own, source)
+        else:  # the run's configuration, validated once
+            given = dict(config.nodes[LOGGER_NODE].values)
+            physics, _ = split_physics(given, LOGGER_NODE, source)
+            self.settings = config.logger
         for line in apply_realtime(
             self.settings.cpu_affinity, self.settings.thread_priority, self.settings.lock_memory
         ):

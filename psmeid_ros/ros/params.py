@@ -1,22 +1,26 @@
-"""Declared ROS parameters of the suite's nodes, from the interface tables.
+"""Declared ROS parameters of the suite's nodes, from the parameter table.
 
-Each node declares every parameter it reads (the physics of
-:data:`~psmeid_ros.model.params.PARAMETER_SPECS` and its own options of
-:data:`~psmeid_ros.interfaces.nodes.NODE_PARAMS`) with a ``ParameterDescriptor``: the
+Each node declares every parameter it reads (its rows of
+:data:`~psmeid_ros.params.table.TABLE`: the physics and its own options) with a
+``ParameterDescriptor``: the
 description with its unit and allowed range, the ROS type, an integer/floating-point range
 where the bound is closed, and ``read_only`` where a change in the middle of a run is unsafe
 (all physics; the plant's mode, the trigger's detector ...). ``ros2 param list/describe``
 show them; ``ros2 param set`` of a settable one is checked by the same
-:func:`~psmeid_ros.interfaces.spec.coerce` as at start and refused with its one-line message.
+:func:`~psmeid_ros.params.spec.coerce` as at start and refused with its one-line message.
 
-The values come from rcl (``--params-file``, ``-p``) as overrides; an override the node
-does not declare is refused at start (rclpy would drop it silently), with the closest name.
+The values come from rcl (``--params-file``, ``-p``) as overrides, read through rclpy's
+public API: the node is created with ``automatically_declare_parameters_from_overrides``,
+:func:`received_parameters` reads what was declared from them, and
+:func:`declare_node_parameters` declares each again with its descriptor. A key the table
+does not know is refused at start (rclpy would drop it silently), with the closest name.
+In one process the nodes take their values from the run's
+:class:`~psmeid_ros.params.run_config.RunConfig` instead.
 """
 
 from __future__ import annotations
 
 import array
-import dataclasses
 import math
 from collections.abc import Callable, Mapping
 from typing import Any
@@ -31,15 +35,15 @@ from rcl_interfaces.msg import (
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
+import psmeid_ros.model.plant  # noqa: F401  (registers the model's step checks: dt, dt: auto)
 from psmeid_ros.errors import ParameterError
-from psmeid_ros.interfaces.nodes import NODE_PARAMS, NodeParam
-from psmeid_ros.interfaces.spec import ParamSpec, coerce
-from psmeid_ros.model.params import PARAMETER_SPECS, PlantParams
+from psmeid_ros.params.spec import ParamSpec, coerce
+from psmeid_ros.params.table import NODE_PARAMS, PHYSICS_SPECS, TABLE, Param
 
 __all__ = [
     "declare_node_parameters",
     "descriptor",
-    "parameter_overrides",
+    "received_parameters",
     "ros_default",
 ]
 
@@ -63,11 +67,15 @@ def _plain(value: Any) -> Any:
     return value
 
 
-def parameter_overrides(node: Node, *, keep: tuple[str, ...] = ()) -> dict[str, Any]:
+def received_parameters(node: Node, *, keep: tuple[str, ...] = ()) -> dict[str, Any]:
     """What rcl gave the node (``--params-file`` sections, ``-p``), as plain values;
-    rclpy's own parameters left out unless named in ``keep``."""
+    rclpy's own parameters left out unless named in ``keep``.
+
+    The node must have been created with ``automatically_declare_parameters_from_overrides``
+    (and before :func:`declare_node_parameters`): every override is then a declared
+    parameter, read here with ``get_parameters_by_prefix``."""
     out: dict[str, Any] = {}
-    for name, param in node._parameter_overrides.items():
+    for name, param in node.get_parameters_by_prefix("").items():
         if (name in _RCLPY_OWN or name.startswith("qos_overrides.")) and name not in keep:
             continue
         if param.type_ == Parameter.Type.NOT_SET:
@@ -117,12 +125,6 @@ def descriptor(name: str, spec: ParamSpec, *, read_only: bool) -> ParameterDescr
     return desc
 
 
-def _physics_defaults() -> dict[str, Any]:
-    base = PlantParams()
-    out = {f.name: getattr(base, f.name) for f in dataclasses.fields(base) if f.name != "source"}
-    return {k: out[k] for k in PARAMETER_SPECS if k in out}
-
-
 def declare_node_parameters(
     node: Node,
     node_name: str,
@@ -139,16 +141,16 @@ def declare_node_parameters(
     Args:
         node: the rclpy node.
         node_name: its table in :data:`NODE_PARAMS`.
-        given: the overrides the node received (:func:`parameter_overrides`).
+        given: the values the node received (:func:`received_parameters`, or its part of
+            the run's configuration).
         physics: also declare every physics key (read-only).
         on_change: called with ``{key: canonical value}`` after an accepted run-time set.
     """
-    table: dict[str, NodeParam] = NODE_PARAMS[node_name]
+    table: dict[str, Param] = NODE_PARAMS[node_name]
     names: list[tuple[str, Any, ParameterDescriptor]] = []
     if physics:
-        defaults = _physics_defaults()
-        for key, spec in PARAMETER_SPECS.items():
-            value = coerce(key, given[key], spec, None) if key in given else defaults.get(key)
+        for key, spec in PHYSICS_SPECS.items():
+            value = coerce(key, given[key], spec, None) if key in given else TABLE[key].default
             names.append(
                 (key, ros_default(key, value, spec), descriptor(key, spec, read_only=True))
             )
@@ -163,6 +165,8 @@ def declare_node_parameters(
             )
         )
     for key, value, desc in names:
+        if node.has_parameter(key):  # declared from its override, without a descriptor
+            node.undeclare_parameter(key)
         node.declare_parameter(key, value, desc, ignore_override=True)
 
     source = f"a parameter set on {node_name}"

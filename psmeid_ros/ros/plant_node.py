@@ -69,21 +69,23 @@ from psmeid_ros.bag.cdr import (
     status_index_state,
     unpack_plant_batch,
 )
-from psmeid_ros.config import PLANT_NODE, split_physics
 from psmeid_ros.integrity import PublisherWatch, release_fault, status_fault
-from psmeid_ros.interfaces.nodes import auto_batch
 from psmeid_ros.interfaces.topics import CLOCK, RELEASE, SAMPLE, SAMPLES, STATUS
 from psmeid_ros.model.beam import modal_reduction
-from psmeid_ros.model.params import PlantParams
 from psmeid_ros.model.plant import Plant
 from psmeid_ros.model.protocol import PlantProtocol
 from psmeid_ros.model.sensor import SensorModel
 from psmeid_ros.model.simulate import resolve_params
 from psmeid_ros.model.stepper import OUTPUT_NAMES, Stepper
+from psmeid_ros.params.nodes import PlantSettings, auto_batch
+from psmeid_ros.params.physics import PlantParams
+from psmeid_ros.params.run_config import RunConfig
+from psmeid_ros.params.sources import split_physics
+from psmeid_ros.params.table import PLANT_NODE
 from psmeid_ros.ros.intra import LocalBus, PendingLines
-from psmeid_ros.ros.params import declare_node_parameters, parameter_overrides
+from psmeid_ros.ros.launch import PLANT_RESULT_PREFIX
+from psmeid_ros.ros.params import declare_node_parameters, received_parameters
 from psmeid_ros.ros.qos import publisher_qos, subscriber_qos
-from psmeid_ros.ros.settings import PLANT_RESULT_PREFIX, PlantSettings
 from psmeid_ros.ros.spin import (
     EXIT_FAULT,
     EXIT_OK,
@@ -135,6 +137,7 @@ class PlantNode(Node):
     Args:
         context: rclpy context (default: the global one).
         cli_args: this node's ROS arguments (``--ros-args --params-file ... -p k:=v``).
+        config: the run's configuration (then the arguments' parameters are not read).
 
     Raises:
         ParameterError: a bad physics or node parameter (the node must not start).
@@ -146,18 +149,26 @@ class PlantNode(Node):
         context: Context | None = None,
         cli_args: Sequence[str] | None = None,
         bus: LocalBus | None = None,
+        config: RunConfig | None = None,
     ):
         super().__init__(
             PLANT_NODE,
             context=context,
             cli_args=list(cli_args) if cli_args is not None else None,
+            automatically_declare_parameters_from_overrides=config is None,
         )
         self._steady = RosClock(clock_type=ClockType.STEADY_TIME)
         source = f"ROS parameters of {PLANT_NODE}"
-        given = parameter_overrides(self, keep=("use_sim_time",))
-        physics, own = split_physics(given, PLANT_NODE, source)
-        self.settings = PlantSettings.from_mapping(own, source)
-        params = PlantParams.from_mapping(physics, source=source)
+        trigger_delay: int | None = None
+        if config is None:
+            given = received_parameters(self, keep=("use_sim_time",))
+            physics, own = split_physics(given, PLANT_NODE, source)
+            self.settings = PlantSettings.from_mapping(own, source)
+            params = PlantParams.from_mapping(physics, source=source)
+        else:  # the run's configuration, validated once
+            given = dict(config.nodes[PLANT_NODE].values)
+            self.settings, params = config.plant, config.physics
+            trigger_delay = config.release_delay_samples
         declare_node_parameters(self, PLANT_NODE, given, on_change=self._on_parameters)
         modes = modal_reduction(
             params.EI, params.rho * params.area, params.L, params.n_elements, params.n_modes
@@ -171,11 +182,9 @@ class PlantNode(Node):
         self._n = self.params.n_samples
         self._m = self.params.steps_per_sample
         self._period_ns = self.params.sample_period_ns
-        # auto: under the release delay of the trigger on the bus (its delay_samples may
-        # be set apart from the physics), else under the physics' delay
-        delay = self.params.release_delay_samples
-        if bus is not None and bus.release_delay_samples is not None:
-            delay = bus.release_delay_samples
+        # auto: under the trigger's release delay (its delay_samples may be set apart from
+        # the physics: the run's configuration resolves it), else under the physics' delay
+        delay = self.params.release_delay_samples if trigger_delay is None else trigger_delay
         self._batch = self.settings.samples_per_message or auto_batch(
             self.settings.mode, bus is not None, delay
         )

@@ -53,15 +53,17 @@ from psmeid_ros.bag.cdr import (
     unpack_plant_batch,
     unpack_plant_sample,
 )
-from psmeid_ros.config import TRIGGER_NODE, split_physics
 from psmeid_ros.errors import FirmwareError, ParameterError
 from psmeid_ros.integrity import PublisherWatch
 from psmeid_ros.interfaces.topics import CLOCK, RELEASE, SAMPLE, SAMPLES, STATUS
-from psmeid_ros.model.params import PlantParams
+from psmeid_ros.params.nodes import TriggerSettings
+from psmeid_ros.params.physics import PlantParams
+from psmeid_ros.params.run_config import RunConfig
+from psmeid_ros.params.sources import split_physics
+from psmeid_ros.params.table import TRIGGER_NODE
 from psmeid_ros.ros.intra import LocalBus, PendingLines
-from psmeid_ros.ros.params import declare_node_parameters, parameter_overrides
+from psmeid_ros.ros.params import declare_node_parameters, received_parameters
 from psmeid_ros.ros.qos import publisher_qos, subscriber_qos
-from psmeid_ros.ros.settings import TriggerSettings
 from psmeid_ros.ros.spin import EXIT_FAULT, EXIT_OK, main_for, take_pending
 from psmeid_ros.rt import apply_realtime
 from psmeid_ros.trigger.core import (
@@ -94,6 +96,7 @@ class TriggerNode(Node):
     Args:
         context: rclpy context (default: the global one).
         cli_args: this node's ROS arguments.
+        config: the run's configuration (then the arguments' parameters are not read).
 
     Raises:
         ParameterError: a bad trigger or physics parameter.
@@ -105,22 +108,32 @@ class TriggerNode(Node):
         context: Context | None = None,
         cli_args: Sequence[str] | None = None,
         bus: LocalBus | None = None,
+        config: RunConfig | None = None,
     ):
         super().__init__(
             TRIGGER_NODE,
             context=context,
             cli_args=list(cli_args) if cli_args is not None else None,
+            automatically_declare_parameters_from_overrides=config is None,
         )
         self._steady = RosClock(clock_type=ClockType.STEADY_TIME)
         source = f"ROS parameters of {TRIGGER_NODE}"
-        given = parameter_overrides(self)
-        physics, own = split_physics(given, TRIGGER_NODE, source)
-        plant = PlantParams.from_mapping(physics, source=source, check_stability=False)
-        try:
-            self.params = TriggerParams.from_mapping(own, default_delay=plant.release_delay_samples)
-        except ParameterError as exc:
-            raise ParameterError(exc.key, exc.value, exc.allowed, source) from None
-        self.settings = TriggerSettings.from_mapping(own, source)
+        if config is None:
+            given = received_parameters(self)
+            physics, own = split_physics(given, TRIGGER_NODE, source)
+            plant = PlantParams.from_mapping(physics, source=source, check_stability=False)
+            try:
+                self.params = TriggerParams.from_mapping(
+                    own, default_delay=plant.release_delay_samples
+                )
+            except ParameterError as exc:
+                raise ParameterError(exc.key, exc.value, exc.allowed, source) from None
+            self.settings = TriggerSettings.from_mapping(own, source)
+        else:  # the run's configuration, validated once
+            given = dict(config.nodes[TRIGGER_NODE].values)
+            plant = config.nodes[TRIGGER_NODE].physics
+            self.params = TriggerParams(**config.trigger_core)
+            self.settings = config.trigger
         declare_node_parameters(self, TRIGGER_NODE, given, on_change=self._on_parameters)
         for line in apply_realtime(
             self.settings.cpu_affinity, self.settings.thread_priority, self.settings.lock_memory
@@ -152,7 +165,6 @@ class TriggerNode(Node):
         self._clock_ns = -_BUS_CLOCK_NS
         self._pending_logs = PendingLines()  # bus: info lines the idle check writes
         if bus is not None:
-            bus.release_delay_samples = self.params.delay_samples
             # the node clock follows /clock from the bus (rclpy's TimeSource subscription
             # stays, and gets nothing: the plant publishes /clock to the middleware only
             # for readers outside the bus)

@@ -10,9 +10,10 @@ import sys
 from collections.abc import Iterator
 from pathlib import Path
 
-from psmeid_ros.config import load_plant_params
+import psmeid_ros.model.plant  # noqa: F401  (registers the model's step checks: dt, dt: auto)
 from psmeid_ros.errors import PsmeidError
-from psmeid_ros.model.params import PlantParams
+from psmeid_ros.params.physics import PlantParams
+from psmeid_ros.params.run_config import load_plant_params
 
 __all__ = [
     "DEFAULT_PARAMS",

@@ -24,8 +24,8 @@ import numpy as np
 
 from psmeid_ros.analysis.summary import format_table, summarize
 from psmeid_ros.errors import PsmeidError
-from psmeid_ros.model.params import DAMPER_TYPES
 from psmeid_ros.model.simulate import simulate
+from psmeid_ros.params.table import DAMPER_TYPES
 from psmeid_ros.tools.common import DEFAULT_PARAMS, ensure_out_dir, print_raw_peak_note
 from psmeid_ros.tools.run import (
     EXIT_FAULT,
@@ -73,12 +73,12 @@ def converged_summary(overrides: list[str]) -> dict[str, Any] | None:
     """The offline peak table of none / PMEID / PSMEID on params/converged.yaml with the
     physics ``--set`` overrides (None when the file is not there, e.g. an installed package
     run outside the checkout)."""
-    from psmeid_ros.config import load_plant_params
-    from psmeid_ros.ros.launch import route_overrides
+    from psmeid_ros.params.run_config import load_plant_params
+    from psmeid_ros.params.sources import route
 
     if not CONVERGED_PARAMS.is_file():
         return None
-    physics, _ = route_overrides(overrides)
+    physics, _ = route(overrides)
     params = load_plant_params(CONVERGED_PARAMS)
     if physics:
         params = params.with_overrides(physics)

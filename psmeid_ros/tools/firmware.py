@@ -24,8 +24,9 @@ import numpy as np
 
 from psmeid_ros.errors import ParameterError
 from psmeid_ros.firmware.toolchain import BOARDS, CORE_NAMES, build, code_size
-from psmeid_ros.model.params import DAMPER_TYPES, PlantParams
-from psmeid_ros.trigger.core import DETECTOR_SIGNALS, STATE_ARMED, TriggerCore, TriggerParams
+from psmeid_ros.params.physics import PlantParams
+from psmeid_ros.params.table import DAMPER_TYPES, DETECTOR_SIGNALS
+from psmeid_ros.trigger.core import STATE_ARMED, TriggerCore, TriggerParams
 
 __all__ = ["add_arguments", "run"]
 

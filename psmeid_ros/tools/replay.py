@@ -288,7 +288,7 @@ def _coverage(pb: BagPlayback, stats: Any) -> str | None:
     """What of its run the replayed bag held: ``covers N of M samples ...`` from the run's
     parameters stored in the bag (None: no parameters, or no sample topic replayed)."""
     from psmeid_ros.integrity import Coverage
-    from psmeid_ros.model.params import PlantParams
+    from psmeid_ros.params.physics import PlantParams
     from psmeid_ros.ros.topics import SAMPLE
 
     custom = pb.metadata.get("custom_data")

@@ -21,22 +21,30 @@ from typing import Any
 
 from psmeid_ros.analysis.summary import format_table, summarize
 from psmeid_ros.bag.reader import BagRun, read_run, verify_crcs
-from psmeid_ros.config import LOGGER_NODE, PLANT_NODE, TRIGGER_NODE, load_plant_params
 from psmeid_ros.errors import PsmeidError
 from psmeid_ros.integrity import coverage_of, stream_faults
-from psmeid_ros.interfaces.nodes import AUTO_PACED_BATCH
 from psmeid_ros.interfaces.rosargs import RosArgs
-from psmeid_ros.model.params import DAMPER_TYPES, PlantParams
+from psmeid_ros.params.physics import PlantParams
+from psmeid_ros.params.run_config import RunConfig
+from psmeid_ros.params.sources import route
+from psmeid_ros.params.table import (
+    AUTO_PACED_BATCH,
+    DAMPER_TYPES,
+    LOGGER_NODE,
+    MODES,
+    PLANT_NODE,
+    TRIGGER_BACKENDS,
+    TRIGGER_NODE,
+)
 from psmeid_ros.ros.launch import (
     DISCOVERY_RANGES,
+    RUN_PARAMS_FILE,
     LaunchPlan,
     LaunchResult,
     command_lines,
     launch,
     private_domain,
-    route_overrides,
 )
-from psmeid_ros.ros.settings import MODES, TRIGGER_BACKENDS
 from psmeid_ros.tools.common import (
     DEFAULT_PARAMS,
     add_domain_argument,
@@ -149,16 +157,17 @@ class RunRecord:
 def plan_from_args(
     args: argparse.Namespace, *, bag: Path, damper: str | None, overwrite: bool
 ) -> tuple[PlantParams, LaunchPlan]:
-    """Validate everything the user gave and plan the nodes' arguments."""
-    physics_raw, nodes = route_overrides(args.overrides)
+    """Validate everything the user gave and plan the run: the parameter file is read and
+    checked once, into the plan's :class:`~psmeid_ros.params.run_config.RunConfig`."""
+    physics, nodes = route(args.overrides)
     ros = getattr(args, "ros_args", None) or RosArgs()
     # --ros-args -p k:=v beside --set k=v: the same routing and checks
-    ros_physics, ros_nodes = route_overrides(ros.params)
-    physics_raw.update(ros_physics)
+    ros_physics, ros_nodes = route(ros.params)
+    physics.update(ros_physics)
     for node, values in ros_nodes.items():
         nodes[node].update(values)
     if damper is not None:
-        physics_raw["damper"] = damper
+        physics["damper"] = damper
     if args.mode is not None:
         nodes[PLANT_NODE]["mode"] = args.mode
     if args.real_time_factor is not None:
@@ -170,9 +179,7 @@ def plan_from_args(
     path = Path(args.params) if args.params is not None else None
     if path is None and DEFAULT_PARAMS.is_file():
         path = DEFAULT_PARAMS
-    params = load_plant_params(path, physics_raw, namespace=ros.namespace)
-    canonical = params.as_mapping()
-    physics = {k: canonical.get(k, v) for k, v in physics_raw.items()}
+    config = RunConfig.load(path, physics, nodes=nodes, namespace=ros.namespace, bag_path=bag)
     plan = LaunchPlan(
         bag=bag,
         params_file=path,
@@ -185,16 +192,28 @@ def plan_from_args(
         timeout_s=args.timeout,
         remaps=ros.node_args(),
         namespace=ros.namespace,
-        expected_samples=params.n_samples + 1,
+        expected_samples=config.physics.n_samples + 1,
+        config=config,
     )
     if args.in_process is None:
         # the layout the mode needs: paced runs in one process, on the intra-process bus
         # (the only layout that keeps 100 kHz at real-time factor 1 and releases on time
         # on a 2-core machine); lockstep a process per node
-        plan.in_process = plan.plant_settings().mode == "paced"
+        plan.in_process = config.plant.mode == "paced"
     plan.log_level = "warn" if plan.in_process and not args.verbose else None
     plan.validate()
-    return params, plan
+    return config.physics, plan
+
+
+def dry_run_lines(plan: LaunchPlan) -> list[str]:
+    """``--dry-run``: the node command lines, then the run's parameters as comments (the
+    file a process per node reads; in one process, what the nodes are handed)."""
+    text = plan.validate().param_file_text()
+    return [
+        *command_lines(plan, Path(RUN_PARAMS_FILE)),
+        f"# {RUN_PARAMS_FILE}:",
+        *(f"#   {line}" for line in text.splitlines()),
+    ]
 
 
 def execute(
@@ -502,7 +521,7 @@ def run(args: argparse.Namespace) -> int:
         check_bag_target(bag)
     params, plan = plan_from_args(args, bag=bag, damper=args.damper, overwrite=args.overwrite)
     if args.dry_run:
-        print("\n".join(command_lines(plan)))
+        print("\n".join(dry_run_lines(plan)))
         return 0
     record = execute(params, plan, verbose=args.verbose, domain=args.domain_id)
     if record.launch.interrupted:

@@ -11,8 +11,8 @@ import numpy as np
 
 from psmeid_ros.analysis.summary import format_table, summarize
 from psmeid_ros.model.beam import modal_reduction
-from psmeid_ros.model.params import DAMPER_TYPES
 from psmeid_ros.model.simulate import SimResult, resolve_params, simulate
+from psmeid_ros.params.table import DAMPER_TYPES
 from psmeid_ros.tools.common import (
     add_param_arguments,
     check_path,

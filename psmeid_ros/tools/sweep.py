@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from psmeid_ros.errors import ParameterError
-from psmeid_ros.model.params import DAMPER_TYPES
+from psmeid_ros.params.table import DAMPER_TYPES
 from psmeid_ros.tools.common import add_param_arguments, ensure_out_dir, params_from_args
 
 __all__ = ["MAX_VALUES", "add_arguments", "parse_values", "run"]

@@ -20,13 +20,13 @@ from psmeid_ros.analysis.trigger_test import (
     run_cases,
     stream_from_arrays,
 )
-from psmeid_ros.config import NODE_KEYS, TRIGGER_NODE, split_physics
 from psmeid_ros.errors import ParameterError
-from psmeid_ros.interfaces.nodes import validate_node_values
-from psmeid_ros.interfaces.paramfile import node_fqn, read_param_file
-from psmeid_ros.model.params import PlantParams
+from psmeid_ros.params.nodes import validate_node_values
+from psmeid_ros.params.physics import PlantParams
+from psmeid_ros.params.sources import node_fqn, read_param_file, split_physics
+from psmeid_ros.params.table import DETECTOR_SIGNALS, NODE_KEYS, TRIGGER_CORE_KEYS, TRIGGER_NODE
 from psmeid_ros.tools.common import DEFAULT_PARAMS
-from psmeid_ros.trigger.core import CORE_KEYS, DETECTOR_SIGNALS, TriggerParams
+from psmeid_ros.trigger.core import TriggerParams
 
 __all__ = ["add_arguments", "load_stream", "run", "trigger_params_for"]
 
@@ -130,8 +130,8 @@ def trigger_params_for(args: argparse.Namespace, plant: PlantParams) -> TriggerP
         physics, own = split_physics(pf.values_for(node_fqn(TRIGGER_NODE)), TRIGGER_NODE, str(path))
         PlantParams.from_mapping(physics, source=str(path), check_stability=False)
         own = validate_node_values(TRIGGER_NODE, own, str(path), partial=True)
-        values.update({k: v for k, v in own.items() if k in CORE_KEYS})
-    for key in CORE_KEYS:
+        values.update({k: v for k, v in own.items() if k in TRIGGER_CORE_KEYS})
+    for key in TRIGGER_CORE_KEYS:
         if getattr(args, key, None) is not None:
             values[key] = getattr(args, key)
     return TriggerParams.from_mapping(values, default_delay=plant.release_delay_samples)

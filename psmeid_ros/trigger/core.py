@@ -43,15 +43,18 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from psmeid_ros.errors import ParameterError
-from psmeid_ros.interfaces.nodes import DETECTOR_SIGNALS, NODE_PARAMS, TRIGGER_NODE
-from psmeid_ros.interfaces.spec import coerce
+from psmeid_ros.params.nodes import (
+    F32_MIN_NORMAL,
+    f32,
+    resolve_delay_samples,
+    trigger_core_values,
+)
+from psmeid_ros.params.physics import PlantParams
+from psmeid_ros.params.table import TRIGGER_CORE_KEYS, default
 
 __all__ = [
     "ACTION_NONE",
     "ACTION_RELEASE",
-    "CORE_KEYS",
-    "DETECTOR_SIGNALS",
     "F32_MIN_NORMAL",
     "FAULT_CLOCK_BACKWARDS",
     "FAULT_MISSING",
@@ -87,31 +90,14 @@ ACTION_RELEASE = 1
 #: ``release_free_until`` once no release can come any more (2**64 - 1, the uint64 max).
 NEVER = 2**64 - 1
 
-#: TriggerParams' fields (the trigger node's keys the core owns), checked against the
-#: trigger node's parameter table.
-CORE_KEYS = (
-    "detector_signal",
-    "threshold",
-    "debounce",
-    "delay_samples",
-    "max_gap",
-    "stuck_samples",
-)
+#: ``delay_samples`` of a TriggerParams built without one: the table's default (-1)
+#: resolved against the default physics (round(0.1 T_w / sample period) = 28).
+_DEFAULT_DELAY = resolve_delay_samples(default("delay_samples"), PlantParams())
 
 _F32 = struct.Struct("<f")
 _U32_MAX = 2**32 - 1
 _U32_MASK = 0xFFFFFFFF
 _HALF = 2**31
-#: Smallest normal float32 (FLT_MIN): thresholds below it are rejected (see TriggerParams).
-F32_MIN_NORMAL = 2.0**-126
-
-
-def f32(x: float) -> float:
-    """Round a Python float to the nearest IEEE float32 (inf beyond the range, NaN kept)."""
-    try:
-        return float(_F32.unpack(_F32.pack(x))[0])
-    except OverflowError:
-        return math.copysign(math.inf, x)
 
 
 @dataclass(frozen=True)
@@ -124,34 +110,25 @@ class TriggerParams:
             normal float32 after rounding, so that the firmware's exact integer compare of
             the float32 bits is valid (a subnormal threshold, below 1.2e-38, is refused).
         debounce: consecutive samples above threshold to detect (>= 1).
-        delay_samples: samples from detection to release, round(0.1 T_w / sample period).
+        delay_samples: samples from detection to release (default: the table's -1, that is
+            round(release_delay_factor T_w / sample period) of the default physics: 28).
         max_gap: missing samples tolerated between two received ones.
         stuck_samples: FAULT when the input stays bit-identical and nonzero for this many
             samples while ARMED/DETECTED (0 disables; a true zero is a valid idle value).
     """
 
-    detector_signal: str = "wave_force"
-    threshold: float = 2.0
-    debounce: int = 2
-    delay_samples: int = 28
-    max_gap: int = 2
-    stuck_samples: int = 0
+    detector_signal: str = default("detector_signal")
+    threshold: float = default("threshold")
+    debounce: int = default("debounce")
+    delay_samples: int = _DEFAULT_DELAY
+    max_gap: int = default("max_gap")
+    stuck_samples: int = default("stuck_samples")
 
     def __post_init__(self) -> None:
-        # the trigger node's table (psmeid_ros.interfaces.nodes): one validation everywhere
-        table = NODE_PARAMS[TRIGGER_NODE]
-        for key in CORE_KEYS:
-            value = getattr(self, key)
-            checked = coerce(key, value, table[key].spec, None)
-            if key == "delay_samples" and checked < 0:
-                raise ParameterError(key, value, "an integer in [0, 1000000]")
-            object.__setattr__(self, key, checked)
-        if not f32(self.threshold) >= F32_MIN_NORMAL:  # the firmware compares float32 bits
-            raise ParameterError(
-                "threshold",
-                self.threshold,
-                "a finite number in [1.1754944e-38, 1e9] (a normal float32)",
-            )
+        # the trigger's rows of the table (psmeid_ros.params.table): one validation
+        given = {k: getattr(self, k) for k in TRIGGER_CORE_KEYS}
+        for key, value in trigger_core_values(given, default_delay=None).items():
+            object.__setattr__(self, key, value)
 
     @classmethod
     def from_mapping(cls, values: Mapping[str, Any], *, default_delay: int) -> TriggerParams:
@@ -160,11 +137,7 @@ class TriggerParams:
         Raises:
             ParameterError: a bad value (the node table's one-line message).
         """
-        table = NODE_PARAMS[TRIGGER_NODE]
-        kw = {k: coerce(k, values[k], table[k].spec, None) for k in CORE_KEYS if k in values}
-        if kw.get("delay_samples", -1) == -1:
-            kw["delay_samples"] = default_delay
-        return cls(**kw)
+        return cls(**trigger_core_values(values, default_delay=default_delay))
 
 
 class TriggerCore:

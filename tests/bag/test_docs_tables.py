@@ -8,10 +8,10 @@ from typing import Any
 
 import pytest
 
-from psmeid_ros.config import load_plant_params
 from psmeid_ros.interfaces.docs import generated_blocks, node_table
-from psmeid_ros.interfaces.nodes import AUTO_PACED_BATCH, NODE_PARAMS
-from psmeid_ros.model.params import PARAMETER_SPECS
+from psmeid_ros.params.physics import PARAMETER_SPECS
+from psmeid_ros.params.run_config import load_plant_params
+from psmeid_ros.params.table import AUTO_PACED_BATCH, NODE_PARAMS
 
 REPO = Path(__file__).resolve().parents[2]
 README = (REPO / "README.md").read_text()

@@ -33,9 +33,9 @@ from psmeid_ros.bag.playback import BagPlayback
 from psmeid_ros.bag.repair import repair_bag, scan_mcap
 from psmeid_ros.bag.types import suite_typestore
 from psmeid_ros.errors import BagError
-from psmeid_ros.model.params import PlantParams
 from psmeid_ros.model.simulate import simulate
 from psmeid_ros.model.stepper import FLOAT_FIELDS
+from psmeid_ros.params.physics import PlantParams
 from tests.bag.conftest import (
     PS,
     RC,
@@ -266,7 +266,7 @@ def test_killed_writer_loses_at_most_its_open_chunk(tmp_path: Path) -> None:
 def test_pure_modules_do_not_import_rclpy() -> None:
     code = (
         "import sys; import psmeid_ros.bag, psmeid_ros.bag.reader, psmeid_ros.interfaces.topics, "
-        "psmeid_ros.ros.settings, psmeid_ros.ros.launch, psmeid_ros.tools.run; "
+        "psmeid_ros.params.nodes, psmeid_ros.ros.launch, psmeid_ros.tools.run; "
         "print(json.dumps(sorted(m for m in sys.modules if m.startswith('rclpy'))))"
     )
     out = subprocess.run(

@@ -7,8 +7,10 @@ from pathlib import Path
 import pytest
 
 from psmeid_ros.bag import BagRun, read_run
-from psmeid_ros.config import TRIGGER_NODE, load_param_file, node_values
-from psmeid_ros.model.params import PlantParams
+from psmeid_ros.params.physics import PlantParams
+from psmeid_ros.params.run_config import load_param_file
+from psmeid_ros.params.sources import node_values
+from psmeid_ros.params.table import TRIGGER_NODE
 from psmeid_ros.trigger.core import TriggerParams
 from tests.replay.conftest import PARAMS, REFERENCE, reference_bag
 

@@ -97,7 +97,7 @@ def test_a_bare_mcap_is_read_with_its_recorded_parameters(
     # its .mcap given alone once gave default parameters (a 0.01 s window) to compare and
     # trigger-test, although the writer stores them inside the .mcap too.
     from psmeid_ros.bag import read_run
-    from psmeid_ros.model.params import PlantParams
+    from psmeid_ros.params.physics import PlantParams
 
     bare = bag_path("twoslam") / "twoslam_0.mcap"
     run = read_run(bare)

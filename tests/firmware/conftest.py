@@ -16,7 +16,8 @@ import pytest
 from numpy.typing import NDArray
 
 from psmeid_ros.firmware import toolchain as fw
-from psmeid_ros.model import PlantParams, simulate
+from psmeid_ros.model import simulate
+from psmeid_ros.params.physics import PlantParams
 
 #: Thresholds for the paper's defaults: 2 N of wave compression (TriggerParams default);
 #: 25 m/s^2 of tip acceleration (|a| starts at ~18 m/s^2 at contact, peaks at 90-150).

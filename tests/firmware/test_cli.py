@@ -76,7 +76,7 @@ def test_trigger_backend_is_validated() -> None:
     import pytest
 
     from psmeid_ros.errors import ParameterError
-    from psmeid_ros.ros.settings import TriggerSettings
+    from psmeid_ros.params.nodes import TriggerSettings
 
     assert TriggerSettings.from_mapping({"backend": "firmware"}).backend == "firmware"
     assert TriggerSettings.from_mapping({}).backend == "python"

@@ -14,7 +14,7 @@ from psmeid_ros.model.beam import (
     modal_reduction,
     pinned_free_roots,
 )
-from psmeid_ros.model.params import PlantParams
+from psmeid_ros.params.physics import PlantParams
 from tests.reference import BLAS_KERNELS, with_blas_kernel
 
 P = PlantParams()
@@ -100,7 +100,7 @@ def test_hermite_row_interpolates_cubic_exactly():
 _RIGID_PROBE = """
 import scipy.linalg
 from psmeid_ros.model.beam import modal_reduction
-from psmeid_ros.model.params import PlantParams
+from psmeid_ros.params.physics import PlantParams
 p = PlantParams()
 m = modal_reduction(p.EI, p.rho * p.area, p.L, p.n_elements, 5)
 lam0 = scipy.linalg.eigh(m.K, m.M, subset_by_index=[0, 0], eigvals_only=True)[0]

@@ -15,8 +15,8 @@ from pathlib import Path
 import pytest
 
 from psmeid_ros.cli import main
-from psmeid_ros.config import load_plant_params
 from psmeid_ros.errors import ParameterError
+from psmeid_ros.params.run_config import load_plant_params
 from psmeid_ros.ros.launch import LaunchPlan
 from psmeid_ros.tools.trigger_test import trigger_params_for
 
@@ -104,8 +104,8 @@ def test_a_set_that_a_later_node_section_would_beat_is_refused(
 
 
 def test_the_shipped_file_has_the_node_sections(tmp_path: Path) -> None:
-    from psmeid_ros.interfaces.nodes import NODE_PARAMS
-    from psmeid_ros.interfaces.paramfile import read_param_file
+    from psmeid_ros.params.sources import read_param_file
+    from psmeid_ros.params.table import NODE_PARAMS
     from psmeid_ros.tools.common import DEFAULT_PARAMS
 
     pf = read_param_file(DEFAULT_PARAMS)

@@ -7,10 +7,11 @@ import math
 
 import pytest
 
-from psmeid_ros.config import load_param_file, load_plant_params
 from psmeid_ros.errors import ParameterError, PsmeidError
-from psmeid_ros.model.params import PARAMETER_SPECS, PlantParams, parse_set_overrides
 from psmeid_ros.model.plant import stability_limit
+from psmeid_ros.params.physics import PARAMETER_SPECS, PlantParams
+from psmeid_ros.params.run_config import load_param_file, load_plant_params
+from psmeid_ros.params.sources import parse_set_overrides
 
 PAPER = "params/paper.yaml"
 

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from psmeid_ros.model.params import PlantParams
 from psmeid_ros.model.plant import Plant
+from psmeid_ros.params.physics import PlantParams
 
 
 @pytest.fixture(params=["none", "pmeid", "psmeid"])

@@ -8,9 +8,8 @@ import sys
 CORE = [
     "psmeid_ros.model",
     "psmeid_ros.model.stepper",
-    "psmeid_ros.config",
-    "psmeid_ros.interfaces.nodes",
-    "psmeid_ros.interfaces.paramfile",
+    "psmeid_ros.params",
+    "psmeid_ros.params.run_config",
     "psmeid_ros.interfaces.messages",
     "psmeid_ros.interfaces.rosargs",
     "psmeid_ros.interfaces.docs",

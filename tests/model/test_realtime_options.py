@@ -7,7 +7,7 @@ import os
 import pytest
 
 from psmeid_ros.errors import ParameterError
-from psmeid_ros.ros.settings import LoggerSettings, PlantSettings, TriggerSettings
+from psmeid_ros.params.nodes import LoggerSettings, PlantSettings, TriggerSettings
 from psmeid_ros.rt import apply_realtime
 
 
@@ -100,7 +100,7 @@ def test_a_paced_run_that_fell_behind_gets_one_line_saying_so(summary, says):
 
 
 def test_auto_batch_is_25_paced_on_the_bus_never_past_the_release_delay():
-    from psmeid_ros.interfaces.nodes import auto_batch
+    from psmeid_ros.params.nodes import auto_batch
 
     assert auto_batch("paced", True, 28) == 25
     assert auto_batch("paced", True, 7) == 7  # a batch must not outlast the delay
@@ -122,7 +122,7 @@ def test_the_layout_follows_the_mode_unless_chosen(tmp_path, capsys, flags, one_
     from psmeid_ros.cli import main
 
     assert main(["run", "--out", str(tmp_path / "b"), "--dry-run", *flags]) == 0
-    lines = capsys.readouterr().out.splitlines()
+    lines = [ln for ln in capsys.readouterr().out.splitlines() if not ln.startswith("#")]
     assert len(lines) == 3
     assert all(line.startswith("(in-process)") for line in lines) == one_process
     with pytest.raises(SystemExit) as exc:  # one layout or the other, said in one line

@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 from psmeid_ros.analysis.peaks import first_pulse
-from psmeid_ros.model.params import PlantParams
 from psmeid_ros.model.plant import Plant
 from psmeid_ros.model.simulate import simulate, slam_free
 from psmeid_ros.model.stepper import OUTPUT_NAMES
+from psmeid_ros.params.physics import PlantParams
 from tests.reference import BLAS_KERNELS, dop853_reference, with_blas_kernel
 
 SIGNALS = OUTPUT_NAMES
@@ -153,7 +153,7 @@ def test_sensor_noise_is_seeded_per_sample_and_leaves_the_physics_alone():
 
 
 _START_PROBE = """
-from psmeid_ros.model.params import PlantParams
+from psmeid_ros.params.physics import PlantParams
 from psmeid_ros.model.simulate import simulate
 for damper in ("pmeid", "psmeid"):
     r = simulate(PlantParams(t_end=2.5e-4, damper=damper))

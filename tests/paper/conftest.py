@@ -7,8 +7,8 @@ from pathlib import Path
 import pytest
 
 from psmeid_ros.analysis.sweep import Sweep, SweepResult, run_sweeps
-from psmeid_ros.config import load_plant_params
-from psmeid_ros.model.params import PlantParams
+from psmeid_ros.params.physics import PlantParams
+from psmeid_ros.params.run_config import load_plant_params
 
 ROOT = Path(__file__).resolve().parents[2]
 PAPER_YAML = ROOT / "params" / "paper.yaml"

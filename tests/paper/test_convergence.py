@@ -11,8 +11,8 @@ import pytest
 
 from psmeid_ros.analysis.convergence import at_resolution, converged_at, run_point
 from psmeid_ros.cli import main
-from psmeid_ros.model.params import PlantParams
 from psmeid_ros.model.plant import fastest_dynamics
+from psmeid_ros.params.physics import PlantParams
 
 from .conftest import PAPER_YAML
 
@@ -122,7 +122,7 @@ def test_cli_bad_tolerance_is_one_line(tmp_path, capsys):
 
 def test_converged_yaml_is_the_paper_model_at_the_converged_resolution():
     from psmeid_ros.analysis.convergence import CONVERGED_N_ELEMENTS, CONVERGED_N_MODES
-    from psmeid_ros.config import load_plant_params
+    from psmeid_ros.params.run_config import load_plant_params
 
     from .conftest import ROOT
 

@@ -22,8 +22,8 @@ from psmeid_ros.analysis.shock import (
     shock_response_spectrum,
     srs_frequencies,
 )
-from psmeid_ros.model.params import PlantParams
 from psmeid_ros.model.simulate import simulate
+from psmeid_ros.params.physics import PlantParams
 
 
 @pytest.fixture(scope="module")

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from psmeid_ros.model import batch
-from psmeid_ros.model.params import PlantParams
 from psmeid_ros.model.plant import Plant
 from psmeid_ros.model.simulate import SimResult, simulate, slam_free
 from psmeid_ros.model.stepper import OUTPUT_NAMES
+from psmeid_ros.params.physics import PlantParams
 
 SIGNALS = OUTPUT_NAMES
 
@@ -115,8 +115,8 @@ def test_batch_honours_sensor_noise_and_locate_contacts_parameters():
     import dataclasses as dc
 
     from psmeid_ros.model.batch import simulate_batch as batch
-    from psmeid_ros.model.params import PlantParams as Params
     from psmeid_ros.model.simulate import simulate as single
+    from psmeid_ros.params.physics import PlantParams as Params
 
     base = Params(t_end=1e-3)
     runs = [

@@ -11,8 +11,8 @@ from psmeid_ros.analysis import executors
 from psmeid_ros.analysis.sweep import RunSpec, evaluate_run, run_sweep
 from psmeid_ros.cli import main
 from psmeid_ros.errors import ParameterError, PsmeidError
-from psmeid_ros.model.params import PlantParams
 from psmeid_ros.model.stepper import FLOAT_FIELDS
+from psmeid_ros.params.physics import PlantParams
 
 BASE = dataclasses.replace(PlantParams(), t_end=4e-3, peak_window=(0.0, 4e-3))
 SERIES = ("t", *FLOAT_FIELDS)

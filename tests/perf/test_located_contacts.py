@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from psmeid_ros.model import batch
-from psmeid_ros.model.params import PlantParams
 from psmeid_ros.model.plant import Plant
 from psmeid_ros.model.simulate import simulate
 from psmeid_ros.model.stepper import Stepper
+from psmeid_ros.params.physics import PlantParams
 from tests.reference import dop853_reference
 
 

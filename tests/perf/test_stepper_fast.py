@@ -10,9 +10,9 @@ import dataclasses
 import numpy as np
 import pytest
 
-from psmeid_ros.model.params import PlantParams
 from psmeid_ros.model.plant import Plant
 from psmeid_ros.model.stepper import OUTPUT_NAMES, SampleOutput, Stepper, _make_output
+from psmeid_ros.params.physics import PlantParams
 
 FIELDS = OUTPUT_NAMES
 

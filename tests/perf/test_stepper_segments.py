@@ -15,10 +15,10 @@ import dataclasses
 import numpy as np
 import pytest
 
-from psmeid_ros.model.params import PlantParams
 from psmeid_ros.model.plant import Plant
 from psmeid_ros.model.simulate import simulate
 from psmeid_ros.model.stepper import OUTPUT_NAMES, SEGMENT_SAMPLES, Stepper
+from psmeid_ros.params.physics import PlantParams
 
 
 @pytest.fixture(params=["c", "numpy"])

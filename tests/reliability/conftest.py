@@ -21,8 +21,8 @@ import pytest
 
 from psmeid_ros.bag import BagWriter, make_qos
 from psmeid_ros.interfaces.topics import CLOCK, RELEASE, SAMPLE, STATUS, TopicSpec
-from psmeid_ros.model.params import PlantParams
-from psmeid_ros.ros.settings import PLANT_RESULT_PREFIX
+from psmeid_ros.params.physics import PlantParams
+from psmeid_ros.ros.launch import PLANT_RESULT_PREFIX
 from tests.bag.conftest import (
     CLK,
     PS,

@@ -24,8 +24,8 @@ from typing import Any
 import numpy as np
 
 from psmeid_ros.bag import read_run
-from psmeid_ros.model.params import PlantParams
 from psmeid_ros.model.simulate import simulate
+from psmeid_ros.params.physics import PlantParams
 from psmeid_ros.ros.topics import RELEASE
 from tests.reliability.conftest import env_without_discovery
 from tests.reliability.test_launcher import RUN
@@ -59,7 +59,7 @@ def _pair(env: dict[str, str], tmp: Path, extra: list[str]) -> dict[str, Any]:
 
 def _offline_ratio(damper: str) -> float:
     from psmeid_ros.analysis.summary import summarize
-    from psmeid_ros.config import load_plant_params
+    from psmeid_ros.params.run_config import load_plant_params
     from tests.ros.conftest import PARAMS
 
     params: PlantParams = load_plant_params(PARAMS, {"damper": damper})

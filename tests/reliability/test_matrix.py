@@ -222,8 +222,8 @@ def _measured_row_is_right(out_dir: Path) -> bool:
     """The sweep row of F_w=measured: x_ps from Eq. 19 with the measured first-pulse peak."""
     import csv
 
-    from psmeid_ros.config import load_plant_params
     from psmeid_ros.model.simulate import resolve_params
+    from psmeid_ros.params.run_config import load_plant_params
 
     rows = list(csv.DictReader((out_dir / "k_ps.csv").open()))
     row = next(r for r in rows if r["damper"] == "psmeid")

@@ -16,10 +16,11 @@ import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from psmeid_ros.config import NODE_KEYS, load_plant_params
 from psmeid_ros.errors import ParameterError, PsmeidError
-from psmeid_ros.interfaces.paramfile import _RCL_FALSE, _RCL_TRUE
-from psmeid_ros.model.params import PARAMETER_SPECS, PlantParams
+from psmeid_ros.params.physics import PARAMETER_SPECS, PlantParams
+from psmeid_ros.params.run_config import load_plant_params
+from psmeid_ros.params.sources import _RCL_FALSE, _RCL_TRUE
+from psmeid_ros.params.table import NODE_KEYS
 
 NUMERIC = sorted(k for k, s in PARAMETER_SPECS.items() if s.kind in ("float", "int"))
 ALL_KEYS = sorted(PARAMETER_SPECS)
@@ -215,7 +216,7 @@ def test_bad_node_values_are_rejected_before_anything_starts(tmp_path: Path, dat
 def test_a_file_for_another_node_is_refused(tmp_path: Path, name: str) -> None:
     # (psmeid run reads the file with load_plant_params before anything else); a name that
     # reaches a suite node by rcl's wildcard rules (/**, /*, psmeid_plant ...) is not another's
-    from psmeid_ros.interfaces.paramfile import match_node, node_fqn
+    from psmeid_ros.params.sources import match_node, node_fqn
 
     if any(match_node(name, node_fqn(node)) for node in NODE_KEYS):
         return

@@ -30,10 +30,10 @@ import pytest
 
 from psmeid_ros.bag import read_run, verify_crcs
 from psmeid_ros.bag.reader import BagRun
-from psmeid_ros.config import load_plant_params
-from psmeid_ros.model.params import PlantParams
 from psmeid_ros.model.simulate import simulate
 from psmeid_ros.model.stepper import FLOAT_FIELDS
+from psmeid_ros.params.physics import PlantParams
+from psmeid_ros.params.run_config import load_plant_params
 from tests.ros.conftest import PARAMS, isolated_env, psmeid
 
 RUNS = {

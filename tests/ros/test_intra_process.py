@@ -22,9 +22,9 @@ from pathlib import Path
 import numpy as np
 
 from psmeid_ros.bag import read_run
-from psmeid_ros.config import load_plant_params
 from psmeid_ros.model.simulate import simulate
 from psmeid_ros.model.stepper import FLOAT_FIELDS
+from psmeid_ros.params.run_config import load_plant_params
 from tests.reliability.conftest import raw_messages
 from tests.ros.conftest import PARAMS, probe_node, psmeid
 

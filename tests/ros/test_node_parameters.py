@@ -16,8 +16,8 @@ from typing import Any
 
 import pytest
 
-from psmeid_ros.interfaces.nodes import LOGGER_NODE, NODE_PARAMS, PLANT_NODE, TRIGGER_NODE
-from psmeid_ros.model.params import PARAMETER_SPECS
+from psmeid_ros.params.physics import PARAMETER_SPECS
+from psmeid_ros.params.table import LOGGER_NODE, NODE_PARAMS, PLANT_NODE, TRIGGER_NODE
 from tests.ros.conftest import PARAMS, Node, probe_node, wait_until
 
 BASE = ["--params-file", str(PARAMS)]

@@ -3,7 +3,7 @@
 Each case is a parameter file; a real rclpy node (its own context, private domain) is built
 with ``--params-file`` and ``automatically_declare_parameters_from_overrides``, so it holds
 what rcl_yaml_param_parser and rclpy's section matching give it. The pure reader
-(``psmeid_ros.interfaces.paramfile``), which the launcher and the offline tools use, must
+(``psmeid_ros.params.sources``), which the launcher and the offline tools use, must
 give the same parameters, with the same types, to the same node.
 """
 
@@ -17,7 +17,7 @@ from typing import Any
 import pytest
 
 from psmeid_ros.errors import ParameterError, PsmeidError
-from psmeid_ros.interfaces.paramfile import node_fqn, read_param_file
+from psmeid_ros.params.sources import node_fqn, read_param_file
 from tests.ros.conftest import isolated_env
 
 CASES: dict[str, str] = {

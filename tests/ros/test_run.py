@@ -22,10 +22,10 @@ from rosbags.highlevel import AnyReader
 from psmeid_ros.analysis.summary import summarize
 from psmeid_ros.bag import read_run, verify_crcs
 from psmeid_ros.bag.reader import BagRun
-from psmeid_ros.config import load_plant_params
-from psmeid_ros.model.params import PlantParams
 from psmeid_ros.model.simulate import SimResult, simulate
 from psmeid_ros.model.stepper import OUTPUT_NAMES
+from psmeid_ros.params.physics import PlantParams
+from psmeid_ros.params.run_config import load_plant_params
 from psmeid_ros.trigger.core import ACTION_RELEASE, TriggerCore, TriggerParams
 from tests.ros.conftest import PARAMS, isolated_env, psmeid
 

@@ -7,8 +7,8 @@ import math
 import pytest
 
 from psmeid_ros.errors import ParameterError
-from psmeid_ros.model.params import PlantParams
 from psmeid_ros.model.simulate import simulate
+from psmeid_ros.params.physics import PlantParams
 from psmeid_ros.trigger.core import (
     ACTION_RELEASE,
     FAULT_CLOCK_BACKWARDS,

@@ -18,8 +18,8 @@ from psmeid_ros.analysis.trigger_test import (
     run_cases,
     stream_from_arrays,
 )
-from psmeid_ros.model.params import PlantParams
 from psmeid_ros.model.simulate import simulate
+from psmeid_ros.params.physics import PlantParams
 from psmeid_ros.trigger.core import TriggerParams
 
 

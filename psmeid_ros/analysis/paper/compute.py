@@ -55,7 +55,7 @@ from psmeid_ros.analysis.paper.findings import (
 from psmeid_ros.analysis.peaks import window_mask
 from psmeid_ros.analysis.shock import ShockSpectrum
 from psmeid_ros.analysis.sweep import Runner, RunSeries, Sweep, SweepResult, run_sweeps
-from psmeid_ros.model.params import PlantParams
+from psmeid_ros.params.physics import PlantParams
 
 __all__ = ["ConvergedCases", "PaperPlan", "PaperResults", "compute", "findings"]
 

@@ -28,8 +28,8 @@ from psmeid_ros.model.beam import (
     analytic_mode_shape,
     modal_reduction,
 )
-from psmeid_ros.model.params import PlantParams
 from psmeid_ros.model.pulse import first_pulse
+from psmeid_ros.params.physics import PlantParams
 
 __all__ = [
     "PAPER",

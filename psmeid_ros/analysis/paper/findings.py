@@ -18,7 +18,7 @@ from numpy.typing import NDArray
 
 from psmeid_ros.analysis.paper.data import Spectrum, band_energy_fraction
 from psmeid_ros.analysis.sweep import SweepResult, beneficial_intervals, latest_beneficial
-from psmeid_ros.model.params import PlantParams
+from psmeid_ros.params.physics import PlantParams
 
 __all__ = [
     "BandShares",

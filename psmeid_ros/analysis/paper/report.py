@@ -22,7 +22,7 @@ from psmeid_ros.analysis.paper.findings import (
 from psmeid_ros.analysis.paper.report_convergence import convergence_section
 from psmeid_ros.analysis.paper.text import fmt, md_table
 from psmeid_ros.analysis.peaks import window_mask
-from psmeid_ros.model.params import PlantParams
+from psmeid_ros.params.physics import PlantParams
 
 __all__ = ["delay_sentence", "render_report"]
 

@@ -3,7 +3,8 @@
 All quantities are SI. Positions are metres along the hull measured from the hinge
 (x = 0, pinned) toward the free tip (x = L). Vertical displacement is positive up.
 
-The parameter set is one frozen dataclass, :class:`PlantParams`. It is built from a
+The parameter set is one frozen dataclass, :class:`PlantParams`, whose fields and
+defaults are the physics rows of :data:`psmeid_ros.params.table.TABLE`. It is built from a
 mapping (a ROS 2 parameter file section, ``--set key=value`` overrides or ROS
 parameters) by :meth:`PlantParams.from_mapping`, which rejects unknown keys, wrong
 types, non-finite numbers and values outside their allowed range with a
@@ -11,168 +12,62 @@ types, non-finite numbers and values outside their allowed range with a
 
 Derived quantities (beam mass, wave frequency and period, Eq. 16 pre-straining
 stiffness, Eq. 19 initial deflection, half-sine force amplitude, release time,
-sample arithmetic) live in one place: the properties of :class:`PlantParams`.
+sample arithmetic) live in one place: the properties of :class:`PlantParams`. The step
+checks (the DP5 stability bound, ``dt: auto``) need the model's dynamics, which the model
+registers (:func:`register_dynamics`): this module imports nothing of the model.
 """
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
-import difflib
 import math
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Any
 
 from psmeid_ros.errors import ParameterError
-from psmeid_ros.interfaces.spec import ParamSpec, coerce
+from psmeid_ros.params.spec import coerce, did_you_mean
+from psmeid_ros.params.table import PHYSICS_SPECS, default
 
 __all__ = [
-    "DAMPER_TYPES",
     "PARAMETER_SPECS",
-    "DamperType",
-    "ParamSpec",
     "PlantParams",
     "auto_dt",
-    "parse_set_overrides",
+    "fastest_dynamics",
+    "register_dynamics",
 ]
 
-DamperType = Literal["none", "pmeid", "psmeid"]
-DAMPER_TYPES: tuple[str, ...] = ("none", "pmeid", "psmeid")
+
+#: Every physical/simulation parameter with its check (the physics rows of the table).
+PARAMETER_SPECS = PHYSICS_SPECS
+
+_Dynamics = Callable[["PlantParams"], tuple[float, float]]
+_DYNAMICS: list[_Dynamics] = []
 
 
-#: Every physical/simulation parameter with its check. Order = documentation order.
-PARAMETER_SPECS: dict[str, ParamSpec] = {
-    "rho": ParamSpec("float", hi=1e6, unit="kg/m^3", doc="beam mass density", lo=0.0, lo_open=True),
-    "E": ParamSpec("float", hi=1e13, unit="Pa", doc="beam elastic modulus", lo=0.0, lo_open=True),
-    "L": ParamSpec(
-        "float", hi=1e3, unit="m", doc="beam (hull) length, hinge to tip", lo=0.0, lo_open=True
-    ),
-    "width": ParamSpec("float", hi=1e2, unit="m", doc="beam width b", lo=0.0, lo_open=True),
-    "thickness": ParamSpec("float", hi=1e2, unit="m", doc="beam thickness h", lo=0.0, lo_open=True),
-    "m_d": ParamSpec(
-        "float_or_auto",
-        hi=1e6,
-        unit="kg",
-        doc="damper mass (auto: damper_mass_ratio * m_beam)",
-        lo=0.0,
-        lo_open=True,
-    ),
-    "damper_mass_ratio": ParamSpec(
-        "float",
-        hi=100.0,
-        unit="",
-        doc="m_d / m_beam, used when m_d is not given",
-        lo=0.0,
-        lo_open=True,
-    ),
-    "m_c": ParamSpec("float", hi=1e6, unit="kg", doc="damper contact mass", lo=0.0, lo_open=True),
-    "m_w": ParamSpec("float", hi=1e6, unit="kg", doc="wave mass", lo=0.0, lo_open=True),
-    "k_cd": ParamSpec(
-        "float", hi=1e12, unit="N/m", doc="damper contact stiffness", lo=0.0, lo_open=True
-    ),
-    "c_cd": ParamSpec("float", hi=1e9, unit="N s/m", doc="damper contact damping", lo=0.0),
-    "k_cw": ParamSpec(
-        "float", hi=1e12, unit="N/m", doc="wave contact stiffness", lo=0.0, lo_open=True
-    ),
-    "c_cw": ParamSpec("float", hi=1e9, unit="N s/m", doc="wave contact damping", lo=0.0),
-    "k_w": ParamSpec("float", hi=1e12, unit="N/m", doc="wave stiffness", lo=0.0),
-    "c_w": ParamSpec("float", hi=1e9, unit="N s/m", doc="wave damping", lo=0.0),
-    "k_d": ParamSpec("float", hi=1e12, unit="N/m", doc="damper-mass ground stiffness", lo=0.0),
-    "c_d": ParamSpec("float", hi=1e9, unit="N s/m", doc="damper-mass ground damping", lo=0.0),
-    "k_ps": ParamSpec(
-        "float_or_auto",
-        hi=1e12,
-        unit="N/m",
-        doc="pre-straining spring stiffness (auto: Eq. 16)",
-        lo=0.0,
-        lo_open=True,
-    ),
-    "x_ps": ParamSpec(
-        "float_or_auto",
-        hi=10.0,
-        unit="m",
-        doc="spring initial deflection (auto: Eq. 19)",
-        lo=0.0,
-    ),
-    "F_w": ParamSpec(
-        "float_or_auto",
-        hi=1e9,
-        unit="N",
-        choices=("measured",),
-        doc="excitation amplitude for Eq. 19 (auto: v0 sqrt(k_cw m_w); measured: no-damper peak)",
-        lo=0.0,
-        lo_open=True,
-    ),
-    "omega0": ParamSpec(
-        "float", hi=1e3, unit="rad/s", doc="initial hull angular velocity", lo=0.0, lo_open=True
-    ),
-    "g": ParamSpec("float", hi=1e3, unit="m/s^2", doc="gravitational acceleration", lo=0.0),
-    "zeta": ParamSpec(
-        "float", hi=0.999, unit="", doc="modal damping ratio (elastic modes)", lo=0.0
-    ),
-    "rayleigh_alpha": ParamSpec(
-        "float",
-        lo=0.0,
-        hi=1e6,
-        unit="1/s",
-        doc="mass-proportional Rayleigh damping: adds alpha/(2 w_i) to each elastic mode's zeta",
-    ),
-    "rayleigh_beta": ParamSpec(
-        "float",
-        lo=0.0,
-        hi=1e-2,
-        unit="s",
-        doc="stiffness-proportional Rayleigh damping: adds beta w_i/2 to each elastic mode's zeta",
-    ),
-    "n_modes": ParamSpec("int", lo=1, hi=10_000, doc="modes kept (rigid + elastic)"),
-    "n_elements": ParamSpec("int", lo=1, hi=2_000, doc="FEM beam elements"),
-    "x_w": ParamSpec("float_or_auto", lo=0.0, unit="m", doc="wave contact position (auto: L/2)"),
-    "wave_gap": ParamSpec(
-        "float",
-        lo=0.0,
-        hi=100.0,
-        unit="m",
-        doc="initial hull-wave gap at x_w (0: contact at t = 0)",
-    ),
-    "x_d": ParamSpec("float_or_auto", lo=0.0, unit="m", doc="damper position (auto: L/2)"),
-    "release_delay_factor": ParamSpec(
-        "float", lo=0.0, hi=10.0, doc="switch release delay after contact onset, in T_w"
-    ),
-    "dt": ParamSpec(
-        "float_or_auto",
-        hi=1e-2,
-        unit="s",
-        doc="fixed DP5 integration step (auto: follows the fastest dynamics kept, see auto_dt)",
-        lo=0.0,
-        lo_open=True,
-    ),
-    "t_end": ParamSpec("float", hi=100.0, unit="s", doc="simulated time", lo=0.0, lo_open=True),
-    "sample_rate": ParamSpec(
-        "float", hi=1e9, unit="Hz", doc="sensor/output sample rate", lo=0.0, lo_open=True
-    ),
-    "peak_window": ParamSpec("window", unit="s", doc="[t0, t1] window for peak measures"),
-    "acc_bandwidth_hz": ParamSpec(
-        "float",
-        lo=0.0,
-        lo_open=True,
-        hi=1e7,
-        unit="Hz",
-        doc="-3 dB corner of the accelerometer chain (4th-order Butterworth low-pass, causal)",
-    ),
-    "sensor_noise_force": ParamSpec(
-        "float", lo=0.0, hi=1e6, unit="N", doc="sigma of white noise on the published wave_force"
-    ),
-    "sensor_noise_acc": ParamSpec(
-        "float", lo=0.0, hi=1e6, unit="m/s^2", doc="sigma of white noise on tip_acceleration"
-    ),
-    "sensor_seed": ParamSpec("int", lo=0, hi=2**32 - 1, doc="seed of the sensor noise"),
-    "locate_contacts": ParamSpec(
-        "bool", doc="cut DP5 steps at located contact changes (more accurate; see performance.md)"
-    ),
-    "damper": ParamSpec("str", choices=DAMPER_TYPES, doc="damper type"),
-    "damper_gravity": ParamSpec("bool", doc="also apply gravity to m_c and m_d"),
-}
+def register_dynamics(fn: _Dynamics) -> None:
+    """Give the parameters the model's ``fastest_dynamics``: ``params -> (DP5 stability
+    bound h_max [s], largest |Im lambda| [rad/s])``, over every contact configuration.
+
+    The step checks need the model (the FEM beam and its contact configurations), and the
+    model needs these parameters: the model registers the function when it is imported
+    (psmeid_ros.model.plant), so this module imports nothing of it.
+    """
+    _DYNAMICS[:] = [fn]
+
+
+def fastest_dynamics(params: PlantParams) -> tuple[float, float]:
+    """The registered model's (h_max, |Im lambda|_max) of ``params``.
+
+    Raises:
+        RuntimeError: no model registered (import :mod:`psmeid_ros.model`).
+    """
+    if not _DYNAMICS:
+        raise RuntimeError(
+            "the step checks need the plant model: import psmeid_ros.model (it registers "
+            "its fastest_dynamics) before validating a step"
+        )
+    return _DYNAMICS[0](params)
 
 
 #: ``dt: auto`` keeps h*|Im lambda| of the fastest oscillation at or below this (DP5's
@@ -188,8 +83,6 @@ def auto_dt(params: PlantParams) -> float:
     """The ``dt: auto`` step, s: the largest sample_period / k (k whole) with
     h <= 1 us, h <= 0.5 h_stab and h |Im lambda|_max <= 0.25 over every contact
     configuration (the highest mode kept sets |Im lambda|_max once modes are added)."""
-    from psmeid_ros.model.plant import fastest_dynamics
-
     h_stab, omega_max = fastest_dynamics(params)
     target = min(AUTO_DT_MAX, AUTO_DT_STABILITY_FRACTION * h_stab)
     if omega_max > 0.0:
@@ -206,40 +99,6 @@ def _with_auto_dt(params: PlantParams) -> PlantParams:
         return params
 
 
-def _closest(key: str) -> str:
-    near = difflib.get_close_matches(key, PARAMETER_SPECS, n=1)
-    return f"; did you mean '{near[0]}'?" if near else ""
-
-
-def parse_set_overrides(items: Iterable[str]) -> dict[str, Any]:
-    """Parse ``key=value`` strings (from ``--set``) into a mapping.
-
-    Values are read as YAML scalars/lists (``1e-6``, ``true``, ``[0, 0.01]``, ``psmeid``).
-
-    Raises:
-        ParameterError: an item is not of the form ``key=value``.
-    """
-    import yaml
-
-    out: dict[str, Any] = {}
-    for item in items:
-        key, sep, text = item.partition("=")
-        key = key.strip()
-        if not sep or not key:
-            raise ParameterError(item, item, "the form key=value", "--set")
-        try:
-            value = yaml.safe_load(text) if text.strip() else None
-        except (yaml.YAMLError, ValueError, RecursionError):  # 5,000 digits, 2,000 deep
-            value = text
-        if isinstance(value, str):  # YAML 1.1 reads 1e-6 (no dot) as a string
-            with contextlib.suppress(ValueError):
-                number = float(value)
-                if math.isfinite(number) or "inf" in value.lower():
-                    value = number  # (not 5,000 digits read as inf)
-        out[key] = value
-    return out
-
-
 @dataclass(frozen=True)
 class PlantParams:
     """Physical and numerical parameters of one simulation (SI units).
@@ -250,48 +109,48 @@ class PlantParams:
     ``None`` for ``m_d``, ``k_ps``, ``x_ps``, ``F_w``, ``x_w``, ``x_d`` means "derive".
     """
 
-    rho: float = 8400.0
-    E: float = 120e9
-    L: float = 0.6
-    width: float = 0.06
-    thickness: float = 0.008
-    m_d: float | None = None
-    damper_mass_ratio: float = 0.005
-    m_c: float = 0.12e-3
-    m_w: float = 0.1
-    k_cd: float = 5e6
-    c_cd: float = 80.0
-    k_cw: float = 5e5
-    c_cw: float = 0.0
-    k_w: float = 2000.0
-    c_w: float = 0.0
-    k_d: float = 0.0
-    c_d: float = 0.0
-    k_ps: float | None = None
-    x_ps: float | None = None
-    F_w: float | str | None = None
-    omega0: float = 1.0
-    g: float = 9.81
-    zeta: float = 0.0
-    rayleigh_alpha: float = 0.0
-    rayleigh_beta: float = 0.0
-    n_modes: int = 5
-    n_elements: int = 20
-    x_w: float | None = None
-    x_d: float | None = None
-    wave_gap: float = 0.0
-    release_delay_factor: float = 0.1
-    dt: float = 1e-6
-    t_end: float = 0.01
-    sample_rate: float = 100e3
-    peak_window: tuple[float, float] = (0.0, 0.01)
-    acc_bandwidth_hz: float = 1000.0
-    sensor_noise_force: float = 0.0
-    sensor_noise_acc: float = 0.0
-    sensor_seed: int = 0
-    locate_contacts: bool = True
-    damper: str = "psmeid"
-    damper_gravity: bool = False
+    rho: float = default("rho")
+    E: float = default("E")
+    L: float = default("L")
+    width: float = default("width")
+    thickness: float = default("thickness")
+    m_d: float | None = default("m_d")
+    damper_mass_ratio: float = default("damper_mass_ratio")
+    m_c: float = default("m_c")
+    m_w: float = default("m_w")
+    k_cd: float = default("k_cd")
+    c_cd: float = default("c_cd")
+    k_cw: float = default("k_cw")
+    c_cw: float = default("c_cw")
+    k_w: float = default("k_w")
+    c_w: float = default("c_w")
+    k_d: float = default("k_d")
+    c_d: float = default("c_d")
+    k_ps: float | None = default("k_ps")
+    x_ps: float | None = default("x_ps")
+    F_w: float | str | None = default("F_w")
+    omega0: float = default("omega0")
+    g: float = default("g")
+    zeta: float = default("zeta")
+    rayleigh_alpha: float = default("rayleigh_alpha")
+    rayleigh_beta: float = default("rayleigh_beta")
+    n_modes: int = default("n_modes")
+    n_elements: int = default("n_elements")
+    x_w: float | None = default("x_w")
+    x_d: float | None = default("x_d")
+    wave_gap: float = default("wave_gap")
+    release_delay_factor: float = default("release_delay_factor")
+    dt: float = default("dt")
+    t_end: float = default("t_end")
+    sample_rate: float = default("sample_rate")
+    peak_window: tuple[float, float] = default("peak_window")
+    acc_bandwidth_hz: float = default("acc_bandwidth_hz")
+    sensor_noise_force: float = default("sensor_noise_force")
+    sensor_noise_acc: float = default("sensor_noise_acc")
+    sensor_seed: int = default("sensor_seed")
+    locate_contacts: bool = default("locate_contacts")
+    damper: str = default("damper")
+    damper_gravity: bool = default("damper_gravity")
     #: Where the values came from, for error messages (not a parameter).
     source: str | None = field(default=None, compare=False, repr=False)
     #: ``dt`` was given as ``auto``: it follows the model (:func:`auto_dt`) on every rebuild.
@@ -324,7 +183,10 @@ class PlantParams:
         for key, raw in values.items():
             if key not in PARAMETER_SPECS:
                 raise ParameterError(
-                    key, raw, "a known parameter name" + _closest(str(key)), source
+                    key,
+                    raw,
+                    "a known parameter name" + did_you_mean(str(key), PHYSICS_SPECS),
+                    source,
                 )
             changes[key] = coerce(key, raw, PARAMETER_SPECS[key], source)
         # m_d and damper_mass_ratio replace each other.
@@ -423,9 +285,7 @@ class PlantParams:
         if self.damper != "none" and self.m_d_eff <= 0:
             raise ParameterError("m_d", self.m_d, "a positive mass", src)
         if check_stability:
-            from psmeid_ros.model.plant import stability_limit
-
-            h_max = stability_limit(self)
+            h_max = fastest_dynamics(self)[0]
             if self.dt > h_max:
                 raise ParameterError(
                     "dt",

@@ -1,7 +1,7 @@
 """How one parameter is checked: the one table-driven validation of the suite (pure).
 
-Every parameter the suite reads (the physics of :mod:`psmeid_ros.model.params`, the node
-options of :mod:`psmeid_ros.interfaces.nodes`) has a :class:`ParamSpec`; :func:`coerce`
+Every parameter the suite reads (:data:`psmeid_ros.params.table.TABLE`: physics and node
+options) has a :class:`ParamSpec`; :func:`coerce`
 checks a raw value (YAML, ``--set``, ``-p``, a ROS parameter set at run time) against it
 and raises the one-line :class:`~psmeid_ros.errors.ParameterError` naming the key, the
 value and the allowed range. Nodes, launcher and offline tools all use it, so a value is
@@ -10,13 +10,28 @@ refused with the same words wherever it is given.
 
 from __future__ import annotations
 
+import difflib
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Any
 
 from psmeid_ros.errors import ParameterError
 
-__all__ = ["ParamSpec", "coerce"]
+__all__ = ["ParamSpec", "closest", "coerce", "did_you_mean"]
+
+
+def closest(word: str, known: Iterable[str]) -> str | None:
+    """The known name closest to a mistyped one (``treshold`` -> ``threshold``), or None."""
+    near = difflib.get_close_matches(word, list(known), n=1, cutoff=0.6)
+    return near[0] if near else None
+
+
+def did_you_mean(word: str, known: Iterable[str]) -> str:
+    """``"; did you mean 'threshold'?"`` for a mistyped name, or ``""``: the tail of the
+    suite's unknown-name messages (keys, node sections)."""
+    near = closest(word, known)
+    return f"; did you mean '{near}'?" if near else ""
 
 
 @dataclass(frozen=True)

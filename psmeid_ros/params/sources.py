@@ -1,4 +1,6 @@
-"""ROS 2 parameter files read with rcl's meaning, in pure Python (no rclpy).
+"""Where parameter values come from, read in pure Python (no rclpy): ROS 2 parameter files
+with rcl's meaning, ``--set key=value`` and ``-p key:=value``, and the routing of each key
+to the nodes that own it (:data:`psmeid_ros.params.table.TABLE`).
 
 The nodes get their parameter files through rcl (``--params-file``: rcl_yaml_param_parser,
 then rclpy's match of each section's node name against the node's fully qualified name);
@@ -25,11 +27,15 @@ here, by the same rules, so a file means one thing everywhere:
 
 tests/ros/test_paramfile_rcl.py checks these rules against rcl itself (live nodes started
 with the same files).
+
+A key is routed by its owners in the table: a physics key reaches every node, a node key
+the nodes that own it (:func:`route`), and a node's values split into physics and its own
+(:func:`split_physics`), an unknown key refused with the closest name.
 """
 
 from __future__ import annotations
 
-import difflib
+import contextlib
 import math
 import re
 from collections.abc import Iterable, Mapping
@@ -40,15 +46,21 @@ from typing import Any
 import yaml
 
 from psmeid_ros.errors import ParameterError, PsmeidError
+from psmeid_ros.params.spec import did_you_mean
+from psmeid_ros.params.table import NODE_KEYS, NODE_NAMES, PHYSICS_SPECS
 
 __all__ = [
     "ParamFile",
     "match_node",
     "node_fqn",
+    "node_values",
     "parse_param_text",
     "parse_param_value",
+    "parse_set_overrides",
     "rcl_scalar",
     "read_param_file",
+    "route",
+    "split_physics",
 ]
 
 _PARAMS = "ros__parameters"
@@ -215,8 +227,7 @@ class ParamFile:
         names = list(names)
         fqns = [node_fqn(n, namespace) for n in names]
         for section in self.unmatched(fqns):
-            near = difflib.get_close_matches(section.strip("/").split("/")[-1], names, n=1)
-            hint = f"; did you mean '{near[0]}'?" if near else ""
+            hint = did_you_mean(section.strip("/").split("/")[-1], names)
             raise ParameterError(
                 section,
                 "section",
@@ -349,3 +360,90 @@ def read_param_file(path: str | Path) -> ParamFile:
     except (OSError, UnicodeDecodeError) as exc:
         raise PsmeidError(f"parameter file '{p}' cannot be read: {exc}") from None
     return parse_param_text(text, str(p))
+
+
+def node_values(
+    sections: Mapping[str, Mapping[str, Any]], node: str, namespace: str = "/"
+) -> dict[str, Any]:
+    """Parameters the node ``node`` (in ``namespace``) receives: every section matching its
+    fully qualified name, in file order (``/**``, ``/**/node``, ``node`` ...), as rcl does."""
+    pf = ParamFile(source="", sections={k: dict(v) for k, v in sections.items()})
+    return pf.values_for(node_fqn(node, namespace))
+
+
+def parse_set_overrides(items: Iterable[str]) -> dict[str, Any]:
+    """Parse ``key=value`` strings (from ``--set``) into a mapping.
+
+    Values are read as YAML scalars/lists (``1e-6``, ``true``, ``[0, 0.01]``, ``psmeid``).
+
+    Raises:
+        ParameterError: an item is not of the form ``key=value``.
+    """
+    out: dict[str, Any] = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise ParameterError(item, item, "the form key=value", "--set")
+        try:
+            value = yaml.safe_load(text) if text.strip() else None
+        except (yaml.YAMLError, ValueError, RecursionError):  # 5,000 digits, 2,000 deep
+            value = text
+        if isinstance(value, str):  # YAML 1.1 reads 1e-6 (no dot) as a string
+            with contextlib.suppress(ValueError):
+                number = float(value)
+                if math.isfinite(number) or "inf" in value.lower():
+                    value = number  # (not 5,000 digits read as inf)
+        out[key] = value
+    return out
+
+
+def split_physics(
+    values: Mapping[str, Any], node: str, source: str | None = None
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Split a node's parameters into (physics, node-specific).
+
+    Raises:
+        ParameterError: a key that is neither physics nor the node's, with the closest of
+            both (``treshold`` -> ``threshold``).
+    """
+    own = NODE_KEYS.get(node, frozenset())
+    for key, value in values.items():
+        if key not in own and key not in PHYSICS_SPECS:
+            hint = did_you_mean(str(key), [*PHYSICS_SPECS, *sorted(own)])
+            raise ParameterError(
+                key, value, f"a physics parameter or a parameter of {node}{hint}", source
+            )
+    physics = {k: v for k, v in values.items() if k not in own}
+    node_part = {k: v for k, v in values.items() if k in own}
+    return physics, node_part
+
+
+def route(
+    items: Iterable[str] | Mapping[str, Any], source: str = "--set"
+) -> tuple[dict[str, Any], dict[str, dict[str, Any]]]:
+    """Split ``--set key=value`` overrides (or ``-p`` values) into physics and node keys.
+
+    Returns:
+        (physics: key -> raw value, nodes: node name -> key -> raw value); a key owned by
+        a node goes to every node owning it, anything else is physics (checked later, with
+        the closest name).
+
+    Raises:
+        ParameterError: ``use_sim_time`` (the suite sets it) or ``bag_path`` (``--out``).
+    """
+    values = dict(items) if isinstance(items, Mapping) else parse_set_overrides(items)
+    physics: dict[str, Any] = {}
+    nodes: dict[str, dict[str, Any]] = {n: {} for n in NODE_NAMES}
+    for key, value in values.items():
+        if key == "use_sim_time":
+            raise ParameterError(key, value, "set by the suite (plant false, trigger true)", source)
+        if key == "bag_path":
+            raise ParameterError(key, value, "given with --out", source)
+        owners = [n for n in NODE_NAMES if key in NODE_KEYS[n]]
+        if owners:
+            for n in owners:
+                nodes[n][key] = value
+        else:
+            physics[key] = value
+    return physics, nodes
