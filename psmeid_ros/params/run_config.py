@@ -298,9 +298,20 @@ class _Dumper(yaml.SafeDumper):
     be a double)."""
 
 
-_Dumper.add_representer(
-    str, lambda dumper, text: dumper.represent_scalar("tag:yaml.org,2002:str", text, style="'")
-)
+def _quoted(dumper: yaml.SafeDumper, text: str) -> yaml.Node:
+    return dumper.represent_scalar("tag:yaml.org,2002:str", text, style="'")
+
+
+def _mapping(dumper: yaml.SafeDumper, data: dict[str, Any]) -> yaml.Node:
+    pairs = [
+        (dumper.represent_scalar("tag:yaml.org,2002:str", str(k)), dumper.represent_data(v))
+        for k, v in data.items()
+    ]  # names plain, values as typed
+    return yaml.MappingNode("tag:yaml.org,2002:map", pairs, flow_style=False)
+
+
+_Dumper.add_representer(str, _quoted)
+_Dumper.add_representer(dict, _mapping)
 
 
 def _canonical(node: str, values: Mapping[str, Any]) -> dict[str, Any]:

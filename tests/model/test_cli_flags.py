@@ -12,6 +12,7 @@ from pathlib import Path
 import pytest
 
 from psmeid_ros.cli import ROS_ARGS_VERBS, build_parser, main
+from tests.runparams import dry_run_params
 
 
 def test_a_mistyped_flag_prints_the_verbs_usage_with_the_closest_flag(
@@ -52,15 +53,18 @@ def test_ros_args_reach_the_nodes_beside_set(
     argv += ["-p", "threshold:=3.5", "-p", "mode:=paced"]
     argv += ["-r", "/psmeid/plant/sample:=/hull/sample"]
     code = main(argv)
-    lines = capsys.readouterr().out.splitlines()
+    printed = capsys.readouterr().out
     assert code == 0
-    plant, trigger = (
-        next(ln for ln in lines if f"ros.{n}_node" in ln) for n in ("plant", "trigger")
-    )
-    assert "-p threshold:=3.5" in trigger and "threshold" not in plant  # a node key: its node
-    assert "-p mode:=paced" in plant
-    for line in lines:  # physics and remaps: every node
-        assert "-p zeta:=0.01" in line and "-r /psmeid/plant/sample:=/hull/sample" in line
+    lines = [ln for ln in printed.splitlines() if not ln.startswith("#")]
+    params = dry_run_params(printed)
+    plant, trigger = params["psmeid_plant"], params["psmeid_trigger"]
+    assert trigger["threshold"] == 3.5 and "threshold" not in plant  # a node key: its node
+    assert plant["mode"] == "paced"
+    for node in params.values():  # physics: every node
+        assert node["zeta"] == 0.01
+    for line in lines:  # remaps and the run's one parameter file: every node
+        assert "-r /psmeid/plant/sample:=/hull/sample" in line and "--params-file" in line
+        assert " -p " not in line
     # checked like --set, before anything starts
     code = main(["run", "--out", out, "--dry-run", "--ros-args", "-p", "threshold:=-1"])
     err = capsys.readouterr().err

@@ -19,6 +19,7 @@ from psmeid_ros.errors import ParameterError
 from psmeid_ros.params.run_config import load_plant_params
 from psmeid_ros.ros.launch import LaunchPlan
 from psmeid_ros.tools.trigger_test import trigger_params_for
+from tests.runparams import dry_run_params
 
 TWO_WILDCARDS = (
     "/**:\n  ros__parameters:\n    m_d: 0.048384\n    t_end: 0.002\n"
@@ -100,7 +101,7 @@ def test_a_set_that_a_later_node_section_would_beat_is_refused(
     code = main(["run", "--out", str(bag), "--set", "mode=paced", "--dry-run"])
     out = capsys.readouterr()
     assert code == 0, out.err
-    assert "mode:=paced" in out.out
+    assert dry_run_params(out.out)["psmeid_plant"]["mode"] == "paced"
 
 
 def test_the_shipped_file_has_the_node_sections(tmp_path: Path) -> None:

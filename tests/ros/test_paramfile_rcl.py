@@ -86,9 +86,9 @@ def rcl_node_values(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Any]:
             )
             made.append(node)
             return {
-                p.name: _plain(p.value)
-                for p in node._parameters.values()
-                if p.name not in ("use_sim_time", "start_type_description_service")
+                name: _plain(p.value)
+                for name, p in node.get_parameters_by_prefix("").items()
+                if name not in ("use_sim_time", "start_type_description_service")
             }
 
         try:
@@ -159,6 +159,35 @@ def test_the_cases_exercise_what_they_claim(tmp_path: Path) -> None:
     trig = read_param_file(path).values_for("/psmeid_trigger")
     assert trig == {"a": 1, "b": 2, "c": 3, "d": 4, "e": 5}
     assert read_param_file(path).values_for("/boat/psmeid_trigger")["g"] == 7
+
+
+def test_the_run_parameter_file_gives_each_node_its_configuration(
+    rcl_node_values: Any, tmp_path: Path
+) -> None:
+    # a process per node: psmeid run writes one file, rcl reads each node's section back
+    # to the values (and types) the run's configuration validated
+    import psmeid_ros.model  # noqa: F401  (the step checks)
+    from psmeid_ros.params.run_config import RunConfig
+
+    user = tmp_path / "user.yaml"
+    user.write_text(
+        "/**:\n  ros__parameters:\n    t_end: 0.002\n    dt: auto\n    damper: none\n"
+        "    peak_window: [0.0, 0.002]\n    m_d: 0.001\n"
+        "/**/psmeid_trigger:\n  ros__parameters:\n    threshold: 3\n    delay_samples: 7\n"
+    )
+    config = RunConfig.load(
+        user, ["zeta=0.01", "mode=paced"], namespace="/boat", bag_path=tmp_path / "1e5"
+    )
+    path = config.write_param_file(tmp_path / "run.yaml")
+    for name, node in config.nodes.items():
+        want = {
+            k: "auto" if v is None else list(v) if isinstance(v, tuple) else v
+            for k, v in node.values.items()
+        }
+        theirs = rcl_node_values(path, name, "/boat")
+        assert _same(want, theirs), (name, want, theirs)
+    assert config.nodes["psmeid_logger"].values["bag_path"] == str(tmp_path / "1e5")
+    assert config.release_delay_samples == 7
 
 
 @pytest.mark.parametrize(
