@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import tempfile
 
+import psmeid_ros.model  # noqa: F401  (registers the model's step checks with the parameters)
 from psmeid_ros.ros.fastdds import use_suite_profiles
 
 # rclpy writes logs under ~/.ros/log unless told otherwise; keep test runs self-contained.
