@@ -194,38 +194,23 @@ class RunConfig:
         for node, values in (nodes or {}).items():
             routed[node].update(values)
         pf = read_param_file(params_file) if params_file is not None else None
+        # the physics first, the file's then the overrides' (their messages name them),
+        # with the DP5 step checked
         physics = _load_physics(pf, physics_raw, PLANT_NODE, namespace)
         canonical = physics.as_mapping()
         given_physics = {k: canonical.get(k, v) for k, v in physics_raw.items()}
-        return cls._check(
-            pf if pf is not None else ParamFile(""),
-            str(params_file),
-            physics,
-            given_physics,
-            routed,
-            namespace,
-            None if bag_path is None else str(bag_path),
-        )
-
-    @classmethod
-    def _check(
-        cls,
-        pf: ParamFile,
-        source: str,
-        plant_physics: PlantParams,
-        physics: Mapping[str, Any],
-        routed: Mapping[str, Mapping[str, Any]],
-        namespace: str,
-        bag: str | None,
-    ) -> RunConfig:
+        if pf is None:
+            pf = ParamFile("")
+        source = str(params_file)  # for messages ("None": the built-in defaults)
+        bag = None if bag_path is None else str(bag_path)
         pf.check_reaches(NODE_NAMES, namespace)
         received: dict[str, dict[str, Any]] = {}
         own: dict[str, dict[str, Any]] = {}
         settings: dict[str, Any] = {}
         node_physics: dict[str, PlantParams] = {}
         for node in CHECK_ORDER:
-            _node_settings(node, routed.get(node, {}), "--set", bag)
-            given = {**physics, **routed.get(node, {})}
+            _node_settings(node, routed[node], "--set", bag)
+            given = {**given_physics, **routed[node]}
             if node == LOGGER_NODE and bag is not None:
                 given["bag_path"] = bag
             # what rcl gives the node: the file's sections it matches, -p in '/**'
@@ -258,9 +243,11 @@ class RunConfig:
             default_delay=node_physics[TRIGGER_NODE].release_delay_samples,
             source=source,
         )
-        if node_physics[PLANT_NODE] == plant_physics:
-            node_physics[PLANT_NODE] = plant_physics  # its step is checked
-        else:  # the same keys read in another order (file and overrides at once)
+        # the plant's physics as the node reads them (file and overrides at once) are the
+        # physics checked above; should they differ, their step is checked too
+        if node_physics[PLANT_NODE] == physics:
+            node_physics[PLANT_NODE] = physics
+        else:
             node_physics[PLANT_NODE].validate(check_stability=True)
         return cls(
             physics=node_physics[PLANT_NODE],
@@ -272,7 +259,7 @@ class RunConfig:
                 n: NodeConfig(n, _canonical(n, received[n]), node_physics[n]) for n in NODE_NAMES
             },
             namespace=namespace,
-            source=None if source == "None" else source,
+            source=None if params_file is None else str(params_file),
         )
 
     def param_file_text(self) -> str:

@@ -33,7 +33,6 @@ from types import FrameType
 from typing import Any
 
 from psmeid_ros.errors import ParameterError, PsmeidError
-from psmeid_ros.params.nodes import PlantSettings
 from psmeid_ros.params.run_config import RunConfig
 from psmeid_ros.params.table import LOGGER_NODE, PLANT_NODE, TRIGGER_NODE
 
@@ -144,10 +143,6 @@ class LaunchPlan:
                 bag_path=self.bag,
             )
         return self.config
-
-    def plant_settings(self) -> PlantSettings:
-        """The plant's node settings of this run."""
-        return self.validate().plant
 
     def node_args(self, node: str, run_params: Path | None = None) -> list[str]:
         """The ``--ros-args ...`` list of one node: in one process the remapping rules
