@@ -24,7 +24,7 @@ from psmeid_ros.analysis.paper import (
     Spectrum,
 )
 from psmeid_ros.analysis.sweep import RunSeries, SweepResult
-from psmeid_ros.params.physics import PARAMETER_SPECS
+from psmeid_ros.params.table import PHYSICS_SPECS
 
 __all__ = [
     "COLORS",
@@ -214,7 +214,7 @@ def plot_spectra(
 
 
 def _axis_label(param: str) -> str:
-    spec = PARAMETER_SPECS.get(param)
+    spec = PHYSICS_SPECS.get(param)
     unit = f" [{spec.unit}]" if spec and spec.unit else ""
     return f"{param}{unit}"
 

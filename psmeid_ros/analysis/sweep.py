@@ -45,11 +45,12 @@ from psmeid_ros.errors import ParameterError, PsmeidError
 from psmeid_ros.interfaces.messages import SampleSeries
 from psmeid_ros.model.beam import BeamModes, modal_reduction
 from psmeid_ros.model.simulate import SimResult, simulate, slam_free
-from psmeid_ros.params.physics import PARAMETER_SPECS, PlantParams
+from psmeid_ros.params.physics import PlantParams
 from psmeid_ros.params.table import (
     DAMPER_ONLY,
     DAMPER_TYPES,
     NOT_SWEPT,
+    PHYSICS_SPECS,
     STABILITY_NEUTRAL,
     SWITCH_ONLY,
     tagged,
@@ -121,7 +122,7 @@ SWEEP_COLUMNS: tuple[str, ...] = (
 
 def sweepable_parameters() -> tuple[str, ...]:
     """Names :func:`run_sweep` accepts (every PlantParams key except ``damper``)."""
-    return tuple(k for k in PARAMETER_SPECS if k not in _NOT_SWEEPABLE)
+    return tuple(k for k in PHYSICS_SPECS if k not in _NOT_SWEEPABLE)
 
 
 # --------------------------------------------------------------------------- runs
@@ -273,7 +274,7 @@ def canonical_params(params: PlantParams) -> PlantParams:
 
 def _point(base: PlantParams, param: str, value: Any) -> PlantParams:
     """Base with one key set, validated (stability is checked later, per run)."""
-    if param not in PARAMETER_SPECS or param in _NOT_SWEEPABLE:
+    if param not in PHYSICS_SPECS or param in _NOT_SWEEPABLE:
         raise ParameterError(
             param, param, "a sweepable parameter: " + ", ".join(sweepable_parameters()), "--param"
         )

@@ -30,16 +30,12 @@ from psmeid_ros.params.spec import coerce, did_you_mean
 from psmeid_ros.params.table import PHYSICS_SPECS, default
 
 __all__ = [
-    "PARAMETER_SPECS",
     "PlantParams",
     "auto_dt",
     "fastest_dynamics",
     "register_dynamics",
 ]
 
-
-#: Every physical/simulation parameter with its check (the physics rows of the table).
-PARAMETER_SPECS = PHYSICS_SPECS
 
 _Dynamics = Callable[["PlantParams"], tuple[float, float]]
 _DYNAMICS: list[_Dynamics] = []
@@ -181,14 +177,14 @@ class PlantParams:
         start = base if base is not None else cls()
         changes: dict[str, Any] = {}
         for key, raw in values.items():
-            if key not in PARAMETER_SPECS:
+            if key not in PHYSICS_SPECS:
                 raise ParameterError(
                     key,
                     raw,
                     "a known parameter name" + did_you_mean(str(key), PHYSICS_SPECS),
                     source,
                 )
-            changes[key] = coerce(key, raw, PARAMETER_SPECS[key], source)
+            changes[key] = coerce(key, raw, PHYSICS_SPECS[key], source)
         # m_d and damper_mass_ratio replace each other.
         if "m_d" in changes and "damper_mass_ratio" in changes:
             if changes["m_d"] is not None:

@@ -9,9 +9,8 @@ from typing import Any
 import pytest
 
 from psmeid_ros.interfaces.docs import generated_blocks, node_table
-from psmeid_ros.params.physics import PARAMETER_SPECS
 from psmeid_ros.params.run_config import load_plant_params
-from psmeid_ros.params.table import AUTO_PACED_BATCH, NODE_PARAMS
+from psmeid_ros.params.table import AUTO_PACED_BATCH, NODE_PARAMS, PHYSICS_SPECS
 
 REPO = Path(__file__).resolve().parents[2]
 README = (REPO / "README.md").read_text()
@@ -89,4 +88,4 @@ def test_readme_physics_table_lists_every_key_once_with_its_default() -> None:
         assert len(tokens) == len(keys), (keys, cell)
         for key, token in zip(keys, tokens, strict=True):
             assert _same(token, getattr(defaults, key)), (key, token, getattr(defaults, key))
-    assert sorted(seen) == sorted(PARAMETER_SPECS)
+    assert sorted(seen) == sorted(PHYSICS_SPECS)

@@ -18,7 +18,7 @@ from psmeid_ros.params.nodes import (
     PlantSettings,
     TriggerSettings,
 )
-from psmeid_ros.params.physics import PARAMETER_SPECS, PlantParams
+from psmeid_ros.params.physics import PlantParams
 from psmeid_ros.params.sources import route
 from psmeid_ros.params.table import (
     DAMPER_ONLY,
@@ -56,7 +56,7 @@ def test_every_row_has_a_role_owners_and_a_check() -> None:
 
 def test_plant_params_fields_are_the_physics_rows_with_their_defaults() -> None:
     fields = _fields(PlantParams, ("source", "dt_auto"))
-    assert set(fields) == set(PHYSICS_SPECS) == set(PARAMETER_SPECS)
+    assert set(fields) == set(PHYSICS_SPECS)
     for key, value in fields.items():
         assert value == TABLE[key].default, key
 

@@ -9,9 +9,10 @@ import pytest
 
 from psmeid_ros.errors import ParameterError, PsmeidError
 from psmeid_ros.model.plant import stability_limit
-from psmeid_ros.params.physics import PARAMETER_SPECS, PlantParams
+from psmeid_ros.params.physics import PlantParams
 from psmeid_ros.params.run_config import load_param_file, load_plant_params
 from psmeid_ros.params.sources import parse_set_overrides
+from psmeid_ros.params.table import PHYSICS_SPECS
 
 PAPER = "params/paper.yaml"
 
@@ -136,7 +137,7 @@ def test_numeric_strings_from_yaml_11_are_numbers():
 
 
 def test_every_spec_describes_its_range():
-    for spec in PARAMETER_SPECS.values():
+    for spec in PHYSICS_SPECS.values():
         assert spec.describe()
 
 

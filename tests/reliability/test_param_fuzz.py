@@ -17,13 +17,13 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from psmeid_ros.errors import ParameterError, PsmeidError
-from psmeid_ros.params.physics import PARAMETER_SPECS, PlantParams
+from psmeid_ros.params.physics import PlantParams
 from psmeid_ros.params.run_config import load_plant_params
 from psmeid_ros.params.sources import _RCL_FALSE, _RCL_TRUE
-from psmeid_ros.params.table import NODE_KEYS
+from psmeid_ros.params.table import NODE_KEYS, PHYSICS_SPECS
 
-NUMERIC = sorted(k for k, s in PARAMETER_SPECS.items() if s.kind in ("float", "int"))
-ALL_KEYS = sorted(PARAMETER_SPECS)
+NUMERIC = sorted(k for k, s in PHYSICS_SPECS.items() if s.kind in ("float", "int"))
+ALL_KEYS = sorted(PHYSICS_SPECS)
 TRIED: set[str] = set()
 
 never_valid = st.one_of(
@@ -48,7 +48,7 @@ def _record(key: str, value: object) -> None:
 @given(key=st.sampled_from(ALL_KEYS), value=never_valid)
 def test_never_valid_values_are_rejected_naming_the_key(key, value):
     _record(key, value)
-    spec = PARAMETER_SPECS[key]
+    spec = PHYSICS_SPECS[key]
     if spec.kind == "str" and isinstance(value, str) and value in spec.choices:
         return
     with pytest.raises(ParameterError) as info:
@@ -68,7 +68,7 @@ def test_never_valid_values_are_rejected_naming_the_key(key, value):
 )
 def test_numbers_are_accepted_exactly_in_range_or_rejected_cleanly(key, value):
     _record(key, value)
-    spec = PARAMETER_SPECS[key]
+    spec = PHYSICS_SPECS[key]
     try:
         params = PlantParams.from_mapping({key: value}, source="fuzz", check_stability=False)
     except ParameterError as exc:
@@ -90,7 +90,7 @@ def test_numbers_are_accepted_exactly_in_range_or_rejected_cleanly(key, value):
 @given(key=st.sampled_from(ALL_KEYS), value=never_valid)
 def test_bad_values_in_a_parameter_file(tmp_path: Path, key, value):
     _record(f"file:{key}", value)
-    spec = PARAMETER_SPECS[key]
+    spec = PHYSICS_SPECS[key]
     if spec.kind == "str" and isinstance(value, str) and value in spec.choices:
         return
     if spec.kind == "bool" and isinstance(value, str) and value in _RCL_TRUE | _RCL_FALSE:
@@ -118,7 +118,7 @@ def test_arbitrary_yaml_text_never_escapes_as_another_exception(tmp_path: Path, 
 @settings(max_examples=40, deadline=None)
 @given(name=st.text(alphabet="abcdefghijklmnopqrstuvwxyz_", min_size=2, max_size=12))
 def test_unknown_keys_are_rejected(name):
-    if name in PARAMETER_SPECS or any(name in keys for keys in NODE_KEYS.values()):
+    if name in PHYSICS_SPECS or any(name in keys for keys in NODE_KEYS.values()):
         return
     _record("unknown", name)
     with pytest.raises(ParameterError) as info:

@@ -16,8 +16,13 @@ from typing import Any
 
 import pytest
 
-from psmeid_ros.params.physics import PARAMETER_SPECS
-from psmeid_ros.params.table import LOGGER_NODE, NODE_PARAMS, PLANT_NODE, TRIGGER_NODE
+from psmeid_ros.params.table import (
+    LOGGER_NODE,
+    NODE_PARAMS,
+    PHYSICS_SPECS,
+    PLANT_NODE,
+    TRIGGER_NODE,
+)
 from tests.ros.conftest import PARAMS, Node, probe_node, wait_until
 
 BASE = ["--params-file", str(PARAMS)]
@@ -95,13 +100,13 @@ def test_list_describe_and_set_every_parameter_on_a_live_node(
     table = NODE_PARAMS[name]
     listed = set(_call(client, pc.list_parameters()).result.names)
     assert set(table) <= listed, set(table) - listed
-    assert set(PARAMETER_SPECS) <= listed, set(PARAMETER_SPECS) - listed
+    assert set(PHYSICS_SPECS) <= listed, set(PHYSICS_SPECS) - listed
 
-    keys = sorted(set(table) | set(PARAMETER_SPECS))
+    keys = sorted(set(table) | set(PHYSICS_SPECS))
     descs = {d.name: d for d in _call(client, pc.describe_parameters(keys)).descriptors}
     for key in keys:
         d = descs[key]
-        spec = table[key].spec if key in table else PARAMETER_SPECS[key]
+        spec = table[key].spec if key in table else PHYSICS_SPECS[key]
         assert d.description.startswith(spec.doc) and spec.doc, key
         if spec.unit:
             assert f"[{spec.unit}]" in d.description, key
