@@ -116,3 +116,37 @@ def test_the_shipped_file_has_the_node_sections(tmp_path: Path) -> None:
         assert own == {k for k, p in table.items() if p.default is not None} - {"topics"}, node
         for key in own:
             assert got[key] == table[key].default, (node, key)
+
+
+@pytest.mark.parametrize("layout", ["--processes", "--in-process"])
+def test_psmeid_run_reads_the_file_once(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str], layout: str
+) -> None:
+    from psmeid_ros.params import sources
+
+    reads: list[str] = []
+    parse = sources.parse_param_text
+
+    def counting(text: str, source: str) -> sources.ParamFile:
+        reads.append(source)
+        return parse(text, source)
+
+    monkeypatch.setattr(sources, "parse_param_text", counting)
+    code = main(["run", "--out", str(tmp_path / "bag"), "--dry-run", layout, "--set", "zeta=0.01"])
+    assert code == 0, capsys.readouterr().err
+    assert len(reads) == 1, reads
+
+
+def test_the_plants_auto_batch_takes_the_triggers_delay_from_the_configuration(
+    tmp_path: Path,
+) -> None:
+    from psmeid_ros.params.physics import PlantParams
+    from psmeid_ros.params.run_config import RunConfig
+
+    bag = tmp_path / "bag"
+    default = RunConfig.load(None, bag_path=bag)
+    assert default.release_delay_samples == PlantParams().release_delay_samples == 28
+    apart = RunConfig.load(None, ["delay_samples=7", "mode=paced"], bag_path=bag)
+    assert apart.release_delay_samples == 7
+    assert apart.physics.release_delay_samples == 28  # the physics keep theirs
+    assert apart.trigger_core["delay_samples"] == 7
