@@ -142,3 +142,10 @@ def test_sweep_key_lists_are_tagged_physics_rows() -> None:
         assert set(tagged(tag)) <= set(PHYSICS_SPECS), tag
     # a switch-only key is a damper-only key: a no-damper run has no switch either
     assert set(tagged(SWITCH_ONLY)) <= set(tagged(DAMPER_ONLY))
+
+
+def test_the_firmware_boards_of_the_table_are_the_toolchains() -> None:
+    from psmeid_ros.firmware.toolchain import BOARDS
+    from psmeid_ros.params.table import FIRMWARE_BOARDS
+
+    assert set(FIRMWARE_BOARDS) == set(BOARDS)
