@@ -77,8 +77,8 @@ from realtime_render import (  # noqa: E402
 from realtime_render import main as render_main  # noqa: E402
 
 from psmeid_ros.bag.cdr import unpack_plant_batch, unpack_plant_sample  # noqa: E402
-from psmeid_ros.config import load_plant_params  # noqa: E402
 from psmeid_ros.model.simulate import simulate  # noqa: E402
+from psmeid_ros.params.run_config import load_plant_params  # noqa: E402
 
 BATCHES = (1, 10, 20, 25, 50, 100)
 #: the configurations with 100 slams (20 for every other one): the default layout of a
@@ -548,9 +548,9 @@ def realtime_section(
 
 def speed_gauge() -> float:
     """The machine's speed at this moment: the best of three runs of a fixed pure-Python
-    loop, s (a VM's speed moves: such a loop ran 4x slower at the start of run I than at its
-    end, benchmarks/results-realtime-runs.md). Taken before and after the benchmark, so that a run can be told
-    apart from the machine it ran on."""
+    loop, s (a VM's speed moves: such a loop ran 4x slower at the start of run I than at
+    its end, benchmarks/results-realtime-runs.md). Taken before and after the benchmark,
+    so that a run can be told apart from the machine it ran on."""
     best = float("inf")
     for _ in range(3):
         t0 = time.perf_counter()

@@ -32,7 +32,7 @@ HERE = Path(__file__).resolve().parent
 REPO = HERE.parent
 sys.path.insert(0, str(REPO))
 
-from psmeid_ros.config import load_plant_params  # noqa: E402
+from psmeid_ros.params.run_config import load_plant_params  # noqa: E402
 
 #: The committed results, what the documents show.
 RESULTS = HERE / "results-realtime.json"

@@ -74,10 +74,10 @@ from psmeid_ros.model.maps import (  # noqa: E402
     output_rows,
     switch_column,
 )
-from psmeid_ros.model.params import PlantParams  # noqa: E402
 from psmeid_ros.model.plant import Plant  # noqa: E402
 from psmeid_ros.model.simulate import SimResult, simulate  # noqa: E402
 from psmeid_ros.model.stepper import Stepper  # noqa: E402
+from psmeid_ros.params.physics import PlantParams  # noqa: E402
 
 FloatArray = np.ndarray
 

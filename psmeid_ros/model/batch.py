@@ -49,7 +49,6 @@ from psmeid_ros.model.maps import (
     output_rows,
     switch_column,
 )
-from psmeid_ros.model.params import PlantParams
 from psmeid_ros.model.plant import Plant
 from psmeid_ros.model.sensor import SensorModel
 from psmeid_ros.model.simulate import (
@@ -59,6 +58,7 @@ from psmeid_ros.model.simulate import (
     simulate,
     slam_free_params,
 )
+from psmeid_ros.params.physics import PlantParams
 
 __all__ = ["DEFAULT_CHUNK", "simulate_batch", "slam_free_batch"]
 

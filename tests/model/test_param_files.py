@@ -1,4 +1,4 @@
-"""One reading of a parameter file everywhere, rcl's (the rules: interfaces/paramfile.py;
+"""One reading of a parameter file everywhere, rcl's (the rules: psmeid_ros/params/sources.py;
 checked against rcl itself in tests/ros/test_paramfile_rcl.py).
 
 Before, the nodes (rcl) and the tools (PyYAML) read one file two ways: two ``/**`` sections
@@ -15,10 +15,11 @@ from pathlib import Path
 import pytest
 
 from psmeid_ros.cli import main
-from psmeid_ros.config import load_plant_params
 from psmeid_ros.errors import ParameterError
+from psmeid_ros.params.run_config import load_plant_params
 from psmeid_ros.ros.launch import LaunchPlan
 from psmeid_ros.tools.trigger_test import trigger_params_for
+from tests.runparams import dry_run_params
 
 TWO_WILDCARDS = (
     "/**:\n  ros__parameters:\n    m_d: 0.048384\n    t_end: 0.002\n"
@@ -100,12 +101,12 @@ def test_a_set_that_a_later_node_section_would_beat_is_refused(
     code = main(["run", "--out", str(bag), "--set", "mode=paced", "--dry-run"])
     out = capsys.readouterr()
     assert code == 0, out.err
-    assert "mode:=paced" in out.out
+    assert dry_run_params(out.out)["psmeid_plant"]["mode"] == "paced"
 
 
 def test_the_shipped_file_has_the_node_sections(tmp_path: Path) -> None:
-    from psmeid_ros.interfaces.nodes import NODE_PARAMS
-    from psmeid_ros.interfaces.paramfile import read_param_file
+    from psmeid_ros.params.sources import read_param_file
+    from psmeid_ros.params.table import NODE_PARAMS
     from psmeid_ros.tools.common import DEFAULT_PARAMS
 
     pf = read_param_file(DEFAULT_PARAMS)
@@ -115,3 +116,37 @@ def test_the_shipped_file_has_the_node_sections(tmp_path: Path) -> None:
         assert own == {k for k, p in table.items() if p.default is not None} - {"topics"}, node
         for key in own:
             assert got[key] == table[key].default, (node, key)
+
+
+@pytest.mark.parametrize("layout", ["--processes", "--in-process"])
+def test_psmeid_run_reads_the_file_once(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str], layout: str
+) -> None:
+    from psmeid_ros.params import sources
+
+    reads: list[str] = []
+    parse = sources.parse_param_text
+
+    def counting(text: str, source: str) -> sources.ParamFile:
+        reads.append(source)
+        return parse(text, source)
+
+    monkeypatch.setattr(sources, "parse_param_text", counting)
+    code = main(["run", "--out", str(tmp_path / "bag"), "--dry-run", layout, "--set", "zeta=0.01"])
+    assert code == 0, capsys.readouterr().err
+    assert len(reads) == 1, reads
+
+
+def test_the_plants_auto_batch_takes_the_triggers_delay_from_the_configuration(
+    tmp_path: Path,
+) -> None:
+    from psmeid_ros.params.physics import PlantParams
+    from psmeid_ros.params.run_config import RunConfig
+
+    bag = tmp_path / "bag"
+    default = RunConfig.load(None, bag_path=bag)
+    assert default.release_delay_samples == PlantParams().release_delay_samples == 28
+    apart = RunConfig.load(None, ["delay_samples=7", "mode=paced"], bag_path=bag)
+    assert apart.release_delay_samples == 7
+    assert apart.physics.release_delay_samples == 28  # the physics keep theirs
+    assert apart.trigger_core["delay_samples"] == 7

@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 from psmeid_ros.interfaces.messages import OUTPUT_NAMES
-from psmeid_ros.model.params import PlantParams
 from psmeid_ros.model.plant import Plant
 from psmeid_ros.model.stepper import SampleOutput, Stepper, _make_output
+from psmeid_ros.params.physics import PlantParams
 
 FIELDS = OUTPUT_NAMES
 

@@ -16,11 +16,11 @@ import numpy as np
 import pytest
 
 from psmeid_ros.interfaces.messages import OUTPUT_NAMES
-from psmeid_ros.model.params import PlantParams
 from psmeid_ros.model.plant import Plant
 from psmeid_ros.model.segments import SEGMENT_SAMPLES
 from psmeid_ros.model.simulate import simulate
 from psmeid_ros.model.stepper import Stepper
+from psmeid_ros.params.physics import PlantParams
 
 
 @pytest.fixture(params=["c", "numpy"])
