@@ -266,7 +266,7 @@ def _flood_logger_process(
     bag = work / "bag"
     err_path = work / "logger.stderr"
     cpu0 = _children_cpu_s()
-    with open(err_path, "wb") as err:
+    with err_path.open("wb") as err:
         proc = subprocess.Popen(
             [
                 sys.executable,

@@ -93,8 +93,8 @@ def table(results: dict[str, Any]) -> str:
     sus = {(r["processes"], r["samples_per_message"]): r for r in results["sustained"]}
     sl = {(r["processes"], r["samples_per_message"]): r for r in results["slams"]}
     lk = {(r["processes"], r["samples_per_message"]): r for r in results["lockstep"]}
-    for key in sus:
-        s, e, q = sus[key], sl.get(key), lk.get(key)
+    for key, s in sus.items():
+        e, q = sl.get(key), lk.get(key)
         lines.append(
             f"| {key[0]} | {key[1]} | {_rtf_text(s)} "
             f"| {s['deadline_misses']} of {s['messages']} "

@@ -13,6 +13,7 @@ import ctypes.util
 import os
 import threading
 from collections.abc import Sequence
+from pathlib import Path
 
 __all__ = ["apply_realtime", "pacing_summary", "set_timer_slack"]
 
@@ -39,7 +40,9 @@ def _threads() -> list[int]:
     """Thread ids of this process (Linux; the calling thread first)."""
     own = [threading.get_native_id()]
     try:
-        return own + sorted(int(t) for t in os.listdir("/proc/self/task") if int(t) != own[0])
+        return own + sorted(
+            int(t.name) for t in Path("/proc/self/task").iterdir() if int(t.name) != own[0]
+        )
     except OSError:
         return own
 

@@ -73,6 +73,7 @@ def with_blas_kernel(kernel: str, code: str) -> list[dict[str, Any]]:
     env = {**os.environ, "OPENBLAS_CORETYPE": kernel, "OPENBLAS_NUM_THREADS": "1"}
     proc = subprocess.run(
         [sys.executable, "-c", "import json\n" + code + probe],
+        check=False,
         env=env,
         capture_output=True,
         text=True,

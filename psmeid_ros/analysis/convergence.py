@@ -342,11 +342,10 @@ def run_convergence(
     """
     els = sorted(set(elements))
     mds = sorted(set(modes))
-    plan: list[tuple[str, PlantParams]] = []
-    for n in mds:
-        plan.append(("modes", at_resolution(base, n, els[-1])))
-    for e in els:
-        plan.append(("elements", at_resolution(base, elements_study_modes, e)))
+    plan: list[tuple[str, PlantParams]] = [
+        *(("modes", at_resolution(base, n, els[-1])) for n in mds),
+        *(("elements", at_resolution(base, elements_study_modes, e)) for e in els),
+    ]
     it: Iterable[tuple[str, PlantParams]] = plan if progress is None else progress(plan)
     points = tuple(run_point(study, p) for study, p in it)
     return ConvergenceStudy(base=base, tol=tol, points=points)

@@ -9,6 +9,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
+from matplotlib.figure import Figure
 
 from psmeid_ros.analysis.convergence import ConvergenceStudy
 from psmeid_ros.analysis.plots import COLORS
@@ -26,7 +27,7 @@ _PANELS: tuple[tuple[str, str, float], ...] = (
 )
 
 
-def _save(fig: plt.Figure, path: str | Path) -> Path:
+def _save(fig: Figure, path: str | Path) -> Path:
     fig.tight_layout()
     out = Path(path)
     fig.savefig(out, dpi=90)

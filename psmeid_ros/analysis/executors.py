@@ -225,7 +225,9 @@ class DaskRunner:
         from distributed import Client
 
         try:
-            return Client(self.scheduler, timeout=self.timeout, set_as_default=False)
+            return Client(  # type: ignore[no-untyped-call]
+                self.scheduler, timeout=self.timeout, set_as_default=False
+            )
         except (OSError, TimeoutError) as exc:
             raise PsmeidError(
                 f"cannot reach the Dask scheduler at {self.scheduler} within "

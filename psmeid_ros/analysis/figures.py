@@ -15,6 +15,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.figure import Figure
 
 from psmeid_ros.analysis.paper import (
     PAPER,
@@ -49,7 +50,7 @@ DPI = 80
 PALETTE_COLOURS = 128
 
 
-def _save(fig: plt.Figure, path: str | Path) -> Path:
+def _save(fig: Figure, path: str | Path) -> Path:
     from PIL import Image
 
     out = Path(path)

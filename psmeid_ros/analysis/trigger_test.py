@@ -309,13 +309,15 @@ def _max_gap_before(ticks: IntArray, until: int | None) -> int:
     return int(np.max(np.diff(t)) - 1) if t.size > 1 else 0
 
 
-def _drop_run(ticks: IntArray, values: FloatArray, start: int, length: int):
+def _drop_run(
+    ticks: IntArray, values: FloatArray, start: int, length: int
+) -> tuple[IntArray, FloatArray]:
     keep = np.ones(ticks.size, dtype=bool)
     keep[start : start + length] = False
     return ticks[keep], values[keep]
 
 
-def _swap_at(ticks: IntArray, values: FloatArray, at: int):
+def _swap_at(ticks: IntArray, values: FloatArray, at: int) -> tuple[IntArray, FloatArray]:
     t, v = ticks.copy(), values.copy()
     t[[at, at + 1]] = t[[at + 1, at]]
     v[[at, at + 1]] = v[[at + 1, at]]
@@ -434,7 +436,7 @@ def margin_sweep(
     the slam stream before contact onset) and the slam's peak level.
     """
     sig = params.detector_signal
-    level = (lambda v: np.abs(v)) if sig == "tip_acceleration" else (lambda v: v)
+    level = (np.abs) if sig == "tip_acceleration" else (lambda v: v)
     onset = contact_onset(slam)
     if quiet is not None:
         noise_max = float(np.nanmax(level(quiet.signal(sig))))

@@ -175,7 +175,7 @@ def repair_bag(
                     )
                 },
             )
-            w.finish()
+            w.finish()  # type: ignore[no-untyped-call]
         meta = target / "metadata.yaml"
         tmp = meta.with_suffix(".yaml.tmp")
         tmp.write_text(

@@ -368,8 +368,8 @@ class BagWriter:
         if log_times_ns:
             entry.count += len(log_times_ns)
             self._count += len(log_times_ns)
-            self._start = min(self._start, min(log_times_ns))
-            self._end = max(self._end, max(log_times_ns))
+            self._start = min(self._start, *log_times_ns)
+            self._end = max(self._end, *log_times_ns)
 
     def _disk_full(self) -> str:
         """``: the disk is full ...`` when the bag's file system has no space left."""

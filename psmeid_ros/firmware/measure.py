@@ -112,7 +112,7 @@ def count_instructions(segments: Sequence[Segment], *, board: str) -> Instructio
             raise FirmwareError(f"QEMU exit status {proc.returncode}: {proc.stderr.strip()}")
         out = read_out(Path(tmp) / "out.bin")
         per_call: list[int] = []
-        with open(log) as fh:
+        with Path(log).open() as fh:
             for line in fh:
                 m = _TRACE.match(line)
                 if m is None:

@@ -125,7 +125,7 @@ class PilBoard:
             stdin=subprocess.DEVNULL,
             stdout=subprocess.DEVNULL,
             stderr=subprocess.PIPE,
-            preexec_fn=_die_with_parent,
+            preexec_fn=_die_with_parent,  # noqa: PLW1509  (forked before any thread of ours)
         )
         atexit.register(self.close)
         self._sock = self._connect(path)

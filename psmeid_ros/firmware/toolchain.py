@@ -106,7 +106,7 @@ def build(target: str = "host", out_dir: str | Path | None = None) -> Path:
     bdir = build_dir(out_dir)
     bdir.mkdir(parents=True, exist_ok=True)
     make_target, rel = _TARGET_FILES[target]
-    with open(bdir / ".build.lock", "w") as lock:
+    with (bdir / ".build.lock").open("w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
         proc = subprocess.run(
             ["make", "-s", "-C", str(FIRMWARE_DIR), f"BUILD={bdir}", make_target],

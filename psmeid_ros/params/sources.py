@@ -143,7 +143,7 @@ class _EventLoader(yaml.SafeLoader):
     def resolve(self, kind: Any, value: Any, implicit: Any) -> Any:
         if kind is yaml.ScalarNode:
             return _PLAIN if implicit[0] else yaml.resolver.BaseResolver.DEFAULT_SCALAR_TAG
-        return super().resolve(kind, value, implicit)
+        return super().resolve(kind, value, implicit)  # type: ignore[no-untyped-call]
 
 
 def _construct_plain(loader: _EventLoader, node: yaml.ScalarNode) -> Any:

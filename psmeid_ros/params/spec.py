@@ -84,7 +84,10 @@ class ParamSpec:
 
 def coerce(key: str, value: Any, spec: ParamSpec, source: str | None) -> Any:
     """Check one raw value against its spec and return it in canonical type."""
-    bad = lambda: ParameterError(key, value, spec.describe(), source)  # noqa: E731
+
+    def bad() -> ParameterError:
+        return ParameterError(key, value, spec.describe(), source)
+
     if spec.kind == "bool":
         if isinstance(value, bool):
             return value

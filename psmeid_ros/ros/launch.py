@@ -252,7 +252,7 @@ _LIBC: Any = None
 def _follow_parent() -> Callable[[], None]:
     """A ``preexec_fn`` giving the child SIGTERM when the launcher dies (even by SIGKILL):
     Linux ``prctl(PR_SET_PDEATHSIG)``; a child whose launcher is already gone exits."""
-    global _LIBC
+    global _LIBC  # noqa: PLW0603  (loaded once, before the first fork)
     if _LIBC is None:  # loaded before fork: nothing but the call itself runs in the child
         _LIBC = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
     prctl = _LIBC.prctl
@@ -363,7 +363,7 @@ def _launch_processes(plan: LaunchPlan) -> LaunchResult:
                 stdout=out,
                 stderr=err,
                 env=env,
-                preexec_fn=follow,  # the launcher starts no threads
+                preexec_fn=follow,  # noqa: PLW1509  (the launcher starts no threads)
             )
             if stop.signum is not None:
                 break

@@ -151,7 +151,7 @@ def take_raw(sub: Subscription[Any], limit: int) -> list[bytes]:
 def make_executor(context: Context, kind: str = "events") -> Executor:
     """``events`` (rclpy.experimental.EventsExecutor) or ``single`` (SingleThreadedExecutor)."""
     if kind == "events":
-        from rclpy.experimental import EventsExecutor
+        from rclpy.experimental.events_executor import EventsExecutor
 
         return EventsExecutor(context=context)
     return SingleThreadedExecutor(context=context)
@@ -199,8 +199,7 @@ def run_nodes(
             print(f"{prog}: error: cannot start ROS: {_first_line(exc)}", file=sys.stderr)
             return SpinResult(EXIT_USAGE)
         try:
-            for factory in factories:
-                nodes.append(factory(context))
+            nodes.extend(factory(context) for factory in factories)
         except PsmeidError as exc:
             if raise_errors:
                 raise

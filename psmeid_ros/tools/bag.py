@@ -179,8 +179,7 @@ def info_lines(path: str | Path) -> tuple[list[str], bool]:
     for c in scan.dropped:
         label = "unfinished:" if c.unfinished else "damaged:  "
         lines.append(f"{label} {describe_dropped(scan, c)}")
-    for p in scan.problems:
-        lines.append(f"problem:   {p}")
+    lines.extend(f"problem:   {p}" for p in scan.problems)
     intact = scan.intact and meta_problem is None
     if intact:
         lines.append("state:     intact")

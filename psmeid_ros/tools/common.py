@@ -145,7 +145,7 @@ def staged_output(out: Path, *, created: bool) -> Iterator[Path]:
         stage.mkdir()
         yield stage
         for f in sorted(stage.iterdir()):
-            os.replace(f, out / f.name)
+            f.replace(out / f.name)
         stage.rmdir()
     except OSError as exc:
         shutil.rmtree(stage, ignore_errors=True)

@@ -83,7 +83,9 @@ def _stream(args: argparse.Namespace) -> tuple[TriggerParams, np.ndarray, np.nda
     return params, ticks, values
 
 
-def _python_states(params: TriggerParams, ticks: np.ndarray, values: np.ndarray) -> list[tuple]:
+def _python_states(
+    params: TriggerParams, ticks: np.ndarray, values: np.ndarray
+) -> list[tuple[Any, ...]]:
     core = TriggerCore(params)
     out = []
     for k, x in zip(ticks.tolist(), values.tolist(), strict=True):

@@ -299,7 +299,7 @@ class TriggerCore:
         self.last_bits = bits
         self.same = same
         self.value = v
-        if v != v or v in (math.inf, -math.inf):
+        if v != v or v in (math.inf, -math.inf):  # noqa: PLR0124  (NaN, as the C core tests it)
             return self._fault(FAULT_NAN)
         if self.state >= STATE_RELEASED:
             return ACTION_NONE
@@ -350,6 +350,6 @@ def _bits(v: float) -> int:
     a NaN's sign and payload differs by platform (x86 keeps them, ARM soft-float does not), so
     they must not decide duplicates/stuck (firmware/trigger.h does the same).
     """
-    if v != v:
+    if v != v:  # noqa: PLR0124  (NaN, as firmware/trigger.h tests it)
         return _NAN_BITS
     return int.from_bytes(_F32.pack(v), "little")

@@ -166,6 +166,7 @@ def test_a_logger_killed_with_sigkill_leaves_a_readable_bag(tmp_path: Path) -> N
     repo = Path(__file__).resolve().parents[2]
     out = subprocess.run(
         [sys.executable, "-c", _KILLED, str(tmp_path / "run")],
+        check=False,
         capture_output=True,
         text=True,
         cwd=repo,

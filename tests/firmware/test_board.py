@@ -168,8 +168,10 @@ def test_instruction_budget(
             detector_signal=signal, threshold=THRESHOLDS[signal], stuck_samples=3, debounce=4
         )
         segments.append(Segment.of(params, rec.ticks, rec.values))
-        for name in sorted(PERTURBATIONS):
-            segments.append(Segment.of(params, *PERTURBATIONS[name](rec.ticks, rec.values, seed=1)))
+        segments.extend(
+            Segment.of(params, *PERTURBATIONS[name](rec.ticks, rec.values, seed=1))
+            for name in sorted(PERTURBATIONS)
+        )
     quiet = read_run(ROOT / "bags" / "noslam")  # noise only: ARMED throughout
     for signal in THRESHOLDS:
         params = TriggerParams(detector_signal=signal, threshold=THRESHOLDS[signal])

@@ -14,6 +14,7 @@ def test_script_without_apt_says_so_and_succeeds(tmp_path: Path) -> None:
     """Where neither the toolchain nor apt-get can be found, a clear line and exit 0."""
     proc = subprocess.run(
         ["/bin/bash", str(SCRIPT)],
+        check=False,
         env={"PATH": str(tmp_path)},  # an empty directory: nothing to find
         capture_output=True,
         text=True,

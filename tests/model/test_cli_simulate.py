@@ -34,6 +34,7 @@ TOP_KEYS = {
 def psmeid(*args: str, cwd=None) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
         [sys.executable, "-m", "psmeid_ros.cli", *args],
+        check=False,
         capture_output=True,
         text=True,
         cwd=cwd,

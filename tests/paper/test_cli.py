@@ -7,6 +7,7 @@ import json
 import re
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -21,6 +22,7 @@ PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 def psmeid(*args: str) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
         [sys.executable, "-m", "psmeid_ros.cli", *args],
+        check=False,
         capture_output=True,
         text=True,
         cwd=ROOT,
@@ -29,7 +31,7 @@ def psmeid(*args: str) -> subprocess.CompletedProcess[str]:
 
 
 def read_csv(path):
-    with open(path, newline="", encoding="utf-8") as fh:
+    with Path(path).open(newline="", encoding="utf-8") as fh:
         return list(csv.DictReader(fh))
 
 

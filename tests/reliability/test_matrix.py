@@ -189,8 +189,10 @@ def cases(tmp: Path) -> list[Case]:
     }.items():
         bag = _copy_bag(bag_path("psmeid"), tmp / f"meta-{mname}")
         (bag / "metadata.yaml").write_bytes(body)
-        for command in ("compare", "trigger-test"):
-            out.append(Case(f"{command} metadata {mname}", [command, str(bag)]))
+        out.extend(
+            Case(f"{command} metadata {mname}", [command, str(bag)])
+            for command in ("compare", "trigger-test")
+        )
         out.append(Case(f"bag info metadata {mname}", ["bag", "info", str(bag)], expect="info"))
     # ---- bags that do not cover their peak window: refused, or marked with --partial
     cut = _cut_and_repair(tmp, "cut", 150_190)

@@ -233,8 +233,7 @@ def _foreign_keys() -> list[tuple[str, str]]:
     out = []
     for node in NODE_KEYS:
         for keys in NODE_KEYS.values():
-            for key in sorted(keys - NODE_KEYS[node] - {"bag_path"}):
-                out.append((node, key))
+            out.extend((node, key) for key in sorted(keys - NODE_KEYS[node] - {"bag_path"}))
     return sorted(set(out))
 
 

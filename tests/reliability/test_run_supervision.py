@@ -164,7 +164,7 @@ def test_stale_fast_dds_segments_are_cleaned(ros_env: dict[str, str], tmp_path: 
         names = set()
         for fd in Path(f"/proc/{pid}/fd").iterdir():
             try:
-                target = Path(os.readlink(fd))
+                target = fd.readlink()
             except OSError:
                 continue
             name = target.name

@@ -17,8 +17,7 @@ from typing import Any
 import pytest
 
 from psmeid_ros.bag.types import suite_typestore
-from tests.ros.conftest import isolated_env
-from tests.ros.conftest import start_node as start_node  # the node-process fixture
+from tests.ros.conftest import isolated_env  # the node-process fixture
 
 REPO = Path(__file__).resolve().parents[2]
 BAGS = REPO / "bags"

@@ -14,10 +14,10 @@ def _normal(text: str) -> list[str]:
     import re
 
     out = []
-    for line in text.splitlines():
-        if line.startswith(("running ", "$ ")):
+    for raw in text.splitlines():
+        if raw.startswith(("running ", "$ ")):
             continue
-        line = re.sub(r"wall \d+\.\d+ s", "wall <s>", line)
+        line = re.sub(r"wall \d+\.\d+ s", "wall <s>", raw)
         line = re.sub(r"\[[^\]]*/bags/([\w-]+)\]", r"[<out>/bags/\1]", line)
         # the real-time run: how well the machine kept the pace varies, the release does not
         line = re.sub(

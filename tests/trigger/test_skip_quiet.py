@@ -22,7 +22,7 @@ VALUES = st.sampled_from([0.0, -0.0, 0.5, 1.0, 1.5, 2.0, 2.5, -3.0, 1e40, math.n
 
 def _state(c: TriggerCore) -> tuple:
     v = c.value
-    return (*(getattr(c, f) for f in FIELDS[:-1]), "nan" if v != v else v, c.last_bits)
+    return (*(getattr(c, f) for f in FIELDS[:-1]), "nan" if math.isnan(v) else v, c.last_bits)
 
 
 @settings(max_examples=400, deadline=None)

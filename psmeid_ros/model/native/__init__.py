@@ -103,7 +103,7 @@ def _compile(out: Path) -> str | None:
         tmp.unlink(missing_ok=True)
         names = " ".join(p.name for p in SOURCES)
         return f"{cc} failed on {names}: {(proc.stdout + proc.stderr).strip()[-800:]}"
-    os.replace(tmp, out)
+    tmp.replace(out)
     return None
 
 
@@ -121,7 +121,7 @@ def _library() -> ctypes.CDLL | None:
         bdir = build_dir()
         bdir.mkdir(parents=True, exist_ok=True)
         out = bdir / f"libpsmeid_segment-{digest[:16]}.so"
-        with open(bdir / ".build.lock", "w") as lock:
+        with (bdir / ".build.lock").open("w") as lock:
             fcntl.flock(lock, fcntl.LOCK_EX)  # parallel test sessions build once
             if not out.exists():
                 reason = _compile(out)
