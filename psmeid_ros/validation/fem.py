@@ -64,8 +64,9 @@ FloatArray = NDArray[np.float64]
 
 #: Length of the first step after a force step (gravity at t = 0, the release), s.
 ENTRY_STEP = 1e-12
-#: Newton convergence: norm of the displacement increment, m, and the iteration limit.
-NEWTON_TOL = 1e-13
+#: Newton convergence: norm of the unbalanced force, N (the loads are ~100 N; a linear step
+#: converges in one iteration to rounding, ~1e-7 of this), and the iteration limit.
+NEWTON_TOL = 1e-6
 NEWTON_MAX_ITER = 50
 
 _GROUND, _WAVE, _CONTACT, _DAMPER = 10_000, 10_001, 10_002, 10_003
@@ -183,7 +184,7 @@ def eigenfrequencies(params: PlantParams, n_elements: int, n_modes: int) -> Floa
     """The n_modes lowest natural frequencies of the OpenSees hull alone, Hz (rigid: 0)."""
     ops = opensees()
     _beam(ops, params, n_elements)
-    lam = np.array(ops.eigen("-fullGenLapack", n_modes), dtype=np.float64)
+    lam = np.array(ops.eigen("-genBandArpack", n_modes), dtype=np.float64)
     ops.wipe()
     return np.sqrt(np.clip(lam, 0.0, None)) / (2.0 * math.pi)
 
@@ -324,7 +325,7 @@ def simulate_fem(
     ops.constraints("Plain")
     ops.numberer("RCM")
     ops.system("BandGeneral")
-    ops.test("NormDispIncr", NEWTON_TOL, NEWTON_MAX_ITER)
+    ops.test("NormUnbalance", NEWTON_TOL, NEWTON_MAX_ITER)
     ops.algorithm("Newton")
     ops.integrator("Newmark", 0.5, 0.25)
     ops.analysis("Transient")

@@ -1,0 +1,316 @@
+"""The project's modal model against the full FEM (:mod:`.fem`): converged measures side by side.
+
+What is compared, PSMEID ÷ none over the peak window, on both models' full-rate histories
+(every integration step: 1 µs for the project's DP5 at ``dt: auto``, every Newmark step for
+the FEM), each through the project's own measures:
+
+- the hull's natural frequencies (the four lowest elastic modes), relative difference
+  within 1e-5;
+- the band-limited tip-acceleration ratio at 500 Hz, 1 kHz and 2 kHz
+  (:func:`~psmeid_ros.analysis.shock.max_abs_band`, the accelerometer chain's causal
+  4th-order Butterworth), within 0.005;
+- the shock-velocity ratio (peak |v_tip − v_tip of the slam-free motion|, as
+  :func:`~psmeid_ros.analysis.peaks.measure_run` defines it), within 0.01;
+- the raw peak ratio, shown without a bound: it has no converged value (it grows with every
+  mode a model resolves).
+
+The histories are compared at full rate because sampled first, at 100 kHz, the FEM's
+content above the Nyquist frequency folds into the band (docs/physics.md).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from psmeid_ros.analysis.peaks import window_mask
+from psmeid_ros.analysis.shock import max_abs_band
+from psmeid_ros.model.beam import modal_reduction
+from psmeid_ros.model.params import PlantParams
+from psmeid_ros.model.simulate import resolve_params, simulate, slam_free
+from psmeid_ros.validation.fem import eigenfrequencies, simulate_fem
+
+__all__ = [
+    "BANDS_HZ",
+    "BOUND_BAND",
+    "BOUND_FREQUENCY",
+    "BOUND_SHOCK_VELOCITY",
+    "Case",
+    "Measures",
+    "Row",
+    "compare",
+    "fem_measures",
+    "markdown",
+    "project_measures",
+    "rayleigh_damped",
+]
+
+FloatArray = NDArray[np.float64]
+
+#: Accelerometer-chain corners of the comparison, Hz.
+BANDS_HZ: tuple[float, ...] = (500.0, 1000.0, 2000.0)
+#: Largest relative difference of a natural frequency.
+BOUND_FREQUENCY = 1e-5
+#: Largest difference of a band-limited ratio.
+BOUND_BAND = 0.005
+#: Largest difference of the shock-velocity ratio.
+BOUND_SHOCK_VELOCITY = 0.01
+#: Elastic modes whose frequencies are compared (1-based; 0 is the rigid rotation).
+COMPARED_MODES = 4
+
+
+class _History(Protocol):
+    @property
+    def t(self) -> FloatArray: ...
+    @property
+    def tip_velocity(self) -> FloatArray: ...
+    @property
+    def tip_acceleration(self) -> FloatArray: ...
+
+
+@dataclass(frozen=True)
+class Measures:
+    """The compared measures of one model (PSMEID ÷ none unless named otherwise).
+
+    Attributes:
+        frequencies_hz: the elastic natural frequencies 1..COMPARED_MODES, Hz.
+        band_ratio: corner (Hz) -> band-limited peak ratio.
+        shock_velocity_ratio: shock-velocity peak ratio.
+        raw_ratio: raw peak |a_tip| ratio (no converged value).
+        release_time_s: the switch's release, s.
+        seconds: wall time of the runs, s.
+    """
+
+    frequencies_hz: tuple[float, ...]
+    band_ratio: dict[float, float]
+    shock_velocity_ratio: float
+    raw_ratio: float
+    release_time_s: float | None
+    seconds: float
+
+
+def rayleigh_damped(params: PlantParams, zeta: float = 0.02) -> PlantParams:
+    """``params`` with Rayleigh α, β giving ``zeta`` at the first and fourth elastic modes
+    (59.5 and 688 Hz at Table 1), from the project's own modal frequencies."""
+    modes = modal_reduction(
+        params.EI, params.rho * params.area, params.L, params.n_elements, max(params.n_modes, 5)
+    )
+    w1, w4 = float(modes.omega[1]), float(modes.omega[4])
+    alpha = 2.0 * zeta * w1 * w4 / (w1 + w4)
+    beta = 2.0 * zeta / (w1 + w4)
+    return dataclasses.replace(params, rayleigh_alpha=alpha, rayleigh_beta=beta)
+
+
+def _ratios(
+    none: _History, psmeid: _History, free: _History, window: tuple[float, float]
+) -> tuple[dict[float, float], float, float]:
+    if not (np.array_equal(none.t, psmeid.t) and np.array_equal(none.t, free.t)):
+        raise ValueError("the runs are not sampled at the same instants")
+    mask = window_mask(none.t, window)
+    band = {
+        bw: max_abs_band(psmeid.t, psmeid.tip_acceleration, bw, mask)
+        / max_abs_band(none.t, none.tip_acceleration, bw, mask)
+        for bw in BANDS_HZ
+    }
+    shock = float(np.max(np.abs(psmeid.tip_velocity - free.tip_velocity)[mask])) / float(
+        np.max(np.abs(none.tip_velocity - free.tip_velocity)[mask])
+    )
+    raw = float(np.max(np.abs(psmeid.tip_acceleration[mask]))) / float(
+        np.max(np.abs(none.tip_acceleration[mask]))
+    )
+    return band, shock, raw
+
+
+def project_measures(params: PlantParams) -> Measures:
+    """The project's model (``params`` as given: modes, elements, DP5 step), sampled at every
+    DP5 step."""
+    import time
+
+    start = time.perf_counter()
+    full = dataclasses.replace(resolve_params(params), sample_rate=1.0 / params.dt)
+    full = dataclasses.replace(full, damper="psmeid")
+    modes = modal_reduction(full.EI, full.rho * full.area, full.L, full.n_elements, full.n_modes)
+    run = simulate(full, modes=modes)
+    none = simulate(dataclasses.replace(full, damper="none"), modes=modes)
+    free = slam_free(full, modes=modes)
+    band, shock, raw = _ratios(none, run, free, full.peak_window)
+    freqs = tuple(float(f) for f in modes.frequencies_hz[1 : COMPARED_MODES + 1])
+    return Measures(freqs, band, shock, raw, run.release_time, time.perf_counter() - start)
+
+
+def fem_measures(
+    params: PlantParams,
+    *,
+    n_elements: int,
+    dt: float,
+    release_time: float | None,
+    rayleigh: str = "elastic",
+) -> Measures:
+    """The full FEM on ``n_elements`` at Newmark step ``dt``, the switch opening at
+    ``release_time`` (the project's run reports it), sampled at every step."""
+    import time
+
+    start = time.perf_counter()
+    p = dataclasses.replace(resolve_params(params), damper="psmeid")
+    run = simulate_fem(
+        p, n_elements=n_elements, dt=dt, release_time=release_time, rayleigh=rayleigh
+    )
+    base = dataclasses.replace(p, damper="none")
+    none = simulate_fem(base, n_elements=n_elements, dt=dt, rayleigh=rayleigh)
+    free = simulate_fem(base, n_elements=n_elements, dt=dt, wave_contact=False, rayleigh=rayleigh)
+    band, shock, raw = _ratios(none, run, free, p.peak_window)
+    freqs = eigenfrequencies(p, n_elements, COMPARED_MODES + 1)[1:]
+    return Measures(
+        tuple(float(f) for f in freqs),
+        band,
+        shock,
+        raw,
+        run.release_time,
+        time.perf_counter() - start,
+    )
+
+
+@dataclass(frozen=True)
+class Row:
+    """One line of the comparison: the quantity, both values, |difference| and its bound
+    (None: shown without one). ``relative``: the difference is relative to the project's."""
+
+    quantity: str
+    fem: float
+    project: float
+    bound: float | None
+    relative: bool = False
+
+    @property
+    def difference(self) -> float:
+        d = abs(self.fem - self.project)
+        return d / abs(self.project) if self.relative else d
+
+    @property
+    def ok(self) -> bool:
+        return self.bound is None or self.difference <= self.bound
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "quantity": self.quantity,
+            "fem": self.fem,
+            "project": self.project,
+            "difference": self.difference,
+            "relative": self.relative,
+            "bound": self.bound,
+            "ok": self.ok,
+        }
+
+
+@dataclass(frozen=True)
+class Case:
+    """One FEM configuration against the project's model."""
+
+    label: str
+    n_elements: int
+    dt: float
+    damped: bool
+    fem: Measures
+    project: Measures
+
+    @property
+    def rows(self) -> list[Row]:
+        out = [
+            Row(f"f{i + 1} [Hz]", f, p, BOUND_FREQUENCY, relative=True)
+            for i, (f, p) in enumerate(
+                zip(self.fem.frequencies_hz, self.project.frequencies_hz, strict=True)
+            )
+        ]
+        for bw in BANDS_HZ:
+            out.append(
+                Row(
+                    f"band ratio {bw:g} Hz",
+                    self.fem.band_ratio[bw],
+                    self.project.band_ratio[bw],
+                    BOUND_BAND,
+                )
+            )
+        out.append(
+            Row(
+                "shock-velocity ratio",
+                self.fem.shock_velocity_ratio,
+                self.project.shock_velocity_ratio,
+                BOUND_SHOCK_VELOCITY,
+            )
+        )
+        out.append(
+            Row(
+                "raw peak ratio (no converged value)",
+                self.fem.raw_ratio,
+                self.project.raw_ratio,
+                None,
+            )
+        )
+        return out
+
+    @property
+    def ok(self) -> bool:
+        return all(r.ok for r in self.rows)
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "label": self.label,
+            "n_elements": self.n_elements,
+            "dt_s": self.dt,
+            "damped": self.damped,
+            "fem_seconds": self.fem.seconds,
+            "project_seconds": self.project.seconds,
+            "release_time_s": self.project.release_time_s,
+            "ok": self.ok,
+            "rows": [r.as_dict() for r in self.rows],
+        }
+
+
+def compare(
+    params: PlantParams,
+    configurations: Sequence[tuple[int, float, bool]],
+    *,
+    zeta: float = 0.02,
+) -> list[Case]:
+    """Each (n_elements, dt, damped) FEM configuration against the project's model on
+    ``params`` (damped: :func:`rayleigh_damped` with ``zeta``). The project's model runs once
+    per damping; the FEM releases at the instant the project's run reports."""
+    if params.damper != "psmeid":
+        params = dataclasses.replace(params, damper="psmeid")
+    cache: dict[bool, tuple[PlantParams, Measures]] = {}
+    out = []
+    for n_elements, dt, damped in configurations:
+        if damped not in cache:
+            p = rayleigh_damped(params, zeta) if damped else params
+            cache[damped] = (p, project_measures(p))
+        p, proj = cache[damped]
+        fem = fem_measures(p, n_elements=n_elements, dt=dt, release_time=proj.release_time_s)
+        label = f"{n_elements} elements, dt {dt * 1e6:g} µs, " + (
+            f"Rayleigh {zeta:.0%} (elastic modes)" if damped else "undamped"
+        )
+        out.append(Case(label, n_elements, dt, damped, fem, proj))
+    return out
+
+
+def markdown(cases: Sequence[Case]) -> str:
+    """The side-by-side table of every case (full FEM | project | difference | bound)."""
+    lines = []
+    for case in cases:
+        lines += [
+            f"**{case.label}** (full FEM {case.fem.seconds:.0f} s, "
+            f"project {case.project.seconds:.0f} s)",
+            "",
+            "| quantity | full FEM | project converged model | difference | bound |",
+            "|---|---|---|---|---|",
+        ]
+        for r in case.rows:
+            diff = f"{r.difference:.1e}" if r.relative else f"{r.difference:.4f}"
+            bound = "—" if r.bound is None else (f"{r.bound:.0e}" if r.relative else f"{r.bound:g}")
+            lines.append(f"| {r.quantity} | {r.fem:.4f} | {r.project:.4f} | {diff} | {bound} |")
+        lines.append("")
+    return "\n".join(lines)
