@@ -12,10 +12,13 @@ the FEM), each through the project's own measures:
 - the shock-velocity ratio (peak |v_tip − v_tip of the slam-free motion|, as
   :func:`~psmeid_ros.analysis.peaks.measure_run` defines it), within 0.01;
 - the raw peak ratio, shown without a bound: it has no converged value (it grows with every
-  mode a model resolves).
+  mode a model resolves);
+- the 1 kHz band ratio computed from the history sampled at ``sample_rate`` (100 kHz)
+  instead of every step, shown without a bound: what a band metric on published samples
+  gives when the model has content above the Nyquist frequency.
 
-The histories are compared at full rate because sampled first, at 100 kHz, the FEM's
-content above the Nyquist frequency folds into the band (docs/physics.md).
+The bounded measures are taken at full rate because sampled first, the FEM's content above
+the Nyquist frequency folds into the band.
 """
 
 from __future__ import annotations
@@ -82,6 +85,8 @@ class Measures:
         band_ratio: corner (Hz) -> band-limited peak ratio.
         shock_velocity_ratio: shock-velocity peak ratio.
         raw_ratio: raw peak |a_tip| ratio (no converged value).
+        sampled_band_ratio: the 1 kHz band ratio computed from the history sampled at the
+            parameters' ``sample_rate`` (every k-th step) instead of every step.
         release_time_s: the switch's release, s.
         seconds: wall time of the runs, s.
     """
@@ -90,6 +95,7 @@ class Measures:
     band_ratio: dict[float, float]
     shock_velocity_ratio: float
     raw_ratio: float
+    sampled_band_ratio: float
     release_time_s: float | None
     seconds: float
 
@@ -107,8 +113,12 @@ def rayleigh_damped(params: PlantParams, zeta: float = 0.02) -> PlantParams:
 
 
 def _ratios(
-    none: _History, psmeid: _History, free: _History, window: tuple[float, float]
-) -> tuple[dict[float, float], float, float]:
+    none: _History,
+    psmeid: _History,
+    free: _History,
+    window: tuple[float, float],
+    sample_rate: float,
+) -> tuple[dict[float, float], float, float, float]:
     if not (np.array_equal(none.t, psmeid.t) and np.array_equal(none.t, free.t)):
         raise ValueError("the runs are not sampled at the same instants")
     mask = window_mask(none.t, window)
@@ -123,7 +133,13 @@ def _ratios(
     raw = float(np.max(np.abs(psmeid.tip_acceleration[mask]))) / float(
         np.max(np.abs(none.tip_acceleration[mask]))
     )
-    return band, shock, raw
+    k = round(1.0 / (sample_rate * float(none.t[1] - none.t[0])))
+    t_s = none.t[::k]
+    m_s = window_mask(t_s, window)
+    sampled = max_abs_band(t_s, psmeid.tip_acceleration[::k], 1000.0, m_s) / max_abs_band(
+        t_s, none.tip_acceleration[::k], 1000.0, m_s
+    )
+    return band, shock, raw, sampled
 
 
 def project_measures(params: PlantParams) -> Measures:
@@ -138,9 +154,9 @@ def project_measures(params: PlantParams) -> Measures:
     run = simulate(full, modes=modes)
     none = simulate(dataclasses.replace(full, damper="none"), modes=modes)
     free = slam_free(full, modes=modes)
-    band, shock, raw = _ratios(none, run, free, full.peak_window)
+    band, shock, raw, sampled = _ratios(none, run, free, full.peak_window, params.sample_rate)
     freqs = tuple(float(f) for f in modes.frequencies_hz[1 : COMPARED_MODES + 1])
-    return Measures(freqs, band, shock, raw, run.release_time, time.perf_counter() - start)
+    return Measures(freqs, band, shock, raw, sampled, run.release_time, time.perf_counter() - start)
 
 
 def fem_measures(
@@ -163,13 +179,14 @@ def fem_measures(
     base = dataclasses.replace(p, damper="none")
     none = simulate_fem(base, n_elements=n_elements, dt=dt, rayleigh=rayleigh)
     free = simulate_fem(base, n_elements=n_elements, dt=dt, wave_contact=False, rayleigh=rayleigh)
-    band, shock, raw = _ratios(none, run, free, p.peak_window)
+    band, shock, raw, sampled = _ratios(none, run, free, p.peak_window, p.sample_rate)
     freqs = eigenfrequencies(p, n_elements, COMPARED_MODES + 1)[1:]
     return Measures(
         tuple(float(f) for f in freqs),
         band,
         shock,
         raw,
+        sampled,
         run.release_time,
         time.perf_counter() - start,
     )
@@ -251,6 +268,14 @@ class Case:
                 None,
             )
         )
+        out.append(
+            Row(
+                "band ratio 1000 Hz from 100 kHz samples",
+                self.fem.sampled_band_ratio,
+                self.project.sampled_band_ratio,
+                None,
+            )
+        )
         return out
 
     @property
@@ -312,5 +337,37 @@ def markdown(cases: Sequence[Case]) -> str:
             diff = f"{r.difference:.1e}" if r.relative else f"{r.difference:.4f}"
             bound = "—" if r.bound is None else (f"{r.bound:.0e}" if r.relative else f"{r.bound:g}")
             lines.append(f"| {r.quantity} | {r.fem:.4f} | {r.project:.4f} | {diff} | {bound} |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def summary_markdown(cases: Sequence[Case]) -> str:
+    """One table per damping: the project's value, the full FEM's on every mesh and step,
+    the largest difference and the bound."""
+    lines = []
+    for damped in (False, True):
+        group = [c for c in cases if c.damped == damped]
+        if not group:
+            continue
+        title = "Rayleigh 2 % at 59.5 and 688 Hz (elastic modes)" if damped else "undamped"
+        heads = [f"FEM {c.n_elements} el, {c.dt * 1e6:g} µs" for c in group]
+        lines += [
+            f"**{title}**",
+            "",
+            "| quantity | project converged model | "
+            + " | ".join(heads)
+            + " | largest difference | bound |",
+            "|---" * (len(group) + 4) + "|",
+        ]
+        for i, row in enumerate(group[0].rows):
+            rows = [c.rows[i] for c in group]
+            worst = max(r.difference for r in rows)
+            diff = f"{worst:.1e}" if row.relative else f"{worst:.4f}"
+            if row.bound is None:
+                bound = "—"
+            else:
+                bound = f"{row.bound:.0e}" if row.relative else f"{row.bound:g}"
+            vals = " | ".join(f"{r.fem:.4f}" for r in rows)
+            lines.append(f"| {row.quantity} | {row.project:.4f} | {vals} | {diff} | {bound} |")
         lines.append("")
     return "\n".join(lines)

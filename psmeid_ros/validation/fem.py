@@ -77,7 +77,7 @@ _E_WAVE_SPRING, _E_WAVE_CONTACT, _E_DAMPER_CONTACT, _E_PS, _E_DAMPER_SPRING = (
     10_004,
     10_005,
 )
-_P_WAVE_ETA, _P_DAMPER_ETA = 1, 2
+_P_WAVE_ETA, _P_DAMPER_ETA, _P_RIGID = 1, 2, 100
 _PAT_GRAVITY, _PAT_RELEASE, _PAT_RIGID = 1, 2, 3
 
 _OPS: ModuleType | None = None
@@ -320,7 +320,15 @@ def simulate_fem(
         ops.region(1, "-ele", *eles, "-rayleigh", alpha, beta, 0.0, 0.0)
     rigid = _rigid_mode_load(p, n_elements) if (alpha and rayleigh == "elastic") else None
     if rigid is not None:
+        # one load per beam DOF, its value updated before every step through a parameter
         ops.timeSeries("Constant", 3)
+        ops.pattern("Plain", _PAT_RIGID, 3)
+        for i in range(n_elements + 1):
+            ops.load(i + 1, 0.0, 0.0, 0.0)
+            for j, dof in enumerate(("2", "3")):
+                ops.parameter(
+                    _P_RIGID + 2 * i + j, "loadPattern", _PAT_RIGID, "loadAtNode", i + 1, dof
+                )
 
     ops.constraints("Plain")
     ops.numberer("RCM")
@@ -392,12 +400,9 @@ def simulate_fem(
         switch(_P_WAVE_ETA, c_w, gap_w <= 0.0)
         switch(_P_DAMPER_ETA, c_d, gap_d <= 0.0)
         if rigid is not None:
-            if t_now > 0.0:
-                ops.remove("loadPattern", _PAT_RIGID)
-            ops.pattern("Plain", _PAT_RIGID, 3)
             s_pred = 2.0 * s_now - s_prev if t_now > ENTRY_STEP else s_now
-            for i in range(n_elements + 1):
-                ops.load(i + 1, 0.0, alpha * rigid[i, 0] * s_pred, alpha * rigid[i, 1] * s_pred)
+            for k, value in enumerate((alpha * s_pred) * rigid.ravel()):
+                ops.updateParameter(_P_RIGID + k, float(value))
         if ops.analyze(1, end - t_now) != 0:
             ops.wipe()
             raise RuntimeError(f"full FEM: Newton did not converge in the step ending {end:g} s")
