@@ -15,7 +15,8 @@ DP5 at 1 µs), both on every step of their histories
 αM + βK (which also brakes the rigid rotation) beside it, FEM only.
 
 Prints a markdown table per configuration (full FEM | project | difference | bound) and a
-summary, writes ``benchmarks/results-fem.json``, and exits 1 if a bound is not met.
+summary, and exits 1 if a bound is not met. ``--full`` writes ``benchmarks/results-fem.json``
+(the table of docs/physics.md); the quick run writes JSON only where ``--out`` says.
 """
 
 from __future__ import annotations
@@ -59,8 +60,9 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--full", action="store_true", help="meshes 48, 96 × dt 1, 0.5 µs")
     ap.add_argument("--params", default=str(ROOT / "params" / "converged.yaml"))
-    ap.add_argument("--out", default=str(HERE / "results-fem.json"))
+    ap.add_argument("--out", help="JSON results (default: benchmarks/results-fem.json with --full)")
     args = ap.parse_args(argv)
+    out = args.out or (str(HERE / "results-fem.json") if args.full else None)
 
     params = load_plant_params(args.params)
     start = time.perf_counter()
@@ -108,8 +110,11 @@ def main(argv: list[str] | None = None) -> int:
         "cases": [c.as_dict() for c in cases],
         "standard_rayleigh_fem_only": standard,
     }
-    Path(args.out).write_text(json.dumps(result, indent=2) + "\n")
-    print(f"{'all within their bounds' if ok else 'A BOUND IS NOT MET'}; wrote {args.out}")
+    verdict = "all within their bounds" if ok else "A BOUND IS NOT MET"
+    if out is not None:
+        Path(out).write_text(json.dumps(result, indent=2) + "\n")
+        verdict += f"; wrote {out}"
+    print(verdict)
     return 0 if ok else 1
 
 
