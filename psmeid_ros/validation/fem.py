@@ -121,7 +121,8 @@ class FemHistory:
     """The full-FEM run at every step instant t_k = k dt (SI).
 
     Attributes:
-        t: step instants, s.
+        t: step instants, s (the t = 0 row is the state after the 1e-12 s entry step: the
+            accelerations with gravity on).
         tip_displacement, tip_velocity, tip_acceleration: the hull at x = L.
         wave_force: the wave contact's compression, N.
         damper_velocity: m_d's velocity, m/s (0 without a damper).
@@ -394,19 +395,21 @@ def simulate_fem(
         )
 
     s_prev = s_now = s_rigid() if rigid is not None else 0.0
-    t_now = 0.0
+    t_prev = t_now = 0.0
     for end in ends:
         gap_w, gap_d = gaps()
         switch(_P_WAVE_ETA, c_w, gap_w <= 0.0)
         switch(_P_DAMPER_ETA, c_d, gap_d <= 0.0)
         if rigid is not None:
-            s_pred = 2.0 * s_now - s_prev if t_now > ENTRY_STEP else s_now
+            # s at the step's end, extrapolated linearly from the last two step ends
+            slope = (s_now - s_prev) / (t_now - t_prev) if t_now > t_prev else 0.0
+            s_pred = s_now + slope * (end - t_now)
             for k, value in enumerate((alpha * s_pred) * rigid.ravel()):
                 ops.updateParameter(_P_RIGID + k, float(value))
         if ops.analyze(1, end - t_now) != 0:
             ops.wipe()
             raise RuntimeError(f"full FEM: Newton did not converge in the step ending {end:g} s")
-        t_now = end
+        t_prev, t_now = t_now, end
         if rigid is not None:
             s_prev, s_now = s_now, s_rigid()
         if end == ENTRY_STEP:
