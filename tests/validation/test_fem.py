@@ -6,10 +6,11 @@ beam-column elements at Newmark dt = 1 µs, undamped and with Rayleigh damping o
 1 µs), both on every step of their 10 ms histories. The full FEM keeps all 97 bending DOFs
 (modes up to 532 kHz), the project 20 modes (up to 14 kHz): they are different models of
 the same beam, solved by different integrators with different contact handling, and agree
-only where the modal model has converged. Runtime on this 2-core machine: about 10 s of
-FEM undamped, 20 s damped (the elastic-only Rayleigh correction is a load updated every
-step), 2 s of the project's model; dt = 1 µs is the step of the project's own model and
-costs well under a minute, so no coarser step is needed. The 96-element mesh and
+only where the modal model has converged. Runtime on this 2-core machine: about 28 s of CPU
+(35–45 s wall when the machine is busy): 7 s of FEM undamped, 18 s damped (the elastic-only
+Rayleigh correction is a load updated every step), 2 s of the project's model. dt = 1 µs is
+the step of the project's own model and fits well under a minute, so no coarser step is
+needed. The 96-element mesh and
 dt = 0.5 µs are in the benchmark's ``--full`` table.
 """
 
