@@ -32,7 +32,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from psmeid_ros.config import load_plant_params
+from psmeid_ros.params.run_config import load_plant_params
 from psmeid_ros.validation.check import (
     compare,
     fem_measures,

@@ -34,8 +34,8 @@ from numpy.typing import NDArray
 from psmeid_ros.analysis.peaks import window_mask
 from psmeid_ros.analysis.shock import max_abs_band
 from psmeid_ros.model.beam import modal_reduction
-from psmeid_ros.model.params import PlantParams
 from psmeid_ros.model.simulate import resolve_params, simulate, slam_free
+from psmeid_ros.params.physics import PlantParams
 from psmeid_ros.validation.fem import eigenfrequencies, simulate_fem
 
 __all__ = [
@@ -243,15 +243,15 @@ class Case:
                 zip(self.fem.frequencies_hz, self.project.frequencies_hz, strict=True)
             )
         ]
-        for bw in BANDS_HZ:
-            out.append(
-                Row(
-                    f"band ratio {bw:g} Hz",
-                    self.fem.band_ratio[bw],
-                    self.project.band_ratio[bw],
-                    BOUND_BAND,
-                )
+        out.extend(
+            Row(
+                f"band ratio {bw:g} Hz",
+                self.fem.band_ratio[bw],
+                self.project.band_ratio[bw],
+                BOUND_BAND,
             )
+            for bw in BANDS_HZ
+        )
         out.append(
             Row(
                 "shock-velocity ratio",

@@ -1,7 +1,7 @@
 """The beam–wave–damper system as a full finite-element model in OpenSees (no modal truncation).
 
 The same physics as :mod:`psmeid_ros.model.plant` (docs/physics.md), built from the same
-:class:`~psmeid_ros.model.params.PlantParams`, but solved by an independent engine on every
+:class:`~psmeid_ros.params.physics.PlantParams`, but solved by an independent engine on every
 degree of freedom of the mesh:
 
 - **Hull**: ``elasticBeamColumn`` elements (2-D, linear transformation) with consistent mass
@@ -56,7 +56,7 @@ from types import ModuleType
 import numpy as np
 from numpy.typing import NDArray
 
-from psmeid_ros.model.params import PlantParams
+from psmeid_ros.params.physics import PlantParams
 
 __all__ = ["FemHistory", "FemUnavailableError", "eigenfrequencies", "opensees", "simulate_fem"]
 
@@ -94,7 +94,7 @@ def opensees() -> ModuleType:
     Raises:
         FemUnavailableError: openseespy is not installed or does not load.
     """
-    global _OPS
+    global _OPS  # noqa: PLW0603  (the interpreter module loads once per process)
     if _OPS is not None:
         return _OPS
     if importlib.util.find_spec("openseespy") is None:

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import pytest
 
-from psmeid_ros.config import load_plant_params
+from psmeid_ros.params.run_config import load_plant_params
 from psmeid_ros.validation.check import (
     BANDS_HZ,
     BOUND_BAND,
