@@ -35,7 +35,7 @@ from numpy.typing import NDArray
 
 from psmeid_ros.bag.layout import custom_data, find_mcap, locate_bag
 from psmeid_ros.errors import BagError
-from psmeid_ros.interfaces.messages import FLOAT_FIELDS, SampleSeries
+from psmeid_ros.interfaces.messages import FLOAT_FIELDS, PlantState, SampleSeries
 from psmeid_ros.interfaces.topics import CLOCK, LOGGER_SAMPLE, RELEASE, SAMPLE, SAMPLES, STATUS
 
 __all__ = ["BagRun", "ReleaseRecord", "StatusSeries", "find_mcap", "read_run", "verify_crcs"]
@@ -43,7 +43,11 @@ __all__ = ["BagRun", "ReleaseRecord", "StatusSeries", "find_mcap", "read_run", "
 FloatArray = NDArray[np.float64]
 
 #: PlantSample.plant_state values (psmeid_msgs/PlantSample).
-STATE_RUNNING, STATE_FINISHED, STATE_FAULT = 0, 1, 2
+STATE_RUNNING, STATE_FINISHED, STATE_FAULT = (
+    PlantState.RUNNING,
+    PlantState.FINISHED,
+    PlantState.FAULT,
+)
 
 
 @dataclass(frozen=True)

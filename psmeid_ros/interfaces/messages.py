@@ -5,13 +5,17 @@ offline ``SimResult``, the sweep's ``RunSeries``, the bag reader's ``BagRun`` an
 node's message carry these fields under these names, in SI units. From the tables come the
 output and float-series name lists the model, the reader and the tests iterate over, the
 CDR layouts of :mod:`psmeid_ros.bag.cdr` (:func:`cdr_body_format`), and a struct-of-arrays
-definition for batched messages (:func:`struct_of_arrays`). tests/bag/test_interfaces.py
-keeps the tables equal to ``msg_defs/psmeid_msgs/msg/*.msg`` and to the record types.
+definition for batched messages (:func:`struct_of_arrays`). The message constants (the
+plant's and the trigger's states, the ``release_free_until`` that means "never") are
+defined here once. tests/bag/test_interfaces.py keeps the tables equal to
+``msg_defs/msg/*.msg`` and to the record types, tests/runtime/test_constants.py the
+constants equal to the ``.msg`` files' constants.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from enum import IntEnum
 from typing import ClassVar
 
 import numpy as np
@@ -19,15 +23,46 @@ from numpy.typing import NDArray
 
 __all__ = [
     "FLOAT_FIELDS",
+    "NEVER",
     "OUTPUT_FIELDS",
     "OUTPUT_NAMES",
     "PLANT_SAMPLE_FIELDS",
+    "PLANT_STATE_NAMES",
+    "TRIGGER_STATE_NAMES",
     "TRIGGER_STATUS_FIELDS",
     "Field",
+    "PlantState",
     "SampleSeries",
+    "TriggerState",
     "cdr_body_format",
     "struct_of_arrays",
 ]
+
+
+class PlantState(IntEnum):
+    """``plant_state`` of psmeid_msgs/PlantSample and PlantSampleBatch (``STATE_*``)."""
+
+    RUNNING = 0
+    FINISHED = 1  # the last sample of a run
+    FAULT = 2  # the last sample of a run the plant gave up
+    EPISODE = 3  # the first sample of a new episode: the plant was reset, the trigger re-arms
+
+
+class TriggerState(IntEnum):
+    """``state`` of psmeid_msgs/TriggerStatus (``STATE_*``; firmware/trigger.h too)."""
+
+    ARMED = 0
+    DETECTED = 1
+    RELEASED = 2
+    FAULT = 3
+
+
+#: Each plant state's name, by value.
+PLANT_STATE_NAMES: tuple[str, ...] = tuple(s.name for s in PlantState)
+#: Each trigger state's name, by value.
+TRIGGER_STATE_NAMES: tuple[str, ...] = tuple(s.name for s in TriggerState)
+#: ``release_free_until`` once no release can come any more (the uint64 max).
+NEVER = 2**64 - 1
 
 
 @dataclass(frozen=True)
@@ -59,7 +94,7 @@ PLANT_SAMPLE_FIELDS: tuple[Field, ...] = (
     Field("damper_velocity", "float64", "m/s", "velocity of the damper mass m_d, +up"),
     Field("switch_released", "bool", "", "false while the switch holds the cocked spring"),
     Field("local_error", "float64", "m", "DP5 local-error estimate, max over the sample's steps"),
-    Field("plant_state", "uint8", "", "RUNNING, FINISHED (last sample) or FAULT"),
+    Field("plant_state", "uint8", "", "RUNNING, FINISHED (last sample), FAULT or EPISODE (reset)"),
 )
 
 #: psmeid_msgs/TriggerStatus after its header, in message order.

@@ -33,13 +33,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from psmeid_ros.interfaces.messages import NEVER, TriggerState
+
 __all__ = ["ACTUATION_MODES", "NEVER", "Actuation", "PlantProtocol"]
 
-#: ``release_free_until`` once no release can come (uint64 max).
-NEVER = 2**64 - 1
 #: ``at_due``: apply at the commanded sample when in time; ``on_arrival``: when it arrives.
 ACTUATION_MODES = ("at_due", "on_arrival")
-_TRIGGER_RELEASED = 2
+_TRIGGER_RELEASED = int(TriggerState.RELEASED)
 
 
 @dataclass(frozen=True)

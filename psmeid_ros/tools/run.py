@@ -24,6 +24,7 @@ from psmeid_ros.bag.reader import BagRun, read_run, verify_crcs
 from psmeid_ros.config import LOGGER_NODE, PLANT_NODE, TRIGGER_NODE, load_plant_params
 from psmeid_ros.errors import PsmeidError
 from psmeid_ros.integrity import coverage_of, stream_faults
+from psmeid_ros.interfaces.messages import PLANT_STATE_NAMES
 from psmeid_ros.interfaces.nodes import AUTO_PACED_BATCH
 from psmeid_ros.interfaces.rosargs import RosArgs
 from psmeid_ros.model.params import DAMPER_TYPES, PlantParams
@@ -390,9 +391,8 @@ def _holds(record: RunRecord) -> str:
             return f"the bag '{path}' is not readable (`psmeid bag repair {path}` rebuilds it)"
         return f"no bag was written at '{path}'"
     cov = coverage_of(bag.t, record.params.sample_period, expected)
-    last = {0: "RUNNING", 1: "FINISHED", 2: "FAULT"}.get(
-        int(bag.plant_state[-1]) if bag.n_samples else -1, "none"
-    )
+    state = int(bag.plant_state[-1]) if bag.n_samples else -1
+    last = PLANT_STATE_NAMES[state] if 0 <= state < len(PLANT_STATE_NAMES) else "none"
     return f"the bag '{path}' {cov.describe()}, last sample {last}"
 
 

@@ -44,6 +44,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from psmeid_ros.errors import ParameterError
+from psmeid_ros.interfaces.messages import NEVER, TRIGGER_STATE_NAMES, TriggerState
 from psmeid_ros.interfaces.nodes import DETECTOR_SIGNALS, NODE_PARAMS, TRIGGER_NODE
 from psmeid_ros.interfaces.spec import coerce
 
@@ -69,12 +70,13 @@ __all__ = [
     "release_free_until_of",
 ]
 
-# States and fault bits: the same numbers as psmeid_msgs/TriggerStatus and firmware/trigger.h.
-STATE_ARMED = 0
-STATE_DETECTED = 1
-STATE_RELEASED = 2
-STATE_FAULT = 3
-STATE_NAMES = ("ARMED", "DETECTED", "RELEASED", "FAULT")
+# States (psmeid_msgs/TriggerStatus, as plain ints for the per-sample arithmetic) and fault
+# bits: the same numbers as psmeid_msgs/TriggerStatus and firmware/trigger.h.
+STATE_ARMED = int(TriggerState.ARMED)
+STATE_DETECTED = int(TriggerState.DETECTED)
+STATE_RELEASED = int(TriggerState.RELEASED)
+STATE_FAULT = int(TriggerState.FAULT)
+STATE_NAMES = TRIGGER_STATE_NAMES
 
 FAULT_NAN = 1
 FAULT_MISSING = 2
@@ -83,9 +85,6 @@ FAULT_STUCK = 8
 
 ACTION_NONE = 0
 ACTION_RELEASE = 1
-
-#: ``release_free_until`` once no release can come any more (2**64 - 1, the uint64 max).
-NEVER = 2**64 - 1
 
 #: TriggerParams' fields (the trigger node's keys the core owns), checked against the
 #: trigger node's parameter table.
