@@ -37,6 +37,7 @@ from rclpy.task import Future
 
 from psmeid_ros.errors import PsmeidError
 from psmeid_ros.ros.fastdds import use_suite_profiles
+from psmeid_ros.runtime.ending import EXIT_ERROR, EXIT_FAULT, EXIT_OK, EXIT_USAGE
 
 __all__ = [
     "EXIT_ERROR",
@@ -52,8 +53,6 @@ __all__ = [
     "take_pending",
     "take_raw",
 ]
-
-EXIT_OK, EXIT_ERROR, EXIT_USAGE, EXIT_FAULT = 0, 1, 2, 3
 
 #: Longest the spin loop blocks before it looks at the stop flag, s.
 SPIN_TIMEOUT_S = 0.05

@@ -38,6 +38,7 @@ from psmeid_ros.ros.launch import (
     route_overrides,
 )
 from psmeid_ros.ros.settings import MODES, TRIGGER_BACKENDS
+from psmeid_ros.runtime.ending import EXIT_FAULT
 from psmeid_ros.tools.common import (
     DEFAULT_PARAMS,
     add_domain_argument,
@@ -56,7 +57,6 @@ __all__ = [
     "run_problem",
 ]
 
-EXIT_FAULT = 3
 EXIT_INTERRUPTED = 130
 
 

@@ -1,9 +1,11 @@
 """The message constants are defined once (psmeid_ros.interfaces.messages) and equal the
-``.msg`` files'."""
+``.msg`` files'; the runtimes are pure (no rclpy, no generated message types)."""
 
 from __future__ import annotations
 
 import re
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -55,3 +57,13 @@ def test_every_copy_of_a_state_comes_from_the_one_definition() -> None:
     assert protocol.NEVER is NEVER
     assert (reader.STATE_RUNNING, reader.STATE_FINISHED, reader.STATE_FAULT) == (0, 1, 2)
 
+
+def test_the_runtimes_do_not_import_rclpy() -> None:
+    code = (
+        "import sys\n"
+        "import psmeid_ros.runtime.plant, psmeid_ros.runtime.ending\n"
+        "bad = [m for m in sys.modules if m.startswith(('rclpy', 'rosidl', 'psmeid_msgs'))]\n"
+        "print(','.join(bad))\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert proc.stdout.strip() == ""
