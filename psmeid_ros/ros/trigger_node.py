@@ -1,4 +1,5 @@
-"""The trigger node ``psmeid_trigger``: a thin adapter over the pure ``TriggerCore``.
+"""The trigger node ``psmeid_trigger``: a thin adapter over the pure
+:class:`~psmeid_ros.runtime.trigger.TriggerRuntime` and its decider (``TriggerCore``).
 
 Per received sample (``/psmeid/plant/sample``, or every sample of a
 ``/psmeid/plant/samples`` batch, in order) it steps the core with the sample index and the
@@ -29,10 +30,9 @@ from __future__ import annotations
 import dataclasses
 import sys
 import time
-from collections.abc import Callable, Sequence
-from typing import Any, Protocol
+from collections.abc import Sequence
+from typing import Any
 
-import numpy as np
 from psmeid_msgs.msg import PlantSample, PlantSampleBatch, ReleaseCommand, TriggerStatus
 from rclpy.clock import Clock as RosClock
 from rclpy.clock import ROSClock
@@ -45,16 +45,9 @@ from rclpy.subscription import Subscription
 from rclpy.time import Time
 from rclpy.timer import Timer
 
-from psmeid_ros.bag.cdr import (
-    PlantBatch,
-    pack_release_command,
-    pack_trigger_status,
-    stamp_ns,
-    unpack_plant_batch,
-    unpack_plant_sample,
-)
+from psmeid_ros.bag.cdr import PlantBatch, pack_release_command, stamp_ns, unpack_plant_batch
 from psmeid_ros.config import TRIGGER_NODE, split_physics
-from psmeid_ros.errors import FirmwareError, ParameterError
+from psmeid_ros.errors import ParameterError
 from psmeid_ros.integrity import PublisherWatch
 from psmeid_ros.interfaces.topics import CLOCK, RELEASE, SAMPLE, SAMPLES, STATUS
 from psmeid_ros.model.params import PlantParams
@@ -62,28 +55,14 @@ from psmeid_ros.ros.intra import LocalBus, PendingLines
 from psmeid_ros.ros.params import declare_node_parameters, parameter_overrides
 from psmeid_ros.ros.qos import publisher_qos, subscriber_qos
 from psmeid_ros.ros.settings import TriggerSettings
-from psmeid_ros.ros.spin import EXIT_FAULT, EXIT_OK, main_for, take_pending
+from psmeid_ros.ros.spin import main_for, take_pending
 from psmeid_ros.rt import apply_realtime
-from psmeid_ros.trigger.core import (
-    ACTION_RELEASE,
-    STATE_ARMED,
-    STATE_DETECTED,
-    STATE_RELEASED,
-    TriggerCore,
-    TriggerParams,
-)
+from psmeid_ros.runtime.trigger import TriggerPorts, TriggerRuntime, make_core
+from psmeid_ros.trigger.core import TriggerParams
 
-__all__ = ["ACK_WAIT_S", "END_LINGER_S", "TriggerNode", "main", "make_core"]
+__all__ = ["TriggerNode", "main"]
 
-_RUNNING = PlantSample.STATE_RUNNING
-_EPISODE = PlantSample.STATE_EPISODE
-#: Time the node stays up after answering the last sample, s (wall).
-END_LINGER_S = 0.2
-#: Then the longest wait for the readers to acknowledge every answer, s (wall).
-ACK_WAIT_S = 2.0
 _NO_WAIT = Duration(seconds=0)
-#: An idle_timeout must hold this much longer before the node acts on it, s (wall).
-CONFIRM_S = 0.1
 #: On the intra-process bus the node clock follows /clock in steps of this much sim time.
 _BUS_CLOCK_NS = 1_000_000
 
@@ -127,19 +106,9 @@ class TriggerNode(Node):
         ):
             self.get_logger().info(line)
         self.set_parameters([Parameter("use_sim_time", Parameter.Type.BOOL, True)])
-        self.core = make_core(self.params, self.settings)
-        self.step_latency_s: list[float] = []
-        self._at_detection = self.settings.send_release == "at_detection"
+        core = make_core(self.params, self.settings)
         self._period_ns = plant.sample_period_ns
         self._delay_s = self.params.delay_samples * plant.sample_period
-        self._wave = self.params.detector_signal == "wave_force"
-        self.done = False
-        self.exit_code = EXIT_OK
-        self.fault: str | None = None
-        self.samples_received = 0
-        self.releases_sent = 0
-        self._last_rx = 0.0
-        self._idle_since: float | None = None
         self._release_pub = self.create_publisher(
             ReleaseCommand, RELEASE.name, publisher_qos(RELEASE)
         )
@@ -148,6 +117,7 @@ class TriggerNode(Node):
         self._bus = bus
         self._remote_status = self._remote_release = 0  # bus: readers outside it
         self._status_topic = self._status_pub.topic_name
+        self._release_topic = self._release_pub.topic_name
         self._batch_topic = self.resolve_topic_name(SAMPLES.name)
         self._clock_ns = -_BUS_CLOCK_NS
         self._pending_logs = PendingLines()  # bus: info lines the idle check writes
@@ -159,6 +129,23 @@ class TriggerNode(Node):
             clock_topic = self.resolve_topic_name(CLOCK.name)
             bus.note_middleware_reader(clock_topic)
             bus.subscribe(clock_topic, self._on_clock)
+        #: the run itself: decisions, answers, idle timeout, end (pure)
+        self.runtime = TriggerRuntime(
+            core,
+            self.params,
+            backend=self.settings.backend,
+            send_release=self.settings.send_release,
+            idle_timeout=self.settings.idle_timeout,
+            ports=TriggerPorts(
+                status=self._out_status,
+                release=self._out_release,
+                all_acked=self._all_acked,
+                ended=self._on_ended,
+                note=self._log,
+                fault=self._fault_line,
+            ),
+        )
+        self.core = core
         # another run or a rogue publisher on this domain: a fault, never a mixed run
         self._foreign = PublisherWatch(
             {
@@ -170,8 +157,8 @@ class TriggerNode(Node):
         )
         self._sub: Subscription[PlantSample] | None = None
         self._batch_sub: Subscription[PlantSampleBatch] | None = None
-        self._done_at: float | None = None
         self._end_timer: Timer | None = None
+        self._shut = False
         self._wait_timer = self.create_timer(0.01, self._wait_for_peers, clock=self._steady)
         self._idle_timer = self.create_timer(0.1, self._check_idle, clock=self._steady)
         self.get_logger().info(
@@ -180,10 +167,43 @@ class TriggerNode(Node):
             f"commands on {self._release_pub.topic_name}, status on {self._status_pub.topic_name}"
         )
 
+    # ------------------------------------------------------- the run's state
+    @property
+    def done(self) -> bool:
+        """The node may go (the run is over and its answers acknowledged, or a fault)."""
+        return self.runtime.done
+
+    @done.setter
+    def done(self, value: bool) -> None:
+        self.runtime.done = value
+
+    @property
+    def exit_code(self) -> int:
+        """The process's exit code (EXIT_FAULT after a fault)."""
+        return self.runtime.exit_code
+
+    @exit_code.setter
+    def exit_code(self, value: int) -> None:
+        self.runtime.exit_code = value
+
+    @property
+    def fault(self) -> str | None:
+        """Why the run failed (None: it did not)."""
+        return self.runtime.fault
+
+    @property
+    def samples_received(self) -> int:
+        return self.runtime.samples_received
+
+    @property
+    def releases_sent(self) -> int:
+        return self.runtime.releases_sent
+
     def _on_parameters(self, changed: dict[str, Any]) -> None:
         """Run-time sets accepted by the declared parameters' check (idle_timeout)."""
         fields = {k: v for k, v in changed.items() if k == "idle_timeout"}
         self.settings = dataclasses.replace(self.settings, **fields)
+        self.runtime.idle_timeout = self.settings.idle_timeout
         self.get_logger().info(f"parameters set: {changed}")
 
     def _readers(self, pub: Any) -> int:
@@ -197,8 +217,20 @@ class TriggerNode(Node):
         self._remote_status = self._status_pub.get_subscription_count()
         self._remote_release = self._release_pub.get_subscription_count()
 
+    def _log(self, text: str) -> None:
+        """An info line from a sample's path: on the bus the idle check writes it (see
+        PlantNode._log)."""
+        if self._bus is None:
+            self.get_logger().info(text)
+        else:
+            self._pending_logs.add(text)
+
     def _flush_logs(self) -> None:
         self._pending_logs.flush(self.get_logger().info)
+
+    def _fault_line(self, reason: str) -> None:
+        self.get_logger().error(f"fault: {reason}")
+        print(f"{TRIGGER_NODE}: fault: {reason}", file=sys.stderr, flush=True)
 
     def _on_clock(self, data: bytes) -> None:
         """/clock on the bus: the node's sim time (what rclpy's TimeSource would set), at
@@ -231,297 +263,91 @@ class TriggerNode(Node):
                 raw=True,
             )
 
+    # --------------------------------------------------------------- messages
     def _on_sample(self, data: bytes) -> None:
-        if self.done:
-            return
-        self.samples_received += 1
-        self._last_rx = time.monotonic()
-        stamp, k, _, _, acc, wave, _, _, _, _, _, plant_state = unpack_plant_sample(data)
-        if plant_state == _EPISODE:
-            self._rearm()  # a new episode: the plant was reset
-        if self._decide(k, wave if self._wave else acc):
-            self._answer(stamp, k, plant_state)
+        self.runtime.on_sample(data)
 
     def _on_batch(self, data: bytes) -> None:
-        if self.done:
+        rt = self.runtime
+        if rt.done:
             return
         b = self._bus.decoded(self._batch_topic, data) if self._bus is not None else None
         if not isinstance(b, PlantBatch):
             b = unpack_plant_batch(data)
-        if b.count == 0:
-            return
-        self.samples_received += b.count
-        self._last_rx = time.monotonic()
-        column = b.floats[3 if self._wave else 2]
-        first = b.first_sample_index
-        episode = set(np.nonzero(b.plant_state == _EPISODE)[0].tolist())
-        run = getattr(self.core, "run", None)  # the C core: a batch per call
-        if run is not None:
-            if not self._run_batch(run, first, column, episode):
-                return
-            last = first + b.count - 1
-            self._answer(
-                b.stamp_ns + (b.count - 1) * b.sample_period_ns, last, int(b.plant_state[-1])
-            )
-            return
-        values = column.tolist()
-        skip = getattr(self.core, "skip_quiet", None)  # the Python core's quiet stretches
-        i, n = 0, len(values)
-        while i < n:
-            if i in episode:
-                self._rearm()  # a new episode from this sample on
-                episode.discard(i)
-                if not self._decide(first + i, values[i]):
-                    return
-                i += 1
-                continue
-            if skip is not None:
-                stop = min((e for e in episode if e > i), default=n)
-                j = skip(first + i, column[i:stop])
-                if j:
-                    i += j
-                    continue
-            if not self._decide(first + i, values[i]):
-                return
-            i += 1
-        last = first + b.count - 1
-        self._answer(b.stamp_ns + (b.count - 1) * b.sample_period_ns, last, int(b.plant_state[-1]))
+        rt.on_batch(b)
 
-    def _run_batch(
-        self, run: Callable[[int, Any], tuple[int, int]], first: int, column: Any, episode: set[int]
-    ) -> bool:
-        """Step a batch's samples through ``run`` (the C core's ``trigger_step_run``): a
-        call steps on to the first sample that changes the state or asks for an action,
-        which is then acted on as :meth:`_decide` acts on it. Returns False on a fault."""
-        core = self.core
-        i, n = 0, len(column)
-        while i < n:
-            if i in episode:
-                self._rearm()
-                episode.discard(i)
-                if not self._decide(first + i, float(column[i])):
-                    return False
-                i += 1
-                continue
-            stop = min((e for e in episode if e > i), default=n)
-            before = core.state
-            t0 = time.perf_counter()
-            m, action = run(first + i, column[i:stop])
-            dt = (time.perf_counter() - t0) / m
-            self.step_latency_s.extend([dt] * m)  # per sample: the call's mean
-            i += m
-            self._acted(before, action, first + i - 1)
-        return True
-
-    def _rearm(self) -> None:
-        """A new episode: back to ARMED with no history."""
-        reset = getattr(self.core, "reset", None)
-        if reset is None:
-            raise FirmwareError(f"backend {self.settings.backend} cannot re-arm for episodes")
-        reset()
-
-    def _decide(self, k: int, x: float) -> bool:
-        """Step the core with sample k; send the release command when it is time to.
-        Returns False when the decider failed (the node then ends with a fault)."""
-        core = self.core
-        before = core.state
-        t0 = time.perf_counter()
-        try:
-            action = core.step(k, x)
-        except FirmwareError as exc:  # the board in the loop went fail-safe or died
-            self.fault = str(exc)
-            self.get_logger().error(f"fault: {self.fault}")
-            print(f"{TRIGGER_NODE}: fault: {self.fault}", file=sys.stderr, flush=True)
-            self.exit_code = EXIT_FAULT
-            self.done = True
-            return False
-        self.step_latency_s.append(time.perf_counter() - t0)
-        self._acted(before, action, k)
-        return True
-
-    def _acted(self, before: int, action: int, k: int) -> None:
-        """After the core stepped sample ``k`` from state ``before``: the release command,
-        at the detection (naming its due sample) or when due (``send_release``)."""
-        if self._at_detection:
-            if before == STATE_ARMED and self.core.state in (STATE_DETECTED, STATE_RELEASED):
-                self._send(self.core.k_det + self.params.delay_samples, k)
-        elif action == ACTION_RELEASE:
-            self._send(k, k)
-
-    def _send(self, due: int, k: int) -> None:
-        core = self.core
-        cmd = ReleaseCommand()
-        cmd.header.stamp.sec, cmd.header.stamp.nanosec = divmod(k * self._period_ns, 1_000_000_000)
-        cmd.answers_sample = due  # sent at sample k: the header stamp says so
-        cmd.detection_sample = core.k_det
-        sec, nsec = divmod(core.k_det * self._period_ns, 1_000_000_000)
-        cmd.detection_stamp.sec = sec
-        cmd.detection_stamp.nanosec = nsec
-        cmd.delay_samples = self.params.delay_samples
-        cmd.delay = self._delay_s
-        if self._bus is None:
-            self._release_pub.publish(cmd)
-        else:
-            data = pack_release_command(
-                k * self._period_ns,
-                due,
-                core.k_det,
-                core.k_det * self._period_ns,
-                self.params.delay_samples,
-                self._delay_s,
-            )
-            self._bus.publish(self._release_pub.topic_name, data)
-            if self._remote_release:
-                self._release_pub.publish(cmd)
-        self.releases_sent += 1
-        line = (
-            f"slam detected at sample {core.k_det}; release command for sample {due} "
-            f"sent at sample {k}"
-        )
-        if self._bus is None:
-            self.get_logger().info(line)
-        else:  # written by the idle check (see PlantNode._log)
-            self._pending_logs.add(line)
-
-    def _answer(self, stamp: int, k: int, plant_state: int) -> None:
-        """The status for sample k (the last of a message) and the end of the run."""
-        core = self.core
-        data = pack_trigger_status(
-            stamp,
-            k,
-            core.state,
-            core.value,
-            core.count,
-            core.delay_remaining,
-            core.faults,
-            core.release_free_until(),
-        )
+    def _out_status(self, data: bytes) -> None:
         if self._bus is None:
             self._status_pub.publish(data)
         else:
             self._bus.publish(self._status_topic, data)
             if self._remote_status:
                 self._status_pub.publish(data)
-        if plant_state not in (_RUNNING, _EPISODE) and self._done_at is None:
-            # stay up a little so that the reliable writers can repeat what was lost
-            self._done_at = time.monotonic() + END_LINGER_S
-            self._end_timer = self.create_timer(0.02, self._on_end_timer, clock=self._steady)
 
-    def _check_idle(self) -> None:
-        self._flush_logs()
-        if self._bus is not None and self._wait_timer.is_canceled():
-            self._refresh_remote()
-        if self._sub is not None and not self.done:
-            # samples the executor has not handed over yet (see spin.take_pending)
-            take_pending(self._sub, self._on_sample, SAMPLE.depth)
-        if self._batch_sub is not None and not self.done:
-            take_pending(self._batch_sub, self._on_batch, SAMPLES.depth)
-        if not self.done and self._done_at is None:
-            fault = self._foreign.check(self.count_publishers, time.monotonic())
-            if fault is not None:
-                self.fault = fault
-                self.get_logger().error(f"fault: {fault}")
-                print(f"{TRIGGER_NODE}: fault: {fault}", file=sys.stderr, flush=True)
-                self.exit_code = EXIT_FAULT
-                self.done = True
-                return
-        limit = self.settings.idle_timeout
-        if self.done or self._done_at is not None or not self.samples_received or limit <= 0:
-            return
-        now = time.monotonic()
-        if now - self._last_rx <= limit:
-            self._idle_since = None
-        elif self._idle_since is None or now - self._idle_since < CONFIRM_S:
-            # confirm a little later: after a stall of this process, samples waiting in
-            # its queue are taken first
-            self._idle_since = self._idle_since or now
-        else:
-            self.fault = (
-                f"no plant sample for idle_timeout = {limit:g} s after sample "
-                f"{self.core.k_last} (is psmeid_plant running?); stopping"
+    def _out_release(self, k: int, due: int, k_det: int) -> None:
+        """The release command, sent at sample ``k``, due leaving ``due``, detected at
+        ``k_det``."""
+        period = self._period_ns
+        delay = self.params.delay_samples
+        if self._bus is not None:
+            data = pack_release_command(
+                k * period, due, k_det, k_det * period, delay, self._delay_s
             )
-            self.get_logger().error(f"fault: {self.fault}")
-            print(f"{TRIGGER_NODE}: fault: {self.fault}", file=sys.stderr, flush=True)
-            self.exit_code = EXIT_FAULT
-            self.done = True
+            self._bus.publish(self._release_topic, data)
+            if not self._remote_release:
+                return
+        cmd = ReleaseCommand()
+        cmd.header.stamp.sec, cmd.header.stamp.nanosec = divmod(k * period, 1_000_000_000)
+        cmd.answers_sample = due  # sent at sample k: the header stamp says so
+        cmd.detection_sample = k_det
+        cmd.detection_stamp.sec, cmd.detection_stamp.nanosec = divmod(k_det * period, 1_000_000_000)
+        cmd.delay_samples = delay
+        cmd.delay = self._delay_s
+        self._release_pub.publish(cmd)
 
-    def _on_end_timer(self) -> None:
-        now = time.monotonic()
-        if self._done_at is None or now < self._done_at:
-            return
-        # also wait (bounded) until every reader acknowledged the answers
-        acked = now >= self._done_at + ACK_WAIT_S or (
+    def _all_acked(self) -> bool:
+        return bool(
             self._status_pub.wait_for_all_acked(_NO_WAIT)
             and self._release_pub.wait_for_all_acked(_NO_WAIT)
         )
-        if acked:
-            if self._end_timer is not None:
-                self._end_timer.cancel()
-            self.done = True
+
+    # ------------------------------------------------------------------ ending
+    def _on_ended(self) -> None:
+        self._end_timer = self.create_timer(0.02, self._on_end_timer, clock=self._steady)
+
+    def _check_idle(self) -> None:
+        rt = self.runtime
+        self._flush_logs()
+        if self._bus is not None and self._wait_timer.is_canceled():
+            self._refresh_remote()
+        if self._sub is not None and not rt.done:
+            # samples the executor has not handed over yet (see spin.take_pending)
+            take_pending(self._sub, self._on_sample, SAMPLE.depth)
+        if self._batch_sub is not None and not rt.done:
+            take_pending(self._batch_sub, self._on_batch, SAMPLES.depth)
+        if not rt.done and not rt.ended:
+            fault = self._foreign.check(self.count_publishers, time.monotonic())
+            if fault is not None:
+                rt.fail(fault)
+                return
+        rt.check_idle(time.monotonic())
+
+    def _on_end_timer(self) -> None:
+        if self.runtime.may_go(time.monotonic()) and self._end_timer is not None:
+            self._end_timer.cancel()
 
     def latency_summary(self) -> str:
         """One line: the decider and its answer time per sample (wall, step call only)."""
-        lat = sorted(self.step_latency_s)
-        if not lat:
-            return f"backend {self.settings.backend}: no samples"
-        p99 = lat[min(len(lat) - 1, int(0.99 * len(lat)))]
-        line = (
-            f"backend {self.settings.backend}: {len(lat)} samples, step latency mean "
-            f"{1e6 * sum(lat) / len(lat):.1f} us, p99 {1e6 * p99:.1f} us,"
-            f" max {1e6 * lat[-1]:.1f} us"
-        )
-        slack = sorted(getattr(self.core, "slack_us", []))
-        if slack:  # the board's deadline slack per sample (firmware backend)
-            line += (
-                f"; board deadline slack min {slack[0]:.2f} us,"
-                f" p99 {slack[int(0.01 * (len(slack) - 1))]:.2f} us"
-            )
-        return line
+        return self.runtime.latency_summary()
 
     def shutdown(self) -> None:
         """Log the latency line, end a firmware board in the loop (idempotent)."""
-        if not getattr(self, "_shut", False):
+        if not self._shut:
             self._shut = True
             self._flush_logs()
             self.get_logger().info(self.latency_summary())
-            close = getattr(self.core, "close", None)
-            if close is not None:
-                close()
-        self.done = True
-
-
-class StepCore(Protocol):
-    """What the node needs of a decider: TriggerCore's step and state attributes."""
-
-    state: int
-    faults: int
-    count: int
-    k_det: int
-    k_last: int
-    value: float
-
-    def step(self, k: int, x: float) -> int: ...
-    @property
-    def delay_remaining(self) -> int: ...
-    def release_free_until(self) -> int: ...
-
-
-def make_core(params: TriggerParams, settings: TriggerSettings) -> StepCore:
-    """The decider behind the node: the Python core or the firmware board in the loop.
-
-    Every sample the node receives (one by one or, later, out of a batch) goes through
-    ``step``; the board's answers come back with the same attributes, so the node's
-    messages do not depend on the backend.
-    """
-    if settings.backend == "firmware":
-        from psmeid_ros.firmware.pil import PilBoard
-
-        return PilBoard(params, board=settings.firmware_board)
-    if settings.backend == "c99":  # the firmware's C core built for the host, ctypes
-        from psmeid_ros.firmware.host import load_host_core
-
-        return load_host_core(params)
-    return TriggerCore(params)
+            self.runtime.close()
+        self.runtime.done = True
 
 
 def main(argv: Sequence[str] | None = None) -> int:
