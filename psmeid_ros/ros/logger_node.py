@@ -28,7 +28,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import sys
-import threading
 import time
 from collections.abc import Iterator, Sequence
 from functools import partial
@@ -42,15 +41,7 @@ from rclpy.node import Node
 from rclpy.subscription import Subscription
 from rosgraph_msgs.msg import Clock
 
-from psmeid_ros.bag.cdr import (
-    PlantBatch,
-    header_u64,
-    plant_sample_index_state,
-    plant_sample_state,
-    stamp_ns,
-    unbatch_plant_batch,
-    unpack_plant_batch,
-)
+from psmeid_ros.bag.cdr import PlantBatch, stamp_ns, unbatch_plant_batch, unpack_plant_batch
 from psmeid_ros.bag.writer import BagWriter
 from psmeid_ros.bag.writer_process import WriterProcess
 from psmeid_ros.config import LOGGER_NODE, split_physics
@@ -69,33 +60,17 @@ from psmeid_ros.ros.intra import LocalBus
 from psmeid_ros.ros.params import declare_node_parameters, parameter_overrides
 from psmeid_ros.ros.qos import bag_qos, recorder_qos
 from psmeid_ros.ros.settings import LoggerSettings
-from psmeid_ros.ros.spin import (
-    EXIT_ERROR,
-    EXIT_FAULT,
-    EXIT_OK,
-    main_for,
-    take_raw,
-)
+from psmeid_ros.ros.spin import main_for, take_raw
 from psmeid_ros.rt import apply_realtime
+from psmeid_ros.runtime.ending import EXIT_ERROR, EXIT_FAULT, EXIT_OK
+from psmeid_ros.runtime.logger import Inbox, RecordingEnd
 
-__all__ = ["DRAIN_IDLE_S", "DRAIN_MAX_S", "FLUSH_INTERVAL_S", "POLL_PERIOD_S", "LoggerNode", "main"]
+__all__ = ["POLL_PERIOD_S", "LoggerNode", "main"]
 
 #: The recording subscriptions' queues are taken this often, s (steady clock).
 POLL_PERIOD_S = 0.005
 #: Housekeeping (end of run, idle timeout, chunk flush) this often, s (steady clock).
 HOUSEKEEPING_S = 0.05
-
-#: After the end sample: close once nothing arrived for this long, s (wall).
-DRAIN_IDLE_S = 0.3
-#: After the end sample: close at the latest after this long, s (wall).
-DRAIN_MAX_S = 10.0
-_RUNNING = PlantSample.STATE_RUNNING
-#: plant_state values that end a run (an episode start, STATE_EPISODE, does not)
-_END_STATES = (PlantSample.STATE_FINISHED, PlantSample.STATE_FAULT)
-#: Close the open chunk at least this often, s (wall).
-FLUSH_INTERVAL_S = 1.0
-#: An idle_timeout must hold this much longer before the node acts on it, s (wall).
-CONFIRM_S = 0.1
 
 _TYPES: dict[str, Any] = {
     "psmeid_msgs/msg/PlantSample": PlantSample,
@@ -163,36 +138,26 @@ class LoggerNode(Node):
         self._closing = False
         self.exit_code = EXIT_OK
         self.fault: str | None = None
-        self.end_sample: int | None = None
-        self.end_state: int | None = None
-        self._end_since = 0.0
-        self._last_rx = time.monotonic()
-        self._last_flush = time.monotonic()
-        self._dirty = False
-        self._idle_since: float | None = None
-        self._status_max = -1
+        #: when the bag is closed or flushed (pure)
+        self.recording = RecordingEnd(self.settings.idle_timeout)
         self._subs: list[tuple[TopicSpec, Subscription[Any]]] = []
         #: suite topic -> its resolved name (remapping, namespace): what the bag records,
         #: as ``ros2 bag record`` does
         self.resolved: dict[str, str] = {}
         #: intra-process delivery (one process; see psmeid_ros.ros.intra): a message
-        #: on the bus goes into an inbox in the publisher's thread (an append), and the
-        #: poll timer records the inboxes as it records the subscriptions' queues, so
+        #: on the bus goes into the inbox in the publisher's thread (an append), and the
+        #: poll timer records the inbox as it records the subscriptions' queues, so
         #: the writer is only ever used from this node's own timers
         self._bus = bus
-        self._inlock = threading.Lock()
-        #: bus: per topic, the messages and (a sample batch) the publisher's decoded form
-        self._inbox: dict[str, list[tuple[bytes, PlantBatch | None]]] = {}
-        self._inbox_closed = False
+        specs = [topic_spec(name) for name in self.settings.topics]
+        self._inbox = Inbox(spec.name for spec in specs if spec is not None)
         self._bus_specs: list[TopicSpec] = []
         self._offers_cache: dict[str, list[Any]] = {}
-        for name in self.settings.topics:
-            spec = topic_spec(name)
+        for spec in specs:
             assert spec is not None  # LoggerSettings accepts suite topics only
             if bus is not None:
                 topic = self.resolve_topic_name(spec.name)
                 self.resolved[spec.name] = topic
-                self._inbox[spec.name] = []
                 self._bus_specs.append(spec)
                 bus.subscribe(topic, partial(self._on_bus, spec.name))
                 continue
@@ -228,10 +193,21 @@ class LoggerNode(Node):
         """
         return iter(())
 
+    @property
+    def end_sample(self) -> int | None:
+        """The plant's last sample (global index), once recorded."""
+        return self.recording.end_sample
+
+    @property
+    def end_state(self) -> int | None:
+        """Its plant_state (FINISHED or FAULT), once recorded."""
+        return self.recording.end_state
+
     def _on_parameters(self, changed: dict[str, Any]) -> None:
         """Run-time sets accepted by the declared parameters' check (idle_timeout)."""
         fields = {k: v for k, v in changed.items() if k == "idle_timeout"}
         self.settings = dataclasses.replace(self.settings, **fields)
+        self.recording.idle_timeout = self.settings.idle_timeout
         self.get_logger().info(f"parameters set: {changed}")
 
     def _offers(self, name: str) -> list[Any]:
@@ -263,10 +239,7 @@ class LoggerNode(Node):
         with the publisher's decoded batch where it gave one."""
         assert self._bus is not None
         decoded = self._bus.decoded(self.resolved[name], data) if name == SAMPLES.name else None
-        with self._inlock:
-            if not self._inbox_closed:
-                batch = decoded if isinstance(decoded, PlantBatch) else None
-                self._inbox[name].append((data, batch))
+        self._inbox.put(name, data, decoded if isinstance(decoded, PlantBatch) else None)
 
     def _write(
         self,
@@ -286,21 +259,15 @@ class LoggerNode(Node):
             else:
                 self.writer.write_batch(name, messages, stamps)
             if spec is SAMPLE:
-                if self.end_sample is None:
-                    for data in messages:
-                        if plant_sample_state(data) in _END_STATES:
-                            self.end_sample, self.end_state = plant_sample_index_state(data)
-                            self._end_since = time.monotonic()
-                            break
+                self.recording.samples(messages)
             elif spec is STATUS:
-                self._status_max = max(self._status_max, *map(header_u64, messages))
+                self.recording.statuses(messages)
         except BagError as exc:
             self.get_logger().error(f"cannot record {self.resolved[spec.name]}: {exc}")
             self.exit_code = EXIT_ERROR
             self.shutdown()
             return
-        self._last_rx = time.monotonic()
-        self._dirty = True
+        self.recording.received()
 
     def _register_unbatched(self) -> None:
         if not self.writer.has_topic(LOGGER_SAMPLE.name):
@@ -325,13 +292,7 @@ class LoggerNode(Node):
             b if b is not None else unpack_plant_batch(data)
             for data, b in zip(messages, given, strict=True)
         ]
-        if self.end_sample is None:
-            for b in batches:
-                if b.count and int(b.plant_state[-1]) in _END_STATES:
-                    self.end_sample = b.first_sample_index + b.count - 1
-                    self.end_state = int(b.plant_state[-1])
-                    self._end_since = time.monotonic()
-                    break
+        self.recording.batches(batches)
         samples = sum(b.count for b in batches)
         unbatch = self.settings.unbatch and samples > 0
         if unbatch:
@@ -360,11 +321,7 @@ class LoggerNode(Node):
             return
         self.drain()  # what came since the last poll first: the checks below use it
         now = time.monotonic()
-        if self.end_sample is not None and (
-            self._status_max >= self.end_sample
-            or now - self._last_rx > DRAIN_IDLE_S
-            or now - self._end_since > DRAIN_MAX_S
-        ):
+        if self.recording.complete(now):
             self.shutdown()
             return
         foreign = self._foreign.check(self.count_publishers, now)
@@ -375,34 +332,16 @@ class LoggerNode(Node):
             self.exit_code = EXIT_FAULT
             self.shutdown()
             return
-        limit = self.settings.idle_timeout
-        quiet = (
-            self.end_sample is None
-            and limit > 0
-            and self.writer.message_count > 0
-            and now - self._last_rx > limit
-        )
-        if not quiet:
-            self._idle_since = None
-        elif self._idle_since is None or now - self._idle_since < CONFIRM_S:
-            # confirm a little later: after a stall of this process (it was stopped, or
-            # starved), what waits in its queue is taken first
-            self._idle_since = self._idle_since or now
-        else:
-            self.fault = (
-                f"nothing received for idle_timeout = {limit:g} s after "
-                f"{self.writer.message_count} message(s) (is psmeid_plant running?); "
-                "closing the bag"
-            )
+        idle = self.recording.idle_fault(now, self.writer.message_count)
+        if idle is not None:
+            self.fault = idle
             self.get_logger().error(f"fault: {self.fault}")
             print(f"{LOGGER_NODE}: fault: {self.fault}", file=sys.stderr, flush=True)
             self.exit_code = EXIT_FAULT
             self.shutdown()
             return
-        if self._dirty and now - self._last_flush > FLUSH_INTERVAL_S:
+        if self.recording.flush_due(now):
             self.writer.flush()
-            self._dirty = False
-            self._last_flush = now
 
     def drain(self) -> int:
         """Record what already waits in the subscriptions' queues (taken without waiting).
@@ -417,9 +356,7 @@ class LoggerNode(Node):
         """
         taken = 0
         if self._bus is not None:
-            with self._inlock:
-                boxes = self._inbox
-                self._inbox = {name: [] for name in boxes}
+            boxes = self._inbox.take()
             for spec in self._bus_specs:
                 if self.exit_code == EXIT_ERROR or self.done:
                     break
@@ -441,8 +378,7 @@ class LoggerNode(Node):
         """Record what waits in the queues, then close the bag (idempotent)."""
         if not self.done and not self._closing:
             self._closing = True
-            with self._inlock:  # what the bus brought until now is recorded, no more
-                self._inbox_closed = True
+            self._inbox.close()  # what the bus brought until now is recorded, no more
             try:
                 drained = self.drain()
             except Exception as exc:  # the context may already be gone

@@ -42,7 +42,7 @@ from psmeid_ros.bag.cdr import pack_clock
 from psmeid_ros.cli import main
 from psmeid_ros.errors import BagError
 from psmeid_ros.interfaces.topics import CLOCK, RELEASE, SAMPLE, STATUS
-from psmeid_ros.ros.logger_node import FLUSH_INTERVAL_S
+from psmeid_ros.runtime.logger import FLUSH_INTERVAL_S
 from tests.reliability.conftest import (
     plant_result,
     raw_messages,

@@ -61,7 +61,7 @@ def test_every_copy_of_a_state_comes_from_the_one_definition() -> None:
 def test_the_runtimes_do_not_import_rclpy() -> None:
     code = (
         "import sys\n"
-        "import psmeid_ros.runtime.plant, psmeid_ros.runtime.ending\n"
+        "import psmeid_ros.runtime.plant, psmeid_ros.runtime.trigger, psmeid_ros.runtime.logger\n"
         "bad = [m for m in sys.modules if m.startswith(('rclpy', 'rosidl', 'psmeid_msgs'))]\n"
         "print(','.join(bad))\n"
     )
