@@ -2,8 +2,9 @@
 gate, its lookahead, the late-status confirmation, and the actuator that applies a
 time-stamped release.
 
-The plant node only translates messages into calls of :class:`PlantProtocol` and acts on
-what it answers, as the trigger node does with :class:`~psmeid_ros.trigger.core.TriggerCore`.
+The plant's runtime (:class:`~psmeid_ros.runtime.plant.PlantRuntime`) turns messages into
+calls of :class:`PlantProtocol` and acts on what it answers, as the trigger's runtime does
+with :class:`~psmeid_ros.trigger.core.TriggerCore`.
 Sample indices are integers; "the plant is at sample k" means sample k is the last one
 integrated and handed out (published), so the next step leaves k.
 

@@ -17,6 +17,8 @@ from psmeid_ros.model.protocol import PlantProtocol
 from psmeid_ros.trigger.core import (
     ACTION_RELEASE,
     STATE_ARMED,
+    STATE_DETECTED,
+    STATE_RELEASED,
     TriggerCore,
     TriggerParams,
 )
@@ -70,7 +72,7 @@ def _run(
             before = core.state
             action = core.step(k, wave[k])
             if at_detection and before == STATE_ARMED and core.state != STATE_ARMED:
-                if core.state in (1, 2):  # DETECTED (or RELEASED at once for delay 0)
+                if core.state in (STATE_DETECTED, STATE_RELEASED):  # (RELEASED at once: delay 0)
                     due = core.k_det + delay
                     commands.append(due)
             elif not at_detection and action == ACTION_RELEASE:

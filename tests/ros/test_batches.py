@@ -31,6 +31,7 @@ import pytest
 from psmeid_ros.bag import read_run, verify_crcs
 from psmeid_ros.bag.reader import BagRun
 from psmeid_ros.config import load_plant_params
+from psmeid_ros.interfaces.messages import PlantState
 from psmeid_ros.model.params import PlantParams
 from psmeid_ros.model.simulate import simulate
 from psmeid_ros.model.stepper import FLOAT_FIELDS
@@ -228,7 +229,7 @@ def test_episodes_reset_the_plant_and_rearm_the_trigger(runs):
     assert bag.n_samples == 3 * per and bag.complete
     np.testing.assert_array_equal(bag.stamp_ns, np.arange(3 * per) * p.sample_period_ns)
     # the first sample of episodes 1 and 2 says so; one release command per episode
-    assert [int(k) for k in np.nonzero(bag.plant_state == 3)[0]] == [per, 2 * per]
+    assert [int(k) for k in np.nonzero(bag.plant_state == PlantState.EPISODE)[0]] == [per, 2 * per]
     assert [rel.detection_sample for rel in bag.releases] == [3, per + 3, 2 * per + 3]
     eps = r["episodes"]
     assert [e["first_sample"] for e in eps] == [0, per, 2 * per]
