@@ -66,6 +66,8 @@ __all__ = [
     "PacingClock",
     "PlantPorts",
     "PlantRuntime",
+    "PlantSensor",
+    "PlantStepper",
     "ReceivedRelease",
 ]
 
@@ -152,7 +154,7 @@ class PlantPorts:
     fault: Callable[[str], object] = lambda _: None
 
 
-class Stepper(Protocol):
+class PlantStepper(Protocol):
     """What the runtime needs of :class:`~psmeid_ros.model.stepper.Stepper`."""
 
     release_step: int | None
@@ -164,7 +166,7 @@ class Stepper(Protocol):
     def reset(self, release_step: int | None = None) -> None: ...
 
 
-class Sensor(Protocol):
+class PlantSensor(Protocol):
     """What the runtime needs of :class:`~psmeid_ros.model.sensor.SensorModel`."""
 
     def apply_batch(self, first: int, outs: np.ndarray) -> Any: ...
@@ -206,8 +208,8 @@ class PlantRuntime:
         self,
         settings: PlantSettings,
         params: PlantParams,
-        stepper: Stepper,
-        sensor: Sensor,
+        stepper: PlantStepper,
+        sensor: PlantSensor,
         ports: PlantPorts,
         *,
         batch: int,
