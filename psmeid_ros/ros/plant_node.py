@@ -169,7 +169,26 @@ class PlantNode(Node):
         release_topic = self.resolve_topic_name(RELEASE.name)
         self._status_sub: Subscription[TriggerStatus] | None = None
         self._release_sub: Subscription[ReleaseCommand] | None = None
-        next_slice: Callable[[], None] = _nothing
+        next_slice = self._subscribe(bus, status_topic, release_topic)
+        #: the run itself: scheduler, handshake, episodes, report (pure)
+        self.runtime = self._make_runtime(next_slice)
+        self.protocol = self.runtime.protocol
+        # another run or a rogue publisher on this domain: a fault, never a mixed run
+        self._foreign = PublisherWatch({self._pub.topic_name: 1, status_topic: 1, release_topic: 1})
+        self._peer_timer = self.create_timer(0.01, self._wait_for_peers, clock=self._steady)
+        self._tick = self.create_timer(0.02, self._on_tick, clock=self._steady)
+        self.get_logger().info(
+            f"{self.settings.mode} run: damper {self.params.damper}, {self._n + 1} samples at "
+            f"{self.params.sample_rate:g} Hz, {self._batch} per message on "
+            f"{self._pub.topic_name}, dt {self.params.dt:g} s; waiting for "
+            f"{self.settings.wait_for_peers} subscriber(s) of {self._pub.topic_name}"
+        )
+
+    def _subscribe(
+        self, bus: LocalBus | None, status_topic: str, release_topic: str
+    ) -> Callable[[], object]:
+        """The trigger's answers: through the middleware, or on the bus. Returns what asks
+        for the next lockstep slice on the bus (without a bus: nothing)."""
         if bus is None:
             self._status_sub = self.create_subscription(
                 TriggerStatus, STATUS.name, self._on_status, subscriber_qos(STATUS), raw=True
@@ -177,20 +196,21 @@ class PlantNode(Node):
             self._release_sub = self.create_subscription(
                 ReleaseCommand, RELEASE.name, self._on_release, subscriber_qos(RELEASE)
             )
-        else:
-            bus.subscribe(status_topic, self._on_status)
-            bus.subscribe(release_topic, self._on_release_bytes)
-            # the first deserialization loads the type support (milliseconds): not at the slam
-            deserialize_message(pack_release_command(0, 0, 0, 0, 0, 0.0), ReleaseCommand)
-            # lockstep on the bus: the run goes on in slices, one executor turn each
-            # (a timer, not a guard condition: the EventsExecutor takes no guard conditions)
-            self._kick = self.create_timer(
-                _KICK_S, self._advance_slice, clock=self._steady, autostart=False
-            )
-            next_slice = self._kick.reset
+            return _nothing
+        bus.subscribe(status_topic, self._on_status)
+        bus.subscribe(release_topic, self._on_release_bytes)
+        # the first deserialization loads the type support (milliseconds): not at the slam
+        deserialize_message(pack_release_command(0, 0, 0, 0, 0, 0.0), ReleaseCommand)
+        # lockstep on the bus: the run goes on in slices, one executor turn each
+        # (a timer, not a guard condition: the EventsExecutor takes no guard conditions)
+        self._kick = self.create_timer(
+            _KICK_S, self._advance_slice, clock=self._steady, autostart=False
+        )
+        return self._kick.reset
+
+    def _make_runtime(self, next_slice: Callable[[], object]) -> PlantRuntime:
         logger = self.get_logger()
-        #: the run itself: scheduler, handshake, episodes, report (pure)
-        self.runtime = PlantRuntime(
+        return PlantRuntime(
             self.settings,
             self.params,
             self._stepper,
@@ -206,20 +226,9 @@ class PlantNode(Node):
                 fault=self._fault_line,
             ),
             batch=self._batch,
-            bus=bus is not None,
-            defer_clock0=bus is None,
+            bus=self._bus is not None,
+            defer_clock0=self._bus is None,
             realtime_lines=self.realtime_lines,
-        )
-        self.protocol = self.runtime.protocol
-        # another run or a rogue publisher on this domain: a fault, never a mixed run
-        self._foreign = PublisherWatch({self._pub.topic_name: 1, status_topic: 1, release_topic: 1})
-        self._peer_timer = self.create_timer(0.01, self._wait_for_peers, clock=self._steady)
-        self._tick = self.create_timer(0.02, self._on_tick, clock=self._steady)
-        self.get_logger().info(
-            f"{self.settings.mode} run: damper {self.params.damper}, {self._n + 1} samples at "
-            f"{self.params.sample_rate:g} Hz, {self._batch} per message on "
-            f"{self._pub.topic_name}, dt {self.params.dt:g} s; waiting for "
-            f"{self.settings.wait_for_peers} subscriber(s) of {self._pub.topic_name}"
         )
 
     # ------------------------------------------------------- the run's state
