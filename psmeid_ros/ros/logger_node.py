@@ -20,7 +20,8 @@ arrived (or nothing arrived for ``DRAIN_IDLE_S``), on SIGINT/SIGTERM, on any err
 when nothing has arrived for ``idle_timeout`` s of wall time once recording has begun (the
 plant is gone: one ``psmeid_logger: fault: ...`` line, exit status 3). An open chunk is
 flushed every ``FLUSH_INTERVAL_S`` of wall time. An existing bag is only replaced with
-``overwrite: true``.
+``overwrite: true``. The inbox and these decisions are the pure
+:mod:`psmeid_ros.runtime.logger`; this node polls, writes and closes.
 """
 
 from __future__ import annotations
