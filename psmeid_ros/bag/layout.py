@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from psmeid_ros.errors import BagError, shown
+from psmeid_ros.params.table import default
 
 __all__ = [
     "CHUNK_SIZE",
@@ -44,8 +45,9 @@ CUSTOM_DATA_RECORD = "psmeid.custom_data"
 PROFILE = "ros2"
 #: Schema encodings whose messages are ROS 2 types named by the schema.
 ROS2_SCHEMA_ENCODINGS = ("ros2msg", "ros2idl")
-#: Chunk bound of the bags the suite writes (and repairs), bytes of records.
-CHUNK_SIZE = 64 * 1024
+#: Chunk bound of the bags the suite writes (and repairs), bytes of records: the logger's
+#: ``chunk_size`` default.
+CHUNK_SIZE: int = default("chunk_size")
 #: The record length an MCAP writer leaves in a chunk it has not closed yet (mcap-rust,
 #: the suite's writer): it seeks back and fills in the real one when it closes the chunk.
 UNFINISHED_LENGTH = 2**64 - 1

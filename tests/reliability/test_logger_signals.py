@@ -39,6 +39,7 @@ import yaml
 
 from psmeid_ros.bag import read_run, verify_crcs
 from psmeid_ros.bag.cdr import pack_clock
+from psmeid_ros.bag.layout import CHUNK_SIZE
 from psmeid_ros.cli import main
 from psmeid_ros.errors import BagError
 from psmeid_ros.interfaces.topics import CLOCK, RELEASE, SAMPLE, STATUS
@@ -58,7 +59,7 @@ N = 10001
 #: The bound for a node to exit after SIGINT/SIGTERM (README, "Guarantees"), s.
 EXIT_BOUND_S = 2.0
 #: The logger's chunk bound (LoggerSettings.chunk_size default), bytes.
-CHUNK = 64 * 1024
+CHUNK = CHUNK_SIZE
 #: Message record overhead in an MCAP chunk: opcode, length, channel, sequence, 2 times.
 RECORD = 1 + 8 + 2 + 4 + 8 + 8
 RELIABLE = (SAMPLE, STATUS, RELEASE)
