@@ -13,7 +13,7 @@ here, by the same rules, so a file means one thing everywhere:
 * **Repeated keys merge.** rcl builds its tables from parse events: a section (or a
   parameter namespace) written twice is one section with the union of both, and a
   parameter given twice keeps the later value. (PyYAML's ``safe_load`` keeps only the last
-  mapping: two ``/**`` sections were once read as the second alone.)
+  mapping, so it would read two ``/**`` sections as the second alone.)
 * **Scalars** are typed as rcl types them (:func:`rcl_scalar`): ``1e-6`` is a double,
   ``yes`` a bool, a quoted value a string.
 * **Parameter namespaces** ``a: {b: 1}`` are the parameter ``a.b``.

@@ -3,7 +3,7 @@
 rclcpp hands a message from a publisher to the subscriptions of the same process without
 the middleware (intra-process communication); rclpy has no such path, and through Fast
 DDS every message costs a write, a wake-up of the executor, a take and a callback in each
-reader (about 45 µs for a publish and its answer in one process, issue 13). In a composed
+reader (about 45 µs for a publish and its answer in one process). In a composed
 suite the nodes share a :class:`LocalBus` instead: a publish calls the local readers'
 handlers at once, in the publishing thread, with the same CDR bytes the middleware would
 carry. So the plant's pacing thread runs, for each message, what ros2_control's

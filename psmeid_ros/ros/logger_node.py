@@ -7,8 +7,8 @@ polled, not dispatched: a steady timer takes what waits in their queues every
 ``POLL_PERIOD_S`` (at most one queue depth per topic per poll), in queue order, and
 writes each batch at once. A bag writer has no use for a callback per message: the
 executor's event and callback per message are saved (about 10 % of the node's CPU per
-message in the flood benchmark, issue 6), and a subscription the EventsExecutor leaves
-without callbacks for a while (seen in session 2) cannot hold messages back. The
+message in benchmarks/logger_flood.py), and a subscription the EventsExecutor leaves
+without callbacks for a while (see ``spin.take_pending``) cannot hold messages back. The
 subscriptions' queues (``record_depth``) hold what arrives between two polls. A topic's
 channel is created at its first message with the QoS its publishers offer (from the ROS
 graph). The physics parameters the node receives (``/**``) are stored in
