@@ -11,6 +11,7 @@ the generated blocks of README and docs/performance.md (:func:`doc_blocks`,
 Run from the repository root::
 
     .venv/bin/python benchmarks/realtime_render.py          # the committed results
+                                                            # (and the lateness PNG)
     .venv/bin/python benchmarks/realtime_render.py RESULTS.json
 
 (``benchmarks/realtime.py --render-docs [JSON]`` does the same.)
@@ -32,11 +33,14 @@ HERE = Path(__file__).resolve().parent
 REPO = HERE.parent
 sys.path.insert(0, str(REPO))
 
+import psmeid_ros.model.plant  # noqa: E402, F401  (registers the step checks load_plant_params runs)
 from psmeid_ros.params.run_config import load_plant_params  # noqa: E402
 
 #: The committed results, what the documents show.
 RESULTS = HERE / "results-realtime.json"
 PARAMS = REPO / "params" / "paper.yaml"
+#: The lateness histograms docs/performance.md shows.
+LATENESS_PNG = REPO / "docs" / "img" / "realtime-lateness.png"
 #: the default configuration of a paced run: one process on the intra-process bus, 25
 #: samples per message (``samples_per_message: 0``, auto); it gets 100 slams
 DEFAULT = ("one process", 25)
@@ -48,6 +52,8 @@ def plot(rows: list[dict[str, Any]], path: Path) -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
+    from psmeid_ros.analysis.png import save_png
 
     cols = len({r["samples_per_message"] for r in rows})  # one column per batch size
     fig, axes = plt.subplots(2, cols, figsize=(3.5 * cols, 6), sharey=False)
@@ -73,8 +79,7 @@ def plot(rows: list[dict[str, Any]], path: Path) -> None:
         ax.set_ylabel("episodes")
     fig.suptitle("Release lateness at real-time factor 1, 100 kHz (red: 10 samples)")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_png(fig, path)
 
 
 def _rtf_text(r: dict[str, Any]) -> str:
@@ -594,9 +599,16 @@ def main(argv: list[str] | None = None) -> int:
         default=str(RESULTS),
         help="results JSON of realtime.py (default: the committed results)",
     )
+    ap.add_argument(
+        "--png",
+        default=str(LATENESS_PNG),
+        help="where the lateness histograms go (default: docs/img/realtime-lateness.png)",
+    )
     args = ap.parse_args(argv)
-    changed = render_docs(json.loads(Path(args.results).read_text()))
-    print(f"rendered from {args.results}: {', '.join(changed) or 'nothing changed'}")
+    results = json.loads(Path(args.results).read_text())
+    changed = render_docs(results)
+    plot(results["slams"], Path(args.png))
+    print(f"rendered from {args.results}: {', '.join(changed) or 'nothing changed'}; {args.png}")
     return 0
 
 

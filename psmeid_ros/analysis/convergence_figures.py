@@ -13,6 +13,7 @@ from matplotlib.figure import Figure
 
 from psmeid_ros.analysis.convergence import ConvergenceStudy
 from psmeid_ros.analysis.plots import COLORS
+from psmeid_ros.analysis.png import SMALL_FONT, save_png
 from psmeid_ros.analysis.shock import ShockSpectrum
 
 __all__ = ["plot_bandwidth_ratios", "plot_convergence", "plot_srs"]
@@ -29,10 +30,7 @@ _PANELS: tuple[tuple[str, str, float], ...] = (
 
 def _save(fig: Figure, path: str | Path) -> Path:
     fig.tight_layout()
-    out = Path(path)
-    fig.savefig(out, dpi=90)
-    plt.close(fig)
-    return out
+    return save_png(fig, path)
 
 
 def plot_convergence(study: ConvergenceStudy, path: str | Path) -> Path:
@@ -71,9 +69,11 @@ def plot_convergence(study: ConvergenceStudy, path: str | Path) -> Path:
                     ms=3,
                     alpha=0.5,
                 )
-            twin.set_xlabel(f"n_elements (dashed; n_modes = {elements[0].n_modes})", fontsize=7)
+            twin.set_xlabel(
+                f"n_elements (dashed; n_modes = {elements[0].n_modes})", fontsize=SMALL_FONT
+            )
             twin.tick_params(labelsize=7)
-    axes[0, 0].legend(fontsize=7)
+    axes[0, 0].legend(fontsize=SMALL_FONT)
     fig.suptitle(
         f"convergence: band {study.base.acc_bandwidth_hz:g} Hz, tolerance {study.tol:.0%}",
         fontsize=10,
@@ -108,8 +108,13 @@ def plot_bandwidth_ratios(
     )
     ax.set_xlabel("accelerometer bandwidth (4th-order Butterworth corner) [Hz]")
     ax.set_ylabel("max |a_tip band| damper / none")
+    ax.set_title(
+        "Band-limited acceleration ratio against the accelerometer bandwidth "
+        "(thick: tip, thin: shock)",
+        fontsize=10,
+    )
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=SMALL_FONT)
     return _save(fig, path)
 
 
@@ -120,16 +125,18 @@ def plot_srs(spectra: Mapping[str, Mapping[str, ShockSpectrum]], path: str | Pat
     for (label, by_damper), ls in zip(spectra.items(), styles, strict=False):
         for d, s in by_damper.items():
             lw = 3.0 if d == "none" else 1.2  # PMEID lies on top of none
-            axes[0].loglog(
-                s.f_hz, s.max_abs_acc_m_s2, ls, color=COLORS[d], lw=lw, label=f"{d}, {label}"
-            )
-            axes[1].loglog(s.f_hz, s.pseudo_velocity_m_s * 1e3, ls, color=COLORS[d], lw=lw)
+            # the model in the line style, PMEID's markers keep it apart from none
+            kw = {"color": COLORS[d], "lw": lw, "ls": ls}
+            if d == "pmeid":
+                kw.update(marker="^", ms=3, markevery=max(1, len(s.f_hz) // 25))
+            axes[0].loglog(s.f_hz, s.max_abs_acc_m_s2, label=f"{d}, {label}", **kw)
+            axes[1].loglog(s.f_hz, s.pseudo_velocity_m_s * 1e3, **kw)
     zeta = next(iter(next(iter(spectra.values())).values())).zeta
     axes[0].set_ylabel(f"SRS max |absolute acceleration| [m/s²], ζ = {zeta:g}")
     axes[1].set_ylabel("pseudo-velocity [mm/s]")
     for ax in axes:
         ax.set_xlabel("oscillator natural frequency [Hz]")
         ax.grid(True, which="both", alpha=0.3)
-    axes[0].legend(fontsize=7)
+    axes[0].legend(fontsize=SMALL_FONT)
     fig.suptitle("shock response spectra of the tip's shock acceleration (run − slam-free)")
     return _save(fig, path)

@@ -1,12 +1,14 @@
 """Matplotlib figures of the paper reproduction and of sweeps (Agg backend, small PNGs).
 
 Every function takes the pure numbers of :mod:`psmeid_ros.analysis.paper` or
-:mod:`psmeid_ros.analysis.sweep` and writes one PNG; axes carry SI units.
+:mod:`psmeid_ros.analysis.sweep` and writes one PNG (:func:`psmeid_ros.analysis.png.save_png`:
+at least 120 dpi and 900 px wide, titled); axes carry SI units. The three dampers differ in
+colour and line style (PMEID dashed over the wide grey "none": the two nearly coincide)
+and, on sweeps, in marker.
 """
 
 from __future__ import annotations
 
-import io
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
@@ -24,11 +26,14 @@ from psmeid_ros.analysis.paper import (
     PaperResults,
     Spectrum,
 )
+from psmeid_ros.analysis.png import SMALL_FONT, save_png
 from psmeid_ros.analysis.sweep import RunSeries, SweepResult
 from psmeid_ros.params.table import PHYSICS_SPECS
 
 __all__ = [
     "COLORS",
+    "LINESTYLES",
+    "MARKERS",
     "plot_band_responses",
     "plot_fig7",
     "plot_frf",
@@ -43,24 +48,19 @@ __all__ = [
 
 COLORS = {"none": "tab:gray", "pmeid": "tab:blue", "psmeid": "tab:red"}
 LABELS = {"none": "no damper", "pmeid": "PMEID", "psmeid": "PSMEID"}
-#: Resolution of every PNG (small files for the committed example report).
-DPI = 80
+#: Line style per damper: PMEID (dashed) lies on the wide solid "none" and both stay visible.
+LINESTYLES = {"none": "-", "pmeid": "--", "psmeid": "-"}
+#: Marker per damper on sweeps.
+MARKERS = {"none": "s", "pmeid": "^", "psmeid": "o"}
+#: Line width per damper on time histories and spectra.
+WIDTHS = {"none": 2.6, "pmeid": 1.2, "psmeid": 1.0}
 #: PNGs are stored with an adaptive palette of this many colours (line plots need few;
 #: about 4x smaller files than 24-bit RGB at no visible loss).
 PALETTE_COLOURS = 128
 
 
 def _save(fig: Figure, path: str | Path) -> Path:
-    from PIL import Image
-
-    out = Path(path)
-    buf = io.BytesIO()
-    fig.savefig(buf, dpi=DPI, format="png")
-    plt.close(fig)
-    buf.seek(0)
-    with Image.open(buf) as im:
-        im.convert("RGB").quantize(colors=PALETTE_COLOURS).save(out, format="PNG", optimize=True)
-    return out
+    return save_png(fig, path, palette=PALETTE_COLOURS)
 
 
 def plot_frf(data: FRFData, path: str | Path) -> Path:
@@ -71,7 +71,9 @@ def plot_frf(data: FRFData, path: str | Path) -> Path:
     for f in data.peaks_hz:
         for ax in (ax1, ax2):
             ax.axvline(f, color="tab:red", lw=0.6, ls=":")
-        ax1.annotate(f"{f:.1f} Hz", (f, ax1.get_ylim()[1]), fontsize=7, ha="center", va="top")
+        ax1.annotate(
+            f"{f:.1f} Hz", (f, ax1.get_ylim()[1]), fontsize=SMALL_FONT, ha="center", va="top"
+        )
     ax1.set_ylabel("|H| tip disp./force [m/N]")
     ax2.set_ylabel("|−ω²H| [(m/s²)/N]")
     ax2.set_xlabel("frequency [Hz]")
@@ -102,7 +104,7 @@ def plot_mode_shapes(shapes: ModeShapes, path: str | Path) -> Path:
     ax.set_xlabel("position from the hinge x [m]")
     ax.set_ylabel("normalised displacement [–]")
     ax.set_title("Mode shapes, pinned at x = 0, free at x = L (FEM lines)", fontsize=9)
-    ax.legend(fontsize=7, ncol=2)
+    ax.legend(fontsize=SMALL_FONT, ncol=2)
     ax.grid(True, alpha=0.3)
     fig.tight_layout()
     return _save(fig, path)
@@ -116,11 +118,11 @@ def plot_responses(
     t_free = free.t * 1e3
     for d, run in runs.items():
         t = run.t * 1e3
-        kw = {"color": COLORS.get(d), "label": LABELS.get(d, d)}
-        wide = 2.6 if d == "none" else 1.0  # PMEID is close to none: keep none visible
+        kw = {"color": COLORS.get(d), "label": LABELS.get(d, d), "ls": LINESTYLES.get(d, "-")}
+        wide = WIDTHS.get(d, 1.0)  # PMEID (dashed) is close to none: none stays visible
         axes[0].plot(t, run.tip_displacement * 1e3, lw=wide, **kw)
         axes[1].plot(t, run.tip_velocity, lw=wide, **kw)
-        axes[2].plot(t, run.tip_acceleration, lw=wide if d == "none" else 0.7, **kw)
+        axes[2].plot(t, run.tip_acceleration, lw=wide if d == "none" else 0.8, **kw)
     axes[0].plot(t_free, free.tip_displacement * 1e3, "k:", lw=1, label="slam-free")
     axes[1].plot(t_free, free.tip_velocity, "k:", lw=1, label="slam-free")
     axes[0].set_ylabel("tip displacement [mm]")
@@ -130,7 +132,7 @@ def plot_responses(
     axes[0].set_title(title, fontsize=9)
     for ax in axes:
         ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=7, loc="best")
+        ax.legend(fontsize=SMALL_FONT, loc="best")
     fig.tight_layout()
     return _save(fig, path)
 
@@ -166,20 +168,32 @@ def plot_fig7(res: PaperResults, path: str | Path, t_max_s: float = 4e-3) -> Pat
         ax.axvline(n7.T_w_s * 1e3, color="tab:gray", lw=0.8, ls="--")
         ax.axvline(n7.T_w_s / 2 * 1e3, color="tab:gray", lw=0.6, ls=":")
         ax.grid(True, alpha=0.3)
-    rel = n7.release_time_s * 1e3 if n7.release_time_s is not None else float("nan")
-    ax1.text(
-        rel, ax1.get_ylim()[1] * 0.92, f" release {rel:.3f} ms", fontsize=7, color="tab:purple"
-    )
-    ax1.text(
-        n7.T_w_s * 1e3, ax1.get_ylim()[1] * 0.92, f" T_w = {n7.T_w_s * 1e3:.3f} ms", fontsize=7
-    )
-    ax1.text(n7.T_w_s / 2 * 1e3, ax1.get_ylim()[1] * 0.80, " T_w/2", fontsize=7, color="tab:gray")
+    # the vertical lines' labels sit above the plot box, clear of every curve
+    above = ax1.get_xaxis_transform()
+    marks = [(n7.T_w_s / 2 * 1e3, "T_w/2", "tab:gray"), (n7.T_w_s * 1e3, "T_w", "k")]
+    if n7.release_time_s is not None:
+        marks.insert(0, (n7.release_time_s * 1e3, "release", "tab:purple"))
+    for x, name, colour in marks:
+        ax1.text(
+            x,
+            1.01,
+            f"{name} {x:.3f} ms",
+            transform=above,
+            fontsize=SMALL_FONT,
+            color=colour,
+            ha="center",
+            va="bottom",
+        )
     ax1.set_ylabel("contact compression [N]")
     ax2.set_ylabel("damper velocity [m/s]")
     ax2.set_xlabel("time since first contact [ms]")
-    ax1.set_title(f"PSMEID, m_d = {res.params.mass_ratio:g} m_beam", fontsize=9)
-    ax1.legend(fontsize=7, loc="center right")
-    ax2.legend(fontsize=7, loc="lower right")
+    fig.suptitle(
+        f"Fig. 7: PSMEID contact forces and damper velocity, m_d = {res.params.mass_ratio:g} "
+        "m_beam",
+        fontsize=10,
+    )
+    ax1.legend(fontsize=SMALL_FONT, loc="center right")
+    ax2.legend(fontsize=SMALL_FONT, loc="lower right")
     fig.tight_layout()
     return _save(fig, path)
 
@@ -201,12 +215,13 @@ def plot_spectra(
                 s.f_hz[keep],
                 s.amplitude[keep],
                 color=COLORS.get(d),
-                lw=2.6 if d == "none" else 1.0,
+                ls=LINESTYLES.get(d, "-"),
+                lw=WIDTHS.get(d, 1.0),
                 label=LABELS.get(d, d),
             )
         ax.set_ylabel(f"amplitude, {ylabel}", fontsize=8)
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=7)
+        ax.legend(fontsize=SMALL_FONT)
     axes[-1].set_xlabel("frequency [Hz]")
     axes[-1].set_xlim(0, f_max)
     axes[0].set_title(title, fontsize=9)
@@ -261,8 +276,8 @@ def plot_sweep(
                 x,
                 res.column(key, d),
                 ls=styles[k % len(styles)],
-                marker="o",
-                ms=2.5,
+                marker=MARKERS.get(d, "o"),
+                ms=3.5,
                 lw=1.2,
                 color=COLORS.get(d),
                 label=LABELS.get(d, d) + suffix,
@@ -287,7 +302,7 @@ def plot_sweep(
     if title:
         ax.set_title(title, fontsize=9)
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=SMALL_FONT)
     fig.tight_layout()
     return _save(fig, path)
 
@@ -303,18 +318,20 @@ def plot_band_responses(
     for ax, (label, runs) in zip(axes, models.items(), strict=True):
         for d, run in runs.items():
             t = run.t * 1e3
-            ax.plot(t, run.tip_acceleration, color=COLORS.get(d), lw=0.5, alpha=0.6)
+            ls = LINESTYLES.get(d, "-")
+            ax.plot(t, run.tip_acceleration, color=COLORS.get(d), ls=ls, lw=0.5, alpha=0.6)
             ax.plot(
                 t,
                 band_limited(run.t, run.tip_acceleration, bandwidth_hz),
                 color=COLORS.get(d),
-                lw=3.2 if d == "none" else 1.6,  # PMEID lies on top of none
+                ls=ls,
+                lw=3.2 if d == "none" else 1.6,  # PMEID (dashed) lies on top of none
                 label=f"{LABELS.get(d, d)}, {bandwidth_hz:g} Hz band",
             )
         ax.set_ylabel("tip acceleration [m/s²]")
         ax.set_title(f"{label}: raw (thin) and band-limited (thick)", fontsize=9)
         ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=7, loc="best")
+        ax.legend(fontsize=SMALL_FONT, loc="best")
     axes[-1].set_xlabel("time since first contact [ms]")
     fig.tight_layout()
     return _save(fig, path)
@@ -330,7 +347,7 @@ def plot_sweep_variants(
     markers: Mapping[str, float] | None = None,
 ) -> Path:
     """PMEID and PSMEID curves of several (sweep, metric key, line style, legend) variants."""
-    fig, ax = plt.subplots(figsize=(7.5, 4.5))
+    fig, ax = plt.subplots(figsize=(10, 4.8))
     for sweep, key, ls, legend in curves:
         x = sweep.x() / x_scale
         for d in ("pmeid", "psmeid"):
@@ -340,6 +357,8 @@ def plot_sweep_variants(
                     sweep.column(key, d),
                     ls=ls,
                     lw=1.8 if "band" in key else 0.9,
+                    marker=MARKERS[d] if "band" in key else None,
+                    ms=3,
                     color=COLORS[d],
                     label=f"{LABELS[d]}, {legend}",
                 )
@@ -351,7 +370,8 @@ def plot_sweep_variants(
     if title:
         ax.set_title(title, fontsize=9)
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=6, ncol=2)
+    # beside the axes: inside, eight curves leave no free corner
+    ax.legend(fontsize=SMALL_FONT, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0)
     fig.tight_layout()
     return _save(fig, path)
 

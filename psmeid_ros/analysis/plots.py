@@ -11,10 +11,14 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
 from psmeid_ros.analysis.peaks import Series
+from psmeid_ros.analysis.png import SMALL_FONT, save_png
 
-__all__ = ["plot_runs"]
+__all__ = ["COLORS", "LINESTYLES", "plot_runs"]
 
 COLORS = {"none": "tab:gray", "pmeid": "tab:blue", "psmeid": "tab:red"}
+#: PMEID (dashed) lies on the wide solid "none": both stay visible.
+LINESTYLES = {"none": "-", "pmeid": "--", "psmeid": "-"}
+WIDTHS = {"none": 2.6, "pmeid": 1.2, "psmeid": 1.0}
 
 
 def plot_runs(runs: Mapping[str, Series], path: str | Path, title: str = "") -> Path:
@@ -27,15 +31,19 @@ def plot_runs(runs: Mapping[str, Series], path: str | Path, title: str = "") -> 
     """
     fig, axes = plt.subplots(4, 1, figsize=(8, 10), sharex=True)
     for label, run in runs.items():
-        color = COLORS.get(label.split()[0])
+        kind = label.split()[0]
+        kw = {"color": COLORS.get(kind), "ls": LINESTYLES.get(kind, "-")}
+        lw = WIDTHS.get(kind, 1.0)
         t_ms = run.t * 1e3
-        axes[0].plot(t_ms, run.tip_displacement * 1e3, label=label, color=color, lw=1)
-        axes[1].plot(t_ms, run.tip_velocity, label=label, color=color, lw=1)
-        axes[2].plot(t_ms, run.tip_acceleration, label=label, color=color, lw=0.8)
-        axes[3].plot(t_ms, run.wave_force, label=f"{label}: wave", color=color, lw=1)
+        axes[0].plot(t_ms, run.tip_displacement * 1e3, label=label, lw=lw, **kw)
+        axes[1].plot(t_ms, run.tip_velocity, label=label, lw=lw, **kw)
+        axes[2].plot(t_ms, run.tip_acceleration, label=label, lw=min(lw, 1.6), **kw)
+        axes[3].plot(t_ms, run.wave_force, label=f"{label}: wave", lw=lw, **kw)
         damper_force = getattr(run, "damper_force", None)
-        if damper_force is not None and label.split()[0] != "none":
-            axes[3].plot(t_ms, damper_force, ls="--", color=color, lw=1, label=f"{label}: damper")
+        if damper_force is not None and kind != "none":
+            axes[3].plot(
+                t_ms, damper_force, ls=":", color=kw["color"], lw=1.4, label=f"{label}: damper"
+            )
     axes[0].set_ylabel("tip displacement [mm]")
     axes[1].set_ylabel("tip velocity [m/s]")
     axes[2].set_ylabel("tip acceleration [m/s²]")
@@ -43,11 +51,7 @@ def plot_runs(runs: Mapping[str, Series], path: str | Path, title: str = "") -> 
     axes[3].set_xlabel("time since first contact [ms]")
     for ax in axes:
         ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=7, loc="best")
-    if title:
-        fig.suptitle(title)
+        ax.legend(fontsize=SMALL_FONT, loc="best")
+    fig.suptitle(title or "tip response and contact forces")
     fig.tight_layout()
-    out = Path(path)
-    fig.savefig(out, dpi=90)
-    plt.close(fig)
-    return out
+    return save_png(fig, path)

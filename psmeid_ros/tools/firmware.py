@@ -28,12 +28,35 @@ from psmeid_ros.params.physics import PlantParams
 from psmeid_ros.params.table import DAMPER_TYPES, DETECTOR_SIGNALS
 from psmeid_ros.trigger.core import STATE_ARMED, TriggerCore, TriggerParams
 
-__all__ = ["add_arguments", "run"]
+__all__ = ["ACTIONS", "add_arguments", "run"]
+
+#: The sub-verbs and what each does (the ``--help`` text).
+ACTIONS = {
+    "build": "build the host library and the board image(s), print their paths",
+    "size": "code sizes per board (trigger.o text, trigger_step, the whole image)",
+    "measure": "instruction counts of trigger_step (ARMED mean, worst) and the deadline "
+    "slack per sample at 100 kHz under QEMU -icount",
+    "stream": "decide a stream (--bag, or an offline --damper run) on the board(s) and "
+    "compare every sample's state with the Python core",
+    "pil": "the same stream sample by sample through the board in the loop (UART frames)",
+}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("action", choices=("build", "size", "measure", "stream", "pil"))
-    parser.add_argument("--board", choices=(*BOARDS, "both"), default="both")
+    parser.add_argument(
+        "action",
+        choices=ACTIONS,
+        metavar="{" + ",".join(ACTIONS) + "}",
+        help="; ".join(f"{name}: {text}" for name, text in ACTIONS.items()),
+    )
+    parser.add_argument(
+        "--board",
+        choices=(*BOARDS, "both"),
+        default="both",
+        help="emulated board: "
+        + ", ".join(f"{b} ({text})" for b, text in BOARDS.items())
+        + " or both (default: both)",
+    )
     parser.add_argument("--bag", default=None, help="take the samples of this recorded bag")
     parser.add_argument(
         "--damper",
@@ -49,12 +72,27 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="FILE",
         help="parameter file with a psmeid_trigger section",
     )
-    parser.add_argument("--detector", dest="detector_signal", choices=DETECTOR_SIGNALS)
-    parser.add_argument("--threshold", type=float)
-    parser.add_argument("--debounce", type=int)
-    parser.add_argument("--delay-samples", dest="delay_samples", type=int)
-    parser.add_argument("--max-gap", dest="max_gap", type=int)
-    parser.add_argument("--stuck-samples", dest="stuck_samples", type=int)
+    parser.add_argument(
+        "--detector",
+        dest="detector_signal",
+        choices=DETECTOR_SIGNALS,
+        help="signal the trigger watches (default: the parameter file's)",
+    )
+    parser.add_argument("--threshold", type=float, help="detector threshold (N or m/s^2)")
+    parser.add_argument("--debounce", type=int, help="consecutive samples above threshold")
+    parser.add_argument(
+        "--delay-samples",
+        dest="delay_samples",
+        type=int,
+        help="samples from detection to release (default: round(0.1 T_w / Ts))",
+    )
+    parser.add_argument("--max-gap", dest="max_gap", type=int, help="tolerated missing samples")
+    parser.add_argument(
+        "--stuck-samples",
+        dest="stuck_samples",
+        type=int,
+        help="frozen-input samples that raise FAULT (0: off)",
+    )
     parser.add_argument("--json", action="store_true", help="print one JSON object")
 
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import time
 from pathlib import Path
 from typing import Any
@@ -53,6 +54,15 @@ def _json_ready(value: Any) -> Any:
     return value
 
 
+def _physics_link(out: Path) -> str | None:
+    """The report's link to the checkout's docs/physics.md, relative to ``out``; None when
+    the package runs outside a checkout (the report then names the file without a link)."""
+    physics = Path(__file__).resolve().parents[2] / "docs" / "physics.md"
+    if not physics.is_file():
+        return None
+    return Path(os.path.relpath(physics, out.resolve())).as_posix()
+
+
 def run(args: argparse.Namespace) -> int:
     if args.points is not None and args.points < 2:
         raise ParameterError("--points", args.points, "an integer >= 2", "command line")
@@ -62,48 +72,55 @@ def run(args: argparse.Namespace) -> int:
     out = ensure_out_dir(args.out)
     from psmeid_ros.analysis.figures import write_paper_figures
     from psmeid_ros.analysis.paper import PaperPlan, compute, render_report
+    from psmeid_ros.analysis.progress import Phases
 
     plan = PaperPlan() if args.points is None else PaperPlan.coarse(args.points)
+    progress = False if args.no_progress else None
+    phases = Phases("psmeid paper", 7, progress=progress)
     start = time.perf_counter()
-    res = compute(params, plan, workers=args.workers, progress=False if args.no_progress else None)
-    figures = write_paper_figures(res, out)
+    res = compute(params, plan, workers=args.workers, progress=progress, phases=phases)
+    with phases("the figures (PNG)"):
+        figures = write_paper_figures(res, out)
     c = res.converged
-    for sweep in (
-        res.mass_sweep,
-        *res.position_sweeps,
-        res.delay_sweep,
-        res.x_ps_sweep,
-        res.k_ps_sweep,
-        c.mass_sweep,
-        *c.position_sweeps,
-        c.delay_sweep,
-    ):
-        sweep.write_csv(out / f"{sweep.name}.csv")
-    from psmeid_ros.tools.convergence import write_csv
+    with phases("the CSV files, paper.json and report.md"):
+        for sweep in (
+            res.mass_sweep,
+            *res.position_sweeps,
+            res.delay_sweep,
+            res.x_ps_sweep,
+            res.k_ps_sweep,
+            c.mass_sweep,
+            *c.position_sweeps,
+            c.delay_sweep,
+        ):
+            sweep.write_csv(out / f"{sweep.name}.csv")
+        from psmeid_ros.tools.convergence import write_csv
 
-    write_csv(out / "convergence.csv", c.study.csv_rows())
-    elapsed = time.perf_counter() - start
-    command = f"psmeid paper --out {args.out}" + (
-        f" --points {args.points}" if args.points is not None else ""
-    )
-    report = render_report(res, figures, command=command, elapsed_s=elapsed)
-    (out / "report.md").write_text(report, encoding="utf-8")
-    numbers = {
-        "table2": {
-            "fem_hz": res.table2.fem_hz,
-            "analytic_hz": res.table2.analytic_hz,
-            "paper_hz": res.table2.paper_hz,
-        },
-        "frf_peaks_hz": res.frf.peaks_hz,
-        "fig7": res.fig7.__dict__,
-        "findings": res.findings.as_dict() if res.findings else None,
-        "convergence": res.converged.study.as_dict(),
-        "bandwidth_ratios": res.converged.bandwidth_ratios,
-        "n_runs": res.n_runs,
-    }
-    (out / "paper.json").write_text(
-        json.dumps(_json_ready(numbers), indent=2, default=float) + "\n", encoding="utf-8"
-    )
+        write_csv(out / "convergence.csv", c.study.csv_rows())
+        elapsed = time.perf_counter() - start
+        command = f"psmeid paper --out {args.out}" + (
+            f" --points {args.points}" if args.points is not None else ""
+        )
+        report = render_report(
+            res, figures, command=command, elapsed_s=elapsed, physics_link=_physics_link(out)
+        )
+        (out / "report.md").write_text(report, encoding="utf-8")
+        numbers = {
+            "table2": {
+                "fem_hz": res.table2.fem_hz,
+                "analytic_hz": res.table2.analytic_hz,
+                "paper_hz": res.table2.paper_hz,
+            },
+            "frf_peaks_hz": res.frf.peaks_hz,
+            "fig7": res.fig7.__dict__,
+            "findings": res.findings.as_dict() if res.findings else None,
+            "convergence": res.converged.study.as_dict(),
+            "bandwidth_ratios": res.converged.bandwidth_ratios,
+            "n_runs": res.n_runs,
+        }
+        (out / "paper.json").write_text(
+            json.dumps(_json_ready(numbers), indent=2, default=float) + "\n", encoding="utf-8"
+        )
     assert res.findings is not None
     dl = res.findings.delay
     print(f"Table 2 FEM [Hz]: {', '.join(f'{f:.3f}' for f in res.table2.fem_hz)}")
@@ -125,5 +142,6 @@ def run(args: argparse.Namespace) -> int:
         )
         + ")"
     )
-    print(f"wrote {Path(out) / 'report.md'} ({res.n_runs} runs, {elapsed:.1f} s)")
+    total = time.perf_counter() - start
+    print(f"wrote {Path(out) / 'report.md'} ({res.n_runs} runs, {total:.1f} s)")
     return 0

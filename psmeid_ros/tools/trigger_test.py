@@ -40,7 +40,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="parameter file whose psmeid_trigger section is the trigger "
         "configuration (default: params/paper.yaml)",
     )
-    parser.add_argument("--detector", dest="detector_signal", choices=DETECTOR_SIGNALS)
+    parser.add_argument(
+        "--detector",
+        dest="detector_signal",
+        choices=DETECTOR_SIGNALS,
+        help="signal the trigger watches (default: the parameter file's)",
+    )
     parser.add_argument("--threshold", type=float, help="detector threshold (N or m/s^2)")
     parser.add_argument("--debounce", type=int, help="consecutive samples above threshold")
     parser.add_argument(
@@ -68,8 +73,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         help="a no-slam recording for --sweep (default: the bag before onset)",
     )
-    parser.add_argument("--thresholds", type=float, nargs="+", default=None)
-    parser.add_argument("--debounces", type=int, nargs="+", default=[1, 2, 3, 5])
+    parser.add_argument(
+        "--thresholds",
+        type=float,
+        nargs="+",
+        default=None,
+        help="thresholds of the --sweep grid (default: 0.25, 0.5, 1, 2, 5, 10 x the "
+        "configured one)",
+    )
+    parser.add_argument(
+        "--debounces",
+        type=int,
+        nargs="+",
+        default=[1, 2, 3, 5],
+        help="debounce counts of the --sweep grid (default: 1 2 3 5)",
+    )
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument(
         "--partial",

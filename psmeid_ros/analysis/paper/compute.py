@@ -53,6 +53,7 @@ from psmeid_ros.analysis.paper.findings import (
     spectrum_shares,
 )
 from psmeid_ros.analysis.peaks import window_mask
+from psmeid_ros.analysis.progress import Phases
 from psmeid_ros.analysis.shock import ShockSpectrum
 from psmeid_ros.analysis.sweep import Runner, RunSeries, Sweep, SweepResult, run_sweeps
 from psmeid_ros.params.physics import PlantParams
@@ -213,6 +214,7 @@ def compute(
     runner: Runner | None = None,
     workers: int | None = None,
     progress: bool | None = None,
+    phases: Phases | None = None,
 ) -> PaperResults:
     """Evaluate every case of the paper on both models (one parallel batch of runs).
 
@@ -220,8 +222,11 @@ def compute(
         params: base parameters (Table 1 with the docs/physics.md corrections by default).
         plan: grids (default: :class:`PaperPlan`).
         runner, workers, progress: as in :func:`psmeid_ros.analysis.sweep.run_sweeps`.
+        phases: names the phases as they run (:class:`~psmeid_ros.analysis.progress.Phases`,
+            five of them); None = silent.
     """
     plan = plan or PaperPlan()
+    phase = phases or Phases("", progress=False)
     runs: list[RunSeries] = []
 
     def counting(specs: Sequence[Any]) -> list[RunSeries]:
@@ -231,10 +236,13 @@ def compute(
         runs.extend(out)
         return out
 
-    converged = at_resolution(params, plan.converged_modes, plan.converged_elements)
-    first = params.with_overrides({"damper_mass_ratio": plan.response_ratios[0]}, "paper")
-    paper_sweeps = _figure_sweeps(params, plan, "")
-    converged_sweeps = _figure_sweeps(converged, plan, f"_{plan.converged_modes}modes")
+    with phase(f"the sweep grids of the {params.n_modes}- and {plan.converged_modes}-mode models"):
+        converged = at_resolution(params, plan.converged_modes, plan.converged_elements)
+        first = params.with_overrides({"damper_mass_ratio": plan.response_ratios[0]}, "paper")
+        paper_sweeps = _figure_sweeps(params, plan, "")
+        converged_sweeps = _figure_sweeps(converged, plan, f"_{plan.converged_modes}modes")
+        for sweep in (*paper_sweeps, *converged_sweeps):
+            sweep.points()  # the grids' parameter checks (modal reductions, stability)
     design = [
         Sweep(
             first,
@@ -249,32 +257,38 @@ def compute(
             label="k_ps",
         ),
     ]
-    done = run_sweeps([*paper_sweeps, *converged_sweeps, *design], runner=counting)
+    with phase("the runs of every figure's sweep (both models)"):
+        done = run_sweeps([*paper_sweeps, *converged_sweeps, *design], runner=counting)
     n = len(paper_sweeps)
     responses, mass, *positions, delay = done[:n]
     c_responses, c_mass, *c_positions, c_delay = done[n : 2 * n]
     xps, kps = done[2 * n :]
 
-    p0 = responses.points[0]
-    fig7 = fig7_numbers(p0, responses.run(0, "psmeid"), responses.run(0, "none"))
-    free = responses.slam_free[0]
-    mask = window_mask(free.t, p0.peak_window)
-    spec: dict[str, dict[str, Spectrum]] = {}
-    raw: dict[str, dict[str, Spectrum]] = {}
-    for q in _QUANTITIES:
-        spec[q], raw[q] = {}, {}
-        for d in responses.dampers:
-            run = responses.run(0, d)
-            shock = (getattr(run, q) - getattr(free, q))[mask]
-            t = run.t[mask]
-            spec[q][d] = amplitude_spectrum(t, shock, pad_factor=plan.spectrum_pad)
-            raw[q][d] = amplitude_spectrum(t, shock)
+    with phase("Table 2, the FRF, the mode shapes, Fig. 7's numbers and the spectra"):
+        p0 = responses.points[0]
+        fig7 = fig7_numbers(p0, responses.run(0, "psmeid"), responses.run(0, "none"))
+        free = responses.slam_free[0]
+        mask = window_mask(free.t, p0.peak_window)
+        spec: dict[str, dict[str, Spectrum]] = {}
+        raw: dict[str, dict[str, Spectrum]] = {}
+        for q in _QUANTITIES:
+            spec[q], raw[q] = {}, {}
+            for d in responses.dampers:
+                run = responses.run(0, d)
+                shock = (getattr(run, q) - getattr(free, q))[mask]
+                t = run.t[mask]
+                spec[q][d] = amplitude_spectrum(t, shock, pad_factor=plan.spectrum_pad)
+                raw[q][d] = amplitude_spectrum(t, shock)
+        modal = (table2(params), frf(params, zeta=plan.frf_zeta), mode_shapes(params))
+    converged_cases = _converged_cases(
+        params, converged, plan, (c_responses, c_mass, list(c_positions), c_delay), phase
+    )
     res = PaperResults(
         params=p0,
         plan=plan,
-        table2=table2(params),
-        frf=frf(params, zeta=plan.frf_zeta),
-        shapes=mode_shapes(params),
+        table2=modal[0],
+        frf=modal[1],
+        shapes=modal[2],
         responses=responses,
         fig7=fig7,
         spectra=spec,
@@ -284,12 +298,7 @@ def compute(
         delay_sweep=delay,
         x_ps_sweep=xps,
         k_ps_sweep=kps,
-        converged=_converged_cases(
-            params,
-            converged,
-            plan,
-            (c_responses, c_mass, list(c_positions), c_delay),
-        ),
+        converged=converged_cases,
         n_runs=len(runs),
     )
     res.findings = findings(res)
@@ -301,8 +310,13 @@ def _converged_cases(
     converged: PlantParams,
     plan: PaperPlan,
     sweeps: tuple[SweepResult, SweepResult, list[SweepResult], SweepResult],
+    phase: Phases,
 ) -> ConvergedCases:
-    study = run_convergence(params, plan.study_modes, plan.study_elements)
+    n_res = len(set(plan.study_modes)) + len(set(plan.study_elements))
+    with phase(f"the convergence study ({n_res} resolutions x 3 dampers)"):
+        study = run_convergence(
+            params, plan.study_modes, plan.study_elements, progress=phase.wrap("resolution")
+        )
     first = {
         f"{m.n_modes} modes": m.with_overrides({"damper_mass_ratio": plan.response_ratios[0]})
         for m in (params, converged)
@@ -310,10 +324,11 @@ def _converged_cases(
     bands = log_bandwidths(f_hi=min(20_000.0, 0.45 * params.sample_rate))
     ratios = {}
     srs = {}
-    for label, p in first.items():
-        runs, free = model_runs(p)
-        ratios[label] = bandwidth_ratios(p, bands, runs, free)
-        srs[label] = spectra(p, runs, free)
+    with phase(f"bandwidth ratios ({len(bands)} bands) and shock spectra of both models"):
+        for label, p in first.items():
+            runs, free = model_runs(p)
+            ratios[label] = bandwidth_ratios(p, bands, runs, free)
+            srs[label] = spectra(p, runs, free)
     responses, mass, positions, delay = sweeps
     return ConvergedCases(
         params=converged.with_overrides({"damper_mass_ratio": plan.response_ratios[0]}),
