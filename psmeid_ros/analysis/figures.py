@@ -277,6 +277,7 @@ def plot_sweep(
                 res.column(key, d),
                 ls=styles[k % len(styles)],
                 marker=MARKERS.get(d, "o"),
+                markevery=max(1, len(x) // 15),  # a few markers: dense ones hide the line
                 ms=3.5,
                 lw=1.2,
                 color=COLORS.get(d),
@@ -345,12 +346,13 @@ def plot_sweep_variants(
     x_label: str | None = None,
     title: str = "",
     markers: Mapping[str, float] | None = None,
+    dampers: Sequence[str] = ("pmeid", "psmeid"),
 ) -> Path:
-    """PMEID and PSMEID curves of several (sweep, metric key, line style, legend) variants."""
+    """The dampers' curves of several (sweep, metric key, line style, legend) variants."""
     fig, ax = plt.subplots(figsize=(10, 4.8))
     for sweep, key, ls, legend in curves:
         x = sweep.x() / x_scale
-        for d in ("pmeid", "psmeid"):
+        for d in dampers:
             if d in sweep.dampers:
                 ax.plot(
                     x,
@@ -358,7 +360,8 @@ def plot_sweep_variants(
                     ls=ls,
                     lw=1.8 if "band" in key else 0.9,
                     marker=MARKERS[d] if "band" in key else None,
-                    ms=3,
+                    markevery=max(1, len(x) // 15),
+                    ms=3.5,
                     color=COLORS[d],
                     label=f"{LABELS[d]}, {legend}",
                 )

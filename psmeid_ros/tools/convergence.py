@@ -12,7 +12,6 @@ from __future__ import annotations
 import argparse
 import csv
 import json
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -30,6 +29,7 @@ from psmeid_ros.analysis.convergence import (
     run_convergence,
     spectra,
 )
+from psmeid_ros.analysis.progress import Phases
 from psmeid_ros.errors import PsmeidError
 from psmeid_ros.tools.common import add_param_arguments, ensure_out_dir, params_from_args
 
@@ -71,6 +71,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", default="results/convergence", help="output directory")
     parser.add_argument("--json", action="store_true", help="print the study as JSON")
     parser.add_argument("--no-plot", action="store_true", help="skip the PNGs")
+    parser.add_argument(
+        "--no-progress",
+        action="store_true",
+        help="never show the phases and the progress bar (shown only on a terminal)",
+    )
 
 
 def format_verdicts(study: ConvergenceStudy) -> str:
@@ -122,10 +127,17 @@ def write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
             w.writerow({k: "" if v is None else v for k, v in r.items()})
 
 
-def write_outputs(study: ConvergenceStudy, out: Path, *, plot: bool = True) -> dict[str, Any]:
+def write_outputs(
+    study: ConvergenceStudy, out: Path, *, plot: bool = True, phases: Phases | None = None
+) -> dict[str, Any]:
     """CSV, JSON and figures of a study; the bandwidth and SRS companions at the
-    5-mode and the finest model. Returns the JSON written."""
-    from psmeid_ros.analysis import convergence_figures as figs
+    5-mode and the finest model. Returns the JSON written.
+
+    Args:
+        phases: names the two phases (bandwidth/SRS runs, files); None = silent.
+    """
+
+    phase = phases or Phases("", progress=False)
 
     data = study.as_dict()
     finest = study.study("modes")[-1]
@@ -137,10 +149,27 @@ def write_outputs(study: ConvergenceStudy, out: Path, *, plot: bool = True) -> d
     bands = log_bandwidths(f_hi=min(20_000.0, 0.45 * study.base.sample_rate))
     ratios = {}
     srs = {}
-    for label, p in models.items():
-        runs, free = model_runs(p)
-        ratios[label] = bandwidth_ratios(p, bands, runs, free)
-        srs[label] = spectra(p, runs, free)
+    with phase(f"bandwidth ratios ({len(bands)} bands) and shock spectra of {', '.join(models)}"):
+        for label, p in models.items():
+            runs, free = model_runs(p)
+            ratios[label] = bandwidth_ratios(p, bands, runs, free)
+            srs[label] = spectra(p, runs, free)
+    with phase("the CSV and JSON files" + ("" if not plot else " and the PNGs")):
+        _write_files(study, out, data, ratios, srs, plot=plot)
+    return data
+
+
+def _write_files(
+    study: ConvergenceStudy,
+    out: Path,
+    data: dict[str, Any],
+    ratios: dict[str, Any],
+    srs: dict[str, Any],
+    *,
+    plot: bool,
+) -> None:
+    from psmeid_ros.analysis import convergence_figures as figs
+
     data["bandwidth_ratios"] = ratios
     data["srs"] = {
         label: {
@@ -186,7 +215,6 @@ def write_outputs(study: ConvergenceStudy, out: Path, *, plot: bool = True) -> d
         figs.plot_convergence(study, out / "convergence.png")
         figs.plot_bandwidth_ratios(ratios, study.base.acc_bandwidth_hz, out / "bandwidth.png")
         figs.plot_srs(srs, out / "srs.png")
-    return data
 
 
 def run(args: argparse.Namespace) -> int:
@@ -197,19 +225,18 @@ def run(args: argparse.Namespace) -> int:
         if len(set(values)) < 2:
             raise PsmeidError(f"{flag} {' '.join(map(str, values))}: give at least two values")
     out = ensure_out_dir(args.out)
-    from tqdm import tqdm
-
-    study = run_convergence(
-        params,
-        args.modes,
-        args.elements,
-        elements_study_modes=args.elements_study_modes,
-        tol=args.tol,
-        progress=lambda it: tqdm(
-            list(it), desc="convergence", unit="resolution", file=sys.stderr, leave=False
-        ),
-    )
-    data = write_outputs(study, out, plot=not args.no_plot)
+    phases = Phases("psmeid convergence", 3, progress=False if args.no_progress else None)
+    n_res = len(set(args.modes)) + len(set(args.elements))
+    with phases(f"the study ({n_res} resolutions x 3 dampers)"):
+        study = run_convergence(
+            params,
+            args.modes,
+            args.elements,
+            elements_study_modes=args.elements_study_modes,
+            tol=args.tol,
+            progress=phases.wrap("resolution"),
+        )
+    data = write_outputs(study, out, plot=not args.no_plot, phases=phases)
     if args.json:
         print(json.dumps(data, indent=2))
     else:

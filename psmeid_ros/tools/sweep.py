@@ -130,26 +130,42 @@ def run(args: argparse.Namespace) -> int:
     progress = False if args.no_progress else None
     runner = make_runner(args.scheduler, workers=args.workers, progress=progress)
     out = ensure_out_dir(args.out)  # after everything that can refuse the command
-    start = time.perf_counter()
-    res = run_sweep(params, args.param, values, dampers, runner=runner)
-    csv_path = res.write_csv(out / f"{args.param}.csv")
-    written = [csv_path.name]
-    if not args.no_plot:
-        from psmeid_ros.analysis.figures import plot_sweep
+    from psmeid_ros.analysis.progress import Phases
 
-        png = plot_sweep(
-            [res],
-            out / f"{args.param}.png",
-            title=f"Sweep of {args.param}",
-            references={"no damper": 1.0},
-        )
+    phases = Phases("psmeid sweep", 2 if args.no_plot else 3, progress=progress)
+    start = time.perf_counter()
+    with phases(f"{len(values) * len(dampers)} runs of {args.param} (and their no-damper runs)"):
+        res = run_sweep(params, args.param, values, dampers, runner=runner)
+    with phases(f"{args.param}.csv"):
+        csv_path = res.write_csv(out / f"{args.param}.csv")
+    written = [csv_path.name]
+    band = f"{params.acc_bandwidth_hz:g} Hz band"
+    if not args.no_plot:
+        from psmeid_ros.analysis.figures import plot_sweep_variants
+
+        with phases(f"{args.param}.png"):
+            png = plot_sweep_variants(
+                [
+                    (res, "acc_ratio_band", "-", f"{band} (converges)"),
+                    (res, "acc_ratio", "--", "raw peak (no converged value)"),
+                ],
+                out / f"{args.param}.png",
+                title=f"Sweep of {args.param}: band-limited and raw acceleration ratio "
+                f"({params.n_modes} modes)",
+                dampers=dampers,
+            )
         written.append(png.name)
     elapsed = time.perf_counter() - start
-    head = [args.param, *(f"{d} ratio" for d in dampers), *(f"{d} band" for d in dampers)]
+    head = [args.param, *(f"{d} band" for d in dampers), *(f"{d} raw" for d in dampers)]
     cols = [[_cell(v) for v in res.values]]
-    cols += [[_cell(float(v)) for v in res.column("acc_ratio", d)] for d in dampers]
     cols += [[_cell(float(v)) for v in res.column("acc_ratio_band", d)] for d in dampers]
+    cols += [[_cell(float(v)) for v in res.column("acc_ratio", d)] for d in dampers]
     widths = [max(len(h), *(len(c) for c in col)) for h, col in zip(head, cols, strict=True)]
+    print(
+        f"acceleration ratio max|a_tip| damper / none: band = through the "
+        f"{params.acc_bandwidth_hz:g} Hz accelerometer low-pass (converges in n_modes), "
+        "raw = the raw peak (does not)"
+    )
     print("  ".join(h.rjust(w) for h, w in zip(head, widths, strict=True)))
     print("  ".join("-" * w for w in widths))
     for i in range(len(res.values)):
@@ -157,17 +173,24 @@ def run(args: argparse.Namespace) -> int:
     if all(isinstance(v, (int, float)) for v in res.values):
         x = res.x()
         for d in dampers:
-            y = res.column("acc_ratio", d)
-            k = int(np.argmin(y))
-            print(f"{d}: lowest ratio {y[k]:.4g} at {args.param} = {_cell(res.values[k])}")
+            parts = []
+            for key, name in (("acc_ratio_band", "band"), ("acc_ratio", "raw")):
+                y = res.column(key, d)
+                k = int(np.argmin(y))
+                parts.append(f"{name} {y[k]:.4g} at {args.param} = {_cell(res.values[k])}")
+            print(f"{d}: lowest ratio {', '.join(parts)}")
         if "psmeid" in dampers:
-            ps = res.column("acc_ratio", "psmeid")
-            refs: dict[str, float | np.ndarray] = {"no damper": 1.0}
-            if "pmeid" in dampers:
-                refs = {"PMEID": res.column("acc_ratio", "pmeid"), **refs}
-            for name, ref in refs.items():
-                spans = beneficial_intervals(x, ps, ref)
-                text = ", ".join(f"{a:.4g}..{b:.4g}" for a, b in spans) or "nowhere on the grid"
-                print(f"PSMEID beats {name} for {args.param} in {text}")
-    print(f"\nwrote {out}/ ({', '.join(written)}; {len(res.rows)} rows, {elapsed:.1f} s)")
+            for key, name in (("acc_ratio_band", band), ("acc_ratio", "raw peak")):
+                ps = res.column(key, "psmeid")
+                refs: dict[str, float | np.ndarray] = {"no damper": 1.0}
+                if "pmeid" in dampers:
+                    refs = {"PMEID": res.column(key, "pmeid"), **refs}
+                for ref_name, ref in refs.items():
+                    spans = beneficial_intervals(x, ps, ref)
+                    text = ", ".join(f"{a:.4g}..{b:.4g}" for a, b in spans) or "nowhere on the grid"
+                    print(f"PSMEID beats {ref_name} ({name}) for {args.param} in {text}")
+    print(
+        f"\nwrote {out}/ ({', '.join(written)}; {len(res.rows)} rows, {elapsed:.1f} s "
+        "for the runs and the files)"
+    )
     return 0

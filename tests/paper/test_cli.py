@@ -52,7 +52,10 @@ def test_sweep_values_writes_csv_and_png(tmp_path):
         assert f"{float(r['acc_ratio']):.4g}" in proc.stdout
         assert f"{float(r['acc_ratio_band']):.4g}" in proc.stdout
         assert float(r["acc_bandwidth_hz"]) == 1000.0
-    assert "PSMEID beats PMEID for damper_mass_ratio in 0.01..0.1\n" in proc.stdout
+    # the summary rests on the band-limited ratio first, the raw peak beside it
+    assert "PSMEID beats PMEID (1000 Hz band) for damper_mass_ratio in 0.01..0.1\n" in proc.stdout
+    assert "PSMEID beats PMEID (raw peak) for damper_mass_ratio in 0.01..0.1\n" in proc.stdout
+    assert proc.stdout.index("(1000 Hz band) for") < proc.stdout.index("(raw peak) for")
     assert proc.stderr == ""  # no progress bar when stderr is not a terminal
 
 
@@ -65,9 +68,21 @@ def test_sweep_range_reports_the_release_delay_budget(tmp_path):
     rows = read_csv(tmp_path / "release_delay_factor.csv")
     assert [r["value"] for r in rows[::2]] == ["0", "0.1", "0.2", "0.3", "0.4"]
     assert not (tmp_path / "release_delay_factor.png").exists()
-    m = re.search(r"PSMEID beats PMEID for release_delay_factor in 0\.\.([0-9.]+)\n", proc.stdout)
-    assert m, proc.stdout
-    assert 0.1 < float(m.group(1)) < 0.3
+    for which in ("1000 Hz band", "raw peak"):
+        m = re.search(
+            rf"PSMEID beats PMEID \({which}\) for release_delay_factor in 0\.\.([0-9.]+)\n",
+            proc.stdout,
+        )
+        assert m, proc.stdout
+        assert 0.1 < float(m.group(1)) < 0.3
+    # the band-limited budget is the crossing of the CSV's band columns
+    band = {(r["value"], r["damper"]): float(r["acc_ratio_band"]) for r in rows}
+    below = [v for v in ("0", "0.1", "0.2", "0.3", "0.4") if band[v, "psmeid"] < band[v, "pmeid"]]
+    assert below == ["0", "0.1", "0.2"], band
+    lowest = min(("0", "0.1", "0.2", "0.3", "0.4"), key=lambda v: band[v, "psmeid"])
+    assert f"psmeid: lowest ratio band {band[lowest, 'psmeid']:.4g} at release_delay_factor" in (
+        proc.stdout
+    )
 
 
 @pytest.mark.parametrize(
