@@ -31,7 +31,7 @@ from typing import IO, Any
 
 from psmeid_ros.bag.layout import PROFILE, ROS2_SCHEMA_ENCODINGS, UNFINISHED_LENGTH, locate_bag
 from psmeid_ros.errors import BagError
-from psmeid_ros.interfaces.topics import CLOCK, topic_spec
+from psmeid_ros.interfaces.topics import BAG_ONLY_TOPICS, CLOCK, topic_spec
 
 __all__ = [
     "DEFAULT_DEPTH",
@@ -241,11 +241,17 @@ class BagPlayback:
         """Topic names of the bag's channels, sorted."""
         return sorted({c.topic for c in self.channels.values()})
 
+    @property
+    def playable(self) -> list[str]:
+        """The topics a replay publishes: every channel's but the bag-only ones
+        (``BAG_ONLY_TOPICS``: the logger's one-by-one copy of batched samples), sorted."""
+        return [t for t in self.topics if t not in BAG_ONLY_TOPICS]
+
     def select(self, topics: Sequence[str] | None) -> None:
-        """Play only ``topics`` (None: every topic).
+        """Play only ``topics`` (None: every playable topic, see :attr:`playable`).
 
         Raises:
-            BagError: a topic the bag does not have.
+            BagError: a topic the bag does not have, or one that exists only in bags.
         """
         known = self.topics
         if topics is not None:
@@ -255,7 +261,14 @@ class BagPlayback:
                     f"topic '{missing[0]}' is not in bag '{self.path}' "
                     f"(it has: {', '.join(known) or 'no topics'})"
                 )
-        self.selected = frozenset(known if topics is None else topics)
+            bag_only = [t for t in topics if t in BAG_ONLY_TOPICS]
+            if bag_only:
+                raise BagError(
+                    f"topic '{bag_only[0]}' exists only in bags (the logger's copy of the "
+                    "batched samples, never published by a run): replay "
+                    "/psmeid/plant/samples instead"
+                )
+        self.selected = frozenset(self.playable if topics is None else topics)
 
     # ------------------------------------------------------------------ opening
     def _open(self) -> IO[bytes]:

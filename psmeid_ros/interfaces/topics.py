@@ -31,6 +31,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 __all__ = [
+    "BAG_ONLY_TOPICS",
     "CLOCK",
     "LOGGER_SAMPLE",
     "RELEASE",
@@ -72,6 +73,11 @@ CLOCK = TopicSpec("/clock", "rosgraph_msgs/msg/Clock", False, 1, 4096)
 
 #: Every topic of the suite, in recording order.
 SUITE_TOPICS: tuple[TopicSpec, ...] = (SAMPLE, SAMPLES, RELEASE, STATUS, CLOCK)
+
+
+#: Topics that exist only in bags (written by the logger, never published by a node): a
+#: replay leaves them out, so that it puts on the wire only what a run does.
+BAG_ONLY_TOPICS: tuple[str, ...] = (LOGGER_SAMPLE.name,)
 
 
 def topic_spec(name: str) -> TopicSpec | None:

@@ -133,7 +133,7 @@ def open_playback(args: argparse.Namespace) -> tuple[BagPlayback, str]:
     if topics is not None:
         topics = list(dict.fromkeys(t for t in topics if t != CLOCK.name))
     if clock != "recorded" and topics is None:
-        topics = [t for t in pb.topics if t != CLOCK.name]
+        topics = [t for t in pb.playable if t != CLOCK.name]
     if clock == "recorded" and topics is not None:
         topics.append(CLOCK.name)
     pb.select(topics)

@@ -42,6 +42,17 @@ def test_measure_json_per_core(cross_toolchain: None) -> None:
         assert slack in doc, slack
     assert f"{out['cortex-m3']['code_bytes']} bytes of code on the M3" in doc
     assert f"{out['cortex-m4f']['code_bytes']} on the M4F" in doc
+    # README's firmware paragraph quotes the M3's figures
+    m3 = out["cortex-m3"]
+    readme = " ".join((ROOT / "README.md").read_text().split())
+    for text in (
+        f"{m3['code_bytes']} bytes of code on a Cortex-M3 ({out['cortex-m4f']['code_bytes']} on "
+        "the M4F)",
+        f"at most {m3['worst_instructions']} instructions for the slowest step",
+        f"at least {m3['slack_min_us']:.2f} µs before the next {m3['period_us']:g} µs sample",
+        f"emulated {m3['core_clock_mhz']:g} MHz core",
+    ):
+        assert text in readme, text
 
 
 def test_stream_and_pil_equal_python_on_a_perturbed_bag(cross_toolchain: None) -> None:

@@ -289,3 +289,52 @@ def test_playback_is_pure() -> None:
     )
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert proc.stdout.split() == [str(sum(1 for _ in BagPlayback(bag).messages()))]
+
+
+def _with_logger_copy(src: Path, dest: Path) -> Path:
+    """``src`` with every plant sample also on ``/psmeid/logger/sample`` (what the logger
+    writes for a batched run), by the mcap writer."""
+    from mcap.reader import make_reader
+    from mcap.writer import Writer
+
+    with src.open("rb") as f, dest.open("wb") as out:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        assert summary is not None
+        writer = Writer(out)
+        writer.start(profile="ros2", library="tests/replay")
+        sids = {
+            sid: writer.register_schema(sc.name, sc.encoding, sc.data)
+            for sid, sc in summary.schemas.items()
+        }
+        cids = {
+            cid: writer.register_channel(
+                ch.topic, ch.message_encoding, sids[ch.schema_id], ch.metadata
+            )
+            for cid, ch in summary.channels.items()
+        }
+        sample = next(c for c in summary.channels.values() if c.topic == "/psmeid/plant/sample")
+        copy = writer.register_channel(
+            "/psmeid/logger/sample",
+            sample.message_encoding,
+            sids[sample.schema_id],
+            sample.metadata,
+        )
+        for _, ch, m in reader.iter_messages():
+            writer.add_message(cids[ch.id], m.log_time, m.data, m.publish_time, m.sequence)
+            if ch.topic == "/psmeid/plant/sample":
+                writer.add_message(copy, m.log_time, m.data, m.publish_time, m.sequence)
+        writer.finish()
+    return dest
+
+
+def test_replay_leaves_out_the_bag_only_logger_copy(tmp_path: Path) -> None:
+    bag = _with_logger_copy(mcap_of(reference_bag("psmeid")), tmp_path / "copy.mcap")
+    pb = BagPlayback(bag)
+    assert "/psmeid/logger/sample" in pb.topics  # in the file
+    assert "/psmeid/logger/sample" not in pb.playable
+    played = {m.topic for m in pb.messages()}
+    assert "/psmeid/logger/sample" not in played
+    assert "/psmeid/plant/sample" in played and "/clock" in played
+    with pytest.raises(BagError, match="exists only in bags"):
+        pb.select(["/psmeid/logger/sample"])
