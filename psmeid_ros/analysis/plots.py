@@ -37,7 +37,7 @@ def plot_runs(runs: Mapping[str, Series], path: str | Path, title: str = "") -> 
         t_ms = run.t * 1e3
         axes[0].plot(t_ms, run.tip_displacement * 1e3, label=label, lw=lw, **kw)
         axes[1].plot(t_ms, run.tip_velocity, label=label, lw=lw, **kw)
-        axes[2].plot(t_ms, run.tip_acceleration, label=label, lw=min(lw, 1.6), **kw)
+        axes[2].plot(t_ms, run.tip_acceleration, label=label, lw=lw, **kw)
         axes[3].plot(t_ms, run.wave_force, label=f"{label}: wave", lw=lw, **kw)
         damper_force = getattr(run, "damper_force", None)
         if damper_force is not None and kind != "none":

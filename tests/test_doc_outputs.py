@@ -1,0 +1,202 @@
+"""Every block of README.md and docs/*.md that shows a ``psmeid`` command's output is that
+command's output today.
+
+A block is a fenced code block with a ``$ psmeid ...`` (or ``$ .venv/bin/psmeid ...``)
+line; the lines after each ``$`` line, up to the next one, are what it prints (stdout, then
+stderr). Each such block is run here in a scratch directory that sees the checkout's
+``bags/`` and ``params/`` (on a private ROS domain: ``psmeid replay`` publishes) and
+compared after normalising only wall times (``0.7 s``); a line ``...`` stands for any
+lines (an elision in the doc), ``$ echo $?`` checks the exit status of the command before.
+Blocks that cannot run here are listed in :data:`NOT_RUN` with the reason and where they
+are checked instead; a new block is either runnable or listed (a test fails otherwise).
+"""
+
+from __future__ import annotations
+
+import re
+import shlex
+import subprocess
+import sys
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import pytest
+
+from tests.ros.conftest import isolated_env
+
+ROOT = Path(__file__).resolve().parents[1]
+DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+
+#: (file, first command of the block) -> why it does not run here, and what checks it.
+NOT_RUN: dict[tuple[str, str], str] = {
+    ("README.md", "psmeid run --params params/paper.yaml --damper psmeid --out results/realtime "
+     "--mode paced --real-time-factor 1"):
+        "a paced real-time run: nearly every figure is the machine's (RTF, deadline misses, "
+        "lateness); its physics rows are the lockstep run's (tests/ros/test_demo.py)",
+    ("docs/paper.md", "psmeid paper --out docs/paper"):
+        "about 100 s of work; test_paper_block_is_the_committed_report checks its lines "
+        "against docs/paper/paper.json, written by the same run",
+    ("docs/reliability.md", "psmeid run --out bags/psmeid --mode paced --processes "
+     "--real-time-factor 0.001 --domain-id auto"):
+        "a logger SIGKILLed mid-run at a random moment; tests/reliability/test_logger_signals.py",
+    ("docs/replay.md", "psmeid reference-bags --out bags"):
+        "records the committed reference bags (five ROS runs); tests/bags/test_reference_bags.py",
+    ("docs/replay.md", "python -m psmeid_ros.ros.trigger_node --ros-args --params-file "
+     "params/paper.yaml -p use_sim_time:=true -p wait_for_peers:=0 &"):
+        "a live trigger node in the background; tests/replay/test_live_trigger.py, and the "
+        "replay line by test_live_trigger_replay_line",
+    ("docs/replay.md", "psmeid replay plain.mcap"):
+        "needs hand-made broken files (plain, widget, empty); tests/replay/test_damaged.py",
+    ("docs/replay.md", "pytest tests/replay tests/bags -q"): "the test suite itself",
+    ("docs/ros.md", "psmeid run --params params/paper.yaml --damper psmeid --out "
+     "results/psmeid-doc"):
+        "a ROS run whose wall times and message timing are the machine's; tests/ros/test_demo.py",
+    ("docs/ros.md", "psmeid demo --out results/demo"):
+        "three ROS runs and a paced one (machine timings); tests/ros/test_demo.py",
+    ("docs/ros.md", "python -m psmeid_ros.ros.plant_node --ros-args --params-file "
+     "params/paper.yaml -p mode:=fast"):
+        "a node started by hand; tests/ros/",
+}  # fmt: skip
+
+_PROMPT = re.compile(r"^\$ (.*)$")
+_TIME = re.compile(r"\b\d+(?:\.\d+)? s\b")
+
+
+@dataclass
+class Step:
+    command: str
+    expected: list[str]
+
+
+@dataclass
+class Block:
+    doc: str
+    line: int
+    steps: list[Step]
+
+    @property
+    def key(self) -> tuple[str, str]:
+        return (self.doc, self.steps[0].command)
+
+
+def _clean(command: str) -> str:
+    """The command without ``.venv/bin/``, a trailing comment and continuation lines."""
+    command = command.replace(".venv/bin/", "")
+    return " ".join(shlex.split(command, comments=True))
+
+
+def blocks() -> Iterator[Block]:
+    """The command-output blocks of the docs."""
+    for path in DOCS:
+        lines = path.read_text(encoding="utf-8").splitlines()
+        i = 0
+        while i < len(lines):
+            if not lines[i].startswith("```"):
+                i += 1
+                continue
+            start, i = i, i + 1
+            body = []
+            while i < len(lines) and not lines[i].startswith("```"):
+                body.append(lines[i])
+                i += 1
+            i += 1
+            steps: list[Step] = []
+            for k, text in enumerate(body):
+                m = _PROMPT.match(text)
+                if m:
+                    command = m.group(1)
+                    while command.endswith("\\") and k + 1 < len(body):  # continued
+                        body[k + 1] = body[k + 1].strip()
+                        command = command[:-1] + body[k + 1]
+                        body[k + 1] = "\x00"
+                    steps.append(Step(_clean(command), []))
+                elif steps and text != "\x00":
+                    steps[-1].expected.append(text)
+            if any(re.match(r"(psmeid|python -m psmeid_ros)", s.command) for s in steps):
+                yield Block(str(path.relative_to(ROOT)), start + 1, steps)
+
+
+def _matches(expected: list[str], actual: str) -> bool:
+    """``actual`` equals ``expected`` after normalising wall times; ``...`` is any lines."""
+    pattern = "".join(
+        r"(?:.*\n)*?" if e.strip() == "..." else re.escape(_TIME.sub("<s>", e)) + r"\n"
+        for e in expected
+    )
+    text = _TIME.sub("<s>", actual.rstrip("\n") + "\n")
+    return re.fullmatch(pattern, text) is not None
+
+
+def _scratch(tmp: Path) -> Path:
+    for name in ("bags", "params"):
+        (tmp / name).symlink_to(ROOT / name)
+    return tmp
+
+
+def _run(step: Step, cwd: Path, env: dict[str, str]) -> subprocess.CompletedProcess[str]:
+    argv = shlex.split(step.command)
+    if argv[0] == "psmeid":
+        argv = [sys.executable, "-m", "psmeid_ros.cli", *argv[1:]]
+        return subprocess.run(
+            argv, cwd=cwd, env=env, capture_output=True, text=True, timeout=300, check=False
+        )
+    return subprocess.run(  # a plain shell step of the doc (e.g. head -c N file > cut)
+        step.command, shell=True, cwd=cwd, env=env, capture_output=True, text=True, check=False
+    )
+
+
+RUNNABLE = [b for b in blocks() if b.key not in NOT_RUN]
+
+
+def test_every_listed_block_exists() -> None:
+    keys = {b.key for b in blocks()}
+    assert [k for k in NOT_RUN if k not in keys] == []
+
+
+@pytest.mark.parametrize("block", RUNNABLE, ids=[f"{b.doc}:{b.line}" for b in RUNNABLE])
+def test_block_is_what_the_command_prints(block: Block, tmp_path: Path) -> None:
+    cwd = _scratch(tmp_path / "cwd")
+    with isolated_env(tmp_path / "roslog") as env:
+        last: subprocess.CompletedProcess[str] | None = None
+        for step in block.steps:
+            if step.command == "echo $?":
+                assert last is not None
+                assert step.expected == [str(last.returncode)], (block.doc, block.line)
+                continue
+            last = _run(step, cwd, env)
+            if not step.command.startswith("psmeid"):
+                assert last.returncode == 0, last.stderr
+                continue
+            actual = last.stdout + last.stderr
+            assert _matches(step.expected, actual), (
+                f"{block.doc}:{block.line}: `{step.command}` prints (paste it, or fix the "
+                f"tool):\n{actual}"
+            )
+
+
+def test_the_matcher_normalises_only_times() -> None:
+    assert _matches(["wrote x (22 rows, 0.7 s)"], "wrote x (22 rows, 12.5 s)\n")
+    assert not _matches(["wrote x (22 rows, 0.7 s)"], "wrote x (21 rows, 0.7 s)\n")
+    assert _matches(["a", "...", "d"], "a\nb\nc\nd\n")
+    assert not _matches(["a", "d"], "a\nb\nd\n")
+    assert not _matches(["1439 messages"], "1116 messages\n")
+
+
+def test_paper_block_is_the_committed_report() -> None:
+    """docs/paper.md's ``psmeid paper`` lines are those of the run that wrote docs/paper."""
+    import json
+
+    doc = (ROOT / "docs" / "paper.md").read_text(encoding="utf-8")
+    data = json.loads((ROOT / "docs" / "paper" / "paper.json").read_text(encoding="utf-8"))
+    report = (ROOT / "docs" / "paper" / "report.md").read_text(encoding="utf-8")
+    fem = ", ".join(f"{f:.3f}" for f in data["table2"]["fem_hz"])
+    assert f"Table 2 FEM [Hz]: {fem}\n" in doc
+    fig7 = data["fig7"]
+    assert (
+        f"T_w = {fig7['T_w_s'] * 1e3:.4f} ms, release {fig7['release_time_s'] * 1e3:.3f} ms, "
+        f"final damper velocity {fig7['final_damper_velocity_m_s']:.3f} m/s (paper 2.4)\n"
+    ) in doc
+    m = re.search(r"\((\d+) simulations in ([0-9.]+) s\)", report)
+    assert m, "report.md names its runs and wall time"
+    assert f"wrote docs/paper/report.md ({data['n_runs']} runs, " in doc
+    assert m.group(1) == str(data["n_runs"])
