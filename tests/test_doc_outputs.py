@@ -48,7 +48,6 @@ NOT_RUN: dict[tuple[str, str], str] = {
         "replay line by test_live_trigger_replay_line",
     ("docs/replay.md", "psmeid replay plain.mcap"):
         "needs hand-made broken files (plain, widget, empty); tests/replay/test_damaged.py",
-    ("docs/replay.md", "pytest tests/replay tests/bags -q"): "the test suite itself",
     ("docs/ros.md", "psmeid run --params params/paper.yaml --damper psmeid --out "
      "results/psmeid-doc"):
         "a ROS run whose wall times and message timing are the machine's; tests/ros/test_demo.py",
@@ -67,12 +66,14 @@ _TIME = re.compile(r"\b\d+(?:\.\d+)? s\b")
 class Step:
     command: str
     expected: list[str]
+    prompt: str = ""  # the doc's own ``$`` line(s)
 
 
 @dataclass
 class Block:
     doc: str
-    line: int
+    line: int  # 1-based line of the opening fence
+    end: int  # 1-based line of the closing fence
     steps: list[Step]
 
     @property
@@ -105,22 +106,25 @@ def blocks() -> Iterator[Block]:
             for k, text in enumerate(body):
                 m = _PROMPT.match(text)
                 if m:
-                    command = m.group(1)
+                    command, prompt = m.group(1), text
                     while command.endswith("\\") and k + 1 < len(body):  # continued
+                        prompt += "\n" + body[k + 1]
                         body[k + 1] = body[k + 1].strip()
                         command = command[:-1] + body[k + 1]
                         body[k + 1] = "\x00"
-                    steps.append(Step(_clean(command), []))
+                    steps.append(Step(_clean(command), [], prompt))
                 elif steps and text != "\x00":
                     steps[-1].expected.append(text)
             if any(re.match(r"(psmeid|python -m psmeid_ros)", s.command) for s in steps):
-                yield Block(str(path.relative_to(ROOT)), start + 1, steps)
+                yield Block(str(path.relative_to(ROOT)), start + 1, i, steps)
 
 
 def _matches(expected: list[str], actual: str) -> bool:
     """``actual`` equals ``expected`` after normalising wall times; ``...`` is any lines."""
     pattern = "".join(
-        r"(?:.*\n)*?" if e.strip() == "..." else re.escape(_TIME.sub("<s>", e)) + r"\n"
+        r"(?:.*\n)*?"
+        if e.strip() == "..."
+        else ".*?".join(re.escape(_TIME.sub("<s>", part)) for part in e.split("...")) + r"\n"
         for e in expected
     )
     text = _TIME.sub("<s>", actual.rstrip("\n") + "\n")
@@ -128,6 +132,7 @@ def _matches(expected: list[str], actual: str) -> bool:
 
 
 def _scratch(tmp: Path) -> Path:
+    tmp.mkdir(parents=True)
     for name in ("bags", "params"):
         (tmp / name).symlink_to(ROOT / name)
     return tmp
@@ -180,6 +185,8 @@ def test_the_matcher_normalises_only_times() -> None:
     assert _matches(["a", "...", "d"], "a\nb\nc\nd\n")
     assert not _matches(["a", "d"], "a\nb\nd\n")
     assert not _matches(["1439 messages"], "1116 messages\n")
+    assert _matches(["allowed one of rho, E, ..."], "allowed one of rho, E, L, width\n")
+    assert not _matches(["allowed one of rho, E, ..."], "allowed one of rho, L\n")
 
 
 def test_paper_block_is_the_committed_report() -> None:
@@ -200,3 +207,63 @@ def test_paper_block_is_the_committed_report() -> None:
     assert m, "report.md names its runs and wall time"
     assert f"wrote docs/paper/report.md ({data['n_runs']} runs, " in doc
     assert m.group(1) == str(data["n_runs"])
+
+
+def _outputs(block: Block, tmp: Path) -> list[str]:
+    """The block as the commands print it today (``$`` lines kept)."""
+    cwd = _scratch(tmp / "cwd")
+    out: list[str] = []
+    with isolated_env(tmp / "roslog") as env:
+        last: subprocess.CompletedProcess[str] | None = None
+        for step in block.steps:
+            out.append(step.prompt)
+            if step.command == "echo $?":
+                out.append(str(last.returncode if last else ""))
+                continue
+            last = _run(step, cwd, env)
+            if step.command.startswith("psmeid"):
+                out += (last.stdout + last.stderr).rstrip("\n").split("\n")
+    return out
+
+
+def write_blocks() -> list[str]:
+    """Rewrite every runnable block without an elision (``...``) from its commands; returns
+    the blocks rewritten (``python -m tests.test_doc_outputs --write``)."""
+    import tempfile
+
+    done = []
+    by_doc: dict[str, list[Block]] = {}
+    for b in RUNNABLE:
+        if not any("..." in e for st in b.steps for e in st.expected):
+            by_doc.setdefault(b.doc, []).append(b)
+    for doc, found in by_doc.items():
+        path = ROOT / doc
+        lines = path.read_text(encoding="utf-8").split("\n")
+        for b in sorted(found, key=lambda b: -b.line):  # bottom up: line numbers hold
+            with tempfile.TemporaryDirectory() as tmp:
+                lines[b.line : b.end - 1] = _outputs(b, Path(tmp))
+            done.append(f"{doc}:{b.line}")
+        path.write_text("\n".join(lines), encoding="utf-8")
+    return done
+
+
+def test_live_trigger_replay_line(tmp_path: Path) -> None:
+    """The replay line of docs/replay.md's live-trigger block (the trigger node beside it
+    is tests/replay/test_live_trigger.py's) is what the replay prints."""
+    doc = (ROOT / "docs" / "replay.md").read_text(encoding="utf-8")
+    want = next(
+        ln for ln in doc.splitlines() if ln.startswith("replayed bags/psmeid at rate 1 (clock")
+    )
+    step = Step("psmeid replay bags/psmeid --topics /psmeid/plant/sample /clock", [want])
+    with isolated_env(tmp_path / "roslog") as env:
+        proc = _run(step, _scratch(tmp_path / "cwd"), env)
+    assert proc.returncode == 0, proc.stderr
+    assert _matches([want], proc.stdout.splitlines()[0]), proc.stdout
+
+
+if __name__ == "__main__":
+    if sys.argv[1:] == ["--write"]:
+        print("\n".join(write_blocks()))
+    else:
+        for b in RUNNABLE:
+            print(f"{b.doc}:{b.line}: " + "; ".join(s.command for s in b.steps))
