@@ -15,6 +15,7 @@ from psmeid_ros.analysis.sweep import SWEEP_COLUMNS
 from psmeid_ros.cli import main
 
 from .conftest import PAPER_YAML, ROOT
+from .test_figures import assert_readable
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
@@ -122,6 +123,10 @@ def test_paper_command_writes_the_report_with_every_figure(tmp_path):
     assert sorted(images) == sorted(f"{n}.png" for n in names)
     for name in images:
         assert (out / name).read_bytes()[:8] == PNG_MAGIC
+        assert_readable(out / name)
+    # the report's link to the physics notes resolves from wherever it was written
+    link = re.search(r"\[physics notes\]\(([^)]+)\)", report)
+    assert link and (out / link.group(1)).resolve() == ROOT / "docs" / "physics.md"
     sweeps = ("fig9_mass_ratio", "fig10_position_mr0.005", "fig10_position_mr0.05", "release_delay")
     for name in (*sweeps, *(f"{n}_20modes" for n in sweeps), "x_ps", "k_ps"):
         assert tuple(read_csv(out / f"{name}.csv")[0]) == SWEEP_COLUMNS
