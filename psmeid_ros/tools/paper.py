@@ -37,7 +37,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="N",
         help="local processes (default: one per core; 1 = no pool)",
     )
-    parser.add_argument("--no-progress", action="store_true", help="never show a progress bar")
+    parser.add_argument(
+        "--no-progress",
+        action="store_true",
+        help="never show the phases and the progress bar (shown only on a terminal)",
+    )
 
 
 def _json_ready(value: Any) -> Any:

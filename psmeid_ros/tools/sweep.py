@@ -58,7 +58,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="run on this Dask distributed scheduler instead of local processes "
         "(its workers need psmeid_ros installed)",
     )
-    parser.add_argument("--no-progress", action="store_true", help="never show a progress bar")
+    parser.add_argument(
+        "--no-progress",
+        action="store_true",
+        help="never show the phases and the progress bar (shown only on a terminal)",
+    )
     parser.add_argument("--no-plot", action="store_true", help="skip the PNG")
 
 
