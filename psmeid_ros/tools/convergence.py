@@ -243,6 +243,7 @@ def run(args: argparse.Namespace) -> int:
         print(format_verdicts(study))
         print(
             f"\nwrote {out}/ (convergence.csv, convergence.json, bandwidth.csv, srs.csv"
-            f"{'' if args.no_plot else ', convergence.png, bandwidth.png, srs.png'})"
+            f"{'' if args.no_plot else ', convergence.png, bandwidth.png, srs.png'}; "
+            f"{phases.elapsed():.1f} s)"
         )
     return 0
