@@ -33,7 +33,8 @@ NOT_RUN: dict[tuple[str, str], str] = {
     ("README.md", "psmeid run --params params/paper.yaml --damper psmeid --out results/realtime "
      "--mode paced --real-time-factor 1"):
         "a paced real-time run: nearly every figure is the machine's (RTF, deadline misses, "
-        "lateness); its physics rows are the lockstep run's (tests/ros/test_demo.py)",
+        "lateness); tests/ros/test_intra_process.py runs it and compares the block with "
+        "those figures normalised",
     ("docs/paper.md", "psmeid paper --out docs/paper"):
         "about 100 s of work; test_paper_block_is_the_committed_report checks its lines "
         "against docs/paper/paper.json, written by the same run",
@@ -50,12 +51,11 @@ NOT_RUN: dict[tuple[str, str], str] = {
         "needs hand-made broken files (plain, widget, empty); tests/replay/test_damaged.py",
     ("docs/ros.md", "psmeid run --params params/paper.yaml --damper psmeid --out "
      "results/psmeid-doc"):
-        "a ROS run whose wall times and message timing are the machine's; tests/ros/test_demo.py",
+        "a ROS run whose wall times and message timing are the machine's; NOT checked "
+        "line by line (its physics table is the demo's, which tests/ros/test_demo.py checks)",
     ("docs/ros.md", "psmeid demo --out results/demo"):
-        "three ROS runs and a paced one (machine timings); tests/ros/test_demo.py",
-    ("docs/ros.md", "python -m psmeid_ros.ros.plant_node --ros-args --params-file "
-     "params/paper.yaml -p mode:=fast"):
-        "a node started by hand; tests/ros/",
+        "three ROS runs and a paced one; tests/ros/test_demo.py runs the demo and compares "
+        "this block (and README's) with wall times, paths and the paced run's RTF normalised",
 }  # fmt: skip
 
 _PROMPT = re.compile(r"^\$ (.*)$")
@@ -138,10 +138,18 @@ def _scratch(tmp: Path) -> Path:
     return tmp
 
 
+def _ours(step: Step) -> bool:
+    """A command of this project (``psmeid ...`` or ``python -m psmeid_ros...``)."""
+    return re.match(r"(psmeid |python -m psmeid_ros\.)", step.command) is not None
+
+
 def _run(step: Step, cwd: Path, env: dict[str, str]) -> subprocess.CompletedProcess[str]:
     argv = shlex.split(step.command)
-    if argv[0] == "psmeid":
-        argv = [sys.executable, "-m", "psmeid_ros.cli", *argv[1:]]
+    if _ours(step):
+        if argv[0] == "psmeid":
+            argv = [sys.executable, "-m", "psmeid_ros.cli", *argv[1:]]
+        else:  # python -m psmeid_ros.<module>: a node started by hand
+            argv = [sys.executable, *argv[1:]]
         return subprocess.run(
             argv, cwd=cwd, env=env, capture_output=True, text=True, timeout=300, check=False
         )
@@ -169,7 +177,7 @@ def test_block_is_what_the_command_prints(block: Block, tmp_path: Path) -> None:
                 assert step.expected == [str(last.returncode)], (block.doc, block.line)
                 continue
             last = _run(step, cwd, env)
-            if not step.command.startswith("psmeid"):
+            if not _ours(step):
                 assert last.returncode == 0, last.stderr
                 continue
             actual = last.stdout + last.stderr
@@ -221,7 +229,7 @@ def _outputs(block: Block, tmp: Path) -> list[str]:
                 out.append(str(last.returncode if last else ""))
                 continue
             last = _run(step, cwd, env)
-            if step.command.startswith("psmeid"):
+            if _ours(step):
                 out += (last.stdout + last.stderr).rstrip("\n").split("\n")
     return out
 
