@@ -269,6 +269,25 @@ def test_live_trigger_replay_line(tmp_path: Path) -> None:
     assert _matches([want], proc.stdout.splitlines()[0]), proc.stdout
 
 
+def test_flipped_chunk_sentence() -> None:
+    """docs/replay.md's sentence on a bit flipped in chunk 1 of the psmeid bag."""
+    import tempfile
+
+    from psmeid_ros.bag.playback import BagPlayback
+    from tests.replay.conftest import flipped, mcap_of, reference_bag
+
+    with tempfile.TemporaryDirectory() as tmp:
+        bag = flipped(mcap_of(reference_bag("psmeid")), Path(tmp) / "flip.mcap", 1)
+        pb = BagPlayback(bag)
+        for _ in pb.messages():
+            pass
+        damage = pb.damage()
+    assert damage is not None
+    said = damage.split("is damaged: ", 1)[1]
+    doc = " ".join((ROOT / "docs" / "replay.md").read_text(encoding="utf-8").split())
+    assert f"`... is damaged: {said}`" in doc, said
+
+
 if __name__ == "__main__":
     if sys.argv[1:] == ["--write"]:
         print("\n".join(write_blocks()))
