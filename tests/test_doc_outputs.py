@@ -211,6 +211,18 @@ def test_paper_block_is_the_committed_report() -> None:
         f"T_w = {fig7['T_w_s'] * 1e3:.4f} ms, release {fig7['release_time_s'] * 1e3:.3f} ms, "
         f"final damper velocity {fig7['final_damper_velocity_m_s']:.3f} m/s (paper 2.4)\n"
     ) in doc
+    variants = data["findings"]["variants"]
+    order = sorted(variants, key=lambda k: ("band" not in k, -int(k.split()[0])))
+    budgets = ", ".join(
+        f"{k}: "
+        + (
+            "never"
+            if variants[k]["delay"]["budget_vs_pmeid"] is None
+            else f"{variants[k]['delay']['budget_vs_pmeid']:.3f}"
+        )
+        for k in order
+    )
+    assert f"PSMEID beats PMEID from the nominal release delay up to {budgets} T_w" in doc
     m = re.search(r"\((\d+) simulations in ([0-9.]+) s\)", report)
     assert m, "report.md names its runs and wall time"
     assert f"wrote docs/paper/report.md ({data['n_runs']} runs, " in doc

@@ -134,17 +134,19 @@ def run(args: argparse.Namespace) -> int:
         f"release {'-' if rel is None else format(rel * 1e3, '.3f')} ms, "
         f"final damper velocity {res.fig7.final_damper_velocity_m_s:.3f} m/s (paper 2.4)"
     )
+    variants = list(res.findings.variants.values())
+    # the converged measure first: band-limited, finest model first; the raw peak last
+    band_first = sorted(variants, key=lambda v: ("band" not in v.label, -v.n_modes))
     print(
-        f"PSMEID beats PMEID up to a release delay of "
-        f"{'-' if dl.latest_vs_pmeid is None else format(dl.latest_vs_pmeid, '.3f')} T_w"
-        f" ({res.params.n_modes}-mode model, raw ratio"
-        + "; from the nominal delay on: "
+        "PSMEID beats PMEID from the nominal release delay up to "
         + ", ".join(
             f"{v.label}: "
             + ("never" if v.delay.budget_vs_pmeid is None else f"{v.delay.budget_vs_pmeid:.3f}")
-            for v in list(res.findings.variants.values())[1:]
+            for v in band_first
         )
-        + ")"
+        + " T_w (the band-limited ratio converges in n_modes, the raw peak does not; "
+        + f"{res.params.n_modes} modes, raw, from no delay on: "
+        + f"{'-' if dl.latest_vs_pmeid is None else format(dl.latest_vs_pmeid, '.3f')} T_w)"
     )
     total = time.perf_counter() - start
     print(f"wrote {Path(out) / 'report.md'} ({res.n_runs} runs, {total:.1f} s)")
