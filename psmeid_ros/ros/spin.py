@@ -101,8 +101,9 @@ def take_pending(sub: Subscription[Any], handle: Callable[[Any], None], limit: i
 
     A safety net under the executor: with rclpy's EventsExecutor a subscription can get
     no callback for a while (the logger's status topic for the first ~1,000 samples of a
-    run, the samples at the start of a busy one) while its messages queue up. The nodes call this from their timers; a message taken here is not taken again
-    (the executor's take then finds nothing), and the order is the queue's.
+    run, the samples at the start of a busy one) while its messages queue up. The nodes
+    call this from their timers; a message taken here is not taken again (the executor's
+    take then finds nothing), and the order is the queue's.
 
     Args:
         sub: the subscription (raw or not: as created).
