@@ -160,6 +160,9 @@ class PlantSettings:
         mode: ``lockstep`` (wait for the trigger's status of every sample: deterministic)
             or ``paced`` (free-running at ``real_time_factor``).
         real_time_factor: sim seconds per wall second in paced mode.
+        pacing: paced mode: ``causal`` (the plant stalls rather than integrate past the
+            trigger's ``release_free_until``: every release lands at its sample, stalls
+            counted) or ``free`` (never waits: a late release is applied late).
         status_timeout: lockstep: longest wait for a sample's trigger status before a
             fault ends the run, s (wall).
         end_linger: time the node stays up after the last sample, s (wall).
@@ -186,6 +189,7 @@ class PlantSettings:
 
     mode: str = default("mode")
     real_time_factor: float = default("real_time_factor")
+    pacing: str = default("pacing")
     status_timeout: float = default("status_timeout")
     end_linger: float = default("end_linger")
     wait_for_peers: int = default("wait_for_peers")

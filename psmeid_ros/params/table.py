@@ -81,6 +81,9 @@ RCLPY_KEYS = frozenset({"use_sim_time"})
 DamperType = Literal["none", "pmeid", "psmeid"]
 DAMPER_TYPES: tuple[str, ...] = ("none", "pmeid", "psmeid")
 MODES = ("lockstep", "paced")
+#: How a paced plant keeps its pace: ``causal`` stalls where the trigger's answers do not
+#: yet allow the next sample (``release_free_until``), ``free`` never waits.
+PACING_MODES: tuple[str, ...] = ("causal", "free")
 #: How the plant applies a release command: ``at_due`` at the sample it names when it came
 #: in time (else on arrival), ``on_arrival`` always on arrival.
 ActuationMode = Literal["at_due", "on_arrival"]
@@ -329,6 +332,14 @@ TABLE: dict[str, Param] = {
         hi=1000.0,
         read_only=False,
         **_POS,
+    ),
+    "pacing": _node(
+        _P,
+        "str",
+        "causal",
+        "paced mode: causal stalls rather than integrate past the trigger's release_free_until "
+        "(every release at its sample); free never waits (the latency test)",
+        choices=PACING_MODES,
     ),
     "status_timeout": _node(
         _P,

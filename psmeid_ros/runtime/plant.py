@@ -34,6 +34,18 @@ It integrates a message :data:`COMPUTE_LEAD_S` plus the smoothed integration tim
 its deadline. A message published later than one message period after its deadline is a
 deadline miss; the achieved real-time factor is sim time over wall time from sample 0 to
 the last sample.
+
+**Causal pacing** (``pacing: causal``). Before it integrates a message the paced plant
+asks the lockstep gate (:meth:`PlantProtocol.budget`: the trigger's ``release_free_until``,
+the lookahead, a RELEASED status's command) how far it may go; when the gate allows no
+sample it stalls until a trigger status or the release command opens it, so no sample is
+ever integrated past what the trigger's answers allow and every release is applied at the
+sample it names, whatever the transport's latency. A stall is counted (with its wall time)
+each time the gate was closed when the message was due to be integrated; the clock then
+resumes from where the stall left it (the pace is kept, the lost wall time is not made up
+in a burst). The stalls lower the achieved real-time factor: it and the stalls are the
+run's honest report. ``pacing: free`` never waits: the latency test, whose late release is
+applied late (counted by the actuator).
 """
 
 from __future__ import annotations
@@ -95,6 +107,9 @@ CLOCK0_ACK_S = 0.5
 BUS_SLICE_S = 0.02
 #: Paced: waits shorter than this sleep instead of waiting on the stop event, s.
 SHORT_WAIT_S = 2e-3
+#: Causal pacing: a stall waits on the trigger's answers in waits of at most this long, s
+#: (a status or the release command ends a wait at once).
+STALL_POLL_S = 0.05
 #: Polling period of the wait for the acknowledgement of sample 0, s.
 _ACK_POLL_S = 0.002
 
@@ -234,9 +249,11 @@ class PlantRuntime:
         self.batch = batch
         self.bus = bus
         self.lockstep = settings.mode == "lockstep"
+        #: paced and gated by the trigger's answers (``pacing: causal``)
+        self.causal = not self.lockstep and settings.pacing == "causal"
         self.protocol = PlantProtocol(
             self._n,
-            lockstep=self.lockstep,
+            lockstep=self.lockstep or self.causal,
             lookahead_max=max(LOOKAHEAD_MAX, 2 * batch),
             status_timeout=settings.status_timeout,
             confirm_s=CONFIRM_S,
@@ -261,6 +278,9 @@ class PlantRuntime:
         self.compute_s: list[float] = []
         self.publish_s: list[float] = []
         self.achieved_real_time_factor: float | None = None
+        #: causal pacing: waits for the gate, and their total wall time, s
+        self.stalls = 0
+        self.stall_s = 0.0
         #: per finished episode: its release command and what the actuator did
         self.episode_results: list[dict[str, Any]] = []
         #: the pacing thread vs the executor's callbacks
@@ -281,6 +301,7 @@ class PlantRuntime:
         self._wall_per_sample = 0.0
         self._advancing = False  # lockstep: try_advance is on the stack (bus delivery)
         self._stop = threading.Event()  # ends the pacing thread's waits at once
+        self._answer = threading.Event()  # causal: a status, a command or the stop came
 
     # ------------------------------------------------------------- settings
     def update_settings(self, settings: PlantSettings, *, retime: bool = False) -> None:
@@ -428,8 +449,11 @@ class PlantRuntime:
                 if fault is not None:
                     self.fail(fault, publish=True)
                     return
-            if self.protocol.on_status(k, state, free_until, self._now()) and self.lockstep:
-                self._try_advance()
+            if self.protocol.on_status(k, state, free_until, self._now()):
+                if self.lockstep:
+                    self._try_advance()
+                elif self.causal:
+                    self._answer.set()
 
     def on_release(self, answers_sample: int, detection_sample: int, sent_ns: int) -> None:
         """A release command (global sample indices; ``sent_ns``: its header stamp)."""
@@ -466,6 +490,8 @@ class PlantRuntime:
             )
             if self.lockstep and self.running:
                 self._try_advance()
+            elif self.causal:
+                self._answer.set()
 
     def _sent_sample(self, rel: ReceivedRelease) -> int:
         """The sample at which the trigger sent ``rel`` (its header stamp), in the episode."""
@@ -550,9 +576,15 @@ class PlantRuntime:
                     continue
                 count = min(self.batch, n - self.k)
                 due = self._t0 + (self.base + self.k + count) * self._wall_per_sample
-                wait = due - compute - COMPUTE_LEAD_S - now()
+                start = due - compute - COMPUTE_LEAD_S
+                wait = start - now()
                 if wait > 0:
                     self._sleep(wait)
+                if self.causal:
+                    count = self._await_gate(count, start)
+                    if count <= 0:
+                        return
+                    due = self._t0 + (self.base + self.k + count) * self._wall_per_sample
                 with self.lock:
                     if not self.running:
                         return
@@ -573,6 +605,41 @@ class PlantRuntime:
         with self.lock:
             if self.running and self.k >= n:
                 self.finish()
+
+    def _await_gate(self, count: int, start: float) -> int:
+        """Causal pacing: the samples (at most ``count``) the gate allows from the current
+        sample on (:meth:`_allowed`), after a stall if it allows none (0: the run was
+        stopped meanwhile). ``start``: when the integration was due to start (monotonic
+        clock); a stall that ends after it moves the clock on by the difference."""
+        with self.lock:
+            allowed = self._allowed(count)
+        if allowed > 0:
+            return allowed
+        t_stall = self._now()
+        while True:
+            self._answer.clear()
+            with self.lock:
+                allowed = self._allowed(count) if self.running else 0
+            if allowed > 0 or not self.running:
+                break
+            self._clock.wait(STALL_POLL_S, self._answer)
+        t = self._now()
+        with self.lock:
+            self.stalls += 1
+            self.stall_s += t - t_stall
+            if t > start and allowed > 0:  # the clock was held: the pace goes on from here
+                self._t0 += t - start
+        return allowed
+
+    def _allowed(self, count: int) -> int:
+        """Causal pacing: the gate's budget for a message of ``count`` samples, or 0 while
+        a shorter one would only fragment the message: the trigger has not answered every
+        published sample yet, and its next answer may allow the whole message (when it
+        has answered all, what the gate allows is all there is: a short message then)."""
+        allowed = self.protocol.budget(count)
+        if allowed < count and self.protocol.status_k < self.k:
+            return 0
+        return allowed
 
     def _wait(self, seconds: float) -> None:
         self._clock.wait(seconds, self._stop)
@@ -652,7 +719,7 @@ class PlantRuntime:
             if self._ending.over(now, self._ports.all_acked):
                 self.done = True
             return self.done
-        if not self.running or not self.lockstep:
+        if not self.running or not self.protocol.lockstep:
             return False
         with self.lock:
             reason = self.protocol.overdue(now)
@@ -702,6 +769,11 @@ class PlantRuntime:
                     if self.lockstep
                     else f"; achieved real-time factor {self.achieved_real_time_factor or 0:.4f}, "
                     f"{self.deadline_misses} deadline miss(es)"
+                    + (
+                        f", {self.stalls} stall(s) ({self.stall_s:.3f} s)"
+                        if self.causal
+                        else " (free pacing)"
+                    )
                 )
             )
         self.run_wall_time_s = wall
@@ -710,6 +782,7 @@ class PlantRuntime:
     def stop(self) -> None:
         """Stop stepping now (shutdown; idempotent): ends the pacing thread's waits."""
         self._stop.set()
+        self._answer.set()
         with self.lock:
             self.running = False
             if not self.finishing:
@@ -740,6 +813,9 @@ class PlantRuntime:
             "real_time_factor": None if self.lockstep else self.settings.real_time_factor,
             "achieved_real_time_factor": self.achieved_real_time_factor,
             "deadline_misses": self.deadline_misses if not self.lockstep else None,
+            "pacing": None if self.lockstep else self.settings.pacing,
+            "stalls": self.stalls if self.causal else None,
+            "stall_s": self.stall_s if self.causal else None,
             "publish_lateness_us": None
             if not late
             else {

@@ -23,6 +23,7 @@ RUNNING, FINISHED, FAULT, EPISODE = (int(s) for s in PlantState)
 
 def _paced(make_rig: Any, n: int = 100, batch: int = 10, **kw: Any) -> Any:
     kw.setdefault("real_time_factor", 1.0)
+    kw.setdefault("pacing", "free")  # no trigger here: causal pacing is tested apart
     return make_rig(n, batch=batch, mode="paced", **kw)
 
 
