@@ -34,6 +34,7 @@ from psmeid_ros.params.table import (
     DAMPER_TYPES,
     LOGGER_NODE,
     MODES,
+    PACING_MODES,
     PLANT_NODE,
     TRIGGER_BACKENDS,
     TRIGGER_NODE,
@@ -68,6 +69,10 @@ __all__ = [
 ]
 
 EXIT_INTERRUPTED = 130
+#: The run ended with its bag complete but did not meet what was asked: a paced run that
+#: released after the commanded sample (its peaks are not the commanded system's) or kept
+#: less than BEHIND_SHARE of the asked real-time factor.
+EXIT_UNMET = 4
 
 
 def add_suite_arguments(parser: argparse.ArgumentParser, *, default_domain: str = "auto") -> None:
@@ -78,6 +83,15 @@ def add_suite_arguments(parser: argparse.ArgumentParser, *, default_domain: str 
     )
     parser.add_argument(
         "--real-time-factor", type=float, default=None, help="paced mode: sim s per wall s"
+    )
+    parser.add_argument(
+        "--pacing",
+        choices=PACING_MODES,
+        default=None,
+        help="paced mode: 'causal' (the default) stalls rather than integrate past what the "
+        "trigger's answers allow, so every release lands at its commanded sample (stalls "
+        "reported); 'free' never waits: the latency test, a late release is applied late "
+        f"(exit status {EXIT_UNMET})",
     )
     layout = parser.add_mutually_exclusive_group()
     layout.add_argument(
@@ -175,6 +189,8 @@ def plan_from_args(
         nodes[PLANT_NODE]["mode"] = args.mode
     if args.real_time_factor is not None:
         nodes[PLANT_NODE]["real_time_factor"] = args.real_time_factor
+    if getattr(args, "pacing", None) is not None:
+        nodes[PLANT_NODE]["pacing"] = args.pacing
     if getattr(args, "trigger", None) is not None:
         nodes[TRIGGER_NODE]["backend"] = args.trigger
     if overwrite:
@@ -293,6 +309,9 @@ def report(record: RunRecord) -> dict[str, Any]:
             "real_time_factor": plant.get("real_time_factor"),
             "achieved_real_time_factor": plant.get("achieved_real_time_factor"),
             "deadline_misses": plant.get("deadline_misses"),
+            "pacing": plant.get("pacing"),
+            "stalls": plant.get("stalls"),
+            "stall_s": plant.get("stall_s"),
             "publish_lateness_us": plant.get("publish_lateness_us"),
             "pacing_us_per_message": plant.get("pacing_us_per_message"),
             "samples_per_message": plant.get("samples_per_message"),
@@ -306,7 +325,38 @@ def report(record: RunRecord) -> dict[str, Any]:
             "fault": record.launch.fault,
         }
     )
+    summary["unmet"] = unmet(summary)
     return summary
+
+
+def unmet(summary: dict[str, Any]) -> list[str]:
+    """What a paced run did not meet of what was asked (empty: it met it)."""
+    if summary.get("mode") != "paced":
+        return []
+    out = []
+    late = summary.get("release_lateness_samples")
+    if late:
+        out.append(f"released {late} sample(s) after the commanded one")
+    got, rtf = summary.get("achieved_real_time_factor"), summary.get("real_time_factor")
+    if got is not None and rtf is not None and got < BEHIND_SHARE * rtf:
+        out.append(f"kept {got:.3f} of the asked real-time factor {rtf:g}")
+    return out
+
+
+def flag_late_peaks(table: str, summary: dict[str, Any]) -> str:
+    """The peak table, each damper's row marked when the release came late (the peaks are
+    then those of a later release, not the commanded one's)."""
+    late = summary.get("release_lateness_samples")
+    if not late or summary.get("mode") != "paced":
+        return table
+    lines = table.split("\n")
+    names = set(summary["runs"])
+    return "\n".join(
+        f"{ln}  <- NOT A RESULT: released {late} sample(s) late"
+        if ln.split() and ln.split()[0] in names
+        else ln
+        for ln in lines
+    )
 
 
 def _facts(summary: dict[str, Any], record: RunRecord) -> str:
@@ -349,8 +399,15 @@ def _facts(summary: dict[str, Any], record: RunRecord) -> str:
     if summary.get("achieved_real_time_factor") is not None and summary["mode"] == "paced":
         late = summary.get("publish_lateness_us") or {}
         lines.append(
-            f"paced: achieved real-time factor {summary['achieved_real_time_factor']:.4f}, "
-            f"{summary['deadline_misses']} deadline miss(es); messages out after their "
+            f"paced ({summary.get('pacing') or 'free'}): achieved real-time factor "
+            f"{summary['achieved_real_time_factor']:.4f}, "
+            + (
+                f"{summary['stalls']} stall(s) ({summary['stall_s'] or 0:.3f} s) waiting "
+                "for the trigger's answers, "
+                if summary.get("stalls") is not None
+                else ""
+            )
+            + f"{summary['deadline_misses']} deadline miss(es); messages out after their "
             f"deadline by p50 {late.get('p50', 0):.0f} us, p99 {late.get('p99', 0):.0f} us, "
             f"max {late.get('max', 0):.0f} us"
         )
@@ -547,7 +604,7 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
-        print(format_table(summary))
+        print(flag_late_peaks(format_table(summary), summary))
         print()
         print(_facts(summary, record))
     print_raw_peak_note(params)
@@ -557,4 +614,4 @@ def run(args: argparse.Namespace) -> int:
     if record.launch.fault:
         print(f"psmeid: run fault: {record.launch.fault}", file=sys.stderr)
         return EXIT_FAULT
-    return 0
+    return EXIT_UNMET if summary["unmet"] else 0
