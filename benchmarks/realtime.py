@@ -94,14 +94,19 @@ WAVE, ACC = 3, 2  # columns of the outputs
 
 
 def _launch(
-    tmp: Path, *, in_process: bool, plant: dict[str, Any], physics: dict[str, Any]
+    tmp: Path,
+    *,
+    in_process: bool,
+    plant: dict[str, Any],
+    physics: dict[str, Any],
+    params_file: Path = PARAMS,
 ) -> tuple[dict[str, Any], Path, float]:
     from psmeid_ros.ros.launch import LaunchPlan, launch
 
     bag = tmp / "bag"
     plan = LaunchPlan(
         bag=bag,
-        params_file=PARAMS,
+        params_file=params_file,
         physics=physics,
         nodes={
             "psmeid_plant": {**plant, **RT, "thread_priority": PRIORITY["psmeid_plant"]},
@@ -176,7 +181,12 @@ def sustained(quick: bool) -> list[dict[str, Any]]:
                 plant, bag, wall = _launch(
                     Path(d),
                     in_process=in_process,
-                    plant={"mode": "paced", "real_time_factor": 1.0, "samples_per_message": n},
+                    plant={
+                        "mode": "paced",
+                        "pacing": "free",
+                        "real_time_factor": 1.0,
+                        "samples_per_message": n,
+                    },
                     physics={"t_end": t_end},
                 )
                 counts = _counts(bag)
@@ -239,6 +249,7 @@ def slams(quick: bool) -> list[dict[str, Any]]:
                     in_process=in_process,
                     plant={
                         "mode": "paced",
+                        "pacing": "free",
                         "real_time_factor": 1.0,
                         "samples_per_message": n,
                         "episodes": episodes,
@@ -303,6 +314,252 @@ def slams(quick: bool) -> list[dict[str, Any]]:
                 flush=True,
             )
     return rows
+
+
+CONVERGED = REPO / "params" / "converged.yaml"
+#: the three-process batch sizes of the causal rows
+CAUSAL_BATCHES = (1, 5, 10, 25)
+
+
+def episode_row(
+    *,
+    params_file: Path,
+    in_process: bool,
+    n: int,
+    episodes: int,
+    pacing: str,
+    rtf: float = 1.0,
+    label: str = "",
+) -> dict[str, Any]:
+    """One paced run of ``episodes`` slams: per slam the release lateness, and the acc and
+    band-limited ratios from the bag against the offline run released at the commanded
+    sample (what lockstep gives); the stalls (causal), misses and achieved RTF."""
+    from psmeid_ros.analysis.shock import max_abs_band
+
+    p = load_plant_params(params_file, ["damper=psmeid"])
+    none = simulate(load_plant_params(params_file, ["damper=none"]))
+    window = (none.t >= p.peak_window[0] - 1e-9) & (none.t <= p.peak_window[1] + 1e-9)
+    bw = p.acc_bandwidth_hz
+    a_none = float(np.max(np.abs(none.tip_acceleration[window])))
+    b_none = max_abs_band(none.t, none.tip_acceleration, bw, window)
+    with tempfile.TemporaryDirectory(prefix="psmeid-rt-") as d:
+        plant, bag, wall = _launch(
+            Path(d),
+            in_process=in_process,
+            plant={
+                "mode": "paced",
+                "pacing": pacing,
+                "real_time_factor": rtf,
+                "samples_per_message": n,
+                "episodes": episodes,
+            },
+            physics={},
+            params_file=params_file,
+        )
+        k, outs = _samples(bag)
+    per = p.n_samples + 1
+    ref: dict[int, tuple[float, float]] = {}
+    late, dacc, dband = [], [], []
+    missing = 0
+    for e in plant["episodes"]:
+        due = e["due_sample"]
+        if due is None:
+            continue
+        late.append(e["late_samples"])
+        sel = (k >= e["first_sample"]) & (k < e["first_sample"] + per)
+        acc = outs[sel, ACC]
+        if acc.size != per:
+            missing += 1
+            continue
+        if due not in ref:
+            r = simulate(p, release_step=due * p.steps_per_sample)
+            ref[due] = (
+                float(np.max(np.abs(r.tip_acceleration[window]))) / a_none,
+                max_abs_band(r.t, r.tip_acceleration, bw, window) / b_none,
+            )
+        dacc.append(float(np.max(np.abs(acc[window]))) / a_none - ref[due][0])
+        dband.append(max_abs_band(none.t, acc, bw, window) / b_none - ref[due][1])
+    lat = np.array(late)
+    row = {
+        "label": label,
+        "params": params_file.name,
+        "processes": "one process" if in_process else "three processes",
+        "pacing": pacing,
+        "samples_per_message": n,
+        "asked_real_time_factor": rtf,
+        "episodes": len(plant["episodes"]),
+        "released": len(late),
+        "on_time": int(np.sum(lat == 0)),
+        "late_max": int(lat.max()) if lat.size else None,
+        "episodes_with_samples_missing": missing,
+        "samples_published": plant["samples_published"],
+        "acc_within_0_005": int(np.sum(np.abs(np.array(dacc)) <= 0.005)),
+        "band_within_0_005": int(np.sum(np.abs(np.array(dband)) <= 0.005)),
+        "acc_ratio_minus_lockstep_max": float(np.max(np.abs(dacc))) if dacc else None,
+        "band_ratio_minus_lockstep_max": float(np.max(np.abs(dband))) if dband else None,
+        "achieved_real_time_factor": plant["achieved_real_time_factor"],
+        "deadline_misses": plant["deadline_misses"],
+        "messages": plant["messages_published"],
+        "stalls": plant.get("stalls"),
+        "stall_s": plant.get("stall_s"),
+        "pacing_us_per_message": plant.get("pacing_us_per_message"),
+        "launch_wall_s": wall,
+        "exit_codes": plant["exit_codes"],
+        "load_average": list(os.getloadavg()),
+    }
+    print("  " + episode_text(row), flush=True)
+    return row
+
+
+def episode_text(r: dict[str, Any]) -> str:
+    stalls = f", {r['stalls']} stalls ({r['stall_s']:.3f} s)" if r.get("stalls") is not None else ""
+    return (
+        f"{r['label'] or r['params']:10s} {r['processes']:15s} {r['pacing']:6s} "
+        f"N={r['samples_per_message']:3d}: {r['on_time']}/{r['episodes']} at the commanded "
+        f"sample (late max {r['late_max']}), acc within 0.005 {r['acc_within_0_005']}, band "
+        f"within 0.005 {r['band_within_0_005']}, RTF {r['achieved_real_time_factor'] or 0:.4f}"
+        f"{stalls}, {r['deadline_misses']} misses of {r['messages']} messages, "
+        f"{r['episodes_with_samples_missing']} slams with samples missing"
+    )
+
+
+def converged(quick: bool) -> dict[str, Any]:
+    """The converged model (params/converged.yaml) in real time in one process: a 1 s
+    sustained run (causal), 100 slams (causal), and where the plant's time goes: its
+    steady per-sample cost against the paper's 5-mode model."""
+    out: dict[str, Any] = {"plant_cost": plant_cost()}
+    t_end = 0.2 if quick else 1.0
+    with tempfile.TemporaryDirectory(prefix="psmeid-rt-") as d:
+        plant, bag, _wall = _launch(
+            Path(d),
+            in_process=True,
+            plant={"mode": "paced", "pacing": "causal", "real_time_factor": 1.0},
+            physics={"t_end": t_end},
+            params_file=CONVERGED,
+        )
+        counts = _counts(bag)
+    recorded = counts.get("/psmeid/logger/sample", 0)
+    out["sustained"] = {
+        "t_end_s": t_end,
+        "samples": plant["samples_published"],
+        "samples_recorded": recorded,
+        "samples_per_message": plant["samples_per_message"],
+        "achieved_real_time_factor": plant["achieved_real_time_factor"],
+        "deadline_misses": plant["deadline_misses"],
+        "messages": plant["messages_published"],
+        "stalls": plant.get("stalls"),
+        "stall_s": plant.get("stall_s"),
+        "pacing_us_per_message": plant.get("pacing_us_per_message"),
+        "exit_codes": plant["exit_codes"],
+        "load_average": list(os.getloadavg()),
+    }
+    su = out["sustained"]
+    print(
+        f"  converged sustained {t_end:g} s: RTF {su['achieved_real_time_factor'] or 0:.4f}, "
+        f"{su['samples_recorded']} of {su['samples']} recorded, {su['stalls']} stalls, "
+        f"{su['deadline_misses']} misses of {su['messages']} messages; pacing thread "
+        f"{su['pacing_us_per_message']}",
+        flush=True,
+    )
+    out["slams"] = episode_row(
+        params_file=CONVERGED,
+        in_process=True,
+        n=0,
+        episodes=20 if quick else 100,
+        pacing="causal",
+        label="converged",
+    )
+    return out
+
+
+def plant_cost() -> dict[str, Any]:
+    """The plant's steady integration cost per sample (C kernel, batches of 25), the
+    paper's 5-mode model against the converged 20-mode one, us per sample (wall)."""
+    from psmeid_ros.model.beam import modal_reduction
+    from psmeid_ros.model.plant import Plant
+    from psmeid_ros.model.simulate import resolve_params
+    from psmeid_ros.model.stepper import Stepper
+
+    out: dict[str, Any] = {}
+    for name, path in (("paper", PARAMS), ("converged", CONVERGED)):
+        p = load_plant_params(path, ["t_end=0.2"])
+        modes = modal_reduction(p.EI, p.rho * p.area, p.L, p.n_elements, p.n_modes)
+        p = resolve_params(p, modes)
+        st = Stepper(Plant(p, modes), locate_contacts=p.locate_contacts, release_step=310)
+        st.prepare()
+        steady_t = steady_n = 0.0
+        t_all = time.perf_counter()
+        for _ in range(p.n_samples // 25):
+            fb = st.fallback_steps
+            t0 = time.perf_counter()
+            st.advance_batch(25)
+            dt = time.perf_counter() - t0
+            if st.fallback_steps == fb:
+                steady_t += dt
+                steady_n += 25
+        t_all = time.perf_counter() - t_all
+        out[name] = {
+            "n_modes": p.n_modes,
+            "steps_per_sample": p.steps_per_sample,
+            "kernel": st.kernel,
+            "us_per_sample_steady": steady_t / max(steady_n, 1) * 1e6,
+            "us_per_sample_whole_run": t_all / p.n_samples * 1e6,
+        }
+        print(f"  plant cost {name}: {out[name]}", flush=True)
+    return out
+
+
+def causal_three(quick: bool) -> list[dict[str, Any]]:
+    """Three processes, causal, at real-time factor 1 (the plant stalls where the
+    trigger's answers are late: the achieved RTF is what the machine allows)."""
+    return [
+        episode_row(
+            params_file=PARAMS,
+            in_process=False,
+            n=n,
+            episodes=5 if quick else 20,
+            pacing="causal",
+            label="paper",
+        )
+        for n in CAUSAL_BATCHES
+    ]
+
+
+#: Under load: competing CPU-bound processes, and their bound, s.
+LOAD_PROCESSES = 2
+LOAD_BOUND_S = 900
+
+
+def under_load(quick: bool) -> dict[str, Any]:
+    """Slams with two competing CPU-bound processes on the machine (started here,
+    bounded, killed at the end): one process (N = 25) and three (N = 10), causal and
+    free."""
+    import subprocess
+
+    spin = (
+        f"import time\nend = time.monotonic() + {LOAD_BOUND_S}\nwhile time.monotonic() < end: pass"
+    )
+    procs = [subprocess.Popen([sys.executable, "-c", spin]) for _ in range(LOAD_PROCESSES)]
+    rows: list[dict[str, Any]] = []
+    try:
+        time.sleep(1.0)
+        rows = [
+            episode_row(
+                params_file=PARAMS,
+                in_process=in_process,
+                n=n,
+                episodes=5 if quick else 20,
+                pacing=pacing,
+                label="loaded",
+            )
+            for in_process, n in ((True, 25), (False, 10))
+            for pacing in ("causal", "free")
+        ]
+    finally:
+        for proc in procs:
+            proc.kill()
+            proc.wait()
+    return {"competing_processes": LOAD_PROCESSES, "rows": rows}
 
 
 def _acc_ratio(p: Any, release_step: int, window: np.ndarray, a_none: float) -> float:
@@ -509,8 +766,13 @@ def costs() -> dict[str, Any]:
     return out
 
 
+SECTIONS = ("sustained", "slams", "causal", "converged", "load", "lockstep", "costs", "floor")
+
+
 def realtime_section(
-    quick: bool = False, sustained_rows: list[dict[str, Any]] | None = None
+    quick: bool = False,
+    sustained_rows: list[dict[str, Any]] | None = None,
+    sections: tuple[str, ...] | None = None,
 ) -> dict[str, Any]:
     """Everything above; what benchmarks/run.py stores under ``realtime``."""
     results: dict[str, Any] = {
@@ -528,19 +790,34 @@ def realtime_section(
             **RT,
         },
     }
-    print("real time: sustained 1 s runs", flush=True)
-    results["sustained"] = sustained(quick) if sustained_rows is None else sustained_rows
-    print("real time: slams (episodes)", flush=True)
-    results["slams"] = slams(quick)
-    print("real time: lockstep throughput with batches", flush=True)
-    results["lockstep"] = lockstep(quick)
-    print("real time: where the time goes", flush=True)
-    results["costs"] = costs()
-    print("real time: the wire's floor (rclpy + Fast DDS alone, three processes)", flush=True)
-    from dds_floor import floor, parts
+    want = set(sections or SECTIONS)
+    if "sustained" in want:
+        print("real time: sustained 1 s runs (free pacing)", flush=True)
+        results["sustained"] = sustained(quick) if sustained_rows is None else sustained_rows
+    if "slams" in want:
+        print("real time: slams (episodes, free pacing)", flush=True)
+        results["slams"] = slams(quick)
+    if "causal" in want:
+        print("real time: three processes, causal pacing", flush=True)
+        results["causal_three"] = causal_three(quick)
+    if "converged" in want:
+        print("real time: the converged model in one process, causal pacing", flush=True)
+        results["converged"] = converged(quick)
+    if "load" in want:
+        print(f"real time: under load ({LOAD_PROCESSES} competing CPU-bound processes)", flush=True)
+        results["under_load"] = under_load(quick)
+    if "lockstep" in want:
+        print("real time: lockstep throughput with batches", flush=True)
+        results["lockstep"] = lockstep(quick)
+    if "costs" in want:
+        print("real time: where the time goes", flush=True)
+        results["costs"] = costs()
+    if "floor" in want:
+        print("real time: the wire's floor (rclpy + Fast DDS alone, three processes)", flush=True)
+        from dds_floor import floor, parts
 
-    results["dds_calls"] = parts()
-    results["dds_floor"] = floor(seconds=0.5 if quick else 1.0)
+        results["dds_calls"] = parts()
+        results["dds_floor"] = floor(seconds=0.5 if quick else 1.0)
     results["machine"]["load_average_end"] = list(os.getloadavg())
     results["machine"]["speed_gauge_end_s"] = speed_gauge()
     return results
@@ -588,14 +865,27 @@ def main(argv: list[str] | None = None) -> int:
         help="only rewrite the generated blocks of README and docs/performance.md from "
         "JSON (default: the committed results); no benchmark runs",
     )
+    ap.add_argument(
+        "--sections",
+        help=f"comma-separated sections to run (default all: {','.join(SECTIONS)}); the "
+        "tables are printed only for a run of all",
+    )
     args = ap.parse_args(argv)
     if args.render_docs:
         return render_main([args.render_docs])
     os.environ.setdefault("ROS_LOG_DIR", tempfile.mkdtemp(prefix="psmeid-rt-roslog-"))
     t0 = time.perf_counter()
     rows = json.loads(Path(args.sustained_from).read_text()) if args.sustained_from else None
-    results = realtime_section(args.quick, rows)
+    sections = tuple(args.sections.split(",")) if args.sections else None
+    unknown = set(sections or ()) - set(SECTIONS)
+    if unknown:
+        ap.error(f"--sections: unknown {sorted(unknown)} (known: {', '.join(SECTIONS)})")
+    results = realtime_section(args.quick, rows, sections)
     results["total_s"] = time.perf_counter() - t0
+    if sections is not None:
+        Path(args.out).write_text(json.dumps(results, indent=2, default=float) + "\n")
+        print(f"\nwrote {args.out} ({results['total_s']:.0f} s)")
+        return 0
     Path(args.out).write_text(json.dumps(results, indent=2, default=float) + "\n")
     plot(results["slams"], Path(args.png))
     print()
