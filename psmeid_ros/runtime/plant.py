@@ -60,7 +60,7 @@ import numpy as np
 
 from psmeid_ros.bag.cdr import pack_clock, pack_plant_batch, pack_plant_sample, unpack_plant_batch
 from psmeid_ros.integrity import release_fault, status_fault
-from psmeid_ros.interfaces.messages import OUTPUT_NAMES, PlantState
+from psmeid_ros.interfaces.messages import NEVER, OUTPUT_NAMES, PlantState
 from psmeid_ros.model.protocol import PlantProtocol
 from psmeid_ros.rt import pacing_summary
 from psmeid_ros.runtime.ending import EXIT_FAULT, EXIT_OK, Ending
@@ -436,12 +436,17 @@ class PlantRuntime:
 
     # ---------------------------------------------------------------- inputs
     def on_status(self, k: int, state: int, free_until: int) -> None:
-        """A trigger status answering sample ``k`` (episode-relative, as the trigger
-        counts), with the trigger's state and its ``release_free_until``."""
+        """A trigger status answering sample ``k``, with the trigger's state and its
+        ``release_free_until`` (global sample indices, as on the wire: the trigger steps
+        its core with them; the gate gets them in the episode's)."""
         self.status_received += 1
         with self.lock:
             if not self.running:
                 return
+            if self.base:
+                k -= self.base  # an earlier episode's answer arriving late: k < 0, ignored
+                if free_until < NEVER:
+                    free_until -= self.base
             # an answer to a sample never published, or a repeated one: another trigger
             # (episode-relative indices; the check is exact for a single episode)
             if self._episodes == 1:

@@ -76,6 +76,7 @@ def _run(
     batch: int = 10,
     delay: int = 10,
     detect: int | None = None,
+    episodes: int = 1,
 ) -> Run:
     """A paced run at real-time factor 1 against a trigger answering each message
     ``latency`` s after it went out (None: never): a status for its last sample with
@@ -85,7 +86,7 @@ def _run(
     stepper = FakeStepper(clock)
     wire = Wire(clock, batch == 1)
     settings = dataclasses.replace(
-        PlantSettings(), mode="paced", pacing=pacing, real_time_factor=1.0
+        PlantSettings(), mode="paced", pacing=pacing, real_time_factor=1.0, episodes=episodes
     )
     rt = PlantRuntime(
         settings, physics(n), stepper, NoSensor(), wire.ports(), batch=batch, clock=clock
@@ -183,3 +184,16 @@ def test_a_silent_trigger_ends_a_stalled_run_with_a_fault_after_status_timeout()
     assert rt.stalls == 1
     timeout = PlantSettings().status_timeout
     assert timeout - START_SETTLE_S <= rt.stall_s <= timeout + CONFIRM_S + 0.1
+
+
+def test_episodes_are_gated_by_answers_in_global_indices() -> None:
+    # the trigger answers with the wire's (global) indices: every episode's gate opens on
+    # them, a late answer of the previous episode opens nothing
+    run = _run(latency=2 * 10 * WPS, episodes=3)
+    rt = run.rt
+    assert rt.fault is None and rt.exit_code == 0
+    assert run.wire.indices() == list(range(303))
+    assert all(ok for _, _, ok in run.steps)
+    # each episode: its first message waits for the answer to its sample 0 (published at
+    # its own deadline, answered two message periods later), then 9 stalls as in episode 0
+    assert rt.stalls == 9 + 2 * 10
