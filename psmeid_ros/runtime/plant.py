@@ -731,11 +731,16 @@ class PlantRuntime:
             if reason is None:
                 return False
             if self.k >= self._n:
-                self._ports.warning(f"lockstep: {reason}; the run is complete anyway")
+                self._ports.warning(f"{self._gated}: {reason}; the run is complete anyway")
                 self.finish()
                 return False
-            self.fail(f"lockstep: {reason}", publish=True)
+            self.fail(f"{self._gated}: {reason}", publish=True)
         return False
+
+    @property
+    def _gated(self) -> str:
+        """What gated the run, for its fault lines."""
+        return "causal pacing" if self.causal else "lockstep"
 
     def fail(self, reason: str, *, publish: bool) -> None:
         """End the run with a fault: with ``publish``, one more sample flagged FAULT."""

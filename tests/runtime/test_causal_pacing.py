@@ -176,7 +176,7 @@ def test_a_silent_trigger_ends_a_stalled_run_with_a_fault_after_status_timeout()
     run = _run(latency=None)
     rt = run.rt
     assert rt.exit_code == EXIT_FAULT and rt.fault is not None
-    assert "status_timeout" in rt.fault
+    assert rt.fault.startswith("causal pacing: no trigger status for sample 0 within")
     # sample 0 promised nothing: nothing past it was integrated but the FAULT sample
     assert run.wire.indices() == [0, 1]
     # one stall, from the clock's start (START_SETTLE_S after sample 0, the last answer
