@@ -162,6 +162,8 @@ def _samples(bag: Path) -> tuple[np.ndarray, np.ndarray]:
                 f_ = unpack_plant_sample(message.data)
                 idx.append(np.array([f_[1]]))
                 cols.append(np.array([f_[2:9]]))
+    if not idx:  # nothing recorded (a run that failed at its start)
+        return np.zeros(0, dtype=np.int64), np.zeros((0, 7))
     k = np.concatenate(idx)
     out = np.concatenate(cols)
     order = np.argsort(k, kind="stable")
@@ -405,6 +407,7 @@ def episode_row(
         "pacing_us_per_message": plant.get("pacing_us_per_message"),
         "launch_wall_s": wall,
         "exit_codes": plant["exit_codes"],
+        "fault": plant.get("fault"),
         "load_average": list(os.getloadavg()),
     }
     print("  " + episode_text(row), flush=True)
@@ -420,6 +423,7 @@ def episode_text(r: dict[str, Any]) -> str:
         f"within 0.005 {r['band_within_0_005']}, RTF {r['achieved_real_time_factor'] or 0:.4f}"
         f"{stalls}, {r['deadline_misses']} misses of {r['messages']} messages, "
         f"{r['episodes_with_samples_missing']} slams with samples missing"
+        + (f"; fault: {r['fault']}" if r.get("fault") else "")
     )
 
 
@@ -539,7 +543,13 @@ def under_load(quick: bool) -> dict[str, Any]:
     spin = (
         f"import time\nend = time.monotonic() + {LOAD_BOUND_S}\nwhile time.monotonic() < end: pass"
     )
-    procs = [subprocess.Popen([sys.executable, "-c", spin]) for _ in range(LOAD_PROCESSES)]
+    # normal scheduling and a bounded life: this process's threads may hold SCHED_FIFO
+    # from an earlier in-process run (it is applied to every thread of the process), and a
+    # child inherits it: a busy loop at FIFO priority would starve the machine
+    procs = [
+        subprocess.Popen(["chrt", "--other", "0", sys.executable, "-c", spin])
+        for _ in range(LOAD_PROCESSES)
+    ]
     rows: list[dict[str, Any]] = []
     try:
         time.sleep(1.0)
