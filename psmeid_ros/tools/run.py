@@ -337,6 +337,10 @@ def unmet(summary: dict[str, Any]) -> list[str]:
     late = summary.get("release_lateness_samples")
     if late:
         out.append(f"released {late} sample(s) after the commanded one")
+    elif summary.get("release_command_time_s") is not None and (
+        summary.get("release_applied_time_s") is None and "psmeid" in summary.get("runs", {})
+    ):
+        out.append("never released: the release command came after the last sample")
     got, rtf = summary.get("achieved_real_time_factor"), summary.get("real_time_factor")
     if got is not None and rtf is not None and got < BEHIND_SHARE * rtf:
         out.append(f"kept {got:.3f} of the asked real-time factor {rtf:g}")
@@ -347,14 +351,14 @@ def flag_late_peaks(table: str, summary: dict[str, Any]) -> str:
     """The peak table, each damper's row marked when the release came late (the peaks are
     then those of a later release, not the commanded one's)."""
     late = summary.get("release_lateness_samples")
-    if not late or summary.get("mode") != "paced":
+    never = any(u.startswith("never released") for u in summary.get("unmet", []))
+    if not (late or never) or summary.get("mode") != "paced":
         return table
+    mark = "never released" if never else f"released {late} sample(s) late"
     lines = table.split("\n")
     names = set(summary["runs"])
     return "\n".join(
-        f"{ln}  <- NOT A RESULT: released {late} sample(s) late"
-        if ln.split() and ln.split()[0] in names
-        else ln
+        f"{ln}  <- NOT A RESULT: {mark}" if ln.split() and ln.split()[0] in names else ln
         for ln in lines
     )
 
