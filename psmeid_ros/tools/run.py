@@ -69,9 +69,9 @@ __all__ = [
 ]
 
 EXIT_INTERRUPTED = 130
-#: The run ended with its bag complete but did not meet what was asked: a paced run that
-#: released after the commanded sample (its peaks are not the commanded system's) or kept
-#: less than BEHIND_SHARE of the asked real-time factor.
+#: The run ended with its bag complete but its peaks are not the commanded system's: a
+#: paced run released after the commanded sample, or never (the command came after the
+#: last sample). A pace below the asked one alone is a note (the peaks hold).
 EXIT_UNMET = 4
 
 
@@ -330,7 +330,9 @@ def report(record: RunRecord) -> dict[str, Any]:
 
 
 def unmet(summary: dict[str, Any]) -> list[str]:
-    """What a paced run did not meet of what was asked (empty: it met it)."""
+    """Why a paced run's peaks are not the commanded system's (empty: they are). The
+    pace is not among them: a run that kept less of the asked real-time factor says so in
+    :func:`behind_note`, its peaks hold."""
     if summary.get("mode") != "paced":
         return []
     out = []
@@ -341,9 +343,6 @@ def unmet(summary: dict[str, Any]) -> list[str]:
         summary.get("release_applied_time_s") is None and "psmeid" in summary.get("runs", {})
     ):
         out.append("never released: the release command came after the last sample")
-    got, rtf = summary.get("achieved_real_time_factor"), summary.get("real_time_factor")
-    if got is not None and rtf is not None and got < BEHIND_SHARE * rtf:
-        out.append(f"kept {got:.3f} of the asked real-time factor {rtf:g}")
     return out
 
 

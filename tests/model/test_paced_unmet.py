@@ -1,6 +1,6 @@
-"""What a paced run did not meet of what was asked (``psmeid run``'s ``unmet``, its exit
-status 4) and the peak rows it marks: a late release, a release that never came, a pace
-below 0.99 of the asked real-time factor; lockstep and runs that met it are left alone."""
+"""Why a paced run's peaks are not the commanded system's (``psmeid run``'s ``unmet``, its
+exit status 4) and the peak rows it marks: a late release, a release that never came; a
+slow pace alone (the peaks hold), lockstep and runs released on time are left alone."""
 
 from __future__ import annotations
 
@@ -41,10 +41,9 @@ def test_a_late_release_marks_every_peak_row_on_the_row_itself() -> None:
     assert lines[:-1] == TABLE.splitlines()[:-1]  # the header and intro are not rows
 
 
-def test_a_release_that_never_came_and_a_slow_pace_are_unmet() -> None:
+def test_a_release_that_never_came_is_unmet_a_slow_pace_alone_is_not() -> None:
     s = _summary(release_applied_time_s=None, release_lateness_samples=None)
     assert s["unmet"] == ["never released: the release command came after the last sample"]
     assert flag_late_peaks(TABLE, s).endswith("<- NOT A RESULT: never released")
     slow = _summary(achieved_real_time_factor=0.37)
-    assert slow["unmet"] == ["kept 0.370 of the asked real-time factor 1"]
-    assert flag_late_peaks(TABLE, slow) == TABLE  # the peaks are right: only the pace
+    assert slow["unmet"] == [] and flag_late_peaks(TABLE, slow) == TABLE

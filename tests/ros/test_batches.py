@@ -34,6 +34,7 @@ from psmeid_ros.interfaces.messages import FLOAT_FIELDS, PlantState
 from psmeid_ros.model.simulate import simulate
 from psmeid_ros.params.physics import PlantParams
 from psmeid_ros.params.run_config import load_plant_params
+from psmeid_ros.tools.run import EXIT_UNMET
 from tests.ros.conftest import PARAMS, isolated_env, psmeid
 
 RUNS = {
@@ -78,6 +79,9 @@ RUNS = {
         "samples_per_message=10",
         "--set",
         "send_release=when_due",
+        # free pacing: a causal plant would wait for the command at its due sample
+        "--pacing",
+        "free",
     ],
 }
 
@@ -110,7 +114,8 @@ def runs(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Recorde
                 ],
                 env,
             )
-            assert proc.returncode == 0, proc.stderr
+            # a late release: its peaks are not the commanded system's (EXIT_UNMET)
+            assert proc.returncode == (EXIT_UNMET if kind == "paced-late" else 0), proc.stderr
             out[kind] = Recorded(json.loads(proc.stdout), read_run(path), path)
     yield out
 

@@ -14,7 +14,6 @@ import numpy as np
 
 from psmeid_ros.bag import read_run
 from psmeid_ros.interfaces.messages import OUTPUT_NAMES
-from psmeid_ros.tools.run import EXIT_UNMET
 from tests.ros.conftest import PARAMS, isolated_env, psmeid
 
 
@@ -29,11 +28,8 @@ def _run(tmp: Path, name: str, *extra: str) -> tuple[dict[str, Any], Path, str]:
             env,
             timeout=240,
         )
-    # a causal run that could not keep the asked pace ends with EXIT_UNMET and says so
-    ok = proc.returncode == 0 or (
-        proc.returncode == EXIT_UNMET and "kept" in proc.stderr and "released" not in proc.stderr
-    )
-    assert ok, (proc.returncode, proc.stderr)
+    assert proc.returncode == 0, (proc.returncode, proc.stderr)
+    assert "NOT A RESULT" not in proc.stdout
     return json.loads(proc.stdout), bag, proc.stderr
 
 
@@ -47,7 +43,7 @@ def test_a_causal_paced_run_in_three_processes_equals_the_lockstep_run(tmp_path:
     assert paced["release_lateness_samples"] == 0 == lock["release_lateness_samples"]
     assert paced["release_command_time_s"] == lock["release_command_time_s"]
     assert paced["release_applied_time_s"] == lock["release_applied_time_s"]
-    assert paced["unmet"] == [] or paced["unmet"][0].startswith("kept")
+    assert paced["unmet"] == [] == lock["unmet"]
     a, b = read_run(lock_bag), read_run(paced_bag)
     assert a.complete and b.complete and a.n_samples == b.n_samples
     np.testing.assert_array_equal(a.stamp_ns, b.stamp_ns)
