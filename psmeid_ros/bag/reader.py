@@ -36,11 +36,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from psmeid_ros.bag.layout import (
-    ROS2_SCHEMA_ENCODINGS,
     custom_data,
     find_mcap,
     locate_bag,
-    metadata_problem,
 )
 from psmeid_ros.errors import BagError
 from psmeid_ros.interfaces.messages import FLOAT_FIELDS, SampleSeries
@@ -235,6 +233,7 @@ def read_run(
     from rosbags.serde.errors import SerdeError
     from rosbags.typesys.base import TypesysError
 
+    from psmeid_ros.bag.check import structure_problems
     from psmeid_ros.bag.scan import check_mcap
 
     p = Path(path)
@@ -245,22 +244,15 @@ def read_run(
         scan = check_mcap(p)
     elif not scan.intact or scan.path != find_mcap(p, strict=False):
         raise ValueError(f"read_run: the scan given is not a check of the intact bag '{p}'")
-    for ch in scan.channels.values():
-        schema = scan.schemas.get(ch.schema_id)
-        if schema is None or schema.encoding not in ROS2_SCHEMA_ENCODINGS:
-            kind = "no schema" if schema is None else f"a '{schema.encoding}' schema"
-            raise BagError(f"bag '{p}': topic {ch.topic} has {kind}, not a ROS 2 message type")
-        if ch.message_encoding != "cdr":
-            raise BagError(
-                f"bag '{p}': topic {ch.topic} is encoded '{ch.message_encoding}', not cdr"
-            )
-    if p.is_dir():
-        problem = metadata_problem(p)
-        if problem is not None:
-            raise BagError(
-                f"bag '{p}': its metadata.yaml {problem}; `psmeid bag repair {p}` writes a "
-                "new bag with a good one"
-            )
+    problems = structure_problems(p, scan)  # the one judgement (bag info gives the same)
+    if problems:
+        fix = (
+            f"; `psmeid bag repair {p}` writes a new bag with a good one"
+            if problems[0].startswith("its metadata.yaml")
+            else ""
+        )
+        first = problems[0] if problems[0].startswith("bag '") else f"bag '{p}': {problems[0]}"
+        raise BagError(first + fix)
     where = locate_bag(p)
     target = p if where.directory is None or where.metadata else where.mcap
     samples: dict[int, tuple[Any, ...]] = {}

@@ -137,7 +137,32 @@ def rcl_scalar(text: str) -> Any:
 _PLAIN = "tag:psmeid:rcl-plain"
 
 
-class _EventLoader(yaml.SafeLoader):
+class _NoAliases(yaml.SafeLoader):
+    """SafeLoader without anchors and aliases."""
+
+    def compose_node(self, parent: Any, index: Any) -> Any:
+        """Refuse anchors and aliases as rcl's parser does (``&a``, ``*a``, ``<<: *a``):
+        a file is read one way by every command, in one process or through rcl."""
+        event = self.peek_event()  # type: ignore[no-untyped-call]
+        if isinstance(event, yaml.AliasEvent):
+            raise yaml.composer.ComposerError(
+                None,
+                None,
+                f"YAML aliases (*{event.anchor}) are not supported (rcl refuses them)",
+                event.start_mark,
+            )
+        anchor = getattr(event, "anchor", None)
+        if anchor is not None:
+            raise yaml.composer.ComposerError(
+                None,
+                None,
+                f"YAML anchors (&{anchor}) are not supported (rcl refuses them)",
+                event.start_mark,
+            )
+        return super().compose_node(parent, index)  # type: ignore[no-untyped-call]
+
+
+class _EventLoader(_NoAliases):
     """SafeLoader that types scalars and merges repeated keys as rcl's event parser does."""
 
     def resolve(self, kind: Any, value: Any, implicit: Any) -> Any:
@@ -386,7 +411,11 @@ def parse_set_overrides(items: Iterable[str]) -> dict[str, Any]:
         if not sep or not key:
             raise ParameterError(item, item, "the form key=value", "--set")
         try:
-            value = yaml.safe_load(text) if text.strip() else None
+            value = yaml.load(text, Loader=_NoAliases) if text.strip() else None
+        except yaml.composer.ComposerError:  # an anchor or alias: rcl refuses them
+            raise ParameterError(
+                key, text, "a value without YAML anchors or aliases (rcl refuses them)", "--set"
+            ) from None
         except (yaml.YAMLError, ValueError, RecursionError):  # 5,000 digits, 2,000 deep
             value = text
         if isinstance(value, str):  # YAML 1.1 reads 1e-6 (no dot) as a string

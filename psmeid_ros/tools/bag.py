@@ -21,9 +21,10 @@ import json
 from pathlib import Path
 from typing import Any
 
+from psmeid_ros.bag.check import bag_problems
 from psmeid_ros.bag.layout import metadata_problem, read_metadata
 from psmeid_ros.bag.repair import RepairReport, repair_bag
-from psmeid_ros.bag.scan import DroppedChunk, McapScan, scan_mcap
+from psmeid_ros.bag.scan import DroppedChunk, McapScan
 
 __all__ = [
     "add_arguments",
@@ -133,7 +134,7 @@ def info_lines(path: str | Path) -> tuple[list[str], bool]:
     Returns:
         (lines to print, intact).
     """
-    scan = scan_mcap(path)
+    scan, problems = bag_problems(path)
     lines = [
         f"bag file:  {scan.path} ({scan.size} bytes)",
         f"profile:   {scan.profile}; written by {scan.library}",
@@ -179,10 +180,13 @@ def info_lines(path: str | Path) -> tuple[list[str], bool]:
     for c in scan.dropped:
         label = "unfinished:" if c.unfinished else "damaged:  "
         lines.append(f"{label} {describe_dropped(scan, c)}")
-    lines.extend(f"problem:   {p}" for p in scan.problems)
-    intact = scan.intact and meta_problem is None
+    lines.extend(f"problem:   {p}" for p in problems if p != f"its metadata.yaml {meta_problem}")
+    intact = not problems  # the readers' judgement (psmeid_ros.bag.check)
     if intact:
         lines.append("state:     intact")
+    elif scan.intact and all(p.startswith("topic ") for p in problems):
+        # a closed, CRC-clean file whose topics the readers cannot take: repair keeps them
+        lines.append(f"state:     not readable by the suite's readers: {problems[0]}")
     elif scan.message_count == 0 and not scan.intact:
         lines.append("state:     unrecoverable: no complete message record (nothing to repair)")
     else:
@@ -190,14 +194,17 @@ def info_lines(path: str | Path) -> tuple[list[str], bool]:
     return lines, intact
 
 
-def info_json(scan: McapScan) -> dict[str, Any]:
-    """The facts ``psmeid bag info --json`` prints."""
+def info_json(scan: McapScan, problems: list[str] | None = None) -> dict[str, Any]:
+    """The facts ``psmeid bag info --json`` prints; ``problems``: :func:`bag_problems`'s
+    (None: the scan's own)."""
+    if problems is None:
+        problems = list(scan.problems)
     return {
         "path": str(scan.path),
         "size": scan.size,
         "profile": scan.profile,
         "library": scan.library,
-        "intact": scan.intact,
+        "intact": not problems,
         "closed": scan.closed,
         "summary": scan.summary,
         "data_crc": scan.data_crc,
@@ -207,7 +214,7 @@ def info_json(scan: McapScan) -> dict[str, Any]:
         "topics": scan.topic_counts(),
         "start_ns": scan.start_ns,
         "end_ns": scan.end_ns,
-        "problems": scan.problems,
+        "problems": problems,
     }
 
 
@@ -249,9 +256,9 @@ def run(args: argparse.Namespace) -> int:
             print("\n".join(repair_lines(report)))
         return 0
     if args.json:
-        scan = scan_mcap(args.bag)
-        print(json.dumps(info_json(scan), indent=2))
-        return 0 if scan.intact else 1
+        scan, problems = bag_problems(args.bag)
+        print(json.dumps(info_json(scan, problems), indent=2))
+        return 0 if not problems else 1
     lines, intact = info_lines(args.bag)
     print("\n".join(lines))
     return 0 if intact else 1

@@ -32,8 +32,10 @@ from types import FrameType
 from typing import Any
 
 from psmeid_ros.bag.playback import BagPlayback
+from psmeid_ros.bag.scan import McapScan
 from psmeid_ros.errors import BagError, ParameterError
 from psmeid_ros.interfaces.topics import CLOCK
+from psmeid_ros.params.physics import PlantParams
 from psmeid_ros.tools.common import add_domain_argument
 
 __all__ = ["DEFAULT_ACK_TIMEOUT_S", "DEFAULT_DELAY_S", "add_arguments", "run"]
@@ -123,6 +125,21 @@ class _Stop:
         return self.signum is not None
 
 
+def check_bag(path: str) -> tuple[McapScan, list[str]]:
+    """The bag judged as every reader judges it (:func:`~psmeid_ros.bag.check.bag_problems`):
+    a structure the readers refuse (metadata.yaml, storage, version, topic types) raises
+    before anything is played; the scanner's defects of the ``.mcap`` are returned (what
+    can be read is played, then the damage is reported)."""
+    from psmeid_ros.bag.check import bag_problems, structure_problems
+
+    scan, problems = bag_problems(path)
+    structure = structure_problems(path, scan)
+    if structure:
+        first = structure[0]
+        raise BagError(first if first.startswith("bag '") else f"bag '{path}': {first}")
+    return scan, problems
+
+
 def open_playback(args: argparse.Namespace) -> tuple[BagPlayback, str]:
     """The bag with the topic selection and the resolved clock mode."""
     from psmeid_ros.ros.replay import clock_mode_for
@@ -152,9 +169,13 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace, domain_id: int | None) -> int:
+    scan, problems = check_bag(args.bag)  # BagError before ROS starts: structure
     pb, clock = open_playback(args)  # BagError before ROS starts: missing, profile, topics
     if pb.note:
         print(f"psmeid: warning: {pb.note}", file=sys.stderr)
+    params, disagreement = _run_params(args.bag, scan)
+    if disagreement:
+        print(f"psmeid: warning: {disagreement}", file=sys.stderr)
 
     import rclpy
     from rclpy.context import Context
@@ -224,6 +245,9 @@ def _run(args: argparse.Namespace, domain_id: int | None) -> int:
             before = replayer.stats.total
             replayer.play_once(lambda: bool(stop))
             damage = pb.damage()
+            if damage is None and problems:  # e.g. a summary failing its CRC: the scanner's
+                more = f" (+{len(problems) - 1} more)" if len(problems) > 1 else ""
+                damage = f"bag file '{pb.mcap_path}' is damaged: {problems[0]}{more}"
             if damage is not None or not args.loop or replayer.stats.total == before:
                 break  # (a pass that found nothing to play would loop forever)
         ack = min(args.ack_timeout, STOPPED_ACK_TIMEOUT_S) if stop else args.ack_timeout
@@ -232,7 +256,7 @@ def _run(args: argparse.Namespace, domain_id: int | None) -> int:
         stats = replayer.stats
         # nobody there when the replay began and nobody at its end: said, not hidden
         nobody = [replayer.resolved[t] for t in replayer.missing_subscribers(1) if t in before_play]
-        result = _result(args, pb, clock, stats, damage, stop.signum)
+        result = _result(args, pb, clock, stats, damage, stop.signum, params)
         result["topics"] = dict(replayer.resolved)
         result["unsubscribed_topics"] = nobody
         if nobody:
@@ -264,6 +288,7 @@ def _result(
     stats: Any,
     damage: str | None,
     signum: int | None,
+    params: PlantParams | None,
 ) -> dict[str, Any]:
     return {
         "bag": str(args.bag),
@@ -280,25 +305,41 @@ def _result(
         "first_ack_wait_s": stats.first_ack_wait_s,
         "first_unacknowledged_topics": list(stats.first_unacked),
         "damage": damage,
-        "coverage": _coverage(pb, stats),
+        "coverage": _coverage(pb, stats, params),
+        "run_parameters": "the bag's record" if params is not None else None,
     }
 
 
-def _coverage(pb: BagPlayback, stats: Any) -> str | None:
+def _run_params(path: str, scan: McapScan) -> tuple[PlantParams | None, str | None]:
+    """The run's parameters from the record inside the ``.mcap`` (None: it has none, said in
+    one line on stderr) and a line when ``metadata.yaml`` disagrees with that record."""
+    from pathlib import Path
+
+    from psmeid_ros.bag.check import run_parameters_record
+
+    p = Path(path)
+    mapping, disagreement = run_parameters_record(scan, p if p.is_dir() else None)
+    if not mapping:
+        print(
+            f"psmeid: note: bag '{path}' holds no run parameters (psmeid.params): played as "
+            "recorded, its coverage of the run not judged",
+            file=sys.stderr,
+        )
+        return None, disagreement
+    try:
+        return PlantParams.from_mapping(mapping, check_stability=False), disagreement
+    except (ValueError, TypeError) as exc:
+        raise BagError(f"bag '{path}': its run parameters are invalid: {exc}") from None
+
+
+def _coverage(pb: BagPlayback, stats: Any, params: PlantParams | None) -> str | None:
     """What of its run the replayed bag held: ``covers N of M samples ...`` from the run's
-    parameters stored in the bag (None: no parameters, or no sample topic replayed)."""
+    parameters stored in the ``.mcap`` (None: no parameters, or no sample topic replayed)."""
     from psmeid_ros.integrity import Coverage
-    from psmeid_ros.params.physics import PlantParams
     from psmeid_ros.ros.topics import SAMPLE
 
-    custom = pb.metadata.get("custom_data")
-    text = custom.get("psmeid.params") if isinstance(custom, dict) else None
     n = stats.published.get(SAMPLE.name)
-    if not text or not n or stats.loops != 1:
-        return None
-    try:
-        params = PlantParams.from_mapping(json.loads(text), check_stability=False)
-    except (ValueError, TypeError):
+    if params is None or not n or stats.loops != 1:
         return None
     # the span replayed (log time = sim time in the suite's bags), s
     first = (pb.start_time_ns or 0) * 1e-9

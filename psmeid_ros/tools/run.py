@@ -416,6 +416,11 @@ def _holds(record: RunRecord) -> str:
     expected = record.params.n_samples + 1
     if bag is None:
         if path.is_dir() and any(path.glob("*.mcap")):
+            from psmeid_ros.bag.check import holds_no_sample
+
+            held = holds_no_sample(path)
+            if held is not None:
+                return f"the bag '{path}' is intact but {held}"
             return f"the bag '{path}' is not readable (`psmeid bag repair {path}` rebuilds it)"
         return f"no bag was written at '{path}'"
     cov = coverage_of(bag.t, record.params.sample_period, expected)

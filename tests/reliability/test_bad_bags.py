@@ -212,11 +212,14 @@ def test_cli_readers_refuse_each_bad_bag(
         code = main(argv)
         out, err = capsys.readouterr()
         if command == "info" and kind != "unusable":
-            # info describes what it can read; damage is exit status 1
-            assert code == (1 if kind in ("damaged", "nothing") else 0), (name, out, err)
+            # info describes what it can read; damage, or what the readers refuse, is
+            # exit status 1 (one judgement with the readers)
+            assert code == 1, (name, out, err)
             assert "Traceback" not in err
             if kind == "damaged":
                 assert "needs repair" in out
+            if kind == "foreign":
+                assert "state:     not readable by the suite's readers: topic " in out, out
             if kind == "nothing":
                 assert "state:     unrecoverable: no complete message" in out, out
             continue
