@@ -3,21 +3,112 @@
 from __future__ import annotations
 
 from collections.abc import Mapping
+from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from psmeid_ros.analysis.peaks import measure_run
+from psmeid_ros.errors import BagError
 from psmeid_ros.model.simulate import slam_free
 from psmeid_ros.params.physics import PlantParams
 
-__all__ = ["compare_runs", "format_comparison", "params_of"]
+__all__ = [
+    "compare_runs",
+    "derived_facts",
+    "format_comparison",
+    "params_of",
+    "resolve_params",
+]
 
 
 def params_of(run: Any) -> PlantParams:
-    """The parameters a run was made with (a bag's metadata, or ``run.params``)."""
+    """The parameters a run was made with: a bag's own record (``psmeid.params``), else
+    the ones :func:`resolve_params` gave it, else ``run.params`` (an offline run).
+
+    Raises:
+        BagError: a bag without a parameter record that :func:`resolve_params` has not
+            resolved (no defaults are assumed for it).
+    """
     mapping = run.params_mapping() if hasattr(run, "params_mapping") else None
     if mapping:
         return PlantParams.from_mapping(mapping, source="bag metadata", check_stability=False)
-    return getattr(run, "params", PlantParams())
+    given = getattr(run, "params", None)
+    if isinstance(given, PlantParams):
+        return given
+    if hasattr(run, "params_mapping"):
+        raise BagError(_no_record(run, derived_facts(run)))
+    return PlantParams()
+
+
+def derived_facts(run: Any) -> dict[str, Any]:
+    """What a recorded run's data say of its parameters without a record: the sample
+    period from the stamps (``sample_rate``, Hz: when they are evenly spaced) and the
+    damper type (``none``: damper and spring forces and the damper velocity all zero;
+    ``psmeid``: the switch was released; otherwise not derivable from the data)."""
+    out: dict[str, Any] = {}
+    stamps = np.asarray(run.stamp_ns, dtype=np.int64)
+    steps = np.diff(stamps) // np.maximum(np.diff(run.sample_index), 1)
+    if steps.size and int(steps.min()) == int(steps.max()) and int(steps[0]) > 0:
+        out["sample_rate"] = 1e9 / int(steps[0])
+    quiet = all(
+        not np.any(np.asarray(getattr(run, f)))
+        for f in ("damper_force", "spring_force", "damper_velocity")
+    )
+    if quiet:
+        out["damper"] = "none"
+    elif bool(np.any(run.switch_released)):
+        out["damper"] = "psmeid"
+    return out
+
+
+def _no_record(run: Any, facts: Mapping[str, Any]) -> str:
+    said = []
+    if "sample_rate" in facts:
+        said.append(f"sample period {1e6 / facts['sample_rate']:g} us")
+    said.append(f"damper {facts['damper']}" if "damper" in facts else "damper not derivable")
+    return (
+        f"bag '{run.path}' holds no run parameters (no psmeid.params record: not written by "
+        f"psmeid run); give the run's parameter file with --params FILE (from the data: "
+        f"{', '.join(said)})"
+    )
+
+
+def resolve_params(run: Any, params_file: str | Path | None) -> tuple[PlantParams, str | None]:
+    """The parameters of a recorded run, and one line to print when they are not its own.
+
+    A bag carrying its record gives those (``params_file`` is not needed). A bag without
+    one (another writer's) is refused unless ``params_file`` is given; then that file's
+    parameters are used, with what the data say (:func:`derived_facts`) taking precedence
+    for the damper type, and a sample period the stamps contradict refused. The result is
+    kept on the run (``run.params``) for :func:`params_of`.
+
+    Raises:
+        BagError: no record and no ``params_file``, or the file's sample rate is not the
+            bag's.
+    """
+    from psmeid_ros.params.run_config import load_plant_params
+
+    mapping = run.params_mapping()
+    if mapping:
+        return params_of(run), None
+    facts = derived_facts(run)
+    if params_file is None:
+        raise BagError(_no_record(run, facts))
+    params = load_plant_params(params_file)
+    rate = facts.get("sample_rate")
+    if rate is not None and abs(rate - params.sample_rate) > 1e-6 * rate:
+        raise BagError(
+            f"bag '{run.path}' holds no run parameters and its stamps give a sample rate of "
+            f"{rate:g} Hz, not the {params.sample_rate:g} Hz of --params {params_file}"
+        )
+    note = f"bag '{run.path}' holds no run parameters: using --params {params_file}"
+    damper = facts.get("damper")
+    if damper is not None and damper != params.damper:
+        params = params.with_overrides({"damper": damper}, source=f"{run.path} data")
+        note += f", with damper '{damper}' from the bag's data"
+    run.params = params
+    return params, note
 
 
 def compare_runs(runs: Mapping[str, Any], baseline: str | None = None) -> dict[str, Any]:

@@ -124,6 +124,9 @@ class BagRun(SampleSeries):
     topic_counts: dict[str, int] = field(default_factory=dict)
     custom_data: dict[str, str] = field(default_factory=dict)
     duplicates: int = 0
+    #: the run's parameters given from outside (``--params``) for a bag without its own
+    #: record (PlantParams; set by ``psmeid_ros.analysis.compare.resolve_params``)
+    params: Any = None
 
     @property
     def n_samples(self) -> int:
@@ -251,8 +254,8 @@ def read_run(
             if problems[0].startswith("its metadata.yaml")
             else ""
         )
-        first = problems[0] if problems[0].startswith("bag '") else f"bag '{p}': {problems[0]}"
-        raise BagError(first + fix)
+        line = problems[0] if problems[0].startswith("bag '") else f"bag '{p}': {problems[0]}"
+        raise BagError(line + fix)
     where = locate_bag(p)
     target = p if where.directory is None or where.metadata else where.mcap
     samples: dict[int, tuple[Any, ...]] = {}

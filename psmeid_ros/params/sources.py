@@ -144,12 +144,13 @@ class _NoAliases(yaml.SafeLoader):
         """Refuse anchors and aliases as rcl's parser does (``&a``, ``*a``, ``<<: *a``):
         a file is read one way by every command, in one process or through rcl."""
         event = self.peek_event()  # type: ignore[no-untyped-call]
+        mark: Any = getattr(event, "start_mark", None)
         if isinstance(event, yaml.AliasEvent):
             raise yaml.composer.ComposerError(
                 None,
                 None,
                 f"YAML aliases (*{event.anchor}) are not supported (rcl refuses them)",
-                event.start_mark,
+                mark,
             )
         anchor = getattr(event, "anchor", None)
         if anchor is not None:
@@ -157,9 +158,9 @@ class _NoAliases(yaml.SafeLoader):
                 None,
                 None,
                 f"YAML anchors (&{anchor}) are not supported (rcl refuses them)",
-                event.start_mark,
+                mark,
             )
-        return super().compose_node(parent, index)  # type: ignore[no-untyped-call]
+        return super().compose_node(parent, index)
 
 
 class _EventLoader(_NoAliases):

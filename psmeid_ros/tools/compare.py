@@ -8,7 +8,12 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from psmeid_ros.analysis.compare import compare_runs, format_comparison, params_of
+from psmeid_ros.analysis.compare import (
+    compare_runs,
+    format_comparison,
+    params_of,
+    resolve_params,
+)
 from psmeid_ros.errors import PsmeidError
 from psmeid_ros.integrity import check_window, coverage_of, stream_faults
 from psmeid_ros.tools.common import ensure_out_dir
@@ -62,6 +67,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", default=None, help="directory for overlay.png and compare.json")
     parser.add_argument("--json", action="store_true", help="print the table as JSON")
     parser.add_argument(
+        "--params",
+        default=None,
+        metavar="FILE",
+        help="the runs' parameter file, for bags without their own parameter record "
+        "(such a bag is refused without it)",
+    )
+    parser.add_argument(
         "--partial",
         action="store_true",
         help="give the peaks of a bag that does not cover the peak window, marked "
@@ -78,6 +90,9 @@ def run(args: argparse.Namespace) -> int:
         while label in runs:
             label += "'"
         runs[label] = read_run(path)
+        note = resolve_params(runs[label], args.params)[1]  # a bag without its record
+        if note:
+            print(f"psmeid: note: {note}", file=sys.stderr)
     marks = {label: covered(run, partial=args.partial) for label, run in runs.items()}
     baseline = args.baseline
     if baseline is not None and baseline not in runs:

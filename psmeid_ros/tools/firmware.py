@@ -62,7 +62,7 @@ def _stream(args: argparse.Namespace) -> tuple[TriggerParams, np.ndarray, np.nda
     from psmeid_ros.tools.trigger_test import load_stream, trigger_params_for
 
     if args.bag:
-        stream, plant = load_stream(args.bag)
+        stream, plant = load_stream(args.bag, params_file=args.params)
         params = trigger_params_for(args, plant)
         ticks = np.asarray(stream.ticks, dtype=np.uint64)
         values = np.asarray(stream.signal(params.detector_signal), dtype=np.float64)

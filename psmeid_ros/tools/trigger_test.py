@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -38,7 +39,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         metavar="FILE",
         help="parameter file whose psmeid_trigger section is the trigger "
-        "configuration (default: params/paper.yaml)",
+        "configuration (default: params/paper.yaml); for a bag without its own run "
+        "parameters, also the run's physics (such a bag is refused without it)",
     )
     parser.add_argument("--detector", dest="detector_signal", choices=DETECTOR_SIGNALS)
     parser.add_argument("--threshold", type=float, help="detector threshold (N or m/s^2)")
@@ -80,27 +82,31 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def load_stream(
-    path: str | Path, *, partial: bool = True, coverage: list[tuple[str, str | None]] | None = None
+    path: str | Path,
+    *,
+    partial: bool = True,
+    coverage: list[tuple[str, str | None]] | None = None,
+    params_file: str | Path | None = None,
 ) -> tuple[Any, PlantParams]:
     """A recorded run as a trigger Stream, with the physics parameters stored in the bag.
 
     Args:
         partial: accept a bag that does not cover its peak window (else IncompleteBagError).
         coverage: gets (``covers ...`` text, partial mark or None) appended.
+        params_file: the run's parameter file, for a bag without its own parameter
+            record (such a bag is refused without it; one line on stderr says it is used).
     """
+    from psmeid_ros.analysis.compare import resolve_params
     from psmeid_ros.bag.reader import read_run
     from psmeid_ros.tools.compare import covered
 
     run = read_run(path)
+    params, note = resolve_params(run, params_file)
+    if note:
+        print(f"psmeid: note: {note}", file=sys.stderr)
     cov = covered(run, partial=partial)
     if coverage is not None:
         coverage.append(cov)
-    mapping = run.params_mapping()
-    params = (
-        PlantParams.from_mapping(mapping, source=f"{path} metadata", check_stability=False)
-        if mapping
-        else PlantParams()
-    )
     period = params.sample_period
     rel = run.releases[0] if run.releases else None
     stream = stream_from_arrays(
@@ -139,7 +145,9 @@ def trigger_params_for(args: argparse.Namespace, plant: PlantParams) -> TriggerP
 
 def run(args: argparse.Namespace) -> int:
     coverage: list[tuple[str, str | None]] = []
-    stream, plant = load_stream(args.bag, partial=args.partial, coverage=coverage)
+    stream, plant = load_stream(
+        args.bag, partial=args.partial, coverage=coverage, params_file=args.params
+    )
     params = trigger_params_for(args, plant)
     cases = [] if args.no_perturb else default_cases(stream, params, seed=args.seed)
     report = run_cases(stream, params, cases)
@@ -150,7 +158,7 @@ def run(args: argparse.Namespace) -> int:
         **report.as_dict(),
     }
     if args.sweep:
-        quiet = load_stream(args.quiet_bag)[0] if args.quiet_bag else None
+        quiet = load_stream(args.quiet_bag, params_file=args.params)[0] if args.quiet_bag else None
         thresholds = args.thresholds or [params.threshold * f for f in (0.25, 0.5, 1, 2, 5, 10)]
         if any(t <= 0 for t in thresholds):
             raise ParameterError("thresholds", thresholds, "positive numbers")
