@@ -19,12 +19,14 @@ import scipy.optimize
 from numpy.typing import NDArray
 
 __all__ = [
+    "DENSE_MAX_ELEMENTS",
     "BeamModes",
     "analytic_frequencies",
     "assemble",
     "hermite_row",
     "modal_reduction",
     "pinned_free_roots",
+    "rigid_rotation",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -133,23 +135,92 @@ class BeamModes:
         return np.array([self.shape_at(float(x)) for x in xs])
 
 
+#: Meshes up to this many elements are solved as one dense problem (scipy.linalg.eigh):
+#: there the rounding of the rigid mode's zero eigenvalue, about eps * lambda_max, stays far
+#: below the first elastic eigenvalue (lambda_max grows as n_elements**4: 3.4e11 rad^2/s^2
+#: at 20 elements, 3.4e15 at 200, when the rounding, 0.7 rad^2/s^2, is no longer told
+#: from rigid with a relative bound of 1e-6 * lambda_1 = 0.14).
+DENSE_MAX_ELEMENTS = 50
+
+
+def rigid_rotation(L: float, n_elements: int) -> FloatArray:
+    """The rigid rotation about the hinge over the reduced DOFs: w(x) = x, theta = 1 (one
+    rad of rotation; exact in the Hermite-cubic basis, so K @ r = 0 to rounding)."""
+    xs = np.linspace(0.0, L, n_elements + 1)
+    u = np.empty(2 * (n_elements + 1))
+    u[0::2] = xs
+    u[1::2] = 1.0
+    return u[1:]
+
+
 def modal_reduction(EI: float, rho_a: float, L: float, n_elements: int, n_modes: int) -> BeamModes:
-    """Solve K phi = omega^2 M phi with scipy.linalg.eigh and keep the n lowest modes."""
+    """The n lowest modes of K phi = omega^2 M phi, mode 0 the rigid rotation (exact zero).
+
+    Up to :data:`DENSE_MAX_ELEMENTS` elements: scipy.linalg.eigh of the whole problem,
+    whose lowest eigenvalue must be the rigid mode to rounding. Finer meshes: the rigid
+    mode is taken exactly (:func:`rigid_rotation`, mass-normalised) and the elastic ones
+    from a shift-invert Lanczos solve (scipy.sparse.linalg.eigsh, sigma = -lambda_1 of the
+    analytic beam, so K - sigma M is positive definite and the lowest modes converge
+    first, to a relative accuracy that does not depend on lambda_max: frequencies within
+    2e-5 of the analytic ones at 2,000 elements); when more than half of the DOFs are asked
+    for, from a dense solve on the subspace M-orthogonal to the rigid mode.
+    """
     K, M = assemble(EI, rho_a, L, n_elements)
-    lam, vec = scipy.linalg.eigh(K, M, subset_by_index=[0, n_modes - 1])
-    # Mode 0 of a pinned-free beam is the rigid rotation about the hinge, lambda = 0. eigh
-    # returns it only to rounding, of the order of eps * lambda_max of the whole FEM problem
-    # (3.4e11 at 20 elements): -2.6e-6 to +3.4e-5 rad^2/s^2 seen, by the CPU's BLAS kernels,
-    # i.e. up to 6e-3 rad/s, which a threshold relative to omega.max() would not catch.
-    # Make it exact; anything but a rounding-size eigenvalue there is a bug in assemble().
-    if n_modes > 1 and not abs(lam[0]) <= 1e-6 * lam[1]:
-        raise ValueError(f"FEM beam: lowest eigenvalue {lam[0]:.3g} is not the rigid rotation")
-    lam[0] = 0.0
+    ndof = K.shape[0]
+    n_modes = min(n_modes, ndof)
+    if n_elements <= DENSE_MAX_ELEMENTS:
+        lam, vec = scipy.linalg.eigh(K, M, subset_by_index=[0, n_modes - 1])
+        # eigh returns the rigid mode's zero only to rounding, of the order of
+        # eps * lambda_max (3.4e11 at 20 elements): -2.6e-6 to +3.4e-5 rad^2/s^2 seen, by
+        # the CPU's BLAS kernels. Make it exact; anything but a rounding-size eigenvalue
+        # there is a bug in assemble().
+        if n_modes > 1 and not abs(lam[0]) <= 1e-6 * lam[1]:
+            raise ValueError(f"FEM beam: lowest eigenvalue {lam[0]:.3g} is not the rigid rotation")
+        lam[0] = 0.0
+    else:
+        lam, vec = _elastic_modes(K, M, EI, rho_a, L, n_elements, n_modes)
     omega = np.sqrt(np.clip(lam, 0.0, None))
     tip = hermite_row(L, L, n_elements)
     signs = np.where(tip @ vec < 0, -1.0, 1.0)
     vec = vec * signs
     return BeamModes(omega=omega, phi=vec, K=K, M=M, L=L, n_elements=n_elements)
+
+
+def _elastic_modes(
+    K: FloatArray, M: FloatArray, EI: float, rho_a: float, L: float, n_elements: int, n: int
+) -> tuple[FloatArray, FloatArray]:
+    """(eigenvalues, M-normalised vectors) of the n lowest modes of a fine mesh: the exact
+    rigid rotation, then n - 1 elastic modes M-orthogonal to it."""
+    import scipy.sparse
+    import scipy.sparse.linalg
+
+    ndof = K.shape[0]
+    r = rigid_rotation(L, n_elements)
+    r = r / math.sqrt(float(r @ M @ r))
+    if n == 1:
+        return np.zeros(1), r[:, None]
+    lam1 = float(pinned_free_roots(1)[0]) ** 4 * EI / (rho_a * L**4)
+    if n <= ndof // 2:
+        lam, vec = scipy.sparse.linalg.eigsh(
+            scipy.sparse.csc_matrix(K),
+            k=n,
+            M=scipy.sparse.csc_matrix(M),
+            sigma=-lam1,
+            which="LM",
+        )
+        order = np.argsort(lam)
+        lam, vec = lam[order], vec[:, order]
+        if not abs(lam[0]) <= 1e-3 * lam[1]:
+            raise ValueError(f"FEM beam: lowest eigenvalue {lam[0]:.3g} is not the rigid rotation")
+        vec = vec[:, 1:] - np.outer(r, r @ M @ vec[:, 1:])  # M-orthogonal to the exact r
+        vec = vec / np.sqrt(np.einsum("ij,ij->j", vec, M @ vec))
+        return np.concatenate([[0.0], lam[1:]]), np.column_stack([r, vec])
+    # most of the spectrum: dense, on the complement of r (no rounding-size zero in it)
+    E = np.eye(ndof)[:, 1:]  # every DOF but theta_0, where r is 1 / its norm
+    T = E - np.outer(r, r @ M @ E)
+    Kr, Mr = T.T @ K @ T, T.T @ M @ T
+    lam_e, z = scipy.linalg.eigh(0.5 * (Kr + Kr.T), 0.5 * (Mr + Mr.T), subset_by_index=[0, n - 2])
+    return np.concatenate([[0.0], lam_e]), np.column_stack([r, T @ z])
 
 
 def pinned_free_roots(n: int) -> FloatArray:

@@ -13,6 +13,7 @@ from psmeid_ros.model.beam import (
     hermite_row,
     modal_reduction,
     pinned_free_roots,
+    rigid_rotation,
 )
 from psmeid_ros.params.physics import PlantParams
 from tests.reference import BLAS_KERNELS, with_blas_kernel
@@ -117,3 +118,22 @@ def test_rigid_mode_is_exactly_0_hz_with_every_blas_kernel(kernel: str) -> None:
     (got,) = with_blas_kernel(kernel, _RIGID_PROBE)
     assert 0.0 < abs(got["lam0"]) < 1e-3  # eigh's own value: rounding, not 0
     assert got["omega0"] == 0.0
+
+
+@pytest.mark.parametrize(("n_elements", "n_modes"), [(200, 5), (2000, 5), (200, 200), (60, 100)])
+def test_fine_meshes_keep_the_rigid_mode_and_the_analytic_frequencies(
+    n_elements: int, n_modes: int
+) -> None:
+    """Past the dense solve's range the rigid mode is exact and the elastic modes match the
+    analytic pinned-free frequencies (5e-5 relative: rounding of a K whose lambda_max grows
+    as n_elements**4), mass-normalised and M-orthogonal to the rigid one."""
+    EI, rho_a, L = P.EI, RHO_A, P.L
+    m = modal_reduction(EI, rho_a, L, n_elements, n_modes)
+    assert m.omega.shape == (n_modes,)
+    assert m.omega[0] == 0.0
+    r = rigid_rotation(L, n_elements)
+    np.testing.assert_allclose(m.phi[:, 0] / m.phi[-2, 0], r / r[-2], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(m.phi.T @ m.M @ m.phi, np.eye(n_modes), atol=1e-8)
+    exact = analytic_frequencies(EI, rho_a, L, 5)
+    np.testing.assert_allclose(m.frequencies_hz[1:5], exact[1:5], rtol=5e-5)
+    assert np.all(np.diff(m.omega) > 0)
