@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from psmeid_ros.errors import PsmeidError
 from psmeid_ros.interfaces.messages import OUTPUT_NAMES, SampleSeries
 from psmeid_ros.model.beam import BeamModes, modal_reduction
 from psmeid_ros.model.plant import Plant
@@ -21,7 +22,11 @@ from psmeid_ros.model.stepper import Stepper
 from psmeid_ros.params.physics import PlantParams
 
 __all__ = [
+    "MAX_ESTIMATED_S",
+    "MAX_RESULT_BYTES",
     "SimResult",
+    "check_budget",
+    "estimate_cost",
     "measured_force",
     "measurement_params",
     "resolve_params",
@@ -174,3 +179,54 @@ def simulate(
 def slam_free(params: PlantParams, modes: BeamModes | None = None) -> SimResult:
     """The slam-free reference motion: same initial state, no wave contact, no damper."""
     return simulate(slam_free_params(params), modes=modes, wave_contact=False)
+
+
+#: Cost of one DP5 step of the compiled stepper, s: a fixed part and a part per mode
+#: (measured on the 2-core development machine, rounded up: 0.6 us per step at 5 modes,
+#: about 15 us at 40).
+STEP_COST_S = (0.5e-6, 0.4e-6)
+#: Cost of one output sample per run (kept, summarised, written as .npz and .csv), s.
+SAMPLE_COST_S = 20e-6
+#: Longest estimated time an offline command is let run, s.
+MAX_ESTIMATED_S = 300.0
+#: Largest memory the sampled results of a command may take, bytes (2 GiB).
+MAX_RESULT_BYTES = 2 << 30
+
+
+def estimate_cost(params: PlantParams, runs: int = 1) -> tuple[float, int, int]:
+    """(estimated time s, DP5 steps per run, bytes of the results) of ``runs`` offline
+    runs of ``params`` (``dt`` resolved): steps x :data:`STEP_COST_S` + samples x
+    :data:`SAMPLE_COST_S`, and samples x (the series + the state vector) x 8 bytes."""
+    samples = params.n_samples + 1
+    steps = params.n_samples * params.steps_per_sample
+    per_step = STEP_COST_S[0] + STEP_COST_S[1] * params.n_modes
+    seconds = runs * (steps * per_step + samples * SAMPLE_COST_S)
+    width = len(OUTPUT_NAMES) + 3 + 2 * params.n_modes + 4  # series, t, flags; the state
+    return seconds, steps, runs * samples * width * 8
+
+
+def check_budget(params: PlantParams, runs: int = 1) -> None:
+    """Refuse, before anything runs, what cannot finish within :data:`MAX_ESTIMATED_S` or
+    fit in :data:`MAX_RESULT_BYTES` (:func:`estimate_cost`), in one line naming the
+    parameters that set the cost.
+
+    Raises:
+        PsmeidError: over either bound.
+    """
+    seconds, steps, size = estimate_cost(params, runs)
+    what = (
+        f"{runs} run(s) of {steps:.3g} DP5 steps (t_end = {params.t_end:g} s / dt = "
+        f"{params.dt:g} s) with n_modes = {params.n_modes}, {params.n_samples + 1:,} samples "
+        f"each (sample_rate = {params.sample_rate:g} Hz)"
+    )
+    if seconds > MAX_ESTIMATED_S:
+        raise PsmeidError(
+            f"refused: {what} would take about {seconds:.3g} s, more than the "
+            f"{MAX_ESTIMATED_S:g} s bound of an offline command; shorten t_end, raise dt or "
+            "simulate fewer runs (--damper)"
+        )
+    if size > MAX_RESULT_BYTES:
+        raise PsmeidError(
+            f"refused: {what} would hold about {size / 2**30:.3g} GiB of results, more than "
+            f"the {MAX_RESULT_BYTES / 2**30:g} GiB bound; shorten t_end or lower sample_rate"
+        )

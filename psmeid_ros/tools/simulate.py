@@ -11,7 +11,7 @@ import numpy as np
 
 from psmeid_ros.analysis.summary import format_table, summarize
 from psmeid_ros.model.beam import modal_reduction
-from psmeid_ros.model.simulate import SimResult, resolve_params, simulate
+from psmeid_ros.model.simulate import SimResult, check_budget, resolve_params, simulate
 from psmeid_ros.params.table import DAMPER_TYPES
 from psmeid_ros.tools.common import (
     add_param_arguments,
@@ -59,6 +59,8 @@ def run(args: argparse.Namespace) -> int:
     created = not check_path(args.out, "output directory").exists()
     out = ensure_out_dir(args.out)
     dampers = list(dict.fromkeys(args.damper or DAMPER_TYPES))
+    # before anything runs (F_w: measured is one more run)
+    check_budget(params, runs=len(dampers) + (params.F_w == "measured"))
     modes = modal_reduction(
         params.EI, params.rho * params.area, params.L, params.n_elements, params.n_modes
     )
