@@ -16,7 +16,7 @@ from psmeid_ros.analysis.compare import (
 )
 from psmeid_ros.errors import PsmeidError
 from psmeid_ros.integrity import check_window, coverage_of, stream_faults
-from psmeid_ros.tools.common import ensure_out_dir
+from psmeid_ros.tools.common import check_path, ensure_out_dir, staged_output
 
 __all__ = ["add_arguments", "covered", "run"]
 
@@ -107,9 +107,11 @@ def run(args: argparse.Namespace) -> int:
     if args.out:
         from psmeid_ros.analysis.plots import plot_runs
 
+        created = not check_path(args.out, "--out").exists()
         out = ensure_out_dir(args.out)
-        plot_runs(runs, out / "overlay.png", title="recorded runs")
-        (out / "compare.json").write_text(json.dumps(table, indent=2) + "\n")
+        with staged_output(out, created=created) as stage:  # a full disk leaves nothing
+            plot_runs(runs, stage / "overlay.png", title="recorded runs")
+            (stage / "compare.json").write_text(json.dumps(table, indent=2) + "\n")
     if args.json:
         print(json.dumps(table, indent=2))
     else:

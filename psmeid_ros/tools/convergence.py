@@ -31,7 +31,13 @@ from psmeid_ros.analysis.convergence import (
     spectra,
 )
 from psmeid_ros.errors import PsmeidError
-from psmeid_ros.tools.common import add_param_arguments, ensure_out_dir, params_from_args
+from psmeid_ros.tools.common import (
+    add_param_arguments,
+    check_path,
+    ensure_out_dir,
+    params_from_args,
+    staged_output,
+)
 
 __all__ = ["add_arguments", "format_verdicts", "run", "write_csv", "write_outputs"]
 
@@ -196,6 +202,7 @@ def run(args: argparse.Namespace) -> int:
     for flag, values in (("--modes", args.modes), ("--elements", args.elements)):
         if len(set(values)) < 2:
             raise PsmeidError(f"{flag} {' '.join(map(str, values))}: give at least two values")
+    created = not check_path(args.out, "output directory").exists()
     out = ensure_out_dir(args.out)
     from tqdm import tqdm
 
@@ -209,7 +216,8 @@ def run(args: argparse.Namespace) -> int:
             list(it), desc="convergence", unit="resolution", file=sys.stderr, leave=False
         ),
     )
-    data = write_outputs(study, out, plot=not args.no_plot)
+    with staged_output(out, created=created) as stage:  # a full disk leaves nothing
+        data = write_outputs(study, stage, plot=not args.no_plot)
     if args.json:
         print(json.dumps(data, indent=2))
     else:

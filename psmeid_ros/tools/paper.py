@@ -13,7 +13,13 @@ from typing import Any
 import numpy as np
 
 from psmeid_ros.errors import ParameterError
-from psmeid_ros.tools.common import add_param_arguments, ensure_out_dir, params_from_args
+from psmeid_ros.tools.common import (
+    add_param_arguments,
+    check_path,
+    ensure_out_dir,
+    params_from_args,
+    staged_output,
+)
 
 __all__ = ["add_arguments", "run"]
 
@@ -59,6 +65,7 @@ def run(args: argparse.Namespace) -> int:
     if args.workers is not None and args.workers < 1:
         raise ParameterError("--workers", args.workers, "an integer >= 1", "command line")
     params = params_from_args(args)
+    created = not check_path(args.out, "output directory").exists()
     out = ensure_out_dir(args.out)
     from psmeid_ros.analysis.figures import write_paper_figures
     from psmeid_ros.analysis.paper import PaperPlan, compute, render_report
@@ -66,44 +73,45 @@ def run(args: argparse.Namespace) -> int:
     plan = PaperPlan() if args.points is None else PaperPlan.coarse(args.points)
     start = time.perf_counter()
     res = compute(params, plan, workers=args.workers, progress=False if args.no_progress else None)
-    figures = write_paper_figures(res, out)
-    c = res.converged
-    for sweep in (
-        res.mass_sweep,
-        *res.position_sweeps,
-        res.delay_sweep,
-        res.x_ps_sweep,
-        res.k_ps_sweep,
-        c.mass_sweep,
-        *c.position_sweeps,
-        c.delay_sweep,
-    ):
-        sweep.write_csv(out / f"{sweep.name}.csv")
-    from psmeid_ros.tools.convergence import write_csv
+    with staged_output(out, created=created) as stage:  # a full disk leaves nothing
+        figures = write_paper_figures(res, stage)
+        c = res.converged
+        for sweep in (
+            res.mass_sweep,
+            *res.position_sweeps,
+            res.delay_sweep,
+            res.x_ps_sweep,
+            res.k_ps_sweep,
+            c.mass_sweep,
+            *c.position_sweeps,
+            c.delay_sweep,
+        ):
+            sweep.write_csv(stage / f"{sweep.name}.csv")
+        from psmeid_ros.tools.convergence import write_csv
 
-    write_csv(out / "convergence.csv", c.study.csv_rows())
-    elapsed = time.perf_counter() - start
-    command = f"psmeid paper --out {args.out}" + (
-        f" --points {args.points}" if args.points is not None else ""
-    )
-    report = render_report(res, figures, command=command, elapsed_s=elapsed)
-    (out / "report.md").write_text(report, encoding="utf-8")
-    numbers = {
-        "table2": {
-            "fem_hz": res.table2.fem_hz,
-            "analytic_hz": res.table2.analytic_hz,
-            "paper_hz": res.table2.paper_hz,
-        },
-        "frf_peaks_hz": res.frf.peaks_hz,
-        "fig7": res.fig7.__dict__,
-        "findings": res.findings.as_dict() if res.findings else None,
-        "convergence": res.converged.study.as_dict(),
-        "bandwidth_ratios": res.converged.bandwidth_ratios,
-        "n_runs": res.n_runs,
-    }
-    (out / "paper.json").write_text(
-        json.dumps(_json_ready(numbers), indent=2, default=float) + "\n", encoding="utf-8"
-    )
+        write_csv(stage / "convergence.csv", c.study.csv_rows())
+        elapsed = time.perf_counter() - start
+        command = f"psmeid paper --out {args.out}" + (
+            f" --points {args.points}" if args.points is not None else ""
+        )
+        report = render_report(res, figures, command=command, elapsed_s=elapsed)
+        (stage / "report.md").write_text(report, encoding="utf-8")
+        numbers = {
+            "table2": {
+                "fem_hz": res.table2.fem_hz,
+                "analytic_hz": res.table2.analytic_hz,
+                "paper_hz": res.table2.paper_hz,
+            },
+            "frf_peaks_hz": res.frf.peaks_hz,
+            "fig7": res.fig7.__dict__,
+            "findings": res.findings.as_dict() if res.findings else None,
+            "convergence": res.converged.study.as_dict(),
+            "bandwidth_ratios": res.converged.bandwidth_ratios,
+            "n_runs": res.n_runs,
+        }
+        (stage / "paper.json").write_text(
+            json.dumps(_json_ready(numbers), indent=2, default=float) + "\n", encoding="utf-8"
+        )
     assert res.findings is not None
     dl = res.findings.delay
     print(f"Table 2 FEM [Hz]: {', '.join(f'{f:.3f}' for f in res.table2.fem_hz)}")

@@ -11,7 +11,13 @@ import numpy as np
 
 from psmeid_ros.errors import ParameterError
 from psmeid_ros.params.table import DAMPER_TYPES
-from psmeid_ros.tools.common import add_param_arguments, ensure_out_dir, params_from_args
+from psmeid_ros.tools.common import (
+    add_param_arguments,
+    check_path,
+    ensure_out_dir,
+    params_from_args,
+    staged_output,
+)
 
 __all__ = ["MAX_VALUES", "add_arguments", "parse_values", "run"]
 
@@ -129,21 +135,23 @@ def run(args: argparse.Namespace) -> int:
 
     progress = False if args.no_progress else None
     runner = make_runner(args.scheduler, workers=args.workers, progress=progress)
+    created = not check_path(args.out, "output directory").exists()
     out = ensure_out_dir(args.out)  # after everything that can refuse the command
     start = time.perf_counter()
     res = run_sweep(params, args.param, values, dampers, runner=runner)
-    csv_path = res.write_csv(out / f"{args.param}.csv")
-    written = [csv_path.name]
-    if not args.no_plot:
-        from psmeid_ros.analysis.figures import plot_sweep
+    with staged_output(out, created=created) as stage:  # a full disk leaves nothing
+        csv_path = res.write_csv(stage / f"{args.param}.csv")
+        written = [csv_path.name]
+        if not args.no_plot:
+            from psmeid_ros.analysis.figures import plot_sweep
 
-        png = plot_sweep(
-            [res],
-            out / f"{args.param}.png",
-            title=f"Sweep of {args.param}",
-            references={"no damper": 1.0},
-        )
-        written.append(png.name)
+            png = plot_sweep(
+                [res],
+                stage / f"{args.param}.png",
+                title=f"Sweep of {args.param}",
+                references={"no damper": 1.0},
+            )
+            written.append(png.name)
     elapsed = time.perf_counter() - start
     head = [args.param, *(f"{d} ratio" for d in dampers), *(f"{d} band" for d in dampers)]
     cols = [[_cell(v) for v in res.values]]
