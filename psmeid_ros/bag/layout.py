@@ -169,6 +169,11 @@ def locate_bag(path: str | Path, *, strict: bool = True) -> BagLocation:
     if p.is_file():
         return BagLocation(mcap=p, directory=None, metadata=None)
     if not p.exists():
+        if p.is_symlink():
+            raise BagError(
+                f"bag '{p}' is a symbolic link that leads nowhere (a symlink loop, or its "
+                "target is missing)"
+            )
         raise BagError(f"bag '{p}' does not exist")
     if not p.is_dir():
         raise BagError(f"bag '{p}' is neither a bag directory nor an .mcap file")

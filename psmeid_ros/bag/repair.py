@@ -13,6 +13,7 @@ modified.
 from __future__ import annotations
 
 import contextlib
+import os
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -100,9 +101,10 @@ def repair_bag(
     src = find_mcap(path, strict=False)
     bag_dir = Path(path) if Path(path).is_dir() else None
     target = Path(out) if out is not None else default_output(path)
-    if target.resolve() in (src.resolve(), src.parent.resolve()) or (
-        bag_dir is not None and target.resolve() == bag_dir.resolve()
-    ):
+    # os.path.realpath: a symlink loop stays a path (Path.resolve raises RuntimeError), and
+    # the scan below refuses it in one line (ELOOP when it is opened)
+    real = [Path(os.path.realpath(p)) for p in (target, src, src.parent)]
+    if real[0] in real[1:] or (bag_dir is not None and real[0] == Path(os.path.realpath(bag_dir))):
         raise BagError(f"--out '{target}' is the bag being repaired: choose another directory")
     scan = scan_mcap(src)  # first pass: definitions, counts, damage (raises on unusable input)
     if scan.message_count == 0:
