@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from psmeid_ros.analysis.sweep import RunSeries, RunSpec
+from psmeid_ros.analysis.sweep import RunSeries, RunsLostError, RunSpec
 from psmeid_ros.errors import ParameterError, PsmeidError
 from psmeid_ros.model.batch import DEFAULT_CHUNK, simulate_batch
 from psmeid_ros.model.beam import BeamModes, modal_reduction
@@ -38,6 +38,7 @@ from psmeid_ros.params.physics import PlantParams
 __all__ = [
     "DaskRunner",
     "LocalRunner",
+    "RunsLostError",
     "check_scheduler_address",
     "evaluate_specs",
     "make_runner",
@@ -46,6 +47,10 @@ __all__ = [
 
 #: Seconds to wait for a Dask scheduler before giving up.
 DEFAULT_CONNECT_TIMEOUT = 10.0
+#: Longest a sweep waits on a scheduler without a single worker, s.
+NO_WORKER_TIMEOUT = 30.0
+#: Step of the waits on a task, s (between them: is the scheduler there, has it workers).
+POLL_S = 1.0
 
 
 def evaluate_specs(specs: Sequence[RunSpec]) -> list[RunSeries]:
@@ -176,15 +181,23 @@ class LocalRunner:
 
 
 def check_scheduler_address(address: str) -> str:
-    """Validate a Dask scheduler address ``tcp://host:port`` (or ``tls://``, ``inproc://``).
+    """Validate a Dask scheduler address ``tcp://host:port`` (or ``tls://``, ``ws://``...).
 
     Raises:
         ParameterError: naming ``--scheduler``, the value and the expected form.
     """
     scheme, sep, rest = address.partition("://")
     host, colon, port = rest.rpartition(":")
-    ok = bool(sep) and scheme in ("tcp", "tls", "inproc", "ucx", "ws", "wss")
-    if ok and scheme != "inproc":
+    if scheme == "inproc":
+        raise ParameterError(
+            "--scheduler",
+            address,
+            "a scheduler another process can reach, tcp://host:port (an inproc:// scheduler "
+            "lives inside the process that started it)",
+            "command line",
+        )
+    ok = bool(sep) and scheme in ("tcp", "tls", "ucx", "ws", "wss")
+    if ok:
         ok = bool(colon) and bool(host) and port.isdigit() and 0 < int(port) < 65536
     if not ok:
         raise ParameterError(
@@ -222,8 +235,18 @@ class DaskRunner:
         self.progress = progress
 
     def _connect(self) -> Any:
+        import socket
+
         from distributed import Client
 
+        host, _, port = self.scheduler.partition("://")[2].rpartition(":")
+        try:  # first a plain connection: a Client that fails to start leaves a thread behind
+            socket.create_connection((host.strip("[]"), int(port)), timeout=self.timeout).close()
+        except OSError as exc:
+            raise PsmeidError(
+                f"cannot reach the Dask scheduler at {self.scheduler} within "
+                f"{self.timeout:g} s ({exc.strerror or type(exc).__name__})"
+            ) from None
         try:
             return Client(  # type: ignore[no-untyped-call]
                 self.scheduler, timeout=self.timeout, set_as_default=False
@@ -235,10 +258,18 @@ class DaskRunner:
             ) from None
 
     def __call__(self, specs: Sequence[RunSpec]) -> list[RunSeries]:
+        """Every run's series, in the order of ``specs``.
+
+        Raises:
+            RunsLostError: the scheduler went away, or had no worker for
+                :data:`NO_WORKER_TIMEOUT` s, before every task came back (the series
+                already back are in it).
+            PsmeidError: a task failed (its own error).
+        """
         specs = list(specs)
         if not specs:
             return []
-        parts: list[list[RunSeries]] = []
+        done: dict[int, RunSeries] = {}
         with self._connect() as client:
             n_workers = max(1, len(client.scheduler_info().get("workers", {})))
             chunks = _chunks(len(specs), self.chunk_size, n_workers)
@@ -248,9 +279,60 @@ class DaskRunner:
             ]
             with _progress(len(specs), self.progress, "runs") as bar:
                 for fut, rng in zip(futures, chunks, strict=True):
-                    parts.append(fut.result())  # re-raises a task's exception here
+                    part = self._result(client, fut, done, len(specs))
+                    done.update(zip(rng, part, strict=True))
                     bar.update(len(rng))
-        return [series for part in parts for series in part]
+        return [done[i] for i in range(len(specs))]
+
+    def _result(
+        self, client: Any, fut: Any, done: dict[int, RunSeries], total: int
+    ) -> list[RunSeries]:
+        """One task's series, waiting in bounded steps: a scheduler that is gone, or that
+        has had no worker for :data:`NO_WORKER_TIMEOUT` s, raises :class:`RunsLostError`."""
+        import time
+
+        idle_since: float | None = None
+        while True:
+            try:
+                return list(fut.result(timeout=POLL_S))
+            except PsmeidError:
+                raise  # the task's own failure (e.g. a step beyond the DP5 bound)
+            except TimeoutError:
+                pass
+            except Exception as exc:  # FutureCancelledError, CommClosedError, OSError ...
+                raise RunsLostError(
+                    f"lost the Dask scheduler at {self.scheduler} mid-sweep "
+                    f"({type(exc).__name__}: {' '.join(str(exc).split())[:120]})",
+                    done,
+                    total,
+                ) from None
+            try:
+                workers = len(client.scheduler_info().get("workers", {}))
+            except Exception as exc:  # the scheduler went away while we waited
+                raise RunsLostError(
+                    f"lost the Dask scheduler at {self.scheduler} mid-sweep ({type(exc).__name__})",
+                    done,
+                    total,
+                ) from None
+            if client.status not in ("running", "connecting"):
+                raise RunsLostError(
+                    f"lost the Dask scheduler at {self.scheduler} mid-sweep (client "
+                    f"{client.status})",
+                    done,
+                    total,
+                )
+            now = time.monotonic()
+            if workers:
+                idle_since = None
+            elif idle_since is None:
+                idle_since = now
+            elif now - idle_since > NO_WORKER_TIMEOUT:
+                raise RunsLostError(
+                    f"the Dask scheduler at {self.scheduler} has had no worker for "
+                    f"{NO_WORKER_TIMEOUT:g} s (workers killed or never started)",
+                    done,
+                    total,
+                )
 
 
 def make_runner(

@@ -62,7 +62,9 @@ __all__ = [
     "RunSeries",
     "RunSpec",
     "Runner",
+    "RunsLostError",
     "Sweep",
+    "SweepIncompleteError",
     "SweepResult",
     "beneficial_intervals",
     "canonical_params",
@@ -429,6 +431,35 @@ def _plan(points_by_sweep: Sequence[tuple[Sweep, list[PlantParams]]]) -> _Plan:
     return plan
 
 
+class RunsLostError(PsmeidError):
+    """A runner lost its cluster before every run came back (raised by a runner).
+
+    Attributes:
+        done: the series that came back, by index of the specs.
+        total: runs asked for.
+    """
+
+    def __init__(self, message: str, done: dict[int, RunSeries], total: int) -> None:
+        super().__init__(message)
+        self.done = dict(done)
+        self.total = total
+
+
+class SweepIncompleteError(PsmeidError):
+    """Runs were lost (:class:`RunsLostError`): the sweeps' rows whose runs all came back.
+
+    Attributes:
+        results: one :class:`SweepResult` per sweep, holding only its complete values.
+        kept, total: values kept and asked for, over all the sweeps.
+    """
+
+    def __init__(self, message: str, results: list[SweepResult], kept: int, total: int) -> None:
+        super().__init__(message)
+        self.results = results
+        self.kept = kept
+        self.total = total
+
+
 def run_sweeps(
     sweeps: Sequence[Sweep],
     *,
@@ -451,7 +482,12 @@ def run_sweeps(
     points_by_sweep = [(s, s.points()) for s in sweeps]
     plan = _plan(points_by_sweep)
     run = runner or functools.partial(run_specs, workers=workers, progress=progress)
-    series = run(plan.specs)
+    lost: RunsLostError | None = None
+    try:
+        series: list[Any] = list(run(plan.specs))
+    except RunsLostError as exc:  # keep what came back: the values whose runs are all in
+        lost = exc
+        series = [exc.done.get(i) for i in range(len(plan.specs))]
     if len(series) != len(plan.specs):
         raise RuntimeError(f"runner returned {len(series)} results for {len(plan.specs)} runs")
     out = []
@@ -459,8 +495,19 @@ def run_sweeps(
         rows: list[dict[str, Any]] = []
         kept: list[RunSeries] = []
         frees: list[RunSeries] = []
+        values_kept: list[Any] = []
+        points_kept: list[PlantParams] = []
         for value, p in zip(sweep.values, points, strict=True):
             none_key = _run_key(dataclasses.replace(p, damper="none"))
+            needed = [
+                plan.index[none_key],
+                plan.index[(none_key, "slam_free")],
+                *(plan.index[_run_key(dataclasses.replace(p, damper=d))] for d in sweep.dampers),
+            ]
+            if any(series[i] is None for i in needed):
+                continue  # a lost run (only after RunsLostError)
+            values_kept.append(value)
+            points_kept.append(p)
             base_run = series[plan.index[none_key]]
             free = series[plan.index[(none_key, "slam_free")]]
             frees.append(free)
@@ -483,14 +530,20 @@ def run_sweeps(
         out.append(
             SweepResult(
                 param=sweep.param,
-                values=tuple(sweep.values),
+                values=tuple(values_kept),
                 dampers=tuple(sweep.dampers),
                 rows=tuple(rows),
                 label=sweep.label,
                 series=tuple(kept) if sweep.keep_series else (),
                 slam_free=tuple(frees) if sweep.keep_series else (),
-                points=tuple(points),
+                points=tuple(points_kept),
             )
+        )
+    if lost is not None:
+        kept_n = sum(len(r.values) for r in out)
+        total = sum(len(s.values) for s in sweeps)
+        raise SweepIncompleteError(
+            f"{lost}; {kept_n} of {total} sweep values computed", out, kept_n, total
         )
     return out
 

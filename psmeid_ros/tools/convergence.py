@@ -213,7 +213,12 @@ def run(args: argparse.Namespace) -> int:
         elements_study_modes=args.elements_study_modes,
         tol=args.tol,
         progress=lambda it: tqdm(
-            list(it), desc="convergence", unit="resolution", file=sys.stderr, leave=False
+            list(it),
+            desc="convergence",
+            unit="resolution",
+            file=sys.stderr,
+            leave=False,
+            disable=not sys.stderr.isatty(),  # a bar on a terminal only
         ),
     )
     with staged_output(out, created=created) as stage:  # a full disk leaves nothing

@@ -56,11 +56,11 @@ def write_result(result: SimResult, path: Path) -> None:
 
 def run(args: argparse.Namespace) -> int:
     params = params_from_args(args, t_end=args.t_end)
+    dampers = list(dict.fromkeys(args.damper or DAMPER_TYPES))
+    # before anything runs or is written (F_w: measured is one more run)
+    check_budget(params, runs=len(dampers) + (params.F_w == "measured"))
     created = not check_path(args.out, "output directory").exists()
     out = ensure_out_dir(args.out)
-    dampers = list(dict.fromkeys(args.damper or DAMPER_TYPES))
-    # before anything runs (F_w: measured is one more run)
-    check_budget(params, runs=len(dampers) + (params.F_w == "measured"))
     modes = modal_reduction(
         params.EI, params.rho * params.area, params.L, params.n_elements, params.n_modes
     )

@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
+import sys
 import time
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -113,9 +116,30 @@ def _cell(value: Any) -> str:
     return f"{value:.4g}" if isinstance(value, float) else str(value)
 
 
+#: Exit status of a sweep that lost runs (its computed rows written as ``.partial.csv``).
+EXIT_INCOMPLETE = 3
+
+
+def _keep_partial(exc: Any, out: Path, param: str, *, created: bool) -> int:
+    """Write the rows of an incomplete sweep to ``<param>.partial.csv`` and say so in one
+    line (exit status :data:`EXIT_INCOMPLETE`)."""
+    res = exc.results[0]
+    where = "no row was computed"
+    if res.rows:
+        with staged_output(out, created=created) as stage:
+            res.write_csv(stage / f"{param}.partial.csv")
+        where = f"the {exc.kept} computed value(s) are in {out / f'{param}.partial.csv'}"
+    elif created:
+        with contextlib.suppress(OSError):
+            out.rmdir()
+    print(f"psmeid: error: {exc}; {where}", file=sys.stderr)
+    return EXIT_INCOMPLETE
+
+
 def run(args: argparse.Namespace) -> int:
     from psmeid_ros.analysis.sweep import (
         Sweep,
+        SweepIncompleteError,
         beneficial_intervals,
         run_sweep,
         sweepable_parameters,
@@ -138,7 +162,10 @@ def run(args: argparse.Namespace) -> int:
     created = not check_path(args.out, "output directory").exists()
     out = ensure_out_dir(args.out)  # after everything that can refuse the command
     start = time.perf_counter()
-    res = run_sweep(params, args.param, values, dampers, runner=runner)
+    try:
+        res = run_sweep(params, args.param, values, dampers, runner=runner)
+    except SweepIncompleteError as exc:  # the cluster went away: keep the rows computed
+        return _keep_partial(exc, out, args.param, created=created)
     with staged_output(out, created=created) as stage:  # a full disk leaves nothing
         csv_path = res.write_csv(stage / f"{args.param}.csv")
         written = [csv_path.name]
