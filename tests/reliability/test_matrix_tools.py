@@ -360,6 +360,12 @@ def _dask(
             p.wait(timeout=30)
 
 
+def _finished_tasks(dask_scheduler: object) -> int:
+    """Tasks whose results the scheduler holds (run on the scheduler)."""
+    tasks = getattr(dask_scheduler, "tasks", {})
+    return sum(1 for t in tasks.values() if t.state == "memory")
+
+
 def test_dask_address_that_no_command_can_reach() -> None:
     _refused(
         *_cli(["sweep", "--param", "x_d", "--values", "0.3", "--scheduler", "inproc://nothing"])[
@@ -388,12 +394,21 @@ def test_dask_cluster_lost_mid_sweep_keeps_the_rows(
             victims = workers if kill == "workers" else [sched]
             csv = out / ".psmeid-wait"  # (never written: the killer waits on the first rows)
 
-            def killer(victims: list[subprocess.Popen[bytes]]) -> None:
-                time.sleep(4.0)
-                for v in victims:
-                    v.send_signal(signal.SIGKILL)
+            def killer(addr: str, victims: list[subprocess.Popen[bytes]]) -> None:
+                """Kill once the scheduler holds 3 finished tasks (at most 60 s on)."""
+                from distributed import Client
 
-            threading.Thread(target=killer, args=(victims,), daemon=True).start()
+                with Client(addr, timeout=30, set_as_default=False) as watch:
+                    deadline = time.monotonic() + 60
+                    while time.monotonic() < deadline:
+                        held = watch.run_on_scheduler(_finished_tasks)
+                        if held >= 3:
+                            break
+                        time.sleep(0.1)
+                    for v in victims:
+                        v.send_signal(signal.SIGKILL)
+
+            threading.Thread(target=killer, args=(addr, victims), daemon=True).start()
             started = time.monotonic()
             code, _, err = _cli(
                 [
@@ -415,9 +430,11 @@ def test_dask_cluster_lost_mid_sweep_keeps_the_rows(
         assert ("no worker for 3 s" if kill == "workers" else "lost the Dask scheduler") in line
         assert took < 90, took
         assert not csv.exists()
+        # the values whose runs came back before the kill are kept, and only those
         partial = out / "damper_mass_ratio.partial.csv"
-        if "computed value(s) are in" in line:
-            rows = partial.read_text().splitlines()
-            assert 1 < len(rows) < 1 + 2 * len(values)
+        assert "computed value(s) are in" in line, line
+        rows = partial.read_text().splitlines()
+        kept = int(line.split(" of 40 sweep values computed")[0].rsplit("; ", 1)[-1])
+        assert 3 <= kept < len(values) and len(rows) == 1 + 2 * kept, (kept, len(rows))
         assert not (out / "damper_mass_ratio.csv").exists()
         print(f"\n{kill}: {line} ({took:.1f} s)")
