@@ -137,6 +137,14 @@ def check_bag(path: str) -> tuple[McapScan, list[str]]:
     if structure:
         first = structure[0]
         raise BagError(first if first.startswith("bag '") else f"bag '{path}': {first}")
+    if scan.summary == "damaged" or scan.data_crc == "mismatch":
+        # the definitions and indexes the playback reads are not the ones written: refuse
+        # before anything is published (chunk damage, by contrast, plays what is intact)
+        bad = next(p for p in problems if "summary" in p or "data section" in p)
+        raise BagError(
+            f"bag file '{scan.path}' is damaged: {bad}; `psmeid bag repair {path}` rebuilds "
+            "it from its intact chunks"
+        )
     return scan, problems
 
 
@@ -159,17 +167,20 @@ def open_playback(args: argparse.Namespace) -> tuple[BagPlayback, str]:
 
 def run(args: argparse.Namespace) -> int:
     _check(args)
+    checked = check_bag(args.bag)  # BagError before ROS starts: structure, summary
     if args.domain_id == "auto":
         from psmeid_ros.ros.launch import private_domain
 
         with private_domain() as domain:
             print(f"psmeid: replaying on ROS_DOMAIN_ID {domain} (reserved)", file=sys.stderr)
-            return _run(args, domain)
-    return _run(args, None if args.domain_id == "env" else int(args.domain_id))
+            return _run(args, domain, checked)
+    return _run(args, None if args.domain_id == "env" else int(args.domain_id), checked)
 
 
-def _run(args: argparse.Namespace, domain_id: int | None) -> int:
-    scan, problems = check_bag(args.bag)  # BagError before ROS starts: structure
+def _run(
+    args: argparse.Namespace, domain_id: int | None, checked: tuple[McapScan, list[str]]
+) -> int:
+    scan, problems = checked
     pb, clock = open_playback(args)  # BagError before ROS starts: missing, profile, topics
     if pb.note:
         print(f"psmeid: warning: {pb.note}", file=sys.stderr)

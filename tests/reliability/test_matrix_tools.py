@@ -438,3 +438,46 @@ def test_dask_cluster_lost_mid_sweep_keeps_the_rows(
         assert 3 <= kept < len(values) and len(rows) == 1 + 2 * kept, (kept, len(rows))
         assert not (out / "damper_mass_ratio.csv").exists()
         print(f"\n{kill}: {line} ({took:.1f} s)")
+
+
+# ------------------------------------------------------------------ replay
+def _flip_in_summary(src: Path, dest: Path) -> Path:
+    """``src`` with one bit flipped inside its summary section (its CRC then fails)."""
+    import struct
+
+    d = shutil.copytree(src, dest)
+    mcap = next(d.glob("*.mcap"))
+    data = bytearray(mcap.read_bytes())
+    footer = len(data) - 8 - (1 + 8 + 20)  # opcode, length, two offsets, CRC; the magic
+    (summary_start,) = struct.unpack_from("<Q", data, footer + 9)
+    data[summary_start + 30] ^= 0x01
+    mcap.write_bytes(bytes(data))
+    return d
+
+
+def test_replay_judges_a_bag_as_the_readers_do(ros_env: dict[str, str], tmp_path: Path) -> None:
+    """replay refuses a bag whose summary fails its CRC (exit 2, one line, nothing played);
+    of a bag whose metadata.yaml gives another t_end it judges coverage from the .mcap's
+    record and names the disagreement in one warning."""
+    from tests.ros.conftest import psmeid
+
+    flipped = _flip_in_summary(bag_path("psmeid"), tmp_path / "flipped")
+    assert scan_mcap(flipped).summary == "damaged"
+    fast = ["--rate", "100", "--delay", "0", "--ack-timeout", "0"]
+    proc = psmeid(["replay", str(flipped), *fast], ros_env, timeout=90)
+    _refused(proc.returncode, proc.stderr, says="the summary section fails its CRC check")
+    assert proc.stdout == ""
+
+    edited = shutil.copytree(bag_path("psmeid"), tmp_path / "edited")
+    meta = yaml.safe_load((edited / "metadata.yaml").read_text())
+    custom = meta["rosbag2_bagfile_information"]["custom_data"]
+    params = json.loads(custom["psmeid.params"])
+    params["t_end"] = 0.005
+    custom["psmeid.params"] = json.dumps(params)
+    (edited / "metadata.yaml").write_text(yaml.safe_dump(meta))
+    proc = psmeid(["replay", str(edited), *fast, "--json"], ros_env, timeout=90)
+    assert proc.returncode == 0 and "Traceback" not in proc.stderr, proc.stderr
+    said = json.loads(proc.stdout)["coverage"]
+    assert said == "the bag covers 0.000-10.000 ms of 0-10.000 ms (1001 of 1001 samples)"
+    warned = [ln for ln in proc.stderr.splitlines() if "metadata.yaml gives other" in ln]
+    assert len(warned) == 1 and "(t_end)" in warned[0], proc.stderr
