@@ -34,7 +34,7 @@ from typing import Any
 from psmeid_ros.bag.playback import BagPlayback
 from psmeid_ros.bag.scan import McapScan
 from psmeid_ros.errors import BagError, ParameterError
-from psmeid_ros.interfaces.topics import CLOCK
+from psmeid_ros.interfaces.topics import CLOCK, SAMPLE
 from psmeid_ros.params.physics import PlantParams
 from psmeid_ros.tools.common import add_domain_argument
 
@@ -133,11 +133,12 @@ def check_bag(path: str) -> tuple[McapScan, list[str]]:
     from psmeid_ros.bag.check import bag_problems, structure_problems
 
     scan, problems = bag_problems(path)
-    structure = structure_problems(path, scan)
+    # topics the playback itself judges (an unknown type can be left out with --topics)
+    structure = [p for p in structure_problems(path, scan) if not p.startswith("topic ")]
     if structure:
         first = structure[0]
         raise BagError(first if first.startswith("bag '") else f"bag '{path}': {first}")
-    if scan.summary == "damaged" or scan.data_crc == "mismatch":
+    if scan.summary == "damaged" or (scan.data_crc == "mismatch" and not scan.dropped):
         # the definitions and indexes the playback reads are not the ones written: refuse
         # before anything is published (chunk damage, by contrast, plays what is intact)
         bad = next(p for p in problems if "summary" in p or "data section" in p)
@@ -167,7 +168,8 @@ def open_playback(args: argparse.Namespace) -> tuple[BagPlayback, str]:
 
 def run(args: argparse.Namespace) -> int:
     _check(args)
-    checked = check_bag(args.bag)  # BagError before ROS starts: structure, summary
+    BagPlayback(args.bag)  # BagError before ROS starts: missing, profile, topics
+    checked = check_bag(args.bag)  # and the readers' judgement: structure, summary
     if args.domain_id == "auto":
         from psmeid_ros.ros.launch import private_domain
 
@@ -330,12 +332,7 @@ def _run_params(path: str, scan: McapScan) -> tuple[PlantParams | None, str | No
 
     p = Path(path)
     mapping, disagreement = run_parameters_record(scan, p if p.is_dir() else None)
-    if not mapping:
-        print(
-            f"psmeid: note: bag '{path}' holds no run parameters (psmeid.params): played as "
-            "recorded, its coverage of the run not judged",
-            file=sys.stderr,
-        )
+    if not mapping:  # said in the result line (_text) when samples are replayed
         return None, disagreement
     try:
         return PlantParams.from_mapping(mapping, check_stability=False), disagreement
@@ -347,7 +344,6 @@ def _coverage(pb: BagPlayback, stats: Any, params: PlantParams | None) -> str | 
     """What of its run the replayed bag held: ``covers N of M samples ...`` from the run's
     parameters stored in the ``.mcap`` (None: no parameters, or no sample topic replayed)."""
     from psmeid_ros.integrity import Coverage
-    from psmeid_ros.ros.topics import SAMPLE
 
     n = stats.published.get(SAMPLE.name)
     if params is None or not n or stats.loops != 1:
@@ -371,6 +367,8 @@ def _text(r: dict[str, Any]) -> str:
     )
     if r.get("coverage"):
         line += f"; {r['coverage']}"
+    elif r.get("run_parameters") is None and SAMPLE.name in r["published"]:
+        line += "; its coverage of the run not judged (the bag holds no run parameters)"
     if r["stopped_by_signal"]:
         line += f"; stopped by {r['stopped_by_signal']}"
     if r["unacknowledged_topics"]:
