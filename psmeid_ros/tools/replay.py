@@ -146,7 +146,7 @@ def check_bag(path: str) -> tuple[McapScan, list[str]]:
             f"bag file '{scan.path}' is damaged: {bad}; `psmeid bag repair {path}` rebuilds "
             "it from its intact chunks"
         )
-    return scan, problems
+    return scan, [p for p in problems if not p.startswith("topic ")]
 
 
 def open_playback(args: argparse.Namespace) -> tuple[BagPlayback, str]:
