@@ -113,9 +113,8 @@ def test_bags_without_parameters_are_refused_or_read_with_params(
     assert len(notes) == 1 and notes[0].startswith("psmeid: note: "), err
     assert "damper 'none' from the bag's data" in notes[0]
     row = json.loads(out)["runs"]["rb-none"]
-    assert (row["damper"] == "none" and row["final_damper_velocity_m_s"] is None) or (
-        row["damper"] == "none"
-    )
+    assert row["damper"] == "none", row  # not the file's psmeid
+    assert row["release_time_s"] is None and row["final_damper_velocity_m_s"] is None, row
     # a PSMEID bag: the damper type from the data is the file's, no override said
     code, out, err = _cli(["compare", str(foreign["psmeid"]), "--params", str(PARAMS), "--json"])
     assert code == 0 and json.loads(out)["runs"]["rb-psmeid"]["damper"] == "psmeid"
