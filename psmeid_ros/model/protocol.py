@@ -2,8 +2,9 @@
 gate, its lookahead, the late-status confirmation, and the actuator that applies a
 time-stamped release.
 
-The plant node only translates messages into calls of :class:`PlantProtocol` and acts on
-what it answers, as the trigger node does with :class:`~psmeid_ros.trigger.core.TriggerCore`.
+The plant's runtime (:class:`~psmeid_ros.runtime.plant.PlantRuntime`) turns messages into
+calls of :class:`PlantProtocol` and acts on what it answers, as the trigger's runtime does
+with :class:`~psmeid_ros.trigger.core.TriggerCore`.
 Sample indices are integers; "the plant is at sample k" means sample k is the last one
 integrated and handed out (published), so the next step leaves k.
 
@@ -33,13 +34,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from psmeid_ros.interfaces.messages import NEVER, TriggerState
 from psmeid_ros.params.table import ACTUATION_MODES
 
 __all__ = ["NEVER", "Actuation", "PlantProtocol"]
 
-#: ``release_free_until`` once no release can come (uint64 max).
-NEVER = 2**64 - 1
-_TRIGGER_RELEASED = 2
+_TRIGGER_RELEASED = int(TriggerState.RELEASED)
 
 
 @dataclass(frozen=True)

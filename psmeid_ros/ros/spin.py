@@ -37,6 +37,7 @@ from rclpy.task import Future
 
 from psmeid_ros.errors import PsmeidError
 from psmeid_ros.ros.fastdds import use_suite_profiles
+from psmeid_ros.runtime.ending import EXIT_ERROR, EXIT_FAULT, EXIT_OK, EXIT_USAGE
 
 __all__ = [
     "EXIT_ERROR",
@@ -52,8 +53,6 @@ __all__ = [
     "take_pending",
     "take_raw",
 ]
-
-EXIT_OK, EXIT_ERROR, EXIT_USAGE, EXIT_FAULT = 0, 1, 2, 3
 
 #: Longest the spin loop blocks before it looks at the stop flag, s.
 SPIN_TIMEOUT_S = 0.05
@@ -100,10 +99,9 @@ class _StopFlag:
 def take_pending(sub: Subscription[Any], handle: Callable[[Any], None], limit: int) -> int:
     """Hand what already waits in ``sub``'s queue to ``handle`` (taken without waiting).
 
-    A safety net under the executor: with rclpy's EventsExecutor a subscription was seen
-    to get no callback for a while (the logger's status topic for the first ~1,000
-    samples of a run, the samples at the start of a busy one) while its messages queued
-    up. The nodes call this from their timers; a message taken here is not taken again
+    A safety net under the executor: with rclpy's EventsExecutor a subscription can get
+    no callback for a while (the logger's status topic for the first ~1,000 samples of a
+    run, the samples at the start of a busy one) while its messages queue up. The nodes call this from their timers; a message taken here is not taken again
     (the executor's take then finds nothing), and the order is the queue's.
 
     Args:

@@ -12,7 +12,6 @@ from __future__ import annotations
 import argparse
 import csv
 import json
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -30,6 +29,7 @@ from psmeid_ros.analysis.convergence import (
     run_convergence,
     spectra,
 )
+from psmeid_ros.analysis.progress import Phases
 from psmeid_ros.errors import PsmeidError
 from psmeid_ros.tools.common import (
     add_param_arguments,
@@ -77,6 +77,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", default="results/convergence", help="output directory")
     parser.add_argument("--json", action="store_true", help="print the study as JSON")
     parser.add_argument("--no-plot", action="store_true", help="skip the PNGs")
+    parser.add_argument(
+        "--no-progress",
+        action="store_true",
+        help="never show the phases and the progress bar (shown only on a terminal)",
+    )
 
 
 def format_verdicts(study: ConvergenceStudy) -> str:
@@ -128,10 +133,17 @@ def write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
             w.writerow({k: "" if v is None else v for k, v in r.items()})
 
 
-def write_outputs(study: ConvergenceStudy, out: Path, *, plot: bool = True) -> dict[str, Any]:
+def write_outputs(
+    study: ConvergenceStudy, out: Path, *, plot: bool = True, phases: Phases | None = None
+) -> dict[str, Any]:
     """CSV, JSON and figures of a study; the bandwidth and SRS companions at the
-    5-mode and the finest model. Returns the JSON written."""
-    from psmeid_ros.analysis import convergence_figures as figs
+    5-mode and the finest model. Returns the JSON written.
+
+    Args:
+        phases: names the two phases (bandwidth/SRS runs, files); None = silent.
+    """
+
+    phase = phases or Phases("", progress=False)
 
     data = study.as_dict()
     finest = study.study("modes")[-1]
@@ -143,10 +155,27 @@ def write_outputs(study: ConvergenceStudy, out: Path, *, plot: bool = True) -> d
     bands = log_bandwidths(f_hi=min(20_000.0, 0.45 * study.base.sample_rate))
     ratios = {}
     srs = {}
-    for label, p in models.items():
-        runs, free = model_runs(p)
-        ratios[label] = bandwidth_ratios(p, bands, runs, free)
-        srs[label] = spectra(p, runs, free)
+    with phase(f"bandwidth ratios ({len(bands)} bands) and shock spectra of {', '.join(models)}"):
+        for label, p in models.items():
+            runs, free = model_runs(p)
+            ratios[label] = bandwidth_ratios(p, bands, runs, free)
+            srs[label] = spectra(p, runs, free)
+    with phase("the CSV and JSON files" + ("" if not plot else " and the PNGs")):
+        _write_files(study, out, data, ratios, srs, plot=plot)
+    return data
+
+
+def _write_files(
+    study: ConvergenceStudy,
+    out: Path,
+    data: dict[str, Any],
+    ratios: dict[str, Any],
+    srs: dict[str, Any],
+    *,
+    plot: bool,
+) -> None:
+    from psmeid_ros.analysis import convergence_figures as figs
+
     data["bandwidth_ratios"] = ratios
     data["srs"] = {
         label: {
@@ -192,7 +221,6 @@ def write_outputs(study: ConvergenceStudy, out: Path, *, plot: bool = True) -> d
         figs.plot_convergence(study, out / "convergence.png")
         figs.plot_bandwidth_ratios(ratios, study.base.acc_bandwidth_hz, out / "bandwidth.png")
         figs.plot_srs(srs, out / "srs.png")
-    return data
 
 
 def run(args: argparse.Namespace) -> int:
@@ -204,31 +232,26 @@ def run(args: argparse.Namespace) -> int:
             raise PsmeidError(f"{flag} {' '.join(map(str, values))}: give at least two values")
     created = not check_path(args.out, "output directory").exists()
     out = ensure_out_dir(args.out)
-    from tqdm import tqdm
-
-    study = run_convergence(
-        params,
-        args.modes,
-        args.elements,
-        elements_study_modes=args.elements_study_modes,
-        tol=args.tol,
-        progress=lambda it: tqdm(
-            list(it),
-            desc="convergence",
-            unit="resolution",
-            file=sys.stderr,
-            leave=False,
-            disable=not sys.stderr.isatty(),  # a bar on a terminal only
-        ),
-    )
+    phases = Phases("psmeid convergence", 3, progress=False if args.no_progress else None)
+    n_res = len(set(args.modes)) + len(set(args.elements))
+    with phases(f"the study ({n_res} resolutions x 3 dampers)"):
+        study = run_convergence(
+            params,
+            args.modes,
+            args.elements,
+            elements_study_modes=args.elements_study_modes,
+            tol=args.tol,
+            progress=phases.wrap("resolution"),
+        )
     with staged_output(out, created=created) as stage:  # a full disk leaves nothing
-        data = write_outputs(study, stage, plot=not args.no_plot)
+        data = write_outputs(study, stage, plot=not args.no_plot, phases=phases)
     if args.json:
         print(json.dumps(data, indent=2))
     else:
         print(format_verdicts(study))
         print(
             f"\nwrote {out}/ (convergence.csv, convergence.json, bandwidth.csv, srs.csv"
-            f"{'' if args.no_plot else ', convergence.png, bandwidth.png, srs.png'})"
+            f"{'' if args.no_plot else ', convergence.png, bandwidth.png, srs.png'}; "
+            f"{phases.elapsed():.1f} s)"
         )
     return 0

@@ -26,9 +26,9 @@ from psmeid_ros.analysis.summary import format_table, summarize
 from psmeid_ros.errors import PsmeidError
 from psmeid_ros.model.simulate import simulate
 from psmeid_ros.params.table import DAMPER_TYPES
+from psmeid_ros.runtime.ending import EXIT_FAULT
 from psmeid_ros.tools.common import DEFAULT_PARAMS, ensure_out_dir, print_raw_peak_note
 from psmeid_ros.tools.run import (
-    EXIT_FAULT,
     EXIT_INTERRUPTED,
     RunRecord,
     add_suite_arguments,

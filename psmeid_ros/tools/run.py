@@ -24,6 +24,7 @@ from psmeid_ros.bag.layout import mcap_file
 from psmeid_ros.bag.reader import BagRun, read_run
 from psmeid_ros.errors import PsmeidError
 from psmeid_ros.integrity import coverage_of, stream_faults
+from psmeid_ros.interfaces.messages import PLANT_STATE_NAMES
 from psmeid_ros.interfaces.rosargs import RosArgs
 from psmeid_ros.params.physics import PlantParams
 from psmeid_ros.params.run_config import RunConfig
@@ -46,6 +47,7 @@ from psmeid_ros.ros.launch import (
     launch,
     private_domain,
 )
+from psmeid_ros.runtime.ending import EXIT_FAULT
 from psmeid_ros.tools.common import (
     DEFAULT_PARAMS,
     add_domain_argument,
@@ -65,7 +67,6 @@ __all__ = [
     "run_problem",
 ]
 
-EXIT_FAULT = 3
 EXIT_INTERRUPTED = 130
 
 
@@ -424,9 +425,8 @@ def _holds(record: RunRecord) -> str:
             return f"the bag '{path}' is not readable (`psmeid bag repair {path}` rebuilds it)"
         return f"no bag was written at '{path}'"
     cov = coverage_of(bag.t, record.params.sample_period, expected)
-    last = {0: "RUNNING", 1: "FINISHED", 2: "FAULT"}.get(
-        int(bag.plant_state[-1]) if bag.n_samples else -1, "none"
-    )
+    state = int(bag.plant_state[-1]) if bag.n_samples else -1
+    last = PLANT_STATE_NAMES[state] if 0 <= state < len(PLANT_STATE_NAMES) else "none"
     return f"the bag '{path}' {cov.describe()}, last sample {last}"
 
 

@@ -15,6 +15,7 @@ from psmeid_ros.analysis.sweep import SWEEP_COLUMNS
 from psmeid_ros.cli import main
 
 from .conftest import PAPER_YAML, ROOT
+from .test_figures import assert_readable
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
@@ -52,7 +53,10 @@ def test_sweep_values_writes_csv_and_png(tmp_path):
         assert f"{float(r['acc_ratio']):.4g}" in proc.stdout
         assert f"{float(r['acc_ratio_band']):.4g}" in proc.stdout
         assert float(r["acc_bandwidth_hz"]) == 1000.0
-    assert "PSMEID beats PMEID for damper_mass_ratio in 0.01..0.1\n" in proc.stdout
+    # the summary rests on the band-limited ratio first, the raw peak beside it
+    assert "PSMEID beats PMEID (1000 Hz band) for damper_mass_ratio in 0.01..0.1\n" in proc.stdout
+    assert "PSMEID beats PMEID (raw peak) for damper_mass_ratio in 0.01..0.1\n" in proc.stdout
+    assert proc.stdout.index("(1000 Hz band) for") < proc.stdout.index("(raw peak) for")
     assert proc.stderr == ""  # no progress bar when stderr is not a terminal
 
 
@@ -65,9 +69,21 @@ def test_sweep_range_reports_the_release_delay_budget(tmp_path):
     rows = read_csv(tmp_path / "release_delay_factor.csv")
     assert [r["value"] for r in rows[::2]] == ["0", "0.1", "0.2", "0.3", "0.4"]
     assert not (tmp_path / "release_delay_factor.png").exists()
-    m = re.search(r"PSMEID beats PMEID for release_delay_factor in 0\.\.([0-9.]+)\n", proc.stdout)
-    assert m, proc.stdout
-    assert 0.1 < float(m.group(1)) < 0.3
+    for which in ("1000 Hz band", "raw peak"):
+        m = re.search(
+            rf"PSMEID beats PMEID \({which}\) for release_delay_factor in 0\.\.([0-9.]+)\n",
+            proc.stdout,
+        )
+        assert m, proc.stdout
+        assert 0.1 < float(m.group(1)) < 0.3
+    # the band-limited budget is the crossing of the CSV's band columns
+    band = {(r["value"], r["damper"]): float(r["acc_ratio_band"]) for r in rows}
+    below = [v for v in ("0", "0.1", "0.2", "0.3", "0.4") if band[v, "psmeid"] < band[v, "pmeid"]]
+    assert below == ["0", "0.1", "0.2"], band
+    lowest = min(("0", "0.1", "0.2", "0.3", "0.4"), key=lambda v: band[v, "psmeid"])
+    assert f"psmeid: lowest ratio band {band[lowest, 'psmeid']:.4g} at release_delay_factor" in (
+        proc.stdout
+    )
 
 
 @pytest.mark.parametrize(
@@ -107,6 +123,10 @@ def test_paper_command_writes_the_report_with_every_figure(tmp_path):
     assert sorted(images) == sorted(f"{n}.png" for n in names)
     for name in images:
         assert (out / name).read_bytes()[:8] == PNG_MAGIC
+        assert_readable(out / name)
+    # the report's link to the physics notes resolves from wherever it was written
+    link = re.search(r"\[physics notes\]\(([^)]+)\)", report)
+    assert link and (out / link.group(1)).resolve() == ROOT / "docs" / "physics.md"
     sweeps = ("fig9_mass_ratio", "fig10_position_mr0.005", "fig10_position_mr0.05", "release_delay")
     for name in (*sweeps, *(f"{n}_20modes" for n in sweeps), "x_ps", "k_ps"):
         assert tuple(read_csv(out / f"{name}.csv")[0]) == SWEEP_COLUMNS
