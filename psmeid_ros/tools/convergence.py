@@ -31,7 +31,13 @@ from psmeid_ros.analysis.convergence import (
 )
 from psmeid_ros.analysis.progress import Phases
 from psmeid_ros.errors import PsmeidError
-from psmeid_ros.tools.common import add_param_arguments, ensure_out_dir, params_from_args
+from psmeid_ros.tools.common import (
+    add_param_arguments,
+    check_path,
+    ensure_out_dir,
+    params_from_args,
+    staged_output,
+)
 
 __all__ = ["add_arguments", "format_verdicts", "run", "write_csv", "write_outputs"]
 
@@ -224,6 +230,7 @@ def run(args: argparse.Namespace) -> int:
     for flag, values in (("--modes", args.modes), ("--elements", args.elements)):
         if len(set(values)) < 2:
             raise PsmeidError(f"{flag} {' '.join(map(str, values))}: give at least two values")
+    created = not check_path(args.out, "output directory").exists()
     out = ensure_out_dir(args.out)
     phases = Phases("psmeid convergence", 3, progress=False if args.no_progress else None)
     n_res = len(set(args.modes)) + len(set(args.elements))
@@ -236,7 +243,8 @@ def run(args: argparse.Namespace) -> int:
             tol=args.tol,
             progress=phases.wrap("resolution"),
         )
-    data = write_outputs(study, out, plot=not args.no_plot, phases=phases)
+    with staged_output(out, created=created) as stage:  # a full disk leaves nothing
+        data = write_outputs(study, stage, plot=not args.no_plot, phases=phases)
     if args.json:
         print(json.dumps(data, indent=2))
     else:

@@ -32,8 +32,10 @@ from types import FrameType
 from typing import Any
 
 from psmeid_ros.bag.playback import BagPlayback
+from psmeid_ros.bag.scan import McapScan
 from psmeid_ros.errors import BagError, ParameterError
-from psmeid_ros.interfaces.topics import CLOCK
+from psmeid_ros.interfaces.topics import CLOCK, SAMPLE
+from psmeid_ros.params.physics import PlantParams
 from psmeid_ros.tools.common import add_domain_argument
 
 __all__ = ["DEFAULT_ACK_TIMEOUT_S", "DEFAULT_DELAY_S", "add_arguments", "run"]
@@ -123,6 +125,30 @@ class _Stop:
         return self.signum is not None
 
 
+def check_bag(path: str) -> tuple[McapScan, list[str]]:
+    """The bag judged as every reader judges it (:func:`~psmeid_ros.bag.check.bag_problems`):
+    a structure the readers refuse (metadata.yaml, storage, version, topic types) raises
+    before anything is played; the scanner's defects of the ``.mcap`` are returned (what
+    can be read is played, then the damage is reported)."""
+    from psmeid_ros.bag.check import bag_problems, structure_problems
+
+    scan, problems = bag_problems(path)
+    # topics the playback itself judges (an unknown type can be left out with --topics)
+    structure = [p for p in structure_problems(path, scan) if not p.startswith("topic ")]
+    if structure:
+        first = structure[0]
+        raise BagError(first if first.startswith("bag '") else f"bag '{path}': {first}")
+    if scan.summary == "damaged" or (scan.data_crc == "mismatch" and not scan.dropped):
+        # the definitions and indexes the playback reads are not the ones written: refuse
+        # before anything is published (chunk damage, by contrast, plays what is intact)
+        bad = next(p for p in problems if "summary" in p or "data section" in p)
+        raise BagError(
+            f"bag file '{scan.path}' is damaged: {bad}; `psmeid bag repair {path}` rebuilds "
+            "it from its intact chunks"
+        )
+    return scan, [p for p in problems if not p.startswith("topic ")]
+
+
 def open_playback(args: argparse.Namespace) -> tuple[BagPlayback, str]:
     """The bag with the topic selection and the resolved clock mode."""
     from psmeid_ros.ros.replay import clock_mode_for
@@ -142,19 +168,27 @@ def open_playback(args: argparse.Namespace) -> tuple[BagPlayback, str]:
 
 def run(args: argparse.Namespace) -> int:
     _check(args)
+    BagPlayback(args.bag)  # BagError before ROS starts: missing, profile, topics
+    checked = check_bag(args.bag)  # and the readers' judgement: structure, summary
     if args.domain_id == "auto":
         from psmeid_ros.ros.launch import private_domain
 
         with private_domain() as domain:
             print(f"psmeid: replaying on ROS_DOMAIN_ID {domain} (reserved)", file=sys.stderr)
-            return _run(args, domain)
-    return _run(args, None if args.domain_id == "env" else int(args.domain_id))
+            return _run(args, domain, checked)
+    return _run(args, None if args.domain_id == "env" else int(args.domain_id), checked)
 
 
-def _run(args: argparse.Namespace, domain_id: int | None) -> int:
+def _run(
+    args: argparse.Namespace, domain_id: int | None, checked: tuple[McapScan, list[str]]
+) -> int:
+    scan, problems = checked
     pb, clock = open_playback(args)  # BagError before ROS starts: missing, profile, topics
     if pb.note:
         print(f"psmeid: warning: {pb.note}", file=sys.stderr)
+    params, disagreement = _run_params(args.bag, scan)
+    if disagreement:
+        print(f"psmeid: warning: {disagreement}", file=sys.stderr)
 
     import rclpy
     from rclpy.context import Context
@@ -224,6 +258,9 @@ def _run(args: argparse.Namespace, domain_id: int | None) -> int:
             before = replayer.stats.total
             replayer.play_once(lambda: bool(stop))
             damage = pb.damage()
+            if damage is None and problems:  # e.g. a summary failing its CRC: the scanner's
+                more = f" (+{len(problems) - 1} more)" if len(problems) > 1 else ""
+                damage = f"bag file '{pb.mcap_path}' is damaged: {problems[0]}{more}"
             if damage is not None or not args.loop or replayer.stats.total == before:
                 break  # (a pass that found nothing to play would loop forever)
         ack = min(args.ack_timeout, STOPPED_ACK_TIMEOUT_S) if stop else args.ack_timeout
@@ -232,7 +269,7 @@ def _run(args: argparse.Namespace, domain_id: int | None) -> int:
         stats = replayer.stats
         # nobody there when the replay began and nobody at its end: said, not hidden
         nobody = [replayer.resolved[t] for t in replayer.missing_subscribers(1) if t in before_play]
-        result = _result(args, pb, clock, stats, damage, stop.signum)
+        result = _result(args, pb, clock, stats, damage, stop.signum, params)
         result["topics"] = dict(replayer.resolved)
         result["unsubscribed_topics"] = nobody
         if nobody:
@@ -264,6 +301,7 @@ def _result(
     stats: Any,
     damage: str | None,
     signum: int | None,
+    params: PlantParams | None,
 ) -> dict[str, Any]:
     return {
         "bag": str(args.bag),
@@ -280,25 +318,35 @@ def _result(
         "first_ack_wait_s": stats.first_ack_wait_s,
         "first_unacknowledged_topics": list(stats.first_unacked),
         "damage": damage,
-        "coverage": _coverage(pb, stats),
+        "coverage": _coverage(pb, stats, params),
+        "run_parameters": "the bag's record" if params is not None else None,
     }
 
 
-def _coverage(pb: BagPlayback, stats: Any) -> str | None:
-    """What of its run the replayed bag held: ``covers N of M samples ...`` from the run's
-    parameters stored in the bag (None: no parameters, or no sample topic replayed)."""
-    from psmeid_ros.integrity import Coverage
-    from psmeid_ros.params.physics import PlantParams
-    from psmeid_ros.ros.topics import SAMPLE
+def _run_params(path: str, scan: McapScan) -> tuple[PlantParams | None, str | None]:
+    """The run's parameters from the record inside the ``.mcap`` (None: it has none, said in
+    one line on stderr) and a line when ``metadata.yaml`` disagrees with that record."""
+    from pathlib import Path
 
-    custom = pb.metadata.get("custom_data")
-    text = custom.get("psmeid.params") if isinstance(custom, dict) else None
-    n = stats.published.get(SAMPLE.name)
-    if not text or not n or stats.loops != 1:
-        return None
+    from psmeid_ros.bag.check import run_parameters_record
+
+    p = Path(path)
+    mapping, disagreement = run_parameters_record(scan, p if p.is_dir() else None)
+    if not mapping:  # said in the result line (_text) when samples are replayed
+        return None, disagreement
     try:
-        params = PlantParams.from_mapping(json.loads(text), check_stability=False)
-    except (ValueError, TypeError):
+        return PlantParams.from_mapping(mapping, check_stability=False), disagreement
+    except (ValueError, TypeError) as exc:
+        raise BagError(f"bag '{path}': its run parameters are invalid: {exc}") from None
+
+
+def _coverage(pb: BagPlayback, stats: Any, params: PlantParams | None) -> str | None:
+    """What of its run the replayed bag held: ``covers N of M samples ...`` from the run's
+    parameters stored in the ``.mcap`` (None: no parameters, or no sample topic replayed)."""
+    from psmeid_ros.integrity import Coverage
+
+    n = stats.published.get(SAMPLE.name)
+    if params is None or not n or stats.loops != 1:
         return None
     # the span replayed (log time = sim time in the suite's bags), s
     first = (pb.start_time_ns or 0) * 1e-9
@@ -319,6 +367,8 @@ def _text(r: dict[str, Any]) -> str:
     )
     if r.get("coverage"):
         line += f"; {r['coverage']}"
+    elif r.get("run_parameters") is None and SAMPLE.name in r["published"]:
+        line += "; its coverage of the run not judged (the bag holds no run parameters)"
     if r["stopped_by_signal"]:
         line += f"; stopped by {r['stopped_by_signal']}"
     if r["unacknowledged_topics"]:

@@ -3,15 +3,24 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
+import sys
 import time
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from psmeid_ros.errors import ParameterError
 from psmeid_ros.params.table import DAMPER_TYPES
-from psmeid_ros.tools.common import add_param_arguments, ensure_out_dir, params_from_args
+from psmeid_ros.tools.common import (
+    add_param_arguments,
+    check_path,
+    ensure_out_dir,
+    params_from_args,
+    staged_output,
+)
 
 __all__ = ["MAX_VALUES", "add_arguments", "parse_values", "run"]
 
@@ -111,9 +120,30 @@ def _cell(value: Any) -> str:
     return f"{value:.4g}" if isinstance(value, float) else str(value)
 
 
+#: Exit status of a sweep that lost runs (its computed rows written as ``.partial.csv``).
+EXIT_INCOMPLETE = 3
+
+
+def _keep_partial(exc: Any, out: Path, param: str, *, created: bool) -> int:
+    """Write the rows of an incomplete sweep to ``<param>.partial.csv`` and say so in one
+    line (exit status :data:`EXIT_INCOMPLETE`)."""
+    res = exc.results[0]
+    where = "no row was computed"
+    if res.rows:
+        with staged_output(out, created=created) as stage:
+            res.write_csv(stage / f"{param}.partial.csv")
+        where = f"the {exc.kept} computed value(s) are in {out / f'{param}.partial.csv'}"
+    elif created:
+        with contextlib.suppress(OSError):
+            out.rmdir()
+    print(f"psmeid: error: {exc}; {where}", file=sys.stderr)
+    return EXIT_INCOMPLETE
+
+
 def run(args: argparse.Namespace) -> int:
     from psmeid_ros.analysis.sweep import (
         Sweep,
+        SweepIncompleteError,
         beneficial_intervals,
         run_sweep,
         sweepable_parameters,
@@ -133,32 +163,39 @@ def run(args: argparse.Namespace) -> int:
 
     progress = False if args.no_progress else None
     runner = make_runner(args.scheduler, workers=args.workers, progress=progress)
+    created = not check_path(args.out, "output directory").exists()
     out = ensure_out_dir(args.out)  # after everything that can refuse the command
     from psmeid_ros.analysis.progress import Phases
 
     phases = Phases("psmeid sweep", 2 if args.no_plot else 3, progress=progress)
     start = time.perf_counter()
-    with phases(f"{len(values) * len(dampers)} runs of {args.param} (and their no-damper runs)"):
-        res = run_sweep(params, args.param, values, dampers, runner=runner)
-    with phases(f"{args.param}.csv"):
-        csv_path = res.write_csv(out / f"{args.param}.csv")
-    written = [csv_path.name]
+    try:
+        with phases(
+            f"{len(values) * len(dampers)} runs of {args.param} (and their no-damper runs)"
+        ):
+            res = run_sweep(params, args.param, values, dampers, runner=runner)
+    except SweepIncompleteError as exc:  # the cluster went away: keep the rows computed
+        return _keep_partial(exc, out, args.param, created=created)
     band = f"{params.acc_bandwidth_hz:g} Hz band"
-    if not args.no_plot:
-        from psmeid_ros.analysis.figures import plot_sweep_variants
+    with staged_output(out, created=created) as stage:  # a full disk leaves nothing
+        with phases(f"{args.param}.csv"):
+            csv_path = res.write_csv(stage / f"{args.param}.csv")
+        written = [csv_path.name]
+        if not args.no_plot:
+            from psmeid_ros.analysis.figures import plot_sweep_variants
 
-        with phases(f"{args.param}.png"):
-            png = plot_sweep_variants(
-                [
-                    (res, "acc_ratio_band", "-", f"{band} (converges)"),
-                    (res, "acc_ratio", "--", "raw peak (no converged value)"),
-                ],
-                out / f"{args.param}.png",
-                title=f"Sweep of {args.param}: band-limited and raw acceleration ratio "
-                f"({params.n_modes} modes)",
-                dampers=dampers,
-            )
-        written.append(png.name)
+            with phases(f"{args.param}.png"):
+                png = plot_sweep_variants(
+                    [
+                        (res, "acc_ratio_band", "-", f"{band} (converges)"),
+                        (res, "acc_ratio", "--", "raw peak (no converged value)"),
+                    ],
+                    stage / f"{args.param}.png",
+                    title=f"Sweep of {args.param}: band-limited and raw acceleration ratio "
+                    f"({params.n_modes} modes)",
+                    dampers=dampers,
+                )
+            written.append(png.name)
     elapsed = time.perf_counter() - start
     head = [args.param, *(f"{d} band" for d in dampers), *(f"{d} raw" for d in dampers)]
     cols = [[_cell(v) for v in res.values]]
