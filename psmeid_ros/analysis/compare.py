@@ -5,7 +5,8 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-from psmeid_ros.analysis.peaks import measure_run
+from psmeid_ros.analysis.peaks import band_history, band_rate_refusal, measure_run
+from psmeid_ros.model.beam import modal_reduction
 from psmeid_ros.model.simulate import slam_free
 from psmeid_ros.params.physics import PlantParams
 
@@ -24,16 +25,28 @@ def compare_runs(runs: Mapping[str, Any], baseline: str | None = None) -> dict[s
     """Peak measures of every run; ratios against ``baseline`` (default: the first run).
 
     Shock velocity/displacement are against the offline slam-free motion of each run's own
-    parameters (stored in the bag), sampled at the run's instants.
+    parameters (stored in the bag), sampled at the run's instants. Band-limited peaks of
+    a recorded run come from its samples, and are refused (None, with the reason in
+    ``band_refused``) when their Nyquist frequency is below the model's highest mode.
     """
     if not runs:
         raise ValueError("no runs to compare")
     base = baseline or next(iter(runs))
     rows: dict[str, Any] = {}
     measures = {}
+    refused: list[str] = []
     for label, run in runs.items():
         params = params_of(run)
         free = slam_free(params)
+        highest = float(
+            modal_reduction(
+                params.EI, params.rho * params.area, params.L, params.n_elements, params.n_modes
+            ).frequencies_hz[-1]
+        )
+        if band_history(run) is None:
+            note = band_rate_refusal(params.sample_rate, highest)
+            if note and note not in refused:
+                refused.append(note)
         damper = params.damper
         # a recorded run knows the sample whose outgoing step first had the switch open
         applied = getattr(run, "release_applied_sample", None)
@@ -48,6 +61,7 @@ def compare_runs(runs: Mapping[str, Any], baseline: str | None = None) -> dict[s
             slam_free=free,
             release_time=release,
             acc_bandwidth_hz=params.acc_bandwidth_hz,
+            highest_mode_hz=highest,
         )
         measures[label] = m
         rows[label] = {"damper": damper, "path": str(getattr(run, "path", label)), **m.as_dict()}
@@ -57,7 +71,7 @@ def compare_runs(runs: Mapping[str, Any], baseline: str | None = None) -> dict[s
         rows[label]["acc_ratio"] = m.max_abs_tip_acc_m_s2 / ref if ref else None
         band = m.max_abs_tip_acc_band_m_s2
         rows[label]["acc_ratio_band"] = band / ref_band if band is not None and ref_band else None
-    return {"baseline": base, "runs": rows}
+    return {"baseline": base, "band_refused": "; ".join(refused) or None, "runs": rows}
 
 
 _COLS = (
@@ -92,4 +106,5 @@ def format_comparison(table: Mapping[str, Any]) -> str:
     widths = [max(len(r[i]) for r in rows) for i in range(len(head))]
     lines = ["  ".join(c.rjust(w) for c, w in zip(r, widths, strict=True)) for r in rows]
     lines.insert(1, "  ".join("-" * w for w in widths))
-    return "\n".join(lines) + "\n(* = baseline of the ratios)"
+    refused = table.get("band_refused")
+    return "\n".join(lines) + "\n(* = baseline of the ratios)" + (f"\n{refused}" if refused else "")

@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from psmeid_ros.analysis.peaks import measure_run, window_mask
+from psmeid_ros.analysis.peaks import band_history, measure_run, window_mask
 from psmeid_ros.analysis.shock import ShockSpectrum, band_limited, shock_response_spectrum
 from psmeid_ros.model.batch import simulate_batch
 from psmeid_ros.model.beam import modal_reduction
@@ -371,19 +371,19 @@ def bandwidth_ratios(
         band-limited *shock* acceleration (run minus slam-free, as shock velocity);
         ``a0_m_s2``: the tip acceleration at t = 0 (one value), where the filter starts.
     """
-    mask = window_mask(runs["none"].t, params.peak_window)
+    t, free_acc = _steps(free)
+    mask = window_mask(t, params.peak_window)
 
     def peak(acc: NDArray[np.float64], f: float) -> float:
-        return float(np.max(np.abs(band_limited(free.t, acc, f)[mask])))
+        return float(np.max(np.abs(band_limited(t, acc, f)[mask])))
 
     out: dict[str, list[float]] = {"bandwidth_hz": [float(f) for f in bandwidths_hz]}
-    shock = {d: r.tip_acceleration - free.tip_acceleration for d, r in runs.items()}
-    base = [peak(runs["none"].tip_acceleration, f) for f in bandwidths_hz]
+    acc = {d: _steps(r)[1] for d, r in runs.items()}
+    shock = {d: a - free_acc for d, a in acc.items()}
+    base = [peak(acc["none"], f) for f in bandwidths_hz]
     base_shock = [peak(shock["none"], f) for f in bandwidths_hz]
     for d in ("pmeid", "psmeid"):
-        out[d] = [
-            peak(runs[d].tip_acceleration, f) / b for f, b in zip(bandwidths_hz, base, strict=True)
-        ]
+        out[d] = [peak(acc[d], f) / b for f, b in zip(bandwidths_hz, base, strict=True)]
         out[f"{d}_shock"] = [
             peak(shock[d], f) / b for f, b in zip(bandwidths_hz, base_shock, strict=True)
         ]
@@ -397,12 +397,19 @@ def spectra(
     """SRS (maximax absolute acceleration, zeta 0.05) and pseudo-velocity of the tip's
     shock acceleration (run minus slam-free ``free``) for each of ``runs``, over the peak
     window."""
-    mask = window_mask(free.t, params.peak_window)
+    t, free_acc = _steps(free)
+    mask = window_mask(t, params.peak_window)
     out = {}
     for d, r in runs.items():
-        shock = r.tip_acceleration - free.tip_acceleration
-        out[d] = shock_response_spectrum(r.t, shock, mask=mask)
+        shock = _steps(r)[1] - free_acc
+        out[d] = shock_response_spectrum(t, shock, mask=mask)
     return out
+
+
+def _steps(run: SimResult) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The run's tip acceleration on its step history (t [s], m/s^2): band-limited
+    measures and the SRS are computed there, independent of the publish rate."""
+    return band_history(run) or (run.t, run.tip_acceleration)
 
 
 def log_bandwidths(f_lo: float = 100.0, f_hi: float = 20_000.0, n: int = 40) -> list[float]:

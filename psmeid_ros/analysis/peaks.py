@@ -17,7 +17,15 @@ from numpy.typing import NDArray
 from psmeid_ros.analysis.shock import max_abs_band
 from psmeid_ros.model.pulse import first_pulse
 
-__all__ = ["RunMeasures", "Series", "first_pulse", "measure_run", "window_mask"]
+__all__ = [
+    "RunMeasures",
+    "Series",
+    "band_history",
+    "band_rate_refusal",
+    "first_pulse",
+    "measure_run",
+    "window_mask",
+]
 
 FloatArray = NDArray[np.float64]
 
@@ -47,10 +55,47 @@ class Series(Protocol):
     def local_error(self) -> FloatArray: ...
 
 
+def _rate(t: FloatArray) -> float:
+    """The sample rate of uniformly spaced instants ``t``, Hz (the first spacing)."""
+    return 1.0 / float(t[1] - t[0]) if t.size > 1 else math.inf
+
+
 def window_mask(t: FloatArray, window: tuple[float, float]) -> NDArray[np.bool_]:
     """Samples with t0 <= t <= t1 (with a 1 ns allowance for float stamps)."""
     t0, t1 = window
     return (t >= t0 - 1e-9) & (t <= t1 + 1e-9)
+
+
+def band_history(run: Any) -> tuple[FloatArray, FloatArray] | None:
+    """(t [s], tip acceleration [m/s^2]) at every integration step when the run carries
+    its step history (offline runs: :class:`~psmeid_ros.model.simulate.SimResult`), else
+    None (recorded runs carry only their samples)."""
+    t = getattr(run, "step_t", None)
+    acc = getattr(run, "step_tip_acceleration", None)
+    if t is None or acc is None:
+        return None
+    return np.asarray(t, dtype=np.float64), np.asarray(acc, dtype=np.float64)
+
+
+def band_rate_refusal(sample_rate_hz: float, highest_mode_hz: float) -> str | None:
+    """The one line refusing band-limited metrics (band peaks, SRS) from samples at
+    ``sample_rate_hz`` of a model whose highest mode is ``highest_mode_hz``; None when the
+    rate represents every mode (Nyquist frequency above the highest mode).
+
+    An ideal sampler folds each mode above the Nyquist frequency into the band below it,
+    so a low-pass applied after sampling keeps the aliases: the number would be wrong
+    without a sign.
+    """
+    nyquist = 0.5 * sample_rate_hz
+    if nyquist > highest_mode_hz:
+        return None
+    return (
+        f"band-limited metrics not computed: the samples' Nyquist frequency "
+        f"{nyquist:g} Hz (sample_rate {sample_rate_hz:g} Hz) is below the model's highest "
+        f"mode {highest_mode_hz:.6g} Hz, so they alias; record at a sample_rate above "
+        f"{2.0 * highest_mode_hz:.6g} Hz (or compute offline: psmeid simulate uses the "
+        "integrator's step history)"
+    )
 
 
 @dataclass(frozen=True)
@@ -90,6 +135,7 @@ def measure_run(
     release_time: float | None = None,
     acc_bandwidth_hz: float | None = None,
     baseline_max_acc_band: float | None = None,
+    highest_mode_hz: float | None = None,
 ) -> RunMeasures:
     """Peak measures of one run.
 
@@ -108,6 +154,10 @@ def measure_run(
             peak (:func:`~psmeid_ros.analysis.shock.band_limited`); None: not measured.
         baseline_max_acc_band: the no-damper run's band-limited peak, m/s^2, for
             ``acc_ratio_band``.
+        highest_mode_hz: the model's highest mode, Hz. The band-limited peak is computed
+            on the run's step history when it carries one (:func:`band_history`), else on
+            its samples, and then only when their Nyquist frequency is above this mode
+            (:func:`band_rate_refusal`; refused: None). None: the samples are trusted.
     """
     mask = window_mask(run.t, window)
     if not mask.any():
@@ -115,8 +165,15 @@ def measure_run(
     acc = float(np.max(np.abs(run.tip_acceleration[mask])))
     ratio = acc / baseline_max_acc if baseline_max_acc else None
     acc_band = ratio_band = None
-    if acc_bandwidth_hz is not None:
+    steps = band_history(run)
+    if acc_bandwidth_hz is not None and steps is not None:
+        st, sa = steps
+        acc_band = max_abs_band(st, sa, acc_bandwidth_hz, window_mask(st, window))
+    elif acc_bandwidth_hz is not None and (
+        highest_mode_hz is None or band_rate_refusal(_rate(run.t), highest_mode_hz) is None
+    ):
         acc_band = max_abs_band(run.t, run.tip_acceleration, acc_bandwidth_hz, mask)
+    if acc_band is not None:
         ratio_band = acc_band / baseline_max_acc_band if baseline_max_acc_band else None
     shock_v = shock_d = None
     if slam_free is not None:

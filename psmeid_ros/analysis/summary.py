@@ -12,7 +12,13 @@ import dataclasses
 from collections.abc import Mapping
 from typing import Any
 
-from psmeid_ros.analysis.peaks import RunMeasures, Series, measure_run
+from psmeid_ros.analysis.peaks import (
+    RunMeasures,
+    Series,
+    band_history,
+    band_rate_refusal,
+    measure_run,
+)
 from psmeid_ros.model.beam import modal_reduction
 from psmeid_ros.model.simulate import resolve_params, simulate, slam_free
 from psmeid_ros.params.physics import PlantParams
@@ -36,6 +42,7 @@ def summarize(
         params.EI, params.rho * params.area, params.L, params.n_elements, params.n_modes
     )
     params = resolve_params(params, modes)
+    highest = float(modes.frequencies_hz[-1])
     none_run = runs.get("none")
     if none_run is None:
         none_run = simulate(dataclasses.replace(params, damper="none"), modes=modes)
@@ -46,6 +53,7 @@ def summarize(
         baseline_max_acc=None,
         slam_free=None,
         acc_bandwidth_hz=params.acc_bandwidth_hz,
+        highest_mode_hz=highest,
     )
     free = slam_free(params, modes)
     table: dict[str, Any] = {}
@@ -60,8 +68,11 @@ def summarize(
             release_time=rel,
             acc_bandwidth_hz=params.acc_bandwidth_hz,
             baseline_max_acc_band=base_measure.max_abs_tip_acc_band_m_s2,
+            highest_mode_hz=highest,
         )
         table[damper] = m.as_dict()
+    sampled = [r for r in (none_run, *runs.values()) if band_history(r) is None]
+    refusal = band_rate_refusal(params.sample_rate, highest) if sampled else None
     return {
         "frequencies_hz": [float(f) for f in modes.frequencies_hz],
         "T_w_s": params.T_w,
@@ -77,6 +88,7 @@ def summarize(
         "acc_bandwidth_hz": params.acc_bandwidth_hz,
         "n_modes": params.n_modes,
         "n_elements": params.n_elements,
+        "band_refused": refusal,
         "runs": table,
     }
 
@@ -123,4 +135,5 @@ def format_table(summary: Mapping[str, Any]) -> str:
         f"peaks over [{t0 * 1e3:g}, {t1 * 1e3:g}] ms; band: "
         f"{summary.get('acc_bandwidth_hz', 0.0):g} Hz 4th-order Butterworth low-pass\n"
     )
-    return intro + "\n".join(lines)
+    refused = summary.get("band_refused")
+    return intro + "\n".join(lines) + (f"\n{refused}" if refused else "")

@@ -39,7 +39,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from psmeid_ros.analysis.peaks import measure_run, window_mask
+from psmeid_ros.analysis.peaks import band_history, measure_run, window_mask
 from psmeid_ros.analysis.shock import max_abs_band
 from psmeid_ros.errors import ParameterError, PsmeidError
 from psmeid_ros.interfaces.messages import SampleSeries
@@ -151,13 +151,18 @@ class RunSeries(SampleSeries):
     """
 
     release_time: float | None
+    step_t: NDArray[np.float64] | None = None
+    step_tip_acceleration: NDArray[np.float64] | None = None
 
     @classmethod
     def from_result(cls, result: SimResult) -> RunSeries:
-        """Drop the state history of a :class:`SimResult`."""
+        """Drop the state history of a :class:`SimResult` (its step history of the tip
+        acceleration stays: the band-limited measures are computed on it)."""
         return cls(
             **{name: getattr(result, name) for name in result.SERIES},
             release_time=result.release_time,
+            step_t=result.step_t,
+            step_tip_acceleration=result.step_tip_acceleration,
         )
 
 
@@ -466,9 +471,8 @@ def run_sweeps(
             frees.append(free)
             mask = window_mask(base_run.t, p.peak_window)
             base_acc = float(np.max(np.abs(base_run.tip_acceleration[mask])))
-            base_band = max_abs_band(
-                base_run.t, base_run.tip_acceleration, p.acc_bandwidth_hz, mask
-            )
+            st, sa = band_history(base_run) or (base_run.t, base_run.tip_acceleration)
+            base_band = max_abs_band(st, sa, p.acc_bandwidth_hz, window_mask(st, p.peak_window))
             resolved = p
             if p.F_w == "measured":  # the row's derived values need the measured F_w
                 from psmeid_ros.model.simulate import resolve_params

@@ -57,6 +57,7 @@ from psmeid_ros.model.simulate import (
     measurement_params,
     simulate,
     slam_free_params,
+    step_rate_params,
 )
 from psmeid_ros.params.physics import PlantParams
 
@@ -140,7 +141,41 @@ def simulate_batch(
                 chunk_results = chunk.run(keep_states)
             for i, res in zip(part, chunk_results, strict=True):
                 results[i] = _with_sensor_noise(res)
-    return [r for r in results if r is not None]
+    done = [r for r in results if r is not None]
+    _with_step_history(done, flags, cache, chunk_size, locate_contacts)
+    return done
+
+
+def _with_step_history(
+    results: list[SimResult],
+    flags: list[bool],
+    cache: dict[tuple[float, float, float, int, int], BeamModes],
+    chunk_size: int,
+    locate_contacts: bool | None,
+) -> None:
+    """Attach each run's step history (the noise-free tip acceleration at every
+    integration step, as :func:`~psmeid_ros.model.simulate.simulate` does), integrating
+    the runs sampled coarser than their step once more at the step rate."""
+    coarse = [
+        i
+        for i, r in enumerate(results)
+        if round(r.params.sample_period / r.params.dt) > 1 or SensorModel(r.params).active
+    ]
+    for i, r in enumerate(results):
+        if i not in coarse:
+            r.step_t, r.step_tip_acceleration = r.t, r.tip_acceleration
+    if not coarse:
+        return
+    fine = simulate_batch(
+        [step_rate_params(results[i].params) for i in coarse],
+        wave_contact=[flags[i] for i in coarse],
+        keep_states=False,
+        chunk_size=chunk_size,
+        modes=cache,
+        locate_contacts=locate_contacts,
+    )
+    for i, f in zip(coarse, fine, strict=True):
+        results[i].step_t, results[i].step_tip_acceleration = f.t, f.tip_acceleration
 
 
 def _with_sensor_noise(res: SimResult) -> SimResult:

@@ -28,6 +28,7 @@ __all__ = [
     "simulate",
     "slam_free",
     "slam_free_params",
+    "step_rate_params",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -44,11 +45,19 @@ class SimResult(SampleSeries):
         params: the parameters used (F_w resolved).
         states: full state vector at each sample.
         release_step: integration step at which the switch opened (None: never).
+        step_t: the integrator's step instants, s (every step, 1/dt; the samples' own
+            instants when each sample is one step).
+        step_tip_acceleration: the noise-free tip acceleration at ``step_t``, m/s^2: what
+            the band-limited acceleration and the SRS are computed on, so that they do
+            not depend on the publish rate (an ideal sampler at the publish rate aliases
+            every mode above its Nyquist frequency).
     """
 
     params: PlantParams
     states: FloatArray
     release_step: int | None
+    step_t: FloatArray | None = None
+    step_tip_acceleration: FloatArray | None = None
 
     @property
     def release_time(self) -> float | None:
@@ -160,14 +169,38 @@ def simulate(
     rel = stepper.release_step
     if rel is not None and rel > stepper.step_index:
         rel = None
+    t = np.arange(n, dtype=np.float64) * params.sample_period
+    step_t, step_acc = t, cols[:, 2]
+    if round(params.sample_period / params.dt) > 1 or sensor.active:
+        # the step history: the same run (same release step) sampled at every step
+        fine = simulate(
+            step_rate_params(params),
+            release_step=rel,
+            fast=fast,
+            modes=modes,
+            wave_contact=wave_contact,
+            locate_contacts=locate,
+            kernel=kernel,
+        )
+        step_t, step_acc = fine.t, fine.tip_acceleration
     return SimResult(
         params=params,
-        t=np.arange(n, dtype=np.float64) * params.sample_period,
+        t=t,
         **{name: cols[:, i] for i, name in enumerate(OUTPUT_NAMES)},
         switch_released=released,
         local_error=err,
         states=states,
         release_step=rel,
+        step_t=step_t,
+        step_tip_acceleration=step_acc,
+    )
+
+
+def step_rate_params(params: PlantParams) -> PlantParams:
+    """``params`` sampled at every integration step (sample_rate = 1/dt), noise-free: the
+    run whose samples are the integrator's step history."""
+    return dataclasses.replace(
+        params, sample_rate=1.0 / params.dt, sensor_noise_force=0.0, sensor_noise_acc=0.0
     )
 
 
