@@ -25,6 +25,7 @@ __all__ = [
     "hermite_row",
     "modal_reduction",
     "pinned_free_roots",
+    "uniform_load_vector",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -99,6 +100,20 @@ def hermite_row(x: float, L: float, n_elements: int) -> FloatArray:
     row = np.zeros(2 * (n_elements + 1))
     row[2 * e : 2 * e + 4] = n
     return row[1:]
+
+
+def uniform_load_vector(L: float, n_elements: int) -> FloatArray:
+    """Consistent nodal load vector of a uniform load of 1 N/m over the whole beam (the
+    integral of N(x)^T along it), reduced DOFs: (le/2, le^2/12, le/2, -le^2/12) per element.
+
+    A load q [N/m] has the vector q times this (N on w, N m on theta).
+    """
+    le = L / n_elements
+    f = np.zeros(2 * (n_elements + 1))
+    fe = np.array([le / 2.0, le**2 / 12.0, le / 2.0, -(le**2) / 12.0])
+    for e in range(n_elements):
+        f[2 * e : 2 * e + 4] += fe
+    return f[1:]
 
 
 @dataclass(frozen=True)

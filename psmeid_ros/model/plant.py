@@ -19,10 +19,16 @@ the paper writes them: with damping the force can change sign while the gap is c
     f_ps = k_ps (z - y - x_ps)                (Eq. 8)
     f_t  = k_ps x_ps while the switch holds, 0 after release (psmeid only)
 
-    q''  + 2 zeta_i w q' + w^2 q = phi_d f_d - phi_w f_w - phi_g m_beam g (Eq. 13)
+    q''  + 2 zeta_i w q' + w^2 q = phi_d f_d - phi_w f_w - F_g            (Eq. 13)
+
+F_g, the weight's modal force: phi(L/2) m_beam g (``gravity = 'point'``, Eq. 7) or
+Phi^T f_q rho A g with f_q the consistent load vector of a uniform unit load
+(``gravity = 'distributed'``).
 
 zeta_i = zeta + rayleigh_alpha/(2 w_i) + rayleigh_beta w_i/2 on the elastic modes
-(:meth:`PlantParams.modal_damping_ratios`); the rigid mode is undamped.
+(:meth:`PlantParams.modal_damping_coefficients`); the rigid mode is undamped with
+``rayleigh_form = 'elastic'`` and gets 2 zeta_0 w_0 = rayleigh_alpha with ``'standard'``
+(C = alpha M + beta K on every mode).
     m_d z'' + c_d z' + k_d z + f_ps + f_t = 0                              (Eq. 2)
     m_c y'' + f_d - f_ps - f_t = 0                                         (Eq. 3)
     m_w x'' + c_w x' + k_w (x + wave_gap) - f_w = 0                        (Eq. 4)
@@ -47,7 +53,7 @@ from functools import cached_property
 import numpy as np
 from numpy.typing import NDArray
 
-from psmeid_ros.model.beam import BeamModes, modal_reduction
+from psmeid_ros.model.beam import BeamModes, modal_reduction, uniform_load_vector
 from psmeid_ros.model.dp5 import stability_function
 from psmeid_ros.params.physics import PlantParams, register_dynamics
 
@@ -102,12 +108,24 @@ class Plant:
         )
         self.idx = StateIndex(params.n_modes)
         self.omega = self.modes.omega
-        #: modal damping coefficients 2 zeta_i w_i, 1/s (zeta, Rayleigh alpha/beta; rigid: 0)
-        zetas = params.modal_damping_ratios([float(w) for w in self.omega])
-        self.modal_c: FloatArray = 2.0 * np.array(zetas, dtype=np.float64) * self.omega
+        #: modal damping coefficients 2 zeta_i w_i, 1/s (zeta, Rayleigh alpha/beta; the rigid
+        #: mode: 0, or alpha with rayleigh_form 'standard')
+        coeffs = params.modal_damping_coefficients([float(w) for w in self.omega])
+        self.modal_c: FloatArray = np.array(coeffs, dtype=np.float64)
         self.phi_w = self.modes.shape_at(params.x_w_eff)
         self.phi_d = self.modes.shape_at(params.x_d_eff)
+        #: shape at L/2 and the hull's weight m_beam g, N (the point force of Eq. 7)
         self.phi_g = self.modes.shape_at(params.L / 2.0)
+        self.f_g = params.m_beam * params.g
+        #: modal force of the hull's weight (acting down), N/sqrt(kg): the point force
+        #: m_beam g at L/2 (Eq. 7), or the consistent load of rho A g along the beam
+        self.weight_modal: FloatArray = (
+            self.modes.phi.T
+            @ uniform_load_vector(params.L, params.n_elements)
+            * (params.rho * params.area * params.g)
+            if params.gravity == "distributed"
+            else self.phi_g * self.f_g
+        )
         self.phi_tip = self.modes.shape_at(params.L)
         self.has_damper = params.damper != "none"
         self.k_ps = params.k_ps_eff
@@ -115,7 +133,6 @@ class Plant:
         self.m_d = params.m_d_eff
         #: Holding force of the switch while closed, N (0 for pmeid/none).
         self.f_hold = self.k_ps * self.x_ps if params.damper == "psmeid" else 0.0
-        self.f_g = params.m_beam * params.g
         self.g_damper = params.g if params.damper_gravity else 0.0
 
     # ------------------------------------------------------------------ state
@@ -170,7 +187,7 @@ class Plant:
             - self.omega**2 * q
             + self.phi_d * f_d
             - self.phi_w * f_w
-            - self.phi_g * self.f_g
+            - self.weight_modal
         )
         out[i.x] = s[i.x + 1]
         out[i.x + 1] = (-p.c_w * s[i.x + 1] - p.k_w * (s[i.x] + p.wave_gap) + f_w) / p.m_w
@@ -224,7 +241,7 @@ class Plant:
         Amat[:n, n : 2 * n] = np.eye(n)
         Amat[n : 2 * n, :n] = -np.diag(self.omega**2)
         Amat[n : 2 * n, n : 2 * n] = -np.diag(self.modal_c)
-        b[n : 2 * n] = -self.phi_g * self.f_g
+        b[n : 2 * n] = -self.weight_modal
         # f_w = fw_row @ s (paper sign) while in contact.
         fw_row = np.zeros(size)
         if wave and self.wave_contact:

@@ -127,9 +127,11 @@ class PlantParams:
     F_w: float | str | None = default("F_w")
     omega0: float = default("omega0")
     g: float = default("g")
+    gravity: str = default("gravity")
     zeta: float = default("zeta")
     rayleigh_alpha: float = default("rayleigh_alpha")
     rayleigh_beta: float = default("rayleigh_beta")
+    rayleigh_form: str = default("rayleigh_form")
     n_modes: int = default("n_modes")
     n_elements: int = default("n_elements")
     x_w: float | None = default("x_w")
@@ -141,6 +143,8 @@ class PlantParams:
     sample_rate: float = default("sample_rate")
     peak_window: tuple[float, float] = default("peak_window")
     acc_bandwidth_hz: float = default("acc_bandwidth_hz")
+    sensor_filter_order: int = default("sensor_filter_order")
+    sensor_filter_hz: float = default("sensor_filter_hz")
     sensor_noise_force: float = default("sensor_noise_force")
     sensor_noise_acc: float = default("sensor_noise_acc")
     sensor_seed: int = default("sensor_seed")
@@ -321,6 +325,20 @@ class PlantParams:
                 )
             else:
                 out.append(0.0)
+        return out
+
+    def modal_damping_coefficients(self, omega: Sequence[float]) -> list[float]:
+        """The modal damping coefficient c_i = 2 zeta_i omega_i of each mode, 1/s.
+
+        ``rayleigh_form = 'elastic'``: the ratios of :meth:`modal_damping_ratios` (the rigid
+        mode undamped). ``'standard'``: C = alpha M + beta K on every mode (mass-normalised
+        modes: c_i = alpha + beta omega_i^2 + 2 zeta omega_i), so the rigid rotation gets
+        c_0 = alpha: mass-proportional damping brakes it as a dashpot to ground would.
+        """
+        ratios = self.modal_damping_ratios(omega)
+        out = [2.0 * z * w for z, w in zip(ratios, omega, strict=True)]
+        if self.rayleigh_form == "standard":
+            out = [c if w > 0.0 else self.rayleigh_alpha for c, w in zip(out, omega, strict=True)]
         return out
 
     @property

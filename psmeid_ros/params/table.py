@@ -44,6 +44,7 @@ __all__ = [
     "DAMPER_TYPES",
     "DETECTOR_SIGNALS",
     "FIRMWARE_BOARDS",
+    "GRAVITY_MODELS",
     "IDLE_TIMEOUT_S",
     "LOGGER_NODE",
     "MODES",
@@ -53,6 +54,7 @@ __all__ = [
     "NOT_SWEPT",
     "PHYSICS_SPECS",
     "PLANT_NODE",
+    "RAYLEIGH_FORMS",
     "RCLPY_KEYS",
     "SEND_RELEASE",
     "STABILITY_NEUTRAL",
@@ -81,6 +83,13 @@ RCLPY_KEYS = frozenset({"use_sim_time"})
 DamperType = Literal["none", "pmeid", "psmeid"]
 DAMPER_TYPES: tuple[str, ...] = ("none", "pmeid", "psmeid")
 MODES = ("lockstep", "paced")
+#: Rayleigh damping conventions: ``elastic`` (alpha M + beta K on the elastic modes only,
+#: the rigid rotation about the hinge undamped) or ``standard`` (C = alpha M + beta K on
+#: every mode, so alpha also brakes the rigid rotation).
+RAYLEIGH_FORMS = ("elastic", "standard")
+#: The hull's weight: ``point`` (the paper's Eq. 7, m_beam g at L/2) or ``distributed``
+#: (rho A g along the beam, its consistent load vector).
+GRAVITY_MODELS = ("point", "distributed")
 #: How the plant applies a release command: ``at_due`` at the sample it names when it came
 #: in time (else on arrival), ``on_arrival`` always on arrival.
 ActuationMode = Literal["at_due", "on_arrival"]
@@ -230,6 +239,13 @@ TABLE: dict[str, Param] = {
         "float", 1.0, "initial hull angular velocity", _N, hi=1e3, unit="rad/s", **_POS
     ),
     "g": _phys("float", 9.81, "gravitational acceleration", _N, lo=0.0, hi=1e3, unit="m/s^2"),
+    "gravity": _phys(
+        "str",
+        "point",
+        "hull weight: point (Eq. 7, m_beam g at L/2) | distributed (consistent load of rho A g)",
+        _N,
+        choices=GRAVITY_MODELS,
+    ),
     "zeta": _phys("float", 0.0, "modal damping ratio (elastic modes)", lo=0.0, hi=0.999),
     "rayleigh_alpha": _phys(
         "float",
@@ -246,6 +262,13 @@ TABLE: dict[str, Param] = {
         lo=0.0,
         hi=1e-2,
         unit="s",
+    ),
+    "rayleigh_form": _phys(
+        "str",
+        "elastic",
+        "Rayleigh convention: elastic (the rigid rotation undamped) | standard (alpha M + beta K "
+        "on every mode, alpha also on the rigid rotation)",
+        choices=RAYLEIGH_FORMS,
     ),
     "n_modes": _phys("int", 5, "modes kept (rigid + elastic)", lo=1, hi=10_000),
     "n_elements": _phys("int", 20, "FEM beam elements", lo=1, hi=2_000),
@@ -288,6 +311,22 @@ TABLE: dict[str, Param] = {
         "-3 dB corner of the accelerometer chain (4th-order Butterworth low-pass, causal)",
         _N,
         hi=1e7,
+        unit="Hz",
+        **_POS,
+    ),
+    "sensor_filter_order": _phys(
+        "int",
+        0,
+        "anti-alias low-pass before the sampler on tip_acceleration and wave_force: "
+        "Butterworth order (0: none, ideal sampling)",
+        lo=0,
+        hi=8,
+    ),
+    "sensor_filter_hz": _phys(
+        "float",
+        4000.0,
+        "-3 dB corner of the anti-alias low-pass (used when sensor_filter_order > 0)",
+        hi=1e5,
         unit="Hz",
         **_POS,
     ),
