@@ -40,6 +40,8 @@
     t_end: 0.01              # s
     sample_rate: 100000.0    # Hz, sensor/output rate
     peak_window: [0.0, 0.01] # s
+    sensor_filter_order: 8   # anti-alias chain before the sampler: 8-pole Butterworth (docs/physics.md)
+    sensor_filter_hz: 10000.0  # Hz, its -3 dB corner: a shock accelerometer's usable band
     acc_bandwidth_hz: 1000.0 # Hz, accelerometer chain: 4th-order Butterworth corner (docs/physics.md)
     locate_contacts: true    # cut DP5 steps at located contact changes; false: the plain fixed step (docs/performance.md)
     damper: psmeid           # none | pmeid | psmeid

@@ -86,6 +86,7 @@
     t_end: 0.01              # s
     sample_rate: 100000.0    # Hz, sensor/output rate
     peak_window: [0.0, 0.01] # s
+    sensor_filter_order: 0   # no anti-alias chain: the paper's ideal sampling (docs/physics.md)
     acc_bandwidth_hz: 1000.0 # Hz, accelerometer chain: 4th-order Butterworth corner (docs/physics.md)
     locate_contacts: true    # cut DP5 steps at located contact changes; false: the plain fixed step (docs/performance.md)
     damper: psmeid           # none | pmeid | psmeid

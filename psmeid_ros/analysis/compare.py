@@ -44,7 +44,9 @@ def compare_runs(runs: Mapping[str, Any], baseline: str | None = None) -> dict[s
             ).frequencies_hz[-1]
         )
         if band_history(run) is None:
-            note = band_rate_refusal(params.sample_rate, highest)
+            note = band_rate_refusal(
+                params.sample_rate, highest, params.sensor_filter_order, params.sensor_filter_hz
+            )
             if note and note not in refused:
                 refused.append(note)
         damper = params.damper
@@ -62,6 +64,7 @@ def compare_runs(runs: Mapping[str, Any], baseline: str | None = None) -> dict[s
             release_time=release,
             acc_bandwidth_hz=params.acc_bandwidth_hz,
             highest_mode_hz=highest,
+            chain=(params.sensor_filter_order, params.sensor_filter_hz),
         )
         measures[label] = m
         rows[label] = {"damper": damper, "path": str(getattr(run, "path", label)), **m.as_dict()}

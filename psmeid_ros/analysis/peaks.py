@@ -24,6 +24,7 @@ __all__ = [
     "band_rate_refusal",
     "first_pulse",
     "measure_run",
+    "reaching_sampler_hz",
     "window_mask",
 ]
 
@@ -77,24 +78,51 @@ def band_history(run: Any) -> tuple[FloatArray, FloatArray] | None:
     return np.asarray(t, dtype=np.float64), np.asarray(acc, dtype=np.float64)
 
 
-def band_rate_refusal(sample_rate_hz: float, highest_mode_hz: float) -> str | None:
-    """The one line refusing band-limited metrics (band peaks, SRS) from samples at
-    ``sample_rate_hz`` of a model whose highest mode is ``highest_mode_hz``; None when the
-    rate represents every mode (Nyquist frequency above the highest mode).
+#: Attenuation of the sensor chain above which what lies beyond the Nyquist frequency
+#: counts as not reaching the sampler, dB (1 % of the amplitude).
+CHAIN_STOP_DB = 40.0
 
-    An ideal sampler folds each mode above the Nyquist frequency into the band below it,
-    so a low-pass applied after sampling keeps the aliases: the number would be wrong
+
+def reaching_sampler_hz(highest_mode_hz: float, chain_order: int, chain_hz: float) -> float:
+    """The highest frequency that reaches the sampler, Hz: the model's highest mode, or
+    with an anti-alias chain (Butterworth of ``chain_order`` at ``chain_hz``) the lower of
+    that and where the chain attenuates by :data:`CHAIN_STOP_DB`."""
+    if chain_order <= 0:
+        return highest_mode_hz
+    stop = chain_hz * (10.0 ** (CHAIN_STOP_DB / 10.0) - 1.0) ** (1.0 / (2 * chain_order))
+    return min(highest_mode_hz, stop)
+
+
+def band_rate_refusal(
+    sample_rate_hz: float,
+    highest_mode_hz: float,
+    chain_order: int = 0,
+    chain_hz: float = 0.0,
+) -> str | None:
+    """The one line refusing band-limited metrics (band peaks, SRS) from samples at
+    ``sample_rate_hz`` of a model whose highest mode is ``highest_mode_hz`` behind a sensor
+    chain (``chain_order`` 0: none); None when the samples represent everything that
+    reaches the sampler (:func:`reaching_sampler_hz` below the Nyquist frequency).
+
+    An ideal sampler folds each frequency above the Nyquist frequency into the band below
+    it, so a low-pass applied after sampling keeps the aliases: the number would be wrong
     without a sign.
     """
     nyquist = 0.5 * sample_rate_hz
-    if nyquist > highest_mode_hz:
+    reach = reaching_sampler_hz(highest_mode_hz, chain_order, chain_hz)
+    if nyquist > reach:
         return None
+    chain = (
+        f", and the {chain_order}-pole {chain_hz:g} Hz anti-alias chain passes "
+        f"{reach:.6g} Hz within {CHAIN_STOP_DB:g} dB"
+        if chain_order > 0
+        else " and no anti-alias chain is modelled (sensor_filter_order 0)"
+    )
     return (
-        f"band-limited metrics not computed: the samples' Nyquist frequency "
-        f"{nyquist:g} Hz (sample_rate {sample_rate_hz:g} Hz) is below the model's highest "
-        f"mode {highest_mode_hz:.6g} Hz, so they alias; record at a sample_rate above "
-        f"{2.0 * highest_mode_hz:.6g} Hz (or compute offline: psmeid simulate uses the "
-        "integrator's step history)"
+        f"band-limited metrics not computed: the samples' Nyquist frequency {nyquist:g} Hz "
+        f"(sample_rate {sample_rate_hz:g} Hz) is below the model's highest mode "
+        f"{highest_mode_hz:.6g} Hz{chain}, so they alias; record at a sample_rate above "
+        f"{2.0 * reach:.6g} Hz (psmeid simulate computes them on the integrator's step history)"
     )
 
 
@@ -136,6 +164,7 @@ def measure_run(
     acc_bandwidth_hz: float | None = None,
     baseline_max_acc_band: float | None = None,
     highest_mode_hz: float | None = None,
+    chain: tuple[int, float] = (0, 0.0),
 ) -> RunMeasures:
     """Peak measures of one run.
 
@@ -158,6 +187,7 @@ def measure_run(
             on the run's step history when it carries one (:func:`band_history`), else on
             its samples, and then only when their Nyquist frequency is above this mode
             (:func:`band_rate_refusal`; refused: None). None: the samples are trusted.
+        chain: the sensor chain in front of the sampler (order, corner Hz; order 0: none).
     """
     mask = window_mask(run.t, window)
     if not mask.any():
@@ -170,7 +200,7 @@ def measure_run(
         st, sa = steps
         acc_band = max_abs_band(st, sa, acc_bandwidth_hz, window_mask(st, window))
     elif acc_bandwidth_hz is not None and (
-        highest_mode_hz is None or band_rate_refusal(_rate(run.t), highest_mode_hz) is None
+        highest_mode_hz is None or band_rate_refusal(_rate(run.t), highest_mode_hz, *chain) is None
     ):
         acc_band = max_abs_band(run.t, run.tip_acceleration, acc_bandwidth_hz, mask)
     if acc_band is not None:

@@ -54,6 +54,7 @@ def summarize(
         slam_free=None,
         acc_bandwidth_hz=params.acc_bandwidth_hz,
         highest_mode_hz=highest,
+        chain=(params.sensor_filter_order, params.sensor_filter_hz),
     )
     free = slam_free(params, modes)
     table: dict[str, Any] = {}
@@ -69,10 +70,17 @@ def summarize(
             acc_bandwidth_hz=params.acc_bandwidth_hz,
             baseline_max_acc_band=base_measure.max_abs_tip_acc_band_m_s2,
             highest_mode_hz=highest,
+            chain=(params.sensor_filter_order, params.sensor_filter_hz),
         )
         table[damper] = m.as_dict()
     sampled = [r for r in (none_run, *runs.values()) if band_history(r) is None]
-    refusal = band_rate_refusal(params.sample_rate, highest) if sampled else None
+    refusal = (
+        band_rate_refusal(
+            params.sample_rate, highest, params.sensor_filter_order, params.sensor_filter_hz
+        )
+        if sampled
+        else None
+    )
     return {
         "frequencies_hz": [float(f) for f in modes.frequencies_hz],
         "T_w_s": params.T_w,

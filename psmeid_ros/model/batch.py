@@ -79,8 +79,8 @@ def _beam_key(p: PlantParams) -> tuple[float, float, float, int, int]:
     return (p.EI, p.rho * p.area, p.L, p.n_elements, p.n_modes)
 
 
-def _shape_key(p: PlantParams) -> tuple[int, float, int, int]:
-    return (p.n_modes, p.dt, p.steps_per_sample, p.n_samples)
+def _shape_key(p: PlantParams) -> tuple[int, float, int, int, int]:
+    return (p.n_modes, p.dt, p.steps_per_sample, p.n_samples, p.sensor_filter_order)
 
 
 def simulate_batch(
@@ -121,7 +121,7 @@ def simulate_batch(
         raise ValueError(f"chunk_size must be >= 1, got {chunk_size}")
     cache = {} if modes is None else modes
     params = _resolve_measured(list(params_list), cache, chunk_size)
-    groups: dict[tuple[int, float, int, int, bool], list[int]] = {}
+    groups: dict[tuple[int, float, int, int, int, bool], list[int]] = {}
     locate = [p.locate_contacts if locate_contacts is None else locate_contacts for p in params]
     for i, p in enumerate(params):
         groups.setdefault((*_shape_key(p), locate[i]), []).append(i)

@@ -76,7 +76,9 @@ def output_rows(
 ) -> tuple[FloatArray, FloatArray]:
     """(W, w) with the 7 SampleOutput values = W s + w in one contact configuration.
 
-    Independent of the switch state (the spring force is f_ps, not f_ps + f_t).
+    Independent of the switch state (the spring force is f_ps, not f_ps + f_t). With a
+    sensor chain (``sensor_filter_order`` > 0) the tip acceleration and the wave force are
+    its filters' outputs: what the sensors report.
     """
     p, i = plant.p, plant.idx
     n = i.n
@@ -101,6 +103,13 @@ def output_rows(
         W[5, i.y] = -plant.k_ps
         w[5] = -plant.k_ps * plant.x_ps
         W[6, i.z + 1] = 1.0
+    if i.n_filter:
+        # what the sensors report: the anti-alias filters' outputs
+        C = plant.chain[2]
+        W[2], w[2] = 0.0, 0.0
+        W[3], w[3] = 0.0, 0.0
+        W[2, i.fa : i.ff] = C
+        W[3, i.ff : i.size] = C
     return W, w
 
 

@@ -57,7 +57,7 @@ from psmeid_ros.model.beam import BeamModes, modal_reduction, uniform_load_vecto
 from psmeid_ros.model.dp5 import stability_function
 from psmeid_ros.params.physics import PlantParams, register_dynamics
 
-__all__ = ["Plant", "fastest_dynamics", "stability_limit"]
+__all__ = ["Plant", "butterworth_chain", "fastest_dynamics", "stability_limit"]
 
 FloatArray = NDArray[np.float64]
 
@@ -67,9 +67,21 @@ _STAB_TOL = 1e-9
 
 @dataclass(frozen=True)
 class StateIndex:
-    """Positions in the state vector for n modes."""
+    """Positions in the state vector for n modes and an anti-alias chain of order
+    ``n_filter`` on each of the two sensed channels (0: no chain)."""
 
     n: int
+    n_filter: int = 0
+
+    @property
+    def fa(self) -> int:
+        """First state of the tip-acceleration channel's anti-alias filter."""
+        return 2 * self.n + 6
+
+    @property
+    def ff(self) -> int:
+        """First state of the wave-force channel's anti-alias filter."""
+        return 2 * self.n + 6 + self.n_filter
 
     @property
     def x(self) -> int:
@@ -85,7 +97,45 @@ class StateIndex:
 
     @property
     def size(self) -> int:
-        return 2 * self.n + 6
+        return 2 * self.n + 6 + 2 * self.n_filter
+
+
+def butterworth_chain(order: int, corner_hz: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """(A, B, C) of the analog Butterworth low-pass of ``order`` with its -3 dB corner at
+    ``corner_hz``: x' = A x + B u, y = C x, unit DC gain.
+
+    Realised as a cascade of sections in well-scaled states (no ω_c^n coefficients): a
+    pole pair of damping ζ_k = sin(π (2k + 1) / (2 order)) is ω_c² / (s² + 2ζ_k ω_c s + ω_c²)
+    on states (y_k, y_k'/ω_c); an odd order adds ω_c / (s + ω_c). Each section is driven
+    by the previous one's output; y is the last one's.
+    """
+    wc = 2.0 * math.pi * corner_hz
+    A = np.zeros((order, order))
+    B = np.zeros(order)
+    C = np.zeros(order)
+    prev: int | None = None  # state holding the previous section's output
+    j = 0
+    for k in range(order // 2):
+        zeta = math.sin(math.pi * (2 * k + 1) / (2 * order))
+        A[j, j + 1] = wc
+        A[j + 1, j] = -wc
+        A[j + 1, j + 1] = -2.0 * zeta * wc
+        if prev is None:
+            B[j + 1] = wc
+        else:
+            A[j + 1, prev] += wc
+        prev = j
+        j += 2
+    if order % 2:
+        A[j, j] = -wc
+        if prev is None:
+            B[j] = wc
+        else:
+            A[j, prev] += wc
+        prev = j
+    if prev is not None:
+        C[prev] = 1.0
+    return A, B, C
 
 
 class Plant:
@@ -106,7 +156,9 @@ class Plant:
         self.modes = modes or modal_reduction(
             params.EI, params.rho * params.area, params.L, params.n_elements, params.n_modes
         )
-        self.idx = StateIndex(params.n_modes)
+        self.idx = StateIndex(params.n_modes, params.sensor_filter_order)
+        #: the sensor chain's anti-alias low-pass (A, B, C), the same on both channels
+        self.chain = butterworth_chain(params.sensor_filter_order, params.sensor_filter_hz)
         self.omega = self.modes.omega
         #: modal damping coefficients 2 zeta_i w_i, 1/s (zeta, Rayleigh alpha/beta; the rigid
         #: mode: 0, or alpha with rayleigh_form 'standard')
@@ -155,7 +207,23 @@ class Plant:
         if self.has_damper:
             s[i.y + 1] = self.phi_d @ qd
             s[i.z + 1] = self.phi_d @ qd
+        if i.n_filter:
+            # the sensors were on before the slam: each filter in its steady state at the
+            # initial acceleration and force (unit DC gain: x = -A^-1 B u0)
+            a0, f0 = self.sensed(s, switch_closed=True)
+            Af, Bf, _ = self.chain
+            x1 = -np.linalg.solve(Af, Bf)
+            s[i.fa : i.ff] = x1 * a0
+            s[i.ff : i.size] = x1 * f0
         return s
+
+    def sensed(self, s: FloatArray, switch_closed: bool) -> tuple[float, float]:
+        """(tip acceleration [m/s^2], wave-force compression [N]) at state s before the
+        sensor chain: the anti-alias filters' inputs."""
+        i = self.idx
+        f_w = self.forces(s, switch_closed)[0]
+        ds = self._rhs_physical(s, switch_closed)
+        return float(self.phi_tip @ ds[i.n : 2 * i.n]), -f_w
 
     # ---------------------------------------------------- reference right-hand side
     def forces(self, s: FloatArray, switch_closed: bool) -> tuple[float, float, float, float]:
@@ -176,7 +244,20 @@ class Plant:
         return float(f_w), float(f_d), float(f_ps), f_t
 
     def rhs(self, s: FloatArray, switch_closed: bool) -> FloatArray:
-        """ds/dt, the plain formula of the module docstring (the reference for fast paths)."""
+        """ds/dt, the plain formula of the module docstring (the reference for fast paths),
+        with the sensor chain's filters driven by the tip acceleration and wave force."""
+        i = self.idx
+        out = self._rhs_physical(s, switch_closed)
+        if i.n_filter:
+            Af, Bf, _ = self.chain
+            f_w = self.forces(s, switch_closed)[0]
+            a_tip = float(self.phi_tip @ out[i.n : 2 * i.n])
+            out[i.fa : i.ff] = Af @ s[i.fa : i.ff] + Bf * a_tip
+            out[i.ff : i.size] = Af @ s[i.ff : i.size] - Bf * f_w
+        return out
+
+    def _rhs_physical(self, s: FloatArray, switch_closed: bool) -> FloatArray:
+        """ds/dt of the beam, wave and damper (the filter states' rows left 0)."""
         p, i = self.p, self.idx
         f_w, f_d, f_ps, f_t = self.forces(s, switch_closed)
         q, qd = s[: i.n], s[i.n : 2 * i.n]
@@ -276,6 +357,18 @@ class Plant:
             Amat[i.z + 1, i.z] += -p.k_d / self.m_d
             Amat[i.z + 1, i.z + 1] += -p.c_d / self.m_d
             b[i.z + 1] = (-fps_const - f_t) / self.m_d - self.g_damper
+        if i.n_filter:
+            # the chain's filters: inputs a_tip = phi_tip (A s + b) (the beam rows, which
+            # do not read the filter states) and the wave compression -f_w
+            Af, Bf, _ = self.chain
+            a_row = self.phi_tip @ Amat[n : 2 * n]
+            a_const = float(self.phi_tip @ b[n : 2 * n])
+            fa, ff = i.fa, i.ff
+            Amat[fa:ff, fa:ff] = Af
+            Amat[fa:ff] += np.outer(Bf, a_row)
+            b[fa:ff] += Bf * a_const
+            Amat[ff:size, ff:size] = Af
+            Amat[ff:size] += -np.outer(Bf, fw_row)
         return Amat, b
 
     def configurations(self) -> list[tuple[bool, bool]]:

@@ -612,11 +612,15 @@ class Stepper:
         s = self.state
         f_w, f_d, f_ps, _ = plant.forces(s, closed)
         ds = plant.rhs(s, closed)
+        acc, force = float(plant.phi_tip @ ds[i.n : 2 * i.n]), -f_w
+        if i.n_filter:  # the sensor chain's outputs
+            C = plant.chain[2]
+            acc, force = float(C @ s[i.fa : i.ff]), float(C @ s[i.ff : i.size])
         return SampleOutput(
             tip_displacement=float(plant.phi_tip @ s[: i.n]),
             tip_velocity=float(plant.phi_tip @ s[i.n : 2 * i.n]),
-            tip_acceleration=float(plant.phi_tip @ ds[i.n : 2 * i.n]),
-            wave_force=-f_w,
+            tip_acceleration=acc,
+            wave_force=force,
             damper_force=-f_d,
             spring_force=f_ps,
             damper_velocity=float(s[i.z + 1]) if plant.has_damper else 0.0,

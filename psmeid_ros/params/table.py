@@ -324,7 +324,7 @@ TABLE: dict[str, Param] = {
     ),
     "sensor_filter_hz": _phys(
         "float",
-        4000.0,
+        10000.0,
         "-3 dB corner of the anti-alias low-pass (used when sensor_filter_order > 0)",
         hi=1e5,
         unit="Hz",

@@ -144,11 +144,14 @@ def _ratios(
 
 def project_measures(params: PlantParams) -> Measures:
     """The project's model (``params`` as given: modes, elements, DP5 step), sampled at every
-    DP5 step."""
+    DP5 step, without the sensor chain (``sensor_filter_order`` 0)."""
     import time
 
     start = time.perf_counter()
-    full = dataclasses.replace(resolve_params(params), sample_rate=1.0 / params.dt)
+    # the structure against the structure: the sensor chain is not part of the full FEM
+    full = dataclasses.replace(
+        resolve_params(params), sample_rate=1.0 / params.dt, sensor_filter_order=0
+    )
     full = dataclasses.replace(full, damper="psmeid")
     modes = modal_reduction(full.EI, full.rho * full.area, full.L, full.n_elements, full.n_modes)
     run = simulate(full, modes=modes)
