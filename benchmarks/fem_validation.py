@@ -11,8 +11,9 @@ PSMEID, no damper and the slam-free motion, undamped and with Rayleigh damping o
 the first and fourth elastic modes on the elastic modes only, and compares it with the
 project's model on the same parameters (``params/converged.yaml``: 20 modes on 48 elements,
 DP5 at 1 µs), both on every step of their histories
-(:mod:`psmeid_ros.validation.check`). ``--full`` adds the full FEM with standard Rayleigh
-αM + βK (which also brakes the rigid rotation) beside it, FEM only.
+(:mod:`psmeid_ros.validation.check`). Both runs add standard Rayleigh αM + βK (which also
+brakes the rigid rotation) on 48 elements at dt 1 µs, the project's model in the same form
+(``rayleigh_form: standard``).
 
 Prints a markdown table per configuration (full FEM | project | difference | bound) and a
 summary, and exits 1 if a bound is not met. ``--full`` writes ``benchmarks/results-fem.json``
@@ -22,7 +23,6 @@ summary, and exits 1 if a bound is not met. ``--full`` writes ``benchmarks/resul
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import datetime
 import importlib.metadata
 import json
@@ -30,17 +30,9 @@ import platform
 import sys
 import time
 from pathlib import Path
-from typing import Any
 
 from psmeid_ros.params.run_config import load_plant_params
-from psmeid_ros.validation.check import (
-    compare,
-    fem_measures,
-    markdown,
-    project_measures,
-    rayleigh_damped,
-    summary_markdown,
-)
+from psmeid_ros.validation.check import compare, markdown, summary_markdown
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
@@ -69,28 +61,10 @@ def main(argv: list[str] | None = None) -> int:
     cases = compare(params, FULL if args.full else QUICK)
     print(markdown(cases))
     print(summary_markdown(cases))
-    standard: dict[str, Any] | None = None
-    if args.full:
-        damped = dataclasses.replace(rayleigh_damped(params), damper="psmeid")
-        release = project_measures(damped).release_time_s
-        fem = fem_measures(
-            damped, n_elements=48, dt=1e-6, release_time=release, rayleigh="standard"
-        )
-        standard = {
-            "n_elements": 48,
-            "dt_s": 1e-6,
-            "raw_ratio": fem.raw_ratio,
-            "band_ratio": {f"{bw:g}": v for bw, v in fem.band_ratio.items()},
-            "shock_velocity_ratio": fem.shock_velocity_ratio,
-            "seconds": fem.seconds,
-        }
-        bands = " / ".join(f"{v:.4f}" for v in fem.band_ratio.values())
-        print(
-            "**standard Rayleigh αM + βK, full FEM only (48 elements, dt 1 µs)**: raw "
-            f"{fem.raw_ratio:.4f}, bands 500 Hz / 1 kHz / 2 kHz {bands}, shock velocity "
-            f"{fem.shock_velocity_ratio:.4f}\n"
-        )
-    ok = all(c.ok for c in cases)
+    # the standard form αM + βK (it also brakes the rigid rotation), in both models
+    standard = compare(params, [(48, 1e-6, True)], rayleigh_form="standard")
+    print(markdown(standard))
+    ok = all(c.ok for c in [*cases, *standard])
     result = {
         "machine": {
             "platform": platform.platform(),
@@ -108,7 +82,7 @@ def main(argv: list[str] | None = None) -> int:
         "seconds": time.perf_counter() - start,
         "ok": ok,
         "cases": [c.as_dict() for c in cases],
-        "standard_rayleigh_fem_only": standard,
+        "standard_rayleigh": [c.as_dict() for c in standard],
     }
     verdict = "all within their bounds" if ok else "A BOUND IS NOT MET"
     if out is not None:

@@ -304,12 +304,16 @@ def compare(
     configurations: Sequence[tuple[int, float, bool]],
     *,
     zeta: float = 0.02,
+    rayleigh_form: str = "elastic",
 ) -> list[Case]:
     """Each (n_elements, dt, damped) FEM configuration against the project's model on
-    ``params`` (damped: :func:`rayleigh_damped` with ``zeta``). The project's model runs once
-    per damping; the FEM releases at the instant the project's run reports."""
+    ``params`` (damped: :func:`rayleigh_damped` with ``zeta``, in the convention
+    ``rayleigh_form``: ``elastic`` on the elastic modes only, ``standard`` αM + βK on every
+    mode, in both models). The project's model runs once per damping; the FEM releases at
+    the instant the project's run reports."""
     if params.damper != "psmeid":
         params = dataclasses.replace(params, damper="psmeid")
+    params = dataclasses.replace(params, rayleigh_form=rayleigh_form)
     cache: dict[bool, tuple[PlantParams, Measures]] = {}
     out = []
     for n_elements, dt, damped in configurations:
@@ -317,9 +321,16 @@ def compare(
             p = rayleigh_damped(params, zeta) if damped else params
             cache[damped] = (p, project_measures(p))
         p, proj = cache[damped]
-        fem = fem_measures(p, n_elements=n_elements, dt=dt, release_time=proj.release_time_s)
+        fem = fem_measures(
+            p,
+            n_elements=n_elements,
+            dt=dt,
+            release_time=proj.release_time_s,
+            rayleigh=rayleigh_form,
+        )
+        form = "elastic modes" if rayleigh_form == "elastic" else "standard αM + βK"
         label = f"{n_elements} elements, dt {dt * 1e6:g} µs, " + (
-            f"Rayleigh {zeta:.0%} (elastic modes)" if damped else "undamped"
+            f"Rayleigh {zeta:.0%} ({form})" if damped else "undamped"
         )
         out.append(Case(label, n_elements, dt, damped, fem, proj))
     return out

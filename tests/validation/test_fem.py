@@ -76,3 +76,34 @@ def test_the_bounds_separate_what_damping_changes(cases: dict[bool, Case]) -> No
         for bw in (1000.0, 2000.0):
             assert abs(a.band_ratio[bw] - b.band_ratio[bw]) > 20 * BOUND_BAND
         assert abs(a.shock_velocity_ratio - b.shock_velocity_ratio) > 5 * BOUND_SHOCK_VELOCITY
+
+
+@pytest.fixture(scope="module")
+def standard() -> Case:
+    """Standard Rayleigh αM + βK (2 % at 59.5 and 688 Hz on every mode, so α also brakes
+    the rigid rotation) in both models: the project's ``rayleigh_form: standard`` against
+    OpenSees' ``-rayleigh`` region, 48 elements, dt 1 µs."""
+    params = load_plant_params(CONVERGED)
+    return compare(params, [(48, 1e-6, True)], rayleigh_form="standard")[0]
+
+
+def test_standard_rayleigh_agrees_with_the_full_fem(standard: Case) -> None:
+    for bw in BANDS_HZ:
+        fem, proj = standard.fem.band_ratio[bw], standard.project.band_ratio[bw]
+        assert abs(fem - proj) <= BOUND_BAND, (bw, fem, proj)
+    fem, proj = standard.fem.shock_velocity_ratio, standard.project.shock_velocity_ratio
+    assert abs(fem - proj) <= BOUND_SHOCK_VELOCITY, (fem, proj)
+
+
+def test_the_two_rayleigh_forms_differ_where_the_rigid_rotation_is_braked(
+    cases: dict[bool, Case], standard: Case
+) -> None:
+    """The forms differ by far more than the bounds at 1 and 2 kHz (the full FEM: 0.691
+    against 0.712, 0.878 against 0.926), in both models alike: the difference is the
+    convention, not the solver."""
+    elastic = cases[True]
+    for bw in (1000.0, 2000.0):
+        d_fem = standard.fem.band_ratio[bw] - elastic.fem.band_ratio[bw]
+        d_proj = standard.project.band_ratio[bw] - elastic.project.band_ratio[bw]
+        assert d_fem > 3 * BOUND_BAND, (bw, d_fem)
+        assert abs(d_fem - d_proj) <= BOUND_BAND, (bw, d_fem, d_proj)
