@@ -36,7 +36,10 @@ def summarize(
 
     ``acc_ratio`` is always against a no-damper run of the same parameters: the one in
     ``runs`` if present, else an offline simulation. Shock measures are against the
-    offline slam-free motion sampled at the same instants.
+    offline slam-free motion sampled at the same instants. Band-limited peaks come from a
+    run's step history when it carries one (offline runs), else from its samples, refused
+    (None, the reason in ``band_refused``) where the samples cannot represent the model
+    (:func:`~psmeid_ros.analysis.peaks.band_rate_refusal`).
     """
     modes = modal_reduction(
         params.EI, params.rho * params.area, params.L, params.n_elements, params.n_modes
@@ -46,6 +49,9 @@ def summarize(
     none_run = runs.get("none")
     if none_run is None:
         none_run = simulate(dataclasses.replace(params, damper="none"), modes=modes)
+        if any(band_history(r) is None for r in runs.values()):
+            # recorded runs: the baseline's band-limited peak from its samples too
+            none_run = dataclasses.replace(none_run, step_t=None, step_tip_acceleration=None)
     base_measure = measure_run(
         none_run,
         damper="none",

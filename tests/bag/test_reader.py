@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import subprocess
@@ -81,11 +82,17 @@ def test_offline_run_round_trips_and_summarizes(tmp_path: Path) -> None:
     for name in ("tip_acceleration", "tip_velocity", "wave_force", "damper_force", "local_error"):
         np.testing.assert_array_equal(getattr(run, name), getattr(res, name))
     np.testing.assert_array_equal(run.switch_released, res.switch_released)
-    # the analysis takes a bag run like an offline one
+    # the analysis takes a bag run like an offline one given the same samples (the offline
+    # run without its step history, which a bag does not carry)
     a = summarize(params, {"psmeid": run}, release_times={"psmeid": res.release_time})
-    b = summarize(params, {"psmeid": res}, release_times={"psmeid": res.release_time})
+    sampled = dataclasses.replace(res, step_t=None, step_tip_acceleration=None)
+    b = summarize(params, {"psmeid": sampled}, release_times={"psmeid": res.release_time})
     # (times from integer-ns stamps differ from k * period in the last bit only)
     assert a["runs"]["psmeid"] == pytest.approx(b["runs"]["psmeid"], rel=1e-12, abs=1e-15)
+    # and the band-limited peak from the samples is the step history's within 0.005
+    c = summarize(params, {"psmeid": res}, release_times={"psmeid": res.release_time})
+    band = "max_abs_tip_acc_band_m_s2"
+    assert a["runs"]["psmeid"][band] == pytest.approx(c["runs"]["psmeid"][band], rel=0.005)
 
 
 def test_release_status_clock_duplicates(tmp_path: Path) -> None:

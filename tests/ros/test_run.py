@@ -198,8 +198,14 @@ def test_json_report_matches_the_bag(recorded: Recorded) -> None:
     assert r["wall_time_s"] > 0
     # the peak table is the offline one for the same release instant
     ref = offline(p, applied)
-    want = summarize(p, {"psmeid": ref}, release_times={"psmeid": applied * p.sample_period})
+    # given the same samples (a bag carries no step history)
+    sampled = dataclasses.replace(ref, step_t=None, step_tip_acceleration=None)
+    want = summarize(p, {"psmeid": sampled}, release_times={"psmeid": applied * p.sample_period})
     assert r["runs"]["psmeid"] == pytest.approx(want["runs"]["psmeid"], rel=1e-9, abs=1e-12)
+    # the band-limited ratio from the samples is the step history's within 0.005
+    steps = summarize(p, {"psmeid": ref}, release_times={"psmeid": applied * p.sample_period})
+    band = r["runs"]["psmeid"]["acc_ratio_band"]
+    assert band == pytest.approx(steps["runs"]["psmeid"]["acc_ratio_band"], abs=0.005)
     for key in ("frequencies_hz", "T_w_s", "F_w_N", "k_ps_N_per_m", "x_ps_m", "m_beam_kg"):
         assert r[key] == pytest.approx(want[key])
     assert r["command_slack_samples"] is not None
