@@ -392,17 +392,20 @@ def bandwidth_ratios(
 
 
 def spectra(
-    params: PlantParams, runs: Mapping[str, SimResult], free: SimResult
+    params: PlantParams,
+    runs: Mapping[str, SimResult],
+    free: SimResult,
+    f_hz: NDArray[np.float64] | None = None,
 ) -> dict[str, ShockSpectrum]:
     """SRS (maximax absolute acceleration, zeta 0.05) and pseudo-velocity of the tip's
     shock acceleration (run minus slam-free ``free``) for each of ``runs``, over the peak
-    window."""
+    window, on their step histories, at ``f_hz`` (default: 10 Hz-10 kHz, 1/12 octave)."""
     t, free_acc = _steps(free)
     mask = window_mask(t, params.peak_window)
     out = {}
     for d, r in runs.items():
         shock = _steps(r)[1] - free_acc
-        out[d] = shock_response_spectrum(t, shock, mask=mask)
+        out[d] = shock_response_spectrum(t, shock, f_hz, mask=mask)
     return out
 
 

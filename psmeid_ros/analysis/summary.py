@@ -12,6 +12,8 @@ import dataclasses
 from collections.abc import Mapping
 from typing import Any
 
+import numpy as np
+
 from psmeid_ros.analysis.peaks import (
     RunMeasures,
     Series,
@@ -23,7 +25,7 @@ from psmeid_ros.model.beam import modal_reduction
 from psmeid_ros.model.simulate import resolve_params, simulate, slam_free
 from psmeid_ros.params.physics import PlantParams
 
-__all__ = ["format_table", "summarize"]
+__all__ = ["format_headline", "format_table", "headline", "summarize"]
 
 
 def summarize(
@@ -151,3 +153,74 @@ def format_table(summary: Mapping[str, Any]) -> str:
     )
     refused = summary.get("band_refused")
     return intro + "\n".join(lines) + (f"\n{refused}" if refused else "")
+
+
+#: The bandwidths of the headline, Hz (the full FEM checks the converged model at these).
+HEADLINE_BANDS_HZ = (500.0, 1000.0, 2000.0)
+#: The SRS natural frequencies of the headline, Hz.
+HEADLINE_SRS_HZ = (100.0, 500.0, 1000.0, 2000.0)
+
+
+def headline(params: PlantParams, runs: Mapping[str, Any]) -> dict[str, Any]:
+    """What converges, PSMEID ÷ none, on offline runs (``runs``: ``none`` and ``psmeid``
+    :class:`~psmeid_ros.model.simulate.SimResult` with their step histories): the
+    band-limited peak ratios at :data:`HEADLINE_BANDS_HZ`, the shock-velocity ratio and the
+    SRS ratio (maximax absolute acceleration, zeta 5 %, of the tip's shock acceleration) at
+    :data:`HEADLINE_SRS_HZ`, all of what the sensor chain reports; and the raw peak ratio
+    of the unfiltered tip acceleration, which has no converged value."""
+    from psmeid_ros.analysis.peaks import window_mask
+    from psmeid_ros.analysis.shock import max_abs_band
+
+    none, psm = runs["none"], runs["psmeid"]
+    free = slam_free(params)
+    bands = {}
+    for bw in HEADLINE_BANDS_HZ:
+        peaks = []
+        for r in (psm, none):
+            t, a = band_history(r) or (r.t, r.tip_acceleration)
+            peaks.append(max_abs_band(t, a, bw, window_mask(t, params.peak_window)))
+        bands[bw] = peaks[0] / peaks[1]
+    mask = window_mask(none.t, params.peak_window)
+    shock = [float(np.max(np.abs(r.tip_velocity - free.tip_velocity)[mask])) for r in (psm, none)]
+    srs = _srs_ratios(params, {"none": none, "psmeid": psm}, free)
+    raw_runs: tuple[Any, ...] = (psm, none)
+    if params.sensor_filter_order:  # the raw peak is the unfiltered tip's
+        ideal = dataclasses.replace(params, sensor_filter_order=0)
+        raw_runs = tuple(
+            simulate(dataclasses.replace(ideal, damper=d), release_step=r.release_step)
+            for d, r in (("psmeid", psm), ("none", none))
+        )
+    raw = [float(np.max(np.abs(r.tip_acceleration[mask]))) for r in raw_runs]
+    return {
+        "band_ratio": {f"{bw:g}": v for bw, v in bands.items()},
+        "shock_velocity_ratio": shock[0] / shock[1],
+        "srs_ratio": srs,
+        "raw_ratio": raw[0] / raw[1],
+        "n_modes": params.n_modes,
+    }
+
+
+def _srs_ratios(params: PlantParams, runs: Mapping[str, Any], free: Any) -> dict[str, float]:
+    from psmeid_ros.analysis.convergence import spectra
+
+    freqs = np.asarray(HEADLINE_SRS_HZ, dtype=np.float64)
+    spec = spectra(params, runs, free, f_hz=freqs)
+    ratio = spec["psmeid"].max_abs_acc_m_s2 / spec["none"].max_abs_acc_m_s2
+    return {f"{f:g}": float(v) for f, v in zip(HEADLINE_SRS_HZ, ratio, strict=True)}
+
+
+def format_headline(h: Mapping[str, Any]) -> str:
+    """The headline in three lines: what converges first, then the raw peak's caveat."""
+    b = h["band_ratio"]
+    s = h["srs_ratio"]
+    return (
+        "PSMEID / none where the model has converged: band-limited peak "
+        + ", ".join(f"{b[k]:.3f} ({float(k):g} Hz)" for k in b)
+        + f"; shock velocity {h['shock_velocity_ratio']:.3f}\n"
+        + "SRS (zeta 5 %, shock acceleration) "
+        + ", ".join(f"{s[k]:.2f} at {float(k):g} Hz" for k in s)
+        + "\n"
+        + f"raw peak ratio (unfiltered tip) {h['raw_ratio']:.2f} with {h['n_modes']} modes: "
+        "no converged value, it grows with the model's resolution (the full FEM: about 2 "
+        "and more)"
+    )

@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from psmeid_ros.analysis.summary import format_table, summarize
+from psmeid_ros.analysis.summary import format_headline, format_table, headline, summarize
 from psmeid_ros.errors import PsmeidError
 from psmeid_ros.model.simulate import simulate
 from psmeid_ros.params.table import DAMPER_TYPES
@@ -83,7 +83,9 @@ def converged_summary(overrides: list[str]) -> dict[str, Any] | None:
     if physics:
         params = params.with_overrides(physics)
     runs = {d: simulate(dataclasses.replace(params, damper=d)) for d in DAMPER_TYPES}
-    return summarize(params, runs, release_times={d: r.release_time for d, r in runs.items()})
+    out = summarize(params, runs, release_times={d: r.release_time for d, r in runs.items()})
+    out["headline"] = headline(params, runs)
+    return out
 
 
 def run(args: argparse.Namespace) -> int:
@@ -192,6 +194,7 @@ def run(args: argparse.Namespace) -> int:
             f"{converged['n_elements']} elements):"
         )
         print(format_table(converged).split("\n", 1)[1])
+        print(format_headline(converged["headline"]))
     rt = summary.get("realtime")
     if rt is not None:
         on_time = summary["runs"]["psmeid"]["acc_ratio"]

@@ -4,6 +4,7 @@ does not; verdicts; ``dt: auto``; ``psmeid convergence`` end to end."""
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import math
 
@@ -128,7 +129,11 @@ def test_converged_yaml_is_the_paper_model_at_the_converged_resolution():
 
     conv = load_plant_params(ROOT / "params" / "converged.yaml")
     paper = load_plant_params(PAPER_YAML)
-    assert conv == at_resolution(paper, CONVERGED_N_MODES, CONVERGED_N_ELEMENTS)
+    # ... behind a realistic sensor chain (8-pole Butterworth at 10 kHz; the paper: none)
+    assert (conv.sensor_filter_order, conv.sensor_filter_hz) == (8, 10_000.0)
+    assert paper.sensor_filter_order == 0
+    ideal = dataclasses.replace(conv, sensor_filter_order=0)
+    assert ideal == at_resolution(paper, CONVERGED_N_MODES, CONVERGED_N_ELEMENTS)
     assert conv.dt_auto and not paper.dt_auto
 
 
@@ -138,8 +143,17 @@ def test_demo_table_of_the_converged_model():
     summary = converged_summary(["t_end=0.01"])
     assert summary is not None and summary["n_modes"] == 20
     psm = summary["runs"]["psmeid"]
-    assert psm["acc_ratio"] > 1.5  # raw: unconverged, grows with the modes
     assert psm["acc_ratio_band"] == pytest.approx(0.868, abs=0.005)
+    head = summary["headline"]
+    assert head["band_ratio"] == pytest.approx(
+        {"500": 0.548, "1000": 0.868, "2000": 1.055}, abs=0.005
+    )
+    assert head["shock_velocity_ratio"] == pytest.approx(0.511, abs=0.005)
+    assert head["srs_ratio"]["100"] < 0.5  # PSMEID halves the low-frequency shock
+    assert head["srs_ratio"]["1000"] > 1.0  # and adds content from about 1 kHz
+    # the unfiltered raw peak: unconverged, grows with the modes (1.67 at 20); the chain's
+    # output (10 kHz) peaks lower
+    assert head["raw_ratio"] > 1.5 > psm["acc_ratio"]
 
 
 def test_raw_peak_note_only_for_models_the_study_covers():
