@@ -11,6 +11,7 @@ accelerometer chain's low-pass (``acc_bandwidth_hz``).
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -54,8 +55,11 @@ from psmeid_ros.analysis.paper.findings import (
 )
 from psmeid_ros.analysis.peaks import window_mask
 from psmeid_ros.analysis.shock import ShockSpectrum
+from psmeid_ros.analysis.summary import headline
 from psmeid_ros.analysis.sweep import Runner, RunSeries, Sweep, SweepResult, run_sweeps
 from psmeid_ros.params.physics import PlantParams
+from psmeid_ros.params.table import RAYLEIGH_FORMS
+from psmeid_ros.validation.check import rayleigh_damped
 
 __all__ = ["ConvergedCases", "PaperPlan", "PaperResults", "compute", "findings"]
 
@@ -125,6 +129,10 @@ class ConvergedCases:
         study: the convergence study on the paper's parameters.
         bandwidth_ratios: model label -> the band-limited ratio against the bandwidth.
         srs: model label -> damper -> shock response spectrum of the tip.
+        headline: what converges on the converged model, PSMEID ÷ none
+            (:func:`~psmeid_ros.analysis.summary.headline`).
+        rayleigh: Rayleigh form (``elastic``, ``standard``) -> the same measures on the
+            converged model with Rayleigh 2 % at the first and fourth elastic modes.
     """
 
     params: PlantParams
@@ -135,6 +143,8 @@ class ConvergedCases:
     study: ConvergenceStudy
     bandwidth_ratios: dict[str, dict[str, list[float]]]
     srs: dict[str, dict[str, ShockSpectrum]]
+    headline: dict[str, Any]
+    rayleigh: dict[str, dict[str, Any]]
 
 
 @dataclass
@@ -314,6 +324,12 @@ def _converged_cases(
         runs, free = model_runs(p)
         ratios[label] = bandwidth_ratios(p, bands, runs, free)
         srs[label] = spectra(p, runs, free)
+    conv = first[f"{converged.n_modes} modes"]
+    head = headline(conv, model_runs(conv)[0])
+    rayleigh = {}
+    for form in RAYLEIGH_FORMS:
+        damped = rayleigh_damped(dataclasses.replace(conv, rayleigh_form=form))
+        rayleigh[form] = headline(damped, model_runs(damped)[0])
     responses, mass, positions, delay = sweeps
     return ConvergedCases(
         params=converged.with_overrides({"damper_mass_ratio": plan.response_ratios[0]}),
@@ -324,6 +340,8 @@ def _converged_cases(
         study=study,
         bandwidth_ratios=ratios,
         srs=srs,
+        headline=head,
+        rayleigh=rayleigh,
     )
 
 

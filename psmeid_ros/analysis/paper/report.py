@@ -19,7 +19,7 @@ from psmeid_ros.analysis.paper.findings import (
     Fig10Finding,
     Findings,
 )
-from psmeid_ros.analysis.paper.report_convergence import convergence_section
+from psmeid_ros.analysis.paper.report_convergence import convergence_section, headline_text
 from psmeid_ros.analysis.paper.text import fmt, md_table
 from psmeid_ros.analysis.peaks import window_mask
 from psmeid_ros.params.physics import PlantParams
@@ -93,7 +93,7 @@ def _intro(res: PaperResults, command: str, elapsed_s: float | None) -> str:
         "given. The paper's 5-mode model does not converge in its peak acceleration: the "
         "last section recomputes Figs. 6, 9, 10 and the release-delay budget on the "
         "converged model and with band-limited acceleration, and says which conclusions "
-        "survive.\n"
+        "survive.\n\n" + headline_text(res)
     )
 
 
@@ -230,8 +230,8 @@ def _agreement(res: PaperResults) -> str:
     items.append(delay_sentence(fnd.delay, p))
     items.append(
         "**Convergence — the acceleration conclusions do not all survive.** "
-        "See the last section: the raw peak acceleration grows with every mode added, the "
-        "band-limited and shock measures converge."
+        "See the last section: the band-limited and shock measures converge; the raw peak "
+        "acceleration has no converged value (it grows with every mode added)."
     )
     return (
         "## Where the model agrees and disagrees with the paper\n\n"

@@ -299,17 +299,65 @@ def _in_short(res: PaperResults) -> str:
     b0, b1 = vs[1].delay.budget_vs_pmeid, conv_band.delay.budget_vs_pmeid
     start = conv_band.delay.beats_pmeid[0][0] if conv_band.delay.beats_pmeid else None
     return (
-        f"In short: the paper's headline ratio {fmt(paper.fig6_ratio('psmeid'))} becomes "
-        f"{fmt(conv_raw.fig6_ratio('psmeid'))} on the raw peak of the converged model and "
-        f"{fmt(conv_band.fig6_ratio('psmeid'))} band-limited ({res.params.acc_bandwidth_hz:g} "
-        f"Hz); the shock velocity ratio goes {_shock_ratio(paper):.3f} → "
-        f"{_shock_ratio(conv_band):.3f}. PSMEID's benefit is real in the band the paper's model "
-        "resolves and in the shock velocity and displacement; the raw 'peak acceleration "
-        "ratio', and every raw-ratio figure built on it, is a property of the 5-mode "
-        f"truncation. The trigger's budget (band-limited) is {fmt(b0, '{:.3f}')} T_w on the "
-        f"5-mode model and {fmt(b1, '{:.3f}')} T_w converged, where a release before "
+        f"In short: on the converged model PSMEID's band-limited ratio is "
+        f"{fmt(conv_band.fig6_ratio('psmeid'))} ({res.params.acc_bandwidth_hz:g} Hz; the "
+        f"paper's 5-mode headline is {fmt(paper.fig6_ratio('psmeid'))}) and the shock velocity "
+        f"ratio {_shock_ratio(conv_band):.3f} (5 modes: {_shock_ratio(paper):.3f}). PSMEID's "
+        "benefit is real in the band the paper's model resolves and in the shock velocity and "
+        "displacement. The raw 'peak acceleration ratio' has no converged value (here "
+        f"{fmt(conv_raw.fig6_ratio('psmeid'))}; it grows with the resolution, the full FEM "
+        "gives about 2 and more), and every raw-ratio figure built on it is a property of the "
+        f"5-mode truncation. The trigger's budget (band-limited) is {fmt(b0, '{:.3f}')} T_w on "
+        f"the 5-mode model and {fmt(b1, '{:.3f}')} T_w converged, where a release before "
         f"{fmt(start, '{:.2f}')} T_w no longer beats PMEID. A statement about peak "
         "acceleration must name its bandwidth.\n"
+    )
+
+
+def headline_text(res: PaperResults) -> str:
+    """The converged answer in one paragraph: what converges first, then the raw peak."""
+    h = res.converged.headline
+    b = h["band_ratio"]
+    s = h["srs_ratio"]
+    return (
+        f"**The converged answer** ({res.converged.params.n_modes} modes on "
+        f"{res.converged.params.n_elements} elements, PSMEID ÷ none at m_d = "
+        f"{res.converged.params.mass_ratio:g} m_beam; the full FEM agrees to 0.001, "
+        "docs/physics.md): band-limited peak tip acceleration "
+        + ", ".join(f"{b[k]:.3f} ({float(k):g} Hz)" for k in b)
+        + f"; shock velocity {h['shock_velocity_ratio']:.3f}; SRS (ζ 5 %) "
+        + ", ".join(f"{s[k]:.2f} at {float(k):g} Hz" for k in s)
+        + ": PSMEID halves the low-frequency shock and adds content above about 1 kHz. "
+        f"The raw peak ratio ({h['raw_ratio']:.2f} on this model) has no converged value: "
+        "it grows with the resolution (the full FEM gives about 2 and more).\n"
+    )
+
+
+def _rayleigh_text(res: PaperResults) -> str:
+    r = res.converged.rayleigh
+    rows = []
+    for form, label in (
+        ("elastic", "elastic modes only (the rigid rotation undamped; the default)"),
+        ("standard", "standard αM + βK (α also brakes the rigid rotation)"),
+    ):
+        h = r[form]
+        rows.append(
+            [
+                label,
+                *(f"{h['band_ratio'][k]:.3f}" for k in ("500", "1000", "2000")),
+                f"{h['shock_velocity_ratio']:.3f}",
+                f"{h['raw_ratio']:.3f}",
+            ]
+        )
+    return (
+        "Rayleigh damping of 2 % at the first and fourth elastic modes (59.5 and 688 Hz) on "
+        "the converged model, PSMEID ÷ none, in the two conventions (`rayleigh_form`; both "
+        "agree with the full FEM in the same convention to 0.001, docs/physics.md):\n\n"
+        + md_table(
+            ["Rayleigh form", "500 Hz", "1 kHz", "2 kHz", "shock velocity", "raw peak"], rows
+        )
+        + "\n\nThe convention moves the 1 and 2 kHz ratios by more than the full FEM's "
+        "bound (0.005): a damped result must say which form it uses.\n"
     )
 
 
@@ -353,6 +401,8 @@ def convergence_section(res: PaperResults, figures: Figures) -> str:
         "ramp-invariant SDOF filters) and pseudo-velocity of the tip's shock acceleration "
         "(run minus slam-free), over the peak window, m_d = 0.005 m_beam:\n",
         _srs_text(res),
+        "### Rayleigh damping: elastic modes only or standard αM + βK\n",
+        _rayleigh_text(res),
         "### Figs. 6, 9, 10 and the release-delay budget, recomputed\n",
         f"The same sweeps on the converged model ({c.params.n_modes} modes, "
         f"{c.params.n_elements} elements, `params/converged.yaml`), each with the raw and the "
