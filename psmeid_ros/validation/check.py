@@ -24,7 +24,7 @@ the Nyquist frequency folds into the band.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol
 
@@ -384,4 +384,37 @@ def summary_markdown(cases: Sequence[Case]) -> str:
             vals = " | ".join(f"{r.fem:.4f}" for r in rows)
             lines.append(f"| {row.quantity} | {row.project:.4f} | {vals} | {diff} | {bound} |")
         lines.append("")
+    return "\n".join(lines)
+
+
+#: The rows of README's table: the quantity in the results' rows and its README label.
+README_ROWS = (
+    ("band ratio 500 Hz", "band-limited ratio, 500 Hz"),
+    ("band ratio 1000 Hz", "band-limited ratio, 1 kHz"),
+    ("band ratio 2000 Hz", "band-limited ratio, 2 kHz"),
+    ("shock-velocity ratio", "shock-velocity ratio"),
+    ("raw peak ratio (no converged value)", "raw peak ratio (no converged value)"),
+)
+
+
+def readme_table(results: Mapping[str, Any]) -> str:
+    """README's side-by-side table from ``benchmarks/fem_validation.py``'s JSON: for each
+    damping, the project's value, the full FEM's range over its meshes and steps, the
+    bound (PSMEID ÷ none)."""
+    lines = [
+        "| PSMEID ÷ none | damping | project converged model | full FEM, all meshes and "
+        "steps | bound |",
+        "|---|---|---|---|---|",
+    ]
+    for damped, what in ((False, "undamped"), (True, "Rayleigh 2 %, elastic modes")):
+        cases = [c for c in results["cases"] if c["damped"] == damped]
+        if not cases:
+            continue
+        for quantity, label in README_ROWS:
+            rows = [r for c in cases for r in c["rows"] if r["quantity"] == quantity]
+            fem = [r["fem"] for r in rows]
+            lo, hi = f"{min(fem):.3f}", f"{max(fem):.3f}"
+            span = lo if lo == hi else f"{lo}–{hi}"
+            bound = "—" if rows[0]["bound"] is None else f"{rows[0]['bound']:g}"
+            lines.append(f"| {label} | {what} | {rows[0]['project']:.3f} | {span} | {bound} |")
     return "\n".join(lines)
