@@ -323,7 +323,8 @@ def headline_text(res: PaperResults) -> str:
         f"**The converged answer** ({res.converged.params.n_modes} modes on "
         f"{res.converged.params.n_elements} elements, PSMEID ÷ none at m_d = "
         f"{res.converged.params.mass_ratio:g} m_beam; the full FEM agrees to 0.001 in the "
-        "bands and 0.01 in the shock velocity, docs/physics.md): band-limited peak tip acceleration "
+        "bands and 0.01 in the shock velocity, docs/physics.md): band-limited peak tip "
+        "acceleration "
         + ", ".join(f"{b[k]:.3f} ({float(k):g} Hz)" for k in b)
         + f"; shock velocity {h['shock_velocity_ratio']:.3f}; SRS (ζ 5 %) "
         + ", ".join(f"{s[k]:.2f} at {float(k):g} Hz" for k in s)
