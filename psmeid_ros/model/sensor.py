@@ -1,5 +1,11 @@
 """Sensor model: seeded white noise on the published wave force and tip acceleration.
 
+The sensor chain's anti-alias low-pass (``sensor_filter_order``, ``sensor_filter_hz``) is
+analog, so it is integrated with the plant (its states are part of the state vector,
+:func:`~psmeid_ros.model.plant.butterworth_chain`): the outputs the stepper hands over are
+already its output at each sample instant, and the noise here is the converter's, added
+after it.
+
 The physics is integrated noise-free; what a sensor reports is ``true + sigma * n_k`` with
 n_k standard normal, drawn from a generator keyed by (sensor_seed, sample index k), so a
 sample's noise depends only on its index (lockstep, offline and replayed runs agree).
