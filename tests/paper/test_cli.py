@@ -132,6 +132,14 @@ def test_paper_command_writes_the_report_with_every_figure(tmp_path):
         in (report)
     )
     assert "## Convergence in the number of modes — which conclusions survive" in report
+    # the summary leads with what converges; the raw peak comes with its caveat
+    intro = report.split("## Parameters", 1)[0]
+    answer = intro.index("**The converged answer**")
+    assert answer < intro.index("has no converged value")
+    assert re.search(r"band-limited peak tip acceleration 0\.5\d\d \(500 Hz\)", intro)
+    # the two Rayleigh forms side by side on the converged model
+    assert "### Rayleigh damping: elastic modes only or standard αM + βK" in report
+    assert re.search(r"\| standard αM \+ βK .*\| 0\.5\d\d \| 0\.7\d\d \| 0\.9\d\d \|", report)
     assert re.search(r"\| PSMEID about halves the shock velocity .*\| survives \|", report)
     conv = numbers["convergence"]["verdicts"]
     assert any(v["metric"] == "acc_ratio" and not v["converged"] for v in conv)
