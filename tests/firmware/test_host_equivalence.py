@@ -371,3 +371,34 @@ def test_batch_run_reaches_the_release(host_lib: Path) -> None:
     assert core.run(104, x[4:]) == (5, ACTION_RELEASE) and core.k_release == 108
     assert core.run(109, x[9:]) == (3, 0) and core.state == STATE_RELEASED
     assert core.run(112, x[:0]) == (0, 0)
+
+
+@pytest.mark.parametrize("signal", sorted(THRESHOLDS))
+def test_runs_behind_the_sensor_chain_identical(host_lib: Path, signal: str) -> None:
+    """The converged model's samples through its 8-pole 10 kHz anti-alias chain: the C and
+    the Python core see the same filtered samples and decide alike; the chain delays the
+    detection against the ideal sampler's samples (never advances it)."""
+    import dataclasses
+
+    from psmeid_ros.model.simulate import simulate
+    from psmeid_ros.params.run_config import load_plant_params
+
+    root = Path(__file__).resolve().parents[2]
+    chained = dataclasses.replace(
+        load_plant_params(root / "params" / "converged.yaml"), damper="psmeid", t_end=0.002
+    )
+    assert chained.sensor_filter_order == 8
+    detections = []
+    for p in (chained, dataclasses.replace(chained, sensor_filter_order=0)):
+        res = simulate(p)
+        values = np.asarray(getattr(res, signal), dtype=np.float64)
+        ticks = np.arange(values.size, dtype=np.uint64)
+        params = TriggerParams(
+            detector_signal=signal,
+            threshold=THRESHOLDS[signal],
+            delay_samples=p.release_delay_samples,
+        )
+        decisions = lockstep(params, ticks, values, host_lib)
+        assert [d[3] for d in decisions] == [STATE_DETECTED, STATE_RELEASED]
+        detections.append(decisions[0][1])
+    assert detections[0] >= detections[1]
