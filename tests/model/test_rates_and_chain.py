@@ -191,3 +191,22 @@ def test_rayleigh_forms_differ_only_on_the_rigid_rotation() -> None:
     np.testing.assert_array_equal(el[1:], st[1:])
     w = Plant(p).omega[1:]
     np.testing.assert_allclose(el[1:], 13.763 + 8.517e-6 * w**2, rtol=1e-12)
+
+
+@pytest.mark.parametrize("batched", [False, True], ids=["per-run", "batched"])
+def test_sweeps_and_convergence_are_independent_of_the_sample_rate(batched: bool) -> None:
+    from psmeid_ros.analysis.convergence import run_point
+    from psmeid_ros.analysis.executors import evaluate_specs
+    from psmeid_ros.analysis.sweep import run_sweep
+
+    got = {}
+    for rate in (10_000.0, 100_000.0):
+        base = converged(sample_rate=rate)
+        runner = evaluate_specs if batched else None
+        sweep = run_sweep(base, "damper_mass_ratio", [0.005, 0.05], ("psmeid",), runner=runner)
+        got[rate] = list(sweep.column("acc_ratio_band", "psmeid"))
+        if not batched:
+            point = run_point("modes", base)
+            got[rate].append(point.runs["psmeid"]["acc_ratio_band"])
+    assert got[10_000.0] == pytest.approx(got[100_000.0], abs=0.005)
+    assert got[100_000.0][0] == pytest.approx(0.868, abs=0.002)
