@@ -2,7 +2,10 @@
 
 Works on sampled arrays (offline results and recorded bags alike). Every peak is taken
 over a stated window (default [0, 10 ms]): the hull keeps falling after the slam and
-the wave mass comes back about 10 ms later.
+the wave mass comes back about 10 ms later. The band-limited peak is taken on a run's step
+history when it carries one (offline runs), so it does not depend on the publish rate; on
+samples only where their Nyquist frequency is above everything that reaches the sampler
+(:func:`band_rate_refusal`).
 """
 
 from __future__ import annotations
