@@ -443,6 +443,7 @@ def raw_peak_note(params: PlantParams) -> str | None:
         return None
     return (
         f"psmeid: note: max|a_tip| and acc ratio (raw) do not converge in the number of "
-        f"modes (this model: {params.n_modes}); the band-limited columns "
+        f"modes (this model: {params.n_modes}): no converged value, they grow with the "
+        "resolution (the full FEM: a ratio of about 2 and more); the band-limited columns "
         f"({params.acc_bandwidth_hz:g} Hz) do: docs/physics.md, 'Convergence'"
     )
