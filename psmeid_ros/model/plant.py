@@ -19,10 +19,16 @@ the paper writes them: with damping the force can change sign while the gap is c
     f_ps = k_ps (z - y - x_ps)                (Eq. 8)
     f_t  = k_ps x_ps while the switch holds, 0 after release (psmeid only)
 
-    q''  + 2 zeta_i w q' + w^2 q = phi_d f_d - phi_w f_w - phi_g m_beam g (Eq. 13)
+    q''  + 2 zeta_i w q' + w^2 q = phi_d f_d - phi_w f_w - F_g            (Eq. 13)
+
+F_g, the weight's modal force: phi(L/2) m_beam g (``gravity = 'point'``, Eq. 7) or
+Phi^T f_q rho A g with f_q the consistent load vector of a uniform unit load
+(``gravity = 'distributed'``).
 
 zeta_i = zeta + rayleigh_alpha/(2 w_i) + rayleigh_beta w_i/2 on the elastic modes
-(:meth:`PlantParams.modal_damping_ratios`); the rigid mode is undamped.
+(:meth:`PlantParams.modal_damping_coefficients`); the rigid mode is undamped with
+``rayleigh_form = 'elastic'`` and gets 2 zeta_0 w_0 = rayleigh_alpha with ``'standard'``
+(C = alpha M + beta K on every mode).
     m_d z'' + c_d z' + k_d z + f_ps + f_t = 0                              (Eq. 2)
     m_c y'' + f_d - f_ps - f_t = 0                                         (Eq. 3)
     m_w x'' + c_w x' + k_w (x + wave_gap) - f_w = 0                        (Eq. 4)
@@ -47,11 +53,11 @@ from functools import cached_property
 import numpy as np
 from numpy.typing import NDArray
 
-from psmeid_ros.model.beam import BeamModes, modal_reduction
+from psmeid_ros.model.beam import BeamModes, modal_reduction, uniform_load_vector
 from psmeid_ros.model.dp5 import stability_function
 from psmeid_ros.params.physics import PlantParams, register_dynamics
 
-__all__ = ["Plant", "fastest_dynamics", "stability_limit"]
+__all__ = ["Plant", "butterworth_chain", "fastest_dynamics", "stability_limit"]
 
 FloatArray = NDArray[np.float64]
 
@@ -61,9 +67,21 @@ _STAB_TOL = 1e-9
 
 @dataclass(frozen=True)
 class StateIndex:
-    """Positions in the state vector for n modes."""
+    """Positions in the state vector for n modes and an anti-alias chain of order
+    ``n_filter`` on each of the two sensed channels (0: no chain)."""
 
     n: int
+    n_filter: int = 0
+
+    @property
+    def fa(self) -> int:
+        """First state of the tip-acceleration channel's anti-alias filter."""
+        return 2 * self.n + 6
+
+    @property
+    def ff(self) -> int:
+        """First state of the wave-force channel's anti-alias filter."""
+        return 2 * self.n + 6 + self.n_filter
 
     @property
     def x(self) -> int:
@@ -79,7 +97,45 @@ class StateIndex:
 
     @property
     def size(self) -> int:
-        return 2 * self.n + 6
+        return 2 * self.n + 6 + 2 * self.n_filter
+
+
+def butterworth_chain(order: int, corner_hz: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """(A, B, C) of the analog Butterworth low-pass of ``order`` with its -3 dB corner at
+    ``corner_hz``: x' = A x + B u, y = C x, unit DC gain.
+
+    Realised as a cascade of sections in well-scaled states (no ω_c^n coefficients): a
+    pole pair of damping ζ_k = sin(π (2k + 1) / (2 order)) is ω_c² / (s² + 2ζ_k ω_c s + ω_c²)
+    on states (y_k, y_k'/ω_c); an odd order adds ω_c / (s + ω_c). Each section is driven
+    by the previous one's output; y is the last one's.
+    """
+    wc = 2.0 * math.pi * corner_hz
+    A = np.zeros((order, order))
+    B = np.zeros(order)
+    C = np.zeros(order)
+    prev: int | None = None  # state holding the previous section's output
+    j = 0
+    for k in range(order // 2):
+        zeta = math.sin(math.pi * (2 * k + 1) / (2 * order))
+        A[j, j + 1] = wc
+        A[j + 1, j] = -wc
+        A[j + 1, j + 1] = -2.0 * zeta * wc
+        if prev is None:
+            B[j + 1] = wc
+        else:
+            A[j + 1, prev] += wc
+        prev = j
+        j += 2
+    if order % 2:
+        A[j, j] = -wc
+        if prev is None:
+            B[j] = wc
+        else:
+            A[j, prev] += wc
+        prev = j
+    if prev is not None:
+        C[prev] = 1.0
+    return A, B, C
 
 
 class Plant:
@@ -100,14 +156,28 @@ class Plant:
         self.modes = modes or modal_reduction(
             params.EI, params.rho * params.area, params.L, params.n_elements, params.n_modes
         )
-        self.idx = StateIndex(params.n_modes)
+        self.idx = StateIndex(params.n_modes, params.sensor_filter_order)
+        #: the sensor chain's anti-alias low-pass (A, B, C), the same on both channels
+        self.chain = butterworth_chain(params.sensor_filter_order, params.sensor_filter_hz)
         self.omega = self.modes.omega
-        #: modal damping coefficients 2 zeta_i w_i, 1/s (zeta, Rayleigh alpha/beta; rigid: 0)
-        zetas = params.modal_damping_ratios([float(w) for w in self.omega])
-        self.modal_c: FloatArray = 2.0 * np.array(zetas, dtype=np.float64) * self.omega
+        #: modal damping coefficients 2 zeta_i w_i, 1/s (zeta, Rayleigh alpha/beta; the rigid
+        #: mode: 0, or alpha with rayleigh_form 'standard')
+        coeffs = params.modal_damping_coefficients([float(w) for w in self.omega])
+        self.modal_c: FloatArray = np.array(coeffs, dtype=np.float64)
         self.phi_w = self.modes.shape_at(params.x_w_eff)
         self.phi_d = self.modes.shape_at(params.x_d_eff)
+        #: shape at L/2 and the hull's weight m_beam g, N (the point force of Eq. 7)
         self.phi_g = self.modes.shape_at(params.L / 2.0)
+        self.f_g = params.m_beam * params.g
+        #: modal force of the hull's weight (acting down), N/sqrt(kg): the point force
+        #: m_beam g at L/2 (Eq. 7), or the consistent load of rho A g along the beam
+        self.weight_modal: FloatArray = (
+            self.modes.phi.T
+            @ uniform_load_vector(params.L, params.n_elements)
+            * (params.rho * params.area * params.g)
+            if params.gravity == "distributed"
+            else self.phi_g * self.f_g
+        )
         self.phi_tip = self.modes.shape_at(params.L)
         self.has_damper = params.damper != "none"
         self.k_ps = params.k_ps_eff
@@ -115,7 +185,6 @@ class Plant:
         self.m_d = params.m_d_eff
         #: Holding force of the switch while closed, N (0 for pmeid/none).
         self.f_hold = self.k_ps * self.x_ps if params.damper == "psmeid" else 0.0
-        self.f_g = params.m_beam * params.g
         self.g_damper = params.g if params.damper_gravity else 0.0
 
     # ------------------------------------------------------------------ state
@@ -138,7 +207,23 @@ class Plant:
         if self.has_damper:
             s[i.y + 1] = self.phi_d @ qd
             s[i.z + 1] = self.phi_d @ qd
+        if i.n_filter:
+            # the sensors were on before the slam: each filter in its steady state at the
+            # initial acceleration and force (unit DC gain: x = -A^-1 B u0)
+            a0, f0 = self.sensed(s, switch_closed=True)
+            Af, Bf, _ = self.chain
+            x1 = -np.linalg.solve(Af, Bf)
+            s[i.fa : i.ff] = x1 * a0
+            s[i.ff : i.size] = x1 * f0
         return s
+
+    def sensed(self, s: FloatArray, switch_closed: bool) -> tuple[float, float]:
+        """(tip acceleration [m/s^2], wave-force compression [N]) at state s before the
+        sensor chain: the anti-alias filters' inputs."""
+        i = self.idx
+        f_w = self.forces(s, switch_closed)[0]
+        ds = self._rhs_physical(s, switch_closed)
+        return float(self.phi_tip @ ds[i.n : 2 * i.n]), -f_w
 
     # ---------------------------------------------------- reference right-hand side
     def forces(self, s: FloatArray, switch_closed: bool) -> tuple[float, float, float, float]:
@@ -159,7 +244,20 @@ class Plant:
         return float(f_w), float(f_d), float(f_ps), f_t
 
     def rhs(self, s: FloatArray, switch_closed: bool) -> FloatArray:
-        """ds/dt, the plain formula of the module docstring (the reference for fast paths)."""
+        """ds/dt, the plain formula of the module docstring (the reference for fast paths),
+        with the sensor chain's filters driven by the tip acceleration and wave force."""
+        i = self.idx
+        out = self._rhs_physical(s, switch_closed)
+        if i.n_filter:
+            Af, Bf, _ = self.chain
+            f_w = self.forces(s, switch_closed)[0]
+            a_tip = float(self.phi_tip @ out[i.n : 2 * i.n])
+            out[i.fa : i.ff] = Af @ s[i.fa : i.ff] + Bf * a_tip
+            out[i.ff : i.size] = Af @ s[i.ff : i.size] - Bf * f_w
+        return out
+
+    def _rhs_physical(self, s: FloatArray, switch_closed: bool) -> FloatArray:
+        """ds/dt of the beam, wave and damper (the filter states' rows left 0)."""
         p, i = self.p, self.idx
         f_w, f_d, f_ps, f_t = self.forces(s, switch_closed)
         q, qd = s[: i.n], s[i.n : 2 * i.n]
@@ -170,7 +268,7 @@ class Plant:
             - self.omega**2 * q
             + self.phi_d * f_d
             - self.phi_w * f_w
-            - self.phi_g * self.f_g
+            - self.weight_modal
         )
         out[i.x] = s[i.x + 1]
         out[i.x + 1] = (-p.c_w * s[i.x + 1] - p.k_w * (s[i.x] + p.wave_gap) + f_w) / p.m_w
@@ -224,7 +322,7 @@ class Plant:
         Amat[:n, n : 2 * n] = np.eye(n)
         Amat[n : 2 * n, :n] = -np.diag(self.omega**2)
         Amat[n : 2 * n, n : 2 * n] = -np.diag(self.modal_c)
-        b[n : 2 * n] = -self.phi_g * self.f_g
+        b[n : 2 * n] = -self.weight_modal
         # f_w = fw_row @ s (paper sign) while in contact.
         fw_row = np.zeros(size)
         if wave and self.wave_contact:
@@ -259,6 +357,18 @@ class Plant:
             Amat[i.z + 1, i.z] += -p.k_d / self.m_d
             Amat[i.z + 1, i.z + 1] += -p.c_d / self.m_d
             b[i.z + 1] = (-fps_const - f_t) / self.m_d - self.g_damper
+        if i.n_filter:
+            # the chain's filters: inputs a_tip = phi_tip (A s + b) (the beam rows, which
+            # do not read the filter states) and the wave compression -f_w
+            Af, Bf, _ = self.chain
+            a_row = self.phi_tip @ Amat[n : 2 * n]
+            a_const = float(self.phi_tip @ b[n : 2 * n])
+            fa, ff = i.fa, i.ff
+            Amat[fa:ff, fa:ff] = Af
+            Amat[fa:ff] += np.outer(Bf, a_row)
+            b[fa:ff] += Bf * a_const
+            Amat[ff:size, ff:size] = Af
+            Amat[ff:size] += -np.outer(Bf, fw_row)
         return Amat, b
 
     def configurations(self) -> list[tuple[bool, bool]]:

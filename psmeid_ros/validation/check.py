@@ -24,7 +24,7 @@ the Nyquist frequency folds into the band.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol
 
@@ -144,11 +144,14 @@ def _ratios(
 
 def project_measures(params: PlantParams) -> Measures:
     """The project's model (``params`` as given: modes, elements, DP5 step), sampled at every
-    DP5 step."""
+    DP5 step, without the sensor chain (``sensor_filter_order`` 0)."""
     import time
 
     start = time.perf_counter()
-    full = dataclasses.replace(resolve_params(params), sample_rate=1.0 / params.dt)
+    # the structure against the structure: the sensor chain is not part of the full FEM
+    full = dataclasses.replace(
+        resolve_params(params), sample_rate=1.0 / params.dt, sensor_filter_order=0
+    )
     full = dataclasses.replace(full, damper="psmeid")
     modes = modal_reduction(full.EI, full.rho * full.area, full.L, full.n_elements, full.n_modes)
     run = simulate(full, modes=modes)
@@ -301,12 +304,16 @@ def compare(
     configurations: Sequence[tuple[int, float, bool]],
     *,
     zeta: float = 0.02,
+    rayleigh_form: str = "elastic",
 ) -> list[Case]:
     """Each (n_elements, dt, damped) FEM configuration against the project's model on
-    ``params`` (damped: :func:`rayleigh_damped` with ``zeta``). The project's model runs once
-    per damping; the FEM releases at the instant the project's run reports."""
+    ``params`` (damped: :func:`rayleigh_damped` with ``zeta``, in the convention
+    ``rayleigh_form``: ``elastic`` on the elastic modes only, ``standard`` αM + βK on every
+    mode, in both models). The project's model runs once per damping; the FEM releases at
+    the instant the project's run reports."""
     if params.damper != "psmeid":
         params = dataclasses.replace(params, damper="psmeid")
+    params = dataclasses.replace(params, rayleigh_form=rayleigh_form)
     cache: dict[bool, tuple[PlantParams, Measures]] = {}
     out = []
     for n_elements, dt, damped in configurations:
@@ -314,9 +321,16 @@ def compare(
             p = rayleigh_damped(params, zeta) if damped else params
             cache[damped] = (p, project_measures(p))
         p, proj = cache[damped]
-        fem = fem_measures(p, n_elements=n_elements, dt=dt, release_time=proj.release_time_s)
+        fem = fem_measures(
+            p,
+            n_elements=n_elements,
+            dt=dt,
+            release_time=proj.release_time_s,
+            rayleigh=rayleigh_form,
+        )
+        form = "elastic modes" if rayleigh_form == "elastic" else "standard αM + βK"
         label = f"{n_elements} elements, dt {dt * 1e6:g} µs, " + (
-            f"Rayleigh {zeta:.0%} (elastic modes)" if damped else "undamped"
+            f"Rayleigh {zeta:.0%} ({form})" if damped else "undamped"
         )
         out.append(Case(label, n_elements, dt, damped, fem, proj))
     return out
@@ -370,4 +384,37 @@ def summary_markdown(cases: Sequence[Case]) -> str:
             vals = " | ".join(f"{r.fem:.4f}" for r in rows)
             lines.append(f"| {row.quantity} | {row.project:.4f} | {vals} | {diff} | {bound} |")
         lines.append("")
+    return "\n".join(lines)
+
+
+#: The rows of README's table: the quantity in the results' rows and its README label.
+README_ROWS = (
+    ("band ratio 500 Hz", "band-limited ratio, 500 Hz"),
+    ("band ratio 1000 Hz", "band-limited ratio, 1 kHz"),
+    ("band ratio 2000 Hz", "band-limited ratio, 2 kHz"),
+    ("shock-velocity ratio", "shock-velocity ratio"),
+    ("raw peak ratio (no converged value)", "raw peak ratio (no converged value)"),
+)
+
+
+def readme_table(results: Mapping[str, Any]) -> str:
+    """README's side-by-side table from ``benchmarks/fem_validation.py``'s JSON: for each
+    damping, the project's value, the full FEM's range over its meshes and steps, the
+    bound (PSMEID ÷ none)."""
+    lines = [
+        "| PSMEID ÷ none | damping | project converged model | full FEM, all meshes and "
+        "steps | bound |",
+        "|---|---|---|---|---|",
+    ]
+    for damped, what in ((False, "undamped"), (True, "Rayleigh 2 %, elastic modes")):
+        cases = [c for c in results["cases"] if c["damped"] == damped]
+        if not cases:
+            continue
+        for quantity, label in README_ROWS:
+            rows = [r for c in cases for r in c["rows"] if r["quantity"] == quantity]
+            fem = [r["fem"] for r in rows]
+            lo, hi = f"{min(fem):.3f}", f"{max(fem):.3f}"
+            span = lo if lo == hi else f"{lo}–{hi}"
+            bound = "—" if rows[0]["bound"] is None else f"{rows[0]['bound']:g}"
+            lines.append(f"| {label} | {what} | {rows[0]['project']:.3f} | {span} | {bound} |")
     return "\n".join(lines)
