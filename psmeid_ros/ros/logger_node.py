@@ -60,6 +60,7 @@ from psmeid_ros.params.physics import PlantParams
 from psmeid_ros.params.run_config import RunConfig
 from psmeid_ros.params.sources import split_physics
 from psmeid_ros.params.table import LOGGER_NODE
+from psmeid_ros.ros.graph import shadow_subscription
 from psmeid_ros.ros.intra import LocalBus
 from psmeid_ros.ros.params import declare_node_parameters, received_parameters
 from psmeid_ros.ros.qos import bag_qos, recorder_qos
@@ -163,6 +164,7 @@ class LoggerNode(Node):
         specs = [topic_spec(name) for name in self.settings.topics]
         self._inbox = Inbox(spec.name for spec in specs if spec is not None)
         self._bus_specs: list[TopicSpec] = []
+        self._shadows: list[object] = []
         self._offers_cache: dict[str, list[Any]] = {}
         for spec in specs:
             assert spec is not None  # LoggerSettings accepts suite topics only
@@ -171,6 +173,10 @@ class LoggerNode(Node):
                 self.resolved[spec.name] = topic
                 self._bus_specs.append(spec)
                 bus.subscribe(topic, partial(self._on_bus, spec.name))
+                # the graph shows the logger reading it (psmeid_ros.ros.graph)
+                self._shadows.append(
+                    shadow_subscription(self, _TYPES[spec.msgtype], topic, recorder_qos(spec), bus)
+                )
                 continue
             sub = self.create_subscription(
                 _TYPES[spec.msgtype],

@@ -77,6 +77,7 @@ from psmeid_ros.params.physics import PlantParams
 from psmeid_ros.params.run_config import RunConfig
 from psmeid_ros.params.sources import split_physics
 from psmeid_ros.params.table import PLANT_NODE
+from psmeid_ros.ros.graph import shadow_subscription
 from psmeid_ros.ros.intra import LocalBus, PendingLines
 from psmeid_ros.ros.launch import PLANT_RESULT_PREFIX
 from psmeid_ros.ros.params import declare_node_parameters, received_parameters
@@ -208,6 +209,10 @@ class PlantNode(Node):
             return _nothing
         bus.subscribe(status_topic, self._on_status)
         bus.subscribe(release_topic, self._on_release_bytes)
+        self._shadows = [  # the graph shows the plant reading them (psmeid_ros.ros.graph)
+            shadow_subscription(self, TriggerStatus, status_topic, subscriber_qos(STATUS), bus),
+            shadow_subscription(self, ReleaseCommand, release_topic, subscriber_qos(RELEASE), bus),
+        ]
         # the first deserialization loads the type support (milliseconds): not at the slam
         deserialize_message(pack_release_command(0, 0, 0, 0, 0, 0.0), ReleaseCommand)
         # lockstep on the bus: the run goes on in slices, one executor turn each
@@ -307,13 +312,14 @@ class PlantNode(Node):
         """Readers of the sample topic: through the middleware, and on the bus."""
         n = self._pub.get_subscription_count()
         if self._bus is not None:
-            n += self._bus.count(self._pub.topic_name)
+            topic = self._pub.topic_name
+            n = self._bus.remote(topic, n) + self._bus.count(topic)
         return n
 
     def _refresh_remote(self) -> None:
         """Bus: whether readers outside the bus want the samples and the clock."""
         assert self._bus is not None
-        self._remote = self._pub.get_subscription_count()
+        self._remote = self._bus.remote(self._pub.topic_name, self._pub.get_subscription_count())
         # (the trigger's own /clock subscription, for use_sim_time, gets it on the bus)
         clock = self._clock_pub.get_subscription_count()
         self._remote_clock = self._bus.remote(self._clock_topic, clock)

@@ -54,6 +54,7 @@ from psmeid_ros.params.physics import PlantParams
 from psmeid_ros.params.run_config import RunConfig
 from psmeid_ros.params.sources import split_physics
 from psmeid_ros.params.table import TRIGGER_NODE
+from psmeid_ros.ros.graph import shadow_subscription
 from psmeid_ros.ros.intra import LocalBus, PendingLines
 from psmeid_ros.ros.params import declare_node_parameters, received_parameters
 from psmeid_ros.ros.qos import publisher_qos, subscriber_qos
@@ -221,13 +222,15 @@ class TriggerNode(Node):
     def _readers(self, pub: Any) -> int:
         n = int(pub.get_subscription_count())
         if self._bus is not None:
-            n += self._bus.count(pub.topic_name)
+            n = self._bus.remote(pub.topic_name, n) + self._bus.count(pub.topic_name)
         return n
 
     def _refresh_remote(self) -> None:
         """Bus: whether readers outside the bus want the answers."""
-        self._remote_status = self._status_pub.get_subscription_count()
-        self._remote_release = self._release_pub.get_subscription_count()
+        assert self._bus is not None
+        bus, status, release = self._bus, self._status_pub, self._release_pub
+        self._remote_status = bus.remote(status.topic_name, status.get_subscription_count())
+        self._remote_release = bus.remote(release.topic_name, release.get_subscription_count())
 
     def _log(self, text: str) -> None:
         """An info line from a sample's path: on the bus the idle check writes it (see
@@ -261,8 +264,16 @@ class TriggerNode(Node):
             self._wait_timer.cancel()
             if self._bus is not None:
                 self._refresh_remote()
-                self._bus.subscribe(self.resolve_topic_name(SAMPLE.name), self._on_sample)
-                self._bus.subscribe(self.resolve_topic_name(SAMPLES.name), self._on_batch)
+                bus = self._bus
+                sample, samples = (self.resolve_topic_name(t.name) for t in (SAMPLE, SAMPLES))
+                bus.subscribe(sample, self._on_sample)
+                bus.subscribe(samples, self._on_batch)
+                self._shadows = [  # the graph shows the trigger reading them (ros/graph.py)
+                    shadow_subscription(self, PlantSample, sample, subscriber_qos(SAMPLE), bus),
+                    shadow_subscription(
+                        self, PlantSampleBatch, samples, subscriber_qos(SAMPLES), bus
+                    ),
+                ]
                 return
             self._sub = self.create_subscription(
                 PlantSample, SAMPLE.name, self._on_sample, subscriber_qos(SAMPLE), raw=True

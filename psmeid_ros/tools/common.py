@@ -22,6 +22,7 @@ __all__ = [
     "check_path",
     "domain_id",
     "ensure_out_dir",
+    "env_domain_id",
     "params_from_args",
     "print_raw_peak_note",
     "staged_output",
@@ -66,15 +67,39 @@ def domain_id(text: str) -> int | str:
     return value
 
 
+def env_domain_id() -> int:
+    """The exported ROS_DOMAIN_ID (0, rmw's default, when it is not set or empty).
+
+    Raises:
+        PsmeidError: a value that is not an integer in [0, 232].
+    """
+    text = os.environ.get("ROS_DOMAIN_ID", "").strip()
+    if not text:
+        return 0
+    try:
+        value = domain_id(text)
+    except argparse.ArgumentTypeError as exc:
+        raise PsmeidError(f"ROS_DOMAIN_ID={text!r} in the environment: {exc}") from None
+    if not isinstance(value, int):
+        raise PsmeidError(f"ROS_DOMAIN_ID={text!r} in the environment is not a number")
+    return value
+
+
 def add_domain_argument(parser: argparse.ArgumentParser, *, default: str = "env") -> None:
-    """``--domain-id ID|auto|env`` (see :func:`domain_id`)."""
+    """``--domain-id ID|auto|env`` (see :func:`domain_id`). ``default='auto'`` means: the
+    exported ROS_DOMAIN_ID when there is one (as every ROS tool), else a free domain."""
+    shown = default
+    if default == "auto":
+        shown = "the exported ROS_DOMAIN_ID, else auto"
+        if os.environ.get("ROS_DOMAIN_ID", "").strip():
+            default = "env"
     parser.add_argument(
         "--domain-id",
         type=domain_id,
         default=default,
         metavar="ID|auto|env",
         help="ROS_DOMAIN_ID: a number, 'auto' (a free one, reserved while the command runs) "
-        f"or 'env' (the environment's) (default: {default})",
+        f"or 'env' (the environment's) (default: {shown})",
     )
 
 

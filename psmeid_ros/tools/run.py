@@ -53,6 +53,7 @@ from psmeid_ros.tools.common import (
     add_domain_argument,
     add_param_arguments,
     check_path,
+    env_domain_id,
     print_raw_peak_note,
 )
 
@@ -138,6 +139,7 @@ class RunRecord:
     launch: LaunchResult
     bag: BagRun | None
     messages_verified: int
+    ros_domain_id: int | None = None
 
     @property
     def release_applied_sample(self) -> int | None:
@@ -232,12 +234,19 @@ def execute(
     params: PlantParams, plan: LaunchPlan, *, verbose: bool = False, domain: object = "env"
 ) -> RunRecord:
     """Launch one run and read its bag back (CRCs checked); ``domain='auto'`` reserves a
-    free ROS_DOMAIN_ID for the run."""
+    free ROS_DOMAIN_ID for the run, ``'env'`` takes the exported one (0 unset). The domain
+    is printed in one line on stderr."""
     if domain == "auto":
         with private_domain() as domain_id:
             plan.domain_id = domain_id
+            print(f"psmeid: ROS domain {domain_id} (a free one, reserved)", file=sys.stderr)
             result = launch(plan)
     else:
+        how = "--domain-id"
+        if plan.domain_id is None:
+            plan.domain_id = env_domain_id()
+            how = "ROS_DOMAIN_ID" if os.environ.get("ROS_DOMAIN_ID", "").strip() else "default"
+        print(f"psmeid: ROS domain {plan.domain_id} ({how})", file=sys.stderr)
         result = launch(plan)
     if verbose:
         for name, text in result.logs.items():
@@ -263,7 +272,13 @@ def execute(
             if not abnormal:
                 raise  # a finished run with a bag that cannot be read: its own line
             # else the line names what went wrong first (run_problem)
-    return RunRecord(params=params, launch=result, bag=bag, messages_verified=verified)
+    return RunRecord(
+        params=params,
+        launch=result,
+        bag=bag,
+        messages_verified=verified,
+        ros_domain_id=plan.domain_id,
+    )
 
 
 def report(record: RunRecord) -> dict[str, Any]:
@@ -279,6 +294,7 @@ def report(record: RunRecord) -> dict[str, Any]:
     summary.update(
         {
             "bag_path": str(record.launch.bag),
+            "ros_domain_id": record.ros_domain_id,
             "mode": plant.get("mode"),
             "detection_time_s": None if rel is None else rel.detection_stamp_ns * 1e-9,
             "release_command_time_s": None
