@@ -38,7 +38,14 @@ from rclpy.parameter import Parameter
 import psmeid_ros.model.plant  # noqa: F401  (registers the model's step checks: dt, dt: auto)
 from psmeid_ros.errors import ParameterError
 from psmeid_ros.params.spec import ParamSpec, coerce
-from psmeid_ros.params.table import NODE_PARAMS, PHYSICS_SPECS, TABLE, Param
+from psmeid_ros.params.table import (
+    NODE_PARAMS,
+    PHYSICS_SPECS,
+    PLANT_NODE,
+    TABLE,
+    TRIGGER_NODE,
+    Param,
+)
 
 __all__ = [
     "declare_node_parameters",
@@ -49,6 +56,13 @@ __all__ = [
 
 #: rclpy's own parameters (declared by rclpy, not by the suite).
 _RCLPY_OWN = frozenset({"use_sim_time", "start_type_description_service"})
+
+#: use_sim_time as the suite sets it, by node: (the value it must keep, why), the rule a
+#: run-time set follows as the start-up check does (PlantSettings refuses true at start)
+SIM_TIME_RULES = {
+    PLANT_NODE: (False, "false (the plant publishes /clock itself)"),
+    TRIGGER_NODE: (True, "true (the trigger's clock follows the plant's /clock)"),
+}
 
 _ROS_TYPES = {
     "float": ParameterType.PARAMETER_DOUBLE,
@@ -173,6 +187,10 @@ def declare_node_parameters(
 
     def check(params: list[Parameter[Any]]) -> SetParametersResult:
         for p in params:
+            rule = SIM_TIME_RULES.get(node_name)
+            if p.name == "use_sim_time" and rule is not None and p.value != rule[0]:
+                error = ParameterError(p.name, p.value, rule[1], source)
+                return SetParametersResult(successful=False, reason=str(error))
             if p.name in _RCLPY_OWN:
                 continue
             param = table.get(p.name)

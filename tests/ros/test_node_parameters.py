@@ -146,3 +146,39 @@ def test_list_describe_and_set_every_parameter_on_a_live_node(
     res = _call(client, pc.set_parameters([Parameter("rho", value=7000.0)]))
     assert not res.results[0].successful
     assert live.proc.poll() is None, live.stderr
+
+
+@pytest.mark.parametrize(("short", "refused"), [("plant", True), ("trigger", False)])
+def test_use_sim_time_set_at_run_time_follows_the_start_up_rule(
+    short: str,
+    refused: bool,
+    client: Any,
+    ros_env: dict[str, str],
+    start_node: Callable[..., Node],
+    tmp_path: Path,
+) -> None:
+    """The plant is the clock (``use_sim_time: true`` refused at start and at run time);
+    the trigger runs on the plant's /clock (``false`` refused at run time); the value the
+    suite gives each is accepted, and the node keeps it."""
+    from rclpy.parameter import Parameter
+    from rclpy.parameter_client import AsyncParameterClient
+
+    name = SHORT[short]
+    args = [*BASE, "-p", "peer_timeout:=120.0"] if short == "plant" else BASE
+    live = start_node(short, args, ros_env)
+    pc = AsyncParameterClient(client, f"/{name}")
+    wait_until(lambda: pc.wait_for_services(timeout_sec=0.5), 30, f"{name}'s parameter services")
+    res = _call(client, pc.set_parameters([Parameter("use_sim_time", value=refused)]))
+    reason = res.results[0].reason
+    assert not res.results[0].successful, reason
+    want = "false (the plant publishes /clock itself)" if refused else "true (the trigger's"
+    assert reason.startswith(f"parameter 'use_sim_time' = {refused!r}"), reason
+    assert want in reason and "\n" not in reason, reason
+    if short == "plant":  # the same words as at start
+        at_start = _start_line(short, "use_sim_time", "true", ros_env, tmp_path)  # type: ignore[arg-type]
+        assert reason.split(" is invalid: ")[1] == at_start.split(" is invalid: ")[1]
+    back = _call(client, pc.get_parameters(["use_sim_time"])).values[0]
+    assert back.bool_value is (not refused)
+    res = _call(client, pc.set_parameters([Parameter("use_sim_time", value=not refused)]))
+    assert res.results[0].successful, res.results[0].reason
+    assert live.proc.poll() is None, live.stderr
