@@ -261,6 +261,8 @@ class PlantRuntime:
         self.compute_s: list[float] = []
         self.publish_s: list[float] = []
         self.achieved_real_time_factor: float | None = None
+        #: paced: (global sample, real_time_factor from it on): the start's, then each set
+        self.rtf_schedule: list[tuple[int, float]] = [(0, settings.real_time_factor)]
         #: per finished episode: its release command and what the actuator did
         self.episode_results: list[dict[str, Any]] = []
         #: the pacing thread vs the executor's callbacks
@@ -291,6 +293,9 @@ class PlantRuntime:
                 wps = self.params.sample_period / settings.real_time_factor
                 self._wall_per_sample = wps
                 self._t0 = self._now() - (self.base + self.k) * wps
+                self.rtf_schedule.append((self.base + max(self.k, 0), settings.real_time_factor))
+            elif retime:
+                self.rtf_schedule = [(0, settings.real_time_factor)]
             self.settings = settings
             self.protocol.status_timeout = settings.status_timeout
 
@@ -739,6 +744,9 @@ class PlantRuntime:
             "max_lead": self.protocol.max_lead,
             "real_time_factor": None if self.lockstep else self.settings.real_time_factor,
             "achieved_real_time_factor": self.achieved_real_time_factor,
+            "real_time_factor_schedule": None
+            if self.lockstep
+            else [{"sample": k, "real_time_factor": f} for k, f in self.rtf_schedule],
             "deadline_misses": self.deadline_misses if not self.lockstep else None,
             "publish_lateness_us": None
             if not late

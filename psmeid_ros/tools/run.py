@@ -308,6 +308,7 @@ def report(record: RunRecord) -> dict[str, Any]:
             "command_slack_samples": plant.get("command_slack_samples"),
             "real_time_factor": plant.get("real_time_factor"),
             "achieved_real_time_factor": plant.get("achieved_real_time_factor"),
+            "real_time_factor_schedule": plant.get("real_time_factor_schedule"),
             "deadline_misses": plant.get("deadline_misses"),
             "publish_lateness_us": plant.get("publish_lateness_us"),
             "pacing_us_per_message": plant.get("pacing_us_per_message"),
@@ -387,24 +388,59 @@ BEHIND_SHARE = 0.99
 REALTIME_HINT = f"--in-process --set samples_per_message={AUTO_PACED_BATCH}"
 
 
-def behind_note(summary: dict[str, Any], *, in_process: bool) -> str | None:
+def asked_real_time_factor(summary: dict[str, Any]) -> float | None:
+    """The real-time factor the run asked for over its whole length: its one factor, or,
+    when ``real_time_factor`` was set during the run, sim time over the wall time that
+    schedule asks (each stretch of samples at its own factor)."""
+    rtf = summary.get("real_time_factor")
+    schedule = summary.get("real_time_factor_schedule") or []
+    total = summary.get("samples_published")
+    if len(schedule) < 2 or not total:
+        return None if rtf is None else float(rtf)
+    wall = 0.0
+    for i, step in enumerate(schedule):
+        end = schedule[i + 1]["sample"] if i + 1 < len(schedule) else total - 1
+        wall += max(0, end - step["sample"]) / step["real_time_factor"]
+    return (total - 1) / wall if wall > 0 else None
+
+
+def behind_note(
+    summary: dict[str, Any], *, in_process: bool, backend: str = "python"
+) -> str | None:
     """One line for a paced run that fell behind its real-time factor or released late:
-    what happened and, unless the run already had it, the layout that keeps real time
-    (None for a run that kept it)."""
+    what happened and why, told apart: a real-time factor changed during the run (the
+    asked pace is its schedule), the firmware backend (each decision a round trip to the
+    board under QEMU), or the machine; unless the run already had it, the layout that
+    keeps real time (None for a run that kept its pace)."""
     if summary.get("mode") != "paced":
         return None
     got = summary.get("achieved_real_time_factor")
     late = summary.get("release_lateness_samples")
-    rtf = summary.get("real_time_factor")
+    rtf = asked_real_time_factor(summary)
+    schedule = summary.get("real_time_factor_schedule") or []
+    changed = len(schedule) > 1
     slow = got is not None and rtf is not None and got < BEHIND_SHARE * rtf
+    steps = ", ".join(f"{s['real_time_factor']:g} from sample {s['sample']}" for s in schedule)
+    if changed and not slow and not late:
+        return (
+            f"real_time_factor was set during this paced run ({steps}): it kept that "
+            f"schedule's pace (achieved {got:.3f}, the schedule asks {rtf:.3f})"
+        )
     if not slow and not late:
         return None
     what = []
     if slow:
-        what.append(f"kept {got:.3f} of the asked real-time factor {rtf:g}")
+        asked = f"the schedule's {rtf:.3f} ({steps})" if changed else f"{rtf:g}"
+        what.append(f"kept {got:.3f} of the asked real-time factor {asked}")
     if late:
         what.append(f"released {late} sample(s) after the commanded one")
     head = f"this paced run {' and '.join(what)}"
+    if backend == "firmware":
+        return (
+            f"{head}: the firmware backend answers each message through the board under "
+            "QEMU (a serial round trip per decision), which sets this pace; the python "
+            "backend makes the same decisions without it"
+        )
     n = summary.get("samples_per_message") or 1
     if in_process and 1 < n <= AUTO_PACED_BATCH:
         return (
@@ -567,7 +603,8 @@ def run(args: argparse.Namespace) -> int:
         print()
         print(_facts(summary, record))
     print_raw_peak_note(params)
-    behind = behind_note(summary, in_process=plan.in_process)
+    backend = plan.config.trigger.backend if plan.config is not None else "python"
+    behind = behind_note(summary, in_process=plan.in_process, backend=backend)
     if behind is not None:
         print(f"psmeid: note: {behind}", file=sys.stderr)
     if record.launch.fault:
