@@ -4,7 +4,10 @@
 ``-p`` values beside ``--set`` (the same keys, the same checks: a physics key to every node,
 a node key to its node) and ``-r`` rules to every node, as ``ros2 run`` would. ``-r
 __ns:=/boat`` puts the nodes in a namespace. Values are read as rcl reads a ``-p`` value
-(:func:`~psmeid_ros.params.sources.parse_param_value`).
+(:func:`~psmeid_ros.params.sources.parse_param_value`). ``--params-file FILE`` is the run's
+parameter file (the one ``--params`` names: the run reads it once). ``--log-level LEVEL``
+and ``--log-level NAME:=LEVEL`` (a logger, e.g. ``psmeid_plant``) go to every node as rcl
+takes them. ``--enclave`` is refused: the suite runs without SROS2 security.
 """
 
 from __future__ import annotations
@@ -16,10 +19,19 @@ from typing import Any
 from psmeid_ros.errors import ParameterError
 from psmeid_ros.params.sources import parse_param_value
 
-__all__ = ["RosArgs", "parse_ros_args", "resolve_name", "split_ros_args"]
+__all__ = ["LOG_LEVELS", "RosArgs", "parse_ros_args", "resolve_name", "split_ros_args"]
 
 _PARAM = ("-p", "--param")
 _REMAP = ("-r", "--remap")
+_PARAMS_FILE = ("--params-file",)
+_LOG_LEVEL = ("--log-level",)
+_ENCLAVE = ("-e", "--enclave")
+#: rcl's severities (``--log-level``), case-insensitive as rcl reads them.
+LOG_LEVELS = ("debug", "info", "warn", "error", "fatal")
+_ALLOWED = (
+    "-p name:=value, -r from:=to, --params-file FILE, --log-level [NAME:=]LEVEL "
+    "(also --param, --remap)"
+)
 
 
 @dataclass
@@ -30,11 +42,22 @@ class RosArgs:
         params: ``-p`` name -> value (rcl's typing), in order.
         remaps: ``-r`` (from, to) topic rules, in order.
         namespace: ``-r __ns:=...`` (``/`` without).
+        params_files: ``--params-file`` paths, in order.
+        log_levels: ``--log-level`` values (``LEVEL`` or ``NAME:=LEVEL``), in order.
     """
 
     params: dict[str, Any] = field(default_factory=dict)
     remaps: list[tuple[str, str]] = field(default_factory=list)
     namespace: str = "/"
+    params_files: list[str] = field(default_factory=list)
+    log_levels: list[str] = field(default_factory=list)
+
+    def log_args(self) -> list[str]:
+        """The ``--log-level`` part of a node's (or a process's) ROS arguments."""
+        out: list[str] = []
+        for level in self.log_levels:
+            out += ["--log-level", level]
+        return out
 
     def node_args(self) -> list[str]:
         """The remapping part of a node's ``--ros-args`` (parameters go their own way)."""
@@ -58,20 +81,34 @@ def split_ros_args(argv: Sequence[str]) -> tuple[list[str], list[str] | None]:
 
 
 def parse_ros_args(items: Sequence[str]) -> RosArgs:
-    """Parse ``-p name:=value`` and ``-r from:=to`` (also ``--param``, ``--remap``).
+    """Parse ``-p name:=value``, ``-r from:=to`` (also ``--param``, ``--remap``),
+    ``--params-file FILE`` and ``--log-level [NAME:=]LEVEL``.
 
     Raises:
-        ParameterError: another ROS argument, a rule without ``:=``, a node-name remap.
+        ParameterError: another ROS argument (``--enclave`` with its reason), a rule
+            without ``:=``, a node-name remap, a log level rcl does not know.
     """
     out = RosArgs()
     it = iter(items)
     for flag in it:
-        if flag not in (*_PARAM, *_REMAP):
+        if flag in _ENCLAVE:
             raise ParameterError(
-                "--ros-args",
-                flag,
-                "-p name:=value or -r from:=to (also --param, --remap)",
+                f"--ros-args {flag}",
+                next(it, None),
+                "no enclave: the suite runs without SROS2 security (no keystore, no "
+                "ROS_SECURITY_* set up), so an enclave would only make the nodes fail to start",
             )
+        if flag not in (*_PARAM, *_REMAP, *_PARAMS_FILE, *_LOG_LEVEL):
+            raise ParameterError("--ros-args", flag, _ALLOWED)
+        if flag in _PARAMS_FILE:
+            path = next(it, None)
+            if not path or path.startswith("-"):
+                raise ParameterError("--ros-args --params-file", path, "a parameter file path")
+            out.params_files.append(path)
+            continue
+        if flag in _LOG_LEVEL:
+            out.log_levels.append(_log_level(next(it, None)))
+            continue
         rule = next(it, None)
         if rule is None or ":=" not in rule or rule.startswith(":="):
             raise ParameterError(f"--ros-args {flag}", rule, "name:=value")
@@ -91,6 +128,21 @@ def parse_ros_args(items: Sequence[str]) -> RosArgs:
                 raise ParameterError(f"--ros-args -r {name}", value, "a topic name")
             out.remaps.append((name, value))
     return out
+
+
+def _log_level(text: str | None) -> str:
+    """A ``--log-level`` value checked as rcl checks it: ``LEVEL`` or ``NAME:=LEVEL``."""
+    if text is None or text.startswith("-"):
+        raise ParameterError(
+            "--ros-args --log-level", text, f"[NAME:=]LEVEL, LEVEL one of {', '.join(LOG_LEVELS)}"
+        )
+    name, sep, level = text.rpartition(":=")
+    where = f"--ros-args --log-level {name}" if sep else "--ros-args --log-level"
+    if sep and not name:
+        raise ParameterError(where, text, "a logger name before ':=' (e.g. psmeid_plant)")
+    if level.lower() not in LOG_LEVELS:
+        raise ParameterError(where, level, ", ".join(LOG_LEVELS))
+    return text
 
 
 def resolve_name(name: str, args: RosArgs) -> str:

@@ -176,6 +176,7 @@ class RunConfig:
         nodes: Mapping[str, Mapping[str, Any]] | None = None,
         namespace: str = "/",
         bag_path: str | Path | None = None,
+        origins: Mapping[str, str] | None = None,
     ) -> RunConfig:
         """Read the file once and validate everything each node will receive.
 
@@ -186,10 +187,29 @@ class RunConfig:
             nodes: further node keys by node (``--mode``, ``--trigger`` ...).
             namespace: the nodes' namespace (from ``-r __ns:=``).
             bag_path: the logger's bag directory (``--out``).
+            origins: key -> where an override came from when not ``--set`` (e.g.
+                ``--ros-args -p``), for the messages.
 
         Raises:
             ParameterError / PsmeidError: the first problem found, in one line.
         """
+        try:
+            return cls._load(params_file, overrides, nodes, namespace, bag_path)
+        except ParameterError as exc:
+            where = (origins or {}).get(exc.key)
+            if where is None or exc.source != "--set":
+                raise
+            raise ParameterError(exc.key, exc.value, exc.allowed, where) from None
+
+    @classmethod
+    def _load(
+        cls,
+        params_file: str | Path | None,
+        overrides: Iterable[str] | Mapping[str, Any],
+        nodes: Mapping[str, Mapping[str, Any]] | None,
+        namespace: str,
+        bag_path: str | Path | None,
+    ) -> RunConfig:
         physics_raw, routed = route(overrides)
         for node, values in (nodes or {}).items():
             routed[node].update(values)

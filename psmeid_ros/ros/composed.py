@@ -49,6 +49,7 @@ def run_suite(
     domain_id: int | None = None,
     executor: str = "events",
     log_level: str | None = None,
+    log_args: Sequence[str] = (),
     intra_process: bool = True,
 ) -> SuiteOutcome:
     """Run logger, trigger and plant (created in that order) until the run is over.
@@ -60,6 +61,7 @@ def run_suite(
         domain_id: ROS domain (default: ``ROS_DOMAIN_ID``).
         executor: ``events`` or ``single``.
         log_level: rclpy log level for the process (None: info).
+        log_args: further ``--log-level`` arguments (the user's), after ``log_level``.
         intra_process: the nodes' messages to each other on a LocalBus (False: through
             the middleware, as between processes).
 
@@ -89,7 +91,7 @@ def run_suite(
     try:
         outcome.spin = run_nodes(
             factories,
-            args=["--ros-args", "--log-level", log_level] if log_level else [],
+            args=_log_args(log_level, log_args),
             domain_id=domain_id,
             executor=executor,
             on_nodes=grab,
@@ -99,3 +101,11 @@ def run_suite(
         if bus is not None:
             bus.close()
     return outcome
+
+
+def _log_args(log_level: str | None, more: Sequence[str]) -> list[str]:
+    """The process's ``--ros-args`` for rcl's logging: the launcher's level, then the
+    user's ``--log-level`` arguments (rcl applies them in order)."""
+    args = ["--log-level", log_level] if log_level else []
+    args += list(more)
+    return ["--ros-args", *args] if args else []

@@ -96,6 +96,7 @@ class LaunchPlan:
         timeout_s: wall-time bound of the whole run.
         log_dir: where node stdout/stderr files go (None: a temporary directory).
         log_level: rclpy log level of the nodes (None: info).
+        log_levels: the user's ``--log-level`` arguments (``--ros-args``), after it.
         remaps: ``-r`` arguments given to every node (``--ros-args -r a:=b``, ``__ns``).
         namespace: the nodes' namespace (from ``-r __ns:=``), for the file's sections.
         expected_samples: samples of the whole run (None: unknown); a plant that exits
@@ -114,6 +115,7 @@ class LaunchPlan:
     timeout_s: float = 600.0
     log_dir: Path | None = None
     log_level: str | None = None
+    log_levels: list[str] = field(default_factory=list)
     remaps: list[str] = field(default_factory=list)
     namespace: str = "/"
     expected_samples: int | None = None
@@ -151,6 +153,8 @@ class LaunchPlan:
         args = ["--ros-args"]
         if self.log_level is not None and not self.in_process:
             args += ["--log-level", self.log_level]
+        if not self.in_process:
+            args += self.log_levels
         if not self.in_process:
             path = run_params if run_params is not None else Path(RUN_PARAMS_FILE)
             args += ["--params-file", str(path)]
@@ -428,6 +432,7 @@ def _launch_in_process(plan: LaunchPlan) -> LaunchResult:
             config=plan.validate(),
             domain_id=plan.domain_id,
             log_level=plan.log_level,
+            log_args=plan.log_levels,
             intra_process=plan.intra_process,
         )
     code = outcome.spin.code

@@ -22,7 +22,7 @@ from typing import Any
 from psmeid_ros.analysis.summary import format_table, summarize
 from psmeid_ros.bag.layout import mcap_file
 from psmeid_ros.bag.reader import BagRun, read_run
-from psmeid_ros.errors import PsmeidError
+from psmeid_ros.errors import ParameterError, PsmeidError
 from psmeid_ros.integrity import coverage_of, stream_faults
 from psmeid_ros.interfaces.messages import PLANT_STATE_NAMES
 from psmeid_ros.interfaces.rosargs import RosArgs
@@ -166,8 +166,10 @@ def plan_from_args(
     checked once, into the plan's :class:`~psmeid_ros.params.run_config.RunConfig`."""
     physics, nodes = route(args.overrides)
     ros = getattr(args, "ros_args", None) or RosArgs()
-    # --ros-args -p k:=v beside --set k=v: the same routing and checks
-    ros_physics, ros_nodes = route(ros.params)
+    # --ros-args -p k:=v beside --set k=v: the same routing and checks, named as given
+    ros_physics, ros_nodes = route(ros.params, "--ros-args -p")
+    given = set(physics) | {k for values in nodes.values() for k in values}
+    origins = {k: "--ros-args -p" for k in ros.params if k not in given}
     physics.update(ros_physics)
     for node, values in ros_nodes.items():
         nodes[node].update(values)
@@ -181,10 +183,10 @@ def plan_from_args(
         nodes[TRIGGER_NODE]["backend"] = args.trigger
     if overwrite:
         nodes[LOGGER_NODE]["overwrite"] = True
-    path = Path(args.params) if args.params is not None else None
-    if path is None and DEFAULT_PARAMS.is_file():
-        path = DEFAULT_PARAMS
-    config = RunConfig.load(path, physics, nodes=nodes, namespace=ros.namespace, bag_path=bag)
+    path = _params_file(args.params, ros.params_files)
+    config = RunConfig.load(
+        path, physics, nodes=nodes, namespace=ros.namespace, bag_path=bag, origins=origins
+    )
     plan = LaunchPlan(
         bag=bag,
         params_file=path,
@@ -196,6 +198,7 @@ def plan_from_args(
         domain_id=args.domain_id if isinstance(args.domain_id, int) else None,
         timeout_s=args.timeout,
         remaps=ros.node_args(),
+        log_levels=ros.log_args(),
         namespace=ros.namespace,
         expected_samples=config.physics.n_samples + 1,
         config=config,
@@ -208,6 +211,33 @@ def plan_from_args(
     plan.log_level = "warn" if plan.in_process and not args.verbose else None
     plan.validate()
     return config.physics, plan
+
+
+def _params_file(given: str | None, ros_files: list[str]) -> Path | None:
+    """The run's one parameter file: ``--params`` or ``--ros-args --params-file`` (the
+    same file given both ways is one), else params/paper.yaml of the checkout.
+
+    Raises:
+        ParameterError: two different files (which one the run reads would be a guess).
+    """
+    if len(ros_files) > 1:
+        raise ParameterError(
+            "--ros-args --params-file",
+            ros_files[1],
+            "one parameter file per run (merge them into one: the run reads it once)",
+        )
+    if ros_files:
+        ros_path = Path(ros_files[0])
+        if given is not None and Path(given).resolve() != ros_path.resolve():
+            raise ParameterError(
+                "--ros-args --params-file",
+                ros_files[0],
+                f"the file --params names ('{given}'), or either one alone",
+            )
+        return ros_path
+    if given is not None:
+        return Path(given)
+    return DEFAULT_PARAMS if DEFAULT_PARAMS.is_file() else None
 
 
 def dry_run_lines(plan: LaunchPlan) -> list[str]:

@@ -69,9 +69,69 @@ def test_ros_args_reach_the_nodes_beside_set(
     code = main(["run", "--out", out, "--dry-run", "--ros-args", "-p", "threshold:=-1"])
     err = capsys.readouterr().err
     assert code == 2 and "'threshold' = -1" in err
-    code = main(["run", "--out", out, "--dry-run", "--ros-args", "--log-level", "debug"])
-    assert code == 2 and "--ros-args" in capsys.readouterr().err
+    assert "(from --ros-args -p)" in err and "--set" not in err  # the value's own source
+    code = main(["run", "--out", out, "--dry-run", "--ros-args", "--ros-log-file", "x"])
+    assert code == 2 and "--params-file FILE, --log-level" in capsys.readouterr().err
     # a verb that starts no node says so
     with pytest.raises(SystemExit):
         main(["simulate", "--ros-args", "-p", "zeta:=0.1"])
     assert f"only {', '.join(ROS_ARGS_VERBS)} take ROS arguments" in capsys.readouterr().err
+
+
+def _dry(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
+    code = main(argv)
+    got = capsys.readouterr()
+    return code, got.out, got.err
+
+
+def test_ros_args_log_levels_reach_every_node_and_bad_ones_are_refused(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    base = ["run", "--out", str(tmp_path / "bag"), "--dry-run", "--processes", "--ros-args"]
+    code, out, err = _dry(
+        [*base, "--log-level", "debug", "--log-level", "psmeid_plant:=WARN"], capsys
+    )
+    assert code == 0, err
+    lines = [ln for ln in out.splitlines() if not ln.startswith("#")]
+    assert len(lines) == 3
+    for line in lines:
+        assert "--log-level debug --log-level psmeid_plant:=WARN" in line
+    code, _, err = _dry([*base, "--log-level", "loud"], capsys)
+    assert code == 2
+    assert "parameter '--ros-args --log-level' = 'loud'" in err
+    assert "allowed debug, info, warn, error, fatal" in err
+    code, _, err = _dry([*base, "--log-level", "psmeid_plant:=chatty"], capsys)
+    assert code == 2 and "'--ros-args --log-level psmeid_plant' = 'chatty'" in err
+    code, _, err = _dry([*base, "--enclave", "/psmeid"], capsys)
+    assert code == 2 and "'--ros-args --enclave' = '/psmeid'" in err and "SROS2" in err
+
+
+def test_ros_args_params_file_is_the_runs_one_file(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    from tests.ros.conftest import PARAMS
+
+    mine = tmp_path / "mine.yaml"
+    mine.write_text(PARAMS.read_text().replace("zeta:", "zeta: 0.031 #"), encoding="utf-8")
+    assert "zeta: 0.031" in mine.read_text()
+    base = ["run", "--out", str(tmp_path / "bag"), "--dry-run", "--processes"]
+    code, out, err = _dry([*base, "--ros-args", "--params-file", str(mine)], capsys)
+    assert code == 0, err
+    for node in dry_run_params(out).values():  # read once, into every node's values
+        assert node["zeta"] == 0.031
+    # the same file both ways is one file; two different ones are refused, naming both
+    code, out, err = _dry(
+        [*base, "--params", str(mine), "--ros-args", "--params-file", str(mine)], capsys
+    )
+    assert code == 0, err
+    code, _, err = _dry(
+        [*base, "--params", str(PARAMS), "--ros-args", "--params-file", str(mine)], capsys
+    )
+    assert code == 2 and f"'--ros-args --params-file' = '{mine}'" in err and str(PARAMS) in err
+    code, _, err = _dry(
+        [*base, "--ros-args", "--params-file", str(mine), "--params-file", str(PARAMS)], capsys
+    )
+    assert code == 2 and "one parameter file per run" in err
+    # a -p conflict with the file names -p, not --set
+    code, _, err = _dry([*base, "--ros-args", "--params-file", str(mine), "-p", "zeta:=-2"], capsys)
+    assert code == 2 and "'zeta' = -2" in err and "(from --ros-args -p)" in err, err
