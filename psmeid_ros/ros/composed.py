@@ -12,7 +12,7 @@ command reaches the plant's actuator, before the plant integrates the next batch
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -51,6 +51,7 @@ def run_suite(
     log_level: str | None = None,
     log_args: Sequence[str] = (),
     intra_process: bool = True,
+    watch: Callable[[Any], None] | None = None,
 ) -> SuiteOutcome:
     """Run logger, trigger and plant (created in that order) until the run is over.
 
@@ -62,6 +63,7 @@ def run_suite(
         executor: ``events`` or ``single``.
         log_level: rclpy log level for the process (None: info).
         log_args: further ``--log-level`` arguments (the user's), after ``log_level``.
+        watch: called with the plant node once it is created (progress lines).
         intra_process: the nodes' messages to each other on a LocalBus (False: through
             the middleware, as between processes).
 
@@ -81,7 +83,14 @@ def run_suite(
 
     def make(cls: Any, name: str) -> Any:
         args = list(node_args.get(name, ()))
-        return lambda ctx: cls(context=ctx, cli_args=args, bus=bus, config=config)
+
+        def create(ctx: Any) -> Any:
+            node = cls(context=ctx, cli_args=args, bus=bus, config=config)
+            if watch is not None and cls is PlantNode:
+                watch(node)
+            return node
+
+        return create
 
     factories: list[Any] = [
         make(LoggerNode, LOGGER_NODE),

@@ -120,6 +120,8 @@ class LaunchPlan:
     namespace: str = "/"
     expected_samples: int | None = None
     config: RunConfig | None = None
+    #: in one process: called with the plant node once it exists (progress lines)
+    watch: Callable[[Any], None] | None = field(default=None, repr=False, compare=False)
 
     def validate(self) -> RunConfig:
         """Read the parameter file and check everything every node will receive, before
@@ -433,6 +435,7 @@ def _launch_in_process(plan: LaunchPlan) -> LaunchResult:
             domain_id=plan.domain_id,
             log_level=plan.log_level,
             log_args=plan.log_levels,
+            watch=plan.watch,
             intra_process=plan.intra_process,
         )
     code = outcome.spin.code

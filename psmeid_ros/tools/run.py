@@ -15,6 +15,7 @@ import json
 import os
 import signal
 import sys
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -140,6 +141,8 @@ class RunRecord:
     bag: BagRun | None
     messages_verified: int
     ros_domain_id: int | None = None
+    #: wall time of reading and checking the bag after the run, s (not in the launch's)
+    read_time_s: float = 0.0
 
     @property
     def release_applied_sample(self) -> int | None:
@@ -265,19 +268,43 @@ def execute(
 ) -> RunRecord:
     """Launch one run and read its bag back (CRCs checked); ``domain='auto'`` reserves a
     free ROS_DOMAIN_ID for the run, ``'env'`` takes the exported one (0 unset). The domain
-    is printed in one line on stderr."""
+    is printed in one line on stderr; on a terminal, so is the progress of a one-process
+    run and of the bag read (:mod:`psmeid_ros.tools.progress`)."""
+    from psmeid_ros.tools.progress import RunProgress, on_terminal
+
+    shown: list[RunProgress] = []
+    if on_terminal() and plan.in_process:
+
+        def watch(node: Any) -> None:
+            runtime = node.runtime
+            total = (params.n_samples + 1) * max(
+                1, plan.config.plant.episodes if plan.config else 1
+            )
+            shown.append(
+                RunProgress(lambda: runtime.samples_published, params.sample_period, total).start()
+            )
+
+        plan.watch = watch
     if domain == "auto":
         with private_domain() as domain_id:
             plan.domain_id = domain_id
             print(f"psmeid: ROS domain {domain_id} (a free one, reserved)", file=sys.stderr)
-            result = launch(plan)
+            try:
+                result = launch(plan)
+            finally:
+                for p in shown:
+                    p.stop()
     else:
         how = "--domain-id"
         if plan.domain_id is None:
             plan.domain_id = env_domain_id()
             how = "ROS_DOMAIN_ID" if os.environ.get("ROS_DOMAIN_ID", "").strip() else "default"
         print(f"psmeid: ROS domain {plan.domain_id} ({how})", file=sys.stderr)
-        result = launch(plan)
+        try:
+            result = launch(plan)
+        finally:
+            for p in shown:
+                p.stop()
     if verbose:
         for name, text in result.logs.items():
             for line in text.splitlines():
@@ -286,10 +313,18 @@ def execute(
         print(f"psmeid: warning: {name} did not exit within 2 s of SIGINT; killed", file=sys.stderr)
     bag: BagRun | None = None
     verified = 0
+    t_read = time.monotonic()
     if result.interrupted:
         pass  # exit now (<= 2 s of the signal): the bag is closed, read it later
     elif (plan.bag / "metadata.yaml").is_file() or plan.bag.is_dir():
         try:
+            if on_terminal():
+                size = sum(f.stat().st_size for f in plan.bag.glob("*.mcap")) / 1e6
+                print(
+                    f"psmeid: reading and checking the bag ({size:.1f} MB) ...",
+                    file=sys.stderr,
+                    flush=True,
+                )
             bag, verified = read_recorded(plan.bag)
         except PsmeidError:
             published = (result.plant or {}).get("samples_published")
@@ -308,6 +343,7 @@ def execute(
         bag=bag,
         messages_verified=verified,
         ros_domain_id=plan.domain_id,
+        read_time_s=time.monotonic() - t_read,
     )
 
 
@@ -391,7 +427,8 @@ def _facts(summary: dict[str, Any], record: RunRecord) -> str:
     lines.append(
         f"{summary['mode']} run, {n} sample(s) per message: sample 0 to the end in "
         f"{run_wall:.3f} s{rate}; wall time with start-up and shut-down "
-        f"{summary['wall_time_s']:.2f} s"
+        f"{summary['wall_time_s']:.2f} s, then the bag read and checked in "
+        f"{record.read_time_s:.2f} s"
     )
     if summary.get("achieved_real_time_factor") is not None and summary["mode"] == "paced":
         late = summary.get("publish_lateness_us") or {}

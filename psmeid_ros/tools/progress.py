@@ -1,0 +1,87 @@
+"""Progress lines of a long job, on a terminal only.
+
+A run's progress goes to stderr when stderr is a terminal (``sys.stderr.isatty()``), at
+most :data:`MAX_LINES_PER_S` lines a second: nothing is added to ``--json`` or to a pipe.
+:class:`RunProgress` follows the plant of a one-process run (its samples published, read
+from another thread: one integer) and prints sim time, samples and the achieved real-time
+factor (sim time over the wall time since the first sample was seen).
+"""
+
+from __future__ import annotations
+
+import sys
+import threading
+import time
+from collections.abc import Callable
+from typing import TextIO
+
+__all__ = ["MAX_LINES_PER_S", "RunProgress", "on_terminal"]
+
+#: At most this many progress lines a second.
+MAX_LINES_PER_S = 2.0
+
+
+def on_terminal(stream: TextIO | None = None) -> bool:
+    """Whether progress lines go out: the stream (stderr) is a terminal."""
+    s = sys.stderr if stream is None else stream
+    try:
+        return bool(s.isatty())
+    except (AttributeError, ValueError):
+        return False
+
+
+class RunProgress:
+    """A thread printing ``sim t s of T s, N of M samples, achieved real-time factor F``.
+
+    Args:
+        samples: returns the samples published so far (None: not started).
+        sample_period: s per sample.
+        total: samples of the run.
+        stream: where the lines go (stderr).
+    """
+
+    def __init__(
+        self,
+        samples: Callable[[], int | None],
+        sample_period: float,
+        total: int,
+        stream: TextIO | None = None,
+    ) -> None:
+        self._samples = samples
+        self._dt = sample_period
+        self._total = total
+        self._stream = sys.stderr if stream is None else stream
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._loop, name="psmeid_progress", daemon=True)
+        self.lines = 0
+
+    def start(self) -> RunProgress:
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(timeout=2.0)
+
+    def line(self, n: int, wall: float) -> str:
+        sim = max(0, n - 1) * self._dt
+        text = f"psmeid: sim {sim:.4f} s of {(self._total - 1) * self._dt:.4f} s, {n} of "
+        text += f"{self._total} samples"
+        if wall > 0 and n > 1:
+            text += f", achieved real-time factor {sim / wall:.4f}"
+        return text
+
+    def _loop(self) -> None:
+        first: float | None = None
+        last = -1
+        while not self._stop.wait(1.0 / MAX_LINES_PER_S):
+            n = self._samples()
+            if n is None or n <= 0 or n == last:
+                continue
+            now = time.monotonic()
+            if first is None:
+                first = now
+            last = n
+            print(self.line(n, now - first), file=self._stream, flush=True)
+            self.lines += 1
