@@ -170,7 +170,10 @@ def test_readme_real_time_run_is_what_the_command_prints(tmp_path, ros_env):
     got = [x.replace(here, there) for x in (proc.stdout + proc.stderr).splitlines()]
     got = [x for x in got if not x.startswith(behind)]
     shown = [x for x in block[1:] if not x.startswith(behind)]
-    varies = re.compile(r"\b\d+(\.\d+)? (s|us|samples/s)\b|\b\d+ deadline|\b\d+%|factor \d\.\d+")
+    varies = re.compile(
+        r"\b\d+(\.\d+)? (s|us|samples/s)\b|\b\d+ deadline|\b\d+%|factor \d\.\d+"
+        r"|ROS domain \d+ \([^)]*\)"  # its number, and how it was chosen (the environment)
+    )
     assert [varies.sub("<n>", x) for x in got] == [varies.sub("<n>", x) for x in shown]
     # the lines that do not vary are equal as they are: the table, the bag, the release
     fixed = [x for x in shown if varies.sub("<n>", x) == x]
