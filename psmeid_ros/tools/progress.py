@@ -85,3 +85,73 @@ class RunProgress:
             last = n
             print(self.line(n, now - first), file=self._stream, flush=True)
             self.lines += 1
+
+
+class ClockFollower:
+    """The run's sim time from its ``/clock`` (a process per node): a best-effort reader in
+    its own rclpy context and thread, on the run's domain. The suite's checks of foreign
+    traffic count publishers; this node publishes nothing.
+
+    Args:
+        domain_id: the run's ROS domain.
+        environment: the run's environment (discovery range), set while the reader starts.
+    """
+
+    def __init__(self, domain_id: int, environment: dict[str, str]) -> None:
+        self._domain = domain_id
+        self._env = environment
+        self._ns: int | None = None
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._spin, name="psmeid_clock", daemon=True)
+
+    def start(self) -> ClockFollower:
+        self._thread.start()
+        return self
+
+    def sim_ns(self) -> int | None:
+        """The last /clock stamp, ns (None: none yet)."""
+        return self._ns
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(timeout=3.0)
+
+    def _spin(self) -> None:
+        import rclpy
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.qos import qos_profile_sensor_data
+        from rclpy.signals import SignalHandlerOptions
+        from rosgraph_msgs.msg import Clock
+
+        from psmeid_ros.ros.launch import environ
+
+        ctx = Context()
+        with environ(self._env):
+            rclpy.init(
+                args=[],
+                context=ctx,
+                domain_id=self._domain,
+                signal_handler_options=SignalHandlerOptions.NO,
+            )
+        try:
+            node = rclpy.create_node(
+                "psmeid_progress",
+                context=ctx,
+                enable_rosout=False,
+                start_parameter_services=False,
+            )
+
+            def take(msg: Clock) -> None:
+                self._ns = msg.clock.sec * 1_000_000_000 + msg.clock.nanosec
+
+            node.create_subscription(Clock, "/clock", take, qos_profile_sensor_data)
+            executor = SingleThreadedExecutor(context=ctx)
+            executor.add_node(node)
+            while not self._stop.is_set():
+                executor.spin_once(timeout_sec=0.1)
+            executor.shutdown()
+            node.destroy_node()
+        finally:
+            rclpy.shutdown(context=ctx)

@@ -285,26 +285,50 @@ def execute(
             )
 
         plan.watch = watch
+    followers: list[Any] = []
+
+    def follow_clock() -> None:
+        """A process per node: the progress from the run's /clock (on a terminal)."""
+        if not on_terminal() or plan.in_process or plan.domain_id is None:
+            return
+        from psmeid_ros.tools.progress import ClockFollower
+
+        clock = ClockFollower(plan.domain_id, plan.environment()).start()
+        followers.append(clock)
+        dt = params.sample_period
+
+        def samples() -> int | None:
+            ns = clock.sim_ns()
+            return None if ns is None else round(ns * 1e-9 / dt) + 1
+
+        shown.append(RunProgress(samples, dt, params.n_samples + 1).start())
+
     if domain == "auto":
         with private_domain() as domain_id:
             plan.domain_id = domain_id
             print(f"psmeid: ROS domain {domain_id} (a free one, reserved)", file=sys.stderr)
+            follow_clock()
             try:
                 result = launch(plan)
             finally:
                 for p in shown:
                     p.stop()
+                for f in followers:
+                    f.stop()
     else:
         how = "--domain-id"
         if plan.domain_id is None:
             plan.domain_id = env_domain_id()
             how = "ROS_DOMAIN_ID" if os.environ.get("ROS_DOMAIN_ID", "").strip() else "default"
         print(f"psmeid: ROS domain {plan.domain_id} ({how})", file=sys.stderr)
+        follow_clock()
         try:
             result = launch(plan)
         finally:
             for p in shown:
                 p.stop()
+            for f in followers:
+                f.stop()
     if verbose:
         for name, text in result.logs.items():
             for line in text.splitlines():

@@ -74,3 +74,15 @@ def test_progress_on_a_terminal_and_none_into_a_pipe(tmp_path: Path, ros_env):
     assert piped.returncode == 0, piped.stderr
     assert "psmeid: sim " not in piped.stderr and "reading and checking" not in piped.stderr
     assert "psmeid: sim " not in piped.stdout and piped.stdout.lstrip().startswith("{")
+
+
+def test_progress_of_a_run_with_a_process_per_node_follows_its_clock(tmp_path: Path, ros_env):
+    """A process per node (lockstep): the progress comes from the run's /clock."""
+    cli = [sys.executable, "-m", "psmeid_ros.cli", "run", "--processes", "--mode", "lockstep"]
+    argv = [*cli, "--damper", "psmeid", "--set", "t_end=0.05", "--params", str(PARAMS)]
+    code, text, _ = _run_on_pty([*argv, "--out", str(tmp_path / "tty")], ros_env)
+    assert code == 0, text
+    lines = [ln for ln in text.splitlines() if ln.startswith("psmeid: sim ")]
+    assert lines, text
+    samples = [int(LINE.match(ln).group(2)) for ln in lines]  # type: ignore[union-attr]
+    assert samples == sorted(samples) and 0 < samples[-1] <= 5001
