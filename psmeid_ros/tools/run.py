@@ -268,7 +268,8 @@ def execute(
 ) -> RunRecord:
     """Launch one run and read its bag back (CRCs checked); ``domain='auto'`` reserves a
     free ROS_DOMAIN_ID for the run, ``'env'`` takes the exported one (0 unset). The domain
-    is printed in one line on stderr; on a terminal, so is the progress of a one-process
+    is printed in one line on stderr (on a terminal before the run, into a pipe once the
+    nodes have started); on a terminal, so is the progress of a one-process
     run and of the bag read (:mod:`psmeid_ros.tools.progress`)."""
     from psmeid_ros.tools.progress import RunProgress, on_terminal
 
@@ -306,7 +307,9 @@ def execute(
     if domain == "auto":
         with private_domain() as domain_id:
             plan.domain_id = domain_id
-            print(f"psmeid: ROS domain {domain_id} (a free one, reserved)", file=sys.stderr)
+            domain_line = f"psmeid: ROS domain {domain_id} (a free one, reserved)"
+            if on_terminal():  # at once; into a pipe once the run started (see below)
+                print(domain_line, file=sys.stderr, flush=True)
             follow_clock()
             try:
                 result = launch(plan)
@@ -320,7 +323,9 @@ def execute(
         if plan.domain_id is None:
             plan.domain_id = env_domain_id()
             how = "ROS_DOMAIN_ID" if os.environ.get("ROS_DOMAIN_ID", "").strip() else "default"
-        print(f"psmeid: ROS domain {plan.domain_id} ({how})", file=sys.stderr)
+        domain_line = f"psmeid: ROS domain {plan.domain_id} ({how})"
+        if on_terminal():
+            print(domain_line, file=sys.stderr, flush=True)
         follow_clock()
         try:
             result = launch(plan)
@@ -329,6 +334,9 @@ def execute(
                 p.stop()
             for f in followers:
                 f.stop()
+    if not on_terminal():
+        # after the start: a node that refuses to start leaves its one error line alone
+        print(domain_line, file=sys.stderr)
     if verbose:
         for name, text in result.logs.items():
             for line in text.splitlines():
