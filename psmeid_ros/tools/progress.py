@@ -13,9 +13,9 @@ import sys
 import threading
 import time
 from collections.abc import Callable
-from typing import TextIO
+from typing import Any, TextIO
 
-__all__ = ["MAX_LINES_PER_S", "RunProgress", "on_terminal"]
+__all__ = ["MAX_LINES_PER_S", "ClockFollower", "RunProgress", "launch_with_progress", "on_terminal"]
 
 #: At most this many progress lines a second.
 MAX_LINES_PER_S = 2.0
@@ -155,3 +155,41 @@ class ClockFollower:
             node.destroy_node()
         finally:
             rclpy.shutdown(context=ctx)
+
+
+def launch_with_progress(
+    plan: Any, params: Any, launch: Callable[[Any], Any], domain_line: str
+) -> Any:
+    """``launch(plan)`` with, on a terminal, ``domain_line`` first and progress lines while
+    it runs: in one process from the plant's count of samples published (``plan.watch``),
+    with a process per node from the run's /clock (:class:`ClockFollower`)."""
+    if not on_terminal():
+        return launch(plan)
+    print(domain_line, file=sys.stderr, flush=True)
+    shown: list[RunProgress] = []
+    follower: ClockFollower | None = None
+    dt = params.sample_period
+    if plan.in_process:
+        episodes = plan.config.plant.episodes if plan.config is not None else 1
+        total = (params.n_samples + 1) * max(1, episodes)
+
+        def watch(node: Any) -> None:
+            runtime = node.runtime
+            shown.append(RunProgress(lambda: runtime.samples_published, dt, total).start())
+
+        plan.watch = watch
+    elif plan.domain_id is not None:
+        clock = follower = ClockFollower(plan.domain_id, plan.environment()).start()
+
+        def samples() -> int | None:
+            ns = clock.sim_ns()
+            return None if ns is None else round(ns * 1e-9 / dt) + 1
+
+        shown.append(RunProgress(samples, dt, params.n_samples + 1).start())
+    try:
+        return launch(plan)
+    finally:
+        for p in shown:
+            p.stop()
+        if follower is not None:
+            follower.stop()

@@ -271,69 +271,20 @@ def execute(
     is printed in one line on stderr (on a terminal before the run, into a pipe once the
     nodes have started); on a terminal, so is the progress of a one-process
     run and of the bag read (:mod:`psmeid_ros.tools.progress`)."""
-    from psmeid_ros.tools.progress import RunProgress, on_terminal
-
-    shown: list[RunProgress] = []
-    if on_terminal() and plan.in_process:
-
-        def watch(node: Any) -> None:
-            runtime = node.runtime
-            total = (params.n_samples + 1) * max(
-                1, plan.config.plant.episodes if plan.config else 1
-            )
-            shown.append(
-                RunProgress(lambda: runtime.samples_published, params.sample_period, total).start()
-            )
-
-        plan.watch = watch
-    followers: list[Any] = []
-
-    def follow_clock() -> None:
-        """A process per node: the progress from the run's /clock (on a terminal)."""
-        if not on_terminal() or plan.in_process or plan.domain_id is None:
-            return
-        from psmeid_ros.tools.progress import ClockFollower
-
-        clock = ClockFollower(plan.domain_id, plan.environment()).start()
-        followers.append(clock)
-        dt = params.sample_period
-
-        def samples() -> int | None:
-            ns = clock.sim_ns()
-            return None if ns is None else round(ns * 1e-9 / dt) + 1
-
-        shown.append(RunProgress(samples, dt, params.n_samples + 1).start())
+    from psmeid_ros.tools.progress import launch_with_progress, on_terminal
 
     if domain == "auto":
         with private_domain() as domain_id:
             plan.domain_id = domain_id
             domain_line = f"psmeid: ROS domain {domain_id} (a free one, reserved)"
-            if on_terminal():  # at once; into a pipe once the run started (see below)
-                print(domain_line, file=sys.stderr, flush=True)
-            follow_clock()
-            try:
-                result = launch(plan)
-            finally:
-                for p in shown:
-                    p.stop()
-                for f in followers:
-                    f.stop()
+            result = launch_with_progress(plan, params, launch, domain_line)
     else:
         how = "--domain-id"
         if plan.domain_id is None:
             plan.domain_id = env_domain_id()
             how = "ROS_DOMAIN_ID" if os.environ.get("ROS_DOMAIN_ID", "").strip() else "default"
         domain_line = f"psmeid: ROS domain {plan.domain_id} ({how})"
-        if on_terminal():
-            print(domain_line, file=sys.stderr, flush=True)
-        follow_clock()
-        try:
-            result = launch(plan)
-        finally:
-            for p in shown:
-                p.stop()
-            for f in followers:
-                f.stop()
+        result = launch_with_progress(plan, params, launch, domain_line)
     if not on_terminal():
         # after the start: a node that refuses to start leaves its one error line alone
         print(domain_line, file=sys.stderr)
