@@ -71,3 +71,51 @@ def test_bad_exported_domain_is_refused_in_one_line(tmp_path: Path, ros_env):
         "'auto' or 'env'"
     ], proc.stderr
     assert not (tmp_path / "b").exists()
+
+
+def test_graph_only_subscriptions_add_no_middleware_write_on_the_bus(tmp_path: Path, ros_env):
+    """With no reader outside the process, the plant counts no reader to write its samples
+    to the middleware for, while the middleware sees the trigger's and the logger's
+    graph-only subscriptions of them (so the pacing path writes nothing to Fast DDS)."""
+    import threading
+
+    from psmeid_ros.params.run_config import RunConfig
+    from psmeid_ros.ros.composed import run_suite
+
+    config = RunConfig.load(
+        PARAMS,
+        {"t_end": 0.05},
+        nodes={"psmeid_plant": {"mode": "paced", "real_time_factor": 0.02}},
+        bag_path=tmp_path / "bag",
+    )
+    most = {"subscriptions": 0, "remote": 0, "polls": 0}
+    done = threading.Event()
+
+    def poll(plant) -> None:
+        while not done.wait(0.05):
+            try:
+                most["subscriptions"] = max(
+                    most["subscriptions"], plant._pub.get_subscription_count()
+                )
+                most["remote"] = max(most["remote"], plant._remote, plant._remote_clock)
+                most["polls"] += 1
+            except Exception:  # the node is being destroyed: the run is over
+                return
+
+    def watch(plant) -> None:
+        threading.Thread(target=poll, args=(plant,), daemon=True).start()
+
+    try:
+        outcome = run_suite(
+            {},
+            config=config,
+            domain_id=int(ros_env["ROS_DOMAIN_ID"]),
+            log_level="warn",
+            watch=watch,
+        )
+    finally:
+        done.set()
+    assert outcome.plant is not None and outcome.plant["samples_published"] == 5001
+    assert most["polls"] > 0
+    assert most["subscriptions"] >= 2, most  # the trigger's and the logger's, in the graph
+    assert most["remote"] == 0, most  # none of them counted as a reader to write to
