@@ -15,6 +15,7 @@ import json
 import os
 import signal
 import sys
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -22,7 +23,7 @@ from typing import Any
 from psmeid_ros.analysis.summary import format_table, summarize
 from psmeid_ros.bag.layout import mcap_file
 from psmeid_ros.bag.reader import BagRun, read_run
-from psmeid_ros.errors import PsmeidError
+from psmeid_ros.errors import ParameterError, PsmeidError
 from psmeid_ros.integrity import coverage_of, stream_faults
 from psmeid_ros.interfaces.messages import PLANT_STATE_NAMES
 from psmeid_ros.interfaces.rosargs import RosArgs
@@ -54,6 +55,7 @@ from psmeid_ros.tools.common import (
     add_domain_argument,
     add_param_arguments,
     check_path,
+    env_domain_id,
     print_raw_peak_note,
 )
 
@@ -152,6 +154,9 @@ class RunRecord:
     launch: LaunchResult
     bag: BagRun | None
     messages_verified: int
+    ros_domain_id: int | None = None
+    #: wall time of reading and checking the bag after the run, s (not in the launch's)
+    read_time_s: float = 0.0
 
     @property
     def release_applied_sample(self) -> int | None:
@@ -178,8 +183,10 @@ def plan_from_args(
     checked once, into the plan's :class:`~psmeid_ros.params.run_config.RunConfig`."""
     physics, nodes = route(args.overrides)
     ros = getattr(args, "ros_args", None) or RosArgs()
-    # --ros-args -p k:=v beside --set k=v: the same routing and checks
-    ros_physics, ros_nodes = route(ros.params)
+    # --ros-args -p k:=v beside --set k=v: the same routing and checks, named as given
+    ros_physics, ros_nodes = route(ros.params, "--ros-args -p")
+    given = set(physics) | {k for values in nodes.values() for k in values}
+    origins = {k: "--ros-args -p" for k in ros.params if k not in given}
     physics.update(ros_physics)
     for node, values in ros_nodes.items():
         nodes[node].update(values)
@@ -195,10 +202,10 @@ def plan_from_args(
         nodes[TRIGGER_NODE]["backend"] = args.trigger
     if overwrite:
         nodes[LOGGER_NODE]["overwrite"] = True
-    path = Path(args.params) if args.params is not None else None
-    if path is None and DEFAULT_PARAMS.is_file():
-        path = DEFAULT_PARAMS
-    config = RunConfig.load(path, physics, nodes=nodes, namespace=ros.namespace, bag_path=bag)
+    path = _params_file(args.params, ros.params_files)
+    config = RunConfig.load(
+        path, physics, nodes=nodes, namespace=ros.namespace, bag_path=bag, origins=origins
+    )
     plan = LaunchPlan(
         bag=bag,
         params_file=path,
@@ -210,6 +217,7 @@ def plan_from_args(
         domain_id=args.domain_id if isinstance(args.domain_id, int) else None,
         timeout_s=args.timeout,
         remaps=ros.node_args(),
+        log_levels=ros.log_args(),
         namespace=ros.namespace,
         expected_samples=config.physics.n_samples + 1,
         config=config,
@@ -222,6 +230,33 @@ def plan_from_args(
     plan.log_level = "warn" if plan.in_process and not args.verbose else None
     plan.validate()
     return config.physics, plan
+
+
+def _params_file(given: str | None, ros_files: list[str]) -> Path | None:
+    """The run's one parameter file: ``--params`` or ``--ros-args --params-file`` (the
+    same file given both ways is one), else params/paper.yaml of the checkout.
+
+    Raises:
+        ParameterError: two different files (which one the run reads would be a guess).
+    """
+    if len(ros_files) > 1:
+        raise ParameterError(
+            "--ros-args --params-file",
+            ros_files[1],
+            "one parameter file per run (merge them into one: the run reads it once)",
+        )
+    if ros_files:
+        ros_path = Path(ros_files[0])
+        if given is not None and Path(given).resolve() != ros_path.resolve():
+            raise ParameterError(
+                "--ros-args --params-file",
+                ros_files[0],
+                f"the file --params names ('{given}'), or either one alone",
+            )
+        return ros_path
+    if given is not None:
+        return Path(given)
+    return DEFAULT_PARAMS if DEFAULT_PARAMS.is_file() else None
 
 
 def dry_run_lines(plan: LaunchPlan) -> list[str]:
@@ -248,13 +283,27 @@ def execute(
     params: PlantParams, plan: LaunchPlan, *, verbose: bool = False, domain: object = "env"
 ) -> RunRecord:
     """Launch one run and read its bag back (CRCs checked); ``domain='auto'`` reserves a
-    free ROS_DOMAIN_ID for the run."""
+    free ROS_DOMAIN_ID for the run, ``'env'`` takes the exported one (0 unset). The domain
+    is printed in one line on stderr (on a terminal before the run, into a pipe once the
+    nodes have started); on a terminal, so is the progress of a one-process
+    run and of the bag read (:mod:`psmeid_ros.tools.progress`)."""
+    from psmeid_ros.tools.progress import launch_with_progress, on_terminal
+
     if domain == "auto":
         with private_domain() as domain_id:
             plan.domain_id = domain_id
-            result = launch(plan)
+            domain_line = f"psmeid: ROS domain {domain_id} (a free one, reserved)"
+            result = launch_with_progress(plan, params, launch, domain_line)
     else:
-        result = launch(plan)
+        how = "--domain-id"
+        if plan.domain_id is None:
+            plan.domain_id = env_domain_id()
+            how = "ROS_DOMAIN_ID" if os.environ.get("ROS_DOMAIN_ID", "").strip() else "default"
+        domain_line = f"psmeid: ROS domain {plan.domain_id} ({how})"
+        result = launch_with_progress(plan, params, launch, domain_line)
+    if not on_terminal():
+        # after the start: a node that refuses to start leaves its one error line alone
+        print(domain_line, file=sys.stderr)
     if verbose:
         for name, text in result.logs.items():
             for line in text.splitlines():
@@ -263,10 +312,18 @@ def execute(
         print(f"psmeid: warning: {name} did not exit within 2 s of SIGINT; killed", file=sys.stderr)
     bag: BagRun | None = None
     verified = 0
+    t_read = time.monotonic()
     if result.interrupted:
         pass  # exit now (<= 2 s of the signal): the bag is closed, read it later
     elif (plan.bag / "metadata.yaml").is_file() or plan.bag.is_dir():
         try:
+            if on_terminal():
+                size = sum(f.stat().st_size for f in plan.bag.glob("*.mcap")) / 1e6
+                print(
+                    f"psmeid: reading and checking the bag ({size:.1f} MB) ...",
+                    file=sys.stderr,
+                    flush=True,
+                )
             bag, verified = read_recorded(plan.bag)
         except PsmeidError:
             published = (result.plant or {}).get("samples_published")
@@ -279,7 +336,14 @@ def execute(
             if not abnormal:
                 raise  # a finished run with a bag that cannot be read: its own line
             # else the line names what went wrong first (run_problem)
-    return RunRecord(params=params, launch=result, bag=bag, messages_verified=verified)
+    return RunRecord(
+        params=params,
+        launch=result,
+        bag=bag,
+        messages_verified=verified,
+        ros_domain_id=plan.domain_id,
+        read_time_s=time.monotonic() - t_read,
+    )
 
 
 def report(record: RunRecord) -> dict[str, Any]:
@@ -295,6 +359,7 @@ def report(record: RunRecord) -> dict[str, Any]:
     summary.update(
         {
             "bag_path": str(record.launch.bag),
+            "ros_domain_id": record.ros_domain_id,
             "mode": plant.get("mode"),
             "detection_time_s": None if rel is None else rel.detection_stamp_ns * 1e-9,
             "release_command_time_s": None
@@ -308,6 +373,7 @@ def report(record: RunRecord) -> dict[str, Any]:
             "command_slack_samples": plant.get("command_slack_samples"),
             "real_time_factor": plant.get("real_time_factor"),
             "achieved_real_time_factor": plant.get("achieved_real_time_factor"),
+            "real_time_factor_schedule": plant.get("real_time_factor_schedule"),
             "deadline_misses": plant.get("deadline_misses"),
             "pacing": plant.get("pacing"),
             "stalls": plant.get("stalls"),
@@ -397,7 +463,8 @@ def _facts(summary: dict[str, Any], record: RunRecord) -> str:
     lines.append(
         f"{summary['mode']} run, {n} sample(s) per message: sample 0 to the end in "
         f"{run_wall:.3f} s{rate}; wall time with start-up and shut-down "
-        f"{summary['wall_time_s']:.2f} s"
+        f"{summary['wall_time_s']:.2f} s, then the bag read and checked in "
+        f"{record.read_time_s:.2f} s"
     )
     if summary.get("achieved_real_time_factor") is not None and summary["mode"] == "paced":
         late = summary.get("publish_lateness_us") or {}
@@ -431,24 +498,59 @@ BEHIND_SHARE = 0.99
 REALTIME_HINT = f"--in-process --set samples_per_message={AUTO_PACED_BATCH}"
 
 
-def behind_note(summary: dict[str, Any], *, in_process: bool) -> str | None:
+def asked_real_time_factor(summary: dict[str, Any]) -> float | None:
+    """The real-time factor the run asked for over its whole length: its one factor, or,
+    when ``real_time_factor`` was set during the run, sim time over the wall time that
+    schedule asks (each stretch of samples at its own factor)."""
+    rtf = summary.get("real_time_factor")
+    schedule = summary.get("real_time_factor_schedule") or []
+    total = summary.get("samples_published")
+    if len(schedule) < 2 or not total:
+        return None if rtf is None else float(rtf)
+    wall = 0.0
+    for i, step in enumerate(schedule):
+        end = schedule[i + 1]["sample"] if i + 1 < len(schedule) else total - 1
+        wall += max(0, end - step["sample"]) / step["real_time_factor"]
+    return (total - 1) / wall if wall > 0 else None
+
+
+def behind_note(
+    summary: dict[str, Any], *, in_process: bool, backend: str = "python"
+) -> str | None:
     """One line for a paced run that fell behind its real-time factor or released late:
-    what happened and, unless the run already had it, the layout that keeps real time
-    (None for a run that kept it)."""
+    what happened and why, told apart: a real-time factor changed during the run (the
+    asked pace is its schedule), the firmware backend (each decision a round trip to the
+    board under QEMU), or the machine; unless the run already had it, the layout that
+    keeps real time (None for a run that kept its pace)."""
     if summary.get("mode") != "paced":
         return None
     got = summary.get("achieved_real_time_factor")
     late = summary.get("release_lateness_samples")
-    rtf = summary.get("real_time_factor")
+    rtf = asked_real_time_factor(summary)
+    schedule = summary.get("real_time_factor_schedule") or []
+    changed = len(schedule) > 1
     slow = got is not None and rtf is not None and got < BEHIND_SHARE * rtf
+    steps = ", ".join(f"{s['real_time_factor']:g} from sample {s['sample']}" for s in schedule)
+    if changed and not slow and not late:
+        return (
+            f"real_time_factor was set during this paced run ({steps}): it kept that "
+            f"schedule's pace (achieved {got:.3f}, the schedule asks {rtf:.3f})"
+        )
     if not slow and not late:
         return None
     what = []
     if slow:
-        what.append(f"kept {got:.3f} of the asked real-time factor {rtf:g}")
+        asked = f"the schedule's {rtf:.3f} ({steps})" if changed else f"{rtf:g}"
+        what.append(f"kept {got:.3f} of the asked real-time factor {asked}")
     if late:
         what.append(f"released {late} sample(s) after the commanded one")
     head = f"this paced run {' and '.join(what)}"
+    if backend == "firmware":
+        return (
+            f"{head}: the firmware backend answers each message through the board under "
+            "QEMU (a serial round trip per decision), which sets this pace; the python "
+            "backend makes the same decisions without it"
+        )
     n = summary.get("samples_per_message") or 1
     if in_process and 1 < n <= AUTO_PACED_BATCH:
         return (
@@ -616,7 +718,8 @@ def run(args: argparse.Namespace) -> int:
         print()
         print(_facts(summary, record))
     print_raw_peak_note(params)
-    behind = behind_note(summary, in_process=plan.in_process)
+    backend = plan.config.trigger.backend if plan.config is not None else "python"
+    behind = behind_note(summary, in_process=plan.in_process, backend=backend)
     if behind is not None:
         print(f"psmeid: note: {behind}", file=sys.stderr)
     if record.launch.fault:
