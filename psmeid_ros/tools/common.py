@@ -9,11 +9,13 @@ import shutil
 import sys
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import psmeid_ros.model.plant  # noqa: F401  (registers the model's step checks: dt, dt: auto)
 from psmeid_ros.errors import PsmeidError
 from psmeid_ros.params.physics import PlantParams
 from psmeid_ros.params.run_config import load_plant_params
+from psmeid_ros.params.table import TABLE, TRIGGER_CORE_KEYS
 
 __all__ = [
     "DEFAULT_PARAMS",
@@ -51,6 +53,29 @@ def add_param_arguments(parser: argparse.ArgumentParser) -> None:
         default=[],
         help="override one parameter (repeatable), validated like the file",
     )
+
+
+def add_trigger_core_arguments(parser: argparse.ArgumentParser) -> None:
+    """One option per key of the trigger's decision core, from the parameter table:
+    ``--detector`` for ``detector_signal``, ``--<key>`` (dashes for underscores) for the
+    others, each with the table's type, choices and meaning; unset options keep the
+    parameter file's value."""
+    for key in TRIGGER_CORE_KEYS:
+        spec = TABLE[key].spec
+        flag = "--detector" if key == "detector_signal" else "--" + key.replace("_", "-")
+        kind: dict[str, Any] = {}
+        if spec.kind in ("int", "float"):
+            kind["type"] = int if spec.kind == "int" else float
+        elif spec.choices:
+            kind["choices"] = spec.choices
+        unit = f" [{spec.unit}]" if spec.unit else ""
+        parser.add_argument(
+            flag,
+            dest=key,
+            default=None,
+            help=f"{spec.doc}{unit} (default: the parameter file's)",
+            **kind,
+        )
 
 
 def domain_id(text: str) -> int | str:

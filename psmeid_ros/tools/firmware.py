@@ -25,7 +25,8 @@ import numpy as np
 from psmeid_ros.errors import ParameterError
 from psmeid_ros.firmware.toolchain import BOARDS, CORE_NAMES, build, code_size
 from psmeid_ros.params.physics import PlantParams
-from psmeid_ros.params.table import DAMPER_TYPES, DETECTOR_SIGNALS
+from psmeid_ros.params.table import DAMPER_TYPES
+from psmeid_ros.tools.common import add_trigger_core_arguments
 from psmeid_ros.trigger.core import STATE_ARMED, TriggerCore, TriggerParams
 
 __all__ = ["ACTIONS", "add_arguments", "run"]
@@ -72,27 +73,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="FILE",
         help="parameter file with a psmeid_trigger section",
     )
-    parser.add_argument(
-        "--detector",
-        dest="detector_signal",
-        choices=DETECTOR_SIGNALS,
-        help="signal the trigger watches (default: the parameter file's)",
-    )
-    parser.add_argument("--threshold", type=float, help="detector threshold (N or m/s^2)")
-    parser.add_argument("--debounce", type=int, help="consecutive samples above threshold")
-    parser.add_argument(
-        "--delay-samples",
-        dest="delay_samples",
-        type=int,
-        help="samples from detection to release (default: round(0.1 T_w / Ts))",
-    )
-    parser.add_argument("--max-gap", dest="max_gap", type=int, help="tolerated missing samples")
-    parser.add_argument(
-        "--stuck-samples",
-        dest="stuck_samples",
-        type=int,
-        help="frozen-input samples that raise FAULT (0: off)",
-    )
+    add_trigger_core_arguments(parser)
     parser.add_argument("--json", action="store_true", help="print one JSON object")
 
 

@@ -25,8 +25,8 @@ from psmeid_ros.errors import ParameterError
 from psmeid_ros.params.nodes import validate_node_values
 from psmeid_ros.params.physics import PlantParams
 from psmeid_ros.params.sources import node_fqn, read_param_file, split_physics
-from psmeid_ros.params.table import DETECTOR_SIGNALS, NODE_KEYS, TRIGGER_CORE_KEYS, TRIGGER_NODE
-from psmeid_ros.tools.common import DEFAULT_PARAMS
+from psmeid_ros.params.table import NODE_KEYS, TRIGGER_CORE_KEYS, TRIGGER_NODE
+from psmeid_ros.tools.common import DEFAULT_PARAMS, add_trigger_core_arguments
 from psmeid_ros.trigger.core import TriggerParams
 
 __all__ = ["add_arguments", "load_stream", "run", "trigger_params_for"]
@@ -42,27 +42,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "configuration (default: params/paper.yaml); for a bag without its own run "
         "parameters, also the run's physics (such a bag is refused without it)",
     )
-    parser.add_argument(
-        "--detector",
-        dest="detector_signal",
-        choices=DETECTOR_SIGNALS,
-        help="signal the trigger watches (default: the parameter file's)",
-    )
-    parser.add_argument("--threshold", type=float, help="detector threshold (N or m/s^2)")
-    parser.add_argument("--debounce", type=int, help="consecutive samples above threshold")
-    parser.add_argument(
-        "--delay-samples",
-        dest="delay_samples",
-        type=int,
-        help="samples from detection to release (default: round(0.1 T_w / Ts))",
-    )
-    parser.add_argument("--max-gap", dest="max_gap", type=int, help="tolerated missing samples")
-    parser.add_argument(
-        "--stuck-samples",
-        dest="stuck_samples",
-        type=int,
-        help="frozen-input samples that raise FAULT (0: off)",
-    )
+    add_trigger_core_arguments(parser)
     parser.add_argument("--seed", type=int, default=0, help="seed of the random perturbations")
     parser.add_argument("--no-perturb", action="store_true", help="only the clean stream")
     parser.add_argument(
