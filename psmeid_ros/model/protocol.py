@@ -25,6 +25,12 @@ arrival, leaving sample a (late by a - due, counted and reported). ``on_arrival`
 ignores the due sample and always applies on arrival (the behaviour before time-stamped
 actuation, kept for comparison).
 
+**Whose command.** Only a command the trigger's own statuses decided is applied: its
+detection sample d must lie after the last sample a status said ARMED for. A status for a
+sample >= d that says ARMED proves the trigger never decided it (a foreign command: the
+run fails); until a status for a sample >= d is here the command waits, unapplied (the
+gate treats it as absent). :meth:`PlantProtocol.release_verdict` says which.
+
 **Late statuses.** A lockstep plant that may not go on and has heard nothing from the
 trigger for ``status_timeout`` s waits ``confirm_s`` more (a status may be waiting in its
 own queue after a stall of its process), then gives up with one reason line.
@@ -40,6 +46,7 @@ from psmeid_ros.params.table import ACTUATION_MODES
 __all__ = ["NEVER", "Actuation", "PlantProtocol"]
 
 _TRIGGER_RELEASED = int(TriggerState.RELEASED)
+_TRIGGER_ARMED = int(TriggerState.ARMED)
 
 
 @dataclass(frozen=True)
@@ -105,6 +112,7 @@ class PlantProtocol:
         self.status_k = -1  # last sample the trigger answered
         self.free_until = -1
         self.released_at: int | None = None  # first sample a status said RELEASED for
+        self.armed_until = -1  # last sample a status said ARMED for
         self.command_due: int | None = None
         self.actuation: Actuation | None = None
         self.ignored_commands = 0
@@ -133,7 +141,20 @@ class PlantProtocol:
         self.free_until = max(self.free_until, k, free_until)
         if state == _TRIGGER_RELEASED and self.released_at is None:
             self.released_at = k
+        if state == _TRIGGER_ARMED:
+            self.armed_until = k
         return True
+
+    def release_verdict(self, detection_sample: int) -> bool | None:
+        """Whether this run's trigger decided a release detected at ``detection_sample``
+        (episode sample index), from its own statuses: True (a status for a sample >= it
+        is past ARMED), False (a status for a sample >= it says ARMED: the trigger never
+        decided it, the command is foreign), None (no status for such a sample yet)."""
+        if detection_sample <= self.armed_until:
+            return False
+        if self.status_k >= detection_sample:
+            return True
+        return None
 
     def on_command(self, due_sample: int) -> Actuation | None:
         """The release command, due leaving ``due_sample``, arrives now.

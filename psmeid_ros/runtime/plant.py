@@ -47,7 +47,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 import numpy as np
 
 from psmeid_ros.bag.cdr import pack_clock, pack_plant_batch, pack_plant_sample, unpack_plant_batch
-from psmeid_ros.integrity import release_fault, status_fault
+from psmeid_ros.integrity import FOREIGN_HINT, release_fault, status_fault
 from psmeid_ros.interfaces.messages import OUTPUT_NAMES, PlantState
 from psmeid_ros.model.protocol import PlantProtocol
 from psmeid_ros.rt import pacing_summary
@@ -249,6 +249,11 @@ class PlantRuntime:
         self.samples_published = 0
         self.messages_published = 0
         self.release: ReceivedRelease | None = None
+        #: a release command waiting for a trigger status that says whether it is this
+        #: run's (see PlantRuntime._vet)
+        self.pending_release: ReceivedRelease | None = None
+        #: release commands this run's trigger never decided (each fails the run)
+        self.foreign_releases = 0
         self.release_applied_sample: int | None = None
         self.status_received = 0
         self.run_wall_time_s = 0.0
@@ -428,7 +433,13 @@ class PlantRuntime:
                 if fault is not None:
                     self.fail(fault, publish=True)
                     return
-            if self.protocol.on_status(k, state, free_until, self._now()) and self.lockstep:
+            if not self.protocol.on_status(k, state, free_until, self._now()):
+                return
+            pending = self.pending_release
+            if pending is not None and self._vet(pending):
+                self._apply(pending)  # (lockstep: advances as far as the gate allows)
+                return
+            if self.lockstep and self.running:
                 self._try_advance()
 
     def on_release(self, answers_sample: int, detection_sample: int, sent_ns: int) -> None:
@@ -440,32 +451,62 @@ class PlantRuntime:
                 # the command names its due sample, ahead of the plant: what must have been
                 # published is the sample it was detected on
                 fault = release_fault(
-                    detection_sample - self.base, self.k, self.release is not None
+                    detection_sample - self.base,
+                    self.k,
+                    self.release is not None or self.pending_release is not None,
                 )
                 if fault is not None:
                     self.fail(fault, publish=self.running)
                     return
-            act = self.protocol.on_command(answers_sample - self.base)
-            if act is None:
-                self._ports.warning(
-                    f"ignoring a second release command (answers sample {answers_sample})"
-                )
-                return
-            self.release = ReceivedRelease(answers_sample, detection_sample, sent_ns)
-            self.release_applied_sample = act.apply_sample
-            if self._psmeid:
-                # the switch opens for the step leaving apply_sample (samples integrated
-                # ahead of it are redone by the stepper)
-                self._stepper.release_step = act.apply_sample * self._m
-            self._ports.note(
-                f"release command for sample {act.due_sample} (detected at "
-                f"{detection_sample}, sent at sample {self._sent_sample(self.release)}) "
-                f"arrived at sample {act.arrival_sample}: slack {act.slack_samples} sample(s); "
-                f"applied leaving sample {act.apply_sample}, {act.late_samples} sample(s) late"
-                + ("" if self._psmeid else f" (damper {self.params.damper}: no switch)")
+            received = ReceivedRelease(answers_sample, detection_sample, sent_ns)
+            if self.release is not None or self._vet(received):
+                self._apply(received)  # (a second one: ignored, counted)
+
+    def _vet(self, rel: ReceivedRelease) -> bool:
+        """Whether ``rel`` is to be applied now: this run's trigger decided it (its
+        statuses say so). A command its statuses refute fails the run; one they cannot
+        judge yet waits (:attr:`pending_release`) for the next status."""
+        verdict = self.protocol.release_verdict(rel.detection_sample - self.base)
+        if verdict is None:
+            self.pending_release = rel
+            return False
+        self.pending_release = None
+        if not verdict:
+            self.foreign_releases += 1
+            self.fail(
+                f"foreign traffic: a release command (detected at sample "
+                f"{rel.detection_sample}, due {rel.answers_sample}) that this run's trigger "
+                f"never decided: its status for sample {self.protocol.armed_until + self.base}"
+                f" says ARMED; not applied; {FOREIGN_HINT}",
+                publish=self.running,
             )
-            if self.lockstep and self.running:
-                self._try_advance()
+            return False
+        return True
+
+    def _apply(self, rel: ReceivedRelease) -> None:
+        """Act on the release command of this run's trigger."""
+        answers_sample, detection_sample = rel.answers_sample, rel.detection_sample
+        act = self.protocol.on_command(answers_sample - self.base)
+        if act is None:
+            self._ports.warning(
+                f"ignoring a second release command (answers sample {answers_sample})"
+            )
+            return
+        self.release = rel
+        self.release_applied_sample = act.apply_sample
+        if self._psmeid:
+            # the switch opens for the step leaving apply_sample (samples integrated
+            # ahead of it are redone by the stepper)
+            self._stepper.release_step = act.apply_sample * self._m
+        self._ports.note(
+            f"release command for sample {act.due_sample} (detected at "
+            f"{detection_sample}, sent at sample {self._sent_sample(self.release)}) "
+            f"arrived at sample {act.arrival_sample}: slack {act.slack_samples} sample(s); "
+            f"applied leaving sample {act.apply_sample}, {act.late_samples} sample(s) late"
+            + ("" if self._psmeid else f" (damper {self.params.damper}: no switch)")
+        )
+        if self.lockstep and self.running:
+            self._try_advance()
 
     def _sent_sample(self, rel: ReceivedRelease) -> int:
         """The sample at which the trigger sent ``rel`` (its header stamp), in the episode."""
@@ -639,6 +680,7 @@ class PlantRuntime:
         self.protocol.start(self._now())
         self.k = 0
         self.release = None
+        self.pending_release = None
         self.release_applied_sample = None
 
     # ---------------------------------------------------------------- ending
@@ -734,6 +776,7 @@ class PlantRuntime:
             "command_slack_samples": None if act is None else act.slack_samples,
             "actuation": self.settings.actuation,
             "fault": self.fault,
+            "foreign_releases": self.foreign_releases,
             "mode": self.settings.mode,
             "run_wall_time_s": self.run_wall_time_s,
             "max_lead": self.protocol.max_lead,

@@ -288,6 +288,8 @@ def test_a_late_command_is_applied_on_arrival_and_without_a_switch_not_at_all(
     rt.start()
     rt.on_status(0, TriggerState.ARMED, 6)
     rt.on_release(3, 1, 1 * PERIOD_NS)  # due at 3, the plant is at 7 already
+    assert rt.release_applied_sample is None  # waits for the trigger's word on sample 1
+    rt.on_status(1, TriggerState.DETECTED, 2)
     assert rt.release_applied_sample == 7 and rig.stepper.release_step is None
     assert rig.wire.lines["note"][0].endswith(
         "applied leaving sample 7, 4 sample(s) late (damper passive: no switch)"
@@ -295,6 +297,79 @@ def test_a_late_command_is_applied_on_arrival_and_without_a_switch_not_at_all(
     assert not any(r[2] for r in rig.wire.rows())
     rt.on_release(3, 1, 1 * PERIOD_NS)  # a second command: foreign, a fault
     assert rt.fault is not None and "second release command" in rt.fault
+
+
+def test_a_release_the_trigger_never_decided_fails_the_run_unapplied(make_rig: Any) -> None:
+    rig = make_rig(20)
+    rt, wire = rig.runtime, rig.wire
+    rt.start()
+    rt.on_status(0, TriggerState.ARMED, 3)
+    rt.on_status(4, TriggerState.ARMED, 8)  # the trigger is ARMED at sample 4
+    assert rt.k == 9
+    rt.on_release(9, 2, 4 * PERIOD_NS)  # "detected at 2": the status for 4 says ARMED
+    assert rig.stepper.release_step is None and rt.release is None
+    assert rt.fault == (
+        "foreign traffic: a release command (detected at sample 2, due 9) that this run's "
+        "trigger never decided: its status for sample 4 says ARMED; not applied; another "
+        "run or publisher on this ROS_DOMAIN_ID? (psmeid run --domain-id auto)"
+    )
+    assert rt.exit_code == EXIT_FAULT and wire.lines["fault"] == [rt.fault]
+    assert not any(r[2] for r in wire.rows())  # the switch never opened
+    assert wire.rows()[-1][3] == FAULT and rt.result()["foreign_releases"] == 1
+
+
+def test_a_release_ahead_of_the_statuses_waits_for_the_trigger_s_word(make_rig: Any) -> None:
+    # refuted: the next status, for a sample at or after the detection, says ARMED
+    rig = make_rig(20)
+    rt = rig.runtime
+    rt.start()
+    rt.on_status(0, TriggerState.ARMED, 6)
+    assert rt.k == 7
+    rt.on_release(9, 5, 5 * PERIOD_NS)
+    assert rt.pending_release is not None and rt.fault is None and rt.k == 7
+    rt.on_status(3, TriggerState.ARMED, 8)  # before the detection: no verdict yet
+    assert rt.pending_release is not None and rt.fault is None and rt.k == 9
+    rt.on_status(6, TriggerState.ARMED, 10)
+    assert rt.fault is not None and "never decided" in rt.fault
+    assert rig.stepper.release_step is None and rt.release is None
+    # confirmed: the status for the detection sample is past ARMED; applied on time
+    rig = make_rig(20)
+    rt = rig.runtime
+    rt.start()
+    rt.on_status(0, TriggerState.ARMED, 6)
+    rt.on_release(9, 5, 5 * PERIOD_NS)
+    assert rt.release is None and rt.k == 7  # gated as if absent: not past free_until
+    rt.on_status(5, TriggerState.DETECTED, 8)
+    assert rt.fault is None and rt.release_applied_sample == 9
+    assert rig.stepper.release_step == 9 * STEPS and rt.k == 20  # the command is here
+    assert [r[2] for r in rig.wire.rows()] == [False] * 10 + [True] * 11  # opened leaving 9
+
+
+def test_a_foreign_command_then_the_trigger_s_own_is_a_fault(make_rig: Any) -> None:
+    rig = make_rig(20)
+    rt = rig.runtime
+    rt.start()
+    rt.on_status(0, TriggerState.ARMED, 6)
+    rt.on_release(9, 5, 5 * PERIOD_NS)  # not judged yet
+    rt.on_release(10, 6, 6 * PERIOD_NS)  # a second one while the first waits
+    assert rt.fault is not None and "second release command" in rt.fault
+    assert rig.stepper.release_step is None
+
+
+def test_protocol_release_verdict() -> None:
+    from psmeid_ros.model.protocol import PlantProtocol
+
+    p = PlantProtocol(100)
+    p.start(0.0)
+    assert p.release_verdict(0) is None  # no status yet
+    assert p.release_verdict(-1) is False  # before sample 0: never a detection
+    p.advanced(20)
+    p.on_status(10, int(TriggerState.ARMED), 12, 0.0)
+    assert [p.release_verdict(d) for d in (9, 10, 11)] == [False, False, None]
+    p.on_status(14, int(TriggerState.DETECTED), 17, 0.0)
+    assert [p.release_verdict(d) for d in (10, 11, 14, 15)] == [False, True, True, None]
+    p.reset()  # a new episode: nothing known
+    assert p.release_verdict(11) is None and p.armed_until == -1
 
 
 def test_lockstep_on_the_bus_runs_in_slices(make_rig: Any) -> None:
@@ -364,6 +439,8 @@ def test_episodes_reset_the_plant_and_run_the_indices_on(make_rig: Any) -> None:
     def command(sent: Any) -> None:
         # in episode 1 with the plant at its sample 10; then again in episode 2 (a
         # command of episode 1, late: ignored)
+        if sent.samples[-1][0] == base_ep1 + 10:  # the trigger's word on its detection
+            rt.on_status(7, TriggerState.DETECTED, 11)
         if sent.samples[-1][0] in (base_ep1 + 10, 2 * base_ep1 + 5):
             rt.on_release(base_ep1 + 12, base_ep1 + 7, (base_ep1 + 9) * PERIOD_NS)
 
