@@ -1,7 +1,10 @@
 """The ``psmeid`` command: one entry point, one subcommand per tool.
 
 User mistakes (bad parameters, missing files, unwritable outputs) end with one line
-``psmeid: error: ...`` on stderr and exit status 2, never a traceback.
+``psmeid: error: ...`` on stderr and exit status 2, never a traceback. SIGINT or SIGTERM
+at any moment of a command (from its first line of code on: the imports of the tools are
+inside :func:`main`) ends it with one line ``psmeid: interrupted`` and exit status 130
+(``psmeid run`` stops its nodes first).
 """
 
 from __future__ import annotations
@@ -9,12 +12,10 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
+import signal
 import sys
 from collections.abc import Sequence
-
-from psmeid_ros.errors import PsmeidError
-from psmeid_ros.interfaces.rosargs import parse_ros_args, split_ros_args
-from psmeid_ros.params.spec import closest
+from types import FrameType
 
 __all__ = ["main"]
 
@@ -69,6 +70,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _unknown(parser: argparse.ArgumentParser, extras: list[str]) -> None:
     """A mistyped flag inside a verb: that verb's usage, with the closest flag."""
+    from psmeid_ros.params.spec import closest
+
     options = [o for a in parser._actions for o in a.option_strings]
     flags = [e.split("=", 1)[0] for e in extras if e.startswith("-")]
     hints = []
@@ -80,8 +83,48 @@ def _unknown(parser: argparse.ArgumentParser, extras: list[str]) -> None:
     parser.error(f"unrecognized arguments: {' '.join(extras)}{hint}")
 
 
+#: Exit status of a command stopped by SIGINT or SIGTERM (docs/ros.md).
+EXIT_INTERRUPTED = 130
+
+
+def _terminated(signum: int, frame: FrameType | None) -> None:
+    """SIGTERM outside ``psmeid run``'s launcher: the same path as SIGINT."""
+    raise KeyboardInterrupt
+
+
+def _handled_keyboard_interrupt() -> None:
+    """Tell CPython the KeyboardInterrupt was handled. One that went through ``exec`` of a
+    string (scipy's and numpy's imports do that) sets the interpreter's
+    ``_Py_UnhandledKeyboardInterrupt``, and the process would then end by SIGINT (status
+    -2) in place of the status :func:`main` returns."""
+    import contextlib
+    import ctypes
+
+    # (ValueError, AttributeError: another interpreter, or the name is gone)
+    with contextlib.suppress(ValueError, AttributeError):
+        ctypes.c_int.in_dll(ctypes.pythonapi, "_Py_UnhandledKeyboardInterrupt").value = 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit status."""
+    previous = signal.getsignal(signal.SIGTERM)
+    if previous is signal.SIG_DFL:
+        signal.signal(signal.SIGTERM, _terminated)
+    try:
+        return _main(argv)
+    except KeyboardInterrupt:
+        print("psmeid: interrupted", file=sys.stderr)
+        _handled_keyboard_interrupt()
+        return EXIT_INTERRUPTED
+    finally:
+        if previous is signal.SIG_DFL:
+            signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+def _main(argv: Sequence[str] | None) -> int:
+    from psmeid_ros.errors import PsmeidError
+    from psmeid_ros.interfaces.rosargs import parse_ros_args, split_ros_args
+
     parser = build_parser()
     own, ros = split_ros_args(sys.argv[1:] if argv is None else argv)
     args, extras = parser.parse_known_args(own)
@@ -96,9 +139,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     except PsmeidError as exc:
         print(f"psmeid: error: {exc}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print("psmeid: interrupted", file=sys.stderr)
-        return 130
     except BrokenPipeError:  # output piped into `head` and the like
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
