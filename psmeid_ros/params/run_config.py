@@ -17,6 +17,7 @@ tools.
 
 from __future__ import annotations
 
+import os
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -243,6 +244,8 @@ class RunConfig:
             default_delay=node_physics[TRIGGER_NODE].release_delay_samples,
             source=source,
         )
+        _check_cpus(settings)
+        _check_delay(int(core["delay_samples"]), physics)
         # the plant's physics as the node reads them (file and overrides at once) are the
         # physics checked above; should they differ, their step is checked too
         if node_physics[PLANT_NODE] == physics:
@@ -334,6 +337,40 @@ def _node_settings(
     settings = TriggerSettings.from_mapping(values, source)
     trigger_core_values(values, default_delay=0, source=source)
     return settings
+
+
+def _check_cpus(settings: Mapping[str, Any]) -> None:
+    """A ``cpu_affinity`` naming a CPU this process may not run on (the table's range
+    cannot know the machine): refused before any node starts."""
+    allowed = sorted(os.sched_getaffinity(0))
+    for node, value in settings.items():
+        cpu = int(getattr(value, "cpu_affinity", -1))
+        if cpu >= 0 and cpu not in allowed:
+            raise ParameterError(
+                "cpu_affinity",
+                cpu,
+                f"-1 (no pinning) or a CPU of this machine: {_cpu_list(allowed)}",
+                node,
+            )
+
+
+def _cpu_list(cpus: list[int]) -> str:
+    if cpus == list(range(cpus[0], cpus[-1] + 1)) and len(cpus) > 2:
+        return f"{cpus[0]}-{cpus[-1]}"
+    return ", ".join(map(str, cpus))
+
+
+def _check_delay(delay: int, physics: PlantParams) -> None:
+    """A release delay longer than the run: the release could never come within it."""
+    n = physics.n_samples
+    if delay > n:
+        raise ParameterError(
+            "delay_samples",
+            delay,
+            f"-1 (from release_delay_factor) or 0 to {n} (the run's last sample: t_end = "
+            f"{physics.t_end:g} s at {physics.sample_rate:g} Hz)",
+            "psmeid_trigger",
+        )
 
 
 def _check_idle_timeouts(

@@ -394,8 +394,28 @@ def parse_set_overrides(items: Iterable[str]) -> dict[str, Any]:
                 number = float(value)
                 if math.isfinite(number) or "inf" in value.lower():
                     value = number  # (not 5,000 digits read as inf)
+        if key in out and out[key] != value:
+            raise ParameterError(key, value, _once(out[key], "--set"), "--set")
         out[key] = value
     return out
+
+
+def _once(first: Any, source: str) -> str:
+    return f"one value per key, given once ({source} gives it {first!r})"
+
+
+def check_given_once(
+    first: Mapping[str, Any], first_source: str, second: Mapping[str, Any], second_source: str
+) -> None:
+    """A key given in two sources of one command (``--set`` and ``--ros-args -p``) with
+    two values is refused: neither would win silently.
+
+    Raises:
+        ParameterError: naming the key, the second value and the first.
+    """
+    for key in first:
+        if key in second and second[key] != first[key]:
+            raise ParameterError(key, second[key], _once(first[key], first_source), second_source)
 
 
 def split_physics(

@@ -50,6 +50,7 @@ def run_suite(
     executor: str = "events",
     log_level: str | None = None,
     intra_process: bool = True,
+    deadline: float | None = None,
 ) -> SuiteOutcome:
     """Run logger, trigger and plant (created in that order) until the run is over.
 
@@ -62,6 +63,7 @@ def run_suite(
         log_level: rclpy log level for the process (None: info).
         intra_process: the nodes' messages to each other on a LocalBus (False: through
             the middleware, as between processes).
+        deadline: stop the run at this :func:`time.monotonic` time (``--timeout``).
 
     Raises:
         PsmeidError: a node refused to start (bad parameter, existing bag).
@@ -94,6 +96,7 @@ def run_suite(
             executor=executor,
             on_nodes=grab,
             raise_errors=True,
+            deadline=deadline,
         )
     finally:
         if bus is not None:

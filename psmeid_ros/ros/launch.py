@@ -429,6 +429,7 @@ def _launch_in_process(plan: LaunchPlan) -> LaunchResult:
             domain_id=plan.domain_id,
             log_level=plan.log_level,
             intra_process=plan.intra_process,
+            deadline=t0 + plan.timeout_s,
         )
     code = outcome.spin.code
     return LaunchResult(
@@ -437,6 +438,7 @@ def _launch_in_process(plan: LaunchPlan) -> LaunchResult:
         plant=outcome.plant,
         wall_time_s=time.monotonic() - t0,
         interrupted=outcome.spin.signum is not None,
+        timed_out=outcome.spin.timed_out,
     )
 
 

@@ -19,6 +19,7 @@ import contextlib
 import os
 import signal
 import sys
+import time
 import traceback
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -77,10 +78,12 @@ class SpinResult:
     Attributes:
         code: exit code (the largest of the nodes' and the runner's).
         signum: the signal that stopped the run (None: the nodes finished).
+        timed_out: stopped at the ``deadline`` of :func:`run_nodes`.
     """
 
     code: int
     signum: int | None = None
+    timed_out: bool = False
 
 
 class _StopFlag:
@@ -165,6 +168,7 @@ def run_nodes(
     on_nodes: Callable[[Sequence[SuiteNode]], None] | None = None,
     prog: str = "psmeid",
     raise_errors: bool = False,
+    deadline: float | None = None,
 ) -> SpinResult:
     """Create the nodes on one context and executor, spin until done, shut down.
 
@@ -176,6 +180,8 @@ def run_nodes(
         on_nodes: called with the nodes after the run, before they are destroyed.
         prog: name for error lines.
         raise_errors: re-raise a PsmeidError from a factory instead of printing it.
+        deadline: stop the nodes at this :func:`time.monotonic` time (``psmeid run
+            --timeout``; then ``timed_out``).
 
     Returns:
         the exit code (the largest of the nodes') and the stopping signal, if any.
@@ -186,6 +192,7 @@ def run_nodes(
     context = Context()
     nodes: list[SuiteNode] = []
     code = EXIT_OK
+    timed_out = False
     try:
         try:
             rclpy.init(
@@ -211,8 +218,11 @@ def run_nodes(
         # spin in slices of SPIN_TIMEOUT_S (the executor runs many callbacks per call);
         # a signal completes the future, the nodes' ``done`` flags are checked in between
         # and by a steady timer (a busy executor is never idle long enough to time out)
+        def over() -> bool:
+            return deadline is not None and time.monotonic() >= deadline
+
         def check_done() -> None:
-            if all(n.done for n in nodes) and not stop.future.done():
+            if (all(n.done for n in nodes) or over()) and not stop.future.done():
                 stop.future.set_result(None)
 
         steady = RosClock(clock_type=ClockType.STEADY_TIME)
@@ -221,6 +231,9 @@ def run_nodes(
         try:
             spin = ex.spin_until_future_complete
             while stop.signum is None and not all(n.done for n in nodes):
+                if over():
+                    timed_out = True
+                    break
                 spin(stop.future, timeout_sec=SPIN_TIMEOUT_S)
         except PsmeidError as exc:
             print(f"{prog}: error: {exc}", file=sys.stderr)
@@ -241,7 +254,7 @@ def run_nodes(
                 on_nodes(nodes)
             ex.shutdown(timeout_sec=1.0)
         code = max([code, *(n.exit_code for n in nodes)])
-        return SpinResult(code, stop.signum)
+        return SpinResult(code, stop.signum, timed_out)
     finally:
         for node in nodes:
             with contextlib.suppress(Exception):  # already gone with the context

@@ -28,7 +28,7 @@ from psmeid_ros.interfaces.messages import PLANT_STATE_NAMES
 from psmeid_ros.interfaces.rosargs import RosArgs
 from psmeid_ros.params.physics import PlantParams
 from psmeid_ros.params.run_config import RunConfig
-from psmeid_ros.params.sources import route
+from psmeid_ros.params.sources import check_given_once, parse_set_overrides, route
 from psmeid_ros.params.table import (
     AUTO_PACED_BATCH,
     DAMPER_TYPES,
@@ -164,6 +164,7 @@ def plan_from_args(
     checked once, into the plan's :class:`~psmeid_ros.params.run_config.RunConfig`."""
     physics, nodes = route(args.overrides)
     ros = getattr(args, "ros_args", None) or RosArgs()
+    check_given_once(parse_set_overrides(args.overrides), "--set", ros.params, "-p")
     # --ros-args -p k:=v beside --set k=v: the same routing and checks
     ros_physics, ros_nodes = route(ros.params)
     physics.update(ros_physics)
@@ -523,6 +524,8 @@ def check_bag_target(bag: Path) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    if any(c in str(args.out) for c in "\n\r"):  # one line per message, and rcl's YAML
+        raise PsmeidError(f"--out {str(args.out)!r}: a bag path with a line break is refused")
     bag = check_path(args.out, "bag directory")
     check_path(mcap_file(bag), "bag file")  # the logger's file name in it
     if bag.exists() and not args.overwrite and (not bag.is_dir() or any(bag.iterdir())):

@@ -62,9 +62,9 @@ def test_a_short_lived_foreign_release_is_never_applied(
 
     env = env_without_discovery(ros_env, "LOCALHOST")
     bag = tmp_path / "bag"
+    held = ["--set", "threshold=1e9", "--set", "t_end=0.1"]  # ARMED to the end
     proc = subprocess.Popen(
-        [*RUN, "--out", str(bag), "--domain-id", "env", "--processes"]
-        + ["--set", "threshold=1e9", "--set", "t_end=0.1"],
+        [*RUN, "--out", str(bag), "--domain-id", "env", "--processes", *held],
         env=env,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
