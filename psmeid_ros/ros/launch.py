@@ -69,6 +69,9 @@ DISCOVERY_RANGES = {"localhost": "LOCALHOST", "subnet": "SUBNET", "off": "OFF", 
 STOP_GRACE_S = 2.0
 #: After the plant has exited, time left to the others to end on their own, s.
 END_GRACE_S = 12.0
+#: After a node was killed: the /dev/shm segments (unlocked) at least this old are removed,
+#: s (a participant takes its segment's lock milliseconds after creating it).
+KILLED_SEGMENT_AGE_S = 1.0
 #: SIGINT/SIGTERM to the launcher: time its nodes get to exit before SIGKILL, s (the
 #: launcher's own bound is 2 s; the nodes need ~0.5-0.8 s, the logger to close its bag).
 INTERRUPT_GRACE_S = 1.5
@@ -383,6 +386,11 @@ def _launch_processes(plan: LaunchPlan) -> LaunchResult:
         for f in files:
             f.close()
     wall = time.monotonic() - t0
+    if any(p.returncode is not None and p.returncode < 0 for p in procs.values()):
+        # a node killed by a signal (SIGKILL) left its /dev/shm segments: the launcher
+        # outlives it and removes them (unlocked ones only; younger than
+        # KILLED_SEGMENT_AGE_S: a participant starting now, left to the next start)
+        clean_stale_segments(min_age_s=KILLED_SEGMENT_AGE_S)
     logs = {n: (log_dir / f"{n}.err").read_text(errors="replace") for n in procs}
     plant = _parse_result((log_dir / f"{PLANT_NODE}.out").read_text(errors="replace"))
     if own_dir:
