@@ -17,10 +17,14 @@ The stop times measured are printed (``pytest -s``) as the run's distribution.
 
 from __future__ import annotations
 
+import os
+import signal
 import subprocess
 import sys
 import time
 from pathlib import Path
+
+import pytest
 
 from psmeid_ros.interfaces.topics import RELEASE, SAMPLE
 from tests.reliability.conftest import env_without_discovery, raw_messages
@@ -119,3 +123,127 @@ def test_a_short_lived_foreign_release_is_never_applied(
     flags = [deserialize_message(d, PlantSample).switch_released for _, d in raw[SAMPLE.name]]
     assert flags and not any(flags)  # the switch never opened
     print(f"\nforeign release (publisher lived {lived * 1e3:.0f} ms): {line[:160]}")
+
+
+# ---------------------------------------------------------------- refusals
+def _other_cpu() -> int:
+    return max(os.sched_getaffinity(0)) + 1
+
+
+REFUSED = {
+    "cpu_affinity": (["--set", f"cpu_affinity={_other_cpu()}"], "'cpu_affinity'"),
+    "delay_samples": (["--set", "delay_samples=1000000"], "'delay_samples' = 1000000"),
+    "out-newline": (["--out-suffix", "a\nb"], "line break"),
+    "set-and-p": (["--set", "threshold=3", "--ros-args", "-p", "threshold:=50.0"], "one value"),
+    "set-and-p-damper": (["--set", "damper=none", "--ros-args", "-p", "damper:=psmeid"], "once"),
+    "set-twice": (["--set", "threshold=3", "--set", "threshold=4"], "'threshold' = 4"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(REFUSED))
+def test_refused_up_front_in_one_line(case: str, ros_env: dict[str, str], tmp_path: Path) -> None:
+    extra, needle = REFUSED[case]
+    out = str(tmp_path / "bag")
+    if extra[:1] == ["--out-suffix"]:
+        out, extra = out + extra[1], []
+    proc = subprocess.run(
+        [*RUN, "--out", out, "--domain-id", "env", *extra],
+        env=ros_env,
+        capture_output=True,
+        text=True,
+        timeout=CASE_S,
+        check=False,
+    )
+    assert proc.returncode == 2, proc.stderr
+    line = _one_line(proc.stderr)
+    assert line.startswith("psmeid: error:") and needle in line, line
+    assert not any(tmp_path.iterdir()), "nothing written for a refused run"
+    print(f"\n{case}: {line[:150]}")
+
+
+# ------------------------------------------------------------------ bounds
+@pytest.mark.parametrize("mode", ["lockstep", "paced"])
+def test_timeout_stops_a_run_in_one_process(
+    mode: str, ros_env: dict[str, str], tmp_path: Path
+) -> None:
+    # lockstep t_end=2 s (200,001 samples) or paced at a hundredth of real time: minutes
+    # of run; --timeout 3 must end it
+    slow = ["--set", "t_end=2"] if mode == "lockstep" else ["--set", "t_end=1"]
+    slow += ["--mode", mode, *(["--real-time-factor", "0.01"] if mode == "paced" else [])]
+    bag = str(tmp_path / "bag")
+    proc = subprocess.run(
+        [*RUN, "--out", bag, "--domain-id", "env", "--in-process", "--timeout", "3", *slow],
+        env=ros_env,
+        capture_output=True,
+        text=True,
+        timeout=CASE_S,
+        check=False,
+    )
+    assert proc.returncode == 2, proc.stderr
+    line = _one_line(proc.stderr)
+    assert line == "psmeid: error: the run did not end within --timeout 3 s", line
+
+
+def _stop_time(
+    env: dict[str, str], bag: Path, layout: str, sig: signal.Signals, at: str
+) -> tuple[int, str, float]:
+    """Start a long run, signal the launcher at ``at`` (a delay in s, or "mid": once the
+    bag holds samples); returns (status, stderr, s from the signal to the exit)."""
+    proc = subprocess.Popen(
+        [*RUN, "--out", str(bag), "--domain-id", "env", layout, "--set", "t_end=2"],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        if at == "mid":
+            wait_until(bag_has_samples(bag), 90, "the run's first samples")
+        else:
+            time.sleep(float(at))
+        t = time.monotonic()
+        proc.send_signal(sig)
+        _, err = proc.communicate(timeout=CASE_S)
+        return proc.returncode, err, time.monotonic() - t
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+SIGNAL_CASES = [
+    ("--processes", signal.SIGINT, "0.3"),
+    ("--processes", signal.SIGTERM, "1.0"),
+    ("--processes", signal.SIGINT, "mid"),
+    ("--processes", signal.SIGTERM, "mid"),
+    ("--in-process", signal.SIGINT, "mid"),
+    ("--in-process", signal.SIGTERM, "mid"),
+]
+
+
+@pytest.mark.parametrize(("layout", "sig", "at"), SIGNAL_CASES)
+def test_a_signal_at_any_moment_ends_the_run_in_one_line_within_the_bound(
+    layout: str, sig: signal.Signals, at: str, ros_env: dict[str, str], tmp_path: Path
+) -> None:
+    code, err, took = _stop_time(ros_env, tmp_path / "bag", layout, sig, at)
+    STOP_TIMES.append((f"{layout} {sig.name} at {at}", took))
+    print(f"\n{layout} {sig.name} at {at}: status {code}, exit {took:.2f} s after the signal")
+    assert code == 130, err
+    line = _one_line(err)
+    assert line.startswith("psmeid: interrupted"), line
+    assert took <= STOP_BOUND_S, f"{took:.2f} s from {sig.name} to exit"
+    if at == "mid":
+        raw = raw_messages(tmp_path / "bag")  # closed and intact: every CRC checks
+        assert raw.get(SAMPLE.name) or raw.get("/psmeid/plant/samples")
+
+
+def test_stop_time_distribution() -> None:
+    """The stop times of this run's signal cases (printed; each case asserted the bound)."""
+    if not STOP_TIMES:
+        pytest.skip("no signal case ran in this session")
+    times = sorted(t for _, t in STOP_TIMES)
+    print(
+        f"\nstop times over {len(times)} signal cases: min {times[0]:.2f} s, median "
+        f"{times[len(times) // 2]:.2f} s, max {times[-1]:.2f} s (bound {STOP_BOUND_S:g} s)"
+    )
+    assert times[-1] <= STOP_BOUND_S
