@@ -59,6 +59,9 @@ NODE_MODULES: dict[str, str] = {
 
 #: Line prefix of the plant process's end-of-run report on stdout (then one JSON object).
 PLANT_RESULT_PREFIX = "PSMEID_PLANT_RESULT "
+#: A node process stopped by SIGINT/SIGTERM says so on stdout, ``<prefix><signal number>``
+#: (its exit status is 0 either way): the launcher then stops the rest at once.
+STOPPED_PREFIX = "PSMEID_STOPPED_BY_SIGNAL "
 #: Name of the run's parameter file in the log directory (a process per node).
 RUN_PARAMS_FILE = "run_params.yaml"
 
@@ -233,6 +236,18 @@ class _Stop:
         self.signum = signum
 
 
+def _stopped_by_signal(plant_out: Path | None, node: str) -> bool:
+    """Whether the node process ``node`` (gone) said it was stopped by a signal (its
+    ``.out`` beside the plant's: :data:`STOPPED_PREFIX`)."""
+    if plant_out is None:
+        return False
+    try:
+        text = (plant_out.parent / f"{node}.out").read_text(errors="replace")
+    except OSError:
+        return False
+    return STOPPED_PREFIX in text
+
+
 def _stop_all(
     procs: Mapping[str, subprocess.Popen[bytes]], killed: list[str], grace: float = STOP_GRACE_S
 ) -> None:
@@ -298,6 +313,8 @@ class _Watch:
                 return False
             if any(self.ended[n] == 2 for n in peers):
                 return True  # refused to start: its error line says why
+            if any(_stopped_by_signal(self.plant_out, n) for n in peers):
+                return True  # SIGINT/SIGTERM to a node mid-run: the run is over now
             # a trigger or logger normally ends after the plant's last sample, while the
             # plant still lingers (end_linger, acknowledgements); if the plant does not
             # end soon, the node ended mid-run; a lost trigger in lockstep makes the plant

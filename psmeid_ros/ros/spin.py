@@ -38,6 +38,7 @@ from rclpy.task import Future
 
 from psmeid_ros.errors import PsmeidError
 from psmeid_ros.ros.fastdds import use_suite_profiles
+from psmeid_ros.ros.launch import STOPPED_PREFIX
 from psmeid_ros.runtime.ending import EXIT_ERROR, EXIT_FAULT, EXIT_OK, EXIT_USAGE
 
 __all__ = [
@@ -293,6 +294,9 @@ def main_for(
     """``main()`` of a one-node process: ``python -m psmeid_ros.ros.<node> --ros-args ...``."""
     args = list(sys.argv if argv is None else argv)
     try:
-        return run_nodes([factory], args=args, on_nodes=on_nodes, prog=prog).code
+        result = run_nodes([factory], args=args, on_nodes=on_nodes, prog=prog)
     except KeyboardInterrupt:
-        return EXIT_OK
+        result = SpinResult(EXIT_OK, int(signal.SIGINT))
+    if result.signum is not None:  # for the launcher: stopped, not ended by the run
+        print(f"{STOPPED_PREFIX}{result.signum}", flush=True)
+    return result.code

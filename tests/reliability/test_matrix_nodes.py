@@ -237,6 +237,54 @@ def test_a_signal_at_any_moment_ends_the_run_in_one_line_within_the_bound(
         assert raw.get(SAMPLE.name) or raw.get("/psmeid/plant/samples")
 
 
+NODE_SIGNAL_CASES = [
+    ("psmeid_trigger", signal.SIGTERM),
+    ("psmeid_logger", signal.SIGINT),
+    ("psmeid_plant", signal.SIGTERM),
+]
+
+
+@pytest.mark.parametrize(("node", "sig"), NODE_SIGNAL_CASES)
+def test_a_node_stopped_mid_run_ends_the_suite_within_the_bound(
+    node: str, sig: signal.Signals, ros_env: dict[str, str], tmp_path: Path
+) -> None:
+    from tests.reliability.conftest import alive, descendants
+
+    bag = tmp_path / "bag"
+    proc = subprocess.Popen(
+        [*RUN, "--out", str(bag), "--domain-id", "env", "--processes", "--set", "t_end=2"],
+        env=ros_env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    module = {
+        "psmeid_trigger": "trigger_node",
+        "psmeid_logger": "logger_node",
+        "psmeid_plant": "plant_node",
+    }[node]
+    try:
+        wait_until(bag_has_samples(bag), 90, "the run's first samples")
+        kids = descendants(proc.pid)
+        target = [p for p in kids if module in Path(f"/proc/{p}/cmdline").read_text()]
+        assert len(target) == 1, kids
+        t = time.monotonic()
+        os.kill(target[0], sig)
+        _, err = proc.communicate(timeout=CASE_S)
+        took = time.monotonic() - t
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    STOP_TIMES.append((f"{node} {sig.name}", took))
+    print(f"\n{node} {sig.name}: status {proc.returncode}, suite gone {took:.2f} s after it")
+    assert proc.returncode == 3, err
+    line = _one_line(err)
+    assert line.startswith("psmeid: error:") and node in line, line
+    assert not alive(kids), "a node outlived the launcher"
+    assert took <= STOP_BOUND_S, f"{took:.2f} s from {sig.name} to {node} to the suite's end"
+
+
 def test_stop_time_distribution() -> None:
     """The stop times of this run's signal cases (printed; each case asserted the bound)."""
     if not STOP_TIMES:
