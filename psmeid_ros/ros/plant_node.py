@@ -122,6 +122,8 @@ class PlantNode(Node):
             automatically_declare_parameters_from_overrides=config is None,
         )
         self._steady = RosClock(clock_type=ClockType.STEADY_TIME)
+        #: in the launcher's process (psmeid run --in-process hands the node its config)
+        self._in_launcher = config is not None
         source = f"ROS parameters of {PLANT_NODE}"
         trigger_delay: int | None = None
         if config is None:
@@ -362,6 +364,9 @@ class PlantNode(Node):
         return bool(self._pub.wait_for_all_acked(_NO_WAIT))
 
     def _fault_line(self, reason: str) -> None:
+        if self._in_launcher:  # the launcher's one line carries it (result()["fault"])
+            self.get_logger().info(f"fault: {reason}")  # (with --verbose)
+            return
         self.get_logger().error(f"fault: {reason}")
         print(f"{PLANT_NODE}: fault: {reason}", file=sys.stderr, flush=True)
 

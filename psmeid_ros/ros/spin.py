@@ -222,8 +222,13 @@ def run_nodes(
         def over() -> bool:
             return deadline is not None and time.monotonic() >= deadline
 
+        def finished() -> bool:
+            # all done, or one ended with a fault: in one process the others cannot see
+            # it go (no publisher count drops, no process ends), the run is over
+            return all(n.done for n in nodes) or any(n.done and n.exit_code for n in nodes)
+
         def check_done() -> None:
-            if (all(n.done for n in nodes) or over()) and not stop.future.done():
+            if (finished() or over()) and not stop.future.done():
                 stop.future.set_result(None)
 
         steady = RosClock(clock_type=ClockType.STEADY_TIME)
@@ -231,7 +236,7 @@ def run_nodes(
         watch = host.create_timer(SPIN_TIMEOUT_S / 2, check_done, clock=steady) if host else None
         try:
             spin = ex.spin_until_future_complete
-            while stop.signum is None and not all(n.done for n in nodes):
+            while stop.signum is None and not finished():
                 if over():
                     timed_out = True
                     break

@@ -491,6 +491,8 @@ def run_problem(record: RunRecord) -> str | None:
     if plant is None:
         return f"{PLANT_NODE} gave no report of its run; {_holds(record)}"
     if plant.get("fault"):
+        if bag is None:  # no table to carry it: the fault is the line
+            return f"{PLANT_NODE}: fault: {plant['fault']}; {_holds(record)}"
         return None  # the plant's own fault: reported with the table of what was recorded
     recorded = None if bag is None else bag.n_samples
     return (
