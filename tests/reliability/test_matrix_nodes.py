@@ -10,7 +10,9 @@ it says what happened in one ``psmeid:`` line, and that no traceback reaches the
   status 130 / 143 (docs/reliability.md), and the launcher gone within the stop-time
   bound (a promise on shutdown, not a speed measurement: see :data:`STOP_BOUND_S`);
 - refusals up front: values that cannot work are refused before any node starts, with one
-  line naming the parameter, the value and what is allowed.
+  line naming the parameter, the value and what is allowed;
+- ``--timeout`` in one process (lockstep and paced), a node stopped mid-run, a plant
+  fault before sample 0 (in one process and in three): one line naming what happened.
 
 The stop times measured are printed (``pytest -s``) as the run's distribution.
 """
@@ -283,6 +285,26 @@ def test_a_node_stopped_mid_run_ends_the_suite_within_the_bound(
     assert line.startswith("psmeid: error:") and node in line, line
     assert not alive(kids), "a node outlived the launcher"
     assert took <= STOP_BOUND_S, f"{took:.2f} s from {sig.name} to {node} to the suite's end"
+
+
+# ------------------------------------------------------- messages that mislead
+@pytest.mark.parametrize("layout", ["--in-process", "--processes"])
+def test_a_plant_fault_before_sample_0_is_the_one_line(
+    layout: str, ros_env: dict[str, str], tmp_path: Path
+) -> None:
+    lonely = ["--set", "wait_for_peers=64", "--set", "peer_timeout=2"]
+    proc = subprocess.run(
+        [*RUN, "--out", str(tmp_path / "bag"), "--domain-id", "env", layout, *lonely],
+        env=ros_env,
+        capture_output=True,
+        text=True,
+        timeout=CASE_S,
+        check=False,
+    )
+    assert proc.returncode == 3, proc.stderr
+    line = _one_line(proc.stderr)
+    assert line.startswith("psmeid: error: psmeid_plant: fault: only "), line
+    assert "peer_timeout = 2 s" in line, line
 
 
 def test_stop_time_distribution() -> None:
