@@ -235,6 +235,7 @@ class PlantNode(Node):
                 note=self._log,
                 warning=logger.warning,
                 fault=self._fault_line,
+                readers=self._readers_note,
             ),
             batch=self._batch,
             bus=self._bus is not None,
@@ -362,6 +363,19 @@ class PlantNode(Node):
 
     def _all_acked(self) -> bool:
         return bool(self._pub.wait_for_all_acked(_NO_WAIT))
+
+    def _readers_note(self) -> str:
+        """Who subscribes to the samples through the middleware (for a lockstep fault:
+        a foreign reader counted as a peer is named)."""
+        if self._bus is not None:
+            return ""
+        names = sorted(
+            {
+                f"{i.node_namespace.rstrip('/')}/{i.node_name}"
+                for i in self.get_subscriptions_info_by_topic(self._pub.topic_name)
+            }
+        )
+        return f"; readers of {self._pub.topic_name}: {', '.join(names) or 'none'}"
 
     def _fault_line(self, reason: str) -> None:
         if self._in_launcher:  # the launcher's one line carries it (result()["fault"])

@@ -142,6 +142,8 @@ class PlantPorts:
             later: the logger's call costs a millisecond).
         warning: a warning line.
         fault: the fault's reason (the node logs it and writes it to stderr).
+        readers: a note naming the readers of the samples, appended to a lockstep fault
+            (a reader that is not the trigger is named: ``"; readers of ...: ..."``).
     """
 
     samples: Callable[[bytes, object], None]
@@ -152,6 +154,7 @@ class PlantPorts:
     note: Callable[[str], object] = lambda _: None
     warning: Callable[[str], object] = lambda _: None
     fault: Callable[[str], object] = lambda _: None
+    readers: Callable[[], str] = lambda: ""
 
 
 class PlantStepper(Protocol):
@@ -704,7 +707,7 @@ class PlantRuntime:
                 self._ports.warning(f"lockstep: {reason}; the run is complete anyway")
                 self.finish()
                 return False
-            self.fail(f"lockstep: {reason}", publish=True)
+            self.fail(f"lockstep: {reason}{self._ports.readers()}", publish=True)
         return False
 
     def fail(self, reason: str, *, publish: bool) -> None:

@@ -403,6 +403,18 @@ def test_a_silent_trigger_ends_the_run_with_a_fault_sample(make_rig: Any) -> Non
     assert rt.finishing and rt.result()["fault"] == rt.fault
 
 
+def test_a_silent_trigger_s_fault_names_the_readers(make_rig: Any) -> None:
+    rig = make_rig(10, status_timeout=2.0)
+    rt = rig.runtime
+    rt._ports = dataclasses.replace(rt._ports, readers=lambda: "; readers of /s: /logger, /x")
+    t = rig.clock.now()
+    rt.start()
+    rt.tick(t + 2.01)
+    rt.tick(t + 2.01 + CONFIRM_S + 1e-6)
+    assert rt.fault is not None
+    assert rt.fault.endswith("(is psmeid_trigger running?); readers of /s: /logger, /x")
+
+
 def test_a_status_for_a_sample_never_published_is_foreign(make_rig: Any) -> None:
     rig = make_rig(10)
     rig.runtime.start()
