@@ -233,3 +233,28 @@ def test_new_physics_keys_are_validated_in_one_line(key, value, allowed):
 def test_a_sample_rate_below_twice_the_bandwidth_names_the_sample_rate():
     with pytest.raises(ParameterError, match=r"'sample_rate' = 1000.*2 \* acc_bandwidth_hz"):
         PlantParams.from_mapping({"sample_rate": 1000.0}, source="--set")
+
+
+def test_a_key_given_twice_with_two_values_is_refused():
+    from psmeid_ros.params.sources import check_given_once
+
+    assert parse_set_overrides(["threshold=3", "threshold=3"]) == {"threshold": 3}
+    with pytest.raises(ParameterError, match=r"'threshold' = 4 \(from --set\).*gives it 3"):
+        parse_set_overrides(["threshold=3", "threshold=4"])
+    check_given_once({"threshold": 3}, "--set", {"threshold": 3.0, "m_w": 1.0}, "-p")
+    with pytest.raises(ParameterError, match=r"'damper' = 'psmeid' \(from -p\).*'none'"):
+        check_given_once({"damper": "none"}, "--set", {"damper": "psmeid"}, "-p")
+
+
+def test_run_config_refuses_what_the_machine_or_the_run_cannot_do():
+    import os
+
+    from psmeid_ros.params.run_config import RunConfig
+
+    cpu = max(os.sched_getaffinity(0)) + 1
+    with pytest.raises(ParameterError, match=rf"'cpu_affinity' = {cpu} .*a CPU of this machine"):
+        RunConfig.load(None, {"cpu_affinity": cpu}, bag_path="bag")
+    n = RunConfig.load(None, {}, bag_path="bag").physics.n_samples
+    assert RunConfig.load(None, {"delay_samples": n}, bag_path="bag").release_delay_samples == n
+    with pytest.raises(ParameterError, match=rf"'delay_samples' = {n + 1} .*0 to {n} "):
+        RunConfig.load(None, {"delay_samples": n + 1}, bag_path="bag")
