@@ -423,12 +423,17 @@ class PlantRuntime:
 
     # ---------------------------------------------------------------- inputs
     def on_status(self, k: int, state: int, free_until: int) -> None:
-        """A trigger status answering sample ``k`` (episode-relative, as the trigger
-        counts), with the trigger's state and its ``release_free_until``."""
+        """A trigger status answering sample ``k`` (global index, as on the wire), with
+        the trigger's state and its ``release_free_until`` (global)."""
         self.status_received += 1
         with self.lock:
             if not self.running:
                 return
+            if self.base:  # episodes: the protocol counts in the episode
+                if k < self.base:
+                    return  # an answer of an earlier episode, arriving late
+                k -= self.base
+                free_until = max(free_until - self.base, -1)
             # an answer to a sample never published, or a repeated one: another trigger
             # (episode-relative indices; the check is exact for a single episode)
             if self._episodes == 1:

@@ -452,7 +452,7 @@ def test_episodes_reset_the_plant_and_run_the_indices_on(make_rig: Any) -> None:
         # in episode 1 with the plant at its sample 10; then again in episode 2 (a
         # command of episode 1, late: ignored)
         if sent.samples[-1][0] == base_ep1 + 10:  # the trigger's word on its detection
-            rt.on_status(7, TriggerState.DETECTED, 11)
+            rt.on_status(base_ep1 + 7, TriggerState.DETECTED, base_ep1 + 11)
         if sent.samples[-1][0] in (base_ep1 + 10, 2 * base_ep1 + 5):
             rt.on_release(base_ep1 + 12, base_ep1 + 7, (base_ep1 + 9) * PERIOD_NS)
 
