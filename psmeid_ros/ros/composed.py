@@ -52,6 +52,7 @@ def run_suite(
     log_args: Sequence[str] = (),
     intra_process: bool = True,
     watch: Callable[[Any], None] | None = None,
+    deadline: float | None = None,
 ) -> SuiteOutcome:
     """Run logger, trigger and plant (created in that order) until the run is over.
 
@@ -66,6 +67,7 @@ def run_suite(
         watch: called with the plant node once it is created (progress lines).
         intra_process: the nodes' messages to each other on a LocalBus (False: through
             the middleware, as between processes).
+        deadline: stop the run at this :func:`time.monotonic` time (``--timeout``).
 
     Raises:
         PsmeidError: a node refused to start (bad parameter, existing bag).
@@ -105,6 +107,7 @@ def run_suite(
             executor=executor,
             on_nodes=grab,
             raise_errors=True,
+            deadline=deadline,
         )
     finally:
         if bus is not None:

@@ -59,6 +59,9 @@ NODE_MODULES: dict[str, str] = {
 
 #: Line prefix of the plant process's end-of-run report on stdout (then one JSON object).
 PLANT_RESULT_PREFIX = "PSMEID_PLANT_RESULT "
+#: A node process stopped by SIGINT/SIGTERM says so on stdout, ``<prefix><signal number>``
+#: (its exit status is 0 either way): the launcher then stops the rest at once.
+STOPPED_PREFIX = "PSMEID_STOPPED_BY_SIGNAL "
 #: Name of the run's parameter file in the log directory (a process per node).
 RUN_PARAMS_FILE = "run_params.yaml"
 
@@ -69,6 +72,9 @@ DISCOVERY_RANGES = {"localhost": "LOCALHOST", "subnet": "SUBNET", "off": "OFF", 
 STOP_GRACE_S = 2.0
 #: After the plant has exited, time left to the others to end on their own, s.
 END_GRACE_S = 12.0
+#: After a node was killed: the /dev/shm segments (unlocked) at least this old are removed,
+#: s (a participant takes its segment's lock milliseconds after creating it).
+KILLED_SEGMENT_AGE_S = 1.0
 #: SIGINT/SIGTERM to the launcher: time its nodes get to exit before SIGKILL, s (the
 #: launcher's own bound is 2 s; the nodes need ~0.5-0.8 s, the logger to close its bag).
 INTERRUPT_GRACE_S = 1.5
@@ -236,6 +242,18 @@ class _Stop:
         self.signum = signum
 
 
+def _stopped_by_signal(plant_out: Path | None, node: str) -> bool:
+    """Whether the node process ``node`` (gone) said it was stopped by a signal (its
+    ``.out`` beside the plant's: :data:`STOPPED_PREFIX`)."""
+    if plant_out is None:
+        return False
+    try:
+        text = (plant_out.parent / f"{node}.out").read_text(errors="replace")
+    except OSError:
+        return False
+    return STOPPED_PREFIX in text
+
+
 def _stop_all(
     procs: Mapping[str, subprocess.Popen[bytes]], killed: list[str], grace: float = STOP_GRACE_S
 ) -> None:
@@ -301,6 +319,8 @@ class _Watch:
                 return False
             if any(self.ended[n] == 2 for n in peers):
                 return True  # refused to start: its error line says why
+            if any(_stopped_by_signal(self.plant_out, n) for n in peers):
+                return True  # SIGINT/SIGTERM to a node mid-run: the run is over now
             # a trigger or logger normally ends after the plant's last sample, while the
             # plant still lingers (end_linger, acknowledgements); if the plant does not
             # end soon, the node ended mid-run; a lost trigger in lockstep makes the plant
@@ -389,6 +409,11 @@ def _launch_processes(plan: LaunchPlan) -> LaunchResult:
         for f in files:
             f.close()
     wall = time.monotonic() - t0
+    if any(p.returncode is not None and p.returncode < 0 for p in procs.values()):
+        # a node killed by a signal (SIGKILL) left its /dev/shm segments: the launcher
+        # outlives it and removes them (unlocked ones only; younger than
+        # KILLED_SEGMENT_AGE_S: a participant starting now, left to the next start)
+        clean_stale_segments(min_age_s=KILLED_SEGMENT_AGE_S)
     logs = {n: (log_dir / f"{n}.err").read_text(errors="replace") for n in procs}
     plant = _parse_result((log_dir / f"{PLANT_NODE}.out").read_text(errors="replace"))
     if own_dir:
@@ -437,6 +462,7 @@ def _launch_in_process(plan: LaunchPlan) -> LaunchResult:
             log_args=plan.log_levels,
             watch=plan.watch,
             intra_process=plan.intra_process,
+            deadline=t0 + plan.timeout_s,
         )
     code = outcome.spin.code
     return LaunchResult(
@@ -445,6 +471,7 @@ def _launch_in_process(plan: LaunchPlan) -> LaunchResult:
         plant=outcome.plant,
         wall_time_s=time.monotonic() - t0,
         interrupted=outcome.spin.signum is not None,
+        timed_out=outcome.spin.timed_out,
     )
 
 

@@ -123,6 +123,8 @@ class PlantNode(Node):
             automatically_declare_parameters_from_overrides=config is None,
         )
         self._steady = RosClock(clock_type=ClockType.STEADY_TIME)
+        #: in the launcher's process (psmeid run --in-process hands the node its config)
+        self._in_launcher = config is not None
         source = f"ROS parameters of {PLANT_NODE}"
         trigger_delay: int | None = None
         if config is None:
@@ -238,6 +240,7 @@ class PlantNode(Node):
                 note=self._log,
                 warning=logger.warning,
                 fault=self._fault_line,
+                readers=self._readers_note,
             ),
             batch=self._batch,
             bus=self._bus is not None,
@@ -367,7 +370,23 @@ class PlantNode(Node):
     def _all_acked(self) -> bool:
         return bool(self._pub.wait_for_all_acked(_NO_WAIT))
 
+    def _readers_note(self) -> str:
+        """Who subscribes to the samples through the middleware (for a lockstep fault:
+        a foreign reader counted as a peer is named)."""
+        if self._bus is not None:
+            return ""
+        names = sorted(
+            {
+                f"{i.node_namespace.rstrip('/')}/{i.node_name}"
+                for i in self.get_subscriptions_info_by_topic(self._pub.topic_name)
+            }
+        )
+        return f"; readers of {self._pub.topic_name}: {', '.join(names) or 'none'}"
+
     def _fault_line(self, reason: str) -> None:
+        if self._in_launcher:  # the launcher's one line carries it (result()["fault"])
+            self.get_logger().info(f"fault: {reason}")  # (with --verbose)
+            return
         self.get_logger().error(f"fault: {reason}")
         print(f"{PLANT_NODE}: fault: {reason}", file=sys.stderr, flush=True)
 

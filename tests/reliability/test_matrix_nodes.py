@@ -1,0 +1,319 @@
+"""The nodes' and the launcher's promises, as a matrix of real runs on private domains.
+
+Each case starts ``psmeid run`` (the real entry point) and asserts its exit status, that
+it says what happened in one ``psmeid:`` line, and that no traceback reaches the user:
+
+- foreign: a ReleaseCommand from a publisher that lives about 50 ms, on the domain of a
+  run whose trigger stays ARMED (``threshold=1e9``): the switch never opens (no sample
+  of the bag is flagged released), the run names the foreign command and ends 3;
+- signals: SIGINT or SIGTERM at moments from start-up to the middle of the run: one line,
+  status 130 / 143 (docs/reliability.md), and the launcher gone within the stop-time
+  bound (a promise on shutdown, not a speed measurement: see :data:`STOP_BOUND_S`);
+- refusals up front: values that cannot work are refused before any node starts, with one
+  line naming the parameter, the value and what is allowed;
+- ``--timeout`` in one process (lockstep and paced), a node stopped mid-run, a plant
+  fault before sample 0 (in one process and in three): one line naming what happened.
+
+The stop times measured are printed (``pytest -s``) as the run's distribution.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from psmeid_ros.interfaces.topics import RELEASE, SAMPLE
+from tests.reliability.conftest import env_without_discovery, raw_messages
+from tests.ros.conftest import bag_has_samples, wait_until
+
+RUN = [sys.executable, "-m", "psmeid_ros.cli", "run"]
+#: Longest a ``psmeid run`` may take to exit after SIGINT/SIGTERM, s: the documented bound
+#: of the launcher's shutdown (docs/reliability.md).
+STOP_BOUND_S = 2.0
+#: Bound on a whole case (against hangs only).
+CASE_S = 120
+
+STOP_TIMES: list[tuple[str, float]] = []
+
+
+def _error_lines(err: str) -> list[str]:
+    return [ln for ln in err.splitlines() if ln.startswith("psmeid:")]
+
+
+def _one_line(proc_err: str) -> str:
+    assert "Traceback" not in proc_err, proc_err
+    lines = [ln for ln in proc_err.splitlines() if ln.strip()]
+    assert len(lines) == 1, proc_err
+    return lines[0]
+
+
+# ------------------------------------------------------------------ foreign
+def test_a_short_lived_foreign_release_is_never_applied(
+    ros_env: dict[str, str], tmp_path: Path
+) -> None:
+    import rclpy
+    from psmeid_msgs.msg import PlantSample, ReleaseCommand
+    from rclpy.context import Context
+    from rclpy.duration import Duration
+    from rclpy.serialization import deserialize_message
+    from rclpy.signals import SignalHandlerOptions
+
+    from psmeid_ros.ros.qos import publisher_qos
+
+    env = env_without_discovery(ros_env, "LOCALHOST")
+    bag = tmp_path / "bag"
+    held = ["--set", "threshold=1e9", "--set", "t_end=0.1"]  # ARMED to the end
+    proc = subprocess.Popen(
+        [*RUN, "--out", str(bag), "--domain-id", "env", "--processes", *held],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    context = Context()
+    lived = 0.0
+    try:
+        rclpy.init(
+            context=context,
+            domain_id=int(env["ROS_DOMAIN_ID"]),
+            signal_handler_options=SignalHandlerOptions.NO,
+        )
+        node = rclpy.create_node("short_lived", context=context, enable_rosout=False)
+        wait_until(bag_has_samples(bag), 90, "the run's first samples")
+        cmd = ReleaseCommand()
+        cmd.detection_sample = 100  # published long ago: only the trigger can refute it
+        cmd.answers_sample = 131
+        # publishers that live 50 ms each (between two graph checks of the plant), until
+        # one was matched and saw its command acknowledged by every reader
+        delivered = False
+        for _ in range(40):
+            if proc.poll() is not None or delivered:
+                break
+            t0 = time.monotonic()
+            pub = node.create_publisher(ReleaseCommand, RELEASE.name, publisher_qos(RELEASE))
+            while time.monotonic() - t0 < 0.03 and pub.get_subscription_count() == 0:
+                time.sleep(0.001)
+            if pub.get_subscription_count() > 0:
+                pub.publish(cmd)
+                left = max(0.0, 0.05 - (time.monotonic() - t0))
+                delivered = bool(pub.wait_for_all_acked(Duration(seconds=left)))
+            while time.monotonic() - t0 < 0.05:
+                time.sleep(0.001)
+            node.destroy_publisher(pub)
+            lived = time.monotonic() - t0
+            time.sleep(0.2)
+        out, err = proc.communicate(timeout=CASE_S)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        if context.ok():
+            rclpy.shutdown(context=context)
+    assert delivered, "no short-lived publisher got its command acknowledged"
+    assert proc.returncode == 3, err
+    line = _one_line(err)
+    assert line.startswith("psmeid: error:") and "foreign traffic" in line, err
+    assert "never decided" in line and "ARMED" in line, err
+    assert out == ""
+    raw = raw_messages(bag)
+    flags = [deserialize_message(d, PlantSample).switch_released for _, d in raw[SAMPLE.name]]
+    assert flags and not any(flags)  # the switch never opened
+    print(f"\nforeign release (publisher lived {lived * 1e3:.0f} ms): {line[:160]}")
+
+
+# ---------------------------------------------------------------- refusals
+def _other_cpu() -> int:
+    return max(os.sched_getaffinity(0)) + 1
+
+
+REFUSED = {
+    "cpu_affinity": (["--set", f"cpu_affinity={_other_cpu()}"], "'cpu_affinity'"),
+    "delay_samples": (["--set", "delay_samples=1000000"], "'delay_samples' = 1000000"),
+    "out-newline": (["--out-suffix", "a\nb"], "line break"),
+    "set-and-p": (["--set", "threshold=3", "--ros-args", "-p", "threshold:=50.0"], "one value"),
+    "set-and-p-damper": (["--set", "damper=none", "--ros-args", "-p", "damper:=psmeid"], "once"),
+    "set-twice": (["--set", "threshold=3", "--set", "threshold=4"], "'threshold' = 4"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(REFUSED))
+def test_refused_up_front_in_one_line(case: str, ros_env: dict[str, str], tmp_path: Path) -> None:
+    extra, needle = REFUSED[case]
+    out = str(tmp_path / "bag")
+    if extra[:1] == ["--out-suffix"]:
+        out, extra = out + extra[1], []
+    proc = subprocess.run(
+        [*RUN, "--out", out, "--domain-id", "env", *extra],
+        env=ros_env,
+        capture_output=True,
+        text=True,
+        timeout=CASE_S,
+        check=False,
+    )
+    assert proc.returncode == 2, proc.stderr
+    line = _one_line(proc.stderr)
+    assert line.startswith("psmeid: error:") and needle in line, line
+    assert not any(tmp_path.iterdir()), "nothing written for a refused run"
+    print(f"\n{case}: {line[:150]}")
+
+
+# ------------------------------------------------------------------ bounds
+@pytest.mark.parametrize("mode", ["lockstep", "paced"])
+def test_timeout_stops_a_run_in_one_process(
+    mode: str, ros_env: dict[str, str], tmp_path: Path
+) -> None:
+    # lockstep t_end=2 s (200,001 samples) or paced at a hundredth of real time: minutes
+    # of run; --timeout 3 must end it
+    slow = ["--set", "t_end=2"] if mode == "lockstep" else ["--set", "t_end=1"]
+    slow += ["--mode", mode, *(["--real-time-factor", "0.01"] if mode == "paced" else [])]
+    bag = str(tmp_path / "bag")
+    proc = subprocess.run(
+        [*RUN, "--out", bag, "--domain-id", "env", "--in-process", "--timeout", "3", *slow],
+        env=ros_env,
+        capture_output=True,
+        text=True,
+        timeout=CASE_S,
+        check=False,
+    )
+    assert proc.returncode == 2, proc.stderr
+    line = _one_line(proc.stderr)
+    assert line == "psmeid: error: the run did not end within --timeout 3 s", line
+
+
+def _stop_time(
+    env: dict[str, str], bag: Path, layout: str, sig: signal.Signals, at: str
+) -> tuple[int, str, float]:
+    """Start a long run, signal the launcher at ``at`` (a delay in s, or "mid": once the
+    bag holds samples); returns (status, stderr, s from the signal to the exit)."""
+    proc = subprocess.Popen(
+        [*RUN, "--out", str(bag), "--domain-id", "env", layout, "--set", "t_end=2"],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        if at == "mid":
+            wait_until(bag_has_samples(bag), 90, "the run's first samples")
+        else:
+            time.sleep(float(at))
+        t = time.monotonic()
+        proc.send_signal(sig)
+        _, err = proc.communicate(timeout=CASE_S)
+        return proc.returncode, err, time.monotonic() - t
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+SIGNAL_CASES = [
+    ("--processes", signal.SIGINT, "0.3"),
+    ("--processes", signal.SIGTERM, "1.0"),
+    ("--processes", signal.SIGINT, "mid"),
+    ("--processes", signal.SIGTERM, "mid"),
+    ("--in-process", signal.SIGINT, "mid"),
+    ("--in-process", signal.SIGTERM, "mid"),
+]
+
+
+@pytest.mark.parametrize(("layout", "sig", "at"), SIGNAL_CASES)
+def test_a_signal_at_any_moment_ends_the_run_in_one_line_within_the_bound(
+    layout: str, sig: signal.Signals, at: str, ros_env: dict[str, str], tmp_path: Path
+) -> None:
+    code, err, took = _stop_time(ros_env, tmp_path / "bag", layout, sig, at)
+    STOP_TIMES.append((f"{layout} {sig.name} at {at}", took))
+    print(f"\n{layout} {sig.name} at {at}: status {code}, exit {took:.2f} s after the signal")
+    assert code == 130, err
+    line = _one_line(err)
+    assert line.startswith("psmeid: interrupted"), line
+    assert took <= STOP_BOUND_S, f"{took:.2f} s from {sig.name} to exit"
+    if at == "mid":
+        raw = raw_messages(tmp_path / "bag")  # closed and intact: every CRC checks
+        assert raw.get(SAMPLE.name) or raw.get("/psmeid/plant/samples")
+
+
+NODE_SIGNAL_CASES = [
+    ("psmeid_trigger", signal.SIGTERM),
+    ("psmeid_logger", signal.SIGINT),
+    ("psmeid_plant", signal.SIGTERM),
+]
+
+
+@pytest.mark.parametrize(("node", "sig"), NODE_SIGNAL_CASES)
+def test_a_node_stopped_mid_run_ends_the_suite_within_the_bound(
+    node: str, sig: signal.Signals, ros_env: dict[str, str], tmp_path: Path
+) -> None:
+    from tests.reliability.conftest import alive, descendants
+
+    bag = tmp_path / "bag"
+    proc = subprocess.Popen(
+        [*RUN, "--out", str(bag), "--domain-id", "env", "--processes", "--set", "t_end=2"],
+        env=ros_env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    module = {
+        "psmeid_trigger": "trigger_node",
+        "psmeid_logger": "logger_node",
+        "psmeid_plant": "plant_node",
+    }[node]
+    try:
+        wait_until(bag_has_samples(bag), 90, "the run's first samples")
+        kids = descendants(proc.pid)
+        target = [p for p in kids if module in Path(f"/proc/{p}/cmdline").read_text()]
+        assert len(target) == 1, kids
+        t = time.monotonic()
+        os.kill(target[0], sig)
+        _, err = proc.communicate(timeout=CASE_S)
+        took = time.monotonic() - t
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    STOP_TIMES.append((f"{node} {sig.name}", took))
+    print(f"\n{node} {sig.name}: status {proc.returncode}, suite gone {took:.2f} s after it")
+    assert proc.returncode == 3, err
+    line = _one_line(err)
+    assert line.startswith("psmeid: error:") and node in line, line
+    assert not alive(kids), "a node outlived the launcher"
+    assert took <= STOP_BOUND_S, f"{took:.2f} s from {sig.name} to {node} to the suite's end"
+
+
+# ------------------------------------------------------- messages that mislead
+@pytest.mark.parametrize("layout", ["--in-process", "--processes"])
+def test_a_plant_fault_before_sample_0_is_the_one_line(
+    layout: str, ros_env: dict[str, str], tmp_path: Path
+) -> None:
+    lonely = ["--set", "wait_for_peers=64", "--set", "peer_timeout=2"]
+    proc = subprocess.run(
+        [*RUN, "--out", str(tmp_path / "bag"), "--domain-id", "env", layout, *lonely],
+        env=ros_env,
+        capture_output=True,
+        text=True,
+        timeout=CASE_S,
+        check=False,
+    )
+    assert proc.returncode == 3, proc.stderr
+    line = _one_line(proc.stderr)
+    assert line.startswith("psmeid: error: psmeid_plant: fault: only "), line
+    assert "peer_timeout = 2 s" in line, line
+
+
+def test_stop_time_distribution() -> None:
+    """The stop times of this run's signal cases (printed; each case asserted the bound)."""
+    if not STOP_TIMES:
+        pytest.skip("no signal case ran in this session")
+    times = sorted(t for _, t in STOP_TIMES)
+    print(
+        f"\nstop times over {len(times)} signal cases: min {times[0]:.2f} s, median "
+        f"{times[len(times) // 2]:.2f} s, max {times[-1]:.2f} s (bound {STOP_BOUND_S:g} s)"
+    )
+    assert times[-1] <= STOP_BOUND_S
