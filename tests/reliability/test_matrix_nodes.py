@@ -46,9 +46,14 @@ def _error_lines(err: str) -> list[str]:
     return [ln for ln in err.splitlines() if ln.startswith("psmeid:")]
 
 
+#: The run's information line naming its ROS domain (printed by every run, not an error).
+DOMAIN_LINE = "psmeid: ROS domain "
+
+
 def _one_line(proc_err: str) -> str:
+    """The one line of a failed run (besides its domain line)."""
     assert "Traceback" not in proc_err, proc_err
-    lines = [ln for ln in proc_err.splitlines() if ln.strip()]
+    lines = [ln for ln in proc_err.splitlines() if ln.strip() and not ln.startswith(DOMAIN_LINE)]
     assert len(lines) == 1, proc_err
     return lines[0]
 
@@ -68,7 +73,7 @@ def test_a_short_lived_foreign_release_is_never_applied(
 
     env = env_without_discovery(ros_env, "LOCALHOST")
     bag = tmp_path / "bag"
-    held = ["--set", "threshold=1e9", "--set", "t_end=0.1"]  # ARMED to the end
+    held = ["--set", "threshold=1e9", "--set", "t_end=0.5"]  # ARMED to the end
     proc = subprocess.Popen(
         [*RUN, "--out", str(bag), "--domain-id", "env", "--processes", *held],
         env=env,
@@ -89,21 +94,22 @@ def test_a_short_lived_foreign_release_is_never_applied(
         cmd = ReleaseCommand()
         cmd.detection_sample = 100  # published long ago: only the trigger can refute it
         cmd.answers_sample = 131
-        # publishers that live 50 ms each (between two graph checks of the plant), until
-        # one was matched and saw its command acknowledged by every reader
+        # publishers that live 60 ms each (between two graph checks of the plant), until
+        # one was matched by both readers of the topic (the plant and the logger) and saw
+        # its command acknowledged by them
         delivered = False
-        for _ in range(40):
+        for _ in range(80):
             if proc.poll() is not None or delivered:
                 break
             t0 = time.monotonic()
             pub = node.create_publisher(ReleaseCommand, RELEASE.name, publisher_qos(RELEASE))
-            while time.monotonic() - t0 < 0.03 and pub.get_subscription_count() == 0:
+            while time.monotonic() - t0 < 0.045 and pub.get_subscription_count() < 2:
                 time.sleep(0.001)
-            if pub.get_subscription_count() > 0:
+            if pub.get_subscription_count() >= 2:
                 pub.publish(cmd)
-                left = max(0.0, 0.05 - (time.monotonic() - t0))
+                left = max(0.0, 0.06 - (time.monotonic() - t0))
                 delivered = bool(pub.wait_for_all_acked(Duration(seconds=left)))
-            while time.monotonic() - t0 < 0.05:
+            while time.monotonic() - t0 < 0.06:
                 time.sleep(0.001)
             node.destroy_publisher(pub)
             lived = time.monotonic() - t0
