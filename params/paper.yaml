@@ -12,6 +12,7 @@
   ros__parameters:
     mode: lockstep           # lockstep (deterministic, equals the offline run) | paced
     real_time_factor: 1.0    # paced: sim s per wall s
+    pacing: causal           # paced: causal (never past the trigger's answers) | free (never waits)
     status_timeout: 2.0      # s (wall), lockstep: longest wait for a sample's trigger status
     end_linger: 0.2          # s (wall), time up after the last sample
     wait_for_peers: 2        # subscriptions of the sample topic before sample 0

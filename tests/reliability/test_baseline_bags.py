@@ -5,7 +5,8 @@ beside this tree's, on the same machine and the same private ROS domain setting,
 same parameters and the same bag name. A lockstep run is deterministic, so the two bags
 hold the same messages: per topic, every payload and every log time equal to the byte,
 and ``metadata.yaml`` equal in every value (message counts, QoS, type hashes, the
-parameter record). The order in which the logger first heard of each topic and received
+parameter record; a parameter the baseline did not have is recorded at its default, which
+keeps the baseline's physics). The order in which the logger first heard of each topic and received
 messages of *different* topics is not part of that promise: it follows thread scheduling
 (two runs of the same code differ there), so topics are compared by name.
 
@@ -77,14 +78,28 @@ def _run(tree: Path, out: Path, args: list[str], env: dict[str, str]) -> dict[st
     return dict(json.loads(done.stdout))
 
 
-def _metadata(bag: Path) -> dict[str, object]:
-    """``metadata.yaml`` as data, its topic list in name order."""
+def _metadata(bag: Path) -> tuple[dict[str, object], dict[str, object]]:
+    """``metadata.yaml`` as data, its topic list in name order, and apart from it the run's
+    physics parameters (the ``psmeid.params`` record)."""
     import yaml
 
     info = yaml.safe_load((bag / "metadata.yaml").read_text(encoding="utf-8"))
     body = info["rosbag2_bagfile_information"]
     body["topics_with_message_count"].sort(key=lambda t: t["topic_metadata"]["name"])
-    return dict(info)
+    params = json.loads(body["custom_data"].pop("psmeid.params"))
+    return dict(info), params
+
+
+def _same_metadata(old: Path, new: Path) -> None:
+    """Every value equal; the parameter record may only add keys the baseline did not
+    have, each at the table's default (a default that keeps the baseline's physics)."""
+    from psmeid_ros.params.table import TABLE
+
+    (info_old, params_old), (info_new, params_new) = _metadata(old), _metadata(new)
+    assert info_new == info_old
+    assert {k: params_new[k] for k in params_old} == params_old
+    added = {k: params_new[k] for k in params_new.keys() - params_old.keys()}
+    assert added == {k: TABLE[k].default for k in added}, added
 
 
 def _per_topic(bag: Path) -> dict[str, list[tuple[int, bytes]]]:
@@ -112,7 +127,7 @@ def test_lockstep_bag_equals_the_baselines(
     report_old = _run(baseline_tree, old, args, ros_env)
     report_new = _run(REPO, new, args, ros_env)
 
-    assert _metadata(new) == _metadata(old)
+    _same_metadata(old, new)
     a, b = _per_topic(old), _per_topic(new)
     assert sorted(a) == sorted(b)
     for topic in a:

@@ -1,14 +1,15 @@
 """Two runs at once, and foreign traffic on the suite's topics.
 
 - Two ``psmeid run`` started together from one environment (a PSMEID run and a
-  no-damper run) do not mix: by default each reserves its own ROS domain
-  (``--domain-id auto``). Each bag holds exactly its own run (1,001 samples, no index
+  no-damper run) do not mix: with no ROS_DOMAIN_ID exported each reserves its own ROS
+  domain (``--domain-id auto``). Each bag holds exactly its own run (1,001 samples, no index
   twice, its own damper), and each report agrees with the offline model of its damper.
 - The same pair forced onto one domain (``--domain-id env``; paced, so that the two runs
   overlap): no run may end with exit
   status 0 and a mixed bag. Every run either ends 0 with a clean bag of its own run, or
-  ends 3 with one ``foreign traffic`` line (the nodes see a second publisher on a suite
-  topic, or an answer to a sample their plant never published).
+  ends 3 with one error line: ``foreign traffic`` (the nodes see a second publisher on a
+  suite topic, or an answer to a sample their plant never published), or a trigger that
+  answered the other run's plant and ended before this run was complete.
 - A rogue publisher of junk ReleaseCommands on a run's domain: the run fails naming
   foreign traffic; the junk is not recorded silently.
 """
@@ -81,6 +82,7 @@ def _own_clean_run(damper: str, bag: Path, report: dict[str, Any]) -> None:
 
 def test_two_runs_at_once_do_not_mix_by_default(ros_env: dict[str, str], tmp_path: Path) -> None:
     env = env_without_discovery(ros_env, "LOCALHOST")
+    env.pop("ROS_DOMAIN_ID")  # none exported: each run reserves a free one (auto)
     results = _pair(env, tmp_path, [])
     for damper, (code, out, err) in results.items():
         assert code == 0, err
@@ -109,7 +111,10 @@ def test_two_runs_forced_onto_one_domain_never_mix_silently(
             continue
         assert code == 3, err
         lines = [ln for ln in err.splitlines() if ln.startswith("psmeid: error:")]
-        assert len(lines) == 1 and "foreign traffic" in lines[0], err
+        # the other run's traffic shows as foreign publishers, or as a trigger that
+        # answered the other run's plant and ended before this run was complete
+        assert len(lines) == 1, err
+        assert "foreign traffic" in lines[0] or "ended before the run was complete" in lines[0]
         assert out == ""  # no table of a mixed run
         outcomes[damper] = "refused"
     # two full runs on one domain overlap: at least one must have seen the other

@@ -144,7 +144,8 @@ def test_signal_to_the_launcher_ends_everything_within_the_bound(
     assert proc.returncode == 130, err.decode()
     assert alive(tree) == set()
     assert gone_s <= EXIT_BOUND_S, f"everything gone only {gone_s:.2f} s after {sig.name}"
-    assert err.decode().strip() == f"psmeid: interrupted; bag closed at {bag}"
+    lines = [ln for ln in err.decode().splitlines() if not ln.startswith("psmeid: ROS domain ")]
+    assert "\n".join(lines).strip() == f"psmeid: interrupted; bag closed at {bag}"
     check_mcap(bag)
     MEASURED[f"launcher_{sig.name}_all_gone_s"] = round(gone_s, 2)
     print(f"\nlauncher {sig.name}: launcher and {len(tree)} descendants gone in {gone_s:.2f} s")

@@ -17,7 +17,7 @@ from typing import Any
 import pytest
 
 from psmeid_ros.bag.types import suite_typestore
-from tests.ros.conftest import isolated_env  # the node-process fixture
+from tests.ros.conftest import isolated_env, start_node  # noqa: F401  (start_node: a fixture)
 
 REPO = Path(__file__).resolve().parents[2]
 BAGS = REPO / "bags"
