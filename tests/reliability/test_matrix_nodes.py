@@ -59,20 +59,22 @@ def _one_line(proc_err: str) -> str:
 
 
 # ------------------------------------------------------------------ foreign
-def test_a_short_lived_foreign_release_is_never_applied(
-    ros_env: dict[str, str], tmp_path: Path
-) -> None:
+#: Whole runs tried until one short-lived publisher's command reached the plant (the plant
+#: names it in its refusal). A run whose graph checks saw the publisher first ends
+#: (correctly) before any command reached the plant; every run is checked either way.
+FOREIGN_RUNS = 6
+
+
+def _foreign_run(env: dict[str, str], bag: Path) -> tuple[bool, int, str, str, float]:
+    """One held run with short-lived foreign publishers: (acked, status, out, err, lived)."""
     import rclpy
-    from psmeid_msgs.msg import PlantSample, ReleaseCommand
+    from psmeid_msgs.msg import ReleaseCommand
     from rclpy.context import Context
     from rclpy.duration import Duration
-    from rclpy.serialization import deserialize_message
     from rclpy.signals import SignalHandlerOptions
 
     from psmeid_ros.ros.qos import publisher_qos
 
-    env = env_without_discovery(ros_env, "LOCALHOST")
-    bag = tmp_path / "bag"
     held = ["--set", "threshold=1e9", "--set", "t_end=0.5"]  # ARMED to the end
     proc = subprocess.Popen(
         [*RUN, "--out", str(bag), "--domain-id", "env", "--processes", *held],
@@ -83,6 +85,7 @@ def test_a_short_lived_foreign_release_is_never_applied(
     )
     context = Context()
     lived = 0.0
+    delivered = False
     try:
         rclpy.init(
             context=context,
@@ -97,7 +100,6 @@ def test_a_short_lived_foreign_release_is_never_applied(
         # publishers that live 60 ms each (between two graph checks of the plant), until
         # one was matched by both readers of the topic (the plant and the logger) and saw
         # its command acknowledged by them
-        delivered = False
         for _ in range(80):
             if proc.poll() is not None or delivered:
                 break
@@ -121,16 +123,36 @@ def test_a_short_lived_foreign_release_is_never_applied(
             proc.wait()
         if context.ok():
             rclpy.shutdown(context=context)
-    assert delivered, "no short-lived publisher got its command acknowledged"
-    assert proc.returncode == 3, err
-    line = _one_line(err)
-    assert line.startswith("psmeid: error:") and "foreign traffic" in line, err
-    assert "never decided" in line and "ARMED" in line, err
-    assert out == ""
-    raw = raw_messages(bag)
-    flags = [deserialize_message(d, PlantSample).switch_released for _, d in raw[SAMPLE.name]]
-    assert flags and not any(flags)  # the switch never opened
-    print(f"\nforeign release (publisher lived {lived * 1e3:.0f} ms): {line[:160]}")
+    return delivered, proc.returncode, out, err, lived
+
+
+def test_a_short_lived_foreign_release_is_never_applied(
+    ros_env: dict[str, str], tmp_path: Path
+) -> None:
+    from psmeid_msgs.msg import PlantSample
+    from rclpy.serialization import deserialize_message
+
+    env = env_without_discovery(ros_env, "LOCALHOST")
+    seen: list[str] = []
+    for k in range(FOREIGN_RUNS):
+        bag = tmp_path / f"bag{k}"
+        delivered, status, out, err, lived = _foreign_run(env, bag)
+        # every run: refused in one line naming the foreign traffic, the switch never open
+        assert status == 3, err
+        line = _one_line(err)
+        assert line.startswith("psmeid: error:") and "foreign traffic" in line, err
+        assert out == ""
+        raw = raw_messages(bag)
+        flags = [deserialize_message(d, PlantSample).switch_released for _, d in raw[SAMPLE.name]]
+        assert flags and not any(flags)  # the switch never opened
+        # the command reached the plant when the plant itself refused it, by the trigger's
+        # own status for the commanded sample
+        refused_by_plant = "never decided" in line and "ARMED" in line
+        seen.append(f"run {k}: acked={delivered} lived {lived * 1e3:.0f} ms: {line[:110]}")
+        if refused_by_plant:
+            break
+    print("\nforeign release:\n  " + "\n  ".join(seen))
+    assert refused_by_plant, "no foreign command reached the plant:\n" + "\n".join(seen)
 
 
 # ---------------------------------------------------------------- refusals
