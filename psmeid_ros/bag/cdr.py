@@ -65,6 +65,8 @@ __all__ = [
     "unbatch_plant_samples",
     "unpack_plant_batch",
     "unpack_plant_sample",
+    "unpack_release_command",
+    "unpack_trigger_status",
 ]
 
 _ENCAP_LE = b"\x00\x01\x00\x00"
@@ -519,3 +521,59 @@ def plant_batch_end(data: bytes | memoryview) -> tuple[int, int, int]:
     if b.count == 0:
         return b.first_sample_index, b.first_sample_index - 1, 0
     return b.first_sample_index, b.first_sample_index + b.count - 1, int(b.plant_state[-1])
+
+
+#: TriggerStatus after its header: uint64, uint8, (pad), float64, 3 x uint32, (pad), uint64.
+_STATUS_BODY = {e: struct.Struct(e + cdr_body_format(TRIGGER_STATUS_FIELDS)) for e in "<>"}
+#: ReleaseCommand after its header: 2 x uint64, Time (int32, uint32), uint32, (pad), float64.
+_RELEASE_BODY = {e: struct.Struct(e + "QQiII4xd") for e in "<>"}
+
+
+def unpack_trigger_status(
+    data: bytes | memoryview,
+) -> tuple[int, int, int, float, int, int, int, int]:
+    """All fields of a serialized ``psmeid_msgs/TriggerStatus`` (either byte order, any
+    frame_id).
+
+    Returns:
+        (stamp_ns, sample_index, state, detector_value, debounce_count, delay_remaining,
+        faults, release_free_until).
+
+    Raises:
+        BagError: the data is too short for a TriggerStatus.
+    """
+    try:
+        e = _endian(data)
+        sec, nsec = (_BE if e == ">" else _LE).unpack_from(data, 4)
+        k, state, det, deb, rem, faults, free = _STATUS_BODY[e].unpack_from(
+            data, 4 + _after_header(data, e)
+        )
+    except (struct.error, IndexError):
+        raise BagError(f"CDR message of {len(data)} bytes is too short for a status") from None
+    return int(sec) * _NS + int(nsec), k, state, det, deb, rem, faults, free
+
+
+def unpack_release_command(
+    data: bytes | memoryview,
+) -> tuple[int, int, int, int, int, float]:
+    """All fields of a serialized ``psmeid_msgs/ReleaseCommand`` (either byte order, any
+    frame_id).
+
+    Returns:
+        (stamp_ns, answers_sample, detection_sample, detection_stamp_ns, delay_samples,
+        delay in s).
+
+    Raises:
+        BagError: the data is too short for a ReleaseCommand.
+    """
+    try:
+        e = _endian(data)
+        sec, nsec = (_BE if e == ">" else _LE).unpack_from(data, 4)
+        due, det, dsec, dnsec, n, delay = _RELEASE_BODY[e].unpack_from(
+            data, 4 + _after_header(data, e)
+        )
+    except (struct.error, IndexError):
+        raise BagError(
+            f"CDR message of {len(data)} bytes is too short for a ReleaseCommand"
+        ) from None
+    return int(sec) * _NS + int(nsec), due, det, int(dsec) * _NS + int(dnsec), n, delay
