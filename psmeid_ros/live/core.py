@@ -20,11 +20,12 @@ message's log time is its sim time in ns):
 Decimation (:class:`LiveFeed`): every k-th sample, by sample index (``sample_index % k ==
 0``), with k = ceil(sample_rate x pace / rate): at most ``rate`` samples per wall second
 at the pace the run asks for (``pace``: the real-time factor of a paced run, 1 in
-lockstep, ``--rate`` in a replay). The trigger's statuses go with the same samples;
-``/clock`` once per window of k samples. Events are never decimated away: every sample
-whose plant state differs from the one before (the first, an episode's first, the last
-FINISHED or FAULT sample), every status whose trigger state differs from the one before
-(DETECTED, RELEASED, FAULT), and every release command.
+lockstep, ``--rate`` in a replay). The trigger's statuses and ``/clock``: the first of
+each window of k samples (``sample_index // k``; one status per sample gives the same
+samples as the plant's, one per batch the first batch in each window). Events are never
+decimated away: every sample whose plant state differs from the one before (the first,
+an episode's first, the last FINISHED or FAULT sample), every status whose trigger state
+differs from the one before (DETECTED, RELEASED, FAULT), and every release command.
 """
 
 from __future__ import annotations
@@ -115,7 +116,9 @@ def check_rate(rate_hz: float, option: str = "--foxglove-rate") -> float:
         ParameterError: not a number in (0, 1e6].
     """
     if not (math.isfinite(rate_hz) and 0 < rate_hz <= MAX_RATE_HZ):
-        raise ParameterError(option, rate_hz, f"a number of samples per wall second in (0, {MAX_RATE_HZ:g}]")
+        raise ParameterError(
+            option, rate_hz, f"a number of samples per wall second in (0, {MAX_RATE_HZ:g}]"
+        )
     return float(rate_hz)
 
 
@@ -137,8 +140,8 @@ def decimation_text(stride: int | None, rate_hz: float, pace: float) -> str:
     )
     return (
         f"{head}: k = ceil(sample_rate x pace / rate) for at most {rate_hz:g} samples per "
-        f"wall second at a pace of {pace:g} sim s per wall s; statuses with the same "
-        "samples, /clock once per k samples; plant and trigger state changes and release "
+        f"wall second at a pace of {pace:g} sim s per wall s; statuses and /clock: the "
+        "first of each window of k samples; plant and trigger state changes and release "
         "commands are always sent"
     )
 
@@ -182,6 +185,7 @@ class LiveFeed:
         # accept()'s state (the publishing thread)
         self._plant_state = -1
         self._trigger_state = -1
+        self._status_window = -1
         self._clock_window = -1
         # convert()'s state (the server's worker thread)
         self._batch_state = -1
@@ -212,7 +216,10 @@ class LiveFeed:
                 k, state = int(status[1]), int(status[2])
                 changed = state != self._trigger_state
                 self._trigger_state = state
-                return changed or self._kept(k)
+                window = k // (self.stride or 1)
+                first = window != self._status_window
+                self._status_window = window
+                return changed or first
             if topic == CLOCK.name:
                 period, stride = self.sample_period_ns, self.stride
                 if period is None or stride is None:
@@ -299,7 +306,13 @@ class LiveFeed:
                 self._sample(
                     b.stamp_ns + i * b.sample_period_ns,
                     k,
-                    *f[:7],
+                    f[0],
+                    f[1],
+                    f[2],
+                    f[3],
+                    f[4],
+                    f[5],
+                    f[6],
                     bool(b.switch_released[i]),
                     f[7],
                     state,

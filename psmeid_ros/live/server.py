@@ -19,6 +19,8 @@ import time
 from collections.abc import Callable
 from typing import Any
 
+from foxglove.websocket import ServerListener
+
 from psmeid_ros.errors import ParameterError
 from psmeid_ros.live.core import LIVE_CHANNELS, LiveAddress, LiveFeed, decimation_text, schemas
 
@@ -32,7 +34,7 @@ LINGER_S = 0.5
 _POLL_S = 0.05
 
 
-class _Listener:
+class _Listener(ServerListener):
     """The server's callbacks: counts subscriptions (foxglove's ``ServerListener``)."""
 
     def __init__(self) -> None:

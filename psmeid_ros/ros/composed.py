@@ -53,6 +53,8 @@ def run_suite(
     intra_process: bool = True,
     watch: Callable[[Any], None] | None = None,
     deadline: float | None = None,
+    live: Callable[[str, bytes], None] | None = None,
+    remaps: Sequence[str] = (),
 ) -> SuiteOutcome:
     """Run logger, trigger and plant (created in that order) until the run is over.
 
@@ -68,6 +70,9 @@ def run_suite(
         intra_process: the nodes' messages to each other on a LocalBus (False: through
             the middleware, as between processes).
         deadline: stop the run at this :func:`time.monotonic` time (``--timeout``).
+        live: the live view's ``offer`` (``--foxglove``): on the bus, a local reader of each
+            topic after the nodes' own; else a reader through the middleware
+            (:mod:`psmeid_ros.ros.live_tap`), with the run's ``remaps``.
 
     Raises:
         PsmeidError: a node refused to start (bad parameter, existing bag).
@@ -90,6 +95,10 @@ def run_suite(
             node = cls(context=ctx, cli_args=args, bus=bus, config=config)
             if watch is not None and cls is PlantNode:
                 watch(node)
+            if live is not None and bus is not None and cls is PlantNode:
+                from psmeid_ros.ros.live_tap import tap_bus
+
+                tap_bus(bus, node.resolve_topic_name, live)
             return node
 
         return create
@@ -99,6 +108,13 @@ def run_suite(
         make(TriggerNode, TRIGGER_NODE),
         make(PlantNode, PLANT_NODE),
     ]
+    tap = None
+    if live is not None and bus is None:
+        from psmeid_ros.ros.live_tap import MiddlewareTap
+
+        tap = MiddlewareTap(
+            live, domain_id=domain_id, remaps=remaps, args=_log_args(log_level, log_args)
+        )
     try:
         outcome.spin = run_nodes(
             factories,
@@ -112,6 +128,8 @@ def run_suite(
     finally:
         if bus is not None:
             bus.close()
+        if tap is not None:
+            tap.close(drain=outcome.spin.signum is None)
     return outcome
 
 

@@ -128,6 +128,9 @@ class LaunchPlan:
     config: RunConfig | None = None
     #: in one process: called with the plant node once it exists (progress lines)
     watch: Callable[[Any], None] | None = field(default=None, repr=False, compare=False)
+    #: the live view (``--foxglove``): called with (suite topic, CDR bytes) of each message
+    #: (:mod:`psmeid_ros.ros.live_tap`)
+    live: Callable[[str, bytes], None] | None = field(default=None, repr=False, compare=False)
 
     def validate(self) -> RunConfig:
         """Read the parameter file and check everything every node will receive, before
@@ -378,6 +381,7 @@ def _launch_processes(plan: LaunchPlan) -> LaunchResult:
     t0 = time.monotonic()
     timed_out = False
     follow = _follow_parent()
+    tap = _middleware_tap(plan)
     try:
         for name, module in NODE_MODULES.items():
             out = (log_dir / f"{name}.out").open("wb")
@@ -404,6 +408,8 @@ def _launch_processes(plan: LaunchPlan) -> LaunchResult:
             time.sleep(0.02)
     finally:
         _stop_all(procs, killed, INTERRUPT_GRACE_S if stop.signum is not None else STOP_GRACE_S)
+        if tap is not None:
+            tap.close(drain=stop.signum is None)
         for s, handler in previous.items():
             signal.signal(s, handler)
         for f in files:
@@ -431,6 +437,15 @@ def _launch_processes(plan: LaunchPlan) -> LaunchResult:
         timed_out=timed_out,
         ended=dict(watch.ended),
     )
+
+
+def _middleware_tap(plan: LaunchPlan) -> Any:
+    """The live view's reader through the middleware (None without ``--foxglove``)."""
+    if plan.live is None:
+        return None
+    from psmeid_ros.ros.live_tap import MiddlewareTap
+
+    return MiddlewareTap(plan.live, domain_id=plan.domain_id, remaps=plan.remaps)
 
 
 @contextlib.contextmanager
@@ -463,6 +478,8 @@ def _launch_in_process(plan: LaunchPlan) -> LaunchResult:
             watch=plan.watch,
             intra_process=plan.intra_process,
             deadline=t0 + plan.timeout_s,
+            live=plan.live,
+            remaps=plan.remaps,
         )
     code = outcome.spin.code
     return LaunchResult(

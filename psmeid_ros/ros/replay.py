@@ -156,6 +156,8 @@ class Replayer:
         rate: playback speed, bag seconds per wall second (> 0).
         clock: ``recorded``, ``log`` or ``off`` (see :func:`clock_mode_for`).
         node_name: name of the replay node.
+        also: called with (recorded topic, CDR bytes) of each message once published
+            (``--foxglove``: the live view's ``offer``).
 
     Raises:
         BagError: a selected topic whose type is unknown here or that is not ROS 2/CDR,
@@ -171,12 +173,15 @@ class Replayer:
         clock: str = "recorded",
         node_name: str = NODE_NAME,
         remaps: Sequence[str] = (),
+        also: Callable[[str, bytes], None] | None = None,
     ) -> None:
         if not rate > 0:
             raise ValueError(f"rate must be > 0, got {rate!r}")
         self.playback = playback
         self.rate = float(rate)
         self.clock = clock
+        #: called with (recorded topic, CDR bytes) of each message published (the live view)
+        self.also = also
         # validate every selected channel before creating anything on the graph
         types: dict[str, tuple[ChannelInfo, Any]] = {}
         for ch in playback.channels.values():
@@ -300,6 +305,7 @@ class Replayer:
         """
         pubs = self.publishers
         clock_pub = self._clock_pub
+        also = self.also
         rate = self.rate
         start = self.playback.start_time_ns
         t0_bag = 0
@@ -316,14 +322,19 @@ class Replayer:
                 self.stats.stopped = True
                 break
             if clock_pub is not None and log > last_clock:
-                clock_pub.publish(clock_cdr(log))
+                clock = clock_cdr(log)
+                clock_pub.publish(clock)
                 self._count(CLOCK.name)
                 last_clock = log
+                if also is not None:
+                    also(CLOCK.name, clock)
             pub = pubs.get(msg.topic)
             if pub is None:  # a channel found only while reading, not selected or new
                 continue
             pub.publish(msg.data)
             self._count(msg.topic)
+            if also is not None:
+                also(msg.topic, msg.data)
             if msg.topic in self._confirm:
                 t0_wall += self._await_first_ack(msg.topic, stop)
             first = log if first is None else min(first, log)

@@ -97,6 +97,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "0: do not wait)",
     )
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
+    from psmeid_ros.tools.live import add_live_arguments
+
+    add_live_arguments(parser, pace="--rate")
 
 
 def _check(args: argparse.Namespace) -> None:
@@ -190,6 +193,28 @@ def _run(
     if disagreement:
         print(f"psmeid: warning: {disagreement}", file=sys.stderr)
 
+    from psmeid_ros.tools.live import close_live, start_live
+
+    period = None if params is None else params.sample_period
+    live = start_live(args, sample_period_s=period, pace=args.rate)
+    try:
+        code = _replay(args, domain_id, pb, clock, params, problems, live)
+    except BaseException:
+        close_live(live, linger=False)
+        raise
+    close_live(live)
+    return code
+
+
+def _replay(
+    args: argparse.Namespace,
+    domain_id: int | None,
+    pb: BagPlayback,
+    clock: str,
+    params: PlantParams | None,
+    problems: list[str],
+    live: Any,
+) -> int:
     import rclpy
     from rclpy.context import Context
     from rclpy.signals import SignalHandlerOptions
@@ -215,7 +240,14 @@ def _run(
             raise ParameterError(
                 "--ros-args -p", next(iter(ros.params)), "-r rules only (replay has no parameters)"
             )
-        replayer = Replayer(pb, context=context, rate=args.rate, clock=clock, remaps=remaps)
+        replayer = Replayer(
+            pb,
+            context=context,
+            rate=args.rate,
+            clock=clock,
+            remaps=remaps,
+            also=None if live is None else live.offer,
+        )
         for topic, (bag_hash, here) in replayer.stats.type_hash_mismatch.items():
             print(
                 f"psmeid: warning: topic '{topic}': the bag's type hash {bag_hash} differs "
@@ -272,6 +304,11 @@ def _run(
         result = _result(args, pb, clock, stats, damage, stop.signum, params)
         result["topics"] = dict(replayer.resolved)
         result["unsubscribed_topics"] = nobody
+        if live is not None:
+            from psmeid_ros.tools.live import close_live, live_summary
+
+            close_live(live, linger=not stop)  # (everything played is sent first)
+            result["foxglove"] = live_summary(live)
         if nobody:
             print(
                 f"psmeid: warning: nobody subscribed to {', '.join(nobody)}: "

@@ -144,6 +144,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--dry-run", action="store_true", help="print the node command lines, start nothing"
     )
+    from psmeid_ros.tools.live import add_live_arguments
+
+    add_live_arguments(parser, pace="real_time_factor in paced mode, 1 in lockstep")
 
 
 @dataclass
@@ -705,7 +708,20 @@ def run(args: argparse.Namespace) -> int:
     if args.dry_run:
         print("\n".join(dry_run_lines(plan)))
         return 0
-    record = execute(params, plan, verbose=args.verbose, domain=args.domain_id)
+    from psmeid_ros.tools.live import close_live, count_live_reader, live_summary, start_live
+
+    paced = plan.validate().plant
+    pace = paced.real_time_factor if paced.mode == "paced" else 1.0
+    live = start_live(args, sample_period_s=params.sample_period, pace=pace)
+    try:
+        if live is not None:
+            plan.live = live.offer
+            count_live_reader(plan)
+        record = execute(params, plan, verbose=args.verbose, domain=args.domain_id)
+    except BaseException:
+        close_live(live, linger=False)
+        raise
+    close_live(live, linger=not record.launch.interrupted)
     if record.launch.interrupted:
         print(f"psmeid: {_interrupted_line(plan.bag)}", file=sys.stderr)
         return EXIT_INTERRUPTED
@@ -716,6 +732,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"psmeid: error: {problem}", file=sys.stderr)
         return EXIT_FAULT
     summary = report(record)
+    if live is not None:
+        summary["foxglove"] = live_summary(live)
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
