@@ -19,6 +19,9 @@ CORE = [
     "psmeid_ros.analysis.summary",
     "psmeid_ros.cli",
     "psmeid_ros.tools.simulate",
+    "psmeid_ros.live.core",
+    "psmeid_ros.live.server",
+    "psmeid_ros.tools.live",
 ]
 
 
