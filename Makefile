@@ -11,6 +11,7 @@ STAMP  := $(VENV)/.psmeid-deps
 setup: $(STAMP)
 	@bash tools/build_msgs.sh $(VENV)
 	@bash tools/install_firmware_toolchain.sh
+	@bash tools/install_test_client.sh
 
 # (Re)install when pyproject.toml changes; a re-made venv rebuilds the messages too.
 $(STAMP): pyproject.toml

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 import shutil
+import signal
 import socket
 import subprocess
 import sys
@@ -315,6 +316,65 @@ def test_bad_address_is_refused_in_one_line_before_anything_starts(tmp_path: Pat
             assert proc.returncode == 2 and "'--foxglove-rate' = 0.0" in proc.stderr
     finally:
         taken.close()
+
+
+def port_is_free(port: int) -> bool:
+    with socket.socket() as s:
+        try:
+            s.bind(("127.0.0.1", port))
+        except OSError:
+            return False
+        return True
+
+
+def test_sigint_while_waiting_for_a_client_ends_at_once(tmp_path: Path) -> None:
+    port = free_port()
+    with isolated_env(tmp_path / "roslog") as env:
+        bag = tmp_path / "bag"
+        cmd = ["run", "--out", str(bag), "--foxglove", f"127.0.0.1:{port}", "--foxglove-wait", "60"]
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "psmeid_ros.cli", *cmd],
+            env=env,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        assert proc.stderr is not None
+        lines = [proc.stderr.readline() for _ in range(2)]
+        assert "waiting up to 60 s (--foxglove-wait)" in lines[1], lines
+        assert not port_is_free(port)  # listening
+        proc.send_signal(signal.SIGINT)
+        rest = proc.communicate(timeout=30)[1]
+    assert proc.returncode == 130, rest
+    assert rest.strip() == "psmeid: interrupted" and port_is_free(port)
+    assert not bag.exists()
+
+
+def test_sigint_mid_run_stops_the_server_with_the_run(tmp_path: Path) -> None:
+    from tests.ros.conftest import bag_has_samples, wait_until
+
+    port = free_port()
+    with isolated_env(tmp_path / "roslog") as env:
+        bag = tmp_path / "bag"
+        slow = ["--mode", "paced", "--real-time-factor", "0.0005", "--in-process"]
+        cmd = ["run", "--out", str(bag), *slow, "--foxglove", f"127.0.0.1:{port}"]
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "psmeid_ros.cli", *cmd],
+            env=env,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        try:
+            wait_until(bag_has_samples(bag), 60, "the run's first samples in the bag")
+            assert not port_is_free(port)
+            proc.send_signal(signal.SIGINT)
+            err = proc.communicate(timeout=30)[1]
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+    assert proc.returncode == 130, err
+    assert err.strip().splitlines()[-1] == f"psmeid: interrupted; bag closed at {bag}"
+    assert "Traceback" not in err and port_is_free(port)
 
 
 # ---------------------------------------------------------------------------- real runs
