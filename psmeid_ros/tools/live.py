@@ -36,12 +36,14 @@ def add_live_arguments(parser: argparse.ArgumentParser, *, pace: str) -> None:
         "ws://HOST:PORT): /psmeid/plant/sample (tip signals, contact forces, switch), "
         "/psmeid/trigger/status, /psmeid/trigger/release, /clock as JSON; decimated to one "
         "sample in k (sample_index %% k == 0), k = ceil(sample_rate x pace / "
-        f"--foxglove-rate), pace {pace}; state changes and release commands always sent",
+        f"--foxglove-rate), pace {pace}; statuses and /clock: the first of each window of k "
+        "samples; state changes and release commands always sent (give HOST:PORT when a "
+        "positional argument follows)",
     )
     parser.add_argument(
         "--foxglove-rate",
         type=float,
-        default=DEFAULT_RATE_HZ,
+        default=None,
         metavar="HZ",
         help=f"with --foxglove: at most this many samples per wall second (default "
         f"{DEFAULT_RATE_HZ:g})",
@@ -49,7 +51,7 @@ def add_live_arguments(parser: argparse.ArgumentParser, *, pace: str) -> None:
     parser.add_argument(
         "--foxglove-wait",
         type=float,
-        default=0.0,
+        default=None,
         metavar="S",
         help="with --foxglove: before the first message, wait up to S s for a Foxglove client "
         "to subscribe (default 0: start at once)",
@@ -66,10 +68,16 @@ def start_live(args: argparse.Namespace, *, sample_period_s: float | None, pace:
     """
     given = getattr(args, "foxglove", None)
     if given is None:
+        for option, value in (
+            ("--foxglove-rate", args.foxglove_rate),
+            ("--foxglove-wait", args.foxglove_wait),
+        ):
+            if value is not None:
+                raise ParameterError(option, value, "only with --foxglove")
         return None
     address = parse_address(given)
-    rate = check_rate(args.foxglove_rate)
-    wait = args.foxglove_wait
+    rate = check_rate(DEFAULT_RATE_HZ if args.foxglove_rate is None else args.foxglove_rate)
+    wait = 0.0 if args.foxglove_wait is None else args.foxglove_wait
     if not (math.isfinite(wait) and 0 <= wait <= MAX_WAIT_S):
         raise ParameterError("--foxglove-wait", wait, f"a number of seconds in [0, {MAX_WAIT_S:g}]")
     from psmeid_ros.live.core import LiveFeed

@@ -33,7 +33,7 @@ from psmeid_ros.bag.cdr import (
     pack_trigger_status,
 )
 from psmeid_ros.live.core import LiveFeed, parse_address, stride_for
-from tests.ros.conftest import PARAMS, isolated_env, psmeid
+from tests.ros.conftest import PARAMS, REPO, isolated_env, psmeid
 
 HERE = Path(__file__).resolve().parent
 CLIENT = HERE / "client.mjs"
@@ -314,6 +314,13 @@ def test_bad_address_is_refused_in_one_line_before_anything_starts(tmp_path: Pat
                 assert not bag.exists()  # nothing started, nothing written
             proc = psmeid(["run", "--out", str(bag), "--foxglove", "--foxglove-rate", "0"], env)
             assert proc.returncode == 2 and "'--foxglove-rate' = 0.0" in proc.stderr
+            replay = ["replay", str(REPO / "bags" / "psmeid"), "--foxglove", "127.0.0.1:0"]
+            proc = psmeid(replay, env)
+            assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1
+            assert "parameter '--foxglove' = '127.0.0.1:0' is invalid" in proc.stderr
+            proc = psmeid(["run", "--out", str(bag), "--foxglove-wait", "5"], env)
+            assert proc.returncode == 2 and "allowed only with --foxglove" in proc.stderr
+            assert not bag.exists()
     finally:
         taken.close()
 
