@@ -6,8 +6,9 @@
   then writes nothing more to the middleware than without the live view.
 - Through the middleware (a process per node, or ``--no-intra-process``):
   :class:`MiddlewareTap` is one node, ``psmeid_live``, in the launcher's process with its
-  own context and executor thread, subscribing to each topic raw (CDR bytes, no decoding)
-  and best effort, so that it never holds up a reliable writer. It is one more reader of
+  own context and a thread that takes each queue every :data:`POLL_S` (no executor, no
+  event per message, as the logger does), subscribing to each topic raw (CDR bytes, no
+  decoding) and best effort, so that it never holds up a reliable writer. It is one more reader of
   each topic: the launcher raises the plant's and the trigger's ``wait_for_peers`` by one,
   so that the run waits for its own readers as it does without the live view.
 
@@ -32,10 +33,12 @@ __all__ = ["LIVE_NODE", "MiddlewareTap", "tap_bus"]
 LIVE_NODE = "psmeid_live"
 #: The topics the live view reads.
 TAPPED: tuple[TopicSpec, ...] = (SAMPLE, SAMPLES, STATUS, RELEASE, CLOCK)
+#: The readers' queues are taken every this long, s (wall).
+POLL_S = 0.005
 #: After the run: the tap keeps taking until nothing came for this long, s (wall).
-DRAIN_IDLE_S = 0.2
+DRAIN_IDLE_S = 0.1
 #: ... and at most this long, s.
-DRAIN_MAX_S = 2.0
+DRAIN_MAX_S = 5.0
 
 Offer = Callable[[str, bytes], None]
 
@@ -54,11 +57,12 @@ def tap_bus(bus: LocalBus, resolve: Callable[[str], str], offer: Offer) -> None:
 
 
 class MiddlewareTap:
-    """The ``psmeid_live`` node: raw best-effort readers of the suite's topics, spun in a
+    """The ``psmeid_live`` node: raw best-effort readers of the suite's topics, polled by a
     thread of its own.
 
     Args:
-        offer: called with (suite topic, CDR bytes) in the tap's thread.
+        offer: called with (suite topic, CDR bytes) in the tap's thread, each topic's
+            messages in order.
         domain_id: the run's ROS domain (None: ``ROS_DOMAIN_ID``).
         remaps: the run's ``-r`` rules (``--ros-args`` form, without ``--ros-args``).
         args: the process's ROS arguments (its ``--log-level``): in one process with the
@@ -92,8 +96,8 @@ class MiddlewareTap:
         )
         cli = ["--ros-args", *remaps] if remaps else None
         self.node = Node(LIVE_NODE, context=self._context, cli_args=cli, enable_rosout=False)
-        self.last_message = time.monotonic()
-        self._subs: list[Any] = []
+        self._offer = offer
+        self._subs: list[tuple[str, Any, int]] = []
         for spec in TAPPED:
             qos = QoSProfile(
                 history=HistoryPolicy.KEEP_LAST,
@@ -101,43 +105,52 @@ class MiddlewareTap:
                 reliability=ReliabilityPolicy.BEST_EFFORT,
                 durability=DurabilityPolicy.VOLATILE,
             )
-
-            def callback(data: bytes, name: str = spec.name) -> None:
-                self.last_message = time.monotonic()
-                offer(name, data)
-
             cls = message_class(spec.msgtype, spec.name)
-            self._subs.append(
-                self.node.create_subscription(cls, spec.name, callback, qos, raw=True)
-            )
-        from rclpy.executors import SingleThreadedExecutor
-
-        self._executor = SingleThreadedExecutor(context=self._context)
-        self._executor.add_node(self.node)
+            # polled (never handed to an executor), as the logger's: no event per message
+            sub = self.node.create_subscription(cls, spec.name, _never, qos, raw=True)
+            self._subs.append((spec.name, sub, spec.record_depth))
         self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._spin, name="psmeid_live_tap", daemon=True)
+        self._thread = threading.Thread(target=self._poll, name="psmeid_live_tap", daemon=True)
         self._thread.start()
 
-    def _spin(self) -> None:
+    def _take(self) -> int:
+        """Hand what waits in every queue to ``offer``; returns how many messages."""
+        from psmeid_ros.ros.spin import take_raw
+
+        n = 0
+        for name, sub, depth in self._subs:
+            for data in take_raw(sub, depth):
+                self._offer(name, data)
+                n += 1
+        return n
+
+    def _poll(self) -> None:
         with contextlib.suppress(Exception):  # the context shut down under it
-            while not self._stop.is_set() and self._context.ok():
-                self._executor.spin_once(timeout_sec=0.05)
+            while not self._stop.wait(POLL_S):
+                self._take()
 
     def close(self, drain: bool = True) -> None:
-        """Take what is still queued (``drain``: until nothing came for
+        """Take what is still queued (``drain``: until a poll finds nothing for
         :data:`DRAIN_IDLE_S`, at most :data:`DRAIN_MAX_S`), then leave the graph."""
-        if drain:
-            deadline = time.monotonic() + DRAIN_MAX_S
-            while time.monotonic() < deadline and time.monotonic() - self.last_message < (
-                DRAIN_IDLE_S
-            ):
-                time.sleep(0.02)
         self._stop.set()
         self._thread.join(timeout=2.0)
+        if drain:
+            deadline = time.monotonic() + DRAIN_MAX_S
+            idle_from = time.monotonic()
+            with contextlib.suppress(Exception):
+                while time.monotonic() < deadline:
+                    if self._take():
+                        idle_from = time.monotonic()
+                    elif time.monotonic() - idle_from >= DRAIN_IDLE_S:
+                        break
+                    time.sleep(POLL_S)
         with contextlib.suppress(Exception):
-            self._executor.shutdown()
             self.node.destroy_node()
         with contextlib.suppress(Exception):
             import rclpy
 
             rclpy.shutdown(context=self._context)
+
+
+def _never(msg: Any) -> None:
+    """The callback of a polled subscription (never called: no executor takes it)."""

@@ -61,8 +61,8 @@ function connect() {
       setTimeout(connect, 100);
       return;
     }
-    process.stdout.write(JSON.stringify(result));
-    process.exit(result.server === null ? 1 : 0);
+    // (exit once written: a pipe takes a large write asynchronously)
+    process.stdout.write(JSON.stringify(result), () => process.exit(result.server === null ? 1 : 0));
   });
 }
 
