@@ -381,8 +381,9 @@ def _launch_processes(plan: LaunchPlan) -> LaunchResult:
     t0 = time.monotonic()
     timed_out = False
     follow = _follow_parent()
-    tap = _middleware_tap(plan)
+    tap = None
     try:
+        tap = _middleware_tap(plan)
         for name, module in NODE_MODULES.items():
             out = (log_dir / f"{name}.out").open("wb")
             err = (log_dir / f"{name}.err").open("wb")
