@@ -31,6 +31,7 @@ differs from the one before (DETECTED, RELEASED, FAULT), and every release comma
 from __future__ import annotations
 
 import math
+import struct
 from dataclasses import dataclass
 from typing import Any
 
@@ -74,6 +75,9 @@ MAX_RATE_HZ = 1e6
 LIVE_CHANNELS: tuple[str, ...] = (SAMPLE.name, STATUS.name, RELEASE.name, CLOCK.name)
 
 _NS = 1_000_000_000
+#: Sizes of PlantSample and TriggerStatus in the suite's own layout (empty frame_id, LE).
+_SAMPLE_SIZE, _STATUS_SIZE = 101, 68
+_U64 = struct.Struct("<Q")
 
 
 @dataclass(frozen=True)
@@ -204,16 +208,23 @@ class LiveFeed:
         always; :meth:`convert` picks their samples). Undecodable data: False."""
         try:
             if topic == SAMPLE.name:
-                fields = unpack_plant_sample(data)
-                k, state = int(fields[1]), int(fields[11])
+                if len(data) == _SAMPLE_SIZE and data[1] == 1 and data[12] == 1:
+                    # the suite's own layout (little-endian, empty frame_id): two reads
+                    k, state = _U64.unpack_from(data, 20)[0], data[100]
+                else:
+                    fields = unpack_plant_sample(data)
+                    k, state = int(fields[1]), int(fields[11])
                 if self.stride is None and k > 0:
-                    self._set_period(round(fields[0] / k))
+                    self._set_period(round(stamp_ns(data) / k))
                 changed = state != self._plant_state
                 self._plant_state = state
                 return changed or self._kept(k)
             if topic == STATUS.name:
-                status = unpack_trigger_status(data)
-                k, state = int(status[1]), int(status[2])
+                if len(data) == _STATUS_SIZE and data[1] == 1 and data[12] == 1:
+                    k, state = _U64.unpack_from(data, 20)[0], data[28]
+                else:
+                    status = unpack_trigger_status(data)
+                    k, state = int(status[1]), int(status[2])
                 changed = state != self._trigger_state
                 self._trigger_state = state
                 window = k // (self.stride or 1)
