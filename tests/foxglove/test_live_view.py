@@ -131,6 +131,10 @@ def check_against_bag(got: dict[str, Any], bag: Path, stride: int) -> dict[str, 
     plant_doc = json.loads(next(c["schema"] for c in channels if c["topic"] == SAMPLE))
     said = "every sample" if stride == 1 else f"one sample in {stride} (sample_index % {stride}"
     assert said in plant_doc["description"]
+    props = plant_doc["properties"]  # what a Plot panel reads: numbers, and a time
+    assert {props[name]["type"] for name in FLOATS} == {"number"}
+    assert props["switch_released"]["type"] == props["sample_index"]["type"] == "integer"
+    assert props["t"]["type"] == "number" and "stamp" in props["header"]["properties"]
 
     live: dict[str, list[Any]] = {t: [] for t in LIVE}
     for m in got["messages"]:
