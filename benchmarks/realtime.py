@@ -11,7 +11,8 @@ into the tables, the prose of README and docs/performance.md and the lateness pl
 
 Every run is the real launcher (``psmeid_ros.ros.launch``, what ``psmeid run`` uses), paced
 at real-time factor 1 with ``thread_priority`` (SCHED_FIFO on every thread: trigger 70,
-plant 60, logger 40; in one process the three nodes share one priority, the last applied)
+plant 60, logger 40; the causal three-process rows: plant and trigger 60, logger 40,
+``CAUSAL_PRIORITY``; in one process the three nodes share one priority, the last applied)
 and ``lock_memory``, in three processes and in one (``--in-process``: the nodes on the
 intra-process bus), with 1, 10, 20, 25, 50 and 100 samples per message:
 
@@ -89,6 +90,13 @@ HUNDRED = (("three processes", 10), DEFAULT)
 #: SCHED_FIFO priorities: the trigger (the latency path) above the plant above the logger
 #: (equal FIFO priorities would let a busy node hold a core from the others)
 PRIORITY = {"psmeid_plant": 60, "psmeid_trigger": 70, "psmeid_logger": 40}
+#: the causal three-process rows: the plant and the trigger at one priority, the logger
+#: below. A trigger above the plant preempts the plant's publish at every message (its
+#: wall time 80-100 us against 30 with equal priorities, and more CPU per message in
+#: both); a causal plant waits for the trigger's answers anyway, so the trigger's
+#: promptness buys no correctness. Alternating runs (benchmarks/causal_ab.py,
+#: results-causal-ab-priority.json): achieved RTF x1.37 at N = 10, x1.39 at N = 5.
+CAUSAL_PRIORITY = {"psmeid_plant": 60, "psmeid_trigger": 60, "psmeid_logger": 40}
 RT = {"lock_memory": True}
 WAVE, ACC = 3, 2  # columns of the outputs
 
@@ -100,8 +108,11 @@ def _launch(
     plant: dict[str, Any],
     physics: dict[str, Any],
     params_file: Path = PARAMS,
+    priority: dict[str, int] | None = None,
 ) -> tuple[dict[str, Any], Path, float]:
     from psmeid_ros.ros.launch import LaunchPlan, launch
+
+    prio = PRIORITY if priority is None else priority
 
     bag = tmp / "bag"
     plan = LaunchPlan(
@@ -109,9 +120,9 @@ def _launch(
         params_file=params_file,
         physics=physics,
         nodes={
-            "psmeid_plant": {**plant, **RT, "thread_priority": PRIORITY["psmeid_plant"]},
-            "psmeid_trigger": {**RT, "thread_priority": PRIORITY["psmeid_trigger"]},
-            "psmeid_logger": {**RT, "thread_priority": PRIORITY["psmeid_logger"]},
+            "psmeid_plant": {**plant, **RT, "thread_priority": prio["psmeid_plant"]},
+            "psmeid_trigger": {**RT, "thread_priority": prio["psmeid_trigger"]},
+            "psmeid_logger": {**RT, "thread_priority": prio["psmeid_logger"]},
         },
         in_process=in_process,
         discovery="localhost",
@@ -342,6 +353,7 @@ def episode_row(
     none = simulate(load_plant_params(params_file, ["damper=none"]))
     window = (none.t >= p.peak_window[0] - 1e-9) & (none.t <= p.peak_window[1] + 1e-9)
     bw = p.acc_bandwidth_hz
+    priority = CAUSAL_PRIORITY if pacing == "causal" and not in_process else PRIORITY
     a_none = float(np.max(np.abs(none.tip_acceleration[window])))
     b_none = max_abs_band(none.t, none.tip_acceleration, bw, window)
     with tempfile.TemporaryDirectory(prefix="psmeid-rt-") as d:
@@ -357,6 +369,7 @@ def episode_row(
             },
             physics={},
             params_file=params_file,
+            priority=priority,
         )
         k, outs = _samples(bag)
     per = p.n_samples + 1
@@ -405,6 +418,7 @@ def episode_row(
         "stalls": plant.get("stalls"),
         "stall_s": plant.get("stall_s"),
         "pacing_us_per_message": plant.get("pacing_us_per_message"),
+        "thread_priority": priority,
         "launch_wall_s": wall,
         "exit_codes": plant["exit_codes"],
         "fault": plant.get("fault"),

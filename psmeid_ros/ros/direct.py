@@ -80,15 +80,22 @@ class DirectReader:
         """Take what waits; if nothing does, wait at most ``timeout`` s for a message (or
         :meth:`wake`) and take what came. Returns how many were handed over."""
         taken = self.take()
-        if taken or timeout <= 0 or self._destroyed:
+        if taken or timeout <= 0:
             return taken
+        self.wait_only(timeout)
+        return self.take()
+
+    def wait_only(self, timeout: float) -> None:
+        """Wait at most ``timeout`` s until a message waits (at once if one does) or
+        :meth:`wake` is called; take nothing."""
+        if self._destroyed:
+            return
         ws = self._ws
         ws.clear_entities()
         for handle, _t, _r, _h in self._subs:
             ws.add_subscription(handle)
         ws.add_guard_condition(self._guard)
         ws.wait(max(int(timeout * 1e9), 0))  # (rclpy releases the interpreter's lock)
-        return self.take()
 
     def wake(self) -> None:
         """End the current :meth:`wait` at once (from any thread)."""
