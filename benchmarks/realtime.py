@@ -11,9 +11,9 @@ into the tables, the prose of README and docs/performance.md and the lateness pl
 
 Every run is the real launcher (``psmeid_ros.ros.launch``, what ``psmeid run`` uses), paced
 at real-time factor 1 with ``thread_priority`` (SCHED_FIFO on every thread: trigger 70,
-plant 60, logger 40; the causal three-process rows: plant and trigger 60, logger 40,
-``CAUSAL_PRIORITY``; in one process the three nodes share one priority, the last applied)
-and ``lock_memory``, in three processes and in one (``--in-process``: the nodes on the
+plant 60, logger 40; the causal three-process rows all three at 60, ``CAUSAL_PRIORITY``;
+in one process the three nodes share one priority, the last applied) and
+``lock_memory``, in three processes and in one (``--in-process``: the nodes on the
 intra-process bus), with 1, 10, 20, 25, 50 and 100 samples per message:
 
 1. Sustained: a 1 s run (100,001 samples): achieved real-time factor (sim time / wall
@@ -48,6 +48,7 @@ The machine is shared: the load average before and after is recorded with the re
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import platform
@@ -90,13 +91,14 @@ HUNDRED = (("three processes", 10), DEFAULT)
 #: SCHED_FIFO priorities: the trigger (the latency path) above the plant above the logger
 #: (equal FIFO priorities would let a busy node hold a core from the others)
 PRIORITY = {"psmeid_plant": 60, "psmeid_trigger": 70, "psmeid_logger": 40}
-#: the causal three-process rows: the plant and the trigger at one priority, the logger
-#: below. A trigger above the plant preempts the plant's publish at every message (its
-#: wall time 80-100 us against 30 with equal priorities, and more CPU per message in
-#: both); a causal plant waits for the trigger's answers anyway, so the trigger's
-#: promptness buys no correctness. Alternating runs (benchmarks/causal_ab.py,
-#: results-causal-ab-priority.json): achieved RTF x1.37 at N = 10, x1.39 at N = 5.
-CAUSAL_PRIORITY = {"psmeid_plant": 60, "psmeid_trigger": 60, "psmeid_logger": 40}
+#: the causal three-process rows: the three nodes at one priority. A trigger above the
+#: plant preempts the plant's publish at every message (its wall time 80-100 us against
+#: 30 with equal priorities, and more CPU per message in both), and a causal plant waits
+#: for the trigger's answers anyway: the trigger's promptness buys no correctness. A
+#: logger below the two starves with one sample per message (N = 1: 6-8 of 20 slams with
+#: samples missing from the bag, its keep-last queue overrun). Alternating runs
+#: (benchmarks/causal_ab.py, results-causal-ab-priority.json): x1.26 at N = 10, x2.8 at N = 1.
+CAUSAL_PRIORITY = {"psmeid_plant": 60, "psmeid_trigger": 60, "psmeid_logger": 60}
 RT = {"lock_memory": True}
 WAVE, ACC = 3, 2  # columns of the outputs
 
@@ -140,6 +142,106 @@ def _launch(
     plant["exit_codes"] = dict(res.exit_codes)  # a node that gave up is reported, not hidden
     plant["error_lines"] = res.error_lines()  # and what it said
     return plant, bag, wall
+
+
+class NodeCpu:
+    """Where the CPU goes in a three-process run: a thread that samples every thread of
+    the node processes under this one (``/proc``, every 20 ms, at SCHED_FIFO 90 when the
+    OS allows, so that the nodes' own FIFO threads cannot starve it) while the run goes,
+    then the CPU of each process and of its busiest threads per message, over the span in
+    which the plant's pacing thread ran (the plant's busiest thread but its main one)."""
+
+    _NODES = ("plant", "trigger", "logger")
+
+    def __init__(self) -> None:
+        import threading
+
+        self._series: list[tuple[float, dict[tuple[str, int, str], float]]] = []
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._tck = os.sysconf("SC_CLK_TCK")
+
+    def __enter__(self) -> NodeCpu:
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._stop.set()
+        self._thread.join()
+
+    def _pids(self) -> dict[str, int]:
+        me, out = os.getpid(), {}
+        for p in Path("/proc").iterdir():
+            if not p.name.isdigit():
+                continue
+            try:
+                stat = (p / "stat").read_text()
+                if int(stat.rsplit(")", 1)[1].split()[1]) != me:
+                    continue
+                cmd = (p / "cmdline").read_text()
+            except (OSError, ValueError):
+                continue
+            for name in self._NODES:
+                if f"psmeid_ros.ros.{name}_node" in cmd:
+                    out[name] = int(p.name)
+        return out
+
+    def _run(self) -> None:
+        with contextlib.suppress(OSError):
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(90))  # this thread
+        pids: dict[str, int] = {}
+        while not self._stop.wait(0.02):
+            if len(pids) < 3:
+                pids = self._pids()
+            snap: dict[tuple[str, int, str], float] = {}
+            for name, pid in pids.items():
+                with contextlib.suppress(OSError, ValueError):
+                    for t in Path(f"/proc/{pid}/task").iterdir():
+                        st = (t / "stat").read_text()
+                        f = st.rsplit(")", 1)[1].split()
+                        comm = st[st.index("(") + 1 : st.rindex(")")]
+                        snap[(name, int(t.name), comm)] = (int(f[11]) + int(f[12])) / self._tck
+            if snap:
+                self._series.append((time.monotonic(), snap))
+
+    def summary(self, messages_per_s: float) -> dict[str, Any] | None:
+        """CPU per message (µs) of each process and of the six busiest threads, and the
+        cores the three took, over the pacing thread's span; None without that span."""
+        series = self._series
+        mains: set[int] = set()
+        for _, sn in series:
+            lowest: dict[str, int] = {}
+            for name, tid, _comm in sn:
+                lowest[name] = min(lowest.get(name, tid), tid)
+            mains.update(lowest.values())
+        best: dict[tuple[str, int, str], float] = {}
+        for _, sn in series:
+            for k, v in sn.items():
+                if k[0] == "plant" and k[1] not in mains:
+                    best[k] = max(best.get(k, 0.0), v)
+        if not best or messages_per_s <= 0:
+            return None
+        pacing = max(best, key=lambda k: best[k])
+        idx = [i for i, (_, sn) in enumerate(series) if pacing in sn]
+        vals = [series[i][1][pacing] for i in idx]
+        grow = [i for i, v in zip(idx, vals, strict=True) if vals[0] < v < vals[-1]]
+        if len(grow) < 3:
+            return None
+        (t0, a), (t1, b) = series[grow[0]], series[grow[-1]]
+        span = t1 - t0
+        per = {k: (v - a[k]) / span for k, v in b.items() if k in a and v > a[k]}
+        procs = {n: sum(v for k, v in per.items() if k[0] == n) for n in self._NODES}
+        top = sorted(per.items(), key=lambda kv: -kv[1])[:6]
+        return {
+            "span_s": span,
+            "cores": sum(procs.values()),
+            "us_per_message": {n: v / messages_per_s * 1e6 for n, v in procs.items()},
+            "busiest_threads_us_per_message": {
+                f"{k[0]} {k[2]}{' (pacing)' if k == pacing else ''}"
+                f"{' (main)' if k[1] in mains else ''} {k[1]}": v / messages_per_s * 1e6
+                for k, v in top
+            },
+        }
 
 
 def _counts(bag: Path) -> dict[str, int]:
@@ -356,7 +458,8 @@ def episode_row(
     priority = CAUSAL_PRIORITY if pacing == "causal" and not in_process else PRIORITY
     a_none = float(np.max(np.abs(none.tip_acceleration[window])))
     b_none = max_abs_band(none.t, none.tip_acceleration, bw, window)
-    with tempfile.TemporaryDirectory(prefix="psmeid-rt-") as d:
+    cpu = NodeCpu() if not in_process else None
+    with tempfile.TemporaryDirectory(prefix="psmeid-rt-") as d, cpu or contextlib.nullcontext():
         plant, bag, wall = _launch(
             Path(d),
             in_process=in_process,
@@ -419,6 +522,9 @@ def episode_row(
         "stall_s": plant.get("stall_s"),
         "pacing_us_per_message": plant.get("pacing_us_per_message"),
         "thread_priority": priority,
+        "cpu": None
+        if cpu is None or not plant.get("run_wall_time_s")
+        else cpu.summary(plant["messages_published"] / plant["run_wall_time_s"]),
         "launch_wall_s": wall,
         "exit_codes": plant["exit_codes"],
         "fault": plant.get("fault"),

@@ -38,6 +38,9 @@ from psmeid_ros.params.run_config import load_plant_params  # noqa: E402
 
 #: The committed results, what the documents show.
 RESULTS = HERE / "results-realtime.json"
+#: The committed causal-pacing results (``realtime.py --sections causal,converged,load``),
+#: what docs/performance.md's "Causal pacing" block shows.
+CAUSAL_RESULTS = HERE / "results-realtime-causal.json"
 PARAMS = REPO / "params" / "paper.yaml"
 #: The lateness histograms docs/performance.md shows.
 LATENESS_PNG = REPO / "docs" / "img" / "realtime-lateness.png"
@@ -143,6 +146,86 @@ def pacing_table(results: dict[str, Any]) -> str:
             + _pace_text(sl.get(key))
             + "|"
         )
+    return "\n".join(lines)
+
+
+def _causal_row(r: dict[str, Any], layout: str) -> str:
+    n_ep = r["episodes"]
+    rtf = r.get("achieved_real_time_factor")
+    stalls = "–" if r.get("stalls") is None else f"{r['stalls']} ({r['stall_s']:.3f} s)"
+    pace = r.get("pacing_us_per_message") or {}
+    busy = f"{pace['busy_share']:.0%}" if pace else "–"
+    missing = r.get("episodes_with_samples_missing") or 0
+    cpu = (r.get("cpu") or {}).get("us_per_message")
+    cpu_text = (
+        "–" if not cpu else " / ".join(f"{cpu[n]:.0f}" for n in ("plant", "trigger", "logger"))
+    )
+    return (
+        f"| {layout} | {r['pacing']} | {r['samples_per_message'] or 'auto'} "
+        f"| {r['on_time']} of {n_ep} | {r['acc_within_0_005']} / {r['band_within_0_005']} "
+        f"| {missing} | {0.0 if rtf is None else rtf:.3f} | {stalls} | {busy} | {cpu_text} "
+        f"| {r['load_average'][0]:.1f} |"
+    )
+
+
+def causal_table(results: dict[str, Any]) -> str:
+    """The causal-pacing rows (``causal_three``, ``converged``, ``under_load``) as a
+    Markdown table: per run of slams, the releases at the commanded sample, the acc and
+    band ratios within 0.005 of the lockstep run, the slams with samples missing from the
+    bag, the achieved real-time factor (asked: 1), the stalls, the pacing thread's busy
+    share, each node process's CPU per message (three processes: ``cpu``) and the
+    1-minute load average at the row's end; then the converged model's
+    sustained run and its plant cost per sample."""
+    lines = [
+        "| layout | pacing | N | at the commanded sample | acc / band within 0.005 "
+        "| slams with samples missing | achieved RTF | stalls (total) | pacing thread busy "
+        "| CPU µs per message: plant / trigger / logger | load average |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    lines.extend(_causal_row(r, "three processes") for r in results.get("causal_three", []))
+    conv = results.get("converged")
+    if conv:
+        lines.append(_causal_row(conv["slams"], "one process, converged model"))
+    load = results.get("under_load")
+    if load:
+        k = load["competing_processes"]
+        lines.extend(
+            _causal_row(r, f"{r['processes']}, {k} CPU-bound competitors") for r in load["rows"]
+        )
+    if conv:
+        su, pc = conv["sustained"], conv["plant_cost"]
+        pace = su.get("pacing_us_per_message") or {}
+        lines += [
+            "",
+            f"The converged model's sustained run ({su['t_end_s']:g} s, one process, causal, "
+            f"N = {su['samples_per_message']}): achieved real-time factor "
+            f"{su['achieved_real_time_factor'] or 0:.4f}, {su['samples_recorded']:,} of "
+            f"{su['samples']:,} samples recorded, {su['stalls']} stalls, "
+            f"{su['deadline_misses']} of {su['messages']} messages late"
+            + (
+                f"; per message {pace['compute_mean']:.0f} µs integrating and "
+                f"{pace['publish_mean']:.0f} µs publishing, the pacing thread busy "
+                f"{pace['busy_share']:.0%}"
+                if pace
+                else ""
+            )
+            + f" (load average {su['load_average'][0]:.1f}). Plant cost per sample (C "
+            f"kernel, batches of 25, steady / whole 0.2 s run with its contact changes): "
+            f"the paper's {pc['paper']['n_modes']} modes "
+            f"{pc['paper']['us_per_sample_steady']:.2f} / "
+            f"{pc['paper']['us_per_sample_whole_run']:.2f} µs, the converged "
+            f"{pc['converged']['n_modes']} modes {pc['converged']['us_per_sample_steady']:.2f}"
+            f" / {pc['converged']['us_per_sample_whole_run']:.2f} µs.",
+        ]
+    m = results.get("machine", {})
+    if m:
+        lines += [
+            "",
+            f"Load average {m['load_average_start'][0]:.1f} at the start, "
+            f"{m['load_average_end'][0]:.1f} at the end; speed gauge "
+            f"{m['speed_gauge_start_s']:.2f} s and {m['speed_gauge_end_s']:.2f} s (0.07 s "
+            "when the machine is quiet).",
+        ]
     return "\n".join(lines)
 
 
@@ -544,9 +627,14 @@ def targets_text(results: dict[str, Any]) -> str:
 
 
 #: generated blocks: file -> block name -> how it is rendered from the results
-def doc_blocks(results: dict[str, Any]) -> dict[str, dict[str, str]]:
+def doc_blocks(
+    results: dict[str, Any], causal: dict[str, Any] | None = None
+) -> dict[str, dict[str, str]]:
     """What ``--render-docs`` writes between ``<!-- realtime:NAME -->`` and
-    ``<!-- /realtime:NAME -->`` in each document (a test keeps them equal)."""
+    ``<!-- /realtime:NAME -->`` in each document (a test keeps them equal); ``causal``:
+    the causal-pacing results (default: the committed ones)."""
+    if causal is None:
+        causal = json.loads(CAUSAL_RESULTS.read_text())
     return {
         "README.md": {"summary": summary_text(results), "table": table(results)},
         "docs/performance.md": {
@@ -556,6 +644,7 @@ def doc_blocks(results: dict[str, Any]) -> dict[str, dict[str, str]]:
             "floor": floor_table(results),
             "targets": targets_text(results),
             "machine": machine_text(results),
+            "causal": causal_table(causal),
         },
     }
 
@@ -574,10 +663,11 @@ def rendered_blocks(text: str) -> dict[str, str]:
     }
 
 
-def render_docs(results: dict[str, Any]) -> list[str]:
-    """Rewrite every generated block from ``results``; returns the files changed."""
+def render_docs(results: dict[str, Any], causal: dict[str, Any] | None = None) -> list[str]:
+    """Rewrite every generated block from ``results`` (and ``causal``); returns the files
+    changed."""
     changed = []
-    for rel, blocks in doc_blocks(results).items():
+    for rel, blocks in doc_blocks(results, causal).items():
         path = REPO / rel
         text = old = path.read_text()
         for name, body in blocks.items():
@@ -604,9 +694,14 @@ def main(argv: list[str] | None = None) -> int:
         default=str(LATENESS_PNG),
         help="where the lateness histograms go (default: docs/img/realtime-lateness.png)",
     )
+    ap.add_argument(
+        "--causal",
+        default=str(CAUSAL_RESULTS),
+        help="causal-pacing results JSON (default: the committed ones)",
+    )
     args = ap.parse_args(argv)
     results = json.loads(Path(args.results).read_text())
-    changed = render_docs(results)
+    changed = render_docs(results, json.loads(Path(args.causal).read_text()))
     plot(results["slams"], Path(args.png))
     print(f"rendered from {args.results}: {', '.join(changed) or 'nothing changed'}; {args.png}")
     return 0

@@ -44,6 +44,21 @@ def test_performance_doc_shows_the_committed_realtime_results():
     assert results["costs"]["plant_c_kernel"] == "c"
 
 
+def test_the_causal_block_is_a_full_run_of_the_causal_sections():
+    """The causal block (docs/performance.md) comes from a full run of ``--sections
+    causal,converged,load``: 20 slams a row, the converged model's 1 s run and 100 slams,
+    and each three-process row with its nodes' CPU per message."""
+    causal = json.loads((REPO / "benchmarks" / "results-realtime-causal.json").read_text())
+    rows = causal["causal_three"]
+    assert [r["samples_per_message"] for r in rows] == [1, 5, 10, 25]
+    assert all(r["episodes"] == 20 and r["pacing"] == "causal" for r in rows)
+    assert all(set(r["cpu"]["us_per_message"]) == {"plant", "trigger", "logger"} for r in rows)
+    conv = causal["converged"]
+    assert conv["sustained"]["t_end_s"] == 1.0 and conv["slams"]["episodes"] == 100
+    assert conv["sustained"]["samples"] == conv["sustained"]["samples_recorded"] == 100_001
+    assert len(causal["under_load"]["rows"]) == 4
+
+
 def test_the_prose_judges_by_the_numbers():
     """The generated "against the targets" text says met / not met from the data: the
     committed run's judgements, and each turned by changing the one number it rests on."""
