@@ -714,21 +714,12 @@ class PlantRuntime:
         self._clock.wait(seconds, self._stop)
 
     def _sleep(self, wait: float) -> None:
-        """Paced: wait ``wait`` s, or less if the run is stopped. Taking the trigger's
-        answers itself (:attr:`PlantPorts.answers`), the pacing thread waits for them and
-        acts on each as it comes. Else a short wait sleeps (about 1 µs of CPU; an Event's
-        wait builds a lock and a condition for each call, tens of µs at every batch); a
-        long one waits on the stop event."""
-        answers = self._answers
-        if answers is not None:
-            now = self._now
-            until = now() + wait
-            while self.running:
-                left = until - now()
-                if left <= 0:
-                    return
-                answers(min(left, STALL_POLL_S))
-            return
+        """Paced: wait ``wait`` s, or less if the run is stopped. A short wait sleeps
+        (about 1 µs of CPU; an Event's wait builds a lock and a condition for each call,
+        tens of µs at every batch); a long one waits on the stop event. A pacing thread
+        that takes the trigger's answers itself (:attr:`PlantPorts.answers`) takes them
+        after the wait, before the gate: a wait on its wait set for each answer costs more
+        (20 µs of CPU a wait, and a wake-up per answer) than it gains."""
         if wait < SHORT_WAIT_S:
             self._clock.sleep(wait)
         else:
