@@ -77,7 +77,6 @@ from psmeid_ros.params.physics import PlantParams
 from psmeid_ros.params.run_config import RunConfig
 from psmeid_ros.params.sources import split_physics
 from psmeid_ros.params.table import PLANT_NODE
-from psmeid_ros.ros.direct import DirectReader
 from psmeid_ros.ros.graph import shadow_subscription
 from psmeid_ros.ros.intra import LocalBus, PendingLines
 from psmeid_ros.ros.launch import PLANT_RESULT_PREFIX
@@ -182,7 +181,6 @@ class PlantNode(Node):
         release_topic = self.resolve_topic_name(RELEASE.name)
         self._status_sub: Subscription[TriggerStatus] | None = None
         self._release_sub: Subscription[ReleaseCommand] | None = None
-        self._direct: DirectReader | None = None  # paced between processes (_subscribe)
         next_slice = self._subscribe(bus, status_topic, release_topic)
         #: the run itself: scheduler, handshake, episodes, report (pure)
         self.runtime = self._make_runtime(next_slice)
@@ -203,18 +201,6 @@ class PlantNode(Node):
     ) -> Callable[[], object]:
         """The trigger's answers: through the middleware, or on the bus. Returns what asks
         for the next lockstep slice on the bus (without a bus: nothing)."""
-        if bus is None and self.settings.mode == "paced":
-            # the pacing thread takes them itself (psmeid_ros.ros.direct): no executor,
-            # no hand-over between threads on the path of an answer
-            status, release = subscriber_qos(STATUS), subscriber_qos(RELEASE)
-            self._direct = DirectReader(
-                self,
-                [
-                    (TriggerStatus, STATUS.name, status, True, self._on_status),
-                    (ReleaseCommand, RELEASE.name, release, False, self._on_release),
-                ],
-            )
-            return _nothing
         if bus is None:
             self._status_sub = self.create_subscription(
                 TriggerStatus, STATUS.name, self._on_status, subscriber_qos(STATUS), raw=True
@@ -255,8 +241,6 @@ class PlantNode(Node):
                 warning=logger.warning,
                 fault=self._fault_line,
                 readers=self._readers_note,
-                answers=None if self._direct is None else self._direct.wait,
-                wake=_nothing if self._direct is None else self._direct.wake,
             ),
             batch=self._batch,
             bus=self._bus is not None,
@@ -347,7 +331,7 @@ class PlantNode(Node):
         if self._bus is not None:
             self._refresh_remote()
         if self.runtime.start():
-            if self._bus is None and self._direct is None:
+            if self._bus is None:
                 # the executor's thread (release commands) must get the interpreter within
                 # 0.1 ms of asking, not the default 5 ms, while the pacing thread is busy
                 # (on the bus the commands come in the pacing thread itself)
@@ -468,8 +452,6 @@ class PlantNode(Node):
         t = self._paced_thread
         if t is not None and t is not threading.current_thread():
             t.join(timeout=1.0)
-        if self._direct is not None and (t is None or not t.is_alive()):
-            self._direct.destroy()  # (a pacing thread still alive keeps them to the exit)
 
 
 def _nothing() -> None:

@@ -159,11 +159,6 @@ class PlantPorts:
         fault: the fault's reason (the node logs it and writes it to stderr).
         readers: a note naming the readers of the samples, appended to a lockstep fault
             (a reader that is not the trigger is named: ``"; readers of ...: ..."``).
-        answers: paced between processes: hand the trigger's answers that wait for the
-            plant to :meth:`PlantRuntime.on_status` / :meth:`PlantRuntime.on_release`,
-            in the calling pacing thread; when none waits, first wait at most the given
-            seconds for one (0: no wait). None: the executor's thread hands them over.
-        wake: end a wait of ``answers`` at once (from any thread: the stop).
     """
 
     samples: Callable[[bytes, object], None]
@@ -175,8 +170,6 @@ class PlantPorts:
     warning: Callable[[str], object] = lambda _: None
     fault: Callable[[str], object] = lambda _: None
     readers: Callable[[], str] = lambda: ""
-    answers: Callable[[float], object] | None = None
-    wake: Callable[[], object] = lambda: None
 
 
 class PlantStepper(Protocol):
@@ -249,8 +242,6 @@ class PlantRuntime:
         self._sensor = sensor
         self._ports = ports
         self._samples_out = ports.samples
-        #: paced between processes: the pacing thread takes the trigger's answers itself
-        self._answers = ports.answers
         self._clock_out = ports.clock
         self._clock = clock
         self._now = clock.now
@@ -486,7 +477,7 @@ class PlantRuntime:
                 return
             if self.lockstep and self.running:
                 self._try_advance()
-            elif self.causal and self._answers is None:
+            elif self.causal:
                 self._answer.set()
 
     def on_release(self, answers_sample: int, detection_sample: int, sent_ns: int) -> None:
@@ -554,7 +545,7 @@ class PlantRuntime:
         )
         if self.lockstep and self.running:
             self._try_advance()
-        elif self.causal and self._answers is None:
+        elif self.causal:
             self._answer.set()
 
     def _sent_sample(self, rel: ReceivedRelease) -> int:
@@ -644,8 +635,6 @@ class PlantRuntime:
                 wait = start - now()
                 if wait > 0:
                     self._sleep(wait)
-                if self._answers is not None:
-                    self._answers(0.0)  # what came since: before the gate, and a release
                 if self.causal:
                     count = self._await_gate(count, start)
                     if count <= 0:
@@ -688,10 +677,7 @@ class PlantRuntime:
                 allowed = self._allowed(count) if self.running else 0
             if allowed > 0 or not self.running:
                 break
-            if self._answers is not None:
-                self._answers(STALL_POLL_S)  # returns with the first answer
-            else:
-                self._clock.wait(STALL_POLL_S, self._answer)
+            self._clock.wait(STALL_POLL_S, self._answer)
         t = self._now()
         with self.lock:
             self.stalls += 1
@@ -716,10 +702,7 @@ class PlantRuntime:
     def _sleep(self, wait: float) -> None:
         """Paced: wait ``wait`` s, or less if the run is stopped. A short wait sleeps
         (about 1 µs of CPU; an Event's wait builds a lock and a condition for each call,
-        tens of µs at every batch); a long one waits on the stop event. A pacing thread
-        that takes the trigger's answers itself (:attr:`PlantPorts.answers`) takes them
-        after the wait, before the gate: a wait on its wait set for each answer costs more
-        (20 µs of CPU a wait, and a wake-up per answer) than it gains."""
+        tens of µs at every batch); a long one waits on the stop event."""
         if wait < SHORT_WAIT_S:
             self._clock.sleep(wait)
         else:
@@ -861,7 +844,6 @@ class PlantRuntime:
         """Stop stepping now (shutdown; idempotent): ends the pacing thread's waits."""
         self._stop.set()
         self._answer.set()
-        self._ports.wake()
         with self.lock:
             self.running = False
             if not self.finishing:
