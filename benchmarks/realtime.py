@@ -97,7 +97,7 @@ PRIORITY = {"psmeid_plant": 60, "psmeid_trigger": 70, "psmeid_logger": 40}
 #: for the trigger's answers anyway: the trigger's promptness buys no correctness. A
 #: logger below the two starves with one sample per message (N = 1: 6-8 of 20 slams with
 #: samples missing from the bag, its keep-last queue overrun). Alternating runs
-#: (benchmarks/causal_ab.py, results-causal-ab-priority.json): x1.26 at N = 10, x2.8 at N = 1.
+#: (benchmarks/causal_ab.py, results-causal-ab-priority.json): x1.13 at N = 10, x2.8 at N = 1.
 CAUSAL_PRIORITY = {"psmeid_plant": 60, "psmeid_trigger": 60, "psmeid_logger": 60}
 RT = {"lock_memory": True}
 WAVE, ACC = 3, 2  # columns of the outputs
