@@ -127,6 +127,10 @@ def _main(argv: Sequence[str] | None) -> int:
 
     parser = build_parser()
     own, ros = split_ros_args(sys.argv[1:] if argv is None else argv)
+    if "--foxglove" in own:
+        from psmeid_ros.tools.live import default_address_before_path
+
+        own = default_address_before_path(own)
     args, extras = parser.parse_known_args(own)
     verb = args._verbs[args.command]
     if extras:

@@ -11,12 +11,20 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+from pathlib import Path
 from typing import Any
 
 from psmeid_ros.errors import ParameterError
 from psmeid_ros.live.core import DEFAULT_ADDRESS, DEFAULT_RATE_HZ, check_rate, parse_address
 
-__all__ = ["add_live_arguments", "close_live", "count_live_reader", "live_summary", "start_live"]
+__all__ = [
+    "add_live_arguments",
+    "close_live",
+    "count_live_reader",
+    "default_address_before_path",
+    "live_summary",
+    "start_live",
+]
 
 #: Longest ``--foxglove-wait``, s.
 MAX_WAIT_S = 3600.0
@@ -37,8 +45,8 @@ def add_live_arguments(parser: argparse.ArgumentParser, *, pace: str) -> None:
         "/psmeid/trigger/status, /psmeid/trigger/release, /clock as JSON; decimated to one "
         "sample in k (sample_index %% k == 0), k = ceil(sample_rate x pace / "
         f"--foxglove-rate), pace {pace}; statuses and /clock: the first of each window of k "
-        "samples; state changes and release commands always sent (give HOST:PORT when a "
-        "positional argument follows)",
+        "samples; state changes and release commands always sent (an existing path after "
+        "--foxglove is the positional argument, not an address)",
     )
     parser.add_argument(
         "--foxglove-rate",
@@ -56,6 +64,19 @@ def add_live_arguments(parser: argparse.ArgumentParser, *, pace: str) -> None:
         help="with --foxglove: before the first message, wait up to S s for a Foxglove client "
         "to subscribe (default 0: start at once)",
     )
+
+
+def default_address_before_path(argv: list[str]) -> list[str]:
+    """``argv`` with the default address after each ``--foxglove`` that is followed by an
+    existing file or directory (``psmeid replay --foxglove BAG``): an address has a colon, so
+    a path there is the positional argument, not HOST:PORT."""
+    out: list[str] = []
+    for i, arg in enumerate(argv):
+        out.append(arg)
+        nxt = argv[i + 1] if i + 1 < len(argv) else None
+        if arg == "--foxglove" and nxt is not None and ":" not in nxt and Path(nxt).exists():
+            out.append(DEFAULT_ADDRESS)
+    return out
 
 
 def start_live(args: argparse.Namespace, *, sample_period_s: float | None, pace: float) -> Any:

@@ -283,6 +283,22 @@ def test_address_is_host_and_port_in_range(value: str, ok: bool) -> None:
             parse_address(value)
 
 
+def test_a_path_after_foxglove_is_the_bag_not_the_address(tmp_path: Path) -> None:
+    """``psmeid replay --foxglove BAG``: the default address, and BAG stays the positional;
+    a word that is no path stays the address (and is refused there as one)."""
+    from psmeid_ros.cli import build_parser
+    from psmeid_ros.live.core import DEFAULT_ADDRESS
+    from psmeid_ros.tools.live import default_address_before_path
+
+    bag = str(tmp_path)
+    argv = default_address_before_path(["replay", "--foxglove", bag])
+    assert argv == ["replay", "--foxglove", DEFAULT_ADDRESS, bag]
+    args = build_parser().parse_args(argv)
+    assert (args.foxglove, args.bag) == (DEFAULT_ADDRESS, bag)
+    assert default_address_before_path(["run", "--foxglove", "8765"])[-1] == "8765"
+    assert default_address_before_path(["run", "--foxglove"]) == ["run", "--foxglove"]
+
+
 def test_live_modules_do_not_import_rclpy() -> None:
     """The core, the server and the options load without rclpy (the nodes' readers in
     psmeid_ros.ros.live_tap are the only rclpy part)."""
