@@ -28,6 +28,7 @@ __all__ = [
     "CHUNK_SIZE",
     "CUSTOM_DATA_RECORD",
     "PROFILE",
+    "RESERVE_FILE",
     "ROS2_SCHEMA_ENCODINGS",
     "UNFINISHED_LENGTH",
     "BagLocation",
@@ -51,6 +52,9 @@ CHUNK_SIZE: int = default("chunk_size")
 #: The record length an MCAP writer leaves in a chunk it has not closed yet (mcap-rust,
 #: the suite's writer): it seeks back and fills in the real one when it closes the chunk.
 UNFINISHED_LENGTH = 2**64 - 1
+#: Space a writer holds in its bag directory while it records (a file of this name), freed
+#: to close the bag in place should the disk fill up (psmeid_ros.bag.seal).
+RESERVE_FILE = "seal-reserve.tmp"
 
 
 def mcap_file(directory: str | Path) -> Path:

@@ -34,7 +34,7 @@ from psmeid_ros.bag.scan import McapScan, scan_mcap
 from psmeid_ros.bag.writer import prepare_bag_dir
 from psmeid_ros.errors import BagError
 
-__all__ = ["RepairReport", "default_output", "repair_bag"]
+__all__ = ["RepairReport", "bag_metadata", "default_output", "repair_bag"]
 
 
 @dataclass
@@ -168,7 +168,7 @@ def repair_bag(
             per_topic: dict[str, int] = {}
             for cid, ch in scan.channels.items():
                 per_topic[ch.topic] = per_topic.get(ch.topic, 0) + recovered.get(cid, 0)
-            info = _metadata(mcap_out.name, scan, recovered, start, end, custom)
+            info = bag_metadata(mcap_out.name, scan, recovered, start, end, custom)
             w.add_metadata(
                 "rosbag2",
                 {
@@ -192,7 +192,7 @@ def repair_bag(
     return RepairReport(src, target, scan, per_topic, start, end, custom_from)
 
 
-def _metadata(
+def bag_metadata(
     name: str,
     scan: McapScan,
     recovered: Mapping[int, int],

@@ -23,8 +23,13 @@ records of that one.
 
 from __future__ import annotations
 
+import contextlib
+import errno
+import logging
 import os
+import re
 import shutil
+import threading
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from types import TracebackType
@@ -45,7 +50,13 @@ from rosbags.interfaces import (
 from rosbags.rosbag2.metadata import dump_qos_v9
 from rosbags.typesys.store import Typestore
 
-from psmeid_ros.bag.layout import CHUNK_SIZE, CUSTOM_DATA_RECORD, PROFILE, mcap_file
+from psmeid_ros.bag.layout import (
+    CHUNK_SIZE,
+    CUSTOM_DATA_RECORD,
+    PROFILE,
+    RESERVE_FILE,
+    mcap_file,
+)
 from psmeid_ros.bag.types import message_definition, suite_typestore
 from psmeid_ros.errors import BagError
 
@@ -60,6 +71,82 @@ INFINITE = QosTime(9223372036, 854775807)
 
 #: Free bytes below which a failed write is put down to a full disk.
 _FULL_BELOW = 64 * 1024
+
+#: The logger foxglove's MCAP sink reports a failed write to (a record per message).
+_FOXGLOVE_LOG = "foxglove.log_sink_set"
+
+
+class _WriteFailures(logging.Filter):
+    """foxglove's MCAP writer does not raise when a write fails (a full disk, a file size
+    limit): its sink logs ``McapError(...)`` to Python's logging, once per message from
+    then on, in the thread that wrote. The first of those is kept for that thread's
+    writer (:meth:`take`) and none reaches the log."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self._local = threading.local()
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        text = record.getMessage()
+        if "McapError" not in text:
+            return True
+        if getattr(self._local, "first", None) is None:
+            self._local.first = text
+        return False
+
+    def take(self) -> str | None:
+        """The first failure logged in this thread since the last call (None: none)."""
+        first: str | None = getattr(self._local, "first", None)
+        self._local.first = None
+        return first
+
+
+_FAILURES = _WriteFailures()
+logging.getLogger(_FOXGLOVE_LOG).addFilter(_FAILURES)
+logging.getLogger(_FOXGLOVE_LOG).setLevel(logging.WARNING)  # enabled, so it is seen
+
+
+#: The reserve (RESERVE_FILE) a writer holds for closing the bag on a full disk: this much,
+#: bytes, plus RESERVE_PER_CHUNK for every chunk written (its index in the summary).
+RESERVE_BASE = 64 * 1024
+RESERVE_PER_CHUNK = 160
+
+
+class _Reserve:
+    """Disk space held in a file of the bag directory (allocated, not sparse), grown with
+    the bag, freed to seal the bag on a full disk or removed when it closes. Best effort:
+    a file system without ``posix_fallocate`` or already full holds less."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.size = 0
+
+    def ensure(self, size: int) -> None:
+        if size <= self.size:
+            return
+        try:
+            fd = os.open(self.path, os.O_WRONLY | os.O_CREAT, 0o644)
+        except OSError:
+            return
+        try:
+            os.posix_fallocate(fd, 0, size)
+            self.size = size
+        except (OSError, AttributeError):
+            pass
+        finally:
+            os.close(fd)
+
+    def free(self) -> None:
+        self.size = 0
+        with contextlib.suppress(OSError):
+            self.path.unlink()
+
+
+def _os_error(text: str) -> int | None:
+    """The errno in a foxglove/Rust I/O error text (``code: 28`` / ``os error 28``)."""
+    found = re.search(r"(?:code: |os error )(\d+)", text)
+    return int(found.group(1)) if found else None
+
 
 _COMPRESSION: dict[str, MCAPCompression | None] = {
     "none": None,
@@ -210,6 +297,8 @@ class BagWriter:
         self._end = 0
         self._count = 0
         self._closed = False
+        #: why writing stopped (a failed write): then nothing more is written
+        self._failed: str | None = None
         self._prepare_dir(overwrite)
         # a context of its own: channels of other writers (or of foxglove's global
         # context) never reach this file
@@ -232,6 +321,8 @@ class BagWriter:
         if self.custom_data:
             # at the start too, so that a bag cut off before close still says what it holds
             self._writer.write_metadata(CUSTOM_DATA_RECORD, dict(self.custom_data))
+        self._reserve = _Reserve(self.path / RESERVE_FILE)
+        self._reserve.ensure(RESERVE_BASE)
 
     # ----------------------------------------------------------------- set-up
     def _prepare_dir(self, overwrite: bool) -> None:
@@ -345,6 +436,8 @@ class BagWriter:
             raise BagError(
                 f"{len(messages)} message(s) but {len(log_times_ns)} log time(s) for '{topic}'"
             )
+        if self._failed is not None:
+            raise BagError(self._failed)
         if not messages:
             return
         log = entry.log
@@ -353,6 +446,7 @@ class BagWriter:
             for data, t in zip(messages, log_times_ns, strict=True):
                 log(data, t, None)
                 done += 1
+            self._raise_failed()
         except (OverflowError, TypeError) as exc:
             bad = log_times_ns[done]
             raise BagError(
@@ -370,6 +464,19 @@ class BagWriter:
             self._count += len(log_times_ns)
             self._start = min(self._start, *log_times_ns)
             self._end = max(self._end, *log_times_ns)
+
+    def _raise_failed(self) -> None:
+        """Raise (and keep) a write failure foxglove's writer logged in this thread."""
+        first = _FAILURES.take()
+        if first is None:
+            return
+        code = _os_error(first)
+        if code == errno.ENOSPC or self._disk_full():
+            self._failed = f"disk full while writing bag '{self.path}': {os.strerror(errno.ENOSPC)}"
+        else:
+            why = os.strerror(code) if code is not None else first.splitlines()[0][:160]
+            self._failed = f"cannot write bag '{self.path}': {why}"
+        raise BagError(self._failed)
 
     def _disk_full(self) -> str:
         """``: the disk is full ...`` when the bag's file system has no space left."""
@@ -391,13 +498,31 @@ class BagWriter:
             cause = self._disk_full() or f": {str(exc).splitlines()[0][:160]}"
             raise BagError(f"cannot finish bag file '{self.mcap_path}'{cause}") from None
         finally:
+            _FAILURES.take()
             for t in self._topics.values():
                 t.channel.close()
 
     def flush(self) -> None:
-        """Close the open chunk now (bounds what a crash can lose)."""
+        """Close the open chunk now (bounds what a crash can lose).
+
+        Raises:
+            BagError: a write failed (then or before).
+        """
+        if self._failed is not None:
+            raise BagError(self._failed)
         if not self._closed:
-            self._writer.flush()
+            try:
+                self._writer.flush()
+            except (OSError, RuntimeError):
+                _FAILURES.take()
+                self._failed = f"cannot write bag '{self.path}'{self._disk_full()}"
+                raise BagError(self._failed) from None
+            self._raise_failed()
+            try:
+                chunks = self.mcap_path.stat().st_size // self.chunk_size + 1
+            except OSError:
+                return
+            self._reserve.ensure(RESERVE_BASE + RESERVE_PER_CHUNK * chunks)
 
     # ----------------------------------------------------------------- closing
     def metadata(self) -> dict[str, Any]:
@@ -440,22 +565,25 @@ class BagWriter:
         }
 
     def close(self) -> None:
-        """Finish the ``.mcap`` (summary, indexes, CRCs) and write ``metadata.yaml``."""
+        """Finish the ``.mcap`` (summary, indexes, CRCs) and write ``metadata.yaml``.
+
+        After a failed write, or when finishing fails, the file is sealed in place with
+        what reached the disk (:func:`~psmeid_ros.bag.seal.seal_bag`: a closed, readable
+        bag) and :class:`BagError` says why writing stopped.
+        """
         if self._closed:
             return
         self._closed = True
+        if self._failed is not None:
+            self._abandon()
+            raise BagError(self._sealed(self._failed))
         info = self.metadata()
+        self._reserve.free()
         try:
-            self._writer.write_metadata(
-                "rosbag2",
-                {
-                    "serialized_metadata": yaml.safe_dump(
-                        info, default_flow_style=False, sort_keys=False
-                    )
-                },
-            )
-        finally:
-            self._finish()
+            self._finish_mcap(info)
+        except BagError as exc:
+            self._failed = str(exc)
+            raise BagError(self._sealed(self._failed)) from None
         text = yaml.safe_dump(
             {"rosbag2_bagfile_information": info}, default_flow_style=False, sort_keys=False
         )
@@ -466,3 +594,39 @@ class BagWriter:
             tmp.replace(meta)
         except OSError as exc:
             raise BagError(f"cannot write '{meta}': {exc.strerror}") from None
+
+    def _abandon(self) -> None:
+        """Let go of foxglove's writer after a failed write (it writes nothing more)."""
+        try:
+            self._writer.close()
+        except (OSError, RuntimeError):
+            pass
+        finally:
+            _FAILURES.take()
+            for t in self._topics.values():
+                t.channel.close()
+
+    def _sealed(self, why: str) -> str:
+        """``why``, and what :func:`~psmeid_ros.bag.seal.seal_bag` made of the file."""
+        from psmeid_ros.bag.seal import seal_bag
+
+        try:
+            report = seal_bag(self.path)
+        except BagError as exc:
+            return f"{why}; {exc}"
+        return f"{why}; the bag is closed with the {report.scan.message_count} message(s) written"
+
+    def _finish_mcap(self, info: dict[str, Any]) -> None:
+        try:
+            self._writer.write_metadata(
+                "rosbag2",
+                {
+                    "serialized_metadata": yaml.safe_dump(
+                        info, default_flow_style=False, sort_keys=False
+                    )
+                },
+            )
+        except (OSError, RuntimeError):
+            pass  # the same failure ends _finish
+        finally:
+            self._finish()

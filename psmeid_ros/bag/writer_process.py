@@ -16,12 +16,16 @@ pickled tuple per message):
   ``("write", name, messages, stamps)``, ``("batches", name, messages, stamps,
   unbatch_topic)``, ``("flush",)`` and ``("close",)``;
 - child → parent: ``("ready", mcap_path)`` or ``("error", text)`` to ``open``, at most
-  one ``("error", text)`` while writing (then nothing more is written, the bag is still
-  closed), and ``("closed", topics)`` or ``("error", text)`` to ``close``.
+  one ``("error", text)`` while writing (then nothing more is written; the bag is sealed
+  with what reached the disk when it closes), and ``("closed", topics)`` or
+  ``("failed", text)`` to ``close``.
 
 The child ignores SIGINT and SIGTERM (the logger decides when the bag closes) and closes
 the bag when the pipe ends without a ``close``: a logger killed with SIGKILL still leaves
-a readable bag with everything it had handed over.
+a readable bag with everything it had handed over. A child that ends without closing the
+bag (killed by a signal) leaves it unfinished; :meth:`WriterProcess.close` then seals it
+in place (:func:`~psmeid_ros.bag.seal.seal_bag`): a closed bag of what the child had
+written.
 
 Pure Python, no rclpy.
 """
@@ -138,12 +142,20 @@ class WriterProcess:
                 return got
         except (EOFError, OSError):
             pass
-        return ("error", self._gone())
+        return ("gone", self._gone())
 
     def _gone(self) -> str:
         code = self._proc.poll()
-        how = "is not answering" if code is None else f"ended with status {code}"
-        return f"the bag writer process of '{self.path}' {how}"
+        if code is None:
+            how = "is not answering"
+        elif code < 0:
+            try:
+                how = f"was killed by {signal.Signals(-code).name}"
+            except ValueError:
+                how = f"was killed by signal {-code}"
+        else:
+            how = f"ended with status {code}"
+        return f"the bag writer process (pid {self._proc.pid}) of '{self.path}' {how}"
 
     def _check(self) -> None:
         """Raise the child's error, if one has arrived (without waiting)."""
@@ -255,16 +267,33 @@ class WriterProcess:
             return
         self._closed = True
         error = self._error
+        answered = False
         try:
             self._cmd.send(("close",))
         except (BrokenPipeError, OSError):
             error = error or self._gone()
-        while error is None:
-            reply = self._reply(CLOSE_TIMEOUT_S)
-            if reply[0] == "closed":
+        else:
+            while True:
+                reply = self._reply(CLOSE_TIMEOUT_S)
+                if reply[0] == "error":  # a write failed (the child goes on to close)
+                    error = error or str(reply[1])
+                    continue
+                answered = reply[0] != "gone"
+                if reply[0] != "closed":
+                    error = str(reply[1]) if answered else error or str(reply[1])
                 break
-            error = str(reply[1])
         self._reap()
+        if not answered:  # the child never closed the bag: seal it here
+            from psmeid_ros.bag.seal import seal_bag
+
+            try:
+                report = seal_bag(self.path)
+                error = (
+                    f"{error}; the bag is closed with the {report.scan.message_count} "
+                    "message(s) it had written"
+                )
+            except BagError as exc:
+                error = f"{error}; {exc}"
         if error is not None:
             raise BagError(error)
 
@@ -315,7 +344,7 @@ def _serve(cmd: Connection, rep: Connection) -> int:
         writer.close()
     except BagError as exc:
         if answer is not None:
-            answer.send(("error", str(exc)))
+            answer.send(("failed", str(exc)))
         return 1
     if answer is not None:
         answer.send(("closed", writer.topics))

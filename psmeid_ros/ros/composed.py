@@ -35,11 +35,14 @@ class SuiteOutcome:
         spin: exit code and stopping signal.
         plant: the plant's end-of-run report (None: the plant never started).
         logger_topics: messages recorded per topic.
+        faults: trigger or logger -> (its exit code, its fault) for a node that failed
+            (its fault is not printed: the launcher's one line carries it).
     """
 
     spin: SpinResult
     plant: dict[str, Any] | None = None
     logger_topics: dict[str, int] = field(default_factory=dict)
+    faults: dict[str, tuple[int, str]] = field(default_factory=dict)
 
 
 def run_suite(
@@ -80,6 +83,8 @@ def run_suite(
                 outcome.plant = node.result()
             elif isinstance(node, LoggerNode):
                 outcome.logger_topics = node.writer.topics
+            if isinstance(node, LoggerNode | TriggerNode) and node.fault is not None:
+                outcome.faults[node.get_name()] = (node.exit_code, node.fault)
 
     bus = LocalBus() if intra_process else None
 

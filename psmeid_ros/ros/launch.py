@@ -194,7 +194,9 @@ class LaunchResult:
         interrupted: stopped by SIGINT/SIGTERM to the launcher.
         timed_out: stopped by ``timeout_s``.
         ended: the nodes that ended by themselves (not stopped by the launcher), in the
-            order they ended: node name -> exit code (negative: killed by that signal).
+            order they ended: node name -> exit code (negative: killed by that signal);
+            in one process, the trigger or logger whose fault ended the run.
+        in_process: the run was one process (the nodes on the launcher's executor).
     """
 
     bag: Path
@@ -206,6 +208,7 @@ class LaunchResult:
     interrupted: bool = False
     timed_out: bool = False
     ended: dict[str, int] = field(default_factory=dict)
+    in_process: bool = False
 
     @property
     def fault(self) -> str | None:
@@ -465,13 +468,19 @@ def _launch_in_process(plan: LaunchPlan) -> LaunchResult:
             deadline=t0 + plan.timeout_s,
         )
     code = outcome.spin.code
+    # a trigger's or logger's fault, as a node process would have printed it (its one
+    # line), unless the plant's own fault is the run's line
+    failed = {} if (outcome.plant or {}).get("fault") else outcome.faults
     return LaunchResult(
         bag=plan.bag,
         exit_codes=dict.fromkeys(NODE_MODULES, code),
         plant=outcome.plant,
         wall_time_s=time.monotonic() - t0,
+        logs={name: f"{name}: fault: {fault}" for name, (_, fault) in failed.items()},
         interrupted=outcome.spin.signum is not None,
         timed_out=outcome.spin.timed_out,
+        ended={name: c for name, (c, _) in failed.items()},
+        in_process=True,
     )
 
 

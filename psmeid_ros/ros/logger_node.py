@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import sys
 import time
 from collections.abc import Iterator, Sequence
 from functools import partial
@@ -64,7 +63,7 @@ from psmeid_ros.ros.graph import shadow_subscription
 from psmeid_ros.ros.intra import LocalBus
 from psmeid_ros.ros.params import declare_node_parameters, received_parameters
 from psmeid_ros.ros.qos import bag_qos, recorder_qos
-from psmeid_ros.ros.spin import main_for, take_raw
+from psmeid_ros.ros.spin import main_for, report_fault, take_raw
 from psmeid_ros.rt import apply_realtime
 from psmeid_ros.runtime.ending import EXIT_ERROR, EXIT_FAULT, EXIT_OK
 from psmeid_ros.runtime.logger import Inbox, RecordingEnd
@@ -113,6 +112,8 @@ class LoggerNode(Node):
             automatically_declare_parameters_from_overrides=config is None,
         )
         self._steady = RosClock(clock_type=ClockType.STEADY_TIME)
+        #: in the launcher's process (psmeid run --in-process): its one line says a fault
+        self.in_launcher = config is not None
         source = f"ROS parameters of {LOGGER_NODE}"
         if config is None:
             given = received_parameters(self)
@@ -150,6 +151,8 @@ class LoggerNode(Node):
         self._closing = False
         self.exit_code = EXIT_OK
         self.fault: str | None = None
+        #: why recording stopped (a failed write): the fault once the bag is closed
+        self._write_error: str | None = None
         #: when the bag is closed or flushed (pure)
         self.recording = RecordingEnd(self.settings.idle_timeout)
         self._subs: list[tuple[TopicSpec, Subscription[Any]]] = []
@@ -279,8 +282,9 @@ class LoggerNode(Node):
                 self.recording.samples(messages)
             elif spec is STATUS:
                 self.recording.statuses(messages)
-        except BagError as exc:
-            self.get_logger().error(f"cannot record {self.resolved[spec.name]}: {exc}")
+        except BagError as exc:  # said once the bag is closed (shutdown), with its state
+            self.get_logger().info(f"cannot record {self.resolved[spec.name]}: {exc}")
+            self._write_error = str(exc)
             self.exit_code = EXIT_ERROR
             self.shutdown()
             return
@@ -344,21 +348,24 @@ class LoggerNode(Node):
         foreign = self._foreign.check(self.count_publishers, now)
         if foreign is not None:
             self.fault = f"{foreign}; closing the bag"
-            self.get_logger().error(f"fault: {self.fault}")
-            print(f"{LOGGER_NODE}: fault: {self.fault}", file=sys.stderr, flush=True)
+            report_fault(self, self.fault, self.in_launcher)
             self.exit_code = EXIT_FAULT
             self.shutdown()
             return
         idle = self.recording.idle_fault(now, self.writer.message_count)
         if idle is not None:
             self.fault = idle
-            self.get_logger().error(f"fault: {self.fault}")
-            print(f"{LOGGER_NODE}: fault: {self.fault}", file=sys.stderr, flush=True)
+            report_fault(self, self.fault, self.in_launcher)
             self.exit_code = EXIT_FAULT
             self.shutdown()
             return
         if self.recording.flush_due(now):
-            self.writer.flush()
+            try:
+                self.writer.flush()
+            except BagError as exc:  # said once the bag is closed (shutdown)
+                self._write_error = str(exc)
+                self.exit_code = EXIT_ERROR
+                self.shutdown()
 
     def drain(self) -> int:
         """Record what already waits in the subscriptions' queues (taken without waiting).
@@ -408,9 +415,12 @@ class LoggerNode(Node):
                 self.writer.close()
             except BagError as exc:  # e.g. a full disk: the cause, on the launcher's line
                 self.fault = str(exc)
-                print(f"{LOGGER_NODE}: fault: {exc}", file=sys.stderr, flush=True)
+                report_fault(self, self.fault, self.in_launcher)
                 self.exit_code = EXIT_ERROR
                 return
+            if self._write_error is not None:  # a refused write: the bag closed on it
+                self.fault = self._write_error
+                report_fault(self, self.fault, self.in_launcher)
             counts = ", ".join(f"{t} {n}" for t, n in self.writer.topics.items()) or "nothing"
             self.get_logger().info(f"closed bag {self.writer.path}: {counts}")
 

@@ -59,7 +59,6 @@ from rclpy.clock import Clock as RosClock
 from rclpy.clock_type import ClockType
 from rclpy.context import Context
 from rclpy.duration import Duration
-from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 from rclpy.subscription import Subscription
 from rosgraph_msgs.msg import Clock
@@ -82,7 +81,7 @@ from psmeid_ros.ros.intra import LocalBus, PendingLines
 from psmeid_ros.ros.launch import PLANT_RESULT_PREFIX
 from psmeid_ros.ros.params import declare_node_parameters, received_parameters
 from psmeid_ros.ros.qos import publisher_qos, subscriber_qos
-from psmeid_ros.ros.spin import SuiteNode, main_for, take_pending
+from psmeid_ros.ros.spin import RunNode, SuiteNode, main_for, take_pending
 from psmeid_ros.rt import apply_realtime, set_timer_slack
 from psmeid_ros.runtime.plant import PlantPorts, PlantRuntime
 
@@ -96,7 +95,7 @@ _SWITCH_INTERVAL_S = 1e-4
 _KICK_S = 1e-4
 
 
-class PlantNode(Node):
+class PlantNode(RunNode):
     """Integrates one run and publishes it (see the module docstring).
 
     Args:
@@ -107,6 +106,8 @@ class PlantNode(Node):
     Raises:
         ParameterError: a bad physics or node parameter (the node must not start).
     """
+
+    runtime: PlantRuntime
 
     def __init__(
         self,
@@ -124,7 +125,7 @@ class PlantNode(Node):
         )
         self._steady = RosClock(clock_type=ClockType.STEADY_TIME)
         #: in the launcher's process (psmeid run --in-process hands the node its config)
-        self._in_launcher = config is not None
+        self.in_launcher = config is not None
         source = f"ROS parameters of {PLANT_NODE}"
         trigger_delay: int | None = None
         if config is None:
@@ -250,29 +251,6 @@ class PlantNode(Node):
 
     # ------------------------------------------------------- the run's state
     @property
-    def done(self) -> bool:
-        """The node may go (the run is over and its samples acknowledged)."""
-        return self.runtime.done
-
-    @done.setter
-    def done(self, value: bool) -> None:
-        self.runtime.done = value
-
-    @property
-    def exit_code(self) -> int:
-        """The process's exit code (EXIT_FAULT after a fault)."""
-        return self.runtime.exit_code
-
-    @exit_code.setter
-    def exit_code(self, value: int) -> None:
-        self.runtime.exit_code = value
-
-    @property
-    def fault(self) -> str | None:
-        """Why the run failed (None: it did not)."""
-        return self.runtime.fault
-
-    @property
     def samples_published(self) -> int:
         return self.runtime.samples_published
 
@@ -382,13 +360,6 @@ class PlantNode(Node):
             }
         )
         return f"; readers of {self._pub.topic_name}: {', '.join(names) or 'none'}"
-
-    def _fault_line(self, reason: str) -> None:
-        if self._in_launcher:  # the launcher's one line carries it (result()["fault"])
-            self.get_logger().info(f"fault: {reason}")  # (with --verbose)
-            return
-        self.get_logger().error(f"fault: {reason}")
-        print(f"{PLANT_NODE}: fault: {reason}", file=sys.stderr, flush=True)
 
     def _on_status(self, data: bytes) -> None:
         k, state, free = status_index_state(data)

@@ -9,6 +9,10 @@ signal (rclpy's own signal handlers are not installed: they shut the context dow
 running callbacks; Python handlers set a flag that the spin loop checks every
 ``SPIN_TIMEOUT_S``).
 
+:class:`RunNode` is the base of the nodes whose run is a pure runtime object (plant,
+trigger): their ``done``, ``exit_code`` and ``fault`` are the runtime's, and
+:func:`report_fault` puts a node's fault where the run reports it.
+
 Exit codes: 0 done or stopped by a signal, 1 unexpected error, 2 bad parameter or
 unusable input, 3 run fault (peers missing, trigger silent).
 """
@@ -47,10 +51,13 @@ __all__ = [
     "EXIT_OK",
     "EXIT_USAGE",
     "SPIN_TIMEOUT_S",
+    "RunNode",
+    "RunState",
     "SpinResult",
     "SuiteNode",
     "exit_process",
     "main_for",
+    "report_fault",
     "run_nodes",
     "take_pending",
     "take_raw",
@@ -70,6 +77,71 @@ class SuiteNode(Protocol):
     def shutdown(self) -> None: ...
 
     def destroy_node(self) -> None: ...
+
+
+class RunState(Protocol):
+    """The part of a node's pure runtime that says how its run stands."""
+
+    done: bool
+    exit_code: int
+
+    @property
+    def fault(self) -> str | None: ...
+
+
+def report_fault(node: Node, reason: str, in_launcher: bool) -> None:
+    """A node's fault, said once where the run reports it.
+
+    In the launcher's process (``psmeid run --in-process``) the launcher's one line
+    carries it (the run's outcome holds each node's fault): the node logs it at info
+    (``--verbose``). A node process logs it as an error and prints
+    ``<node>: fault: <reason>`` on stderr, the line the launcher reads from its log.
+    """
+    if in_launcher:
+        node.get_logger().info(f"fault: {reason}")
+        return
+    node.get_logger().error(f"fault: {reason}")
+    print(f"{node.get_name()}: fault: {reason}", file=sys.stderr, flush=True)
+
+
+class RunNode(Node):
+    """A suite node whose run is a pure runtime object (``self.runtime``): ``done``,
+    ``exit_code`` and ``fault`` are the runtime's, and its fault line goes through
+    :func:`report_fault` (the runtime's ``fault`` port is :meth:`_fault_line`).
+
+    A subclass sets ``runtime`` and ``in_launcher`` (it was handed the run's
+    configuration by the launcher's process) in its ``__init__``.
+    """
+
+    runtime: RunState
+    #: in the launcher's process (``psmeid run --in-process``)
+    in_launcher: bool = False
+
+    @property
+    def done(self) -> bool:
+        """The node may go (its part of the run is over and acknowledged, or a fault)."""
+        return self.runtime.done
+
+    @done.setter
+    def done(self, value: bool) -> None:
+        self.runtime.done = value
+
+    @property
+    def exit_code(self) -> int:
+        """The process's exit code (EXIT_FAULT after a fault)."""
+        return self.runtime.exit_code
+
+    @exit_code.setter
+    def exit_code(self, value: int) -> None:
+        self.runtime.exit_code = value
+
+    @property
+    def fault(self) -> str | None:
+        """Why the run failed (None: it did not)."""
+        return self.runtime.fault
+
+    def _fault_line(self, reason: str) -> None:
+        report_fault(self, reason, self.in_launcher)
 
 
 @dataclass(frozen=True)

@@ -28,7 +28,6 @@ gone): one ``psmeid_trigger: fault: ...`` line and exit status 3.
 from __future__ import annotations
 
 import dataclasses
-import sys
 import time
 from collections.abc import Sequence
 from typing import Any
@@ -39,7 +38,6 @@ from rclpy.clock import ROSClock
 from rclpy.clock_type import ClockType
 from rclpy.context import Context
 from rclpy.duration import Duration
-from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.subscription import Subscription
 from rclpy.time import Time
@@ -58,7 +56,7 @@ from psmeid_ros.ros.graph import shadow_subscription
 from psmeid_ros.ros.intra import LocalBus, PendingLines
 from psmeid_ros.ros.params import declare_node_parameters, received_parameters
 from psmeid_ros.ros.qos import publisher_qos, subscriber_qos
-from psmeid_ros.ros.spin import main_for, take_pending
+from psmeid_ros.ros.spin import RunNode, main_for, take_pending
 from psmeid_ros.rt import apply_realtime
 from psmeid_ros.runtime.trigger import TriggerPorts, TriggerRuntime, make_core
 from psmeid_ros.trigger.core import TriggerParams
@@ -70,7 +68,7 @@ _NO_WAIT = Duration(seconds=0)
 _BUS_CLOCK_NS = 1_000_000
 
 
-class TriggerNode(Node):
+class TriggerNode(RunNode):
     """Detects the slam in the plant samples and commands the release once.
 
     Args:
@@ -81,6 +79,8 @@ class TriggerNode(Node):
     Raises:
         ParameterError: a bad trigger or physics parameter.
     """
+
+    runtime: TriggerRuntime
 
     def __init__(
         self,
@@ -97,6 +97,7 @@ class TriggerNode(Node):
             automatically_declare_parameters_from_overrides=config is None,
         )
         self._steady = RosClock(clock_type=ClockType.STEADY_TIME)
+        self.in_launcher = config is not None
         source = f"ROS parameters of {TRIGGER_NODE}"
         if config is None:
             given = received_parameters(self)
@@ -182,29 +183,6 @@ class TriggerNode(Node):
 
     # ------------------------------------------------------- the run's state
     @property
-    def done(self) -> bool:
-        """The node may go (the run is over and its answers acknowledged, or a fault)."""
-        return self.runtime.done
-
-    @done.setter
-    def done(self, value: bool) -> None:
-        self.runtime.done = value
-
-    @property
-    def exit_code(self) -> int:
-        """The process's exit code (EXIT_FAULT after a fault)."""
-        return self.runtime.exit_code
-
-    @exit_code.setter
-    def exit_code(self, value: int) -> None:
-        self.runtime.exit_code = value
-
-    @property
-    def fault(self) -> str | None:
-        """Why the run failed (None: it did not)."""
-        return self.runtime.fault
-
-    @property
     def samples_received(self) -> int:
         return self.runtime.samples_received
 
@@ -242,10 +220,6 @@ class TriggerNode(Node):
 
     def _flush_logs(self) -> None:
         self._pending_logs.flush(self.get_logger().info)
-
-    def _fault_line(self, reason: str) -> None:
-        self.get_logger().error(f"fault: {reason}")
-        print(f"{TRIGGER_NODE}: fault: {reason}", file=sys.stderr, flush=True)
 
     def _on_clock(self, data: bytes) -> None:
         """/clock on the bus: the node's sim time (what rclpy's TimeSource would set), at

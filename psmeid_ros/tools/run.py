@@ -625,10 +625,13 @@ def run_problem(record: RunRecord) -> str | None:
             break
     if culprit is not None:
         name, code = culprit
-        text = f"{name} ended before the run was complete ({_how(code)}"
-        if name == PLANT_NODE and plant is not None and code >= 0:
-            text += f", after {published} of {expected} samples"
-        text += ")"
+        if launch_.in_process:  # one process: the node's fault stopped the run
+            text = f"{name} stopped the run"
+        else:
+            text = f"{name} ended before the run was complete ({_how(code)}"
+            if name == PLANT_NODE and plant is not None and code >= 0:
+                text += f", after {published} of {expected} samples"
+            text += ")"
         own = [
             ln.strip()
             for ln in launch_.logs.get(name, "").splitlines()
