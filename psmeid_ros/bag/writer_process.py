@@ -165,6 +165,9 @@ class WriterProcess:
                     self._error = str(self._rep.recv()[1])
             except (EOFError, OSError):
                 self._error = self._gone()
+        if self._error is None and self._proc.poll() is not None:
+            # the end of its pipe can show some milliseconds after the child has died
+            self._error = self._gone()
         if self._error is not None:
             raise BagError(self._error)
         if self._closed:

@@ -85,3 +85,34 @@ def cdr(msg: Any, *, little_endian: bool = True) -> bytes:
 @pytest.fixture
 def bag_dir(tmp_path: Path) -> Path:
     return tmp_path / "run1"
+
+
+def small_disk_available() -> bool:
+    """Whether this process may mount a small tmpfs of its own (``unshare -rm``: a user
+    and mount namespace; root is not needed where user namespaces are enabled)."""
+    import shutil
+    import subprocess
+
+    if shutil.which("unshare") is None:
+        return False
+    probe = subprocess.run(
+        ["unshare", "-rm", "sh", "-c", "mount -t tmpfs -o size=64k tmpfs /mnt || exit 1"],
+        capture_output=True,
+        check=False,
+        timeout=30,
+    )
+    return probe.returncode == 0
+
+
+def on_small_disk(mount: Path, size: str, script: str) -> list[str]:
+    """The argv that runs shell ``script`` with a fresh tmpfs of ``size`` (``256k``,
+    ``2m``) mounted at ``mount``: a real full disk (ENOSPC) without root; the mount
+    lives as long as the script, so the script copies out what is to be read after."""
+    mount.mkdir(parents=True, exist_ok=True)
+    return [
+        "unshare",
+        "-rm",
+        "sh",
+        "-c",
+        f"mount -t tmpfs -o size={size} tmpfs '{mount}' || exit 99\n{script}",
+    ]

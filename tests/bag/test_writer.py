@@ -269,3 +269,73 @@ def test_custom_data_round_trip(bag_dir: Path) -> None:
     assert info["custom_data"] == {"psmeid.params": '{"dt": 1e-06}'}
     with AnyReader([bag_dir]) as reader:
         assert reader.connections == []
+
+
+_FILL = """
+import sys
+from psmeid_ros.bag import BagWriter
+from psmeid_ros.errors import BagError
+from tests.bag.conftest import TSTAT, cdr, trigger_status
+w = BagWriter(sys.argv[1], chunk_size=8192)
+w.add_topic("/psmeid/trigger/status", TSTAT)
+written = 0
+try:
+    for k in range(0, 100_000, 50):
+        w.write_batch(
+            "/psmeid/trigger/status",
+            [cdr(trigger_status(j, 0)) for j in range(k, k + 50)],
+            [j * 10_000 for j in range(k, k + 50)],
+        )
+        written = k + 50
+        if k % 1000 == 0:
+            w.flush()
+except BagError as exc:
+    print("write:", exc)
+try:
+    w.close()
+except BagError as exc:
+    print("close:", exc)
+print("handed over", written)
+"""
+
+
+def test_a_full_disk_is_one_error_and_leaves_a_closed_bag(tmp_path: Path) -> None:
+    """A real full disk (a 256 KiB tmpfs): the writer raises one BagError naming it
+    (foxglove's per-message McapError logging never reaches stderr), and the bag is
+    closed in place with what reached the disk: every CRC checks (mcap reader), rosbags
+    reads it, and it holds a gapless prefix of what was written."""
+    import subprocess
+
+    from psmeid_ros.bag.check import bag_problems
+    from tests.bag.conftest import on_small_disk, small_disk_available
+
+    if not small_disk_available():
+        pytest.skip("no user/mount namespace here to mount a small tmpfs in")
+    mount, out = tmp_path / "mnt", tmp_path / "copy"
+    repo = Path(__file__).resolve().parents[2]
+    script = f"'{sys.executable}' -c '{_FILL}' '{mount}/bag'; cp -r '{mount}/bag' '{out}'"
+    proc = subprocess.run(
+        on_small_disk(mount, "256k", script),
+        capture_output=True,
+        text=True,
+        cwd=repo,
+        timeout=120,
+        check=False,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stderr == "", proc.stderr[:2000]  # no McapError storm, no traceback
+    lines = proc.stdout.splitlines()
+    assert lines[0].startswith("write: disk full while writing bag"), lines
+    assert lines[1].startswith("close: disk full while writing bag"), lines
+    assert "the bag is closed with the" in lines[1], lines
+    handed = int(lines[2].split()[-1])
+    with (out / "bag_0.mcap").open("rb") as f:
+        stamps = [m.log_time for _, _, m in make_reader(f, validate_crcs=True).iter_messages()]
+    with AnyReader([out]) as reader:
+        assert sum(1 for _ in reader.messages()) == len(stamps)
+    assert 0 < len(stamps) < handed
+    assert sorted(stamps) == [j * 10_000 for j in range(len(stamps))]
+    assert f"the {len(stamps)} message(s)" in lines[1]
+    _, problems = bag_problems(out)
+    assert problems == []
+    assert sorted(p.name for p in out.iterdir()) == ["bag_0.mcap", "metadata.yaml"]

@@ -190,3 +190,49 @@ def test_the_child_outlives_sigint_and_sigterm_until_the_logger_closes(tmp_path:
     w.close()
     assert [t for _, t, _ in _read(tmp_path / "run")] == [0, 10_000]
     assert w.returncode == 0
+
+
+def test_a_child_killed_mid_run_leaves_a_closed_bag_of_what_it_wrote(tmp_path: Path) -> None:
+    """SIGKILL to the writer child while it writes: the logger's next call raises one
+    BagError naming the kill, and close() seals the bag in place: every CRC checks
+    (mcap reader), rosbags reads it, and it holds a gapless prefix of what was handed
+    over (the records of the chunk the child was filling included, as far as complete)."""
+    # (not a bound on what is lost: the pipe's content dies with the child)
+    from psmeid_ros.bag.check import bag_problems
+
+    w = WriterProcess(tmp_path / "run", chunk_size=4096)
+    w.add_topic(STATUS, TSTAT, offered_qos_profiles=Q)
+    k = 0
+    for _ in range(40):  # several chunks, the last one open
+        w.write_batch(
+            STATUS,
+            [cdr(trigger_status(j, 0)) for j in range(k, k + 25)],
+            [j * 10_000 for j in range(k, k + 25)],
+        )
+        k += 25
+    w.flush()
+    w.write_batch(
+        STATUS,
+        [cdr(trigger_status(j, 0)) for j in range(k, k + 10)],
+        [j * 10_000 for j in range(k, k + 10)],
+    )
+    k += 10
+    os.kill(w.pid, signal.SIGKILL)
+    # raised by the first call after the child has died (all its threads: the main
+    # thread shows as a zombie while another one still ends)
+    with pytest.raises(BagError, match=r"bag writer process \(pid \d+\) .* killed by SIGKILL"):
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline:
+            w.write_batch(STATUS, [cdr(trigger_status(k, 0))], [k * 10_000])
+            k += 1
+            time.sleep(0.01)
+    with pytest.raises(BagError, match=r"killed by SIGKILL; the bag is closed with the (\d+) "):
+        w.close()
+    got = _read(tmp_path / "run")
+    with (tmp_path / "run" / "run_0.mcap").open("rb") as f:
+        checked = [m.log_time for _, _, m in make_reader(f, validate_crcs=True).iter_messages()]
+    assert sorted(checked) == [t for _, t, _ in got]
+    assert 0 < len(got) <= k  # what was still in the pipe is lost with the child
+    assert [t for _, t, _ in got] == [j * 10_000 for j in range(len(got))]
+    _, problems = bag_problems(tmp_path / "run")
+    assert problems == []
