@@ -51,6 +51,8 @@ __all__ = ["WriterProcess"]
 CLOSE_TIMEOUT_S = 60.0
 #: How long the child may take to open the bag, s (an interpreter start and imports).
 OPEN_TIMEOUT_S = 60.0
+#: How long a child whose pipe has ended is given to report its exit status, s.
+GONE_WAIT_S = 1.0
 #: The pipes' capacity, bytes (Linux F_SETPIPE_SZ; the default 64 KiB is 2 polls at N=20).
 PIPE_BYTES = 1 << 20
 
@@ -145,7 +147,10 @@ class WriterProcess:
         return ("gone", self._gone())
 
     def _gone(self) -> str:
-        code = self._proc.poll()
+        try:  # its pipe ends as it dies: the exit status follows once its threads end
+            code: int | None = self._proc.wait(GONE_WAIT_S)
+        except subprocess.TimeoutExpired:
+            code = None
         if code is None:
             how = "is not answering"
         elif code < 0:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import subprocess
 import sys
 import threading
 import time
@@ -37,15 +38,74 @@ from tests.bag.conftest import (
 from tests.ros.conftest import Node, ros_env  # noqa: F401  (fixture)
 
 __all__ = [
+    "CASE_S",
+    "DOMAIN_LINE",
+    "RUN",
     "Witness",
     "alive",
     "descendants",
+    "domain_node",
     "environ_of",
+    "error_lines",
+    "one_line",
     "plant_result",
+    "publish_while_running",
     "raw_messages",
     "wait_lockstep_settled",
     "wait_quiet",
 ]
+
+#: ``psmeid run`` through the real entry point.
+RUN = [sys.executable, "-m", "psmeid_ros.cli", "run"]
+#: Bound on a whole case (against hangs only).
+CASE_S = 120
+#: The run's information line naming its ROS domain (printed by every run, not an error).
+DOMAIN_LINE = "psmeid: ROS domain "
+
+
+def error_lines(err: str) -> list[str]:
+    """The ``psmeid: error:`` lines of a run's stderr."""
+    return [ln for ln in err.splitlines() if ln.startswith("psmeid: error:")]
+
+
+def one_line(err: str) -> str:
+    """The one line of a failed run's stderr besides its domain line (asserted: no
+    traceback, no other line, a node's log lines included)."""
+    assert "Traceback" not in err, err
+    lines = [ln for ln in err.splitlines() if ln.strip() and not ln.startswith(DOMAIN_LINE)]
+    assert len(lines) == 1, err
+    return lines[0]
+
+
+@contextlib.contextmanager
+def domain_node(env: dict[str, str], name: str) -> Iterator[Any]:
+    """An rclpy node of the test process on the run's domain (``env``), its own context."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.signals import SignalHandlerOptions
+
+    context = Context()
+    try:
+        rclpy.init(
+            context=context,
+            domain_id=int(env["ROS_DOMAIN_ID"]),
+            signal_handler_options=SignalHandlerOptions.NO,
+        )
+        yield rclpy.create_node(name, context=context, enable_rosout=False)
+    finally:
+        if context.ok():
+            rclpy.shutdown(context=context)
+
+
+def publish_while_running(
+    proc: subprocess.Popen[str], pub: Any, msg: Any, bound_s: float = 60.0
+) -> tuple[str, str]:
+    """Publish ``msg`` every 50 ms until ``proc`` ends (at most ``bound_s``); its output."""
+    deadline = time.monotonic() + bound_s
+    while proc.poll() is None and time.monotonic() < deadline:
+        pub.publish(msg)
+        time.sleep(0.05)
+    return proc.communicate(timeout=CASE_S)
 
 
 def _msg_class(spec: TopicSpec) -> Any:

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import json
 import subprocess
-import time
 from pathlib import Path
 from typing import Any
 
@@ -28,8 +27,14 @@ from psmeid_ros.bag import read_run
 from psmeid_ros.model.simulate import simulate
 from psmeid_ros.params.physics import PlantParams
 from psmeid_ros.ros.topics import RELEASE
-from tests.reliability.conftest import env_without_discovery
-from tests.reliability.test_launcher import RUN
+from tests.reliability.conftest import (
+    domain_node,
+    env_without_discovery,
+    error_lines,
+    one_line,
+    publish_while_running,
+)
+from tests.reliability.test_launcher import RUN  # with the paper's parameter file
 
 BOUND = 180
 PACED = ["--mode", "paced", "--real-time-factor", "0.002", "--processes"]
@@ -110,7 +115,7 @@ def test_two_runs_forced_onto_one_domain_never_mix_silently(
             outcomes[damper] = "clean"
             continue
         assert code == 3, err
-        lines = [ln for ln in err.splitlines() if ln.startswith("psmeid: error:")]
+        lines = error_lines(err)
         # the other run's traffic shows as foreign publishers, or as a trigger that
         # answered the other run's plant and ended before this run was complete
         assert len(lines) == 1, err
@@ -123,10 +128,7 @@ def test_two_runs_forced_onto_one_domain_never_mix_silently(
 
 
 def test_junk_release_commands_fail_the_run(ros_env: dict[str, str], tmp_path: Path) -> None:
-    import rclpy
     from psmeid_msgs.msg import ReleaseCommand
-    from rclpy.context import Context
-    from rclpy.signals import SignalHandlerOptions
 
     from psmeid_ros.ros.qos import publisher_qos
 
@@ -139,30 +141,18 @@ def test_junk_release_commands_fail_the_run(ros_env: dict[str, str], tmp_path: P
         stderr=subprocess.PIPE,
         text=True,
     )
-    context = Context()
     try:
-        rclpy.init(
-            context=context,
-            domain_id=int(env["ROS_DOMAIN_ID"]),
-            signal_handler_options=SignalHandlerOptions.NO,
-        )
-        node = rclpy.create_node("rogue", context=context)
-        pub = node.create_publisher(ReleaseCommand, RELEASE.name, publisher_qos(RELEASE))
-        junk = ReleaseCommand()
-        junk.answers_sample = 999_999
-        deadline = time.monotonic() + 60
-        while proc.poll() is None and time.monotonic() < deadline:
-            pub.publish(junk)
-            time.sleep(0.05)
-        out, err = proc.communicate(timeout=BOUND)
+        with domain_node(env, "rogue") as node:
+            pub = node.create_publisher(ReleaseCommand, RELEASE.name, publisher_qos(RELEASE))
+            junk = ReleaseCommand()
+            junk.answers_sample = 999_999
+            out, err = publish_while_running(proc, pub, junk)
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.wait()
-        if context.ok():
-            rclpy.shutdown(context=context)
     assert proc.returncode == 3, err
-    lines = [ln for ln in err.splitlines() if ln.startswith("psmeid: error:")]
-    assert len(lines) == 1 and "foreign traffic" in lines[0], err
-    assert "Traceback" not in err and out == ""
-    print(f"\nrogue release publisher: {lines[0][:200]}")
+    line = one_line(err)
+    assert line.startswith("psmeid: error:") and "foreign traffic" in line, err
+    assert out == ""
+    print(f"\nrogue release publisher: {line[:200]}")

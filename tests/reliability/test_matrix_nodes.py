@@ -22,40 +22,28 @@ from __future__ import annotations
 import os
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 import pytest
 
 from psmeid_ros.interfaces.topics import RELEASE, SAMPLE
-from tests.reliability.conftest import env_without_discovery, raw_messages
+from tests.reliability.conftest import (
+    CASE_S,
+    RUN,
+    domain_node,
+    env_without_discovery,
+    raw_messages,
+)
+from tests.reliability.conftest import one_line as _one_line
 from tests.ros.conftest import bag_has_samples, wait_until
 
-RUN = [sys.executable, "-m", "psmeid_ros.cli", "run"]
 #: Longest a ``psmeid run`` may take to exit after SIGINT/SIGTERM, s: the documented bound
 #: of the launcher's shutdown (docs/reliability.md).
 STOP_BOUND_S = 2.0
-#: Bound on a whole case (against hangs only).
-CASE_S = 120
 
+#: (case, s from the signal to the end of the suite) of every signal case run here
 STOP_TIMES: list[tuple[str, float]] = []
-
-
-def _error_lines(err: str) -> list[str]:
-    return [ln for ln in err.splitlines() if ln.startswith("psmeid:")]
-
-
-#: The run's information line naming its ROS domain (printed by every run, not an error).
-DOMAIN_LINE = "psmeid: ROS domain "
-
-
-def _one_line(proc_err: str) -> str:
-    """The one line of a failed run (besides its domain line)."""
-    assert "Traceback" not in proc_err, proc_err
-    lines = [ln for ln in proc_err.splitlines() if ln.strip() and not ln.startswith(DOMAIN_LINE)]
-    assert len(lines) == 1, proc_err
-    return lines[0]
 
 
 # ------------------------------------------------------------------ foreign
@@ -67,11 +55,8 @@ FOREIGN_RUNS = 6
 
 def _foreign_run(env: dict[str, str], bag: Path) -> tuple[bool, int, str, str, float]:
     """One held run with short-lived foreign publishers: (acked, status, out, err, lived)."""
-    import rclpy
     from psmeid_msgs.msg import ReleaseCommand
-    from rclpy.context import Context
     from rclpy.duration import Duration
-    from rclpy.signals import SignalHandlerOptions
 
     from psmeid_ros.ros.qos import publisher_qos
 
@@ -83,46 +68,38 @@ def _foreign_run(env: dict[str, str], bag: Path) -> tuple[bool, int, str, str, f
         stderr=subprocess.PIPE,
         text=True,
     )
-    context = Context()
     lived = 0.0
     delivered = False
     try:
-        rclpy.init(
-            context=context,
-            domain_id=int(env["ROS_DOMAIN_ID"]),
-            signal_handler_options=SignalHandlerOptions.NO,
-        )
-        node = rclpy.create_node("short_lived", context=context, enable_rosout=False)
-        wait_until(bag_has_samples(bag), 90, "the run's first samples")
-        cmd = ReleaseCommand()
-        cmd.detection_sample = 100  # published long ago: only the trigger can refute it
-        cmd.answers_sample = 131
-        # publishers that live 60 ms each (between two graph checks of the plant), until
-        # one was matched by both readers of the topic (the plant and the logger) and saw
-        # its command acknowledged by them
-        for _ in range(80):
-            if proc.poll() is not None or delivered:
-                break
-            t0 = time.monotonic()
-            pub = node.create_publisher(ReleaseCommand, RELEASE.name, publisher_qos(RELEASE))
-            while time.monotonic() - t0 < 0.045 and pub.get_subscription_count() < 2:
-                time.sleep(0.001)
-            if pub.get_subscription_count() >= 2:
-                pub.publish(cmd)
-                left = max(0.0, 0.06 - (time.monotonic() - t0))
-                delivered = bool(pub.wait_for_all_acked(Duration(seconds=left)))
-            while time.monotonic() - t0 < 0.06:
-                time.sleep(0.001)
-            node.destroy_publisher(pub)
-            lived = time.monotonic() - t0
-            time.sleep(0.2)
-        out, err = proc.communicate(timeout=CASE_S)
+        with domain_node(env, "short_lived") as node:
+            wait_until(bag_has_samples(bag), 90, "the run's first samples")
+            cmd = ReleaseCommand()
+            cmd.detection_sample = 100  # published long ago: only the trigger can refute it
+            cmd.answers_sample = 131
+            # publishers that live 60 ms each (between two graph checks of the plant),
+            # until one was matched by both readers of the topic (the plant and the
+            # logger) and saw its command acknowledged by them
+            for _ in range(80):
+                if proc.poll() is not None or delivered:
+                    break
+                t0 = time.monotonic()
+                pub = node.create_publisher(ReleaseCommand, RELEASE.name, publisher_qos(RELEASE))
+                while time.monotonic() - t0 < 0.045 and pub.get_subscription_count() < 2:
+                    time.sleep(0.001)
+                if pub.get_subscription_count() >= 2:
+                    pub.publish(cmd)
+                    left = max(0.0, 0.06 - (time.monotonic() - t0))
+                    delivered = bool(pub.wait_for_all_acked(Duration(seconds=left)))
+                while time.monotonic() - t0 < 0.06:
+                    time.sleep(0.001)
+                node.destroy_publisher(pub)
+                lived = time.monotonic() - t0
+                time.sleep(0.2)
+            out, err = proc.communicate(timeout=CASE_S)
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.wait()
-        if context.ok():
-            rclpy.shutdown(context=context)
     return delivered, proc.returncode, out, err, lived
 
 
@@ -335,13 +312,23 @@ def test_a_plant_fault_before_sample_0_is_the_one_line(
     assert "peer_timeout = 2 s" in line, line
 
 
-def test_stop_time_distribution() -> None:
-    """The stop times of this run's signal cases (printed; each case asserted the bound)."""
+#: The cases the distribution runs by itself when no signal case ran before it (the file's
+#: test alone, or selected with -k).
+OWN_STOP_CASES = [("--processes", signal.SIGTERM, "mid"), ("--in-process", signal.SIGINT, "mid")]
+
+
+def test_stop_time_distribution(ros_env: dict[str, str], tmp_path: Path) -> None:
+    """The stop times of this session's signal cases, or of its own two runs if none ran:
+    printed as the distribution, each within the bound."""
     if not STOP_TIMES:
-        pytest.skip("no signal case ran in this session")
+        for k, (layout, sig, at) in enumerate(OWN_STOP_CASES):
+            code, err, took = _stop_time(ros_env, tmp_path / f"bag{k}", layout, sig, at)
+            assert code == 130, err
+            assert _one_line(err).startswith("psmeid: interrupted"), err
+            STOP_TIMES.append((f"{layout} {sig.name} at {at}", took))
     times = sorted(t for _, t in STOP_TIMES)
     print(
         f"\nstop times over {len(times)} signal cases: min {times[0]:.2f} s, median "
         f"{times[len(times) // 2]:.2f} s, max {times[-1]:.2f} s (bound {STOP_BOUND_S:g} s)"
     )
-    assert times[-1] <= STOP_BOUND_S
+    assert times[-1] <= STOP_BOUND_S, STOP_TIMES

@@ -1,0 +1,161 @@
+"""The bag's writer failing under ``psmeid run``, and what a one-process run prints.
+
+Real runs through the entry point, on the test's private domain:
+
+- the bag-writer child of a one-process run killed with SIGKILL mid-run: exit 3, one
+  ``psmeid:`` line naming the kill and what the bag covers, the bag closed and readable
+  (mcap's reader with CRCs, ``psmeid bag info``) as far as the child had written it;
+- a full disk while the logger writes (a real one: a small tmpfs mounted in a user and
+  mount namespace of the run's own), in one process and in three: one line ``disk full
+  while writing bag ...; ... covers ...``, exit 3, no McapError line, the bag closed and
+  readable up to there;
+- a one-process run that fails on foreign traffic (a rogue publisher of release
+  commands): one line, none of the nodes' own ``[ERROR]``/``[WARN]`` log lines.
+
+Each failed run's stderr holds its domain line (every run prints it) and exactly one more.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from psmeid_ros.interfaces.topics import RELEASE, SAMPLE
+from tests.bag.conftest import on_small_disk, small_disk_available
+from tests.reliability.conftest import (
+    CASE_S,
+    RUN,
+    descendants,
+    domain_node,
+    env_without_discovery,
+    one_line,
+    publish_while_running,
+    raw_messages,
+)
+from tests.ros.conftest import bag_has_samples, wait_until
+
+PACED = ["--mode", "paced", "--real-time-factor", "0.002"]
+
+
+def _bag_info(bag: Path) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "psmeid_ros.cli", "bag", "info", str(bag)],
+        capture_output=True,
+        text=True,
+        timeout=CASE_S,
+        check=False,
+    )
+
+
+def _covered(line: str) -> int:
+    """The samples a ``covers ... (n of N samples)`` line says the bag holds."""
+    return int(line.rsplit("(", 1)[1].split(" of ", maxsplit=1)[0])
+
+
+def _samples(raw: dict[str, list[tuple[int, bytes]]]) -> int:
+    return len(raw.get(SAMPLE.name, [])) or len(raw.get("/psmeid/logger/sample", []))
+
+
+def test_a_killed_bag_writer_is_one_line_and_exit_3(
+    ros_env: dict[str, str], tmp_path: Path
+) -> None:
+    bag = tmp_path / "bag"
+    proc = subprocess.Popen(
+        [*RUN, "--out", str(bag), "--domain-id", "env", "--in-process", "--set", "t_end=2"],
+        env=ros_env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        wait_until(bag_has_samples(bag), 90, "the run's first samples")
+        writers = [
+            p
+            for p in descendants(proc.pid)
+            if "psmeid_ros.bag.writer_process" in Path(f"/proc/{p}/cmdline").read_text()
+        ]
+        assert len(writers) == 1, writers
+        subprocess.run(["kill", "-KILL", str(writers[0])], check=True)
+        out, err = proc.communicate(timeout=CASE_S)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 3, err
+    line = one_line(err)
+    assert line.startswith("psmeid: error: psmeid_logger stopped the run"), line
+    assert f"bag writer process (pid {writers[0]})" in line and "killed by SIGKILL" in line
+    assert "covers" in line, line
+    assert out == ""
+    raw = raw_messages(bag)  # closed: the mcap reader checks every CRC
+    assert _samples(raw) == _covered(line) > 0
+    info = _bag_info(bag)
+    assert info.returncode == 0 and "state:     intact" in info.stdout, info.stdout
+    print(f"\nwriter killed: {line[:240]}")
+
+
+@pytest.mark.parametrize("layout", ["--in-process", "--processes"])
+def test_a_full_disk_under_run_is_one_line(
+    layout: str, ros_env: dict[str, str], tmp_path: Path
+) -> None:
+    if not small_disk_available():
+        pytest.skip("no user/mount namespace here to mount a small tmpfs in")
+    mount, copy = tmp_path / "mnt", tmp_path / "copy"
+    run = " ".join(
+        f"'{a}'"
+        for a in [*RUN, "--out", f"{mount}/bag", "--domain-id", "env", layout, "--set", "t_end=1"]
+    )
+    # the run, then its bag copied out of the tmpfs (gone with the namespace)
+    script = f"{run}; code=$?; cp -r '{mount}/bag' '{copy}'; exit $code"
+    proc = subprocess.run(
+        on_small_disk(mount, "2m", script),
+        env=ros_env,
+        capture_output=True,
+        text=True,
+        timeout=CASE_S,
+        check=False,
+    )
+    assert proc.returncode == 3, proc.stderr[-3000:]
+    assert "McapError" not in proc.stderr
+    line = one_line(proc.stderr)
+    assert "disk full while writing bag" in line and "No space left on device" in line, line
+    assert f"the bag '{mount}/bag' covers" in line, line
+    raw = raw_messages(copy)  # closed: the mcap reader checks every CRC
+    assert _samples(raw) == _covered(line) > 0
+    info = _bag_info(copy)
+    assert info.returncode == 0 and "state:     intact" in info.stdout, info.stdout
+    print(f"\nfull disk {layout}: {line[:260]}")
+
+
+def test_a_failing_one_process_run_prints_one_line(ros_env: dict[str, str], tmp_path: Path) -> None:
+    from psmeid_msgs.msg import ReleaseCommand
+
+    from psmeid_ros.ros.qos import publisher_qos
+
+    env = env_without_discovery(ros_env, "LOCALHOST")
+    bag = tmp_path / "bag"
+    proc = subprocess.Popen(
+        [*RUN, "--out", str(bag), "--domain-id", "env", "--in-process", *PACED],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        with domain_node(env, "rogue") as node:
+            pub = node.create_publisher(ReleaseCommand, RELEASE.name, publisher_qos(RELEASE))
+            junk = ReleaseCommand()
+            junk.answers_sample = 999_999
+            out, err = publish_while_running(proc, pub, junk)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 3, err
+    line = one_line(err)  # no [ERROR] / [WARN] line of a node, no fault line besides it
+    assert line.startswith("psmeid: error:") and "foreign traffic" in line, line
+    assert out == ""
+    print(f"\none process, foreign traffic: {line[:200]}")
