@@ -10,6 +10,7 @@ inside :func:`main`) ends it with one line ``psmeid: interrupted`` and exit stat
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import os
 import signal
@@ -111,14 +112,23 @@ def main(argv: Sequence[str] | None = None) -> int:
     if previous is signal.SIG_DFL:
         signal.signal(signal.SIGTERM, _terminated)
     try:
-        return _main(argv)
+        code = _main(argv)
     except KeyboardInterrupt:
         print("psmeid: interrupted", file=sys.stderr)
         _handled_keyboard_interrupt()
-        return EXIT_INTERRUPTED
+        code = EXIT_INTERRUPTED
     finally:
         if previous is signal.SIG_DFL:
             signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    if argv is None and "rclpy" in sys.modules:
+        # the process's own command after a one-process run (its contexts are shut down,
+        # its bag closed): end now; the interpreter's teardown of rclpy and Fast DDS
+        # takes 0.4-0.7 s by itself, most of the 2 s an interrupted run may take to exit
+        for stream in (sys.stdout, sys.stderr):
+            with contextlib.suppress(Exception):
+                stream.flush()
+        os._exit(code)
+    return code
 
 
 def _main(argv: Sequence[str] | None) -> int:

@@ -13,6 +13,12 @@ into the plant's actuator (the write) before the next batch is integrated; the l
 records the same bytes. Nothing on that path waits for the middleware, so a command can
 only be late when the process itself falls behind its deadlines (counted as misses).
 
+A reader that queues what it gets instead of handling it at once (the logger's inbox)
+tells the bus how much waits (:meth:`LocalBus.add_backlog`); the lockstep plant, whose
+slices would otherwise keep the executor from the logger's poll, holds its next slice
+while more than :data:`BACKLOG_MAX` messages wait (flow control, as a reliable reader's
+bounded queue holds a writer back between processes).
+
 The nodes still create their middleware publishers (the ROS graph shows them, the foreign
 traffic checks see them) and publish on them only while a reader outside the bus is
 subscribed (a recorder or Foxglove in another process): the node's local readers do not
@@ -26,10 +32,13 @@ from __future__ import annotations
 import threading
 from collections.abc import Callable
 
-__all__ = ["Handler", "LocalBus", "PendingLines"]
+__all__ = ["BACKLOG_MAX", "Handler", "LocalBus", "PendingLines"]
 
 #: A local reader: called with the message's CDR bytes, in the publishing thread.
 Handler = Callable[[bytes], None]
+#: Messages the local readers may hold unhandled before a lockstep publisher waits: the
+#: logger's queue depth between processes (``record_depth`` of the samples and status).
+BACKLOG_MAX = 16384
 
 
 class LocalBus:
@@ -45,6 +54,16 @@ class LocalBus:
         self._lock = threading.Lock()
         self._middleware: dict[str, int] = {}
         self._decoded: dict[str, tuple[bytes, object]] = {}
+        self._backlogs: tuple[Callable[[], int], ...] = ()
+
+    def add_backlog(self, pending: Callable[[], int]) -> None:
+        """A local reader that queues its messages: ``pending()`` says how many wait."""
+        with self._lock:
+            self._backlogs = (*self._backlogs, pending)
+
+    def backlog(self) -> int:
+        """Messages the local readers hold, not yet handled."""
+        return sum(pending() for pending in self._backlogs)
 
     def subscribe(self, topic: str, handler: Handler) -> None:
         """Add a local reader of ``topic`` (a resolved name, e.g. ``/psmeid/plant/samples``)."""
@@ -90,6 +109,7 @@ class LocalBus:
         with self._lock:
             self._handlers = {}
             self._decoded = {}
+            self._backlogs = ()
 
 
 class PendingLines:

@@ -166,6 +166,8 @@ class LoggerNode(Node):
         self._bus = bus
         specs = [topic_spec(name) for name in self.settings.topics]
         self._inbox = Inbox(spec.name for spec in specs if spec is not None)
+        if bus is not None:  # a lockstep plant waits while too much waits here
+            bus.add_backlog(self._inbox.pending)
         self._bus_specs: list[TopicSpec] = []
         self._shadows: list[object] = []
         self._offers_cache: dict[str, list[Any]] = {}

@@ -77,7 +77,7 @@ from psmeid_ros.params.run_config import RunConfig
 from psmeid_ros.params.sources import split_physics
 from psmeid_ros.params.table import PLANT_NODE
 from psmeid_ros.ros.graph import shadow_subscription
-from psmeid_ros.ros.intra import LocalBus, PendingLines
+from psmeid_ros.ros.intra import BACKLOG_MAX, LocalBus, PendingLines
 from psmeid_ros.ros.launch import PLANT_RESULT_PREFIX
 from psmeid_ros.ros.params import declare_node_parameters, received_parameters
 from psmeid_ros.ros.qos import publisher_qos, subscriber_qos
@@ -223,6 +223,7 @@ class PlantNode(RunNode):
         self._kick = self.create_timer(
             _KICK_S, self._advance_slice, clock=self._steady, autostart=False
         )
+        self._held = False  # a slice held back while the logger's backlog is too long
         return self._kick.reset
 
     def _make_runtime(self, next_slice: Callable[[], object]) -> PlantRuntime:
@@ -390,6 +391,10 @@ class PlantNode(RunNode):
 
     def _advance_slice(self) -> None:
         self._kick.cancel()
+        assert self._bus is not None
+        if self._bus.backlog() > BACKLOG_MAX:
+            self._held = True  # the logger catches up first; the tick goes on
+            return
         self.runtime.advance_slice()
 
     def _on_tick(self) -> None:
@@ -397,6 +402,9 @@ class PlantNode(RunNode):
         if self._bus is not None:
             self._refresh_remote()
             self._flush_logs()
+            if self._held and self._bus.backlog() <= BACKLOG_MAX // 2:
+                self._held = False
+                self._kick.reset()
         if rt.running and rt.lockstep and self._release_sub and self._status_sub:
             # answers the executor has not handed over yet (see spin.take_pending)
             take_pending(self._release_sub, self._on_release, RELEASE.depth)

@@ -58,18 +58,25 @@ class Inbox:
         self._lock = threading.Lock()
         self._boxes: dict[str, list[Entry]] = {name: [] for name in names}
         self._closed = False
+        self._pending = 0
 
     def put(self, name: str, data: bytes, batch: PlantBatch | None = None) -> None:
         """One message of ``name`` (in the publisher's thread); after :meth:`close`, dropped."""
         with self._lock:
             if not self._closed:
                 self._boxes[name].append((data, batch))
+                self._pending += 1
+
+    def pending(self) -> int:
+        """Messages waiting (put, not taken yet)."""
+        return self._pending
 
     def take(self) -> dict[str, list[Entry]]:
         """Every topic's messages so far, in arrival order; the inbox starts empty."""
         with self._lock:
             boxes = self._boxes
             self._boxes = {name: [] for name in boxes}
+            self._pending = 0
         return boxes
 
     def close(self) -> None:

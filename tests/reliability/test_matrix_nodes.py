@@ -6,9 +6,11 @@ it says what happened in one ``psmeid:`` line, and that no traceback reaches the
 - foreign: a ReleaseCommand from a publisher that lives about 50 ms, on the domain of a
   run whose trigger stays ARMED (``threshold=1e9``): the switch never opens (no sample
   of the bag is flagged released), the run names the foreign command and ends 3;
-- signals: SIGINT or SIGTERM at moments from start-up to the middle of the run: one line,
-  status 130 / 143 (docs/reliability.md), and the launcher gone within the stop-time
-  bound (a promise on shutdown, not a speed measurement: see :data:`STOP_BOUND_S`);
+- signals: SIGINT or SIGTERM at moments from start-up to the middle of the run, and to a
+  one-process run with a large bag (:data:`BIG_BAG_BYTES`): one line, status 130 / 143
+  (docs/reliability.md), the bag closed and intact, and the launcher gone within the
+  stop-time bound (a promise on shutdown, not a speed measurement: see
+  :data:`STOP_BOUND_S`);
 - refusals up front: values that cannot work are refused before any node starts, with one
   line naming the parameter, the value and what is allowed;
 - ``--timeout`` in one process (lockstep and paced), a node stopped mid-run, a plant
@@ -23,6 +25,7 @@ import os
 import signal
 import subprocess
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -191,13 +194,26 @@ def test_timeout_stops_a_run_in_one_process(
     assert line == "psmeid: error: the run did not end within --timeout 3 s", line
 
 
+#: The "big" signal case: the bag holds this much when the signal comes, bytes (a
+#: one-process lockstep run whose logger must not fall behind the plant: what it holds
+#: unrecorded at the signal is recorded before the bag closes).
+BIG_BAG_BYTES = 60_000_000
+
+
+def _bag_bytes(bag: Path, at_least: int) -> Callable[[], bool]:
+    mcap = bag / f"{bag.name}_0.mcap"
+    return lambda: mcap.exists() and mcap.stat().st_size >= at_least
+
+
 def _stop_time(
     env: dict[str, str], bag: Path, layout: str, sig: signal.Signals, at: str
 ) -> tuple[int, str, float]:
-    """Start a long run, signal the launcher at ``at`` (a delay in s, or "mid": once the
-    bag holds samples); returns (status, stderr, s from the signal to the exit)."""
+    """Start a long run, signal the launcher at ``at`` (a delay in s; "mid": once the bag
+    holds samples; "big": once it holds BIG_BAG_BYTES); returns (status, stderr, s from the
+    signal to the exit)."""
+    t_end = "100" if at == "big" else "2"
     proc = subprocess.Popen(
-        [*RUN, "--out", str(bag), "--domain-id", "env", layout, "--set", "t_end=2"],
+        [*RUN, "--out", str(bag), "--domain-id", "env", layout, "--set", f"t_end={t_end}"],
         env=env,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
@@ -206,6 +222,8 @@ def _stop_time(
     try:
         if at == "mid":
             wait_until(bag_has_samples(bag), 90, "the run's first samples")
+        elif at == "big":
+            wait_until(_bag_bytes(bag, BIG_BAG_BYTES), 600, f"a bag of {BIG_BAG_BYTES} bytes")
         else:
             time.sleep(float(at))
         t = time.monotonic()
@@ -225,6 +243,7 @@ SIGNAL_CASES = [
     ("--processes", signal.SIGTERM, "mid"),
     ("--in-process", signal.SIGINT, "mid"),
     ("--in-process", signal.SIGTERM, "mid"),
+    ("--in-process", signal.SIGINT, "big"),
 ]
 
 
@@ -239,7 +258,7 @@ def test_a_signal_at_any_moment_ends_the_run_in_one_line_within_the_bound(
     line = _one_line(err)
     assert line.startswith("psmeid: interrupted"), line
     assert took <= STOP_BOUND_S, f"{took:.2f} s from {sig.name} to exit"
-    if at == "mid":
+    if at in ("mid", "big"):
         raw = raw_messages(tmp_path / "bag")  # closed and intact: every CRC checks
         assert raw.get(SAMPLE.name) or raw.get("/psmeid/plant/samples")
 
