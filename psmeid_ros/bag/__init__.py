@@ -17,6 +17,8 @@
   checks every chunk CRC with the ``mcap`` reader.
 - :mod:`~psmeid_ros.bag.repair`: the rewriter: :func:`repair_bag` writes a clean bag from
   what the scan found intact.
+- :mod:`~psmeid_ros.bag.seal`: :func:`seal_bag` closes in place the bag of a writer that
+  stopped (its process killed, the disk full), without a copy.
 """
 
 from psmeid_ros.bag.layout import find_mcap, locate_bag, mcap_file

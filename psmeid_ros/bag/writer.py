@@ -19,6 +19,14 @@ length is still the writer's placeholder
 (:data:`~psmeid_ros.bag.layout.UNFINISHED_LENGTH`), and
 :func:`~psmeid_ros.bag.repair.repair_bag` keeps every closed chunk and the complete
 records of that one.
+
+foxglove's writer does not raise when a write fails (a full disk, a file-size limit): it
+logs ``McapError(...)`` for that message and every one after it. :class:`BagWriter`
+keeps the first such record of its thread (none reaches the log), raises one
+:class:`~psmeid_ros.errors.BagError` naming the cause, writes nothing more, and on
+:meth:`BagWriter.close` seals the file in place (:func:`~psmeid_ros.bag.seal.seal_bag`) with
+what reached the disk, into the space it holds in the bag directory while it records
+(:data:`~psmeid_ros.bag.layout.RESERVE_FILE`).
 """
 
 from __future__ import annotations
