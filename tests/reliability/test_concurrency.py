@@ -8,8 +8,10 @@
   overlap): no run may end with exit
   status 0 and a mixed bag. Every run either ends 0 with a clean bag of its own run, or
   ends 3 with one error line: ``foreign traffic`` (the nodes see a second publisher on a
-  suite topic, or an answer to a sample their plant never published), or a trigger that
-  answered the other run's plant and ended before this run was complete.
+  suite topic, or an answer to a sample their plant never published), a trigger that
+  answered the other run's plant and ended before this run was complete, or a bag that
+  lacks its first samples (the plant started on the other run's readers); or it ends 3
+  with its plant's fault and the table of a bag of its own run only.
 - A rogue publisher of junk ReleaseCommands on a run's domain: the run fails naming
   foreign traffic; the junk is not recorded silently.
 """
@@ -100,6 +102,21 @@ def test_two_runs_at_once_do_not_mix_by_default(ros_env: dict[str, str], tmp_pat
     print(f"\ntwo runs at once, default domains: both clean ({list(results)})")
 
 
+#: How a run refuses when another run shares its domain (which one it gives is a race of
+#: the two start-ups): its nodes count the other run's publishers (foreign traffic), its
+#: trigger answered the other run's plant and ended before this run was complete, or its
+#: plant started on the other run's readers (they count toward ``wait_for_peers``: nodes
+#: of the same names, nothing tells them apart) before its own logger had matched, and
+#: the bag lacks the first samples (a bad recording: the sample indices jump). A plant
+#: so started can also fault (no status of its own trigger for sample 0 in time): then
+#: the run ends 3 with its ``run fault`` line and the table of its own samples.
+OVERLAP_FINDINGS = (
+    "foreign traffic",
+    "ended before the run was complete",
+    "bad recording: sample indices jump: the first recorded sample is",
+)
+
+
 def test_two_runs_forced_onto_one_domain_never_mix_silently(
     ros_env: dict[str, str], tmp_path: Path
 ) -> None:
@@ -116,14 +133,25 @@ def test_two_runs_forced_onto_one_domain_never_mix_silently(
             continue
         assert code == 3, err
         lines = error_lines(err)
-        # the other run's traffic shows as foreign publishers, or as a trigger that
-        # answered the other run's plant and ended before this run was complete
+        faults = [ln for ln in err.splitlines() if ln.startswith("psmeid: run fault: ")]
+        if not lines and len(faults) == 1:
+            # its plant faulted in the start-up race (started on the other run's
+            # readers, no status of its own trigger in time): the table it prints is of
+            # a bag of its own run only, its samples from 0 without a gap or a repeat
+            run = read_run(tmp_path / damper)
+            assert run.duplicates == 0 and run.n_samples > 0
+            assert run.sample_index.tolist() == list(range(run.n_samples))
+            assert run.params_mapping()["damper"] == damper  # type: ignore[index]
+            outcomes[damper] = "faulted"
+            print(f"\n{damper}: {faults[0][:300]}")
+            continue
         assert len(lines) == 1, err
-        assert "foreign traffic" in lines[0] or "ended before the run was complete" in lines[0]
+        assert any(what in lines[0] for what in OVERLAP_FINDINGS), lines[0]
         assert out == ""  # no table of a mixed run
         outcomes[damper] = "refused"
+        print(f"\n{damper}: {lines[0][:300]}")
     # two full runs on one domain overlap: at least one must have seen the other
-    assert "refused" in outcomes.values(), outcomes
+    assert set(outcomes.values()) - {"clean"}, outcomes
     print(f"\ntwo runs on one domain: {outcomes}")
 
 
