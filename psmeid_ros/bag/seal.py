@@ -76,6 +76,7 @@ class _Layout:
 def _layout(path: Path, scan: McapScan) -> _Layout:
     out = _Layout(cut=len(MCAP0_MAGIC))
     last: records.ChunkIndex | None = None
+    last_inner: list[Any] = []
     with path.open("rb") as f:
         for item in _walk(f, scan.size, scan):
             if item.unfinished:
@@ -86,6 +87,7 @@ def _layout(path: Path, scan: McapScan) -> _Layout:
             out.cut = item.offset + item.length
             rec = item.record
             if item.op == Opcode.CHUNK:
+                last_inner = list(item.inner or ())
                 last = records.ChunkIndex(
                     message_start_time=rec.message_start_time,
                     message_end_time=rec.message_end_time,
@@ -106,6 +108,15 @@ def _layout(path: Path, scan: McapScan) -> _Layout:
             last = None
             if item.op == Opcode.METADATA:
                 out.metadata.append(records.MetadataIndex(item.offset, item.length, rec.name))
+    if last is not None and not out.salvage:
+        # the file ends in the last chunk's message indexes: if some are missing, that
+        # chunk is written again with all of them (readers find a channel's messages in
+        # a chunk through its index)
+        channels = {int(m.channel_id) for m in last_inner if isinstance(m, records.Message)}
+        if not channels <= set(last.message_index_offsets):
+            out.chunks.pop()
+            out.cut = last.chunk_start_offset
+            out.salvage = last_inner
     return out
 
 
@@ -261,7 +272,8 @@ def seal_bag(path: str | Path) -> SealReport:
     scan = scan_mcap(mcap)
     if scan.closed:
         raise BagError(f"bag file '{mcap}' is closed already: nothing to seal")
-    if len(scan.problems) != 1 or any(not d.unfinished for d in scan.dropped):
+    # one defect, at the end: the file stops in a record (a chunk it cut short included)
+    if len(scan.problems) != 1 or any(d.offset + d.length != scan.size for d in scan.dropped):
         raise BagError(
             f"bag file '{mcap}' is damaged ({'; '.join(scan.problems[:2])}): "
             f"`psmeid bag repair {path}` rebuilds it"
