@@ -6,9 +6,11 @@ it says what happened in one ``psmeid:`` line, and that no traceback reaches the
 - foreign: a ReleaseCommand from a publisher that lives about 50 ms, on the domain of a
   run whose trigger stays ARMED (``threshold=1e9``): the switch never opens (no sample
   of the bag is flagged released), the run names the foreign command and ends 3;
-- signals: SIGINT or SIGTERM at moments from start-up to the middle of the run: one line,
-  status 130 / 143 (docs/reliability.md), and the launcher gone within the stop-time
-  bound (a promise on shutdown, not a speed measurement: see :data:`STOP_BOUND_S`);
+- signals: SIGINT or SIGTERM at moments from start-up to the middle of the run, and to a
+  one-process run with a large bag (:data:`BIG_BAG_BYTES`): one line, status 130 / 143
+  (docs/reliability.md), the bag closed and intact, and the launcher gone within the
+  stop-time bound (a promise on shutdown, not a speed measurement: see
+  :data:`STOP_BOUND_S`);
 - refusals up front: values that cannot work are refused before any node starts, with one
   line naming the parameter, the value and what is allowed;
 - ``--timeout`` in one process (lockstep and paced), a node stopped mid-run, a plant
@@ -22,40 +24,29 @@ from __future__ import annotations
 import os
 import signal
 import subprocess
-import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
 
 from psmeid_ros.interfaces.topics import RELEASE, SAMPLE
-from tests.reliability.conftest import env_without_discovery, raw_messages
+from tests.reliability.conftest import (
+    CASE_S,
+    RUN,
+    domain_node,
+    env_without_discovery,
+    raw_messages,
+)
+from tests.reliability.conftest import one_line as _one_line
 from tests.ros.conftest import bag_has_samples, wait_until
 
-RUN = [sys.executable, "-m", "psmeid_ros.cli", "run"]
 #: Longest a ``psmeid run`` may take to exit after SIGINT/SIGTERM, s: the documented bound
 #: of the launcher's shutdown (docs/reliability.md).
 STOP_BOUND_S = 2.0
-#: Bound on a whole case (against hangs only).
-CASE_S = 120
 
+#: (case, s from the signal to the end of the suite) of every signal case run here
 STOP_TIMES: list[tuple[str, float]] = []
-
-
-def _error_lines(err: str) -> list[str]:
-    return [ln for ln in err.splitlines() if ln.startswith("psmeid:")]
-
-
-#: The run's information line naming its ROS domain (printed by every run, not an error).
-DOMAIN_LINE = "psmeid: ROS domain "
-
-
-def _one_line(proc_err: str) -> str:
-    """The one line of a failed run (besides its domain line)."""
-    assert "Traceback" not in proc_err, proc_err
-    lines = [ln for ln in proc_err.splitlines() if ln.strip() and not ln.startswith(DOMAIN_LINE)]
-    assert len(lines) == 1, proc_err
-    return lines[0]
 
 
 # ------------------------------------------------------------------ foreign
@@ -67,11 +58,8 @@ FOREIGN_RUNS = 6
 
 def _foreign_run(env: dict[str, str], bag: Path) -> tuple[bool, int, str, str, float]:
     """One held run with short-lived foreign publishers: (acked, status, out, err, lived)."""
-    import rclpy
     from psmeid_msgs.msg import ReleaseCommand
-    from rclpy.context import Context
     from rclpy.duration import Duration
-    from rclpy.signals import SignalHandlerOptions
 
     from psmeid_ros.ros.qos import publisher_qos
 
@@ -83,46 +71,38 @@ def _foreign_run(env: dict[str, str], bag: Path) -> tuple[bool, int, str, str, f
         stderr=subprocess.PIPE,
         text=True,
     )
-    context = Context()
     lived = 0.0
     delivered = False
     try:
-        rclpy.init(
-            context=context,
-            domain_id=int(env["ROS_DOMAIN_ID"]),
-            signal_handler_options=SignalHandlerOptions.NO,
-        )
-        node = rclpy.create_node("short_lived", context=context, enable_rosout=False)
-        wait_until(bag_has_samples(bag), 90, "the run's first samples")
-        cmd = ReleaseCommand()
-        cmd.detection_sample = 100  # published long ago: only the trigger can refute it
-        cmd.answers_sample = 131
-        # publishers that live 60 ms each (between two graph checks of the plant), until
-        # one was matched by both readers of the topic (the plant and the logger) and saw
-        # its command acknowledged by them
-        for _ in range(80):
-            if proc.poll() is not None or delivered:
-                break
-            t0 = time.monotonic()
-            pub = node.create_publisher(ReleaseCommand, RELEASE.name, publisher_qos(RELEASE))
-            while time.monotonic() - t0 < 0.045 and pub.get_subscription_count() < 2:
-                time.sleep(0.001)
-            if pub.get_subscription_count() >= 2:
-                pub.publish(cmd)
-                left = max(0.0, 0.06 - (time.monotonic() - t0))
-                delivered = bool(pub.wait_for_all_acked(Duration(seconds=left)))
-            while time.monotonic() - t0 < 0.06:
-                time.sleep(0.001)
-            node.destroy_publisher(pub)
-            lived = time.monotonic() - t0
-            time.sleep(0.2)
-        out, err = proc.communicate(timeout=CASE_S)
+        with domain_node(env, "short_lived") as node:
+            wait_until(bag_has_samples(bag), 90, "the run's first samples")
+            cmd = ReleaseCommand()
+            cmd.detection_sample = 100  # published long ago: only the trigger can refute it
+            cmd.answers_sample = 131
+            # publishers that live 60 ms each (between two graph checks of the plant),
+            # until one was matched by both readers of the topic (the plant and the
+            # logger) and saw its command acknowledged by them
+            for _ in range(80):
+                if proc.poll() is not None or delivered:
+                    break
+                t0 = time.monotonic()
+                pub = node.create_publisher(ReleaseCommand, RELEASE.name, publisher_qos(RELEASE))
+                while time.monotonic() - t0 < 0.045 and pub.get_subscription_count() < 2:
+                    time.sleep(0.001)
+                if pub.get_subscription_count() >= 2:
+                    pub.publish(cmd)
+                    left = max(0.0, 0.06 - (time.monotonic() - t0))
+                    delivered = bool(pub.wait_for_all_acked(Duration(seconds=left)))
+                while time.monotonic() - t0 < 0.06:
+                    time.sleep(0.001)
+                node.destroy_publisher(pub)
+                lived = time.monotonic() - t0
+                time.sleep(0.2)
+            out, err = proc.communicate(timeout=CASE_S)
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.wait()
-        if context.ok():
-            rclpy.shutdown(context=context)
     return delivered, proc.returncode, out, err, lived
 
 
@@ -214,13 +194,26 @@ def test_timeout_stops_a_run_in_one_process(
     assert line == "psmeid: error: the run did not end within --timeout 3 s", line
 
 
+#: The "big" signal case: the bag holds this much when the signal comes, bytes (a
+#: one-process lockstep run whose logger must not fall behind the plant: what it holds
+#: unrecorded at the signal is recorded before the bag closes).
+BIG_BAG_BYTES = 60_000_000
+
+
+def _bag_bytes(bag: Path, at_least: int) -> Callable[[], bool]:
+    mcap = bag / f"{bag.name}_0.mcap"
+    return lambda: mcap.exists() and mcap.stat().st_size >= at_least
+
+
 def _stop_time(
     env: dict[str, str], bag: Path, layout: str, sig: signal.Signals, at: str
 ) -> tuple[int, str, float]:
-    """Start a long run, signal the launcher at ``at`` (a delay in s, or "mid": once the
-    bag holds samples); returns (status, stderr, s from the signal to the exit)."""
+    """Start a long run, signal the launcher at ``at`` (a delay in s; "mid": once the bag
+    holds samples; "big": once it holds BIG_BAG_BYTES); returns (status, stderr, s from the
+    signal to the exit)."""
+    t_end = "100" if at == "big" else "2"
     proc = subprocess.Popen(
-        [*RUN, "--out", str(bag), "--domain-id", "env", layout, "--set", "t_end=2"],
+        [*RUN, "--out", str(bag), "--domain-id", "env", layout, "--set", f"t_end={t_end}"],
         env=env,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
@@ -229,6 +222,8 @@ def _stop_time(
     try:
         if at == "mid":
             wait_until(bag_has_samples(bag), 90, "the run's first samples")
+        elif at == "big":
+            wait_until(_bag_bytes(bag, BIG_BAG_BYTES), 600, f"a bag of {BIG_BAG_BYTES} bytes")
         else:
             time.sleep(float(at))
         t = time.monotonic()
@@ -248,6 +243,7 @@ SIGNAL_CASES = [
     ("--processes", signal.SIGTERM, "mid"),
     ("--in-process", signal.SIGINT, "mid"),
     ("--in-process", signal.SIGTERM, "mid"),
+    ("--in-process", signal.SIGINT, "big"),
 ]
 
 
@@ -262,7 +258,7 @@ def test_a_signal_at_any_moment_ends_the_run_in_one_line_within_the_bound(
     line = _one_line(err)
     assert line.startswith("psmeid: interrupted"), line
     assert took <= STOP_BOUND_S, f"{took:.2f} s from {sig.name} to exit"
-    if at == "mid":
+    if at in ("mid", "big"):
         raw = raw_messages(tmp_path / "bag")  # closed and intact: every CRC checks
         assert raw.get(SAMPLE.name) or raw.get("/psmeid/plant/samples")
 
@@ -335,13 +331,23 @@ def test_a_plant_fault_before_sample_0_is_the_one_line(
     assert "peer_timeout = 2 s" in line, line
 
 
-def test_stop_time_distribution() -> None:
-    """The stop times of this run's signal cases (printed; each case asserted the bound)."""
+#: The cases the distribution runs by itself when no signal case ran before it (the file's
+#: test alone, or selected with -k).
+OWN_STOP_CASES = [("--processes", signal.SIGTERM, "mid"), ("--in-process", signal.SIGINT, "mid")]
+
+
+def test_stop_time_distribution(ros_env: dict[str, str], tmp_path: Path) -> None:
+    """The stop times of this session's signal cases, or of its own two runs if none ran:
+    printed as the distribution, each within the bound."""
     if not STOP_TIMES:
-        pytest.skip("no signal case ran in this session")
+        for k, (layout, sig, at) in enumerate(OWN_STOP_CASES):
+            code, err, took = _stop_time(ros_env, tmp_path / f"bag{k}", layout, sig, at)
+            assert code == 130, err
+            assert _one_line(err).startswith("psmeid: interrupted"), err
+            STOP_TIMES.append((f"{layout} {sig.name} at {at}", took))
     times = sorted(t for _, t in STOP_TIMES)
     print(
         f"\nstop times over {len(times)} signal cases: min {times[0]:.2f} s, median "
         f"{times[len(times) // 2]:.2f} s, max {times[-1]:.2f} s (bound {STOP_BOUND_S:g} s)"
     )
-    assert times[-1] <= STOP_BOUND_S
+    assert times[-1] <= STOP_BOUND_S, STOP_TIMES
