@@ -13,9 +13,11 @@ import os
 import re
 import signal
 import subprocess
+import time
 from pathlib import Path
 
 from psmeid_ros.interfaces.topics import RELEASE
+from psmeid_ros.ros.launch import KILLED_SEGMENT_AGE_S
 from tests.reliability.conftest import CASE_S, RUN, descendants, domain_node, one_line
 from tests.ros.conftest import bag_has_samples, wait_until
 
@@ -77,6 +79,13 @@ def test_a_killed_nodes_segments_are_removed_and_no_others(
             own = _segments(os.getpid())
             assert killed and own, (killed, own)  # each participant maps its own
             assert not killed & own
+            # the launcher removes only segments older than KILLED_SEGMENT_AGE_S (younger
+            # ones may be a participant starting up; the next start removes them): the
+            # plant is killed once its segments are that old
+            oldest = min((SHM / f"{n}_el").stat().st_mtime for n in killed)
+            while time.time() - oldest < KILLED_SEGMENT_AGE_S + 0.2:
+                time.sleep(0.05)
+            assert proc.poll() is None, "the run ended before its plant could be killed"
             os.kill(plants[0], signal.SIGKILL)
             _, err = proc.communicate(timeout=CASE_S)
         finally:
