@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pytest
 
-from psmeid_ros.tools.run import REALTIME_HINT, asked_real_time_factor, behind_note
+from psmeid_ros.tools.run_text import REALTIME_HINT, asked_real_time_factor, behind_note
 
 #: 0.1 for samples 0..1000, then 0.05 up to sample 2000: the schedule asks 2000 samples in
 #: 1000/0.1 + 1000/0.05 = 30,000 sample periods of wall, i.e. a factor 2000/30000.

@@ -6,7 +6,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from psmeid_ros.tools.run import EXIT_UNMET, flag_late_peaks, unmet
+from psmeid_ros.tools.run import EXIT_UNMET, unmet
+from psmeid_ros.tools.run_text import flag_late_peaks
 
 TABLE = "modes [Hz]: 0.000\ndamper  acc ratio\n------  ---------\npsmeid      0.637"
 

@@ -87,7 +87,7 @@ def test_bad_bag_writer_names_key_value_and_choices():
     ],
 )
 def test_a_paced_run_that_fell_behind_gets_one_line_saying_so(summary, says):
-    from psmeid_ros.tools.run import REALTIME_HINT, behind_note
+    from psmeid_ros.tools.run_text import REALTIME_HINT, behind_note
 
     line = behind_note(summary, in_process=False)
     if says is None:
