@@ -49,13 +49,31 @@ NOT_RUN: dict[tuple[str, str], str] = {
         "replay line by test_live_trigger_replay_line",
     ("docs/replay.md", "psmeid replay plain.mcap"):
         "needs hand-made broken files (plain, widget, empty); tests/replay/test_damaged.py",
-    ("docs/ros.md", "psmeid run --params params/paper.yaml --damper psmeid --out "
-     "results/psmeid-doc"):
-        "a ROS run whose wall times and message timing are the machine's; NOT checked "
-        "line by line (its physics table is the demo's, which tests/ros/test_demo.py checks)",
     ("docs/ros.md", "psmeid demo --out results/demo"):
         "three ROS runs and a paced one; tests/ros/test_demo.py runs the demo and compares "
         "this block (and README's) with wall times, paths and the paced run's RTF normalised",
+}  # fmt: skip
+
+#: (file, first command of the block) -> the machine's figures it shows besides wall times,
+#: as (pattern, replacement) pairs applied to the doc and to the output alike.
+_DOMAIN = (r"ROS domain \d+ \(a free one", "ROS domain <n> (a free one")
+MACHINE: dict[tuple[str, str], tuple[tuple[str, str], ...]] = {
+    ("docs/ros.md", "psmeid run --params params/paper.yaml --damper psmeid --out "
+     "results/psmeid-doc"):
+        # the reserved domain; samples per wall second
+        (_DOMAIN, (r"\(\d+ samples/s\)", "(<n> samples/s)")),
+    ("docs/ros.md", "psmeid run --params params/paper.yaml --damper psmeid --out "
+     "results/psmeid-doc --json"):
+        # the reserved domain; the wall times, the pace they give, and how far the plant ran
+        # ahead of the trigger's answers (a race between the two processes)
+        (
+            _DOMAIN,
+            (
+                r'"(ros_domain_id|wall_time_s|run_wall_time_s|achieved_real_time_factor|'
+                r'max_lead_samples)": [0-9.e+-]+',
+                r'"\1": <n>',
+            ),
+        ),
 }  # fmt: skip
 
 _PROMPT = re.compile(r"^\$ (.*)$")
@@ -119,15 +137,22 @@ def blocks() -> Iterator[Block]:
                 yield Block(str(path.relative_to(ROOT)), start + 1, i, steps)
 
 
-def _matches(expected: list[str], actual: str) -> bool:
-    """``actual`` equals ``expected`` after normalising wall times; ``...`` is any lines."""
+def _matches(expected: list[str], actual: str, machine: tuple[tuple[str, str], ...] = ()) -> bool:
+    """``actual`` equals ``expected`` after normalising wall times (and the block's
+    :data:`MACHINE` figures); ``...`` is any lines."""
+
+    def normal(text: str) -> str:
+        for pattern, replacement in machine:
+            text = re.sub(pattern, replacement, text)
+        return _TIME.sub("<s>", text)
+
     pattern = "".join(
         r"(?:.*\n)*?"
         if e.strip() == "..."
-        else ".*?".join(re.escape(_TIME.sub("<s>", part)) for part in e.split("...")) + r"\n"
+        else ".*?".join(re.escape(normal(part)) for part in e.split("...")) + r"\n"
         for e in expected
     )
-    text = _TIME.sub("<s>", actual.rstrip("\n") + "\n")
+    text = normal(actual.rstrip("\n") + "\n")
     return re.fullmatch(pattern, text) is not None
 
 
@@ -141,6 +166,14 @@ def _scratch(tmp: Path) -> Path:
 def _ours(step: Step) -> bool:
     """A command of this project (``psmeid ...`` or ``python -m psmeid_ros...``)."""
     return re.match(r"(psmeid |python -m psmeid_ros\.)", step.command) is not None
+
+
+def _block_env(block: Block, env: dict[str, str]) -> dict[str, str]:
+    """The environment a block runs in: a private ROS domain, or, for a block that shows
+    the domain a run reserves, none exported (the run then reserves a free one itself)."""
+    if _DOMAIN in MACHINE.get(block.key, ()):
+        return {k: v for k, v in env.items() if k != "ROS_DOMAIN_ID"}
+    return env
 
 
 def _run(step: Step, cwd: Path, env: dict[str, str]) -> subprocess.CompletedProcess[str]:
@@ -164,12 +197,14 @@ RUNNABLE = [b for b in blocks() if b.key not in NOT_RUN]
 def test_every_listed_block_exists() -> None:
     keys = {b.key for b in blocks()}
     assert [k for k in NOT_RUN if k not in keys] == []
+    assert [k for k in MACHINE if k not in keys or k in NOT_RUN] == []
 
 
 @pytest.mark.parametrize("block", RUNNABLE, ids=[f"{b.doc}:{b.line}" for b in RUNNABLE])
 def test_block_is_what_the_command_prints(block: Block, tmp_path: Path) -> None:
     cwd = _scratch(tmp_path / "cwd")
-    with isolated_env(tmp_path / "roslog") as env:
+    with isolated_env(tmp_path / "roslog") as ros_env:
+        env = _block_env(block, ros_env)
         last: subprocess.CompletedProcess[str] | None = None
         for step in block.steps:
             if step.command == "echo $?":
@@ -181,7 +216,8 @@ def test_block_is_what_the_command_prints(block: Block, tmp_path: Path) -> None:
                 assert last.returncode == 0, last.stderr
                 continue
             actual = last.stdout + last.stderr
-            assert _matches(step.expected, actual), (
+            machine = MACHINE.get(block.key, ()) if step is block.steps[0] else ()
+            assert _matches(step.expected, actual, machine), (
                 f"{block.doc}:{block.line}: `{step.command}` prints (paste it, or fix the "
                 f"tool):\n{actual}"
             )
@@ -195,6 +231,9 @@ def test_the_matcher_normalises_only_times() -> None:
     assert not _matches(["1439 messages"], "1116 messages\n")
     assert _matches(["allowed one of rho, E, ..."], "allowed one of rho, E, L, width\n")
     assert not _matches(["allowed one of rho, E, ..."], "allowed one of rho, L\n")
+    machine = MACHINE[("docs/ros.md", next(k[1] for k in MACHINE if k[1].endswith("--json")))]
+    assert _matches(['  "wall_time_s": 11.74,'], '  "wall_time_s": 5.4285,\n', machine)
+    assert not _matches(['  "samples_recorded": 1001,'], '  "samples_recorded": 1000,\n', machine)
 
 
 def test_paper_block_is_the_committed_report() -> None:
@@ -233,7 +272,8 @@ def _outputs(block: Block, tmp: Path) -> list[str]:
     """The block as the commands print it today (``$`` lines kept)."""
     cwd = _scratch(tmp / "cwd")
     out: list[str] = []
-    with isolated_env(tmp / "roslog") as env:
+    with isolated_env(tmp / "roslog") as ros_env:
+        env = _block_env(block, ros_env)
         last: subprocess.CompletedProcess[str] | None = None
         for step in block.steps:
             out.append(step.prompt)
