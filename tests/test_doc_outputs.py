@@ -20,6 +20,7 @@ import sys
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -305,6 +306,183 @@ def write_blocks() -> list[str]:
             done.append(f"{doc}:{b.line}")
         path.write_text("\n".join(lines), encoding="utf-8")
     return done
+
+
+#: Fenced blocks of the docs without a ``$`` line (not run by
+#: :func:`test_block_is_what_the_command_prints`) and not a ``sh`` list of commands:
+#: (file, first line) -> what checks it, or why nothing can.
+UNPROMPTED: dict[tuple[str, str], str] = {
+    ("README.md", "running none through the suite (three processes) ..."):
+        "`make demo`'s output: tests/ros/test_demo.py",
+    ("README.md", "bag: bags/psmeid covers 0.000-10.000 ms of 0-10.000 ms (1001 of 1001 samples)"):
+        "`psmeid trigger-test bags/psmeid`: tests/bags/test_trigger_test_cli.py",
+    ("README.md", "== Single configuration: fixed DP5 h = 1 us, 10000 steps, 10 ms window =="):
+        "benchmarks/run.py's table of the committed results: tests/perf/test_run_doc.py",
+    ("docs/performance.md",
+     "== Single configuration: fixed DP5 h = 1 us, 10000 steps, 10 ms window =="):
+        "benchmarks/run.py's table of the committed results: tests/perf/test_run_doc.py",
+    ("docs/firmware.md", "psmeid firmware build                 # paths of the host library "
+     "and both images"):
+        "a list of commands, no output shown",
+    ("docs/paper.md", "psmeid sweep --param NAME (--values V [V ...] | --range A B N)"):
+        "a synopsis, no output shown",
+    ("docs/paper.md", "psmeid convergence [--params FILE] [--set KEY=VALUE] [--modes N ...] "
+     "[--elements N ...]"):
+        "a synopsis, no output shown",
+    ("docs/replay.md", "psmeid replay BAG [--rate R] [--topics T ...] [--loop] "
+     "[--domain-id ID|auto|env]"):
+        "a synopsis, no output shown",
+    ("docs/paper.md", "from psmeid_ros.analysis.sweep import run_sweep"):
+        "an example of the API, no output shown",
+    ("docs/performance.md", "from psmeid_ros.model.batch import simulate_batch, "
+     "slam_free_batch"):
+        "an example of the API, no output shown",
+    ("docs/performance.md", "from psmeid_ros.analysis.executors import make_runner"):
+        "an example of the API, no output shown",
+    ("docs/reliability.md", "psmeid: error: psmeid_trigger ended before the run was complete "
+     "(killed by SIGKILL); psmeid_plant: fault: lockstep: no trigger status for sample 1537 "
+     "within status_timeout = 0.5 s (is psmeid_trigger running?); readers of "
+     "/psmeid/plant/sample: ...; the bag '.../bag' covers 0.000-15.380 ms of 0-1000.000 ms "
+     "(1539 of 100001 samples), last sample FAULT"):
+        "a node killed at a moment of the run: the runs of "
+        "tests/reliability/test_run_supervision.py compare their lines with these, the "
+        "moment's figures (samples, ms) and the path normalised",
+    ("docs/reliability.md", "psmeid_trigger: fault: no plant sample for idle_timeout = 1 s "
+     "after sample 939 (is psmeid_plant running?); stopping"):
+        "a plant killed at a moment of the run: the run of tests/reliability/test_node_faults.py "
+        "compares its lines with these, the moment's figures normalised",
+    ("docs/reliability.md", '  "bad_runs": 0, "elapsed_s": 135.2,'):
+        "benchmarks/soak.json's figures: test_soak_block_is_the_committed_soak",
+    ("docs/ros.md", "bags/psmeid-doc/"):
+        "test_bag_layout_block",
+    ("docs/ros.md", "from psmeid_ros.bag import read_run, verify_crcs"):
+        "test_ros_python_block_prints_its_comments",
+}  # fmt: skip
+
+
+def fenced(doc: str, first: str) -> list[str]:
+    """The lines of the fenced block of ``doc`` (a path under the checkout) that begins with
+    the line ``first``."""
+    lines = (ROOT / doc).read_text(encoding="utf-8").splitlines()
+    for i, line in enumerate(lines[:-1]):
+        if line.startswith("```") and lines[i + 1] == first:
+            end = next(k for k in range(i + 1, len(lines)) if lines[k].startswith("```"))
+            return lines[i + 1 : end]
+    raise AssertionError(f"{doc}: no block begins with {first!r}")
+
+
+def _unprompted() -> Iterator[tuple[str, str, str]]:
+    """(file, language, first line) of every fenced block without a ``$`` line."""
+    for path in DOCS:
+        lines = path.read_text(encoding="utf-8").splitlines()
+        i = 0
+        while i < len(lines):
+            if lines[i].startswith("```"):
+                lang, body = lines[i][3:].strip(), []
+                i += 1
+                while i < len(lines) and not lines[i].startswith("```"):
+                    body.append(lines[i])
+                    i += 1
+                if body and not any(_PROMPT.match(b) for b in body):
+                    yield str(path.relative_to(ROOT)), lang, body[0]
+            i += 1
+
+
+def test_every_block_without_a_prompt_is_listed() -> None:
+    """A block that shows output without its ``$`` line says here what checks it."""
+    found = {(doc, first) for doc, lang, first in _unprompted() if lang != "sh"}
+    assert sorted(found - set(UNPROMPTED)) == []
+    assert sorted(set(UNPROMPTED) - found) == []
+
+
+def shape(line: str) -> re.Pattern[str]:
+    """A doc's output line as a pattern: each number any number (the figures of the moment
+    a run was hit), ``...`` any text."""
+    parts = re.split(r"(\.\.\.|\d+(?:\.\d+)?)", line)
+    return re.compile(
+        "".join(
+            ".*?" if p == "..." else r"\d+(?:\.\d+)?" if p and p[0].isdigit() else re.escape(p)
+            for p in parts
+        )
+    )
+
+
+def test_shape_keeps_the_words() -> None:
+    doc = "psmeid_trigger: fault: no plant sample after sample 939 (is psmeid_plant running?)"
+    assert shape(doc).fullmatch(doc.replace("939", "12"))
+    assert not shape(doc).fullmatch(doc.replace("plant sample", "sample"))
+    assert shape("readers: ...; the bag '.../bag'").fullmatch("readers: a, b; the bag '/t/x/bag'")
+
+
+def test_soak_block_is_the_committed_soak() -> None:
+    """docs/reliability.md's soak figures are benchmarks/soak.json's (as rounded there)."""
+    import json
+
+    block = fenced("docs/reliability.md", '  "bad_runs": 0, "elapsed_s": 135.2,')
+    shown = json.loads("{" + " ".join(block) + "}")
+    data = json.loads((ROOT / "benchmarks" / "soak.json").read_text(encoding="utf-8"))
+    for key, value in shown.items():
+        decimals = len(str(value).partition(".")[2])
+        assert round(data[key], decimals) == value, (key, data[key])
+    assert len(shown) == 9
+
+
+def test_bag_layout_block() -> None:
+    """docs/ros.md's bag layout is that of a bag the suite wrote (bags/psmeid, by
+    ``psmeid reference-bags``), read with the ``mcap`` reader and PyYAML."""
+    import yaml
+    from mcap.reader import make_reader
+
+    head, meta, mcap_line = fenced("docs/ros.md", "bags/psmeid-doc/")
+    name = head.rstrip("/").rsplit("/", 1)[1]
+    bag = ROOT / "bags" / "psmeid"
+    files = [ln.split()[0].replace(name, bag.name) for ln in (meta, mcap_line)]
+    assert sorted(p.name for p in bag.iterdir()) == sorted(files)
+    said = re.search(r"metadata version (\d+), storage (\w+)", meta)
+    assert said is not None, meta
+    version, storage = said.groups()
+    info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert (info["version"], info["storage_identifier"]) == (int(version), storage)
+    said = re.search(r"profile (\w+); (\w+) schemas; (\w+) channels", mcap_line)
+    assert said is not None, mcap_line
+    profile, schemas, channels = said.groups()
+    with (bag / files[1]).open("rb") as f:
+        reader = make_reader(f)
+        header = reader.get_header()
+        summary = reader.get_summary()
+    assert summary is not None
+    assert header.profile == profile
+    assert {s.encoding for s in summary.schemas.values()} == {schemas}
+    assert {c.message_encoding for c in summary.channels.values()} == {channels}
+
+
+def test_ros_python_block_prints_its_comments(monkeypatch: pytest.MonkeyPatch) -> None:
+    """docs/ros.md's Python example, run in the checkout: each expression gives the value
+    its comment shows, and the plain .mcap reads as the same run as its directory."""
+    import ast
+
+    import numpy as np
+
+    monkeypatch.chdir(ROOT)
+    block = fenced("docs/ros.md", "from psmeid_ros.bag import read_run, verify_crcs")
+    ns: dict[str, Any] = {}
+    shown = 0
+    for line in block:
+        code, _, comment = (part.strip() for part in line.partition("#"))
+        try:
+            compiled = compile(code, "docs/ros.md", "eval")
+        except SyntaxError:
+            exec(code, ns)
+            continue
+        want = ast.literal_eval(re.split(r"\s{2,}", comment)[0])
+        assert eval(compiled, ns) == want, line
+        shown += 1
+    assert shown == 3
+    from psmeid_ros.bag import read_run
+
+    plain = read_run("bags/psmeid/psmeid_0.mcap")  # the first line's comment
+    assert np.array_equal(plain.t, ns["run"].t)
+    assert np.array_equal(plain.tip_acceleration, ns["run"].tip_acceleration)
 
 
 def test_live_trigger_replay_line(tmp_path: Path) -> None:

@@ -33,6 +33,7 @@ from psmeid_ros.interfaces.topics import SAMPLE
 from psmeid_ros.runtime.plant import LOOKAHEAD_MAX
 from tests.reliability.conftest import plant_result, wait_quiet
 from tests.ros.conftest import PARAMS, Node, wait_until
+from tests.test_doc_outputs import fenced, shape
 
 SEED = 8
 T_END = 0.2  # 20001 samples: long enough that a fault lands mid-run at ~10k samples/s
@@ -157,6 +158,14 @@ def test_plant_killed_trigger_and_logger_stop_by_themselves(
     (lline,) = [ln for ln in logger.stderr.splitlines() if "psmeid_logger: fault:" in ln]
     assert f"nothing received for idle_timeout = {IDLE_TIMEOUT:g} s" in lline
     assert "closing the bag" in lline
+    # docs/reliability.md's real lines, the moment's figures aside
+    doc_t, doc_l = fenced(
+        "docs/reliability.md",
+        "psmeid_trigger: fault: no plant sample for idle_timeout = 1 s after sample 939 (is "
+        "psmeid_plant running?); stopping",
+    )
+    assert shape(doc_t).fullmatch(tline[tline.index("psmeid_trigger: fault:") :]), tline
+    assert shape(doc_l).fullmatch(lline[lline.index("psmeid_logger: fault:") :]), lline
     assert "Traceback" not in trigger.stderr + logger.stderr
     check_mcap(bag)  # closed by the logger itself: summary, footer, every CRC
     assert (bag / "metadata.yaml").is_file()

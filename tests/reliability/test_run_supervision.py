@@ -28,6 +28,7 @@ from psmeid_ros.bag.scan import check_mcap
 from tests.reliability.conftest import alive, descendants, env_without_discovery
 from tests.reliability.test_launcher import NODES, _launch, _node_processes
 from tests.ros.conftest import bag_has_samples, wait_until
+from tests.test_doc_outputs import fenced, shape
 
 #: the guaranteed bound: launcher and every descendant gone after SIGINT/SIGTERM, s
 EXIT_BOUND_S = 2.0
@@ -40,6 +41,15 @@ MEASURED: dict[str, Any] = {}
 PACED = ["--mode", "paced", "--real-time-factor", "0.002", "--processes"]  # 200 samples/s
 #: lockstep, long enough that a kill lands mid-run; the plant waits 0.5 s for a status
 LOCKSTEP = ["--set", "t_end=1.0", "--set", "status_timeout=0.5"]
+
+#: the first line of docs/reliability.md's block of node-death lines
+NODE_DEATH_DOC = (
+    "psmeid: error: psmeid_trigger ended before the run was complete (killed by SIGKILL); "
+    "psmeid_plant: fault: lockstep: no trigger status for sample 1537 within status_timeout "
+    "= 0.5 s (is psmeid_trigger running?); readers of /psmeid/plant/sample: ...; the bag "
+    "'.../bag' covers 0.000-15.380 ms of 0-1000.000 ms (1539 of 100001 samples), last "
+    "sample FAULT"
+)
 
 CASES = {
     "trigger SIGKILL (lockstep)": ("trigger_node", signal.SIGKILL, LOCKSTEP),
@@ -95,6 +105,15 @@ def test_a_node_ending_mid_run_fails_the_run(
         # the docs' promise: the lockstep plant FAULTs after status_timeout
         assert int(run.plant_state[-1]) == STATE_FAULT
         assert "last sample FAULT" in line and "no trigger status for sample" in line
+    # docs/reliability.md's real lines of this case, the moment's figures aside
+    shown = [
+        ln
+        for ln in fenced("docs/reliability.md", NODE_DEATH_DOC)
+        if ln.startswith(f"psmeid: error: {node} ended before the run was complete ({how}")
+    ]
+    assert shown or short == "logger_node", case
+    for doc_line in shown:
+        assert shape(doc_line).fullmatch(line), (doc_line, line)
     MEASURED[case] = line
     print(f"\n{case}: {line}")
 
