@@ -11,6 +11,7 @@ to every Stepper), and the two agree with each other to rounding.
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import numpy as np
 import pytest
@@ -55,15 +56,25 @@ def _batches(st: Stepper, n: int, size: int):
     return tuple(np.concatenate([p[i] for p in parts]) for i in range(4))
 
 
+@functools.cache
+def _plain_run(damper: str, kernel: str):
+    """The plain stage-by-stage run of ``damper`` (no segment path: the same for every
+    kernel, so one run serves both kernels' tests)."""
+    p = dataclasses.replace(P, damper=damper, locate_contacts=False)
+    rs = p.release_step if damper == "psmeid" else None
+    plain = Stepper(Plant(p), fast=False, release_step=rs, kernel=kernel)
+    assert plain.segment_samples == 0 and plain.kernel == "numpy"  # kernel-independent
+    return _singles(plain, p.n_samples)
+
+
 @pytest.mark.parametrize("damper", ["none", "psmeid"])
 def test_segments_equal_plain_dp5_to_rounding(damper, kernel):
     p = dataclasses.replace(P, damper=damper, locate_contacts=False)
     plant = Plant(p)
     rs = p.release_step if damper == "psmeid" else None
     seg = Stepper(plant, release_step=rs, kernel=kernel)
-    plain = Stepper(plant, fast=False, release_step=rs, kernel=kernel)
     a, ra, ea = _singles(seg, p.n_samples)
-    b, rb, eb = _singles(plain, p.n_samples)
+    b, rb, eb = _plain_run(damper, "numpy")
     scale = np.max(np.abs(b), axis=0)
     assert np.all(np.max(np.abs(a - b), axis=0) <= 1e-9 * scale)
     assert np.array_equal(ra, rb)
@@ -72,19 +83,24 @@ def test_segments_equal_plain_dp5_to_rounding(damper, kernel):
     assert seg.segment_done > 0.5 * p.n_samples
 
 
+@functools.cache
+def _single_samples_and_offline(kernel: str):
+    """One sample at a time and simulate() of P with ``kernel``: the references of every
+    batch size (read only)."""
+    stepper = Stepper(Plant(P), release_step=P.release_step, locate_contacts=True, kernel=kernel)
+    return _singles(stepper, P.n_samples), simulate(P, release_step=P.release_step, kernel=kernel)
+
+
 @pytest.mark.parametrize("size", [1, 7, 10, 50, 100, 333])
 def test_batches_of_any_size_are_bit_identical_to_single_samples(size, kernel):
     plant = Plant(P)
     n = P.n_samples
-    a, ra, ea = _singles(
-        Stepper(plant, release_step=P.release_step, locate_contacts=True, kernel=kernel), n
-    )
+    (a, ra, ea), sim = _single_samples_and_offline(kernel)
     st = Stepper(plant, release_step=P.release_step, locate_contacts=True, kernel=kernel)
     b, rb, eb, sb = _batches(st, n, size)
     assert np.array_equal(a, b) and np.array_equal(ra, rb) and np.array_equal(ea, eb)
     assert st.segment_done > 0.5 * n
     # and simulate() (the offline run) gives the same numbers
-    sim = simulate(P, release_step=P.release_step, kernel=kernel)
     for i, name in enumerate(OUTPUT_NAMES):
         assert np.array_equal(getattr(sim, name)[1:], b[:, i]), name
     assert np.array_equal(sim.states[1:], sb)
