@@ -4,7 +4,6 @@ titled (read back from the file's header with PIL), the dampers in distinct line
 from __future__ import annotations
 
 import json
-import subprocess
 import sys
 from pathlib import Path
 
@@ -33,18 +32,16 @@ def assert_readable(png: Path) -> None:
 
 
 def _psmeid(*args: str) -> None:
-    proc = subprocess.run(
-        [sys.executable, "-m", "psmeid_ros.cli", *args],
-        capture_output=True,
-        text=True,
-        cwd=ROOT,
-        timeout=300,
-        check=False,
-    )
-    assert proc.returncode == 0, proc.stderr
+    """One command of the CLI in this process (the figures need no process of their own)."""
+    from psmeid_ros.cli import main
+
+    assert main(list(args)) == 0, args
 
 
-def test_simulate_sweep_convergence_and_compare_pngs(tmp_path: Path) -> None:
+def test_simulate_sweep_convergence_and_compare_pngs(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.chdir(ROOT)
     _psmeid("simulate", "--out", str(tmp_path / "sim"))
     _psmeid("sweep", "--param", "x_d", "--values", "0.2", "0.3", "--out", str(tmp_path / "sw"))
     _psmeid(
