@@ -17,6 +17,7 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 from pathlib import Path
 
@@ -48,8 +49,15 @@ def converged(**changes: object) -> PlantParams:
     return dataclasses.replace(load_plant_params(CONVERGED), **changes)
 
 
+@functools.cache
+def _simulated(p: PlantParams) -> SimResult:
+    """simulate(p), once per parameter set for the whole module (read only: the rate tests
+    share the same runs)."""
+    return simulate(p)
+
+
 def _ratios(p: PlantParams) -> dict[str, float]:
-    runs = {d: simulate(dataclasses.replace(p, damper=d)) for d in ("none", "psmeid")}
+    runs = {d: _simulated(dataclasses.replace(p, damper=d)) for d in ("none", "psmeid")}
     out = {}
     for bw in BANDS:
         s = summarize(dataclasses.replace(p, acc_bandwidth_hz=bw), runs)
@@ -74,7 +82,7 @@ def test_simulate_is_independent_of_the_sample_rate() -> None:
     p = converged(sample_rate=10_000.0)
     runs = {
         d: dataclasses.replace(
-            simulate(dataclasses.replace(p, damper=d)), step_t=None, step_tip_acceleration=None
+            _simulated(dataclasses.replace(p, damper=d)), step_t=None, step_tip_acceleration=None
         )
         for d in ("none", "psmeid")
     }
@@ -101,7 +109,7 @@ def _write_bag(path: Path, res: SimResult) -> Path:
 @pytest.mark.parametrize("rate", RATES, ids=["10k", "100k", "1M"])
 def test_bags_of_published_samples_agree_or_refuse(tmp_path: Path, rate: float) -> None:
     p = converged(sample_rate=rate)
-    res = {d: simulate(dataclasses.replace(p, damper=d)) for d in ("none", "psmeid")}
+    res = {d: _simulated(dataclasses.replace(p, damper=d)) for d in ("none", "psmeid")}
     bags = {d: read_run(_write_bag(tmp_path / d, r)) for d, r in res.items()}
     table = compare_runs(bags, baseline="none")
     steps = compare_runs(res, baseline="none")
@@ -133,7 +141,7 @@ def test_chain_is_the_analog_butterworth(order: int) -> None:
 def test_chain_filters_what_is_published() -> None:
     p = converged(sample_rate=1e6, damper="psmeid")
     raw = simulate(dataclasses.replace(p, sensor_filter_order=0))
-    chained = simulate(p)  # converged.yaml: 8 poles at 10 kHz
+    chained = _simulated(p)  # converged.yaml: 8 poles at 10 kHz
     assert (p.sensor_filter_order, p.sensor_filter_hz) == (8, 10_000.0)
     sos = signal.butter(8, 10_000.0, fs=1e6, output="sos")
     for name in ("tip_acceleration", "wave_force"):
