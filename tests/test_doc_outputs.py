@@ -61,17 +61,23 @@ _DOMAIN = (r"ROS domain \d+ \(a free one", "ROS domain <n> (a free one")
 MACHINE: dict[tuple[str, str], tuple[tuple[str, str], ...]] = {
     ("docs/ros.md", "psmeid run --params params/paper.yaml --damper psmeid --out "
      "results/psmeid-doc"):
-        # the reserved domain; samples per wall second
-        (_DOMAIN, (r"\(\d+ samples/s\)", "(<n> samples/s)")),
+        # the reserved domain; samples per wall second; how far ahead of its due sample the
+        # release command arrived (in lockstep at or before it: where, is a race)
+        (
+            _DOMAIN,
+            (r"\(\d+ samples/s\)", "(<n> samples/s)"),
+            (r"arrived \d+ samples ahead", "arrived <n> samples ahead"),
+        ),
     ("docs/ros.md", "psmeid run --params params/paper.yaml --damper psmeid --out "
      "results/psmeid-doc --json"):
-        # the reserved domain; the wall times, the pace they give, and how far the plant ran
-        # ahead of the trigger's answers (a race between the two processes)
+        # the reserved domain; the wall times, the pace they give, how far the plant ran
+        # ahead of the trigger's answers and where the release command met it (races
+        # between the processes; in lockstep the command is always in time)
         (
             _DOMAIN,
             (
                 r'"(ros_domain_id|wall_time_s|run_wall_time_s|achieved_real_time_factor|'
-                r'max_lead_samples)": [0-9.e+-]+',
+                r'max_lead_samples|command_slack_samples|arrival_sample)": [0-9.e+-]+',
                 r'"\1": <n>',
             ),
         ),
