@@ -43,6 +43,8 @@ def flag_late_peaks(table: str, summary: dict[str, Any]) -> str:
 
 
 def facts_text(summary: dict[str, Any], record: RunRecord) -> str:
+    """The lines under the peak table: what the bag holds, the slam and its release, the
+    run's wall times (s) and, for a paced run, its pace."""
     period = record.params.sample_period
     lines = [
         f"bag {summary['bag_path']}: {summary['samples_recorded']} samples recorded of "
