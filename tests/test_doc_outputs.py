@@ -20,6 +20,7 @@ import sys
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -49,13 +50,37 @@ NOT_RUN: dict[tuple[str, str], str] = {
         "replay line by test_live_trigger_replay_line",
     ("docs/replay.md", "psmeid replay plain.mcap"):
         "needs hand-made broken files (plain, widget, empty); tests/replay/test_damaged.py",
-    ("docs/ros.md", "psmeid run --params params/paper.yaml --damper psmeid --out "
-     "results/psmeid-doc"):
-        "a ROS run whose wall times and message timing are the machine's; NOT checked "
-        "line by line (its physics table is the demo's, which tests/ros/test_demo.py checks)",
     ("docs/ros.md", "psmeid demo --out results/demo"):
         "three ROS runs and a paced one; tests/ros/test_demo.py runs the demo and compares "
         "this block (and README's) with wall times, paths and the paced run's RTF normalised",
+}  # fmt: skip
+
+#: (file, first command of the block) -> the machine's figures it shows besides wall times,
+#: as (pattern, replacement) pairs applied to the doc and to the output alike.
+_DOMAIN = (r"ROS domain \d+ \(a free one", "ROS domain <n> (a free one")
+MACHINE: dict[tuple[str, str], tuple[tuple[str, str], ...]] = {
+    ("docs/ros.md", "psmeid run --params params/paper.yaml --damper psmeid --out "
+     "results/psmeid-doc"):
+        # the reserved domain; samples per wall second; how far ahead of its due sample the
+        # release command arrived (in lockstep at or before it: where, is a race)
+        (
+            _DOMAIN,
+            (r"\(\d+ samples/s\)", "(<n> samples/s)"),
+            (r"arrived \d+ samples ahead", "arrived <n> samples ahead"),
+        ),
+    ("docs/ros.md", "psmeid run --params params/paper.yaml --damper psmeid --out "
+     "results/psmeid-doc --json"):
+        # the reserved domain; the wall times, the pace they give, how far the plant ran
+        # ahead of the trigger's answers and where the release command met it (races
+        # between the processes; in lockstep the command is always in time)
+        (
+            _DOMAIN,
+            (
+                r'"(ros_domain_id|wall_time_s|run_wall_time_s|achieved_real_time_factor|'
+                r'max_lead_samples|command_slack_samples|arrival_sample)": [0-9.e+-]+',
+                r'"\1": <n>',
+            ),
+        ),
 }  # fmt: skip
 
 _PROMPT = re.compile(r"^\$ (.*)$")
@@ -119,15 +144,22 @@ def blocks() -> Iterator[Block]:
                 yield Block(str(path.relative_to(ROOT)), start + 1, i, steps)
 
 
-def _matches(expected: list[str], actual: str) -> bool:
-    """``actual`` equals ``expected`` after normalising wall times; ``...`` is any lines."""
+def _matches(expected: list[str], actual: str, machine: tuple[tuple[str, str], ...] = ()) -> bool:
+    """``actual`` equals ``expected`` after normalising wall times (and the block's
+    :data:`MACHINE` figures); ``...`` is any lines."""
+
+    def normal(text: str) -> str:
+        for pattern, replacement in machine:
+            text = re.sub(pattern, replacement, text)
+        return _TIME.sub("<s>", text)
+
     pattern = "".join(
         r"(?:.*\n)*?"
         if e.strip() == "..."
-        else ".*?".join(re.escape(_TIME.sub("<s>", part)) for part in e.split("...")) + r"\n"
+        else ".*?".join(re.escape(normal(part)) for part in e.split("...")) + r"\n"
         for e in expected
     )
-    text = _TIME.sub("<s>", actual.rstrip("\n") + "\n")
+    text = normal(actual.rstrip("\n") + "\n")
     return re.fullmatch(pattern, text) is not None
 
 
@@ -141,6 +173,14 @@ def _scratch(tmp: Path) -> Path:
 def _ours(step: Step) -> bool:
     """A command of this project (``psmeid ...`` or ``python -m psmeid_ros...``)."""
     return re.match(r"(psmeid |python -m psmeid_ros\.)", step.command) is not None
+
+
+def _block_env(block: Block, env: dict[str, str]) -> dict[str, str]:
+    """The environment a block runs in: a private ROS domain, or, for a block that shows
+    the domain a run reserves, none exported (the run then reserves a free one itself)."""
+    if _DOMAIN in MACHINE.get(block.key, ()):
+        return {k: v for k, v in env.items() if k != "ROS_DOMAIN_ID"}
+    return env
 
 
 def _run(step: Step, cwd: Path, env: dict[str, str]) -> subprocess.CompletedProcess[str]:
@@ -164,12 +204,14 @@ RUNNABLE = [b for b in blocks() if b.key not in NOT_RUN]
 def test_every_listed_block_exists() -> None:
     keys = {b.key for b in blocks()}
     assert [k for k in NOT_RUN if k not in keys] == []
+    assert [k for k in MACHINE if k not in keys or k in NOT_RUN] == []
 
 
 @pytest.mark.parametrize("block", RUNNABLE, ids=[f"{b.doc}:{b.line}" for b in RUNNABLE])
 def test_block_is_what_the_command_prints(block: Block, tmp_path: Path) -> None:
     cwd = _scratch(tmp_path / "cwd")
-    with isolated_env(tmp_path / "roslog") as env:
+    with isolated_env(tmp_path / "roslog") as ros_env:
+        env = _block_env(block, ros_env)
         last: subprocess.CompletedProcess[str] | None = None
         for step in block.steps:
             if step.command == "echo $?":
@@ -181,7 +223,8 @@ def test_block_is_what_the_command_prints(block: Block, tmp_path: Path) -> None:
                 assert last.returncode == 0, last.stderr
                 continue
             actual = last.stdout + last.stderr
-            assert _matches(step.expected, actual), (
+            machine = MACHINE.get(block.key, ()) if step is block.steps[0] else ()
+            assert _matches(step.expected, actual, machine), (
                 f"{block.doc}:{block.line}: `{step.command}` prints (paste it, or fix the "
                 f"tool):\n{actual}"
             )
@@ -195,6 +238,9 @@ def test_the_matcher_normalises_only_times() -> None:
     assert not _matches(["1439 messages"], "1116 messages\n")
     assert _matches(["allowed one of rho, E, ..."], "allowed one of rho, E, L, width\n")
     assert not _matches(["allowed one of rho, E, ..."], "allowed one of rho, L\n")
+    machine = MACHINE[("docs/ros.md", next(k[1] for k in MACHINE if k[1].endswith("--json")))]
+    assert _matches(['  "wall_time_s": 11.74,'], '  "wall_time_s": 5.4285,\n', machine)
+    assert not _matches(['  "samples_recorded": 1001,'], '  "samples_recorded": 1000,\n', machine)
 
 
 def test_paper_block_is_the_committed_report() -> None:
@@ -233,7 +279,8 @@ def _outputs(block: Block, tmp: Path) -> list[str]:
     """The block as the commands print it today (``$`` lines kept)."""
     cwd = _scratch(tmp / "cwd")
     out: list[str] = []
-    with isolated_env(tmp / "roslog") as env:
+    with isolated_env(tmp / "roslog") as ros_env:
+        env = _block_env(block, ros_env)
         last: subprocess.CompletedProcess[str] | None = None
         for step in block.steps:
             out.append(step.prompt)
@@ -265,6 +312,183 @@ def write_blocks() -> list[str]:
             done.append(f"{doc}:{b.line}")
         path.write_text("\n".join(lines), encoding="utf-8")
     return done
+
+
+#: Fenced blocks of the docs without a ``$`` line (not run by
+#: :func:`test_block_is_what_the_command_prints`) and not a ``sh`` list of commands:
+#: (file, first line) -> what checks it, or why nothing can.
+UNPROMPTED: dict[tuple[str, str], str] = {
+    ("README.md", "running none through the suite (three processes) ..."):
+        "`make demo`'s output: tests/ros/test_demo.py",
+    ("README.md", "bag: bags/psmeid covers 0.000-10.000 ms of 0-10.000 ms (1001 of 1001 samples)"):
+        "`psmeid trigger-test bags/psmeid`: tests/bags/test_trigger_test_cli.py",
+    ("README.md", "== Single configuration: fixed DP5 h = 1 us, 10000 steps, 10 ms window =="):
+        "benchmarks/run.py's table of the committed results: tests/perf/test_run_doc.py",
+    ("docs/performance.md",
+     "== Single configuration: fixed DP5 h = 1 us, 10000 steps, 10 ms window =="):
+        "benchmarks/run.py's table of the committed results: tests/perf/test_run_doc.py",
+    ("docs/firmware.md", "psmeid firmware build                 # paths of the host library "
+     "and both images"):
+        "a list of commands, no output shown",
+    ("docs/paper.md", "psmeid sweep --param NAME (--values V [V ...] | --range A B N)"):
+        "a synopsis, no output shown",
+    ("docs/paper.md", "psmeid convergence [--params FILE] [--set KEY=VALUE] [--modes N ...] "
+     "[--elements N ...]"):
+        "a synopsis, no output shown",
+    ("docs/replay.md", "psmeid replay BAG [--rate R] [--topics T ...] [--loop] "
+     "[--domain-id ID|auto|env]"):
+        "a synopsis, no output shown",
+    ("docs/paper.md", "from psmeid_ros.analysis.sweep import run_sweep"):
+        "an example of the API, no output shown",
+    ("docs/performance.md", "from psmeid_ros.model.batch import simulate_batch, "
+     "slam_free_batch"):
+        "an example of the API, no output shown",
+    ("docs/performance.md", "from psmeid_ros.analysis.executors import make_runner"):
+        "an example of the API, no output shown",
+    ("docs/reliability.md", "psmeid: error: psmeid_trigger ended before the run was complete "
+     "(killed by SIGKILL); psmeid_plant: fault: lockstep: no trigger status for sample 1537 "
+     "within status_timeout = 0.5 s (is psmeid_trigger running?); readers of "
+     "/psmeid/plant/sample: ...; the bag '.../bag' covers 0.000-15.380 ms of 0-1000.000 ms "
+     "(1539 of 100001 samples), last sample FAULT"):
+        "a node killed at a moment of the run: the runs of "
+        "tests/reliability/test_run_supervision.py compare their lines with these, the "
+        "moment's figures (samples, ms) and the path normalised",
+    ("docs/reliability.md", "psmeid_trigger: fault: no plant sample for idle_timeout = 1 s "
+     "after sample 939 (is psmeid_plant running?); stopping"):
+        "a plant killed at a moment of the run: the run of tests/reliability/test_node_faults.py "
+        "compares its lines with these, the moment's figures normalised",
+    ("docs/reliability.md", '  "bad_runs": 0, "elapsed_s": 135.2,'):
+        "benchmarks/soak.json's figures: test_soak_block_is_the_committed_soak",
+    ("docs/ros.md", "bags/psmeid-doc/"):
+        "test_bag_layout_block",
+    ("docs/ros.md", "from psmeid_ros.bag import read_run, verify_crcs"):
+        "test_ros_python_block_prints_its_comments",
+}  # fmt: skip
+
+
+def fenced(doc: str, first: str) -> list[str]:
+    """The lines of the fenced block of ``doc`` (a path under the checkout) that begins with
+    the line ``first``."""
+    lines = (ROOT / doc).read_text(encoding="utf-8").splitlines()
+    for i, line in enumerate(lines[:-1]):
+        if line.startswith("```") and lines[i + 1] == first:
+            end = next(k for k in range(i + 1, len(lines)) if lines[k].startswith("```"))
+            return lines[i + 1 : end]
+    raise AssertionError(f"{doc}: no block begins with {first!r}")
+
+
+def _unprompted() -> Iterator[tuple[str, str, str]]:
+    """(file, language, first line) of every fenced block without a ``$`` line."""
+    for path in DOCS:
+        lines = path.read_text(encoding="utf-8").splitlines()
+        i = 0
+        while i < len(lines):
+            if lines[i].startswith("```"):
+                lang, body = lines[i][3:].strip(), []
+                i += 1
+                while i < len(lines) and not lines[i].startswith("```"):
+                    body.append(lines[i])
+                    i += 1
+                if body and not any(_PROMPT.match(b) for b in body):
+                    yield str(path.relative_to(ROOT)), lang, body[0]
+            i += 1
+
+
+def test_every_block_without_a_prompt_is_listed() -> None:
+    """A block that shows output without its ``$`` line says here what checks it."""
+    found = {(doc, first) for doc, lang, first in _unprompted() if lang != "sh"}
+    assert sorted(found - set(UNPROMPTED)) == []
+    assert sorted(set(UNPROMPTED) - found) == []
+
+
+def shape(line: str) -> re.Pattern[str]:
+    """A doc's output line as a pattern: each number any number (the figures of the moment
+    a run was hit), ``...`` any text."""
+    parts = re.split(r"(\.\.\.|\d+(?:\.\d+)?)", line)
+    return re.compile(
+        "".join(
+            ".*?" if p == "..." else r"\d+(?:\.\d+)?" if p and p[0].isdigit() else re.escape(p)
+            for p in parts
+        )
+    )
+
+
+def test_shape_keeps_the_words() -> None:
+    doc = "psmeid_trigger: fault: no plant sample after sample 939 (is psmeid_plant running?)"
+    assert shape(doc).fullmatch(doc.replace("939", "12"))
+    assert not shape(doc).fullmatch(doc.replace("plant sample", "sample"))
+    assert shape("readers: ...; the bag '.../bag'").fullmatch("readers: a, b; the bag '/t/x/bag'")
+
+
+def test_soak_block_is_the_committed_soak() -> None:
+    """docs/reliability.md's soak figures are benchmarks/soak.json's (as rounded there)."""
+    import json
+
+    block = fenced("docs/reliability.md", '  "bad_runs": 0, "elapsed_s": 135.2,')
+    shown = json.loads("{" + " ".join(block) + "}")
+    data = json.loads((ROOT / "benchmarks" / "soak.json").read_text(encoding="utf-8"))
+    for key, value in shown.items():
+        decimals = len(str(value).partition(".")[2])
+        assert round(data[key], decimals) == value, (key, data[key])
+    assert len(shown) == 9
+
+
+def test_bag_layout_block() -> None:
+    """docs/ros.md's bag layout is that of a bag the suite wrote (bags/psmeid, by
+    ``psmeid reference-bags``), read with the ``mcap`` reader and PyYAML."""
+    import yaml
+    from mcap.reader import make_reader
+
+    head, meta, mcap_line = fenced("docs/ros.md", "bags/psmeid-doc/")
+    name = head.rstrip("/").rsplit("/", 1)[1]
+    bag = ROOT / "bags" / "psmeid"
+    files = [ln.split()[0].replace(name, bag.name) for ln in (meta, mcap_line)]
+    assert sorted(p.name for p in bag.iterdir()) == sorted(files)
+    said = re.search(r"metadata version (\d+), storage (\w+)", meta)
+    assert said is not None, meta
+    version, storage = said.groups()
+    info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert (info["version"], info["storage_identifier"]) == (int(version), storage)
+    said = re.search(r"profile (\w+); (\w+) schemas; (\w+) channels", mcap_line)
+    assert said is not None, mcap_line
+    profile, schemas, channels = said.groups()
+    with (bag / files[1]).open("rb") as f:
+        reader = make_reader(f)
+        header = reader.get_header()
+        summary = reader.get_summary()
+    assert summary is not None
+    assert header.profile == profile
+    assert {s.encoding for s in summary.schemas.values()} == {schemas}
+    assert {c.message_encoding for c in summary.channels.values()} == {channels}
+
+
+def test_ros_python_block_prints_its_comments(monkeypatch: pytest.MonkeyPatch) -> None:
+    """docs/ros.md's Python example, run in the checkout: each expression gives the value
+    its comment shows, and the plain .mcap reads as the same run as its directory."""
+    import ast
+
+    import numpy as np
+
+    monkeypatch.chdir(ROOT)
+    block = fenced("docs/ros.md", "from psmeid_ros.bag import read_run, verify_crcs")
+    ns: dict[str, Any] = {}
+    shown = 0
+    for line in block:
+        code, _, comment = (part.strip() for part in line.partition("#"))
+        try:
+            compiled = compile(code, "docs/ros.md", "eval")
+        except SyntaxError:
+            exec(code, ns)
+            continue
+        want = ast.literal_eval(re.split(r"\s{2,}", comment)[0])
+        assert eval(compiled, ns) == want, line
+        shown += 1
+    assert shown == 3
+    from psmeid_ros.bag import read_run
+
+    plain = read_run("bags/psmeid/psmeid_0.mcap")  # the first line's comment
+    assert np.array_equal(plain.t, ns["run"].t)
+    assert np.array_equal(plain.tip_acceleration, ns["run"].tip_acceleration)
 
 
 def test_live_trigger_replay_line(tmp_path: Path) -> None:
