@@ -357,6 +357,13 @@ UNPROMPTED: dict[tuple[str, str], str] = {
      "after sample 939 (is psmeid_plant running?); stopping"):
         "a plant killed at a moment of the run: the run of tests/reliability/test_node_faults.py "
         "compares its lines with these, the moment's figures normalised",
+    ("docs/reliability.md", "psmeid: error: psmeid_logger ended before the run was complete "
+     "(exit status 1); psmeid_logger: fault: disk full while writing bag '.../bag': No space "
+     "left on device; the bag is closed with the 15664 message(s) written; the bag '.../bag' "
+     "covers 0.000-72.010 ms of 0-1000.000 ms (7202 of 100001 samples), last sample RUNNING"):
+        "a full disk at a moment of the run: the three-process run of "
+        "tests/reliability/test_run_bag_faults.py compares its line with this, the moment's "
+        "figures and the path normalised",
     ("docs/reliability.md", '  "bad_runs": 0, "elapsed_s": 135.2,'):
         "benchmarks/soak.json's figures: test_soak_block_is_the_committed_soak",
     ("docs/ros.md", "bags/psmeid-doc/"):

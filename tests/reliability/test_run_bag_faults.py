@@ -36,8 +36,16 @@ from tests.reliability.conftest import (
     raw_messages,
 )
 from tests.ros.conftest import bag_has_samples, wait_until
+from tests.test_doc_outputs import fenced, shape
 
 PACED = ["--mode", "paced", "--real-time-factor", "0.002"]
+#: The first line of docs/reliability.md's full-disk block (a three-process run).
+FULL_DISK_DOC = (
+    "psmeid: error: psmeid_logger ended before the run was complete (exit status 1); "
+    "psmeid_logger: fault: disk full while writing bag '.../bag': No space left on device; "
+    "the bag is closed with the 15664 message(s) written; the bag '.../bag' covers "
+    "0.000-72.010 ms of 0-1000.000 ms (7202 of 100001 samples), last sample RUNNING"
+)
 
 
 def _bag_info(bag: Path) -> subprocess.CompletedProcess[str]:
@@ -127,6 +135,9 @@ def test_a_full_disk_under_run_is_one_line(
     assert _samples(raw) == _covered(line) > 0
     info = _bag_info(copy)
     assert info.returncode == 0 and "state:     intact" in info.stdout, info.stdout
+    if layout == "--processes":  # the line docs/reliability.md shows
+        doc_line = fenced("docs/reliability.md", FULL_DISK_DOC)[0]
+        assert shape(doc_line).fullmatch(line), (doc_line, line)
     print(f"\nfull disk {layout}: {line[:260]}")
 
 
