@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pytest
 
 from psmeid_ros.bag import read_run
 from psmeid_ros.model.simulate import simulate
@@ -40,6 +41,7 @@ from tests.reliability.test_launcher import RUN  # with the paper's parameter fi
 
 BOUND = 180
 PACED = ["--mode", "paced", "--real-time-factor", "0.002", "--processes"]
+PACED_ONE_LAYOUT = PACED[:-1]  # the layout given by the test
 
 
 def _pair(env: dict[str, str], tmp: Path, extra: list[str]) -> dict[str, Any]:
@@ -155,7 +157,12 @@ def test_two_runs_forced_onto_one_domain_never_mix_silently(
     print(f"\ntwo runs on one domain: {outcomes}")
 
 
-def test_junk_release_commands_fail_the_run(ros_env: dict[str, str], tmp_path: Path) -> None:
+@pytest.mark.parametrize("layout", ["--processes", "--in-process"])
+def test_junk_release_commands_fail_the_run(
+    layout: str, ros_env: dict[str, str], tmp_path: Path
+) -> None:
+    """Junk release commands fail the run in one line, in either layout (in one process,
+    no node's own [ERROR] / [WARN] line and no fault line besides the launcher's)."""
     from psmeid_msgs.msg import ReleaseCommand
 
     from psmeid_ros.ros.qos import publisher_qos
@@ -163,7 +170,7 @@ def test_junk_release_commands_fail_the_run(ros_env: dict[str, str], tmp_path: P
     env = env_without_discovery(ros_env, "LOCALHOST")
     bag = tmp_path / "bag"
     proc = subprocess.Popen(
-        [*RUN, "--out", str(bag), "--domain-id", "env", *PACED],
+        [*RUN, "--out", str(bag), "--domain-id", "env", *PACED_ONE_LAYOUT, layout],
         env=env,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
@@ -183,4 +190,4 @@ def test_junk_release_commands_fail_the_run(ros_env: dict[str, str], tmp_path: P
     line = one_line(err)
     assert line.startswith("psmeid: error:") and "foreign traffic" in line, err
     assert out == ""
-    print(f"\nrogue release publisher: {line[:200]}")
+    print(f"\nrogue release publisher ({layout}): {line[:200]}")

@@ -1,4 +1,4 @@
-"""The bag's writer failing under ``psmeid run``, and what a one-process run prints.
+"""The bag's writer failing under ``psmeid run``.
 
 Real runs through the entry point, on the test's private domain:
 
@@ -8,9 +8,10 @@ Real runs through the entry point, on the test's private domain:
 - a full disk while the logger writes (a real one: a small tmpfs mounted in a user and
   mount namespace of the run's own), in one process and in three: one line ``disk full
   while writing bag ...; ... covers ...``, exit 3, no McapError line, the bag closed and
-  readable up to there;
-- a one-process run that fails on foreign traffic (a rogue publisher of release
-  commands): one line, none of the nodes' own ``[ERROR]``/``[WARN]`` log lines.
+  readable up to there.
+
+A one-process run failing on foreign traffic prints one line too, none of the nodes' own
+``[ERROR]``/``[WARN]`` lines: ``test_concurrency.py::test_junk_release_commands_fail_the_run``.
 
 Each failed run's stderr holds its domain line (every run prints it) and exactly one more.
 """
@@ -23,16 +24,13 @@ from pathlib import Path
 
 import pytest
 
-from psmeid_ros.interfaces.topics import RELEASE, SAMPLE
+from psmeid_ros.interfaces.topics import SAMPLE
 from tests.bag.conftest import on_small_disk, small_disk_available
 from tests.reliability.conftest import (
     CASE_S,
     RUN,
     descendants,
-    domain_node,
-    env_without_discovery,
     one_line,
-    publish_while_running,
     raw_messages,
 )
 from tests.ros.conftest import bag_has_samples, wait_until
@@ -139,34 +137,3 @@ def test_a_full_disk_under_run_is_one_line(
         doc_line = fenced("docs/reliability.md", FULL_DISK_DOC)[0]
         assert shape(doc_line).fullmatch(line), (doc_line, line)
     print(f"\nfull disk {layout}: {line[:260]}")
-
-
-def test_a_failing_one_process_run_prints_one_line(ros_env: dict[str, str], tmp_path: Path) -> None:
-    from psmeid_msgs.msg import ReleaseCommand
-
-    from psmeid_ros.ros.qos import publisher_qos
-
-    env = env_without_discovery(ros_env, "LOCALHOST")
-    bag = tmp_path / "bag"
-    proc = subprocess.Popen(
-        [*RUN, "--out", str(bag), "--domain-id", "env", "--in-process", *PACED],
-        env=env,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    try:
-        with domain_node(env, "rogue") as node:
-            pub = node.create_publisher(ReleaseCommand, RELEASE.name, publisher_qos(RELEASE))
-            junk = ReleaseCommand()
-            junk.answers_sample = 999_999
-            out, err = publish_while_running(proc, pub, junk)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-    assert proc.returncode == 3, err
-    line = one_line(err)  # no [ERROR] / [WARN] line of a node, no fault line besides it
-    assert line.startswith("psmeid: error:") and "foreign traffic" in line, line
-    assert out == ""
-    print(f"\none process, foreign traffic: {line[:200]}")
