@@ -12,7 +12,7 @@ from __future__ import annotations
 import sys
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any, TextIO
 
 __all__ = ["MAX_LINES_PER_S", "ClockFollower", "RunProgress", "launch_with_progress", "on_terminal"]
@@ -95,11 +95,16 @@ class ClockFollower:
     Args:
         domain_id: the run's ROS domain.
         environment: the run's environment (discovery range), set while the reader starts.
+        remaps: the run's ``-r`` rules (``--ros-args`` form, without ``--ros-args``): a
+            remapped ``/clock`` is followed where the nodes publish it.
     """
 
-    def __init__(self, domain_id: int, environment: dict[str, str]) -> None:
+    def __init__(
+        self, domain_id: int, environment: dict[str, str], remaps: Sequence[str] = ()
+    ) -> None:
         self._domain = domain_id
         self._env = environment
+        self._remaps = list(remaps)
         self._ns: int | None = None
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._spin, name="psmeid_clock", daemon=True)
@@ -139,6 +144,7 @@ class ClockFollower:
             node = rclpy.create_node(
                 "psmeid_progress",
                 context=ctx,
+                cli_args=["--ros-args", *self._remaps] if self._remaps else None,
                 enable_rosout=False,
                 start_parameter_services=False,
             )
@@ -179,7 +185,7 @@ def launch_with_progress(
 
         plan.watch = watch
     elif plan.domain_id is not None:
-        clock = follower = ClockFollower(plan.domain_id, plan.environment()).start()
+        clock = follower = ClockFollower(plan.domain_id, plan.environment(), plan.remaps).start()
 
         def samples() -> int | None:
             ns = clock.sim_ns()

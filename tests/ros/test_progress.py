@@ -13,6 +13,8 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
+
 from tests.ros.conftest import PARAMS
 
 ARGS = ["--damper", "psmeid", "--mode", "paced", "--real-time-factor", "0.02"]
@@ -78,13 +80,18 @@ def test_progress_on_a_terminal_and_none_into_a_pipe(tmp_path: Path, ros_env):
     assert "psmeid: sim " not in piped.stdout and piped.stdout.lstrip().startswith("{")
 
 
-def test_progress_of_a_run_with_a_process_per_node_follows_its_clock(tmp_path: Path, ros_env):
+@pytest.mark.parametrize(
+    "remap", [[], ["--ros-args", "-r", "/clock:=/psmeid/sim_clock"]], ids=["clock", "remapped"]
+)
+def test_progress_of_a_run_with_a_process_per_node_follows_its_clock(
+    remap: list[str], tmp_path: Path, ros_env
+):
     """A process per node (lockstep): the progress comes from the run's /clock (best
     effort: its reader in the launcher may match the plant's writer up to about a second
-    into the run, so the run lasts several seconds)."""
+    into the run, so the run lasts several seconds), remapped as the nodes' is."""
     cli = [sys.executable, "-m", "psmeid_ros.cli", "run", "--processes", "--mode", "lockstep"]
     argv = [*cli, "--damper", "psmeid", "--set", "t_end=0.2", "--params", str(PARAMS)]
-    code, text, _ = _run_on_pty([*argv, "--out", str(tmp_path / "tty")], ros_env)
+    code, text, _ = _run_on_pty([*argv, "--out", str(tmp_path / "tty"), *remap], ros_env)
     assert code == 0, text
     lines = [ln for ln in text.splitlines() if ln.startswith("psmeid: sim ")]
     assert lines, text
