@@ -39,9 +39,9 @@ NOT_RUN: dict[tuple[str, str], str] = {
     ("docs/paper.md", "psmeid paper --out docs/paper"):
         "about 100 s of work; test_paper_block_is_the_committed_report checks its lines "
         "against docs/paper/paper.json, written by the same run",
-    ("docs/reliability.md", "psmeid run --out bags/psmeid --mode paced --processes "
-     "--real-time-factor 0.001 --domain-id auto"):
-        "a logger SIGKILLed mid-run at a random moment; tests/reliability/test_logger_signals.py",
+    ("docs/reliability.md", "psmeid bag info bags/psmeid"):
+        "a bag whose logger (started by hand) was SIGKILLed mid-run at a random moment; "
+        "tests/reliability/test_logger_signals.py",
     ("docs/replay.md", "psmeid reference-bags --out bags"):
         "records the committed reference bags (five ROS runs); tests/bags/test_reference_bags.py",
     ("docs/replay.md", "python -m psmeid_ros.ros.trigger_node --ros-args --params-file "
@@ -362,6 +362,12 @@ UNPROMPTED: dict[tuple[str, str], str] = {
      "left on device; the bag is closed with the 15664 message(s) written; the bag '.../bag' "
      "covers 0.000-72.010 ms of 0-1000.000 ms (7202 of 100001 samples), last sample RUNNING"):
         "a full disk at a moment of the run: the three-process run of "
+        "tests/reliability/test_run_bag_faults.py compares its line with this, the moment's "
+        "figures and the path normalised",
+    ("docs/reliability.md", "psmeid: error: psmeid_logger ended before the run was complete "
+     "(killed by SIGKILL); the bag '.../bag' covers 0.000-2.660 ms of 0-10.000 ms (267 of 1001 "
+     "samples), last sample RUNNING"):
+        "a logger process killed at a moment of the run: the run of "
         "tests/reliability/test_run_bag_faults.py compares its line with this, the moment's "
         "figures and the path normalised",
     ("docs/reliability.md", '  "bad_runs": 0, "elapsed_s": 135.2,'):

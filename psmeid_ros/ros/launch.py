@@ -424,6 +424,9 @@ def _launch_processes(plan: LaunchPlan) -> LaunchResult:
         # outlives it and removes them (unlocked ones only; younger than
         # KILLED_SEGMENT_AGE_S: a participant starting now, left to the next start)
         clean_stale_segments(min_age_s=KILLED_SEGMENT_AGE_S)
+    logger = procs.get(LOGGER_NODE)
+    if logger is not None and logger.returncode is not None and logger.returncode < 0:
+        seal_killed_bag(plan.bag)
     logs = {n: (log_dir / f"{n}.err").read_text(errors="replace") for n in procs}
     plant = _parse_result((log_dir / f"{PLANT_NODE}.out").read_text(errors="replace"))
     if own_dir:
@@ -500,6 +503,25 @@ def _launch_in_process(plan: LaunchPlan) -> LaunchResult:
         ended={name: c for name, (c, _) in failed.items()},
         in_process=True,
     )
+
+
+def seal_killed_bag(bag: Path) -> bool:
+    """Close in place the bag of a logger process killed by a signal (it could not close
+    the bag itself): its complete chunks and records kept, summary and metadata.yaml
+    written (:func:`psmeid_ros.bag.seal.seal_bag`). A bag that is closed already, was
+    never begun, or is damaged elsewhere than at its end is left as it is (the run's line
+    then says what it holds, or that it needs ``psmeid bag repair``).
+
+    Returns:
+        whether the bag was sealed.
+    """
+    from psmeid_ros.bag.seal import seal_bag
+
+    try:
+        seal_bag(bag)
+    except (PsmeidError, OSError):
+        return False
+    return True
 
 
 def launch(plan: LaunchPlan) -> LaunchResult:

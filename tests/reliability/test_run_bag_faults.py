@@ -5,6 +5,8 @@ Real runs through the entry point, on the test's private domain:
 - the bag-writer child of a one-process run killed with SIGKILL mid-run: exit 3, one
   ``psmeid:`` line naming the kill and what the bag covers, the bag closed and readable
   (mcap's reader with CRCs, ``psmeid bag info``) as far as the child had written it;
+- the logger process of a three-process run killed with SIGKILL mid-run: exit 3, one
+  line saying what the bag covers, the bag sealed in place by the launcher;
 - a full disk while the logger writes (a real one: a small tmpfs mounted in a user and
   mount namespace of the run's own), in one process and in three: one line ``disk full
   while writing bag ...; ... covers ...``, exit 3, no McapError line, the bag closed and
@@ -37,6 +39,12 @@ from tests.ros.conftest import bag_has_samples, wait_until
 from tests.test_doc_outputs import fenced, shape
 
 PACED = ["--mode", "paced", "--real-time-factor", "0.002"]
+#: docs/reliability.md's line of a three-process run whose logger was killed.
+KILLED_LOGGER_DOC = (
+    "psmeid: error: psmeid_logger ended before the run was complete (killed by SIGKILL); the "
+    "bag '.../bag' covers 0.000-2.660 ms of 0-10.000 ms (267 of 1001 samples), last sample "
+    "RUNNING"
+)
 #: The first line of docs/reliability.md's full-disk block (a three-process run).
 FULL_DISK_DOC = (
     "psmeid: error: psmeid_logger ended before the run was complete (exit status 1); "
@@ -101,6 +109,48 @@ def test_a_killed_bag_writer_is_one_line_and_exit_3(
     info = _bag_info(bag)
     assert info.returncode == 0 and "state:     intact" in info.stdout, info.stdout
     print(f"\nwriter killed: {line[:240]}")
+
+
+def test_a_killed_logger_process_leaves_its_bag_sealed(
+    ros_env: dict[str, str], tmp_path: Path
+) -> None:
+    """The logger of a three-process run killed with SIGKILL mid-run cannot close its bag:
+    the launcher seals it in place, and the run's one line says what it covers."""
+    bag = tmp_path / "bag"
+    proc = subprocess.Popen(
+        [*RUN, "--out", str(bag), "--domain-id", "env", "--processes", *PACED],
+        env=ros_env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        wait_until(bag_has_samples(bag), 90, "the run's first samples")
+        loggers = [
+            p
+            for p in descendants(proc.pid)
+            if "logger_node" in Path(f"/proc/{p}/cmdline").read_text()
+        ]
+        assert len(loggers) == 1, loggers
+        subprocess.run(["kill", "-KILL", str(loggers[0])], check=True)
+        out, err = proc.communicate(timeout=CASE_S)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 3, err
+    line = one_line(err)
+    assert line.startswith(
+        "psmeid: error: psmeid_logger ended before the run was complete (killed by SIGKILL)"
+    ), line
+    assert "covers" in line and "bag repair" not in line, line
+    assert shape(fenced("docs/reliability.md", KILLED_LOGGER_DOC)[0]).fullmatch(line), line
+    assert out == ""
+    raw = raw_messages(bag)  # closed: the mcap reader checks every CRC
+    assert _samples(raw) == _covered(line) > 0
+    info = _bag_info(bag)
+    assert info.returncode == 0 and "state:     intact" in info.stdout, info.stdout
+    print(f"\nlogger killed: {line[:240]}")
 
 
 @pytest.mark.parametrize("layout", ["--in-process", "--processes"])
