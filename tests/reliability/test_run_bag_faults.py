@@ -73,41 +73,54 @@ def _samples(raw: dict[str, list[tuple[int, bytes]]]) -> int:
     return len(raw.get(SAMPLE.name, [])) or len(raw.get("/psmeid/logger/sample", []))
 
 
-def test_a_killed_bag_writer_is_one_line_and_exit_3(
-    ros_env: dict[str, str], tmp_path: Path
-) -> None:
-    bag = tmp_path / "bag"
+def _kill_mid_run(
+    env: dict[str, str], bag: Path, layout: list[str], process: str
+) -> tuple[int, str, str, int]:
+    """A run into ``bag`` whose one descendant with ``process`` in its command line is
+    killed with SIGKILL once the bag holds samples: (pid killed, status, stdout, stderr)."""
     proc = subprocess.Popen(
-        [*RUN, "--out", str(bag), "--domain-id", "env", "--in-process", "--set", "t_end=2"],
-        env=ros_env,
+        [*RUN, "--out", str(bag), "--domain-id", "env", *layout],
+        env=env,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
     )
     try:
         wait_until(bag_has_samples(bag), 90, "the run's first samples")
-        writers = [
-            p
-            for p in descendants(proc.pid)
-            if "psmeid_ros.bag.writer_process" in Path(f"/proc/{p}/cmdline").read_text()
+        found = [
+            p for p in descendants(proc.pid) if process in Path(f"/proc/{p}/cmdline").read_text()
         ]
-        assert len(writers) == 1, writers
-        subprocess.run(["kill", "-KILL", str(writers[0])], check=True)
+        assert len(found) == 1, found
+        subprocess.run(["kill", "-KILL", str(found[0])], check=True)
         out, err = proc.communicate(timeout=CASE_S)
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.wait()
-    assert proc.returncode == 3, err
-    line = one_line(err)
-    assert line.startswith("psmeid: error: psmeid_logger stopped the run"), line
-    assert f"bag writer process (pid {writers[0]})" in line and "killed by SIGKILL" in line
-    assert "covers" in line, line
-    assert out == ""
-    raw = raw_messages(bag)  # closed: the mcap reader checks every CRC
-    assert _samples(raw) == _covered(line) > 0
+    return found[0], proc.returncode, out, err
+
+
+def _sealed_as_said(bag: Path, line: str) -> None:
+    """The bag is closed (the mcap reader checks every CRC), holds the samples the line
+    says it covers, and ``psmeid bag info`` calls it intact."""
+    assert _samples(raw_messages(bag)) == _covered(line) > 0
     info = _bag_info(bag)
     assert info.returncode == 0 and "state:     intact" in info.stdout, info.stdout
+
+
+def test_a_killed_bag_writer_is_one_line_and_exit_3(
+    ros_env: dict[str, str], tmp_path: Path
+) -> None:
+    bag = tmp_path / "bag"
+    layout = ["--in-process", "--set", "t_end=2"]
+    pid, code, out, err = _kill_mid_run(ros_env, bag, layout, "psmeid_ros.bag.writer_process")
+    assert code == 3, err
+    line = one_line(err)
+    assert line.startswith("psmeid: error: psmeid_logger stopped the run"), line
+    assert f"bag writer process (pid {pid})" in line and "killed by SIGKILL" in line
+    assert "covers" in line, line
+    assert out == ""
+    _sealed_as_said(bag, line)
     print(f"\nwriter killed: {line[:240]}")
 
 
@@ -117,28 +130,8 @@ def test_a_killed_logger_process_leaves_its_bag_sealed(
     """The logger of a three-process run killed with SIGKILL mid-run cannot close its bag:
     the launcher seals it in place, and the run's one line says what it covers."""
     bag = tmp_path / "bag"
-    proc = subprocess.Popen(
-        [*RUN, "--out", str(bag), "--domain-id", "env", "--processes", *PACED],
-        env=ros_env,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    try:
-        wait_until(bag_has_samples(bag), 90, "the run's first samples")
-        loggers = [
-            p
-            for p in descendants(proc.pid)
-            if "logger_node" in Path(f"/proc/{p}/cmdline").read_text()
-        ]
-        assert len(loggers) == 1, loggers
-        subprocess.run(["kill", "-KILL", str(loggers[0])], check=True)
-        out, err = proc.communicate(timeout=CASE_S)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-    assert proc.returncode == 3, err
+    _, code, out, err = _kill_mid_run(ros_env, bag, ["--processes", *PACED], "logger_node")
+    assert code == 3, err
     line = one_line(err)
     assert line.startswith(
         "psmeid: error: psmeid_logger ended before the run was complete (killed by SIGKILL)"
@@ -146,10 +139,7 @@ def test_a_killed_logger_process_leaves_its_bag_sealed(
     assert "covers" in line and "bag repair" not in line, line
     assert shape(fenced("docs/reliability.md", KILLED_LOGGER_DOC)[0]).fullmatch(line), line
     assert out == ""
-    raw = raw_messages(bag)  # closed: the mcap reader checks every CRC
-    assert _samples(raw) == _covered(line) > 0
-    info = _bag_info(bag)
-    assert info.returncode == 0 and "state:     intact" in info.stdout, info.stdout
+    _sealed_as_said(bag, line)
     print(f"\nlogger killed: {line[:240]}")
 
 
@@ -179,10 +169,7 @@ def test_a_full_disk_under_run_is_one_line(
     line = one_line(proc.stderr)
     assert "disk full while writing bag" in line and "No space left on device" in line, line
     assert f"the bag '{mount}/bag' covers" in line, line
-    raw = raw_messages(copy)  # closed: the mcap reader checks every CRC
-    assert _samples(raw) == _covered(line) > 0
-    info = _bag_info(copy)
-    assert info.returncode == 0 and "state:     intact" in info.stdout, info.stdout
+    _sealed_as_said(copy, line)
     if layout == "--processes":  # the line docs/reliability.md shows
         doc_line = fenced("docs/reliability.md", FULL_DISK_DOC)[0]
         assert shape(doc_line).fullmatch(line), (doc_line, line)
