@@ -42,6 +42,7 @@ KEYS = (
     "pacing_us_per_message",
     "exit_codes",
     "load_average",
+    "cpu",
 )
 
 

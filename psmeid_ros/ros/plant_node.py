@@ -177,7 +177,7 @@ class PlantNode(RunNode):
         self._clock_topic = self._clock_pub.topic_name
         self._remote = 0  # bus: readers of the samples outside it (refreshed by the tick)
         self._remote_clock = 0
-        self._pending_logs = PendingLines()  # bus: info lines the tick writes (_log)
+        self._pending_logs = PendingLines()  # info lines the tick writes (_log)
         status_topic = self.resolve_topic_name(STATUS.name)
         release_topic = self.resolve_topic_name(RELEASE.name)
         self._status_sub: Subscription[TriggerStatus] | None = None
@@ -379,12 +379,9 @@ class PlantNode(RunNode):
         self._on_release(deserialize_message(data, ReleaseCommand))
 
     def _log(self, text: str) -> None:
-        """An info line from the command's path: on the bus the tick writes it
+        """An info line from the command's path: the tick writes it
         (:class:`~psmeid_ros.ros.intra.PendingLines`)."""
-        if self._bus is None:
-            self.get_logger().info(text)
-        else:
-            self._pending_logs.add(text)
+        self._pending_logs.add(text)
 
     def _flush_logs(self) -> None:
         self._pending_logs.flush(self.get_logger().info)
@@ -399,9 +396,9 @@ class PlantNode(RunNode):
 
     def _on_tick(self) -> None:
         rt = self.runtime
+        self._flush_logs()
         if self._bus is not None:
             self._refresh_remote()
-            self._flush_logs()
             if self._held and self._bus.backlog() <= BACKLOG_MAX // 2:
                 self._held = False
                 self._kick.reset()

@@ -14,8 +14,11 @@ firmware's C core (host build, ctypes) instead of the Python one: the same decis
 The status carries ``release_free_until``, the last sample no release can answer given
 what the core has seen (:meth:`TriggerCore.release_free_until`, >= k):
 a lockstep plant integrates on up to it without waiting (lookahead). Stamps are the
-sample's own (sim time), so decisions never depend on
-the node clock; the node still runs with ``use_sim_time`` on (``/clock``).
+sample's own (sim time), so decisions never depend on the node clock. The node runs with
+``use_sim_time`` on, and its clock follows the samples' stamps (in steps of
+:data:`_CLOCK_STEP_NS` of sim time): it has no ``/clock`` subscription (rclpy's TimeSource
+would make one and run a callback per ``/clock`` message, for a clock that only stamps
+log lines).
 
 ``delay_samples`` defaults to round(release_delay_factor * T_w / sample period) from the
 physics parameters (``/**``). Before subscribing to the samples the node waits until its
@@ -46,7 +49,7 @@ from rclpy.timer import Timer
 from psmeid_ros.bag.cdr import PlantBatch, pack_release_command, stamp_ns, unpack_plant_batch
 from psmeid_ros.errors import ParameterError
 from psmeid_ros.integrity import PublisherWatch
-from psmeid_ros.interfaces.topics import CLOCK, RELEASE, SAMPLE, SAMPLES, STATUS
+from psmeid_ros.interfaces.topics import RELEASE, SAMPLE, SAMPLES, STATUS
 from psmeid_ros.params.nodes import TriggerSettings
 from psmeid_ros.params.physics import PlantParams
 from psmeid_ros.params.run_config import RunConfig
@@ -64,8 +67,8 @@ from psmeid_ros.trigger.core import TriggerParams
 __all__ = ["TriggerNode", "main"]
 
 _NO_WAIT = Duration(seconds=0)
-#: On the intra-process bus the node clock follows /clock in steps of this much sim time.
-_BUS_CLOCK_NS = 1_000_000
+#: The node clock follows the samples' stamps in steps of this much sim time, ns.
+_CLOCK_STEP_NS = 1_000_000
 
 
 class TriggerNode(RunNode):
@@ -120,6 +123,10 @@ class TriggerNode(RunNode):
             self.settings.cpu_affinity, self.settings.thread_priority, self.settings.lock_memory
         ):
             self.get_logger().info(line)
+        # the clock is set from the samples' stamps (_follow): rclpy's TimeSource lets go
+        # of the node first, so that use_sim_time on makes no /clock subscription (and a
+        # run-time set of it, true as the node's check allows, none either)
+        self._time_source.detach_node()
         self.set_parameters([Parameter("use_sim_time", Parameter.Type.BOOL, True)])
         core = make_core(self.params, self.settings)
         self._period_ns = plant.sample_period_ns
@@ -134,15 +141,8 @@ class TriggerNode(RunNode):
         self._status_topic = self._status_pub.topic_name
         self._release_topic = self._release_pub.topic_name
         self._batch_topic = self.resolve_topic_name(SAMPLES.name)
-        self._clock_ns = -_BUS_CLOCK_NS
-        self._pending_logs = PendingLines()  # bus: info lines the idle check writes
-        if bus is not None:
-            # the node clock follows /clock from the bus (rclpy's TimeSource subscription
-            # stays, and gets nothing: the plant publishes /clock to the middleware only
-            # for readers outside the bus)
-            clock_topic = self.resolve_topic_name(CLOCK.name)
-            bus.note_middleware_reader(clock_topic)
-            bus.subscribe(clock_topic, self._on_clock)
+        self._clock_ns = -_CLOCK_STEP_NS
+        self._pending_logs = PendingLines()  # info lines the idle check writes
         #: the run itself: decisions, answers, idle timeout, end (pure)
         self.runtime = TriggerRuntime(
             core,
@@ -211,22 +211,19 @@ class TriggerNode(RunNode):
         self._remote_release = bus.remote(release.topic_name, release.get_subscription_count())
 
     def _log(self, text: str) -> None:
-        """An info line from a sample's path: on the bus the idle check writes it (see
-        PlantNode._log)."""
-        if self._bus is None:
-            self.get_logger().info(text)
-        else:
-            self._pending_logs.add(text)
+        """An info line from a sample's path: the idle check writes it (rclpy's logger
+        looks up its caller's source line, about half a millisecond a line, which would
+        hold up the answers at every slam; see PendingLines)."""
+        self._pending_logs.add(text)
 
     def _flush_logs(self) -> None:
         self._pending_logs.flush(self.get_logger().info)
 
-    def _on_clock(self, data: bytes) -> None:
-        """/clock on the bus: the node's sim time (what rclpy's TimeSource would set), at
-        most every ``_BUS_CLOCK_NS`` of sim time (the node clock only stamps log lines:
-        decisions go by the samples' own stamps)."""
-        ns = stamp_ns(data)
-        if ns - self._clock_ns >= _BUS_CLOCK_NS or ns < self._clock_ns:
+    def _follow(self, ns: int) -> None:
+        """The node's sim time from a sample's stamp ``ns`` (what rclpy's TimeSource would
+        set from /clock), at most every ``_CLOCK_STEP_NS`` of sim time (the node clock
+        only stamps log lines: decisions go by the samples' own stamps)."""
+        if ns - self._clock_ns >= _CLOCK_STEP_NS or ns < self._clock_ns:
             self._clock_ns = ns
             clock = self.get_clock()
             if isinstance(clock, ROSClock):
@@ -262,6 +259,7 @@ class TriggerNode(RunNode):
 
     # --------------------------------------------------------------- messages
     def _on_sample(self, data: bytes) -> None:
+        self._follow(stamp_ns(data))
         self.runtime.on_sample(data)
 
     def _on_batch(self, data: bytes) -> None:
@@ -271,6 +269,7 @@ class TriggerNode(RunNode):
         b = self._bus.decoded(self._batch_topic, data) if self._bus is not None else None
         if not isinstance(b, PlantBatch):
             b = unpack_plant_batch(data)
+        self._follow(b.stamp_ns)
         rt.on_batch(b)
 
     def _out_status(self, data: bytes) -> None:

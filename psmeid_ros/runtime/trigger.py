@@ -23,8 +23,6 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Protocol
 
-import numpy as np
-
 from psmeid_ros.bag.cdr import PlantBatch, pack_trigger_status, unpack_plant_sample
 from psmeid_ros.errors import FirmwareError
 from psmeid_ros.interfaces.messages import PlantState
@@ -52,6 +50,7 @@ __all__ = [
 
 _RUNNING = int(PlantState.RUNNING)
 _EPISODE = int(PlantState.EPISODE)
+_EPISODE_BYTE = bytes([_EPISODE])
 #: Time the node stays up after answering the last sample, s (wall).
 END_LINGER_S = 0.2
 #: An idle_timeout must hold this much longer before the node acts on it, s (wall).
@@ -178,25 +177,34 @@ class TriggerRuntime:
 
     def on_batch(self, b: PlantBatch) -> None:
         """One PlantSampleBatch, decoded: its samples in order, then one status."""
-        if self.done or b.count == 0:
+        states = b.plant_state.tobytes()
+        n = len(states)
+        if self.done or n == 0:
             return
-        self.samples_received += b.count
+        self.samples_received += n
         self._last_rx = self._now()
         column = b.floats[3 if self._wave else 2]
         first = b.first_sample_index
-        episode = set(np.nonzero(b.plant_state == _EPISODE)[0].tolist())
+        stamp_last = b.stamp_ns + (n - 1) * b.sample_period_ns
+        episode = (
+            {i for i, state in enumerate(states) if state == _EPISODE}
+            if _EPISODE_BYTE in states
+            else set()
+        )
         run = getattr(self.core, "run", None)  # the C core: a batch per call
         if run is not None:
             if not self._run_batch(run, first, column, episode):
                 return
-            last = first + b.count - 1
-            self._answer(
-                b.stamp_ns + (b.count - 1) * b.sample_period_ns, last, int(b.plant_state[-1])
-            )
+            self._answer(stamp_last, first + n - 1, states[-1])
             return
-        values = column.tolist()
         skip = getattr(self.core, "skip_quiet", None)  # the Python core's quiet stretches
-        i, n = 0, len(values)
+        i = 0
+        if skip is not None and not episode:
+            i = skip(first, column)
+            if i == n:  # a quiet batch
+                self._answer(stamp_last, first + n - 1, states[-1])
+                return
+        values = column.tolist()
         while i < n:
             if i in episode:
                 self._rearm()  # a new episode from this sample on
@@ -214,8 +222,7 @@ class TriggerRuntime:
             if not self._decide(first + i, values[i]):
                 return
             i += 1
-        last = first + b.count - 1
-        self._answer(b.stamp_ns + (b.count - 1) * b.sample_period_ns, last, int(b.plant_state[-1]))
+        self._answer(stamp_last, first + n - 1, states[-1])
 
     def _run_batch(
         self, run: Callable[[int, Any], tuple[int, int]], first: int, column: Any, episode: set[int]

@@ -230,6 +230,10 @@ class TriggerCore:
         if self.seen and (first <= self.k_last or first - self.k_last - 1 > p.max_gap):
             return 0
         state = self.state
+        if n <= _QUIET_SCALAR_MAX and not (state < STATE_RELEASED and p.stuck_samples):
+            m = self._skip_whole(first, values)
+            if m:
+                return m
         with np.errstate(over="ignore", invalid="ignore"):
             v32 = np.asarray(values, dtype=np.float64).astype(np.float32)
         ok = np.isfinite(v32)  # a non-finite input is a fault in every state
@@ -264,6 +268,44 @@ class TriggerCore:
         if state == STATE_ARMED:
             self.count = 0
         return m
+
+    def _skip_whole(self, first: int, values: Any) -> int:
+        """:meth:`skip_quiet` for a short batch that is quiet as a whole, on Python floats
+        (a few numpy calls cost more than the batch's arithmetic): returns its length, or 0
+        when any sample is not quiet, not finite or not a float32 (then the array path
+        decides). Called with the gap already checked and stuck detection off."""
+        n = len(values)
+        try:
+            packed = _f32_struct(n).pack(*values.tolist())
+        except OverflowError:  # beyond float32: the array path (inf, a fault)
+            return 0
+        v32 = _f32_struct(n).unpack(packed)
+        state = self.state
+        if state == STATE_ARMED:
+            lo = -self._thr if self._abs else -_F32_MAX
+            if not all(lo <= x <= self._thr for x in v32):
+                return 0
+        else:
+            if state == STATE_DETECTED and self.k_det + self.params.delay_samples - first < n:
+                return 0  # the release tick is in it
+            if not all(-_F32_MAX <= x <= _F32_MAX for x in v32):
+                return 0  # NaN or inf: a fault
+        bits = _u32_struct(n).unpack(packed)
+        # the repeat counter: the run of nonzero values equal to the one before at the end
+        j = n - 1
+        prev = bits[j - 1] if j else self.last_bits
+        while j >= 0 and bits[j] == prev and v32[j] != 0 and (j or self.seen):
+            j -= 1
+            prev = bits[j - 1] if j > 0 else self.last_bits
+        same = self.same + n if j < 0 else n - 1 - j
+        self.same = same & _U32_MASK  # as the C uint32
+        self.seen = 1
+        self.k_last = first + n - 1
+        self.last_bits = bits[-1]
+        self.value = v32[-1]
+        if state == STATE_ARMED:
+            self.count = 0
+        return n
 
     def _fault(self, bit: int) -> int:
         self.faults |= bit
@@ -340,6 +382,28 @@ def release_free_until_of(
 
 
 _NAN_BITS = 0x7FC00000
+#: skip_quiet: batches up to this long are first tried whole on Python floats
+_QUIET_SCALAR_MAX = 64
+#: the largest finite float32
+_F32_MAX = struct.unpack("<f", struct.pack("<I", 0x7F7FFFFF))[0]
+_F32_STRUCTS: dict[int, struct.Struct] = {}
+_U32_STRUCTS: dict[int, struct.Struct] = {}
+
+
+def _f32_struct(n: int) -> struct.Struct:
+    """n little-endian float32 (packing rounds to nearest, as numpy's cast does, and
+    refuses what would round to inf)."""
+    st = _F32_STRUCTS.get(n)
+    if st is None:
+        st = _F32_STRUCTS[n] = struct.Struct(f"<{n}f")
+    return st
+
+
+def _u32_struct(n: int) -> struct.Struct:
+    st = _U32_STRUCTS.get(n)
+    if st is None:
+        st = _U32_STRUCTS[n] = struct.Struct(f"<{n}I")
+    return st
 
 
 def _bits(v: float) -> int:
