@@ -36,7 +36,9 @@ encapsulation header, the 8 float64 sequences 4-byte length + 8-aligned data)::
 from __future__ import annotations
 
 import struct
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -62,6 +64,7 @@ __all__ = [
     "stamp_ns",
     "status_index_state",
     "unbatch_plant_batch",
+    "unbatch_plant_messages",
     "unbatch_plant_samples",
     "unpack_plant_batch",
     "unpack_plant_sample",
@@ -508,6 +511,81 @@ def unbatch_plant_batch(b: PlantBatch) -> tuple[list[bytes], list[int]]:
     buf = rec.tobytes()
     size = _PLANT.size
     return [buf[i * size : (i + 1) * size] for i in range(n)], stamps.tolist()
+
+
+#: samples per batch -> the record dtype of a whole PlantSampleBatch in the suite's layout
+_BATCH_DTYPES: dict[int, np.dtype[Any]] = {}
+
+
+def _batch_dtype(n: int) -> np.dtype[Any]:
+    """A serialized ``PlantSampleBatch`` of ``n`` samples in the suite's layout (little
+    endian, empty frame_id; see :func:`_batch_template`) as one record."""
+    dt = _BATCH_DTYPES.get(n)
+    if dt is None:
+        end = 104 + 64 * n
+        fields = {  # name: (format, offset)
+            "le": ("u1", 1),
+            "sec": ("<i4", 4),
+            "nsec": ("<u4", 8),
+            "flen": ("<u4", 12),
+            "first": ("<u8", 20),
+            "period": ("<u8", 28),
+            "count": ("<u4", 36),
+            "f": (("<f8", (8, n + 1)), 44),
+            "rel": (("u1", (n,)), end),
+            "state": (("u1", (n,)), end + n + (-n % 4) + 4),
+        }
+        dt = _BATCH_DTYPES[n] = np.dtype(
+            {
+                "names": list(fields),
+                "formats": [f for f, _ in fields.values()],
+                "offsets": [o for _, o in fields.values()],
+                "itemsize": end + 2 * n + (-n % 4) + 4,
+            }
+        )
+    return dt
+
+
+def unbatch_plant_messages(
+    messages: Sequence[bytes],
+) -> tuple[list[bytes], list[int], list[tuple[int, int]]] | None:
+    """:func:`unbatch_plant_samples` of several serialized batches at once: their
+    samples' PlantSample messages in order with their stamps, ns, and per batch (its last
+    sample's index, that sample's plant_state). The same bytes as batch by batch, with a
+    few array operations for all of them (a bag writer's poll); None unless every batch
+    has the suite's layout (what :func:`pack_plant_batch` makes) and one nonzero size."""
+    if not messages or len(messages[0]) < 40:
+        return None
+    (n,) = struct.unpack_from("<I", messages[0], 36)
+    dt = _batch_dtype(n)
+    if n == 0 or set(map(len, messages)) != {dt.itemsize}:
+        return None
+    b = np.frombuffer(b"".join(messages), dtype=dt)
+    if not ((b["le"] == 1) & (b["flen"] == 1) & (b["count"] == n)).all():
+        return None
+    count = len(b) * n
+    tmpl = _UNBATCH_TEMPLATES.get(count)
+    if tmpl is None:
+        base = np.zeros(count, dtype=_PLANT_DTYPE)
+        base["encap"] = np.frombuffer(_ENCAP_LE, dtype="V4")[0]
+        base["flen"] = 1
+        tmpl = _UNBATCH_TEMPLATES[count] = base.tobytes()
+    rec = np.frombuffer(bytearray(tmpl), dtype=_PLANT_DTYPE)  # a writable copy
+    i = np.arange(n, dtype=np.int64)
+    start = b["sec"].astype(np.int64) * _NS + b["nsec"]
+    stamps = (start[:, None] + i * b["period"].astype(np.int64)[:, None]).ravel()
+    rec["sec"], rec["nsec"] = np.divmod(stamps, _NS)
+    k = b["first"].astype(np.int64)
+    rec["k"] = (k[:, None] + i).ravel()
+    f = b["f"]
+    rec["f"] = f[:, :7, :n].transpose(0, 2, 1).reshape(count, 7)
+    rec["rel"] = (b["rel"] != 0).ravel()
+    rec["err"] = f[:, 7, :n].ravel()
+    rec["state"] = b["state"].ravel()
+    buf = rec.tobytes()
+    size = _PLANT.size
+    ends = list(zip((k + n - 1).tolist(), b["state"][:, -1].tolist(), strict=True))
+    return [buf[j * size : (j + 1) * size] for j in range(count)], stamps.tolist(), ends
 
 
 def plant_batch_end(data: bytes | memoryview) -> tuple[int, int, int]:

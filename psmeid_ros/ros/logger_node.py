@@ -41,7 +41,13 @@ from rclpy.node import Node
 from rclpy.subscription import Subscription
 from rosgraph_msgs.msg import Clock
 
-from psmeid_ros.bag.cdr import PlantBatch, stamp_ns, unbatch_plant_batch, unpack_plant_batch
+from psmeid_ros.bag.cdr import (
+    PlantBatch,
+    stamp_ns,
+    unbatch_plant_batch,
+    unbatch_plant_messages,
+    unpack_plant_batch,
+)
 from psmeid_ros.bag.writer import BagWriter
 from psmeid_ros.bag.writer_process import WriterProcess
 from psmeid_ros.errors import BagError
@@ -309,7 +315,18 @@ class LoggerNode(Node):
     ) -> None:
         """Record ``PlantSampleBatch`` messages, note the end sample, and (``unbatch``)
         write each batch's samples one by one; with a writer process the copies are made
-        there. Each batch is decoded once here (on the bus: the plant's own arrays)."""
+        there. Each batch is decoded once here (on the bus: the plant's own arrays); the
+        batches taken from the middleware in one poll are copied out all at once
+        (:func:`~psmeid_ros.bag.cdr.unbatch_plant_messages`)."""
+        if not any(decoded) and self.settings.unbatch and isinstance(self.writer, BagWriter):
+            got = unbatch_plant_messages(messages)
+            if got is not None:
+                copied, copied_times, ends = got
+                self.recording.batch_ends(ends)
+                self._register_unbatched()
+                self.writer.write_batch(name, messages, stamps)
+                self.writer.write_batch(LOGGER_SAMPLE.name, copied, copied_times)
+                return
         given = list(decoded) or [None] * len(messages)
         batches = [
             b if b is not None else unpack_plant_batch(data)

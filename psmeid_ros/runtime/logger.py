@@ -129,6 +129,15 @@ class RecordingEnd:
                     self._end(b.first_sample_index + b.count - 1, int(b.plant_state[-1]))
                     return
 
+    def batch_ends(self, ends: Iterable[tuple[int, int]]) -> None:
+        """PlantSampleBatch messages were recorded, given by (last sample's index, its
+        plant_state) each."""
+        if self.end_sample is None:
+            for index, state in ends:
+                if state in END_STATES:
+                    self._end(index, state)
+                    return
+
     def statuses(self, messages: Sequence[bytes]) -> None:
         """TriggerStatus messages were recorded."""
         self._status_max = max(self._status_max, *map(header_u64, messages))

@@ -16,6 +16,7 @@ from psmeid_ros.bag.cdr import (
     BATCH_FLOATS,
     pack_plant_batch,
     pack_plant_sample,
+    unbatch_plant_messages,
     unbatch_plant_samples,
     unpack_plant_batch,
 )
@@ -79,3 +80,39 @@ def test_unbatched_copies_are_the_per_sample_messages(n):
                 int(states[i]),
             )  # fmt: skip
             assert msgs[i] == want
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 4, 5, 7, 10, 25])
+def test_batches_unbatched_at_once_are_the_per_sample_messages(n):
+    """A poll's batches copied out at once: every sample's PlantSample bytes (as the
+    per-sample path packs them) and stamp, in order, and each batch's last index and
+    state; batches of another size or of rosbags' own bytes with a frame_id are left to
+    the batch-by-batch path (None)."""
+    batches, want, want_stamps, want_ends = [], [], [], []
+    for j in range(4):  # stamps not a multiple of the period, sizes 1 .. 25
+        outs, err, rel, states = _values(n + 10 * j)
+        outs, err, rel, states = outs[:n], err[:n], rel[:n], states[:n]
+        stamp, first, period = 7 + 10**9 * j + 30_000 * j, 40 * j + 3, 10_000 + j
+        batches.append(pack_plant_batch(stamp, first, period, outs, err, rel, states))
+        for i in range(n):
+            want.append(
+                pack_plant_sample(
+                    stamp + period * i, first + i, *outs[i].tolist(), bool(rel[i]),
+                    float(err[i]), int(states[i]),
+                )
+            )  # fmt: skip
+            want_stamps.append(stamp + period * i)
+        want_ends.append((first + n - 1, int(states[-1])))
+    got = unbatch_plant_messages(batches)
+    assert got is not None
+    msgs, stamps, ends = got
+    assert msgs == want and stamps == want_stamps and ends == want_ends
+    # the same as the batch-by-batch copies
+    assert msgs == [m for b in batches for m in unbatch_plant_samples(b)[0]]
+    outs, err, rel, states = _values(n + 1)
+    other = pack_plant_batch(0, 0, 10_000, outs, err, rel, states)
+    assert unbatch_plant_messages([*batches, other]) is None
+    msg = TS.deserialize_cdr(batches[0], PSB)
+    msg.header.frame_id = "hull"
+    assert unbatch_plant_messages([bytes(TS.serialize_cdr(msg, PSB))]) is None
+    assert unbatch_plant_messages([]) is None
