@@ -76,7 +76,7 @@ class LocalBus:
 
     def note_middleware_reader(self, topic: str) -> None:
         """A node of this process reads ``topic`` through the middleware although it gets
-        it on the bus (rclpy's own /clock subscription of a node with use_sim_time)."""
+        it on the bus (a graph-only subscription, :mod:`psmeid_ros.ros.graph`)."""
         with self._lock:
             self._middleware[topic] = self._middleware.get(topic, 0) + 1
 

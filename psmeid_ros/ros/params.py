@@ -61,7 +61,7 @@ _RCLPY_OWN = frozenset({"use_sim_time", "start_type_description_service"})
 #: run-time set follows as the start-up check does (PlantSettings refuses true at start)
 SIM_TIME_RULES = {
     PLANT_NODE: (False, "false (the plant publishes /clock itself)"),
-    TRIGGER_NODE: (True, "true (the trigger's clock follows the plant's /clock)"),
+    TRIGGER_NODE: (True, "true (the trigger's clock follows the samples' stamps)"),
 }
 
 _ROS_TYPES = {

@@ -302,7 +302,7 @@ class PlantNode(RunNode):
         """Bus: whether readers outside the bus want the samples and the clock."""
         assert self._bus is not None
         self._remote = self._bus.remote(self._pub.topic_name, self._pub.get_subscription_count())
-        # (the trigger's own /clock subscription, for use_sim_time, gets it on the bus)
+        # (the nodes' graph-only subscriptions on the bus are counted out: ros/graph.py)
         clock = self._clock_pub.get_subscription_count()
         self._remote_clock = self._bus.remote(self._clock_topic, clock)
 
