@@ -20,6 +20,15 @@ sample's own (sim time), so decisions never depend on the node clock. The node r
 would make one and run a callback per ``/clock`` message, for a clock that only stamps
 log lines).
 
+Between processes the samples' subscriptions are not the executor's: a thread of the
+node's own waits for them on an rcl wait set and answers each message there (no executor
+event, callback dispatch or hand-over of the interpreter per message); the executor's
+thread runs the timers (peers, idle and foreign-traffic checks, log lines), which touch
+the run under the node's lock. The reader thread is the only Python thread woken per
+message: a second one (an executor dispatching ``/clock``, say) would take the
+interpreter's lock back and forth with it at every message. On the intra-process bus the
+samples come in the publisher's thread.
+
 ``delay_samples`` defaults to round(release_delay_factor * T_w / sample period) from the
 physics parameters (``/**``). Before subscribing to the samples the node waits until its
 status and release publishers each have ``wait_for_peers`` subscriptions (plant and
@@ -386,12 +395,13 @@ class TriggerNode(RunNode):
             raise error
         if self._bus is not None and self._wait_timer.is_canceled():
             self._refresh_remote()
+        fault = None  # (the graph is asked outside the lock: the reader goes on meanwhile)
+        if not rt.done and not rt.ended:
+            fault = self._foreign.check(self.count_publishers, time.monotonic())
         with self._lock:
-            if not rt.done and not rt.ended:
-                fault = self._foreign.check(self.count_publishers, time.monotonic())
-                if fault is not None:
-                    rt.fail(fault)
-                    return
+            if fault is not None and not rt.done and not rt.ended:
+                rt.fail(fault)
+                return
             rt.check_idle(time.monotonic())
 
     def _on_end_timer(self) -> None:
