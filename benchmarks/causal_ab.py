@@ -43,6 +43,7 @@ KEYS = (
     "exit_codes",
     "load_average",
     "cpu",
+    "fault",
 )
 
 

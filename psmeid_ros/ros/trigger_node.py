@@ -296,7 +296,10 @@ class TriggerNode(RunNode):
         handler, in this thread (the leanest loop rclpy allows, as in
         benchmarks/dds_floor.py: no executor event, no callback dispatch, no hand-over of
         the interpreter per message); after the run's last answer, see every
-        ``_END_POLL_S`` whether the node may go."""
+        ``_END_POLL_S`` whether the node may go. A wait that times out (``_READ_WAIT_S``)
+        takes from every subscription all the same: a message can wait in a queue
+        without its subscription being woken (the first ones of a run on a busy machine;
+        see ``spin.take_pending``), and it is answered then instead of never."""
         try:
             while self._sub is None or self._batch_sub is None:  # made once peers are there
                 if self._stop.wait(0.005):
@@ -316,8 +319,8 @@ class TriggerNode(RunNode):
                 ws.wait(int((_END_POLL_S if rt.ended else _READ_WAIT_S) * 1e9))
                 ready = ws.get_ready_entities("subscription")
                 for handle, msg_type, handler in pairs:
-                    if handle.pointer not in ready:
-                        continue
+                    if ready and handle.pointer not in ready:
+                        continue  # (a wait that timed out takes from both: see take_pending)
                     take = handle.take_message
                     for _ in range(SAMPLES.depth):  # a flood cannot hold the stop flag off
                         with handle:
