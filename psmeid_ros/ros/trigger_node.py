@@ -20,15 +20,6 @@ sample's own (sim time), so decisions never depend on the node clock. The node r
 would make one and run a callback per ``/clock`` message, for a clock that only stamps
 log lines).
 
-Between processes the samples' subscriptions are not the executor's: a thread of the
-node's own waits for them on an rcl wait set and answers each message there (no executor
-event, callback dispatch or hand-over of the interpreter per message); the executor's
-thread runs the timers (peers, idle and foreign-traffic checks, log lines), which touch
-the run under the node's lock. The reader thread is the only Python thread woken per
-message: a second one (an executor dispatching ``/clock``, say) would take the
-interpreter's lock back and forth with it at every message. On the intra-process bus the
-samples come in the publisher's thread.
-
 ``delay_samples`` defaults to round(release_delay_factor * T_w / sample period) from the
 physics parameters (``/**``). Before subscribing to the samples the node waits until its
 status and release publishers each have ``wait_for_peers`` subscriptions (plant and
@@ -40,9 +31,8 @@ gone): one ``psmeid_trigger: fault: ...`` line and exit status 3.
 from __future__ import annotations
 
 import dataclasses
-import threading
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Sequence
 from typing import Any
 
 from psmeid_msgs.msg import PlantSample, PlantSampleBatch, ReleaseCommand, TriggerStatus
@@ -51,7 +41,6 @@ from rclpy.clock import ROSClock
 from rclpy.clock_type import ClockType
 from rclpy.context import Context
 from rclpy.duration import Duration
-from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.parameter import Parameter
 from rclpy.subscription import Subscription
 from rclpy.time import Time
@@ -70,7 +59,7 @@ from psmeid_ros.ros.graph import shadow_subscription
 from psmeid_ros.ros.intra import LocalBus, PendingLines
 from psmeid_ros.ros.params import declare_node_parameters, received_parameters
 from psmeid_ros.ros.qos import publisher_qos, subscriber_qos
-from psmeid_ros.ros.spin import RunNode, main_for
+from psmeid_ros.ros.spin import RunNode, main_for, take_pending
 from psmeid_ros.rt import apply_realtime
 from psmeid_ros.runtime.trigger import TriggerPorts, TriggerRuntime, make_core
 from psmeid_ros.trigger.core import TriggerParams
@@ -80,10 +69,6 @@ __all__ = ["TriggerNode", "main"]
 _NO_WAIT = Duration(seconds=0)
 #: The node clock follows the samples' stamps in steps of this much sim time, ns.
 _CLOCK_STEP_NS = 1_000_000
-#: The reader thread's longest wait for a sample, s (it looks at the stop flag then).
-_READ_WAIT_S = 0.05
-#: After the run's last answer: the reader looks whether the node may go this often, s.
-_END_POLL_S = 0.02
 
 
 class TriggerNode(RunNode):
@@ -188,17 +173,6 @@ class TriggerNode(RunNode):
         self._batch_sub: Subscription[PlantSampleBatch] | None = None
         self._end_timer: Timer | None = None
         self._shut = False
-        #: between processes: the samples' subscriptions are taken by a thread of the
-        #: node's own (_read), the timers touch the run under this lock
-        self._lock = threading.Lock()
-        self._stop = threading.Event()
-        self._read_error: BaseException | None = None
-        self._reader: threading.Thread | None = None
-        if bus is None:
-            self._reader = threading.Thread(
-                target=self._read, name="psmeid_trigger_read", daemon=True
-            )
-            self._reader.start()
         self._wait_timer = self.create_timer(0.01, self._wait_for_peers, clock=self._steady)
         self._idle_timer = self.create_timer(0.1, self._check_idle, clock=self._steady)
         self.get_logger().info(
@@ -284,57 +258,6 @@ class TriggerNode(RunNode):
             )
 
     # --------------------------------------------------------------- messages
-    @property
-    def subscriptions(self) -> Iterator[Subscription[Any]]:
-        """The subscriptions an executor dispatches: none. Between processes the
-        samples' subscriptions are the node's (in the ROS graph, destroyed with it) and
-        its reader thread takes them (:meth:`_read`); on the bus it has no other."""
-        return iter(())
-
-    def _read(self) -> None:
-        """Between processes: wait for the samples on an rcl wait set and hand each to its
-        handler, in this thread (the leanest loop rclpy allows, as in
-        benchmarks/dds_floor.py: no executor event, no callback dispatch, no hand-over of
-        the interpreter per message); after the run's last answer, see every
-        ``_END_POLL_S`` whether the node may go. A wait that times out (``_READ_WAIT_S``)
-        takes from every subscription all the same: a message can wait in a queue
-        without its subscription being woken (the first ones of a run on a busy machine;
-        see ``spin.take_pending``), and it is answered then instead of never."""
-        try:
-            while self._sub is None or self._batch_sub is None:  # made once peers are there
-                if self._stop.wait(0.005):
-                    return
-            context = self.context.handle
-            assert context is not None
-            pairs: list[tuple[Any, Any, Callable[[bytes], None]]] = [
-                (self._sub.handle, self._sub.msg_type, self._on_sample),
-                (self._batch_sub.handle, self._batch_sub.msg_type, self._on_batch),
-            ]
-            ws = _rclpy.WaitSet(len(pairs), 0, 0, 0, 0, 0, context)
-            rt, lock, stop = self.runtime, self._lock, self._stop
-            while not stop.is_set() and not rt.done:
-                ws.clear_entities()
-                for handle, _, _ in pairs:
-                    ws.add_subscription(handle)
-                ws.wait(int((_END_POLL_S if rt.ended else _READ_WAIT_S) * 1e9))
-                ready = ws.get_ready_entities("subscription")
-                for handle, msg_type, handler in pairs:
-                    if ready and handle.pointer not in ready:
-                        continue  # (a wait that timed out takes from both: see take_pending)
-                    take = handle.take_message
-                    for _ in range(SAMPLES.depth):  # a flood cannot hold the stop flag off
-                        with handle:
-                            got = take(msg_type, True)
-                        if got is None:
-                            break
-                        with lock:
-                            handler(got[0])
-                if rt.ended:
-                    with lock:
-                        rt.may_go(time.monotonic())
-        except BaseException as exc:  # raised in the executor's thread (_check_idle)
-            self._read_error = exc
-
     def _on_sample(self, data: bytes) -> None:
         self._follow(stamp_ns(data))
         self.runtime.on_sample(data)
@@ -386,26 +309,24 @@ class TriggerNode(RunNode):
 
     # ------------------------------------------------------------------ ending
     def _on_ended(self) -> None:
-        if self._bus is not None:  # (between processes the reader thread looks)
-            self._end_timer = self.create_timer(_END_POLL_S, self._on_end_timer, clock=self._steady)
+        self._end_timer = self.create_timer(0.02, self._on_end_timer, clock=self._steady)
 
     def _check_idle(self) -> None:
         rt = self.runtime
         self._flush_logs()
-        error = self._read_error
-        if error is not None:  # the reader thread's unexpected error ends the run here
-            self._read_error = None
-            raise error
         if self._bus is not None and self._wait_timer.is_canceled():
             self._refresh_remote()
-        fault = None  # (the graph is asked outside the lock: the reader goes on meanwhile)
+        if self._sub is not None and not rt.done:
+            # samples the executor has not handed over yet (see spin.take_pending)
+            take_pending(self._sub, self._on_sample, SAMPLE.depth)
+        if self._batch_sub is not None and not rt.done:
+            take_pending(self._batch_sub, self._on_batch, SAMPLES.depth)
         if not rt.done and not rt.ended:
             fault = self._foreign.check(self.count_publishers, time.monotonic())
-        with self._lock:
-            if fault is not None and not rt.done and not rt.ended:
+            if fault is not None:
                 rt.fail(fault)
                 return
-            rt.check_idle(time.monotonic())
+        rt.check_idle(time.monotonic())
 
     def _on_end_timer(self) -> None:
         if self.runtime.may_go(time.monotonic()) and self._end_timer is not None:
@@ -419,10 +340,6 @@ class TriggerNode(RunNode):
         """Log the latency line, end a firmware board in the loop (idempotent)."""
         if not self._shut:
             self._shut = True
-            self._stop.set()
-            reader = self._reader
-            if reader is not None and reader is not threading.current_thread():
-                reader.join(timeout=1.0)
             self._flush_logs()
             self.get_logger().info(self.latency_summary())
             self.runtime.close()

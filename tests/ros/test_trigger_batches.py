@@ -1,11 +1,11 @@
-"""The trigger node between processes: its samples taken by its reader thread, no /clock.
+"""The trigger node between processes: batches in, one status per batch out, no /clock.
 
 A real ``psmeid_trigger`` process on a private domain, fed sample batches (packed CDR, as
 the plant sends them) by a probe node that also reads its answers. The graph shows the
 trigger reading the batch topic and not ``/clock`` (its clock follows the samples'
 stamps); it answers every batch with one status for the batch's last sample, sends one
 release command naming detection + ``delay_samples``, and after the FINISHED sample it
-ends by itself with exit status 0 (the reader thread sees that it may go).
+ends by itself with exit status 0.
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ def _batch(j: int, last: bool) -> bytes:
     return pack_plant_batch(j * N * 10_000, j * N, 10_000, outs, np.zeros(N), k < 0, state)
 
 
-def test_trigger_takes_batches_in_its_reader_and_reads_no_clock(
+def test_trigger_answers_batches_and_reads_no_clock(
     ros_env: dict[str, str], start_node: Any
 ) -> None:
     from psmeid_msgs.msg import PlantSampleBatch, ReleaseCommand, TriggerStatus
