@@ -98,7 +98,6 @@ def _handled_keyboard_interrupt() -> None:
     string (scipy's and numpy's imports do that) sets the interpreter's
     ``_Py_UnhandledKeyboardInterrupt``, and the process would then end by SIGINT (status
     -2) in place of the status :func:`main` returns."""
-    import contextlib
     import ctypes
 
     # (ValueError, AttributeError: another interpreter, or the name is gone)
@@ -122,12 +121,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             signal.signal(signal.SIGTERM, signal.SIG_DFL)
     if argv is None and "rclpy" in sys.modules:
         # the process's own command after a one-process run (its contexts are shut down,
-        # its bag closed): end now; the interpreter's teardown of rclpy and Fast DDS
-        # takes 0.4-0.7 s by itself, most of the 2 s an interrupted run may take to exit
-        for stream in (sys.stdout, sys.stderr):
-            with contextlib.suppress(Exception):
-                stream.flush()
-        os._exit(code)
+        # its bag closed): end now, without the interpreter's slow teardown of rclpy
+        from psmeid_ros.runtime.ending import exit_process
+
+        exit_process(code)
     return code
 
 

@@ -20,7 +20,6 @@ unusable input, 3 run fault (peers missing, trigger silent).
 from __future__ import annotations
 
 import contextlib
-import os
 import signal
 import sys
 import time
@@ -43,7 +42,7 @@ from rclpy.task import Future
 from psmeid_ros.errors import PsmeidError
 from psmeid_ros.ros.fastdds import use_suite_profiles
 from psmeid_ros.ros.launch import STOPPED_PREFIX
-from psmeid_ros.runtime.ending import EXIT_ERROR, EXIT_FAULT, EXIT_OK, EXIT_USAGE
+from psmeid_ros.runtime.ending import EXIT_ERROR, EXIT_FAULT, EXIT_OK, EXIT_USAGE, exit_process
 
 __all__ = [
     "EXIT_ERROR",
@@ -346,20 +345,6 @@ def run_nodes(
 def _first_line(exc: BaseException) -> str:
     text = str(exc).strip().splitlines()
     return text[0] if text else type(exc).__name__
-
-
-def exit_process(code: int) -> None:
-    """End a node process now with ``code``, once its output is flushed.
-
-    Called after :func:`main_for` returned: the nodes are destroyed, the bag closed and
-    the ROS context shut down. It skips the interpreter's finalization, which took
-    0.4-0.7 s in a node process (rclpy/Fast DDS teardown at exit) and so most of a node's
-    exit time after SIGINT/SIGTERM; the launcher's bound is 2 s for everything.
-    """
-    for stream in (sys.stdout, sys.stderr):
-        with contextlib.suppress(Exception):
-            stream.flush()
-    os._exit(code)
 
 
 def main_for(

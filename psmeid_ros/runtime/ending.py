@@ -1,9 +1,14 @@
-"""What the nodes' runtimes share: exit codes, the end-of-run acknowledgement wait, and
-timeouts that must hold a little longer before they count."""
+"""What the nodes' runtimes share: exit codes, the end-of-run acknowledgement wait,
+timeouts that must hold a little longer before they count, and the process's quick end."""
 
 from __future__ import annotations
 
+import atexit
+import contextlib
+import os
+import sys
 from collections.abc import Callable
+from typing import NoReturn
 
 __all__ = [
     "ACK_WAIT_S",
@@ -13,6 +18,7 @@ __all__ = [
     "EXIT_USAGE",
     "Confirmed",
     "Ending",
+    "exit_process",
 ]
 
 #: Process exit codes: success, an error (bad input, I/O), bad usage, a fault of the run.
@@ -64,3 +70,19 @@ class Confirmed:
             self._since = now
             return False
         return now - self._since >= self.confirm_s
+
+
+def exit_process(code: int) -> NoReturn:
+    """End the process now with ``code``: the ``atexit`` handlers run and the output is
+    flushed, then the interpreter's finalization is skipped (``os._exit``).
+
+    For a process whose ROS work is over (its nodes destroyed, its bag closed, its ROS
+    context shut down): the finalization of rclpy and Fast DDS at interpreter exit takes
+    0.4-0.7 s by itself, most of the 2 s an interrupted run may take to end.
+    """
+    with contextlib.suppress(Exception):
+        atexit._run_exitfuncs()  # what a normal exit runs first
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(Exception):
+            stream.flush()
+    os._exit(code)
