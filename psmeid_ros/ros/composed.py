@@ -18,6 +18,7 @@ from typing import Any
 
 from psmeid_ros.params.run_config import RunConfig
 from psmeid_ros.params.table import LOGGER_NODE, PLANT_NODE, TRIGGER_NODE
+from psmeid_ros.ros.identity import enclave_args
 from psmeid_ros.ros.intra import LocalBus
 from psmeid_ros.ros.logger_node import LoggerNode
 from psmeid_ros.ros.plant_node import PlantNode
@@ -58,6 +59,7 @@ def run_suite(
     deadline: float | None = None,
     live: Callable[[str, bytes], None] | None = None,
     remaps: Sequence[str] = (),
+    enclave: str | None = None,
 ) -> SuiteOutcome:
     """Run logger, trigger and plant (created in that order) until the run is over.
 
@@ -76,6 +78,8 @@ def run_suite(
         live: the live view's ``offer`` (``--foxglove``): on the bus, a local reader of each
             topic after the nodes' own; else a reader through the middleware
             (:mod:`psmeid_ros.ros.live_tap`), with the run's ``remaps``.
+        enclave: the run's enclave (:mod:`psmeid_ros.ros.identity`; None: rcl's ``/``),
+            for the nodes' context and the live view's tap.
 
     Raises:
         PsmeidError: a node refused to start (bad parameter, existing bag).
@@ -113,17 +117,16 @@ def run_suite(
         make(TriggerNode, TRIGGER_NODE),
         make(PlantNode, PLANT_NODE),
     ]
+    process_args = _log_args(log_level, log_args, enclave)
     tap = None
     if live is not None and bus is None:
         from psmeid_ros.ros.live_tap import MiddlewareTap
 
-        tap = MiddlewareTap(
-            live, domain_id=domain_id, remaps=remaps, args=_log_args(log_level, log_args)
-        )
+        tap = MiddlewareTap(live, domain_id=domain_id, remaps=remaps, args=process_args)
     try:
         outcome.spin = run_nodes(
             factories,
-            args=_log_args(log_level, log_args),
+            args=process_args,
             domain_id=domain_id,
             executor=executor,
             on_nodes=grab,
@@ -138,9 +141,11 @@ def run_suite(
     return outcome
 
 
-def _log_args(log_level: str | None, more: Sequence[str]) -> list[str]:
-    """The process's ``--ros-args`` for rcl's logging: the launcher's level, then the
-    user's ``--log-level`` arguments (rcl applies them in order)."""
+def _log_args(log_level: str | None, more: Sequence[str], enclave: str | None = None) -> list[str]:
+    """The process's ``--ros-args``: for rcl's logging the launcher's level, then the
+    user's ``--log-level`` arguments (rcl applies them in order); the run's enclave."""
     args = ["--log-level", log_level] if log_level else []
     args += list(more)
+    if enclave is not None:
+        args += enclave_args(enclave)
     return ["--ros-args", *args] if args else []

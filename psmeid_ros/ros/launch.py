@@ -35,6 +35,7 @@ from typing import Any
 from psmeid_ros.errors import ParameterError, PsmeidError
 from psmeid_ros.params.run_config import RunConfig
 from psmeid_ros.params.table import LOGGER_NODE, PLANT_NODE, TRIGGER_NODE
+from psmeid_ros.ros.identity import LIVE_TAP_ENV, enclave_args, new_run_enclave
 
 __all__ = [
     "DISCOVERY_RANGES",
@@ -107,6 +108,8 @@ class LaunchPlan:
         namespace: the nodes' namespace (from ``-r __ns:=``), for the file's sections.
         expected_samples: samples of the whole run (None: unknown); a plant that exits
             with status 0 before it published them all ends the run at once.
+        enclave: the run's identity in the ROS graph (:mod:`psmeid_ros.ros.identity`),
+            given to every node process, the one-process run and the live view's tap.
         config: the run's configuration, once :meth:`validate` has read it.
     """
 
@@ -125,6 +128,7 @@ class LaunchPlan:
     remaps: list[str] = field(default_factory=list)
     namespace: str = "/"
     expected_samples: int | None = None
+    enclave: str = field(default_factory=new_run_enclave)
     config: RunConfig | None = None
     #: in one process: called with the plant node once it exists (progress lines)
     watch: Callable[[Any], None] | None = field(default=None, repr=False, compare=False)
@@ -169,6 +173,7 @@ class LaunchPlan:
         if not self.in_process:
             path = run_params if run_params is not None else Path(RUN_PARAMS_FILE)
             args += ["--params-file", str(path)]
+            args += enclave_args(self.enclave)
         args += self.remaps
         return args
 
@@ -180,6 +185,8 @@ class LaunchPlan:
             env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = rng
         if self.domain_id is not None:
             env["ROS_DOMAIN_ID"] = str(self.domain_id)
+        if self.live is not None and not (self.in_process and self.intra_process):
+            env[LIVE_TAP_ENV] = "1"  # the live view's tap reads through the middleware
         return env
 
 
@@ -452,7 +459,12 @@ def _middleware_tap(plan: LaunchPlan) -> Any:
         return None
     from psmeid_ros.ros.live_tap import MiddlewareTap
 
-    return MiddlewareTap(plan.live, domain_id=plan.domain_id, remaps=plan.remaps)
+    return MiddlewareTap(
+        plan.live,
+        domain_id=plan.domain_id,
+        remaps=plan.remaps,
+        args=["--ros-args", *enclave_args(plan.enclave)],
+    )
 
 
 @contextlib.contextmanager
@@ -487,6 +499,7 @@ def _launch_in_process(plan: LaunchPlan) -> LaunchResult:
             deadline=t0 + plan.timeout_s,
             live=plan.live,
             remaps=plan.remaps,
+            enclave=plan.enclave,
         )
     code = outcome.spin.code
     # a trigger's or logger's fault, as a node process would have printed it (its one

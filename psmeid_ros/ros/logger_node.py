@@ -45,7 +45,6 @@ from psmeid_ros.bag.cdr import PlantBatch, stamp_ns, unbatch_plant_batch, unpack
 from psmeid_ros.bag.writer import BagWriter
 from psmeid_ros.bag.writer_process import WriterProcess
 from psmeid_ros.errors import BagError
-from psmeid_ros.integrity import PublisherWatch
 from psmeid_ros.interfaces.topics import (
     LOGGER_SAMPLE,
     SAMPLE,
@@ -60,6 +59,7 @@ from psmeid_ros.params.run_config import RunConfig
 from psmeid_ros.params.sources import split_physics
 from psmeid_ros.params.table import LOGGER_NODE
 from psmeid_ros.ros.graph import shadow_subscription
+from psmeid_ros.ros.identity import RunWatch
 from psmeid_ros.ros.intra import LocalBus
 from psmeid_ros.ros.params import declare_node_parameters, received_parameters
 from psmeid_ros.ros.qos import bag_qos, recorder_qos
@@ -193,7 +193,7 @@ class LoggerNode(Node):
             self.resolved[spec.name] = sub.topic_name
             self._subs.append((spec, sub))
         # another run or a rogue publisher on this domain: a fault, the bag closed on it
-        self._foreign = PublisherWatch({topic: 1 for topic in self.resolved.values()})
+        self._foreign = RunWatch(self, {topic: 1 for topic in self.resolved.values()})
         self._poll = self.create_timer(POLL_PERIOD_S, self._on_poll, clock=self._steady)
         self._timer = self.create_timer(HOUSEKEEPING_S, self._on_timer, clock=self._steady)
         away = (

@@ -64,7 +64,6 @@ from rclpy.subscription import Subscription
 from rosgraph_msgs.msg import Clock
 
 from psmeid_ros.bag.cdr import pack_release_command, status_index_state
-from psmeid_ros.integrity import PublisherWatch
 from psmeid_ros.interfaces.topics import CLOCK, RELEASE, SAMPLE, SAMPLES, STATUS
 from psmeid_ros.model.beam import modal_reduction
 from psmeid_ros.model.plant import Plant
@@ -77,6 +76,7 @@ from psmeid_ros.params.run_config import RunConfig
 from psmeid_ros.params.sources import split_physics
 from psmeid_ros.params.table import PLANT_NODE
 from psmeid_ros.ros.graph import shadow_subscription
+from psmeid_ros.ros.identity import RunWatch
 from psmeid_ros.ros.intra import BACKLOG_MAX, LocalBus, PendingLines
 from psmeid_ros.ros.launch import PLANT_RESULT_PREFIX
 from psmeid_ros.ros.params import declare_node_parameters, received_parameters
@@ -187,7 +187,7 @@ class PlantNode(RunNode):
         self.runtime = self._make_runtime(next_slice)
         self.protocol = self.runtime.protocol
         # another run or a rogue publisher on this domain: a fault, never a mixed run
-        self._foreign = PublisherWatch({self._pub.topic_name: 1, status_topic: 1, release_topic: 1})
+        self._foreign = RunWatch(self, {self._pub.topic_name: 1, status_topic: 1, release_topic: 1})
         self._peer_timer = self.create_timer(0.01, self._wait_for_peers, clock=self._steady)
         self._tick = self.create_timer(0.02, self._on_tick, clock=self._steady)
         self.get_logger().info(
@@ -271,32 +271,33 @@ class PlantNode(RunNode):
         rt = self.runtime
         if rt.started:
             return
+        foreign = self._foreign.graph.foreign()  # another run on this domain: refused
+        if foreign is not None:
+            self._peer_timer.cancel()
+            rt.fail(foreign, publish=False)
+            return
         if self._readers() >= self.settings.wait_for_peers:
             self._peer_timer.cancel()
             self._start()
         elif rt.peers_timed_out():
             self._peer_timer.cancel()
-            names = sorted(
-                {
-                    f"{i.node_namespace.rstrip('/')}/{i.node_name}"
-                    for i in self.get_subscriptions_info_by_topic(self._pub.topic_name)
-                }
-            )
             rt.fail(
                 f"only {self._readers()} of {self.settings.wait_for_peers} "
                 f"subscriber(s) of {self._pub.topic_name} found within peer_timeout = "
-                f"{self.settings.peer_timeout:g} s (seen: {', '.join(names) or 'none'}); are "
+                f"{self.settings.peer_timeout:g} s (seen: "
+                f"{self._foreign.graph.seen(self._pub.topic_name)}); are "
                 "psmeid_trigger and psmeid_logger running on this ROS_DOMAIN_ID?",
                 publish=False,
             )
 
     def _readers(self) -> int:
-        """Readers of the sample topic: through the middleware, and on the bus."""
+        """Readers of the sample topic: on the bus, or this run's through the middleware
+        (:func:`~psmeid_ros.ros.identity.counted_readers`)."""
         n = self._pub.get_subscription_count()
         if self._bus is not None:
             topic = self._pub.topic_name
-            n = self._bus.remote(topic, n) + self._bus.count(topic)
-        return n
+            return self._bus.remote(topic, n) + self._bus.count(topic)
+        return self._foreign.graph.readers(self._pub.topic_name, n)
 
     def _refresh_remote(self) -> None:
         """Bus: whether readers outside the bus want the samples and the clock."""

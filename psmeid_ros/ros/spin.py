@@ -42,6 +42,7 @@ from rclpy.task import Future
 
 from psmeid_ros.errors import PsmeidError
 from psmeid_ros.ros.fastdds import use_suite_profiles
+from psmeid_ros.ros.identity import bind
 from psmeid_ros.ros.launch import STOPPED_PREFIX
 from psmeid_ros.runtime.ending import EXIT_ERROR, EXIT_FAULT, EXIT_OK, EXIT_USAGE
 
@@ -277,6 +278,7 @@ def run_nodes(
         except Exception as exc:  # rcl's argument / parameter-file errors
             print(f"{prog}: error: cannot start ROS: {_first_line(exc)}", file=sys.stderr)
             return SpinResult(EXIT_USAGE)
+        bind(context, args)  # the run's identity: its enclave (psmeid_ros.ros.identity)
         try:
             nodes.extend(factory(context) for factory in factories)
         except PsmeidError as exc:

@@ -45,7 +45,6 @@ from rclpy.timer import Timer
 
 from psmeid_ros.bag.cdr import PlantBatch, pack_release_command, stamp_ns, unpack_plant_batch
 from psmeid_ros.errors import ParameterError
-from psmeid_ros.integrity import PublisherWatch
 from psmeid_ros.interfaces.topics import CLOCK, RELEASE, SAMPLE, SAMPLES, STATUS
 from psmeid_ros.params.nodes import TriggerSettings
 from psmeid_ros.params.physics import PlantParams
@@ -53,6 +52,7 @@ from psmeid_ros.params.run_config import RunConfig
 from psmeid_ros.params.sources import split_physics
 from psmeid_ros.params.table import TRIGGER_NODE
 from psmeid_ros.ros.graph import shadow_subscription
+from psmeid_ros.ros.identity import RunWatch
 from psmeid_ros.ros.intra import LocalBus, PendingLines
 from psmeid_ros.ros.params import declare_node_parameters, received_parameters
 from psmeid_ros.ros.qos import publisher_qos, subscriber_qos
@@ -161,13 +161,14 @@ class TriggerNode(RunNode):
         )
         self.core = core
         # another run or a rogue publisher on this domain: a fault, never a mixed run
-        self._foreign = PublisherWatch(
+        self._foreign = RunWatch(
+            self,
             {
                 self.resolve_topic_name(SAMPLE.name): 1,
                 self.resolve_topic_name(SAMPLES.name): 1,
                 self._status_pub.topic_name: 1,
                 self._release_pub.topic_name: 1,
-            }
+            },
         )
         self._sub: Subscription[PlantSample] | None = None
         self._batch_sub: Subscription[PlantSampleBatch] | None = None
@@ -198,10 +199,12 @@ class TriggerNode(RunNode):
         self.get_logger().info(f"parameters set: {changed}")
 
     def _readers(self, pub: Any) -> int:
+        """Readers of an answer topic: on the bus, or this run's through the middleware
+        (:func:`~psmeid_ros.ros.identity.counted_readers`)."""
         n = int(pub.get_subscription_count())
         if self._bus is not None:
-            n = self._bus.remote(pub.topic_name, n) + self._bus.count(pub.topic_name)
-        return n
+            return self._bus.remote(pub.topic_name, n) + self._bus.count(pub.topic_name)
+        return self._foreign.graph.readers(pub.topic_name, n)
 
     def _refresh_remote(self) -> None:
         """Bus: whether readers outside the bus want the answers."""
@@ -233,6 +236,11 @@ class TriggerNode(RunNode):
                 clock.set_ros_time_override(Time(nanoseconds=ns, clock_type=ClockType.ROS_TIME))
 
     def _wait_for_peers(self) -> None:
+        foreign = self._foreign.graph.foreign()  # another run on this domain: refused
+        if foreign is not None:
+            self._wait_timer.cancel()
+            self.runtime.fail(foreign)
+            return
         need = self.settings.wait_for_peers
         if self._readers(self._status_pub) >= need and self._readers(self._release_pub) >= need:
             self._wait_timer.cancel()

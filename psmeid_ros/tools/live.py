@@ -20,7 +20,6 @@ from psmeid_ros.live.core import DEFAULT_ADDRESS, DEFAULT_RATE_HZ, check_rate, p
 __all__ = [
     "add_live_arguments",
     "close_live",
-    "count_live_reader",
     "default_address_before_path",
     "live_summary",
     "start_live",
@@ -120,22 +119,6 @@ def start_live(args: argparse.Namespace, *, sample_period_s: float | None, pace:
                 file=sys.stderr,
             )
     return server
-
-
-def count_live_reader(plan: Any) -> None:
-    """In a layout where the live view reads through the middleware (a process per node,
-    or one process without the intra-process bus), it is one more reader of the samples,
-    statuses and release commands: the plant and the trigger wait for it too
-    (``wait_for_peers`` + 1), so that they still wait for the suite's own readers."""
-    from psmeid_ros.params.table import PLANT_NODE, TRIGGER_NODE
-
-    if plan.in_process and plan.intra_process:
-        return  # on the bus: no middleware reader
-    config = plan.validate()
-    plan.nodes[PLANT_NODE]["wait_for_peers"] = config.plant.wait_for_peers + 1
-    plan.nodes[TRIGGER_NODE]["wait_for_peers"] = config.trigger.wait_for_peers + 1
-    plan.config = None
-    plan.validate()
 
 
 def close_live(server: Any, *, linger: bool = True) -> None:

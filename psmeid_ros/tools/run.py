@@ -551,15 +551,14 @@ def run(args: argparse.Namespace) -> int:
     if args.dry_run:
         print("\n".join(dry_run_lines(plan)))
         return 0
-    from psmeid_ros.tools.live import close_live, count_live_reader, live_summary, start_live
+    from psmeid_ros.tools.live import close_live, live_summary, start_live
 
     paced = plan.validate().plant
     pace = paced.real_time_factor if paced.mode == "paced" else 1.0
     live = start_live(args, sample_period_s=params.sample_period, pace=pace)
     try:
         if live is not None:
-            plan.live = live.offer
-            count_live_reader(plan)
+            plan.live = live.offer  # the tap: counted by the run's identity (ros/identity.py)
         record = execute(params, plan, verbose=args.verbose, domain=args.domain_id)
     except BaseException:
         close_live(live, linger=False)
