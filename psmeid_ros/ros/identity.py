@@ -58,6 +58,7 @@ __all__ = [
     "enclave_args",
     "enclave_of_args",
     "foreign_line",
+    "found_another_run",
     "live_taps",
     "new_run_enclave",
     "run_of",
@@ -78,6 +79,13 @@ UNKNOWN_NODE_NAME = "_NODE_NAME_UNKNOWN_"
 LIVE_TAP_ENV = "PSMEID_LIVE_TAPS"
 #: The hint of a foreign-run line.
 RUN_HINT = "give each run its own ROS domain (psmeid run --domain-id auto)"
+#: How every line naming another run begins.
+FOREIGN_RUN = "foreign traffic: another run on this ROS domain: "
+#: A node that found another run stays on the graph this long before it goes, s (wall):
+#: discovery is mutual (two participants learn of each other within milliseconds on one
+#: host), so the other run's nodes see this one too and refuse as well, rather than find
+#: the domain empty once this run has gone.
+REFUSAL_LINGER_S = 1.0
 
 
 def new_run_enclave() -> str:
@@ -198,9 +206,14 @@ def foreign_line(peers: Peers, run: str) -> str | None:
     nodes = sorted({ep.node for ep, _ in peers.foreign})
     others = sorted({e for _, encl in peers.foreign for e in encl})
     return (
-        f"foreign traffic: another run on this ROS domain: {', '.join(nodes)} of enclave "
+        f"{FOREIGN_RUN}{', '.join(nodes)} of enclave "
         f"{', '.join(others)} use(s) this run's topics (this run: enclave {run}); {RUN_HINT}"
     )
+
+
+def found_another_run(fault: str | None) -> bool:
+    """Whether a node's fault is another run on its topics (:func:`foreign_line`)."""
+    return fault is not None and FOREIGN_RUN in fault
 
 
 class RunGraph:

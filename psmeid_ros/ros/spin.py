@@ -42,7 +42,7 @@ from rclpy.task import Future
 
 from psmeid_ros.errors import PsmeidError
 from psmeid_ros.ros.fastdds import use_suite_profiles
-from psmeid_ros.ros.identity import bind
+from psmeid_ros.ros.identity import REFUSAL_LINGER_S, bind, found_another_run
 from psmeid_ros.ros.launch import STOPPED_PREFIX
 from psmeid_ros.runtime.ending import EXIT_ERROR, EXIT_FAULT, EXIT_OK, EXIT_USAGE
 
@@ -324,6 +324,8 @@ def run_nodes(
         finally:
             if watch is not None:
                 watch.cancel()
+            if any(found_another_run(getattr(n, "fault", None)) for n in nodes):
+                _linger(stop)  # so that the other run sees this one (identity.py)
             for node in nodes:
                 try:
                     node.shutdown()
@@ -343,6 +345,14 @@ def run_nodes(
             rclpy.shutdown(context=context)
         for s, handler in previous.items():
             signal.signal(s, handler)
+
+
+def _linger(stop: _StopFlag) -> None:
+    """Keep the nodes on the graph :data:`~psmeid_ros.ros.identity.REFUSAL_LINGER_S`
+    more (a signal ends it)."""
+    end = time.monotonic() + REFUSAL_LINGER_S
+    while stop.signum is None and time.monotonic() < end:
+        time.sleep(0.01)
 
 
 def _first_line(exc: BaseException) -> str:

@@ -444,6 +444,23 @@ def _holds(record: RunRecord) -> str:
     return f"the bag '{path}' {cov.describe()}, last sample {last}"
 
 
+def _another_run(launch_: LaunchResult) -> str | None:
+    """The first ``<node>: fault: ...`` line naming another run on the run's topics
+    (:mod:`psmeid_ros.ros.identity`), the nodes taken in the order they ended."""
+    from psmeid_ros.ros.identity import found_another_run
+
+    plant_fault = (launch_.plant or {}).get("fault")
+    for name in [*launch_.ended, PLANT_NODE]:
+        if name == PLANT_NODE:
+            if found_another_run(plant_fault):
+                return f"{PLANT_NODE}: fault: {plant_fault}"
+            continue
+        for ln in launch_.logs.get(name, "").splitlines():
+            if ln.startswith(f"{name}: fault:") and found_another_run(ln):
+                return ln.strip()
+    return None
+
+
 def run_problem(record: RunRecord) -> str | None:
     """One line when the run lost a node, mixed with foreign traffic or covers less than
     the run; None for a complete run (a plain plant fault is reported by the caller)."""
@@ -462,6 +479,9 @@ def run_problem(record: RunRecord) -> str | None:
         and bag.complete
         and bag.n_samples == published
     )
+    another = _another_run(launch_)
+    if another is not None:  # another run on the domain: that is what happened
+        return f"{another}; {_holds(record)}"
     culprit: tuple[str, int] | None = None
     plant_short = plant is None or (plant.get("fault") is None and published != expected)
     for name, code in launch_.ended.items():  # in the order they ended

@@ -5,13 +5,9 @@
   domain (``--domain-id auto``). Each bag holds exactly its own run (1,001 samples, no index
   twice, its own damper), and each report agrees with the offline model of its damper.
 - The same pair forced onto one domain (``--domain-id env``; paced, so that the two runs
-  overlap): no run may end with exit
-  status 0 and a mixed bag. Every run either ends 0 with a clean bag of its own run, or
-  ends 3 with one error line: ``foreign traffic`` (the nodes see a second publisher on a
-  suite topic, or an answer to a sample their plant never published), a trigger that
-  answered the other run's plant and ended before this run was complete, or a bag that
-  lacks its first samples (the plant started on the other run's readers); or it ends 3
-  with its plant's fault and the table of a bag of its own run only.
+  overlap): each run is an enclave of its own in the ROS graph, so both refuse, each with
+  exit status 3 and one line naming the other run's nodes and enclave, no table, and no
+  sample of the other run in its bag.
 - A rogue publisher of junk ReleaseCommands on a run's domain: the run fails naming
   foreign traffic; the junk is not recorded silently.
 """
@@ -19,6 +15,7 @@
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 from pathlib import Path
 from typing import Any
@@ -27,13 +24,14 @@ import numpy as np
 import pytest
 
 from psmeid_ros.bag import read_run
+from psmeid_ros.bag.layout import mcap_file
+from psmeid_ros.bag.scan import check_mcap
 from psmeid_ros.model.simulate import simulate
 from psmeid_ros.params.physics import PlantParams
 from psmeid_ros.ros.topics import RELEASE
 from tests.reliability.conftest import (
     domain_node,
     env_without_discovery,
-    error_lines,
     one_line,
     publish_while_running,
 )
@@ -104,57 +102,46 @@ def test_two_runs_at_once_do_not_mix_by_default(ros_env: dict[str, str], tmp_pat
     print(f"\ntwo runs at once, default domains: both clean ({list(results)})")
 
 
-#: How a run refuses when another run shares its domain (which one it gives is a race of
-#: the two start-ups): its nodes count the other run's publishers (foreign traffic), its
-#: trigger answered the other run's plant and ended before this run was complete, or its
-#: plant started on the other run's readers (they count toward ``wait_for_peers``: nodes
-#: of the same names, nothing tells them apart) before its own logger had matched, and
-#: the bag lacks the first samples (a bad recording: the sample indices jump). A plant
-#: so started can also fault (no status of its own trigger for sample 0 in time): then
-#: the run ends 3 with its ``run fault`` line and the table of its own samples.
-OVERLAP_FINDINGS = (
-    "foreign traffic",
-    "ended before the run was complete",
-    "bad recording: sample indices jump: the first recorded sample is",
+#: How a run refuses when another run's nodes share its topics (psmeid_ros/ros/identity.py):
+#: ``<node>: fault: foreign traffic: another run on this ROS domain: <its nodes> of enclave
+#: <its enclave> use(s) this run's topics (this run: enclave <own>); ...``.
+ANOTHER_RUN = re.compile(
+    r"^psmeid: error: psmeid_(plant|trigger|logger): fault: foreign traffic: another run on "
+    r"this ROS domain: (/psmeid_\w+(, )?)+ of enclave (?P<other>/psmeid/run_[0-9a-f]{8}) "
+    r"use\(s\) this run's topics \(this run: enclave (?P<own>/psmeid/run_[0-9a-f]{8})\); "
 )
 
 
-def test_two_runs_forced_onto_one_domain_never_mix_silently(
+def test_two_runs_forced_onto_one_domain_both_refuse_naming_each_other(
     ros_env: dict[str, str], tmp_path: Path
 ) -> None:
+    """Each run has an enclave of its own: its nodes count only its own readers and
+    refuse another run's nodes on their topics; a node that found another run stays on
+    the graph a moment longer, so the other run sees it too. Both runs end 3 with one
+    line naming the other's enclave, no table, and no bag holding a sample of the other
+    run."""
     env = env_without_discovery(ros_env, "LOCALHOST")
     # paced, 5 s of run each: the two runs surely overlap (two lockstep runs are over in
     # about 0.1 s each, and one could end before the other's nodes were up)
     results = _pair(env, tmp_path, ["--domain-id", "env", *PACED])
-    outcomes = {}
+    named: dict[str, tuple[str, str]] = {}
     for damper, (code, out, err) in results.items():
-        assert "Traceback" not in err, err
-        if code == 0:
-            _own_clean_run(damper, tmp_path / damper, json.loads(out))
-            outcomes[damper] = "clean"
-            continue
         assert code == 3, err
-        lines = error_lines(err)
-        faults = [ln for ln in err.splitlines() if ln.startswith("psmeid: run fault: ")]
-        if not lines and len(faults) == 1:
-            # its plant faulted in the start-up race (started on the other run's
-            # readers, no status of its own trigger in time): the table it prints is of
-            # a bag of its own run only, its samples from 0 without a gap or a repeat
-            run = read_run(tmp_path / damper)
-            assert run.duplicates == 0 and run.n_samples > 0
+        line = one_line(err)
+        found = ANOTHER_RUN.match(line)
+        assert found is not None, line
+        named[damper] = (found["own"], found["other"])
+        assert out == ""  # no table
+        bag = tmp_path / damper
+        if (bag / "metadata.yaml").is_file() and check_mcap(mcap_file(bag)).message_count:
+            run = read_run(bag)  # what was recorded before the refusal: this run's only
+            assert run.duplicates == 0
             assert run.sample_index.tolist() == list(range(run.n_samples))
-            assert run.params_mapping()["damper"] == damper  # type: ignore[index]
-            outcomes[damper] = "faulted"
-            print(f"\n{damper}: {faults[0][:300]}")
-            continue
-        assert len(lines) == 1, err
-        assert any(what in lines[0] for what in OVERLAP_FINDINGS), lines[0]
-        assert out == ""  # no table of a mixed run
-        outcomes[damper] = "refused"
-        print(f"\n{damper}: {lines[0][:300]}")
-    # two full runs on one domain overlap: at least one must have seen the other
-    assert set(outcomes.values()) - {"clean"}, outcomes
-    print(f"\ntwo runs on one domain: {outcomes}")
+            if run.n_samples and damper == "none":
+                assert not np.any(run.damper_force)
+        print(f"\n{damper}: {line[:300]}")
+    (own_a, other_a), (own_b, other_b) = named.values()
+    assert own_a != own_b and other_a == own_b and other_b == own_a  # each names the other
 
 
 @pytest.mark.parametrize("layout", ["--processes", "--in-process"])
