@@ -23,6 +23,8 @@ from pathlib import Path
 from typing import Any
 
 from psmeid_ros.bag import read_run
+from psmeid_ros.bag.layout import mcap_file
+from psmeid_ros.bag.scan import check_mcap
 from psmeid_ros.ros.identity import (
     DEFAULT_ENCLAVE,
     LIVE_TAP_ENV,
@@ -247,7 +249,7 @@ def test_a_launched_run_and_hand_started_nodes_refuse_each_other(
     assert "(this run: enclave /)" in hand[0]
     for bag in (hand_bag, tmp_path / "run"):
         if (bag / "metadata.yaml").is_file():
-            assert read_run(bag).n_samples == 0, bag  # nobody's samples recorded
+            assert check_mcap(mcap_file(bag)).message_count == 0, bag  # nothing of the other
 
 
 def _param(env: dict[str, str], node: str, name: str, proc: subprocess.Popen[str]) -> Any:
@@ -294,7 +296,13 @@ def test_a_foxglove_run_keeps_the_users_wait_for_peers(
     assert proc.returncode == 0, err
     assert got == {"psmeid_plant": 2, "psmeid_trigger": 2}
     report = json.loads(out)
-    assert report["samples_recorded"] == 1001 and "foxglove" in report
+    assert report["samples_recorded"] == 1001
+    # the plant waited for the tap too: the live view has the first sample of every
+    # window of ``stride`` samples and the last (FINISHED), and the release command
+    live = report["foxglove"]
+    kept = {k for k in range(1001) if k % live["stride"] == 0} | {1000}
+    assert live["sent"]["/psmeid/plant/sample"] == len(kept), live
+    assert live["sent"]["/psmeid/trigger/release"] == 1, live
     plain = tmp_path / "plain"
     done = subprocess.run(
         [
