@@ -7,7 +7,8 @@ __ns:=/boat`` puts the nodes in a namespace. Values are read as rcl reads a ``-p
 (:func:`~psmeid_ros.params.sources.parse_param_value`). ``--params-file FILE`` is the run's
 parameter file (the one ``--params`` names: the run reads it once). ``--log-level LEVEL``
 and ``--log-level NAME:=LEVEL`` (a logger, e.g. ``psmeid_plant``) go to every node as rcl
-takes them. ``--enclave`` is refused: the suite runs without SROS2 security.
+takes them. ``--enclave`` is refused: the launcher gives each run an enclave of its own,
+its identity in the ROS graph (:mod:`psmeid_ros.ros.identity`).
 """
 
 from __future__ import annotations
@@ -95,8 +96,8 @@ def parse_ros_args(items: Sequence[str]) -> RosArgs:
             raise ParameterError(
                 f"--ros-args {flag}",
                 next(it, None),
-                "no enclave: the suite runs without SROS2 security (no keystore, no "
-                "ROS_SECURITY_* set up), so an enclave would only make the nodes fail to start",
+                "no enclave: the launcher gives each run an enclave of its own, its identity "
+                "in the ROS graph (nodes started by hand take --enclave as rcl does)",
             )
         if flag not in (*_PARAM, *_REMAP, *_PARAMS_FILE, *_LOG_LEVEL):
             raise ParameterError("--ros-args", flag, _ALLOWED)

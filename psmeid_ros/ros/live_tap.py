@@ -9,8 +9,9 @@
   own context and a thread that takes each queue every :data:`POLL_S` (no executor, no
   event per message, as the logger does), subscribing to each topic raw (CDR bytes, no
   decoding) and best effort, so that it never holds up a reliable writer. It is one more reader of
-  each topic: the launcher raises the plant's and the trigger's ``wait_for_peers`` by one,
-  so that the run waits for its own readers as it does without the live view.
+  each topic, in the run's enclave (:mod:`psmeid_ros.ros.identity`): the launcher tells the
+  nodes that the run has it (``PSMEID_LIVE_TAPS``), and the plant and the trigger wait for
+  it besides their ``wait_for_peers`` readers, which stay what was asked.
 
 Each reader hands the message's bytes, with the suite topic it is (the name before any
 remapping), to ``offer`` (:meth:`~psmeid_ros.live.server.LiveServer.offer`).

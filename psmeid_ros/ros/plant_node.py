@@ -36,7 +36,8 @@ otherwise it is applied on arrival, leaving the sample the plant is at, and the 
 counted and reported (``actuation: on_arrival`` always applies on arrival). Command slack =
 due sample - sample at arrival. The last sample carries
 STATE_FINISHED. Before sample 0 the node waits for ``wait_for_peers`` subscriptions of the
-sample topic (trigger and logger), at most ``peer_timeout`` s. After the last sample it
+sample topic (trigger and logger) of its run (:mod:`psmeid_ros.ros.identity`), at most
+``peer_timeout`` s, and refuses another run's nodes on its topics. After the last sample it
 stays up ``end_linger`` s and then until every reader has acknowledged every sample (at
 most :data:`~psmeid_ros.runtime.ending.ACK_WAIT_S` more), so that a sample lost in
 transport is repeated before it exits.

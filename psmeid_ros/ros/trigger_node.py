@@ -20,7 +20,8 @@ the node clock; the node still runs with ``use_sim_time`` on (``/clock``).
 ``delay_samples`` defaults to round(release_delay_factor * T_w / sample period) from the
 physics parameters (``/**``). Before subscribing to the samples the node waits until its
 status and release publishers each have ``wait_for_peers`` subscriptions (plant and
-logger). It ends after answering the plant's last (FINISHED or FAULT) sample, or, once
+logger) of its run (:mod:`psmeid_ros.ros.identity`), and refuses another run's nodes on its
+topics. It ends after answering the plant's last (FINISHED or FAULT) sample, or, once
 samples have arrived, when none has come for ``idle_timeout`` s of wall time (the plant is
 gone): one ``psmeid_trigger: fault: ...`` line and exit status 3.
 """
