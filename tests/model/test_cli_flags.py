@@ -103,7 +103,8 @@ def test_ros_args_log_levels_reach_every_node_and_bad_ones_are_refused(
     code, _, err = _dry([*base, "--log-level", "psmeid_plant:=chatty"], capsys)
     assert code == 2 and "'--ros-args --log-level psmeid_plant' = 'chatty'" in err
     code, _, err = _dry([*base, "--enclave", "/psmeid"], capsys)
-    assert code == 2 and "'--ros-args --enclave' = '/psmeid'" in err and "an enclave of its own" in err
+    assert code == 2 and "'--ros-args --enclave' = '/psmeid'" in err
+    assert "an enclave of its own" in err
 
 
 def test_ros_args_params_file_is_the_runs_one_file(
