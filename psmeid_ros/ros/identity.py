@@ -219,9 +219,14 @@ def found_another_run(fault: str | None) -> bool:
 class RunGraph:
     """A node's view of the graph by run.
 
+    The endpoints of :attr:`topics` are sorted again (:func:`classify`: a few ms of graph
+    queries) only when their numbers have changed since the last time or an endpoint's
+    node was not known then; otherwise the last sorting stands (counting the endpoints
+    takes tens of microseconds).
+
     Args:
         node: the rclpy node asking (its context's enclave is this run's, :func:`run_of`).
-        topics: the topics whose endpoints are checked for another run.
+        topics: the topics whose endpoints it sorts (and checks for another run).
     """
 
     def __init__(self, node: Any, topics: Iterable[str]) -> None:
@@ -229,38 +234,59 @@ class RunGraph:
         self.run = run_of(node.context)
         self.taps = live_taps()
         self.topics = tuple(dict.fromkeys(topics))
+        self._counts: tuple[int, ...] | None = None
+        self._peers = Peers()
 
-    def endpoints(self, topic: str, *, publishers: bool = True) -> list[Endpoint]:
-        """The subscriptions (and publishers) of ``topic``."""
+    def _endpoints(self, topic: str) -> list[Endpoint]:
         infos = [(i, False) for i in self.node.get_subscriptions_info_by_topic(topic)]
-        if publishers:
-            infos += [(i, True) for i in self.node.get_publishers_info_by_topic(topic)]
+        infos += [(i, True) for i in self.node.get_publishers_info_by_topic(topic)]
         return [Endpoint(i.node_name, i.node_namespace, topic, pub) for i, pub in infos]
 
-    def peers(self, endpoints: Iterable[Endpoint]) -> Peers:
-        return classify(
-            endpoints, self.node.get_node_names_and_namespaces_with_enclaves(), self.run
+    def peers(self) -> Peers:
+        """The endpoints of :attr:`topics` sorted by run, on the graph as it is now."""
+        node = self.node
+        counts = tuple(
+            n
+            for topic in self.topics
+            for n in (node.count_publishers(topic), node.count_subscribers(topic))
         )
+        if counts != self._counts or self._peers.unknown:
+            eps = [ep for topic in self.topics for ep in self._endpoints(topic)]
+            nodes = node.get_node_names_and_namespaces_with_enclaves()
+            self._peers, self._counts = classify(eps, nodes, self.run), counts
+        return self._peers
 
     def readers(self, topic: str, matched: int) -> int:
-        """Subscriptions of ``topic`` counted toward ``wait_for_peers``
-        (:func:`counted_readers`)."""
-        return counted_readers(
-            self.peers(self.endpoints(topic, publishers=False)), matched, self.taps
-        )
+        """Subscriptions of ``topic`` (one of :attr:`topics`) counted toward
+        ``wait_for_peers`` (:func:`counted_readers`)."""
+        return counted_readers(_of(self.peers(), topic), matched, self.taps)
 
     def foreign(self) -> str | None:
         """The line naming another run on :attr:`topics` (None: none)."""
-        eps = [ep for topic in self.topics for ep in self.endpoints(topic)]
-        return foreign_line(self.peers(eps), self.run)
+        return foreign_line(self.peers(), self.run)
 
     def seen(self, topic: str) -> str:
         """The subscriptions of ``topic``, their nodes named, another run's marked."""
-        peers = self.peers(self.endpoints(topic, publishers=False))
+        peers = _of(self.peers(), topic)
         names = [ep.node for ep in (*peers.own, *peers.taps, *peers.bystanders)]
         names += [f"{ep.node} (enclave {', '.join(e)})" for ep, e in peers.foreign]
         names += ["a node not known yet" for _ in peers.unknown]
         return ", ".join(sorted(names)) or "none"
+
+
+def _of(peers: Peers, topic: str) -> Peers:
+    """The subscriptions of ``topic`` among ``peers``."""
+
+    def keep(ep: Endpoint) -> bool:
+        return ep.topic == topic and not ep.publisher
+
+    return Peers(
+        tuple(filter(keep, peers.own)),
+        tuple(filter(keep, peers.taps)),
+        tuple(filter(keep, peers.bystanders)),
+        tuple(f for f in peers.foreign if keep(f[0])),
+        tuple(filter(keep, peers.unknown)),
+    )
 
 
 class RunWatch:

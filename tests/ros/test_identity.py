@@ -203,7 +203,7 @@ def test_the_graph_tells_two_runs_of_the_same_names_apart(ros_env: dict[str, str
             line = g.foreign()
             assert line is not None and f"/psmeid_logger of enclave {other} " in line, line
             assert f"(this run: enclave {g.run})" in line
-            peers = g.peers(g.endpoints(TOPIC))
+            peers = g.peers()
             assert [e.node for e in peers.bystanders] == ["/probe"]
         for node in made:
             node.destroy_node()
