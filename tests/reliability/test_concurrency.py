@@ -5,9 +5,9 @@
   domain (``--domain-id auto``). Each bag holds exactly its own run (1,001 samples, no index
   twice, its own damper), and each report agrees with the offline model of its damper.
 - The same pair forced onto one domain (``--domain-id env``; paced, so that the two runs
-  overlap): each run is an enclave of its own in the ROS graph, so both refuse, each with
-  exit status 3 and one line naming the other run's nodes and enclave, no table, and no
-  sample of the other run in its bag.
+  overlap), a process per node or one process: each run is an enclave of its own in the
+  ROS graph, so both refuse, each with exit status 3 and one line naming the other run's
+  nodes and enclave, no table, and no sample of the other run in its bag.
 - A rogue publisher of junk ReleaseCommands on a run's domain: the run fails naming
   foreign traffic; the junk is not recorded silently.
 """
@@ -112,8 +112,9 @@ ANOTHER_RUN = re.compile(
 )
 
 
+@pytest.mark.parametrize("layout", ["--processes", "--in-process"])
 def test_two_runs_forced_onto_one_domain_both_refuse_naming_each_other(
-    ros_env: dict[str, str], tmp_path: Path
+    layout: str, ros_env: dict[str, str], tmp_path: Path
 ) -> None:
     """Each run has an enclave of its own: its nodes count only its own readers and
     refuse another run's nodes on their topics; a node that found another run stays on
@@ -123,7 +124,7 @@ def test_two_runs_forced_onto_one_domain_both_refuse_naming_each_other(
     env = env_without_discovery(ros_env, "LOCALHOST")
     # paced, 5 s of run each: the two runs surely overlap (two lockstep runs are over in
     # about 0.1 s each, and one could end before the other's nodes were up)
-    results = _pair(env, tmp_path, ["--domain-id", "env", *PACED])
+    results = _pair(env, tmp_path, ["--domain-id", "env", *PACED_ONE_LAYOUT, layout])
     named: dict[str, tuple[str, str]] = {}
     for damper, (code, out, err) in results.items():
         assert code == 3, err
@@ -139,7 +140,7 @@ def test_two_runs_forced_onto_one_domain_both_refuse_naming_each_other(
             assert run.sample_index.tolist() == list(range(run.n_samples))
             if run.n_samples and damper == "none":
                 assert not np.any(run.damper_force)
-        print(f"\n{damper}: {line[:300]}")
+        print(f"\n{damper} ({layout}): {line[:300]}")
     (own_a, other_a), (own_b, other_b) = named.values()
     assert own_a != own_b and other_a == own_b and other_b == own_a  # each names the other
 
