@@ -6,7 +6,8 @@ the PyPI wheels), so this module does its job with :mod:`subprocess`: logger, tr
 plant each run as ``<this python> -m psmeid_ros.ros.<node> --ros-args --params-file RUN``,
 ``RUN`` the one parameter file the configuration writes for them (what each node receives,
 in a section of its own); or, in-process, as three nodes on one executor that take the
-configuration object itself. Discovery is limited to this host
+configuration object itself. Every run has an enclave of its own, its identity in the ROS
+graph (``--enclave``, :mod:`psmeid_ros.ros.identity`). Discovery is limited to this host
 (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``) unless asked otherwise. The launcher waits
 for the run to end (the plant's last sample; the logger closes the bag on it), then stops
 whatever is left with SIGINT, and SIGKILL after :data:`STOP_GRACE_S`, so no process
