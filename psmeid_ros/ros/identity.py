@@ -57,6 +57,7 @@ __all__ = [
     "counted_readers",
     "enclave_args",
     "enclave_of_args",
+    "enforced_security",
     "foreign_line",
     "found_another_run",
     "live_taps",
@@ -91,6 +92,26 @@ REFUSAL_LINGER_S = 1.0
 def new_run_enclave() -> str:
     """A fresh run enclave, ``/psmeid/run_<8 hex digits>``."""
     return RUN_ENCLAVE_PREFIX + secrets.token_hex(4)
+
+
+def enforced_security(environ: Mapping[str, str] | None = None) -> str | None:
+    """Why a launched run cannot start under enforced SROS2 security, or None.
+
+    With ``ROS_SECURITY_ENABLE=true`` and ``ROS_SECURITY_STRATEGY=Enforce`` rcl starts a
+    process only with the keys of its enclave; a run's enclave is made when the run starts
+    (:func:`new_run_enclave`), so no keystore can hold keys for it. (Permissive, rcl's
+    default strategy, starts a process whose enclave has no keys, without security.)
+    """
+    env = os.environ if environ is None else environ
+    enabled = env.get("ROS_SECURITY_ENABLE", "").strip().lower() == "true"
+    if not enabled or env.get("ROS_SECURITY_STRATEGY", "").strip() != "Enforce":
+        return None
+    return (
+        "ROS_SECURITY_STRATEGY=Enforce: psmeid run gives each run an enclave of its own "
+        f"({RUN_ENCLAVE_PREFIX}<8 hex digits>, made at start), which no keystore holds keys "
+        "for; start the nodes by hand with enclaves of your keystore (python -m "
+        "psmeid_ros.ros.plant_node --ros-args --enclave ...), or run without enforced security"
+    )
 
 
 def enclave_args(enclave: str) -> list[str]:

@@ -36,7 +36,12 @@ from typing import Any
 from psmeid_ros.errors import ParameterError, PsmeidError
 from psmeid_ros.params.run_config import RunConfig
 from psmeid_ros.params.table import LOGGER_NODE, PLANT_NODE, TRIGGER_NODE
-from psmeid_ros.ros.identity import LIVE_TAP_ENV, enclave_args, new_run_enclave
+from psmeid_ros.ros.identity import (
+    LIVE_TAP_ENV,
+    enclave_args,
+    enforced_security,
+    new_run_enclave,
+)
 
 __all__ = [
     "DISCOVERY_RANGES",
@@ -148,6 +153,9 @@ class LaunchPlan:
             raise ParameterError("--discovery", self.discovery, ", ".join(DISCOVERY_RANGES))
         if not (math.isfinite(self.timeout_s) and self.timeout_s > 0):
             raise ParameterError("--timeout", self.timeout_s, "a finite number of seconds > 0")
+        refusal = enforced_security()
+        if refusal is not None:
+            raise PsmeidError(refusal)
         if self.discovery == "off" and not self.in_process:
             raise ParameterError(
                 "--discovery", "off", "localhost, subnet or system (off needs --in-process)"

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import os
 import subprocess
 import sys
 import time
@@ -33,6 +34,7 @@ from psmeid_ros.ros.identity import (
     classify,
     counted_readers,
     enclave_of_args,
+    enforced_security,
     foreign_line,
     live_taps,
     new_run_enclave,
@@ -137,6 +139,33 @@ def test_every_plan_has_a_run_enclave_of_its_own(tmp_path: Path) -> None:
     assert live_taps(a.environment()) == 1  # a process per node: the tap reads through DDS
     a.in_process = True
     assert live_taps(a.environment()) == 0  # on the bus: no middleware reader
+
+
+def test_enforced_security_is_refused_before_anything_starts(tmp_path: Path) -> None:
+    """A run's enclave is made at its start, so a keystore cannot hold its keys: under
+    ROS_SECURITY_STRATEGY=Enforce rcl would not start its nodes. Refused in one line
+    (exit 2, no bag); the Permissive strategy and security off are not refused."""
+    on = {"ROS_SECURITY_ENABLE": "true"}
+    assert enforced_security({}) is None
+    assert enforced_security(on) is None  # rcl's default strategy, Permissive
+    assert enforced_security({**on, "ROS_SECURITY_STRATEGY": "Permissive"}) is None
+    assert enforced_security({"ROS_SECURITY_STRATEGY": "Enforce"}) is None  # security off
+    env = {**os.environ, **on, "ROS_SECURITY_STRATEGY": "Enforce"}
+    bag = tmp_path / "bag"
+    proc = subprocess.run(
+        [sys.executable, "-m", "psmeid_ros.cli", "run", "--out", str(bag)],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(
+        "psmeid: error: ROS_SECURITY_STRATEGY=Enforce: psmeid run gives each run an enclave"
+    ), lines
+    assert not bag.exists() and not proc.stdout
 
 
 def test_the_foreign_line_names_the_other_runs_nodes_and_enclave() -> None:
