@@ -84,7 +84,8 @@ from psmeid_ros.ros.params import declare_node_parameters, received_parameters
 from psmeid_ros.ros.qos import publisher_qos, subscriber_qos
 from psmeid_ros.ros.spin import RunNode, SuiteNode, main_for, take_pending
 from psmeid_ros.rt import apply_realtime, set_timer_slack
-from psmeid_ros.runtime.plant import PlantPorts, PlantRuntime
+from psmeid_ros.runtime.plant import PlantRuntime
+from psmeid_ros.runtime.plant_core import PlantPorts
 
 __all__ = ["PlantNode", "main"]
 

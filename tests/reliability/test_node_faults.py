@@ -30,7 +30,7 @@ from psmeid_ros.bag import read_run, verify_crcs
 from psmeid_ros.bag.reader import STATE_FAULT
 from psmeid_ros.bag.scan import check_mcap
 from psmeid_ros.interfaces.topics import SAMPLE
-from psmeid_ros.runtime.plant import LOOKAHEAD_MAX
+from psmeid_ros.runtime.plant_core import LOOKAHEAD_MAX
 from tests.reliability.conftest import plant_result, wait_quiet
 from tests.ros.conftest import PARAMS, Node, wait_until
 from tests.test_doc_outputs import fenced, shape

@@ -222,7 +222,7 @@ def test_json_report_matches_the_bag(recorded: Recorded) -> None:
 def test_lockstep_runs_ahead_of_the_trigger_only_within_the_lookahead(recorded: Recorded) -> None:
     """The plant published samples beyond the trigger's last answer (release_free_until),
     never more than LOOKAHEAD_MAX, and never past the release before its command."""
-    from psmeid_ros.runtime.plant import LOOKAHEAD_MAX
+    from psmeid_ros.runtime.plant_core import LOOKAHEAD_MAX
 
     lead = recorded.report["max_lead_samples"]
     if recorded.kind == "paced":

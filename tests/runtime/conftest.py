@@ -15,7 +15,8 @@ import pytest
 from psmeid_ros.bag.cdr import stamp_ns, unpack_plant_batch, unpack_plant_sample
 from psmeid_ros.interfaces.messages import OUTPUT_NAMES
 from psmeid_ros.params.nodes import PlantSettings
-from psmeid_ros.runtime.plant import PlantPorts, PlantRuntime
+from psmeid_ros.runtime.plant import PlantRuntime
+from psmeid_ros.runtime.plant_core import PlantPorts
 
 PERIOD_NS = 10_000  # 100 kHz
 STEPS = 4  # integration steps per sample

@@ -13,7 +13,9 @@ import pytest
 from psmeid_ros.bag.cdr import PlantBatch
 from psmeid_ros.interfaces.messages import NEVER, PlantState, TriggerState
 from psmeid_ros.runtime.ending import ACK_WAIT_S, EXIT_FAULT, EXIT_OK
-from psmeid_ros.runtime.plant import CLOCK0_ACK_S, CONFIRM_S, START_SETTLE_S
+from psmeid_ros.runtime.paced import START_SETTLE_S
+from psmeid_ros.runtime.plant_core import CONFIRM_S
+from psmeid_ros.runtime.startup import CLOCK0_ACK_S
 
 from .conftest import PERIOD_NS, STEPS
 

@@ -21,7 +21,8 @@ from psmeid_ros.model.stepper import Stepper
 from psmeid_ros.params.nodes import PlantSettings
 from psmeid_ros.params.run_config import load_plant_params
 from psmeid_ros.params.table import PLANT_NODE
-from psmeid_ros.runtime.plant import PlantPorts, PlantRuntime
+from psmeid_ros.runtime.plant import PlantRuntime
+from psmeid_ros.runtime.plant_core import PlantPorts
 from psmeid_ros.runtime.trigger import TriggerPorts, TriggerRuntime
 from psmeid_ros.trigger.core import TriggerCore, TriggerParams
 
