@@ -54,6 +54,7 @@ __all__ = [
     "header_u64",
     "pack_clock",
     "pack_plant_batch",
+    "pack_plant_batch_decoded",
     "pack_plant_sample",
     "pack_trigger_status",
     "plant_batch_end",
@@ -377,6 +378,41 @@ def pack_plant_batch(
     np.frombuffer(buf, dtype=np.uint8, count=n, offset=end)[:] = switch_released
     np.frombuffer(buf, dtype=np.uint8, count=n, offset=end + n + (-n % 4) + 4)[:] = plant_state
     return bytes(buf)
+
+
+def pack_plant_batch_decoded(
+    stamp: int,
+    first_sample_index: int,
+    sample_period_ns: int,
+    outputs: NDArray[np.float64],
+    local_error: NDArray[np.float64],
+    switch_released: NDArray[np.bool_],
+    plant_state: NDArray[np.uint8],
+) -> tuple[bytes, PlantBatch]:
+    """:func:`pack_plant_batch`, and the same message decoded as :func:`unpack_plant_batch`
+    decodes it (its floats a view of the bytes; ``switch_released`` and ``plant_state``
+    the given arrays, which the caller must not change afterwards), without parsing the
+    bytes again."""
+    data = pack_plant_batch(
+        stamp,
+        first_sample_index,
+        sample_period_ns,
+        outputs,
+        local_error,
+        switch_released,
+        plant_state,
+    )
+    n = len(local_error)
+    floats = np.frombuffer(data, dtype="<f8", count=8 * (n + 1), offset=44)
+    batch = PlantBatch(
+        stamp,
+        first_sample_index,
+        sample_period_ns,
+        floats.reshape(8, n + 1)[:, :n],
+        switch_released,
+        plant_state,
+    )
+    return data, batch
 
 
 #: batch size -> a serialized batch of that size with every length and padding set

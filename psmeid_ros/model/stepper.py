@@ -181,7 +181,9 @@ class Stepper:
         self.located_steps = 0
         self._size = plant.idx.size
         self._s = np.zeros(self._size + 2)
-        self.state = plant.initial_state()
+        #: the state at t = 0, kept for each new episode (building it takes ~0.3 ms)
+        self._initial = plant.initial_state()
+        self.state = self._initial.copy()
         self.step_index = 0
         self.sample_index = 0
         self._psmeid = plant.p.damper == "psmeid"
@@ -403,7 +405,7 @@ class Stepper:
 
     def reset(self, release_step: int | None = None) -> None:
         """Back to the initial state at t = 0 (a new episode), keeping the maps built."""
-        self.state = self.plant.initial_state()
+        self.state = self._initial.copy()
         self._s[-1] = 0.0
         self.step_index = 0
         self.sample_index = 0

@@ -21,7 +21,12 @@ from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
-from psmeid_ros.bag.cdr import pack_clock, pack_plant_batch, pack_plant_sample, unpack_plant_batch
+from psmeid_ros.bag.cdr import (
+    pack_clock,
+    pack_plant_batch,
+    pack_plant_batch_decoded,
+    pack_plant_sample,
+)
 from psmeid_ros.interfaces.messages import OUTPUT_NAMES, PlantState
 from psmeid_ros.model.protocol import PlantProtocol
 from psmeid_ros.runtime.clock import MONOTONIC, PacingClock
@@ -225,6 +230,8 @@ class PlantCore:
         self._advancing = False  # lockstep: try_advance is on the stack (bus delivery)
         self._stop = threading.Event()  # ends the pacing thread's waits at once
         self._answer = threading.Event()  # causal: a status, a command or the stop came
+        self._flag_arrays: dict[tuple[int, bool], np.ndarray] = {}
+        self._running_arrays: dict[int, np.ndarray] = {}
 
     # -------------------------------------------------------------- messages
     def _publish(
@@ -245,16 +252,21 @@ class PlantCore:
         # step leaving apply_sample, so sample apply_sample + 1 is the first one flagged),
         # whether the command came early or late
         applied = self.release_applied_sample
-        if self._psmeid and applied is not None:
-            rel = np.arange(first, first + count) > applied
+        if not self._psmeid or applied is None or applied >= first + count - 1:
+            rel = self._flags(count, False)
+        elif applied < first:
+            rel = self._flags(count, True)
         else:
-            rel = np.zeros(count, dtype=bool)
+            rel = np.arange(first, first + count) > applied
         period = self._period_ns
         base = self.base
-        states = np.zeros(count, dtype=np.uint8)
-        states[-1] = last_state
-        if first == 0 and self.episode > 0:
-            states[0] = EPISODE
+        if last_state == RUNNING and (first != 0 or self.episode == 0):
+            states = self._running(count)
+        else:
+            states = np.zeros(count, dtype=np.uint8)
+            states[-1] = last_state
+            if first == 0 and self.episode > 0:
+                states[0] = EPISODE
         every = self.settings.clock_every
         if self.batch == 1:
             out = self._samples_out
@@ -283,14 +295,39 @@ class PlantCore:
             self.messages_published += count
         else:
             g = base + first
-            data = pack_plant_batch(g * period, g, period, outs, err, rel, states)
-            # the same message decoded (views of its bytes), for every reader on the bus
-            self._samples_out(data, unpack_plant_batch(data) if self.bus else None)
+            if self.bus:  # with the same message decoded, for every reader on the bus
+                self._samples_out(
+                    *pack_plant_batch_decoded(g * period, g, period, outs, err, rel, states)
+                )
+            else:
+                self._samples_out(
+                    pack_plant_batch(g * period, g, period, outs, err, rel, states), None
+                )
             last = g + count - 1
             if clock and (last // every != (g - 1) // every or g == 0 or last_state != RUNNING):
                 self._clock_out(pack_clock(last * period))
             self.messages_published += 1
         self.samples_published += count
+
+    def _flags(self, count: int, released: bool) -> np.ndarray:
+        """``switch_released`` of ``count`` samples, all ``released`` (one read-only array
+        per size: the readers on the bus may keep a message's arrays)."""
+        key = (count, released)
+        flags = self._flag_arrays.get(key)
+        if flags is None:
+            flags = np.full(count, released, dtype=bool)
+            flags.setflags(write=False)
+            self._flag_arrays[key] = flags
+        return flags
+
+    def _running(self, count: int) -> np.ndarray:
+        """``plant_state`` of ``count`` samples, all RUNNING (read-only, one per size)."""
+        states = self._running_arrays.get(count)
+        if states is None:
+            states = np.full(count, RUNNING, dtype=np.uint8)
+            states.setflags(write=False)
+            self._running_arrays[count] = states
+        return states
 
     def _initial_sample(self) -> tuple[np.ndarray, np.ndarray]:
         out = self._stepper.output()

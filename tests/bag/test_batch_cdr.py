@@ -15,6 +15,7 @@ import pytest
 from psmeid_ros.bag.cdr import (
     BATCH_FLOATS,
     pack_plant_batch,
+    pack_plant_batch_decoded,
     pack_plant_sample,
     unbatch_plant_samples,
     unpack_plant_batch,
@@ -61,6 +62,29 @@ def test_packed_batch_round_trips_through_rosbags(n):
         assert np.array_equal(b.floats[:7].T, outs) and np.array_equal(b.floats[7], err)
         assert np.array_equal(b.switch_released, rel)
         assert np.array_equal(b.plant_state, states)
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 4, 5, 25, 28, 101])
+def test_the_packed_and_decoded_batch_is_what_the_reader_decodes(n):
+    """What the plant hands the readers on the bus with the bytes is what unpacking the
+    bytes gives, field by field (and the bytes are pack_plant_batch's)."""
+    outs, err, rel, states = _values(n)
+    stamp, first, period = 3 * 10**9 + 70_000, 300_007, 10_000
+    data, got = pack_plant_batch_decoded(stamp, first, period, outs, err, rel, states)
+    assert data == pack_plant_batch(stamp, first, period, outs, err, rel, states)
+    want = unpack_plant_batch(data)
+    assert (got.stamp_ns, got.first_sample_index, got.sample_period_ns, got.count) == (
+        want.stamp_ns,
+        want.first_sample_index,
+        want.sample_period_ns,
+        want.count,
+    )
+    assert got.floats.shape == want.floats.shape == (8, n)
+    assert np.array_equal(got.floats, want.floats)
+    assert got.switch_released.dtype == want.switch_released.dtype
+    assert np.array_equal(got.switch_released, want.switch_released)
+    assert got.plant_state.dtype == want.plant_state.dtype
+    assert np.array_equal(got.plant_state, want.plant_state)
 
 
 @pytest.mark.parametrize("n", [1, 3, 10])

@@ -116,3 +116,18 @@ def test_assigning_the_state_restarts_from_it():
     for _ in range(20):
         oa, ob = a.advance_sample(), b.advance_sample()
         assert oa.tip_acceleration == pytest.approx(ob.tip_acceleration, rel=1e-9)
+
+
+def test_a_reset_stepper_runs_the_episode_again_bit_for_bit():
+    """reset() starts the next episode from the state at t = 0 (kept from construction):
+    the second episode's samples equal the first's exactly, and a run that changed its
+    state in place does not change what the next reset starts from."""
+    p = dataclasses.replace(PlantParams(), damper="psmeid")
+    plant = Plant(p)
+    st = Stepper(plant, fast=True, release_step=p.release_step)
+    first = st.advance_outputs(200)[0].copy()
+    st.state[:] += 1.0  # in place: the kept initial state must not follow
+    st.reset(release_step=p.release_step)
+    assert np.array_equal(st.state, plant.initial_state())
+    again = st.advance_outputs(200)[0]
+    assert np.array_equal(again, first)
