@@ -171,6 +171,10 @@ class PlantSettings:
         peer_timeout: longest wait for those peers, s (wall); then a fault.
         clock_every: publish ``/clock`` with every this many samples (and with the last):
             10 = 10 kHz sim clock at the 100 kHz sample rate; 1 = with every sample.
+        backlog_max: in one process, the messages the logger may hold unrecorded (its
+            inbox on the intra-process bus); past that a lockstep or causal plant waits
+            until half is left (a causal wait counts as a stall), a free one ends the run
+            with a fault (it never waits).
         samples_per_message: N samples per message: 1 publishes ``PlantSample`` on
             ``/psmeid/plant/sample``, N > 1 ``PlantSampleBatch`` on ``/psmeid/plant/samples``;
             0 (the default) lets the plant choose (:func:`auto_batch`):
@@ -195,6 +199,7 @@ class PlantSettings:
     wait_for_peers: int = default("wait_for_peers")
     peer_timeout: float = default("peer_timeout")
     clock_every: int = default("clock_every")
+    backlog_max: int = default("backlog_max")
     samples_per_message: int = default("samples_per_message")
     actuation: str = default("actuation")
     episodes: int = default("episodes")

@@ -473,6 +473,15 @@ TABLE: dict[str, Param] = {
         lo=1,
         hi=1_000_000,
     ),
+    "backlog_max": _node(
+        _P,
+        "int",
+        16384,
+        "one process: messages the logger may hold unrecorded; past that lockstep and "
+        "causal pacing wait for it (stalls counted), free pacing ends the run with a fault",
+        lo=1,
+        hi=1_000_000,
+    ),
     "samples_per_message": _node(
         _P,
         "int",

@@ -14,10 +14,12 @@ records the same bytes. Nothing on that path waits for the middleware, so a comm
 only be late when the process itself falls behind its deadlines (counted as misses).
 
 A reader that queues what it gets instead of handling it at once (the logger's inbox)
-tells the bus how much waits (:meth:`LocalBus.add_backlog`); the lockstep plant, whose
-slices would otherwise keep the executor from the logger's poll, holds its next slice
-while more than :data:`BACKLOG_MAX` messages wait (flow control, as a reliable reader's
-bounded queue holds a writer back between processes).
+tells the bus how much waits (:meth:`LocalBus.add_backlog`), and the plant bounds it by
+its ``backlog_max`` (16,384 messages by default, the depth of the logger's queues between
+processes): the lockstep plant, whose slices would otherwise keep the executor from the
+logger's poll, holds its next slice while more than that wait, a causal paced plant stalls
+(flow control, as a reliable reader's bounded queue holds a writer back between
+processes), and a free paced plant, which never waits, ends the run with a fault.
 
 The nodes still create their middleware publishers (the ROS graph shows them, the foreign
 traffic checks see them) and publish on them only while a reader outside the bus is
@@ -32,13 +34,10 @@ from __future__ import annotations
 import threading
 from collections.abc import Callable
 
-__all__ = ["BACKLOG_MAX", "Handler", "LocalBus", "PendingLines"]
+__all__ = ["Handler", "LocalBus", "PendingLines"]
 
 #: A local reader: called with the message's CDR bytes, in the publishing thread.
 Handler = Callable[[bytes], None]
-#: Messages the local readers may hold unhandled before a lockstep publisher waits: the
-#: logger's queue depth between processes (``record_depth`` of the samples and status).
-BACKLOG_MAX = 16384
 
 
 class LocalBus:

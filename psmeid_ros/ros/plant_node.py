@@ -78,7 +78,7 @@ from psmeid_ros.params.sources import split_physics
 from psmeid_ros.params.table import PLANT_NODE
 from psmeid_ros.ros.graph import shadow_subscription
 from psmeid_ros.ros.identity import RunWatch
-from psmeid_ros.ros.intra import BACKLOG_MAX, LocalBus, PendingLines
+from psmeid_ros.ros.intra import LocalBus, PendingLines
 from psmeid_ros.ros.launch import PLANT_RESULT_PREFIX
 from psmeid_ros.ros.params import declare_node_parameters, received_parameters
 from psmeid_ros.ros.qos import publisher_qos, subscriber_qos
@@ -245,6 +245,7 @@ class PlantNode(RunNode):
                 warning=logger.warning,
                 fault=self._fault_line,
                 readers=self._readers_note,
+                backlog=_nothing_waits if self._bus is None else self._bus.backlog,
             ),
             batch=self._batch,
             bus=self._bus is not None,
@@ -313,11 +314,11 @@ class PlantNode(RunNode):
         if self._bus is not None:
             self._refresh_remote()
         if self.runtime.start():
-            if self._bus is None:
-                # the executor's thread (release commands) must get the interpreter within
-                # 0.1 ms of asking, not the default 5 ms, while the pacing thread is busy
-                # (on the bus the commands come in the pacing thread itself)
-                sys.setswitchinterval(_SWITCH_INTERVAL_S)
+            # a thread that waits for the interpreter gets it within 0.1 ms, not the
+            # default 5 ms: between processes the executor's thread (release commands)
+            # while the pacing thread computes; on the bus the pacing thread, woken for
+            # its next message, while the executor's thread records (the logger's poll)
+            sys.setswitchinterval(_SWITCH_INTERVAL_S)
             self._paced_thread = threading.Thread(
                 target=self._paced, name="psmeid_plant_paced", daemon=True
             )
@@ -395,7 +396,7 @@ class PlantNode(RunNode):
     def _advance_slice(self) -> None:
         self._kick.cancel()
         assert self._bus is not None
-        if self._bus.backlog() > BACKLOG_MAX:
+        if self._bus.backlog() > self.settings.backlog_max:
             self._held = True  # the logger catches up first; the tick goes on
             return
         self.runtime.advance_slice()
@@ -405,7 +406,7 @@ class PlantNode(RunNode):
         if self._bus is not None:
             self._refresh_remote()
             self._flush_logs()
-            if self._held and self._bus.backlog() <= BACKLOG_MAX // 2:
+            if self._held and self._bus.backlog() <= self.settings.backlog_max // 2:
                 self._held = False
                 self._kick.reset()
         if rt.running and rt.lockstep and self._release_sub and self._status_sub:
@@ -438,6 +439,10 @@ class PlantNode(RunNode):
 
 def _nothing() -> None:
     pass
+
+
+def _nothing_waits() -> int:
+    return 0
 
 
 def _print_result(nodes: Sequence[SuiteNode]) -> None:

@@ -8,6 +8,12 @@ published later than one message period after its deadline is a deadline miss; t
 achieved real-time factor is sim time over wall time from sample 0 to the last sample.
 With ``pacing: causal`` each message first passes the causal gate
 (:mod:`~psmeid_ros.runtime.causal`).
+
+In one process the logger records what the bus hands it from the executor's thread, so it
+can fall behind a paced plant. The plant asks how much waits (``PlantPorts.backlog``)
+before each message: past ``backlog_max`` causal pacing stalls until half is left (counted
+with the gate's stalls, and apart in :attr:`PlantCore.backlog_stalls`), free pacing, which
+never waits, ends the run with a fault (:meth:`PacedLoop._hold`).
 """
 
 from __future__ import annotations
@@ -18,7 +24,7 @@ from psmeid_ros.runtime.causal import CausalGate
 from psmeid_ros.runtime.plant_core import FINISHED, RUNNING
 from psmeid_ros.runtime.startup import StartupHandshake
 
-__all__ = ["COMPUTE_LEAD_S", "START_ACK_S", "START_SETTLE_S", "PacedLoop"]
+__all__ = ["BACKLOG_POLL_S", "COMPUTE_LEAD_S", "START_ACK_S", "START_SETTLE_S", "PacedLoop"]
 
 #: Paced: start integrating a message this long before its deadline (plus the time the
 #: last one took), s (wall); a command that arrives before that is still in time for it.
@@ -27,6 +33,8 @@ COMPUTE_LEAD_S = 50e-6
 START_ACK_S = 2.0
 #: Paced: then this pause before the clock starts, s (wall).
 START_SETTLE_S = 0.1
+#: Causal pacing: while the logger's backlog is too long, look again this often, s (wall).
+BACKLOG_POLL_S = 1e-3
 #: Paced: waits shorter than this sleep instead of waiting on the stop event, s.
 SHORT_WAIT_S = 2e-3
 
@@ -78,6 +86,8 @@ class PacedLoop(StartupHandshake, CausalGate):
                 wait = start - now()
                 if wait > 0:
                     self._sleep(wait)
+                if self._ports.backlog() > self._backlog_max and not self._hold(start):
+                    return
                 if self.causal:
                     count = self._await_gate(count, start)
                     if count <= 0:
@@ -103,6 +113,36 @@ class PacedLoop(StartupHandshake, CausalGate):
         with self.lock:
             if self.running and self.k >= n:
                 self.finish()
+
+    def _hold(self, start: float) -> bool:
+        """More than ``backlog_max`` messages wait for the logger (one process). Causal
+        pacing waits until half of that is left, a stall like the gate's (counted, the
+        clock moved on by what it held past ``start``); free pacing never waits, so the
+        run ends with a fault (a FAULT sample; the logger records what it holds, the bag
+        is sealed) instead of growing the logger's memory without bound. Returns whether
+        the run goes on."""
+        bound = self._backlog_max
+        if not self.causal:
+            with self.lock:
+                if self.running:
+                    self.fail(
+                        f"logger backlog: {self._ports.backlog()} messages wait for the "
+                        f"logger, more than backlog_max = {bound}, at sample "
+                        f"{self.base + self.k}; free pacing never waits for it",
+                        publish=True,
+                    )
+            return False
+        t_stall = self._now()
+        while self.running and self._ports.backlog() > bound // 2:
+            self._clock.wait(BACKLOG_POLL_S, self._stop)
+        t = self._now()
+        with self.lock:
+            self.stalls += 1
+            self.stall_s += t - t_stall
+            self.backlog_stalls += 1
+            if t > start:  # the clock was held: the pace goes on from here
+                self._t0 += t - start
+        return self.running
 
     def _wait(self, seconds: float) -> None:
         self._clock.wait(seconds, self._stop)

@@ -109,6 +109,7 @@ class PlantRuntime(PacedLoop, ReleaseVetting):
             "pacing": None if self.lockstep else self.settings.pacing,
             "stalls": self.stalls if self.causal else None,
             "stall_s": self.stall_s if self.causal else None,
+            "backlog_stalls": self.backlog_stalls if self.causal else None,
             "publish_lateness_us": None
             if not late
             else {

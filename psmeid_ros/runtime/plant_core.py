@@ -74,6 +74,8 @@ class PlantPorts:
             later: the logger's call costs a millisecond).
         warning: a warning line.
         fault: the fault's reason (the node logs it and writes it to stderr).
+        backlog: the messages the local readers hold unrecorded (one process: the
+            logger's inbox on the bus; else 0).
         readers: a note naming the readers of the samples, appended to a lockstep fault
             (a reader that is not the trigger is named: ``"; readers of ...: ..."``).
     """
@@ -87,6 +89,7 @@ class PlantPorts:
     warning: Callable[[str], object] = lambda _: None
     fault: Callable[[str], object] = lambda _: None
     readers: Callable[[], str] = lambda: ""
+    backlog: Callable[[], int] = lambda: 0
 
 
 class PlantStepper(Protocol):
@@ -207,6 +210,9 @@ class PlantCore:
         #: causal pacing: waits for the gate, and their total wall time, s
         self.stalls = 0
         self.stall_s = 0.0
+        #: causal pacing: of the stalls, those that waited for the logger's backlog
+        self.backlog_stalls = 0
+        self._backlog_max = settings.backlog_max
         #: paced: (global sample, real_time_factor from it on): the start's, then each set
         self.rtf_schedule: list[tuple[int, float]] = [(0, settings.real_time_factor)]
         #: per finished episode: its release command and what the actuator did

@@ -382,6 +382,7 @@ def report(record: RunRecord) -> dict[str, Any]:
             "pacing": plant.get("pacing"),
             "stalls": plant.get("stalls"),
             "stall_s": plant.get("stall_s"),
+            "backlog_stalls": plant.get("backlog_stalls"),
             "publish_lateness_us": plant.get("publish_lateness_us"),
             "pacing_us_per_message": plant.get("pacing_us_per_message"),
             "samples_per_message": plant.get("samples_per_message"),
@@ -514,7 +515,7 @@ def run_problem(record: RunRecord) -> str | None:
             text += f"; {PLANT_NODE}: fault: {plant['fault']}"
         return f"{text}; {_holds(record)}"
     fault = None if plant is None else plant.get("fault")
-    if fault is not None and str(fault).startswith("foreign traffic"):
+    if fault is not None and str(fault).startswith(("foreign traffic", "logger backlog")):
         return f"{PLANT_NODE}: fault: {fault}; {_holds(record)}"
     if bag is not None and episodes <= 1:
         faults = stream_faults(

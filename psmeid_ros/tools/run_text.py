@@ -89,7 +89,13 @@ def facts_text(summary: dict[str, Any], record: RunRecord) -> str:
             f"{summary['achieved_real_time_factor']:.4f}, "
             + (
                 f"{summary['stalls']} stall(s) ({summary['stall_s'] or 0:.3f} s) waiting "
-                "for the trigger's answers, "
+                "for the trigger's answers"
+                + (
+                    f" or the logger ({summary['backlog_stalls']} for its backlog)"
+                    if summary.get("backlog_stalls")
+                    else ""
+                )
+                + ", "
                 if summary.get("stalls") is not None
                 else ""
             )

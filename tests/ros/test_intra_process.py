@@ -199,3 +199,29 @@ def test_auto_batch_stays_under_the_trigger_delay_set_apart_from_the_physics(tmp
     assert report["release_lateness_samples"] == 0
     run = read_run(bag)
     assert run.release_applied_sample == episode["due_sample"]
+
+
+def test_a_logger_behind_a_paced_plant_is_waited_for_or_ends_the_run(tmp_path, ros_env):
+    """backlog_max = 1: the logger polls its inbox every few ms, so it is always behind a
+    paced plant that sends three messages a batch. Causal pacing waits for it (stalls,
+    counted apart): every sample recorded, every release at its sample. Free pacing never
+    waits: the run ends with one line naming the backlog and what the bag covers, exit
+    status nonzero, and the bag is sealed and reads back as far as it goes."""
+    tiny = ["--mode", "paced", "--set", "backlog_max=1"]
+    report, _, _ = _run(tmp_path, ros_env, "causal", *tiny)
+    assert report["samples_recorded"] == report["samples_published"] == 1001
+    assert report["backlog_stalls"] > 0 and report["stalls"] >= report["backlog_stalls"]
+    assert report["release_lateness_samples"] == 0
+    out = tmp_path / "free"
+    args = ["run", "--params", str(PARAMS), "--damper", "psmeid", "--out", str(out)]
+    proc = psmeid([*args, "--in-process", *tiny, "--set", "pacing=free"], ros_env)
+    assert proc.returncode == 3, proc.stderr
+    errors = [ln for ln in proc.stderr.splitlines() if "error:" in ln]
+    assert len(errors) == 1, proc.stderr
+    assert "logger backlog:" in errors[0] and "more than backlog_max = 1" in errors[0]
+    assert f"the bag '{out}' covers" in errors[0] and "last sample FAULT" in errors[0]
+    run = read_run(out)
+    assert 0 < run.n_samples < 1001
+    assert np.array_equal(run.sample_index, np.arange(run.n_samples))
+    info = psmeid(["bag", "info", str(out)], ros_env)
+    assert info.returncode == 0 and "summary intact; closed" in info.stdout, info.stdout
