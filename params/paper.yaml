@@ -18,6 +18,7 @@
     wait_for_peers: 2        # subscriptions of the sample topic before sample 0
     peer_timeout: 30.0       # s (wall)
     clock_every: 10          # /clock with every 10th sample (and the last)
+    backlog_max: 16384       # one process: messages the logger may hold unrecorded (then lockstep/causal wait, free fails)
     samples_per_message: 0   # N consecutive samples per message (1: PlantSample; >1: PlantSampleBatch; 0: auto, 25 paced in one process, else 1)
     actuation: at_due        # at_due: a release applied at its commanded sample | on_arrival
     episodes: 1              # paced: slams back to back in one suite (the plant resets, the trigger re-arms)
