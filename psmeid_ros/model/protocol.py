@@ -192,11 +192,15 @@ class PlantProtocol:
         current sample on (lockstep: as the gate allows; paced: ``limit``)."""
         if not self.lockstep:
             return limit
-        n = 0
+        # :meth:`may_leave` of k, k + 1, ... below the last sample holds up to a bound
+        # for each of its conditions: the first sample it refuses is the least of them
         k = self.k
-        while n < limit and k + n < self.n and self.may_leave(k + n):
-            n += 1
-        return n
+        bound = min(k + limit, self.n, self.status_k + self.lookahead_max)
+        if self.command_due is None:
+            bound = min(bound, self.free_until + 1)
+            if self.released_at is not None:
+                bound = min(bound, self.released_at)
+        return max(bound - k, 0)
 
     def overdue(self, now: float) -> str | None:
         """Lockstep: the reason to give up when the trigger has been silent for longer than

@@ -10,9 +10,11 @@ from __future__ import annotations
 
 from collections import deque
 
+import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from psmeid_ros.interfaces.messages import NEVER
 from psmeid_ros.model.protocol import PlantProtocol
 from psmeid_ros.trigger.core import (
     ACTION_RELEASE,
@@ -164,3 +166,24 @@ def test_released_status_without_command_blocks_and_is_named():
     assert reason is not None and "RELEASED for sample 5" in reason
     proto.on_command(5)
     assert proto.may_leave(5)
+
+
+def test_budget_is_the_run_of_samples_may_leave_allows() -> None:
+    """budget(limit) counts the samples from the plant's own on that may_leave allows, up
+    to the first it refuses (below the last sample), in every state the gate can be in."""
+    rng = np.random.default_rng(7)
+    for _ in range(3000):
+        n = int(rng.integers(1, 120))
+        proto = PlantProtocol(n, lookahead_max=int(rng.integers(1, 40)))
+        proto.k = int(rng.integers(0, n + 1))
+        proto.status_k = int(rng.integers(-1, proto.k + 1))
+        proto.free_until = int(
+            rng.choice([-1, NEVER, int(rng.integers(proto.status_k, proto.status_k + 60))])
+        )
+        proto.released_at = None if rng.random() < 0.5 else int(rng.integers(0, n + 1))
+        proto.command_due = None if rng.random() < 0.7 else int(rng.integers(0, n + 1))
+        limit = int(rng.integers(0, 50))
+        want, k = 0, proto.k
+        while want < limit and k + want < n and proto.may_leave(k + want):
+            want += 1
+        assert proto.budget(limit) == want
