@@ -547,23 +547,54 @@ def episode_text(r: dict[str, Any]) -> str:
     )
 
 
+#: The converged rows' second batch size: past the trigger's release delay. A causal plant
+#: never integrates past the trigger's release_free_until, so while the trigger is ARMED
+#: its messages are cut to what that allows (delay + debounce samples), and once the
+#: trigger has released (no release can come again) they are whole: every release still
+#: lands at its sample, with half the messages of the auto 25.
+CONVERGED_LARGE_N = 50
+
+
 def converged(quick: bool) -> dict[str, Any]:
     """The converged model (params/converged.yaml) in real time in one process: a 1 s
-    sustained run (causal), 100 slams (causal), and where the plant's time goes: its
+    sustained run (causal) and 100 slams (causal), each with the auto batch and with
+    :data:`CONVERGED_LARGE_N` samples per message, and where the plant's time goes: its
     steady per-sample cost against the paper's 5-mode model."""
     out: dict[str, Any] = {"plant_cost": plant_cost()}
     t_end = 0.2 if quick else 1.0
+    for key, n in (("sustained", 0), ("sustained_large_n", CONVERGED_LARGE_N)):
+        out[key] = converged_sustained(t_end, n)
+    for key, n in (("slams", 0), ("slams_large_n", CONVERGED_LARGE_N)):
+        out[key] = episode_row(
+            params_file=CONVERGED,
+            in_process=True,
+            n=n,
+            episodes=20 if quick else 100,
+            pacing="causal",
+            label="converged",
+        )
+    return out
+
+
+def converged_sustained(t_end: float, n: int) -> dict[str, Any]:
+    """The converged model's sustained run of ``t_end`` s, ``n`` samples per message (0:
+    auto), causal, in one process."""
     with tempfile.TemporaryDirectory(prefix="psmeid-rt-") as d:
         plant, bag, _wall = _launch(
             Path(d),
             in_process=True,
-            plant={"mode": "paced", "pacing": "causal", "real_time_factor": 1.0},
+            plant={
+                "mode": "paced",
+                "pacing": "causal",
+                "real_time_factor": 1.0,
+                "samples_per_message": n,
+            },
             physics={"t_end": t_end},
             params_file=CONVERGED,
         )
         counts = _counts(bag)
     recorded = counts.get("/psmeid/logger/sample", 0)
-    out["sustained"] = {
+    su = {
         "t_end_s": t_end,
         "samples": plant["samples_published"],
         "samples_recorded": recorded,
@@ -573,27 +604,21 @@ def converged(quick: bool) -> dict[str, Any]:
         "messages": plant["messages_published"],
         "stalls": plant.get("stalls"),
         "stall_s": plant.get("stall_s"),
+        "backlog_stalls": plant.get("backlog_stalls"),
         "pacing_us_per_message": plant.get("pacing_us_per_message"),
         "exit_codes": plant["exit_codes"],
         "load_average": list(os.getloadavg()),
     }
-    su = out["sustained"]
     print(
-        f"  converged sustained {t_end:g} s: RTF {su['achieved_real_time_factor'] or 0:.4f}, "
-        f"{su['samples_recorded']} of {su['samples']} recorded, {su['stalls']} stalls, "
+        f"  converged sustained {t_end:g} s, N={su['samples_per_message']}: RTF "
+        f"{su['achieved_real_time_factor'] or 0:.4f}, "
+        f"{su['samples_recorded']} of {su['samples']} recorded, {su['stalls']} stalls "
+        f"({su['backlog_stalls']} for the logger's backlog), "
         f"{su['deadline_misses']} misses of {su['messages']} messages; pacing thread "
         f"{su['pacing_us_per_message']}",
         flush=True,
     )
-    out["slams"] = episode_row(
-        params_file=CONVERGED,
-        in_process=True,
-        n=0,
-        episodes=20 if quick else 100,
-        pacing="causal",
-        label="converged",
-    )
-    return out
+    return su
 
 
 def plant_cost() -> dict[str, Any]:
