@@ -314,11 +314,11 @@ class PlantNode(RunNode):
         if self._bus is not None:
             self._refresh_remote()
         if self.runtime.start():
-            # a thread that waits for the interpreter gets it within 0.1 ms, not the
-            # default 5 ms: between processes the executor's thread (release commands)
-            # while the pacing thread computes; on the bus the pacing thread, woken for
-            # its next message, while the executor's thread records (the logger's poll)
-            sys.setswitchinterval(_SWITCH_INTERVAL_S)
+            if self._bus is None:
+                # the executor's thread (release commands) must get the interpreter within
+                # 0.1 ms of asking, not the default 5 ms, while the pacing thread is busy
+                # (on the bus the commands come in the pacing thread itself)
+                sys.setswitchinterval(_SWITCH_INTERVAL_S)
             self._paced_thread = threading.Thread(
                 target=self._paced, name="psmeid_plant_paced", daemon=True
             )
