@@ -20,7 +20,6 @@ unusable input, 3 run fault (peers missing, trigger silent).
 from __future__ import annotations
 
 import contextlib
-import os
 import signal
 import sys
 import time
@@ -42,8 +41,9 @@ from rclpy.task import Future
 
 from psmeid_ros.errors import PsmeidError
 from psmeid_ros.ros.fastdds import use_suite_profiles
+from psmeid_ros.ros.identity import REFUSAL_LINGER_S, bind, found_another_run
 from psmeid_ros.ros.launch import STOPPED_PREFIX
-from psmeid_ros.runtime.ending import EXIT_ERROR, EXIT_FAULT, EXIT_OK, EXIT_USAGE
+from psmeid_ros.runtime.ending import EXIT_ERROR, EXIT_FAULT, EXIT_OK, EXIT_USAGE, exit_process
 
 __all__ = [
     "EXIT_ERROR",
@@ -277,6 +277,7 @@ def run_nodes(
         except Exception as exc:  # rcl's argument / parameter-file errors
             print(f"{prog}: error: cannot start ROS: {_first_line(exc)}", file=sys.stderr)
             return SpinResult(EXIT_USAGE)
+        bind(context, args)  # the run's identity: its enclave (psmeid_ros.ros.identity)
         try:
             nodes.extend(factory(context) for factory in factories)
         except PsmeidError as exc:
@@ -322,6 +323,8 @@ def run_nodes(
         finally:
             if watch is not None:
                 watch.cancel()
+            if any(found_another_run(getattr(n, "fault", None)) for n in nodes):
+                _linger(stop)  # so that the other run sees this one (identity.py)
             for node in nodes:
                 try:
                     node.shutdown()
@@ -343,23 +346,17 @@ def run_nodes(
             signal.signal(s, handler)
 
 
+def _linger(stop: _StopFlag) -> None:
+    """Keep the nodes on the graph :data:`~psmeid_ros.ros.identity.REFUSAL_LINGER_S`
+    more (a signal ends it)."""
+    end = time.monotonic() + REFUSAL_LINGER_S
+    while stop.signum is None and time.monotonic() < end:
+        time.sleep(0.01)
+
+
 def _first_line(exc: BaseException) -> str:
     text = str(exc).strip().splitlines()
     return text[0] if text else type(exc).__name__
-
-
-def exit_process(code: int) -> None:
-    """End a node process now with ``code``, once its output is flushed.
-
-    Called after :func:`main_for` returned: the nodes are destroyed, the bag closed and
-    the ROS context shut down. It skips the interpreter's finalization, which took
-    0.4-0.7 s in a node process (rclpy/Fast DDS teardown at exit) and so most of a node's
-    exit time after SIGINT/SIGTERM; the launcher's bound is 2 s for everything.
-    """
-    for stream in (sys.stdout, sys.stderr):
-        with contextlib.suppress(Exception):
-            stream.flush()
-    os._exit(code)
 
 
 def main_for(

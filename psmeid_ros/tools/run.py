@@ -382,6 +382,7 @@ def report(record: RunRecord) -> dict[str, Any]:
             "pacing": plant.get("pacing"),
             "stalls": plant.get("stalls"),
             "stall_s": plant.get("stall_s"),
+            "backlog_stalls": plant.get("backlog_stalls"),
             "publish_lateness_us": plant.get("publish_lateness_us"),
             "pacing_us_per_message": plant.get("pacing_us_per_message"),
             "samples_per_message": plant.get("samples_per_message"),
@@ -444,6 +445,23 @@ def _holds(record: RunRecord) -> str:
     return f"the bag '{path}' {cov.describe()}, last sample {last}"
 
 
+def _another_run(launch_: LaunchResult) -> str | None:
+    """The first ``<node>: fault: ...`` line naming another run on the run's topics
+    (:mod:`psmeid_ros.ros.identity`), the nodes taken in the order they ended."""
+    from psmeid_ros.ros.identity import found_another_run
+
+    plant_fault = (launch_.plant or {}).get("fault")
+    for name in [*launch_.ended, PLANT_NODE]:
+        if name == PLANT_NODE:
+            if found_another_run(plant_fault):
+                return f"{PLANT_NODE}: fault: {plant_fault}"
+            continue
+        for ln in launch_.logs.get(name, "").splitlines():
+            if ln.startswith(f"{name}: fault:") and found_another_run(ln):
+                return ln.strip()
+    return None
+
+
 def run_problem(record: RunRecord) -> str | None:
     """One line when the run lost a node, mixed with foreign traffic or covers less than
     the run; None for a complete run (a plain plant fault is reported by the caller)."""
@@ -462,6 +480,9 @@ def run_problem(record: RunRecord) -> str | None:
         and bag.complete
         and bag.n_samples == published
     )
+    another = _another_run(launch_)
+    if another is not None:  # another run on the domain: that is what happened
+        return f"{another}; {_holds(record)}"
     culprit: tuple[str, int] | None = None
     plant_short = plant is None or (plant.get("fault") is None and published != expected)
     for name, code in launch_.ended.items():  # in the order they ended
@@ -494,7 +515,7 @@ def run_problem(record: RunRecord) -> str | None:
             text += f"; {PLANT_NODE}: fault: {plant['fault']}"
         return f"{text}; {_holds(record)}"
     fault = None if plant is None else plant.get("fault")
-    if fault is not None and str(fault).startswith("foreign traffic"):
+    if fault is not None and str(fault).startswith(("foreign traffic", "logger backlog")):
         return f"{PLANT_NODE}: fault: {fault}; {_holds(record)}"
     if bag is not None and episodes <= 1:
         faults = stream_faults(
@@ -551,15 +572,14 @@ def run(args: argparse.Namespace) -> int:
     if args.dry_run:
         print("\n".join(dry_run_lines(plan)))
         return 0
-    from psmeid_ros.tools.live import close_live, count_live_reader, live_summary, start_live
+    from psmeid_ros.tools.live import close_live, live_summary, start_live
 
     paced = plan.validate().plant
     pace = paced.real_time_factor if paced.mode == "paced" else 1.0
     live = start_live(args, sample_period_s=params.sample_period, pace=pace)
     try:
         if live is not None:
-            plan.live = live.offer
-            count_live_reader(plan)
+            plan.live = live.offer  # the tap: counted by the run's identity (ros/identity.py)
         record = execute(params, plan, verbose=args.verbose, domain=args.domain_id)
     except BaseException:
         close_live(live, linger=False)
