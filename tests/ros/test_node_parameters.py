@@ -158,8 +158,8 @@ def test_use_sim_time_set_at_run_time_follows_the_start_up_rule(
     tmp_path: Path,
 ) -> None:
     """The plant is the clock (``use_sim_time: true`` refused at start and at run time);
-    the trigger runs on the plant's /clock (``false`` refused at run time); the value the
-    suite gives each is accepted, and the node keeps it."""
+    the trigger runs on sim time from the samples' stamps (``false`` refused at run time);
+    the value the suite gives each is accepted, and the node keeps it."""
     from rclpy.parameter import Parameter
     from rclpy.parameter_client import AsyncParameterClient
 
