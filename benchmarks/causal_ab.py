@@ -42,6 +42,8 @@ KEYS = (
     "pacing_us_per_message",
     "exit_codes",
     "load_average",
+    "cpu",
+    "fault",
 )
 
 
