@@ -168,6 +168,26 @@ def _causal_row(r: dict[str, Any], layout: str) -> str:
     )
 
 
+def _sustained_sentence(su: dict[str, Any]) -> str:
+    """One sentence on a sustained run of the converged model (``converged.sustained``)."""
+    pace = su.get("pacing_us_per_message") or {}
+    busy = (
+        f"; per message {pace['compute_mean']:.0f} µs integrating and "
+        f"{pace['publish_mean']:.0f} µs publishing, the pacing thread busy "
+        f"{pace['busy_share']:.0%}"
+        if pace
+        else ""
+    )
+    return (
+        f"The converged model's sustained run ({su['t_end_s']:g} s, one process, causal, "
+        f"N = {su['samples_per_message']}): achieved real-time factor "
+        f"{su['achieved_real_time_factor'] or 0:.4f}, {su['samples_recorded']:,} of "
+        f"{su['samples']:,} samples recorded, {su['stalls']} stalls, "
+        f"{su['deadline_misses']} of {su['messages']} messages late{busy} "
+        f"(load average {su['load_average'][0]:.1f})."
+    )
+
+
 def causal_table(results: dict[str, Any]) -> str:
     """The causal-pacing rows (``causal_three``, ``converged``, ``under_load``) as a
     Markdown table: per run of slams, the releases at the commanded sample, the acc and
@@ -185,7 +205,11 @@ def causal_table(results: dict[str, Any]) -> str:
     lines.extend(_causal_row(r, "three processes") for r in results.get("causal_three", []))
     conv = results.get("converged")
     if conv:
-        lines.append(_causal_row(conv["slams"], "one process, converged model"))
+        lines.extend(
+            _causal_row(conv[k], "one process, converged model")
+            for k in ("slams", "slams_large_n")
+            if k in conv
+        )
     load = results.get("under_load")
     if load:
         k = load["competing_processes"]
@@ -193,30 +217,17 @@ def causal_table(results: dict[str, Any]) -> str:
             _causal_row(r, f"{r['processes']}, {k} CPU-bound competitors") for r in load["rows"]
         )
     if conv:
-        su, pc = conv["sustained"], conv["plant_cost"]
-        pace = su.get("pacing_us_per_message") or {}
-        lines += [
-            "",
-            f"The converged model's sustained run ({su['t_end_s']:g} s, one process, causal, "
-            f"N = {su['samples_per_message']}): achieved real-time factor "
-            f"{su['achieved_real_time_factor'] or 0:.4f}, {su['samples_recorded']:,} of "
-            f"{su['samples']:,} samples recorded, {su['stalls']} stalls, "
-            f"{su['deadline_misses']} of {su['messages']} messages late"
-            + (
-                f"; per message {pace['compute_mean']:.0f} µs integrating and "
-                f"{pace['publish_mean']:.0f} µs publishing, the pacing thread busy "
-                f"{pace['busy_share']:.0%}"
-                if pace
-                else ""
-            )
-            + f" (load average {su['load_average'][0]:.1f}). Plant cost per sample (C "
-            f"kernel, batches of 25, steady / whole 0.2 s run with its contact changes): "
-            f"the paper's {pc['paper']['n_modes']} modes "
+        pc = conv["plant_cost"]
+        runs = [conv[k] for k in ("sustained", "sustained_large_n") if k in conv]
+        lines += ["", " ".join(_sustained_sentence(su) for su in runs)]
+        lines[-1] += (
+            " Plant cost per sample (C kernel, batches of 25, steady / whole 0.2 s run with "
+            f"its contact changes): the paper's {pc['paper']['n_modes']} modes "
             f"{pc['paper']['us_per_sample_steady']:.2f} / "
             f"{pc['paper']['us_per_sample_whole_run']:.2f} µs, the converged "
             f"{pc['converged']['n_modes']} modes {pc['converged']['us_per_sample_steady']:.2f}"
-            f" / {pc['converged']['us_per_sample_whole_run']:.2f} µs.",
-        ]
+            f" / {pc['converged']['us_per_sample_whole_run']:.2f} µs."
+        )
     m = results.get("machine", {})
     if m:
         lines += [
