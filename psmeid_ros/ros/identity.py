@@ -60,7 +60,9 @@ __all__ = [
     "enforced_security",
     "foreign_line",
     "found_another_run",
+    "live_nodes",
     "live_taps",
+    "mark_ended",
     "new_run_enclave",
     "run_of",
 ]
@@ -153,6 +155,31 @@ def bind(context: Any, args: Sequence[str] | None) -> None:
 def run_of(context: Any) -> str:
     """The enclave of a context (``/`` for one :func:`bind` never saw)."""
     return _RUNS.get(context, DEFAULT_ENCLAVE)
+
+
+#: run enclaves whose run in this process is over (:func:`mark_ended`)
+_ENDED: set[str] = set()
+
+
+def mark_ended(context: Any) -> None:
+    """Note that the run of ``context`` (its nodes destroyed, the context shut down) is
+    over. A later run in the same process (``psmeid demo``: runs one after another) may
+    still find that run's nodes in its graph for a while (the discovery data of a
+    participant of this process that is gone); they are no run at all, not another run
+    (:func:`live_nodes`). Only launched runs' enclaves are noted, never rcl's ``/``."""
+    enclave = _RUNS.get(context)
+    if enclave is not None and enclave.startswith(RUN_ENCLAVE_PREFIX):
+        _ENDED.add(enclave)
+
+
+def live_nodes(
+    nodes: Iterable[tuple[str, str, str]], run: str, ended: Iterable[str] | None = None
+) -> list[tuple[str, str, str]]:
+    """The graph's ``nodes`` (name, namespace, enclave) without those of runs of this
+    process that are over (``ended``, default: those :func:`mark_ended` noted; this
+    run's own ``run`` is always kept)."""
+    gone = set(_ENDED if ended is None else ended) - {run}
+    return [n for n in nodes if n[2] not in gone]
 
 
 @dataclass(frozen=True)
@@ -273,7 +300,7 @@ class RunGraph:
         )
         if counts != self._counts or self._peers.unknown:
             eps = [ep for topic in self.topics for ep in self._endpoints(topic)]
-            nodes = node.get_node_names_and_namespaces_with_enclaves()
+            nodes = live_nodes(node.get_node_names_and_namespaces_with_enclaves(), self.run)
             self._peers, self._counts = classify(eps, nodes, self.run), counts
         return self._peers
 

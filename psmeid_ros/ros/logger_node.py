@@ -34,10 +34,7 @@ from functools import partial
 from typing import Any
 
 from psmeid_msgs.msg import PlantSample, PlantSampleBatch, ReleaseCommand, TriggerStatus
-from rclpy.clock import Clock as RosClock
-from rclpy.clock_type import ClockType
 from rclpy.context import Context
-from rclpy.node import Node
 from rclpy.subscription import Subscription
 from rosgraph_msgs.msg import Clock
 
@@ -67,10 +64,9 @@ from psmeid_ros.params.table import LOGGER_NODE
 from psmeid_ros.ros.graph import shadow_subscription
 from psmeid_ros.ros.identity import RunWatch
 from psmeid_ros.ros.intra import LocalBus
-from psmeid_ros.ros.params import declare_node_parameters, received_parameters
+from psmeid_ros.ros.params import declare_node_parameters
 from psmeid_ros.ros.qos import bag_qos, recorder_qos
-from psmeid_ros.ros.spin import main_for, report_fault, take_raw
-from psmeid_ros.rt import apply_realtime
+from psmeid_ros.ros.spin import ConfiguredNode, main_for, report_fault, take_raw
 from psmeid_ros.runtime.ending import EXIT_ERROR, EXIT_FAULT, EXIT_OK
 from psmeid_ros.runtime.logger import Inbox, RecordingEnd
 
@@ -90,7 +86,7 @@ _TYPES: dict[str, Any] = {
 }
 
 
-class LoggerNode(Node):
+class LoggerNode(ConfiguredNode):
     """Records raw messages into one bag and closes it at the end of the run.
 
     Args:
@@ -111,28 +107,16 @@ class LoggerNode(Node):
         bus: LocalBus | None = None,
         config: RunConfig | None = None,
     ):
-        super().__init__(
-            LOGGER_NODE,
-            context=context,
-            cli_args=list(cli_args) if cli_args is not None else None,
-            automatically_declare_parameters_from_overrides=config is None,
-        )
-        self._steady = RosClock(clock_type=ClockType.STEADY_TIME)
-        #: in the launcher's process (psmeid run --in-process): its one line says a fault
-        self.in_launcher = config is not None
-        source = f"ROS parameters of {LOGGER_NODE}"
+        super().__init__(LOGGER_NODE, context=context, cli_args=cli_args, config=config)
+        source = self.param_source
+        given = self.given_parameters(config)
         if config is None:
-            given = received_parameters(self)
             physics, own = split_physics(given, LOGGER_NODE, source)
             self.settings = LoggerSettings.from_mapping(own, source)
         else:  # the run's configuration, validated once
-            given = dict(config.nodes[LOGGER_NODE].values)
             physics, _ = split_physics(given, LOGGER_NODE, source)
             self.settings = config.logger
-        for line in apply_realtime(
-            self.settings.cpu_affinity, self.settings.thread_priority, self.settings.lock_memory
-        ):
-            self.get_logger().info(line)
+        self.apply_realtime_settings(self.settings)
         custom: dict[str, str] = {}
         if physics:
             params = PlantParams.from_mapping(physics, source=source, check_stability=False)

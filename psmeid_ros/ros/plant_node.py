@@ -56,8 +56,6 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 from psmeid_msgs.msg import PlantSample, PlantSampleBatch, ReleaseCommand, TriggerStatus
-from rclpy.clock import Clock as RosClock
-from rclpy.clock_type import ClockType
 from rclpy.context import Context
 from rclpy.duration import Duration
 from rclpy.serialization import deserialize_message
@@ -80,10 +78,10 @@ from psmeid_ros.ros.graph import shadow_subscription
 from psmeid_ros.ros.identity import RunWatch
 from psmeid_ros.ros.intra import LocalBus, PendingLines
 from psmeid_ros.ros.launch import PLANT_RESULT_PREFIX
-from psmeid_ros.ros.params import declare_node_parameters, received_parameters
+from psmeid_ros.ros.params import declare_node_parameters
 from psmeid_ros.ros.qos import publisher_qos, subscriber_qos
 from psmeid_ros.ros.spin import RunNode, SuiteNode, main_for, take_pending
-from psmeid_ros.rt import apply_realtime, set_timer_slack
+from psmeid_ros.rt import set_timer_slack
 from psmeid_ros.runtime.plant import PlantRuntime
 from psmeid_ros.runtime.plant_core import PlantPorts
 
@@ -119,24 +117,15 @@ class PlantNode(RunNode):
         bus: LocalBus | None = None,
         config: RunConfig | None = None,
     ):
-        super().__init__(
-            PLANT_NODE,
-            context=context,
-            cli_args=list(cli_args) if cli_args is not None else None,
-            automatically_declare_parameters_from_overrides=config is None,
-        )
-        self._steady = RosClock(clock_type=ClockType.STEADY_TIME)
-        #: in the launcher's process (psmeid run --in-process hands the node its config)
-        self.in_launcher = config is not None
-        source = f"ROS parameters of {PLANT_NODE}"
+        super().__init__(PLANT_NODE, context=context, cli_args=cli_args, config=config)
+        source = self.param_source
         trigger_delay: int | None = None
+        given = self.given_parameters(config, keep=("use_sim_time",))
         if config is None:
-            given = received_parameters(self, keep=("use_sim_time",))
             physics, own = split_physics(given, PLANT_NODE, source)
             self.settings = PlantSettings.from_mapping(own, source)
             params = PlantParams.from_mapping(physics, source=source)
         else:  # the run's configuration, validated once
-            given = dict(config.nodes[PLANT_NODE].values)
             self.settings, params = config.plant, config.physics
             trigger_delay = config.release_delay_samples
         declare_node_parameters(self, PLANT_NODE, given, on_change=self._on_parameters)
@@ -156,11 +145,7 @@ class PlantNode(RunNode):
         self._batch = self.settings.samples_per_message or auto_batch(
             self.settings.mode, bus is not None, delay
         )
-        self.realtime_lines = apply_realtime(
-            self.settings.cpu_affinity, self.settings.thread_priority, self.settings.lock_memory
-        )
-        for line in self.realtime_lines:
-            self.get_logger().info(line)
+        self.realtime_lines = self.apply_realtime_settings(self.settings)
         self._paced_thread: threading.Thread | None = None
         # /clock's writer first: a reader learns of a participant's writers in the order
         # they were created, so a reader that acknowledges sample 0 knows this one too

@@ -40,9 +40,12 @@ from rclpy.subscription import Subscription
 from rclpy.task import Future
 
 from psmeid_ros.errors import PsmeidError
+from psmeid_ros.params.run_config import RunConfig
 from psmeid_ros.ros.fastdds import use_suite_profiles
-from psmeid_ros.ros.identity import REFUSAL_LINGER_S, bind, found_another_run
+from psmeid_ros.ros.identity import REFUSAL_LINGER_S, bind, found_another_run, mark_ended
 from psmeid_ros.ros.launch import STOPPED_PREFIX
+from psmeid_ros.ros.params import received_parameters
+from psmeid_ros.rt import apply_realtime
 from psmeid_ros.runtime.ending import EXIT_ERROR, EXIT_FAULT, EXIT_OK, EXIT_USAGE, exit_process
 
 __all__ = [
@@ -51,6 +54,7 @@ __all__ = [
     "EXIT_OK",
     "EXIT_USAGE",
     "SPIN_TIMEOUT_S",
+    "ConfiguredNode",
     "RunNode",
     "RunState",
     "SpinResult",
@@ -104,18 +108,79 @@ def report_fault(node: Node, reason: str, in_launcher: bool) -> None:
     print(f"{node.get_name()}: fault: {reason}", file=sys.stderr, flush=True)
 
 
-class RunNode(Node):
+class RealtimeSettings(Protocol):
+    """A node's real-time settings (every node's Settings has them)."""
+
+    @property
+    def cpu_affinity(self) -> int: ...
+
+    @property
+    def thread_priority(self) -> int: ...
+
+    @property
+    def lock_memory(self) -> bool: ...
+
+
+class ConfiguredNode(Node):
+    """A suite node configured once: by its ROS parameters in a node process of its own
+    (rcl's ``--params-file`` / ``-p``, declared from the overrides), or by the run's
+    :class:`~psmeid_ros.params.run_config.RunConfig` in the launcher's process (``psmeid
+    run --in-process``; its parameters are then not read again).
+
+    Attributes:
+        in_launcher: handed the run's configuration (the launcher's one line says a fault).
+        param_source: what the node's parameter errors name as their source.
+    """
+
+    def __init__(
+        self,
+        name: str,
+        *,
+        context: Context | None,
+        cli_args: Sequence[str] | None,
+        config: RunConfig | None,
+    ) -> None:
+        super().__init__(
+            name,
+            context=context,
+            cli_args=list(cli_args) if cli_args is not None else None,
+            automatically_declare_parameters_from_overrides=config is None,
+        )
+        #: wall-clock timers (the node clock is sim time)
+        self._steady = RosClock(clock_type=ClockType.STEADY_TIME)
+        self._suite_name = name  # (the table's name; a remapped node keeps its section)
+        self.in_launcher = config is not None
+        self.param_source = f"ROS parameters of {name}"
+
+    def given_parameters(
+        self, config: RunConfig | None, keep: tuple[str, ...] = ()
+    ) -> dict[str, Any]:
+        """The node's parameters as given: what rcl gave it (rclpy's own left out unless
+        named in ``keep``), or its part of the run's configuration."""
+        if config is None:
+            return received_parameters(self, keep=keep)
+        return dict(config.nodes[self._suite_name].values)
+
+    def apply_realtime_settings(self, settings: RealtimeSettings) -> list[str]:
+        """Apply the node's real-time settings to its process
+        (:func:`psmeid_ros.rt.apply_realtime`) and log what was done; returns those lines."""
+        lines = apply_realtime(
+            settings.cpu_affinity, settings.thread_priority, settings.lock_memory
+        )
+        for line in lines:
+            self.get_logger().info(line)
+        return lines
+
+
+class RunNode(ConfiguredNode):
     """A suite node whose run is a pure runtime object (``self.runtime``): ``done``,
     ``exit_code`` and ``fault`` are the runtime's, and its fault line goes through
     :func:`report_fault` (the runtime's ``fault`` port is :meth:`_fault_line`).
 
-    A subclass sets ``runtime`` and ``in_launcher`` (it was handed the run's
-    configuration by the launcher's process) in its ``__init__``.
+    A subclass sets ``runtime`` in its ``__init__``.
     """
 
     runtime: RunState
-    #: in the launcher's process (``psmeid run --in-process``)
-    in_launcher: bool = False
 
     @property
     def done(self) -> bool:
@@ -342,6 +407,7 @@ def run_nodes(
                 node.destroy_node()
         if context.ok():
             rclpy.shutdown(context=context)
+        mark_ended(context)  # a later run in this process: its nodes are no other run
         for s, handler in previous.items():
             signal.signal(s, handler)
 

@@ -37,7 +37,6 @@ from collections.abc import Sequence
 from typing import Any
 
 from psmeid_msgs.msg import PlantSample, PlantSampleBatch, ReleaseCommand, TriggerStatus
-from rclpy.clock import Clock as RosClock
 from rclpy.clock import ROSClock
 from rclpy.clock_type import ClockType
 from rclpy.context import Context
@@ -58,10 +57,9 @@ from psmeid_ros.params.table import TRIGGER_NODE
 from psmeid_ros.ros.graph import shadow_subscription
 from psmeid_ros.ros.identity import RunWatch
 from psmeid_ros.ros.intra import LocalBus, PendingLines
-from psmeid_ros.ros.params import declare_node_parameters, received_parameters
+from psmeid_ros.ros.params import declare_node_parameters
 from psmeid_ros.ros.qos import publisher_qos, subscriber_qos
 from psmeid_ros.ros.spin import RunNode, main_for, take_pending
-from psmeid_ros.rt import apply_realtime
 from psmeid_ros.runtime.trigger import TriggerPorts, TriggerRuntime, make_core
 from psmeid_ros.trigger.core import TriggerParams
 
@@ -94,17 +92,10 @@ class TriggerNode(RunNode):
         bus: LocalBus | None = None,
         config: RunConfig | None = None,
     ):
-        super().__init__(
-            TRIGGER_NODE,
-            context=context,
-            cli_args=list(cli_args) if cli_args is not None else None,
-            automatically_declare_parameters_from_overrides=config is None,
-        )
-        self._steady = RosClock(clock_type=ClockType.STEADY_TIME)
-        self.in_launcher = config is not None
-        source = f"ROS parameters of {TRIGGER_NODE}"
+        super().__init__(TRIGGER_NODE, context=context, cli_args=cli_args, config=config)
+        source = self.param_source
+        given = self.given_parameters(config)
         if config is None:
-            given = received_parameters(self)
             physics, own = split_physics(given, TRIGGER_NODE, source)
             plant = PlantParams.from_mapping(physics, source=source, check_stability=False)
             try:
@@ -115,15 +106,11 @@ class TriggerNode(RunNode):
                 raise ParameterError(exc.key, exc.value, exc.allowed, source) from None
             self.settings = TriggerSettings.from_mapping(own, source)
         else:  # the run's configuration, validated once
-            given = dict(config.nodes[TRIGGER_NODE].values)
             plant = config.nodes[TRIGGER_NODE].physics
             self.params = TriggerParams(**config.trigger_core)
             self.settings = config.trigger
         declare_node_parameters(self, TRIGGER_NODE, given, on_change=self._on_parameters)
-        for line in apply_realtime(
-            self.settings.cpu_affinity, self.settings.thread_priority, self.settings.lock_memory
-        ):
-            self.get_logger().info(line)
+        self.apply_realtime_settings(self.settings)
         # the clock is set from the samples' stamps (_follow): rclpy's TimeSource lets go
         # of the node first, so that use_sim_time on makes no /clock subscription (and a
         # run-time set of it, true as the node's check allows, none either)

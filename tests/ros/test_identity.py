@@ -36,6 +36,7 @@ from psmeid_ros.ros.identity import (
     enclave_of_args,
     enforced_security,
     foreign_line,
+    live_nodes,
     live_taps,
     new_run_enclave,
 )
@@ -102,6 +103,24 @@ def test_hand_started_nodes_are_one_run_in_rcls_enclave() -> None:
     assert len(peers.own) == 2 and not peers.foreign
     launched = classify([_ep("psmeid_logger")], nodes, A)
     assert [encl for _, encl in launched.foreign] == [(DEFAULT_ENCLAVE,)]
+
+
+def test_nodes_of_a_run_over_in_this_process_are_no_other_run() -> None:
+    """psmeid demo runs one run after another in one process: the graph of the next may
+    still hold the last run's nodes for a while. Their enclave was noted as over
+    (mark_ended, when the run's context was shut down): they are left out, so that the
+    same names in this run are its own, not another run's."""
+    old, new, other = "/psmeid/run_00000001", "/psmeid/run_00000002", "/psmeid/run_00000003"
+    nodes = [
+        ("psmeid_logger", "/", old),
+        ("psmeid_logger", "/", new),
+        ("psmeid_logger", "/", other),
+    ]
+    assert live_nodes(nodes, new, ended=[old]) == nodes[1:]
+    assert live_nodes(nodes, new, ended=[old, new]) == nodes[1:]  # never this run's own
+    reader = Endpoint("psmeid_logger", "/", "/psmeid/plant/sample")
+    assert classify([reader], live_nodes(nodes[:2], new, ended=[old]), new).own == (reader,)
+    assert classify([reader], nodes[:2], new).foreign  # without it: "another run"
 
 
 def test_counted_readers() -> None:
