@@ -294,8 +294,8 @@ def _valid_chunk_at(buf: Any, pos: int, size: int) -> bool:
     if op != Opcode.CHUNK or pos + 9 + length > size:
         return False
     _, _, _, crc, clen = _CHUNK_HEAD.unpack_from(buf, pos + 9)
-    if crc == 0 or clen > 16:
-        return False
+    if crc == 0 or clen > 16 or _CHUNK_HEAD.size + clen + 8 > length:
+        return False  # (the data length must lie inside the record, inside the file)
     (dlen,) = struct.unpack_from("<Q", buf, pos + 9 + _CHUNK_HEAD.size + clen)
     if _CHUNK_HEAD.size + clen + 8 + dlen != length:
         return False

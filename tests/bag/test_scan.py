@@ -6,12 +6,14 @@ rosbags reader and the real ``mcap`` reader: every one of them still runs.
 
 from __future__ import annotations
 
+import io
 from collections import Counter
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import mcap.reader
+import mcap.writer as mcap_writer
 import numpy as np
 import pytest
 import rosbags.highlevel
@@ -81,3 +83,20 @@ def test_the_scanner_frames_every_mcap_opcode_with_the_library_record() -> None:
     for op, cls in table.items():
         assert cls is getattr(records, cls.__name__)
         assert cls.__name__.lower() == Opcode(op).name.replace("_", "").lower()
+
+
+def test_a_chunk_head_cut_at_the_end_of_a_growing_bag_is_no_chunk(tmp_path: Path) -> None:
+    """A bag read while it is written can end inside a chunk's head. The resynchronising
+    probe must not read past the file: a record whose length leaves no room for its
+    compression name and data length is not a chunk start (the scan says the file is
+    damaged, it does not raise)."""
+    mcap = tmp_path / "cut.mcap"
+    head = scanner._CHUNK_HEAD.pack(0, 0, 0, 0xDEADBEEF, 5)  # 5-byte compression name
+    length = len(head) + 8  # room for the data length only without the name
+    junk = b"\xff" * 16  # a record that does not parse: the scan resynchronises after it
+    start = io.BytesIO()
+    mcap_writer.Writer(start).start(profile="ros2", library="test")  # magic and header
+    cut = scanner._REC_HEAD.pack(Opcode.CHUNK, length) + head + b"\0" * 8
+    mcap.write_bytes(start.getvalue() + junk + cut)
+    scan = scanner.scan_mcap(mcap)
+    assert scan.problems  # damaged, said in words; no struct.error
