@@ -45,6 +45,7 @@ from psmeid_ros.ros.identity import (
 
 __all__ = [
     "DISCOVERY_RANGES",
+    "DONE_PREFIX",
     "NODE_MODULES",
     "PLANT_RESULT_PREFIX",
     "RUN_PARAMS_FILE",
@@ -69,6 +70,10 @@ PLANT_RESULT_PREFIX = "PSMEID_PLANT_RESULT "
 #: A node process stopped by SIGINT/SIGTERM says so on stdout, ``<prefix><signal number>``
 #: (its exit status is 0 either way): the launcher then stops the rest at once.
 STOPPED_PREFIX = "PSMEID_STOPPED_BY_SIGNAL "
+#: A node process whose work is over (its bag closed, its last lines logged) says so on
+#: stdout before the middleware's teardown, ``<prefix><exit code>``: killed after that
+#: line, it lost nothing, and its exit code is the one it gave.
+DONE_PREFIX = "PSMEID_NODE_DONE "
 #: Name of the run's parameter file in the log directory (a process per node).
 RUN_PARAMS_FILE = "run_params.yaml"
 
@@ -210,6 +215,9 @@ class LaunchResult:
         wall_time_s: from the first start to the last exit, s.
         logs: node name -> its stderr text.
         killed: nodes that needed SIGKILL (did not exit within STOP_GRACE_S of SIGINT).
+        teardown_cut: nodes killed like that after their work was over (their bag
+            closed, their last lines logged: :data:`DONE_PREFIX`), in the middleware's
+            teardown; their exit code is the one they gave.
         interrupted: stopped by SIGINT/SIGTERM to the launcher.
         timed_out: stopped by ``timeout_s``.
         ended: the nodes that ended by themselves (not stopped by the launcher), in the
@@ -224,6 +232,7 @@ class LaunchResult:
     wall_time_s: float
     logs: dict[str, str] = field(default_factory=dict)
     killed: list[str] = field(default_factory=list)
+    teardown_cut: list[str] = field(default_factory=list)
     interrupted: bool = False
     timed_out: bool = False
     ended: dict[str, int] = field(default_factory=dict)
@@ -276,9 +285,30 @@ def _stopped_by_signal(plant_out: Path | None, node: str) -> bool:
     return STOPPED_PREFIX in text
 
 
+def declared_code(out: Path, node: str) -> int | None:
+    """The exit code the node process ``node`` gave once its work was over
+    (:data:`DONE_PREFIX` in its ``.out`` in the directory ``out``; None: it gave none)."""
+    try:
+        text = (out / f"{node}.out").read_text(errors="replace")
+    except OSError:
+        return None
+    for line in reversed(text.splitlines()):
+        if line.startswith(DONE_PREFIX):
+            with contextlib.suppress(ValueError):
+                return int(line[len(DONE_PREFIX) :])
+    return None
+
+
 def _stop_all(
-    procs: Mapping[str, subprocess.Popen[bytes]], killed: list[str], grace: float = STOP_GRACE_S
+    procs: Mapping[str, subprocess.Popen[bytes]],
+    killed: list[str],
+    grace: float = STOP_GRACE_S,
+    out: Path | None = None,
+    cut: dict[str, int] | None = None,
 ) -> None:
+    """SIGINT to the running ``procs``, SIGKILL to those still there after ``grace`` s:
+    into ``cut`` (node -> its code) those whose work was over (:func:`declared_code` in
+    ``out``, their middleware's teardown cut short), into ``killed`` the others."""
     for proc in procs.values():
         if proc.poll() is None:
             proc.send_signal(signal.SIGINT)
@@ -289,7 +319,11 @@ def _stop_all(
         except subprocess.TimeoutExpired:
             proc.kill()
             proc.wait()
-            killed.append(name)
+            code = None if out is None else declared_code(out, name)
+            if code is not None and cut is not None:
+                cut[name] = code
+            else:
+                killed.append(name)
 
 
 _LIBC: Any = None
@@ -395,6 +429,7 @@ def _launch_processes(plan: LaunchPlan) -> LaunchResult:
     procs: dict[str, subprocess.Popen[bytes]] = {}
     files = []
     killed: list[str] = []
+    cut: dict[str, int] = {}
     stop = _Stop()
     previous = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
     t0 = time.monotonic()
@@ -427,7 +462,8 @@ def _launch_processes(plan: LaunchPlan) -> LaunchResult:
                 break
             time.sleep(0.02)
     finally:
-        _stop_all(procs, killed, INTERRUPT_GRACE_S if stop.signum is not None else STOP_GRACE_S)
+        grace = INTERRUPT_GRACE_S if stop.signum is not None else STOP_GRACE_S
+        _stop_all(procs, killed, grace, log_dir, cut)
         if tap is not None:
             tap.close(drain=stop.signum is None)
         for s, handler in previous.items():
@@ -451,11 +487,12 @@ def _launch_processes(plan: LaunchPlan) -> LaunchResult:
         log_dir.rmdir()
     return LaunchResult(
         bag=plan.bag,
-        exit_codes={n: int(p.returncode) for n, p in procs.items()},
+        exit_codes={n: cut.get(n, int(p.returncode)) for n, p in procs.items()},
         plant=plant,
         wall_time_s=wall,
         logs=logs,
         killed=killed,
+        teardown_cut=sorted(cut),
         interrupted=stop.signum is not None,
         timed_out=timed_out,
         ended=dict(watch.ended),

@@ -43,7 +43,7 @@ from psmeid_ros.errors import PsmeidError
 from psmeid_ros.params.run_config import RunConfig
 from psmeid_ros.ros.fastdds import use_suite_profiles
 from psmeid_ros.ros.identity import REFUSAL_LINGER_S, bind, found_another_run, mark_ended
-from psmeid_ros.ros.launch import STOPPED_PREFIX
+from psmeid_ros.ros.launch import DONE_PREFIX, STOPPED_PREFIX
 from psmeid_ros.ros.params import received_parameters
 from psmeid_ros.rt import apply_realtime
 from psmeid_ros.runtime.ending import EXIT_ERROR, EXIT_FAULT, EXIT_OK, EXIT_USAGE, exit_process
@@ -307,6 +307,7 @@ def run_nodes(
     prog: str = "psmeid",
     raise_errors: bool = False,
     deadline: float | None = None,
+    on_result: Callable[[SpinResult], None] | None = None,
 ) -> SpinResult:
     """Create the nodes on one context and executor, spin until done, shut down.
 
@@ -320,6 +321,9 @@ def run_nodes(
         raise_errors: re-raise a PsmeidError from a factory instead of printing it.
         deadline: stop the nodes at this :func:`time.monotonic` time (``psmeid run
             --timeout``; then ``timed_out``).
+        on_result: called with the result once the run's work is done (the nodes shut
+            down, ``on_nodes`` called, the executor shut down), before the nodes and the
+            context are destroyed.
 
     Returns:
         the exit code (the largest of the nodes') and the stopping signal, if any.
@@ -399,8 +403,10 @@ def run_nodes(
             if on_nodes is not None:
                 on_nodes(nodes)
             ex.shutdown(timeout_sec=1.0)
-        code = max([code, *(n.exit_code for n in nodes)])
-        return SpinResult(code, stop.signum, timed_out)
+        result = SpinResult(max([code, *(n.exit_code for n in nodes)]), stop.signum, timed_out)
+        if on_result is not None:
+            on_result(result)
+        return result
     finally:
         for node in nodes:
             with contextlib.suppress(Exception):  # already gone with the context
@@ -431,12 +437,28 @@ def main_for(
     argv: Sequence[str] | None = None,
     on_nodes: Callable[[Sequence[SuiteNode]], None] | None = None,
 ) -> int:
-    """``main()`` of a one-node process: ``python -m psmeid_ros.ros.<node> --ros-args ...``."""
+    """``main()`` of a one-node process: ``python -m psmeid_ros.ros.<node> --ros-args ...``.
+
+    Once the node's work is done (its ``shutdown()`` run: the bag closed, the last lines
+    logged), and before the middleware's teardown, stdout says so for the launcher:
+    :data:`~psmeid_ros.ros.launch.STOPPED_PREFIX` after a signal, then
+    :data:`~psmeid_ros.ros.launch.DONE_PREFIX` with the exit code. Destroying the
+    endpoints can block inside Fast DDS (holding the interpreter) for a peer that was
+    killed: up to 2 s here under load; the launcher then knows that nothing was lost.
+    """
     args = list(sys.argv if argv is None else argv)
+    told: list[SpinResult] = []
+
+    def tell(result: SpinResult) -> None:
+        if result.signum is not None:  # for the launcher: stopped, not ended by the run
+            print(f"{STOPPED_PREFIX}{result.signum}", flush=True)
+        print(f"{DONE_PREFIX}{result.code}", flush=True)
+        told.append(result)
+
     try:
-        result = run_nodes([factory], args=args, on_nodes=on_nodes, prog=prog)
+        result = run_nodes([factory], args=args, on_nodes=on_nodes, prog=prog, on_result=tell)
     except KeyboardInterrupt:
         result = SpinResult(EXIT_OK, int(signal.SIGINT))
-    if result.signum is not None:  # for the launcher: stopped, not ended by the run
+    if result.signum is not None and not told:
         print(f"{STOPPED_PREFIX}{result.signum}", flush=True)
     return result.code

@@ -314,6 +314,13 @@ def execute(
                 print(f"[{name}] {line}", file=sys.stderr)
     for name in result.killed:
         print(f"psmeid: warning: {name} did not exit within 2 s of SIGINT; killed", file=sys.stderr)
+    if verbose:
+        for name in result.teardown_cut:  # its work was over: nothing lost, no warning
+            print(
+                f"psmeid: note: {name} was killed in its middleware teardown, 2 s after "
+                "SIGINT (its work was over)",
+                file=sys.stderr,
+            )
     bag: BagRun | None = None
     verified = 0
     t_read = time.monotonic()

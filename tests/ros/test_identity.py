@@ -278,7 +278,11 @@ def test_a_launched_run_and_hand_started_nodes_refuse_each_other(
         "logger", ["--params-file", str(PARAMS), "-p", f"bag_path:={hand_bag}"], ros_env
     )
     wait_until(lambda: "recording" in logger.stderr, 30, "the hand-started logger")
-    proc = _run(["--out", str(tmp_path / "run"), "--domain-id", "env", "--processes"], ros_env)
+    # 100 ms simulated, about 2 s of run: the run's new participants and the logger's
+    # discover each other within it (a run shorter than the discovery would pass, rightly:
+    # neither would have matched the other's endpoints)
+    run_args = ["--out", str(tmp_path / "run"), "--domain-id", "env", "--set", "t_end=0.1"]
+    proc = _run([*run_args, "--processes"], ros_env)
     try:
         out, err = proc.communicate(timeout=120)
     finally:
@@ -300,19 +304,27 @@ def test_a_launched_run_and_hand_started_nodes_refuse_each_other(
             assert check_mcap(mcap_file(bag)).message_count == 0, bag  # nothing of the other
 
 
-def _param(env: dict[str, str], node: str, name: str, proc: subprocess.Popen[str]) -> Any:
+def _params(
+    env: dict[str, str], nodes: list[str], name: str, proc: subprocess.Popen[str]
+) -> dict[str, Any]:
+    """Integer parameter ``name`` of each of ``nodes``, asked over their parameter
+    services by one probe while ``proc`` (the run) is still going."""
     from rclpy.parameter_client import AsyncParameterClient
 
     from tests.ros.conftest import probe_node
 
+    got: dict[str, Any] = {}
     with probe_node(env, "identity_probe") as (probe, executor):
-        client = AsyncParameterClient(probe, node)
-        deadline = time.monotonic() + 60
-        while not client.wait_for_services(timeout_sec=0.5):
-            assert time.monotonic() < deadline and proc.poll() is None, f"no {node}"
-        future = client.get_parameters([name])
-        executor.spin_until_future_complete(future, timeout_sec=20.0)
-        return future.result().values[0].integer_value
+        for node in nodes:
+            client = AsyncParameterClient(probe, f"/{node}")
+            deadline = time.monotonic() + 60
+            while not client.wait_for_services(timeout_sec=0.5):
+                assert time.monotonic() < deadline and proc.poll() is None, f"no {node}"
+            future = client.get_parameters([name])
+            executor.spin_until_future_complete(future, timeout_sec=20.0)
+            assert future.result() is not None, f"no answer from {node}"
+            got[node] = future.result().values[0].integer_value
+    return got
 
 
 def test_a_foxglove_run_keeps_the_users_wait_for_peers(
@@ -325,17 +337,15 @@ def test_a_foxglove_run_keeps_the_users_wait_for_peers(
     the live view; the run ends 0 with every sample."""
     from tests.foxglove.test_live_view import free_port
 
-    paced = ["--mode", "paced", "--real-time-factor", "0.005", "--processes", "--json"]
+    # 10 ms of simulated time at RTF 0.002: 5 s of run for the probe to ask in
+    paced = ["--mode", "paced", "--real-time-factor", "0.002", "--processes", "--json"]
     bag = tmp_path / "live"
     proc = _run(
         ["--out", str(bag), "--domain-id", "env", *paced, "--foxglove", f"127.0.0.1:{free_port()}"],
         ros_env,
     )
     try:
-        got = {
-            n: _param(ros_env, f"/{n}", "wait_for_peers", proc)
-            for n in ("psmeid_plant", "psmeid_trigger")
-        }
+        got = _params(ros_env, ["psmeid_plant", "psmeid_trigger"], "wait_for_peers", proc)
         out, err = proc.communicate(timeout=120)
     finally:
         if proc.poll() is None:

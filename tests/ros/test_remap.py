@@ -76,10 +76,14 @@ def test_record_under_a_remap_replay_and_trigger_test(
         while play.poll() is None and time.monotonic() < deadline:
             ex.spin_once(timeout_sec=0.05)  # type: ignore[attr-defined]
         out, err = play.communicate(timeout=10)
-        for _ in range(40):  # what is still in flight
+        # the player left once this reader had acknowledged every message (asserted
+        # below): they are all in its queue, taken one callback per spin
+        deadline = time.monotonic() + 30
+        while len(got) < SAMPLES and time.monotonic() < deadline:
             ex.spin_once(timeout_sec=0.05)  # type: ignore[attr-defined]
     assert play.returncode == 0, err
     result = json.loads(out)
     assert result["topics"] == {HULL: "/boat/sample"}
     assert result["unsubscribed_topics"] == []
+    assert result["unacknowledged_topics"] == []
     assert sorted(got) == list(range(SAMPLES))
