@@ -16,6 +16,8 @@ __all__ = [
     "EXIT_FAULT",
     "EXIT_OK",
     "EXIT_USAGE",
+    "IDLE_CONFIRM_S",
+    "STATUS_CONFIRM_S",
     "Confirmed",
     "Ending",
     "exit_process",
@@ -26,6 +28,12 @@ EXIT_OK, EXIT_ERROR, EXIT_USAGE, EXIT_FAULT = 0, 1, 2, 3
 #: Longest wait, after a node's last message and its linger, for the readers to
 #: acknowledge every message, s (wall): a message lost in transport is repeated first.
 ACK_WAIT_S = 2.0
+#: How much longer the trigger's and the logger's ``idle_timeout`` must hold before the
+#: node acts on it, s (wall) (:class:`Confirmed`).
+IDLE_CONFIRM_S = 0.1
+#: How much longer the plant's ``status_timeout`` must hold before it acts on it, s
+#: (wall): shorter, since in lockstep every sample waits on the trigger's status.
+STATUS_CONFIRM_S = 0.05
 
 
 class Ending:

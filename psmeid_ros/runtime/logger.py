@@ -7,8 +7,8 @@ used from the node's own timers. :class:`RecordingEnd` decides from what was rec
 the bag is closed once the plant's last sample (FINISHED or FAULT) is in it and the
 trigger's status for it too, or nothing came for :data:`DRAIN_IDLE_S` after it, or
 :data:`DRAIN_MAX_S` after it at the latest; nothing at all for ``idle_timeout`` s once
-recording began (confirmed :data:`CONFIRM_S` later) is a fault; an open chunk is flushed
-every :data:`FLUSH_INTERVAL_S`.
+recording began (confirmed :data:`~psmeid_ros.runtime.ending.IDLE_CONFIRM_S` later) is a
+fault; an open chunk is flushed every :data:`FLUSH_INTERVAL_S`.
 """
 
 from __future__ import annotations
@@ -19,10 +19,9 @@ from collections.abc import Callable, Iterable, Sequence
 
 from psmeid_ros.bag.cdr import PlantBatch, header_u64, plant_sample_index_state, plant_sample_state
 from psmeid_ros.interfaces.messages import PlantState
-from psmeid_ros.runtime.ending import Confirmed
+from psmeid_ros.runtime.ending import IDLE_CONFIRM_S, Confirmed
 
 __all__ = [
-    "CONFIRM_S",
     "DRAIN_IDLE_S",
     "DRAIN_MAX_S",
     "END_STATES",
@@ -37,8 +36,6 @@ DRAIN_IDLE_S = 0.3
 DRAIN_MAX_S = 10.0
 #: Close the open chunk at least this often, s (wall).
 FLUSH_INTERVAL_S = 1.0
-#: An idle_timeout must hold this much longer before the node acts on it, s (wall).
-CONFIRM_S = 0.1
 #: plant_state values that end a run (an episode start, EPISODE, does not)
 END_STATES = (int(PlantState.FINISHED), int(PlantState.FAULT))
 
@@ -106,7 +103,7 @@ class RecordingEnd:
         self._last_rx = t
         self._last_flush = t
         self._dirty = False
-        self._idle = Confirmed(CONFIRM_S)
+        self._idle = Confirmed(IDLE_CONFIRM_S)
 
     # --------------------------------------------------------------- recorded
     def _end(self, index: int, state: int) -> None:

@@ -30,14 +30,13 @@ from psmeid_ros.bag.cdr import (
 from psmeid_ros.interfaces.messages import OUTPUT_NAMES, PlantState
 from psmeid_ros.model.protocol import PlantProtocol
 from psmeid_ros.runtime.clock import MONOTONIC, PacingClock
-from psmeid_ros.runtime.ending import EXIT_FAULT, EXIT_OK, Ending
+from psmeid_ros.runtime.ending import EXIT_FAULT, EXIT_OK, STATUS_CONFIRM_S, Ending
 
 if TYPE_CHECKING:
     from psmeid_ros.params.nodes import PlantSettings
     from psmeid_ros.params.physics import PlantParams
 
 __all__ = [
-    "CONFIRM_S",
     "LOOKAHEAD_MAX",
     "PlantCore",
     "PlantPorts",
@@ -50,8 +49,6 @@ RUNNING = int(PlantState.RUNNING)
 FINISHED = int(PlantState.FINISHED)
 FAULT = int(PlantState.FAULT)
 EPISODE = int(PlantState.EPISODE)
-#: A status timeout must hold this much longer before the plant acts on it, s (wall).
-CONFIRM_S = 0.05
 #: Lockstep: at most this many samples published beyond the last trigger status received
 #: (so that the plant cannot run away from its readers after the release); at least two
 #: messages' worth.
@@ -180,7 +177,7 @@ class PlantCore:
             lockstep=self.lockstep or self.causal,
             lookahead_max=max(LOOKAHEAD_MAX, 2 * batch),
             status_timeout=settings.status_timeout,
-            confirm_s=CONFIRM_S,
+            confirm_s=STATUS_CONFIRM_S,
             actuation=settings.actuation,
         )
         self.realtime_lines = list(realtime_lines or [])

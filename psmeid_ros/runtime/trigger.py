@@ -13,7 +13,7 @@ the due sample k_det + delay_samples; with ``when_due`` when the decider returns
 ACTION_RELEASE. One status answers each message, for its last sample; the plant's last
 sample (FINISHED or FAULT) ends the run: the node stays up :data:`END_LINGER_S`, then
 until its readers have acknowledged every answer. Once samples have come, none for
-``idle_timeout`` s (confirmed :data:`CONFIRM_S` later) is a fault.
+``idle_timeout`` s (confirmed :data:`~psmeid_ros.runtime.ending.IDLE_CONFIRM_S` later) is a fault.
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 from psmeid_ros.bag.cdr import PlantBatch, pack_trigger_status, unpack_plant_sample
 from psmeid_ros.errors import FirmwareError
 from psmeid_ros.interfaces.messages import PlantState
-from psmeid_ros.runtime.ending import EXIT_FAULT, EXIT_OK, Confirmed, Ending
+from psmeid_ros.runtime.ending import EXIT_FAULT, EXIT_OK, IDLE_CONFIRM_S, Confirmed, Ending
 from psmeid_ros.trigger.core import (
     ACTION_RELEASE,
     STATE_ARMED,
@@ -40,7 +40,6 @@ if TYPE_CHECKING:
     from psmeid_ros.params.nodes import TriggerSettings
 
 __all__ = [
-    "CONFIRM_S",
     "END_LINGER_S",
     "StepCore",
     "TriggerPorts",
@@ -53,8 +52,6 @@ _EPISODE = int(PlantState.EPISODE)
 _EPISODE_BYTE = bytes([_EPISODE])
 #: Time the node stays up after answering the last sample, s (wall).
 END_LINGER_S = 0.2
-#: An idle_timeout must hold this much longer before the node acts on it, s (wall).
-CONFIRM_S = 0.1
 
 
 class StepCore(Protocol):
@@ -154,7 +151,7 @@ class TriggerRuntime:
         self.samples_received = 0
         self.releases_sent = 0
         self._last_rx = 0.0
-        self._idle = Confirmed(CONFIRM_S)
+        self._idle = Confirmed(IDLE_CONFIRM_S)
         self.ending = Ending()
 
     @property

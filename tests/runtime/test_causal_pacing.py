@@ -17,9 +17,9 @@ import pytest
 from psmeid_ros.interfaces.messages import NEVER, TriggerState
 from psmeid_ros.params.nodes import PlantSettings
 from psmeid_ros.runtime.ending import EXIT_FAULT
+from psmeid_ros.runtime.ending import STATUS_CONFIRM_S as CONFIRM_S
 from psmeid_ros.runtime.paced import COMPUTE_LEAD_S, START_SETTLE_S
 from psmeid_ros.runtime.plant import PlantRuntime
-from psmeid_ros.runtime.plant_core import CONFIRM_S
 
 from .conftest import PERIOD_NS, FakeClock, FakeStepper, NoSensor, Sent, Wire, physics
 

@@ -11,8 +11,8 @@ import numpy as np
 from psmeid_ros.bag.cdr import pack_plant_batch, pack_plant_sample, pack_trigger_status
 from psmeid_ros.bag.cdr import unpack_plant_batch as unpack
 from psmeid_ros.interfaces.messages import PlantState
+from psmeid_ros.runtime.ending import IDLE_CONFIRM_S as CONFIRM_S
 from psmeid_ros.runtime.logger import (
-    CONFIRM_S,
     DRAIN_IDLE_S,
     DRAIN_MAX_S,
     FLUSH_INTERVAL_S,

@@ -13,8 +13,8 @@ import pytest
 from psmeid_ros.bag.cdr import PlantBatch
 from psmeid_ros.interfaces.messages import NEVER, PlantState, TriggerState
 from psmeid_ros.runtime.ending import ACK_WAIT_S, EXIT_FAULT, EXIT_OK
+from psmeid_ros.runtime.ending import STATUS_CONFIRM_S as CONFIRM_S
 from psmeid_ros.runtime.paced import START_SETTLE_S
-from psmeid_ros.runtime.plant_core import CONFIRM_S
 from psmeid_ros.runtime.startup import CLOCK0_ACK_S
 
 from .conftest import PERIOD_NS, STEPS

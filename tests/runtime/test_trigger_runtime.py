@@ -18,7 +18,8 @@ from psmeid_ros.bag.cdr import (
 from psmeid_ros.errors import FirmwareError
 from psmeid_ros.interfaces.messages import NEVER, PlantState, TriggerState
 from psmeid_ros.runtime.ending import ACK_WAIT_S, EXIT_FAULT, EXIT_OK
-from psmeid_ros.runtime.trigger import CONFIRM_S, END_LINGER_S, TriggerPorts, TriggerRuntime
+from psmeid_ros.runtime.ending import IDLE_CONFIRM_S as CONFIRM_S
+from psmeid_ros.runtime.trigger import END_LINGER_S, TriggerPorts, TriggerRuntime
 from psmeid_ros.trigger.core import TriggerCore, TriggerParams
 
 PERIOD_NS = 10_000
