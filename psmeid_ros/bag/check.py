@@ -12,10 +12,17 @@ refuses is called intact by another.
 
 :func:`run_parameters_record` gives the run's parameter record from inside the ``.mcap``
 (the one source of a bag's facts) and says when the ``metadata.yaml`` disagrees with it.
+
+:func:`refusal` says whether the bag is a refused run's (custom_data
+:data:`REFUSED_KEY`, the logger's fault line): its logger closed it on foreign traffic (another
+run, or a publisher the run does not have, on its topics), so it may hold messages of
+that other run. The bag is intact; ``compare`` and ``trigger-test`` refuse it
+(:func:`refused_line`), ``bag info`` and ``replay`` say so.
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -36,9 +43,12 @@ if TYPE_CHECKING:
 __all__ = [
     "MAX_ROSBAG2_VERSION",
     "PARAMS_KEY",
+    "REFUSED_KEY",
     "SUITE_TOPIC_TYPES",
     "bag_problems",
     "holds_no_sample",
+    "refusal",
+    "refused_line",
     "run_parameters_record",
     "structure_problems",
 ]
@@ -47,6 +57,8 @@ __all__ = [
 MAX_ROSBAG2_VERSION = 9
 #: The custom_data key of the run's physics parameters (JSON).
 PARAMS_KEY = "psmeid.params"
+#: The custom_data key marking a refused run's bag: the logger's fault line.
+REFUSED_KEY = "psmeid.refused"
 #: The suite's topics and their message types (ROS 2 names).
 SUITE_TOPIC_TYPES: dict[str, str] = {
     SAMPLE.name: "psmeid_msgs/msg/PlantSample",
@@ -198,3 +210,29 @@ def run_parameters_record(
                     f"the .mcap's own record; the .mcap's are used ({source})"
                 )
     return params, note
+
+
+def refusal(metadata: Mapping[str, Mapping[str, str]], directory: Path | None) -> str | None:
+    """The fault line a refused run's bag is marked with (None: not marked).
+
+    Either place counts: the ``.mcap``'s custom_data record (the last one, written at
+    close) or the bag directory's ``metadata.yaml``.
+
+    Args:
+        metadata: the ``.mcap``'s metadata records by name (``McapScan.metadata``).
+        directory: the bag directory (None: a plain ``.mcap``).
+    """
+    mark = custom_data(metadata, directory)[0].get(REFUSED_KEY)
+    if mark is None and directory is not None:
+        said = (read_metadata(directory, strict=False) or {}).get("custom_data")
+        if isinstance(said, dict) and said.get(REFUSED_KEY) is not None:
+            mark = str(said[REFUSED_KEY])
+    return mark
+
+
+def refused_line(path: str | Path, mark: str) -> str:
+    """One line: the bag at ``path`` is a refused run's, marked ``mark``."""
+    return (
+        f"bag '{path}' is a refused run's bag and may hold another run's messages "
+        f"(its logger: {mark})"
+    )

@@ -11,7 +11,9 @@ One place for what the writer, the reader, the replay and the repair all need:
   one) or takes a plain ``.mcap``;
 * :func:`custom_data` gives the run's ``custom_data`` (``psmeid.params`` ...). The writer
   stores it twice, in ``metadata.yaml`` and in an MCAP metadata record right after the
-  header, so a plain ``.mcap`` given alone describes its run as its directory does.
+  header, so a plain ``.mcap`` given alone describes its run as its directory does. An
+  entry added while recording (``psmeid.refused``: the run was refused) is written in a
+  second such record at close; the last record of the name is the bag's custom_data.
 """
 
 from __future__ import annotations
@@ -40,7 +42,8 @@ __all__ = [
     "read_metadata",
 ]
 
-#: MCAP metadata record written right after the header with ``custom_data``.
+#: MCAP metadata record written right after the header with ``custom_data`` (and again at
+#: close when an entry was added while recording; the last one counts).
 CUSTOM_DATA_RECORD = "psmeid.custom_data"
 #: MCAP header profile of ROS 2 bags.
 PROFILE = "ros2"
@@ -220,8 +223,8 @@ def custom_data(
     """The run's ``custom_data`` and where it came from (None: nowhere).
 
     Looked up in this order: the ``.mcap``'s own :data:`CUSTOM_DATA_RECORD` record (inside
-    the CRC-checked file), the bag directory's ``metadata.yaml``, the rosbag2
-    ``serialized_metadata`` record.
+    the CRC-checked file; the last one of the file), the bag directory's ``metadata.yaml``,
+    the rosbag2 ``serialized_metadata`` record.
 
     Args:
         mcap_metadata: the MCAP metadata records by name (``McapScan.metadata``).

@@ -17,6 +17,11 @@ sample on ``/psmeid/plant/sample`` (batch size 1: lockstep runs and the referenc
 ``PlantSampleBatch`` messages on ``/psmeid/plant/samples``; the logger's one-by-one copy of
 the batches (``/psmeid/logger/sample``) must then agree with them, sample for sample.
 
+A refused run's bag (its logger closed it on foreign traffic: custom_data
+``psmeid.refused``, :func:`psmeid_ros.bag.check.refusal`) may hold another run's messages:
+:attr:`BagRun.refused` gives the mark, and ``read_run(..., refused_ok=False)`` (``psmeid
+compare``, ``trigger-test``) raises ``ForeignTrafficError`` for it before decoding.
+
 ``switch_released`` is as published: the state of the switch when sample k was taken.
 The plant applies a release command *after* publishing the sample it answers (before
 integrating on), so the first sample flagged is the one after the release instant;
@@ -116,6 +121,8 @@ class BagRun(SampleSeries):
         custom_data: the run's custom_data (``psmeid.params`` ...): from the ``.mcap``'s
             own record, so a plain ``.mcap`` carries it too (see :mod:`~psmeid_ros.bag.layout`).
         duplicates: samples dropped because their index was already seen.
+        refused: the logger's fault line when the bag is a refused run's (custom_data
+            ``psmeid.refused``: it may hold another run's messages), else None.
     """
 
     path: Path
@@ -128,6 +135,7 @@ class BagRun(SampleSeries):
     topic_counts: dict[str, int] = field(default_factory=dict)
     custom_data: dict[str, str] = field(default_factory=dict)
     duplicates: int = 0
+    refused: str | None = None
     #: the run's parameters given from outside (``--params``) for a bag without its own
     #: record (PlantParams; set by ``psmeid_ros.analysis.compare.resolve_params``)
     params: Any = None
@@ -220,6 +228,7 @@ def read_run(
     release_topic: str = RELEASE.name,
     status_topic: str = STATUS.name,
     clock_topic: str = CLOCK.name,
+    refused_ok: bool = True,
 ) -> BagRun:
     """Decode the plant samples, release commands and trigger status of a recorded run.
 
@@ -230,9 +239,11 @@ def read_run(
         sample_topic, batch_topic, release_topic, status_topic, clock_topic: topic names
             (remapped); a default name the bag lacks is its only topic of that type (a bag
             recorded under ``-r``, whose channels carry the resolved names).
+        refused_ok: False: a refused run's bag raises (it may mix two runs).
 
     Raises:
         BagError: the bag cannot be opened or decoded, or holds no plant sample.
+        ForeignTrafficError: ``refused_ok`` is False and the bag is a refused run's.
     """
     from rosbags.highlevel import AnyReader
     from rosbags.highlevel.anyreader import AnyReaderError
@@ -240,7 +251,7 @@ def read_run(
     from rosbags.serde.errors import SerdeError
     from rosbags.typesys.base import TypesysError
 
-    from psmeid_ros.bag.check import structure_problems
+    from psmeid_ros.bag.check import refusal, refused_line, structure_problems
     from psmeid_ros.bag.scan import check_mcap
 
     p = Path(path)
@@ -261,6 +272,11 @@ def read_run(
         line = problems[0] if problems[0].startswith("bag '") else f"bag '{p}': {problems[0]}"
         raise BagError(line + fix)
     where = locate_bag(p)
+    refused = refusal(scan.metadata, where.directory)
+    if refused is not None and not refused_ok:
+        from psmeid_ros.integrity import ForeignTrafficError
+
+        raise ForeignTrafficError(refused_line(p, refused))
     target = p if where.directory is None or where.metadata else where.mcap
     samples: dict[int, tuple[Any, ...]] = {}
     batched: dict[int, tuple[Any, ...]] = {}
@@ -448,5 +464,6 @@ def read_run(
         topic_counts=counts,
         custom_data=custom_data(scan.metadata, where.directory)[0],
         duplicates=duplicates,
+        refused=refused,
         **series,
     )

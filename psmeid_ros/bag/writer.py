@@ -299,6 +299,8 @@ class BagWriter:
         self.chunk_size = chunk_size
         self.typestore = typestore or suite_typestore()
         self.custom_data = dict(custom_data or {})
+        #: custom_data gained an entry while recording (:meth:`mark`): its record again
+        self._marked = False
         self.ros_distro = ros_distro
         self._topics: dict[str, _Topic] = {}
         self._start = 2**63 - 1
@@ -532,6 +534,20 @@ class BagWriter:
                 return
             self._reserve.ensure(RESERVE_BASE + RESERVE_PER_CHUNK * chunks)
 
+    def mark(self, key: str, value: str) -> None:
+        """Add a custom_data entry while recording (``psmeid.refused``: the run was
+        refused). It goes into ``metadata.yaml`` and, at close, into a second
+        :data:`~psmeid_ros.bag.layout.CUSTOM_DATA_RECORD` record holding the whole
+        custom_data (the one after the header is written already; the last one counts).
+
+        Raises:
+            BagError: the writer is closed.
+        """
+        if self._closed:
+            raise BagError(f"bag '{self.path}' is closed")
+        self.custom_data[str(key)] = str(value)
+        self._marked = True
+
     # ----------------------------------------------------------------- closing
     def metadata(self) -> dict[str, Any]:
         """The ``rosbag2_bagfile_information`` mapping (metadata version 9)."""
@@ -626,6 +642,8 @@ class BagWriter:
 
     def _finish_mcap(self, info: dict[str, Any]) -> None:
         try:
+            if self._marked:
+                self._writer.write_metadata(CUSTOM_DATA_RECORD, dict(self.custom_data))
             self._writer.write_metadata(
                 "rosbag2",
                 {

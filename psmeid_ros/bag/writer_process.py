@@ -14,7 +14,7 @@ pickled tuple per message):
 
 - parent → child: ``("open", kwargs)`` once, then ``("topic", name, msgtype, qos)``,
   ``("write", name, messages, stamps)``, ``("batches", name, messages, stamps,
-  unbatch_topic)``, ``("flush",)`` and ``("close",)``;
+  unbatch_topic)``, ``("mark", key, value)``, ``("flush",)`` and ``("close",)``;
 - child → parent: ``("ready", mcap_path)`` or ``("error", text)`` to ``open``, at most
   one ``("error", text)`` while writing (then nothing more is written; the bag is sealed
   with what reached the disk when it closes), and ``("closed", topics)`` or
@@ -260,6 +260,17 @@ class WriterProcess:
             self._count_in(unbatch_topic, samples)
         self._send(("batches", topic, list(messages), list(log_times_ns), unbatch_topic))
 
+    def mark(self, key: str, value: str) -> None:
+        """Add a custom_data entry while recording (:meth:`BagWriter.mark`); also after
+        an error of the child (the mark does not depend on the writes).
+
+        Raises:
+            BagError: closed, or the child is gone.
+        """
+        if self._closed:
+            raise BagError(f"bag '{self.path}' is closed")
+        self._send(("mark", str(key), str(value)))
+
     def flush(self) -> None:
         """Close the open chunk (asynchronously)."""
         self._check()
@@ -329,6 +340,9 @@ def _serve(cmd: Connection, rep: Connection) -> int:
             answer = None
         if msg[0] == "close":
             break
+        if msg[0] == "mark":
+            writer.mark(msg[1], msg[2])
+            continue
         if failed:
             continue
         try:

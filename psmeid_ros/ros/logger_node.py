@@ -18,7 +18,12 @@ The bag is closed — summary, CRCs, ``metadata.yaml`` — when the plant's last
 (STATE_FINISHED or STATE_FAULT) has been recorded and the trigger's status for it has
 arrived (or nothing arrived for ``DRAIN_IDLE_S``), on SIGINT/SIGTERM, on any error, and
 when nothing has arrived for ``idle_timeout`` s of wall time once recording has begun (the
-plant is gone: one ``psmeid_logger: fault: ...`` line, exit status 3). An open chunk is
+plant is gone: one ``psmeid_logger: fault: ...`` line, exit status 3). A bag closed on
+foreign traffic (another run, or a publisher the run does not have, on its topics: exit
+status 3 too) may hold some of those messages, recorded before the graph named their
+senders: it is marked, custom_data ``psmeid.refused`` = the fault line (in
+``metadata.yaml`` and in the ``.mcap``'s custom_data record written at close), and the
+analysis tools refuse it (:func:`psmeid_ros.bag.check.refusal`). An open chunk is
 flushed every ``FLUSH_INTERVAL_S`` of wall time. An existing bag is only replaced with
 ``overwrite: true``. The inbox and these decisions are the pure
 :mod:`psmeid_ros.runtime.logger`; this node polls, writes and closes.
@@ -45,6 +50,7 @@ from psmeid_ros.bag.cdr import (
     unbatch_plant_messages,
     unpack_plant_batch,
 )
+from psmeid_ros.bag.check import REFUSED_KEY
 from psmeid_ros.bag.writer import BagWriter
 from psmeid_ros.bag.writer_process import WriterProcess
 from psmeid_ros.errors import BagError
@@ -143,6 +149,8 @@ class LoggerNode(ConfiguredNode):
         self.fault: str | None = None
         #: why recording stopped (a failed write): the fault once the bag is closed
         self._write_error: str | None = None
+        #: the foreign-traffic fault the bag is marked with when it closes (None: none)
+        self.refused: str | None = None
         #: when the bag is closed or flushed (pure)
         self.recording = RecordingEnd(self.settings.idle_timeout)
         self._subs: list[tuple[TopicSpec, Subscription[Any]]] = []
@@ -350,6 +358,7 @@ class LoggerNode(ConfiguredNode):
             return
         foreign = self._foreign.check(self.count_publishers, now)
         if foreign is not None:
+            self.refused = foreign
             self.fault = f"{foreign}; closing the bag"
             report_fault(self, self.fault, self.in_launcher)
             self.exit_code = EXIT_FAULT
@@ -414,6 +423,11 @@ class LoggerNode(ConfiguredNode):
             if drained:
                 self.get_logger().info(f"recorded {drained} queued message(s) before closing")
             self.done = True
+            if self.refused is not None:  # the bag may hold the other run's messages
+                try:
+                    self.writer.mark(REFUSED_KEY, self.refused)
+                except BagError as exc:  # the close below says what is wrong
+                    self.get_logger().warning(f"could not mark the bag refused: {exc}")
             try:
                 self.writer.close()
             except BagError as exc:  # e.g. a full disk: the cause, on the launcher's line

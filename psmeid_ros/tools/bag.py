@@ -21,7 +21,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from psmeid_ros.bag.check import bag_problems
+from psmeid_ros.bag.check import bag_problems, refusal, refused_line
 from psmeid_ros.bag.layout import metadata_problem, read_metadata
 from psmeid_ros.bag.repair import RepairReport, repair_bag
 from psmeid_ros.bag.scan import DroppedChunk, McapScan
@@ -177,6 +177,9 @@ def info_lines(path: str | Path) -> tuple[list[str], bool]:
                 state += f"; custom_data: {', '.join(sorted(map(str, custom)))}"
         if meta_problem is None:
             lines.append(f"metadata.yaml: {state}")
+    mark = refusal(scan.metadata, bag_dir if meta_problem is None else None)
+    if mark is not None:  # intact, but compare and trigger-test refuse it
+        lines.append(f"refused:   {refused_line(path, mark)}")
     for c in scan.dropped:
         label = "unfinished:" if c.unfinished else "damaged:  "
         lines.append(f"{label} {describe_dropped(scan, c)}")
@@ -257,7 +260,10 @@ def run(args: argparse.Namespace) -> int:
         return 0
     if args.json:
         scan, problems = bag_problems(args.bag)
-        print(json.dumps(info_json(scan, problems), indent=2))
+        facts = info_json(scan, problems)
+        where = Path(args.bag)
+        facts["refused"] = refusal(scan.metadata, where if where.is_dir() else None)
+        print(json.dumps(facts, indent=2))
         return 0 if not problems else 1
     lines, intact = info_lines(args.bag)
     print("\n".join(lines))

@@ -89,7 +89,7 @@ def run(args: argparse.Namespace) -> int:
         label = Path(path).name.removesuffix(".mcap") or str(path)
         while label in runs:
             label += "'"
-        runs[label] = read_run(path)
+        runs[label] = read_run(path, refused_ok=False)  # may mix two runs
         note = resolve_params(runs[label], args.params)[1]  # a bag without its record
         if note:
             print(f"psmeid: note: {note}", file=sys.stderr)

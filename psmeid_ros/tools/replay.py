@@ -192,6 +192,9 @@ def _run(
     params, disagreement = _run_params(args.bag, scan)
     if disagreement:
         print(f"psmeid: warning: {disagreement}", file=sys.stderr)
+    refused = _refused(args.bag, scan)
+    if refused:
+        print(f"psmeid: warning: {refused}", file=sys.stderr)
 
     from psmeid_ros.tools.live import close_live, start_live
 
@@ -375,6 +378,16 @@ def _run_params(path: str, scan: McapScan) -> tuple[PlantParams | None, str | No
         return PlantParams.from_mapping(mapping, check_stability=False), disagreement
     except (ValueError, TypeError) as exc:
         raise BagError(f"bag '{path}': its run parameters are invalid: {exc}") from None
+
+
+def _refused(path: str, scan: McapScan) -> str | None:
+    """One line when the bag is a refused run's (it may hold another run's messages)."""
+    from pathlib import Path
+
+    from psmeid_ros.bag.check import refusal, refused_line
+
+    mark = refusal(scan.metadata, Path(path) if Path(path).is_dir() else None)
+    return None if mark is None else refused_line(path, mark)
 
 
 def _coverage(pb: BagPlayback, stats: Any, params: PlantParams | None) -> str | None:

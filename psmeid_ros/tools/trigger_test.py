@@ -98,7 +98,7 @@ def load_stream(
     from psmeid_ros.bag.reader import read_run
     from psmeid_ros.tools.compare import covered
 
-    run = read_run(path)
+    run = read_run(path, refused_ok=False)  # a refused run's bag may mix two runs
     params, note = resolve_params(run, params_file)
     if note:
         print(f"psmeid: note: {note}", file=sys.stderr)

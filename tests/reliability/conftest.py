@@ -321,9 +321,12 @@ def cmdline_of(pid: int) -> list[str]:
 
 
 # ------------------------------------------------------------------ bags and reports
-def write_suite_bag(path: Path, order: list[int] | None = None, n: int = 200) -> Path:
+def write_suite_bag(
+    path: Path, order: list[int] | None = None, n: int = 200, *, refused: str | None = None
+) -> Path:
     """A bag of an ``n``-sample run on the four suite topics, written by ``BagWriter`` from
-    rosbags-serialized messages (log time = sim stamp; 4 KiB chunks), in ``order``."""
+    rosbags-serialized messages (log time = sim stamp; 4 KiB chunks), in ``order``;
+    ``refused``: marked as a refused run's bag with this fault line (``BagWriter.mark``)."""
     # the parameters of an n-sample run (the readers check a bag against its own run)
     t_end = (n - 1) * 10e-6
     run_params = PlantParams(t_end=t_end, peak_window=(0.0, t_end))
@@ -343,6 +346,8 @@ def write_suite_bag(path: Path, order: list[int] | None = None, n: int = 200) ->
             if k == 31:
                 w.write(RELEASE.name, cdr(release_command(31, 3, 28)), ns)
             w.write(STATUS.name, cdr(trigger_status(k, 2 if k >= 31 else 0)), ns)
+        if refused is not None:
+            w.mark("psmeid.refused", refused)
     return path
 
 
