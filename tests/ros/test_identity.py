@@ -6,7 +6,9 @@
 - Real nodes: two contexts of different enclaves on one private domain are told apart by
   the graph (what the classification relies on); nodes started by hand (rcl's enclave
   ``/``) beside a launched run on its domain: both sides refuse in one line naming the
-  other's nodes and enclave; a ``--foxglove`` run with a process per node keeps the
+  other's nodes and enclave, and the hand-started logger's bag is marked a refused run's
+  (``psmeid.refused``), which ``bag info`` says and ``compare``/``trigger-test`` refuse;
+  a ``--foxglove`` run with a process per node keeps the
   user's ``wait_for_peers`` on its nodes (the tap is counted by the run's identity) and
   records the same parameters as the run without the live view.
 """
@@ -23,11 +25,16 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
+import pytest
+
 from psmeid_ros.bag import read_run
+from psmeid_ros.bag.check import refusal
 from psmeid_ros.bag.layout import mcap_file
 from psmeid_ros.bag.scan import check_mcap
+from psmeid_ros.integrity import ForeignTrafficError
 from psmeid_ros.ros.identity import (
     DEFAULT_ENCLAVE,
+    FOREIGN_RUN,
     LIVE_TAP_ENV,
     RUN_ENCLAVE_PREFIX,
     Endpoint,
@@ -302,6 +309,52 @@ def test_a_launched_run_and_hand_started_nodes_refuse_each_other(
     for bag in (hand_bag, tmp_path / "run"):
         if (bag / "metadata.yaml").is_file():
             assert check_mcap(mcap_file(bag)).message_count == 0, bag  # nothing of the other
+    # the hand-started logger closed its bag on the other run: the bag is marked, and
+    # the tools say so (the run's own bag too, where its logger was the one to refuse)
+    fault = hand[0].removeprefix("psmeid_logger: fault: ").removesuffix("; closing the bag")
+    _assert_refused_bag(hand_bag, fault, ros_env)
+    if lines[0].startswith("psmeid: error: psmeid_logger: fault: "):
+        run_fault = lines[0].removeprefix("psmeid: error: psmeid_logger: fault: ")
+        _assert_refused_bag(tmp_path / "run", run_fault.removesuffix("; closing the bag"), ros_env)
+
+
+def _assert_refused_bag(bag: Path, fault: str, env: dict[str, str]) -> None:
+    """``bag`` is a refused run's, marked with ``fault``: read back with the ``mcap``
+    library's reader (the last ``psmeid.custom_data`` record) and with yaml
+    (``metadata.yaml``), through ``read_run``, and by the real command line: ``bag info``
+    (exit 0, one line), ``compare`` and ``trigger-test`` (exit 2, one line naming the bag
+    and its mark)."""
+    import yaml
+    from mcap.reader import make_reader
+
+    from tests.ros.conftest import psmeid
+
+    assert fault.startswith(FOREIGN_RUN), fault
+    with mcap_file(bag).open("rb") as f:
+        records = [
+            dict(m.metadata)
+            for m in make_reader(f, validate_crcs=True).iter_metadata()
+            if m.name == "psmeid.custom_data"
+        ]
+    assert records and records[-1].get("psmeid.refused") == fault, (bag, records)
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert meta["custom_data"]["psmeid.refused"] == fault
+    # the readers' judgement: the mark, and read_run refusing the bag before decoding it
+    assert refusal(check_mcap(mcap_file(bag)).metadata, bag) == fault
+    with pytest.raises(ForeignTrafficError, match="refused run's bag") as refused:
+        read_run(bag, refused_ok=False)
+    assert fault in str(refused.value)
+    says = f"bag '{bag}' is a refused run's bag and may hold another run's messages"
+    info = psmeid(["bag", "info", str(bag)], env)
+    assert info.returncode == 0, info.stdout + info.stderr  # intact: the mark is no damage
+    marked = [ln for ln in info.stdout.splitlines() if ln.startswith("refused:")]
+    assert len(marked) == 1 and says in marked[0] and fault in marked[0], info.stdout
+    for verb in ("compare", "trigger-test"):
+        proc = psmeid([verb, str(bag)], env)
+        err = [ln for ln in proc.stderr.splitlines() if ln.strip()]
+        assert proc.returncode == 2 and proc.stdout == "", (verb, proc.stderr)
+        assert len(err) == 1 and err[0].startswith(f"psmeid: error: {says}"), (verb, err)
+        assert fault in err[0] and "Traceback" not in proc.stderr
 
 
 def _params(
