@@ -21,7 +21,9 @@ when nothing has arrived for ``idle_timeout`` s of wall time once recording has 
 plant is gone: one ``psmeid_logger: fault: ...`` line, exit status 3). A bag closed on
 foreign traffic (another run, or a publisher the run does not have, on its topics: exit
 status 3 too) may hold some of those messages, recorded before the graph named their
-senders: it is marked, custom_data ``psmeid.refused`` = the fault line (in
+senders: it is marked, and so is a bag closed on the run's last sample while another
+run's nodes are on its topics (its plant or trigger refused the run first; the logger's
+exit status stays 0), custom_data ``psmeid.refused`` = the fault line (in
 ``metadata.yaml`` and in the ``.mcap``'s custom_data record written at close), and the
 analysis tools refuse it (:func:`psmeid_ros.bag.check.refusal`). An open chunk is
 flushed every ``FLUSH_INTERVAL_S`` of wall time. An existing bag is only replaced with
@@ -354,6 +356,14 @@ class LoggerNode(ConfiguredNode):
         self.drain()  # what came since the last poll first: the checks below use it
         now = time.monotonic()
         if self.recording.complete(now):
+            # a plant or trigger that refused the run stays on the graph a moment, and so
+            # does the other run: a bag closed with its nodes on the topics is marked too
+            try:
+                self.refused = self._foreign.graph.foreign()
+            except Exception as exc:  # the context may be going
+                self.get_logger().info(f"could not look for another run at close: {exc}")
+            if self.refused is not None:
+                self.get_logger().info(f"closing the bag on {self.refused}")
             self.shutdown()
             return
         foreign = self._foreign.check(self.count_publishers, now)

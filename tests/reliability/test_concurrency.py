@@ -7,7 +7,8 @@
 - The same pair forced onto one domain (``--domain-id env``; paced, so that the two runs
   overlap), a process per node or one process: each run is an enclave of its own in the
   ROS graph, so both refuse, each with exit status 3 and one line naming the other run's
-  nodes and enclave, no table, and no sample of the other run in its bag.
+  nodes and enclave, no table, and no sample of the other run in its bag; a bag whose
+  logger refused is marked so (``psmeid.refused``, the logger's line).
 - A rogue publisher of junk ReleaseCommands on a run's domain: the run fails naming
   foreign traffic; the junk is not recorded silently.
 """
@@ -24,10 +25,12 @@ import numpy as np
 import pytest
 
 from psmeid_ros.bag import read_run
+from psmeid_ros.bag.check import refusal
 from psmeid_ros.bag.layout import mcap_file
 from psmeid_ros.bag.scan import check_mcap
 from psmeid_ros.model.simulate import simulate
 from psmeid_ros.params.physics import PlantParams
+from psmeid_ros.ros.identity import FOREIGN_RUN
 from psmeid_ros.ros.topics import RELEASE
 from tests.reliability.conftest import (
     domain_node,
@@ -134,7 +137,14 @@ def test_two_runs_forced_onto_one_domain_both_refuse_naming_each_other(
         named[damper] = (found["own"], found["other"])
         assert out == ""  # no table
         bag = tmp_path / damper
-        if (bag / "metadata.yaml").is_file() and check_mcap(mcap_file(bag)).message_count:
+        # a bag its logger closed on the other run is marked so (the line is the logger's)
+        closed = (bag / "metadata.yaml").is_file()
+        mark = refusal(check_mcap(mcap_file(bag)).metadata, bag) if closed else None
+        assert mark is None or mark.startswith(FOREIGN_RUN), mark
+        if found[1] == "logger":
+            assert mark is not None and mark in line, (line, mark)
+        print(f"\n{damper} ({layout}) bag marked: {mark is not None}")
+        if closed and check_mcap(mcap_file(bag)).message_count:
             run = read_run(bag)  # what was recorded before the refusal: this run's only
             assert run.duplicates == 0
             assert run.sample_index.tolist() == list(range(run.n_samples))
