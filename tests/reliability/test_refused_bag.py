@@ -108,7 +108,8 @@ def test_bag_info_says_it_in_one_line(
     code, out, _ = _cli(["bag", "info", str(bags["refused"])], capsys)
     assert code == 0, out  # intact
     lines = [ln for ln in out.splitlines() if ln.startswith("refused:")]
-    assert len(lines) == 1 and SAYS in lines[0] and LINE in lines[0], out
+    # the line docs/reliability.md shows
+    assert lines == [f"refused:   bag '{bags['refused']}' {SAYS} (its logger: {LINE})"], out
     assert "state:     intact" in out
     code, out, _ = _cli(["bag", "info", str(bags["refused"]), "--json"], capsys)
     assert code == 0 and json.loads(out)["refused"] == LINE
