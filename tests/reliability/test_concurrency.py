@@ -80,6 +80,7 @@ def _offline_ratio(damper: str) -> float:
 def _own_clean_run(damper: str, bag: Path, report: dict[str, Any]) -> None:
     run = read_run(bag)
     assert run.complete and run.duplicates == 0
+    assert run.refused is None  # a clean run's bag carries no refusal mark
     assert run.sample_index.tolist() == list(range(1001))
     assert report["samples_published"] == report["samples_recorded"] == 1001
     assert run.params_mapping()["damper"] == damper  # type: ignore[index]

@@ -311,11 +311,12 @@ def test_a_launched_run_and_hand_started_nodes_refuse_each_other(
             assert check_mcap(mcap_file(bag)).message_count == 0, bag  # nothing of the other
     # the hand-started logger closed its bag on the other run: the bag is marked, and
     # the tools say so (the run's own bag too, where its logger was the one to refuse)
-    fault = hand[0].removeprefix("psmeid_logger: fault: ").removesuffix("; closing the bag")
+    fault = hand[0].removeprefix("psmeid_logger: fault: ").split("; closing the bag")[0]
     _assert_refused_bag(hand_bag, fault, ros_env)
     if lines[0].startswith("psmeid: error: psmeid_logger: fault: "):
+        # the launcher's line: the logger's fault, then what the bag holds
         run_fault = lines[0].removeprefix("psmeid: error: psmeid_logger: fault: ")
-        _assert_refused_bag(tmp_path / "run", run_fault.removesuffix("; closing the bag"), ros_env)
+        _assert_refused_bag(tmp_path / "run", run_fault.split("; closing the bag")[0], ros_env)
 
 
 def _assert_refused_bag(bag: Path, fault: str, env: dict[str, str]) -> None:
