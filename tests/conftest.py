@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import signal
 import tempfile
 
 import psmeid_ros.model  # noqa: F401  (registers the model's step checks with the parameters)
@@ -14,3 +15,12 @@ os.environ.setdefault("ROS_LOG_DIR", tempfile.mkdtemp(prefix="psmeid-roslog-"))
 # (Fast DDS reads the profile file once per process): the test's own nodes and witnesses
 # then have the suite's shared-memory sizes and reader queue limits, in any test order.
 use_suite_profiles()
+
+# The signal tests send SIGINT to commands they start and expect Python's default handling
+# (KeyboardInterrupt from the first line on). A test run started as a background job of a
+# non-interactive shell (``cmd &``) inherits SIGINT ignored, and so would every command it
+# starts: Python then installs no handler, and a SIGINT before the launcher's own handler
+# (or during ``--foxglove-wait``) is lost. A handler here is reset to the default across
+# ``exec``, so the commands start as from a terminal.
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
