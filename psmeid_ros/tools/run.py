@@ -449,7 +449,8 @@ def _holds(record: RunRecord) -> str:
     cov = coverage_of(bag.t, record.params.sample_period, expected)
     state = int(bag.plant_state[-1]) if bag.n_samples else -1
     last = PLANT_STATE_NAMES[state] if 0 <= state < len(PLANT_STATE_NAMES) else "none"
-    return f"the bag '{path}' {cov.describe()}, last sample {last}"
+    marked = " (marked psmeid.refused: it may hold another run's)" if bag.refused else ""
+    return f"the bag '{path}' {cov.describe()}, last sample {last}{marked}"
 
 
 def _another_run(launch_: LaunchResult) -> str | None:

@@ -144,6 +144,10 @@ def test_two_runs_forced_onto_one_domain_both_refuse_naming_each_other(
         assert mark is None or mark.startswith(FOREIGN_RUN), mark
         if found[1] == "logger":
             assert mark is not None and mark in line, (line, mark)
+        if " covers " in line:  # the bag was read back: the line says whether it is marked
+            assert ("(marked psmeid.refused: it may hold another run's)" in line) == (
+                mark is not None
+            ), (line, mark)
         print(f"\n{damper} ({layout}) bag marked: {mark is not None}")
         if closed and check_mcap(mcap_file(bag)).message_count:
             run = read_run(bag)  # what was recorded before the refusal: this run's only
@@ -151,7 +155,7 @@ def test_two_runs_forced_onto_one_domain_both_refuse_naming_each_other(
             assert run.sample_index.tolist() == list(range(run.n_samples))
             if run.n_samples and damper == "none":
                 assert not np.any(run.damper_force)
-        print(f"\n{damper} ({layout}): {line[:300]}")
+        print(f"\n{damper} ({layout}): {line}")
     (own_a, other_a), (own_b, other_b) = named.values()
     assert own_a != own_b and other_a == own_b and other_b == own_a  # each names the other
 
@@ -189,4 +193,9 @@ def test_junk_release_commands_fail_the_run(
     line = one_line(err)
     assert line.startswith("psmeid: error:") and "foreign traffic" in line, err
     assert out == ""
-    print(f"\nrogue release publisher ({layout}): {line[:200]}")
+    print(f"\nrogue release publisher ({layout}): {line}")
+    if " covers " in line:  # the bag was read back: the line says whether it is marked
+        mark = refusal(check_mcap(mcap_file(bag)).metadata, bag)
+        assert ("(marked psmeid.refused: it may hold another run's)" in line) == (
+            mark is not None
+        ), (line, mark)

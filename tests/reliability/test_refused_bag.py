@@ -139,6 +139,24 @@ def test_compare_and_trigger_test_refuse_it(
         assert code == 2 and f"bag '{refused}' {SAYS}" in err, err
 
 
+def test_the_runs_line_says_its_bag_is_marked(bags: dict[str, Path]) -> None:
+    """What ``psmeid run``'s one line says of the bag it read back (``_holds``): a marked
+    bag is said to be marked, an unmarked one is not."""
+    from psmeid_ros.params.physics import PlantParams
+    from psmeid_ros.ros.launch import LaunchResult
+    from psmeid_ros.tools.run import RunRecord, _holds
+
+    said = {}
+    for name, bag in bags.items():
+        run = read_run(bag)
+        params = PlantParams.from_mapping(run.params_mapping())
+        launched = LaunchResult(bag=bag, exit_codes={}, plant=None, wall_time_s=0.0)
+        said[name] = _holds(RunRecord(params, launched, run, messages_verified=0))
+    marked = "(marked psmeid.refused: it may hold another run's)"
+    assert said["refused"].endswith(f"last sample FINISHED {marked}"), said
+    assert " covers " in said["normal"] and marked not in said["normal"], said
+
+
 def test_repair_keeps_the_mark(bags: dict[str, Path], tmp_path: Path) -> None:
     report = repair_bag(bags["refused"], tmp_path / "repaired")
     assert custom_records(report.output)[-1][REFUSED_KEY] == LINE
