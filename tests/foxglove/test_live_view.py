@@ -19,6 +19,7 @@ import socket
 import subprocess
 import sys
 from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -354,23 +355,32 @@ def port_is_free(port: int) -> bool:
         return True
 
 
+@contextmanager
+def _cli(cmd: list[str], env: dict[str, str]) -> Iterator[subprocess.Popen[str]]:
+    """``psmeid <cmd>`` started with its stderr piped; killed if a test leaves it running."""
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "psmeid_ros.cli", *cmd], env=env, stderr=subprocess.PIPE, text=True
+    )
+    try:
+        yield proc
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
 def test_sigint_while_waiting_for_a_client_ends_at_once(tmp_path: Path) -> None:
     port = free_port()
     with isolated_env(tmp_path / "roslog") as env:
         bag = tmp_path / "bag"
         cmd = ["run", "--out", str(bag), "--foxglove", f"127.0.0.1:{port}", "--foxglove-wait", "60"]
-        proc = subprocess.Popen(
-            [sys.executable, "-m", "psmeid_ros.cli", *cmd],
-            env=env,
-            stderr=subprocess.PIPE,
-            text=True,
-        )
-        assert proc.stderr is not None
-        lines = [proc.stderr.readline() for _ in range(2)]
-        assert "waiting up to 60 s (--foxglove-wait)" in lines[1], lines
-        assert not port_is_free(port)  # listening
-        proc.send_signal(signal.SIGINT)
-        rest = proc.communicate(timeout=30)[1]
+        with _cli(cmd, env) as proc:
+            assert proc.stderr is not None
+            lines = [proc.stderr.readline() for _ in range(2)]
+            assert "waiting up to 60 s (--foxglove-wait)" in lines[1], lines
+            assert not port_is_free(port)  # listening
+            proc.send_signal(signal.SIGINT)
+            rest = proc.communicate(timeout=30)[1]
     assert proc.returncode == 130, rest
     assert rest.strip() == "psmeid: interrupted" and port_is_free(port)
     assert not bag.exists()
@@ -384,21 +394,11 @@ def test_sigint_mid_run_stops_the_server_with_the_run(tmp_path: Path) -> None:
         bag = tmp_path / "bag"
         slow = ["--mode", "paced", "--real-time-factor", "0.0005", "--in-process"]
         cmd = ["run", "--out", str(bag), *slow, "--foxglove", f"127.0.0.1:{port}"]
-        proc = subprocess.Popen(
-            [sys.executable, "-m", "psmeid_ros.cli", *cmd],
-            env=env,
-            stderr=subprocess.PIPE,
-            text=True,
-        )
-        try:
+        with _cli(cmd, env) as proc:
             wait_until(bag_has_samples(bag), 60, "the run's first samples in the bag")
             assert not port_is_free(port)
             proc.send_signal(signal.SIGINT)
             err = proc.communicate(timeout=30)[1]
-        finally:
-            if proc.poll() is None:
-                proc.kill()
-                proc.wait()
     assert proc.returncode == 130, err
     assert err.strip().splitlines()[-1] == f"psmeid: interrupted; bag closed at {bag}"
     assert "Traceback" not in err and port_is_free(port)
