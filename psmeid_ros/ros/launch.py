@@ -273,26 +273,25 @@ class _Stop:
         self.signum = signum
 
 
+def _node_out(out: Path, node: str) -> str:
+    """What the node process ``node`` wrote on stdout (its ``.out`` in the directory
+    ``out``; empty if there is none)."""
+    try:
+        return (out / f"{node}.out").read_text(errors="replace")
+    except OSError:
+        return ""
+
+
 def _stopped_by_signal(plant_out: Path | None, node: str) -> bool:
     """Whether the node process ``node`` (gone) said it was stopped by a signal (its
     ``.out`` beside the plant's: :data:`STOPPED_PREFIX`)."""
-    if plant_out is None:
-        return False
-    try:
-        text = (plant_out.parent / f"{node}.out").read_text(errors="replace")
-    except OSError:
-        return False
-    return STOPPED_PREFIX in text
+    return plant_out is not None and STOPPED_PREFIX in _node_out(plant_out.parent, node)
 
 
 def declared_code(out: Path, node: str) -> int | None:
     """The exit code the node process ``node`` gave once its work was over
     (:data:`DONE_PREFIX` in its ``.out`` in the directory ``out``; None: it gave none)."""
-    try:
-        text = (out / f"{node}.out").read_text(errors="replace")
-    except OSError:
-        return None
-    for line in reversed(text.splitlines()):
+    for line in reversed(_node_out(out, node).splitlines()):
         if line.startswith(DONE_PREFIX):
             with contextlib.suppress(ValueError):
                 return int(line[len(DONE_PREFIX) :])
@@ -300,15 +299,17 @@ def declared_code(out: Path, node: str) -> int | None:
 
 
 def _stop_all(
-    procs: Mapping[str, subprocess.Popen[bytes]],
-    killed: list[str],
-    grace: float = STOP_GRACE_S,
-    out: Path | None = None,
-    cut: dict[str, int] | None = None,
-) -> None:
-    """SIGINT to the running ``procs``, SIGKILL to those still there after ``grace`` s:
-    into ``cut`` (node -> its code) those whose work was over (:func:`declared_code` in
-    ``out``, their middleware's teardown cut short), into ``killed`` the others."""
+    procs: Mapping[str, subprocess.Popen[bytes]], grace: float, out: Path
+) -> tuple[list[str], dict[str, int]]:
+    """SIGINT to the running ``procs``, SIGKILL to those still there after ``grace`` s.
+
+    Returns:
+        the nodes killed, and apart those killed after their work was over (node -> the
+        code they gave, :func:`declared_code` in ``out``: their middleware's teardown
+        was cut short).
+    """
+    killed: list[str] = []
+    cut: dict[str, int] = {}
     for proc in procs.values():
         if proc.poll() is None:
             proc.send_signal(signal.SIGINT)
@@ -319,11 +320,12 @@ def _stop_all(
         except subprocess.TimeoutExpired:
             proc.kill()
             proc.wait()
-            code = None if out is None else declared_code(out, name)
-            if code is not None and cut is not None:
+            code = declared_code(out, name)
+            if code is not None:
                 cut[name] = code
             else:
                 killed.append(name)
+    return killed, cut
 
 
 _LIBC: Any = None
@@ -428,8 +430,6 @@ def _launch_processes(plan: LaunchPlan) -> LaunchResult:
     )
     procs: dict[str, subprocess.Popen[bytes]] = {}
     files = []
-    killed: list[str] = []
-    cut: dict[str, int] = {}
     stop = _Stop()
     previous = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
     t0 = time.monotonic()
@@ -463,7 +463,7 @@ def _launch_processes(plan: LaunchPlan) -> LaunchResult:
             time.sleep(0.02)
     finally:
         grace = INTERRUPT_GRACE_S if stop.signum is not None else STOP_GRACE_S
-        _stop_all(procs, killed, grace, log_dir, cut)
+        killed, cut = _stop_all(procs, grace, log_dir)
         if tap is not None:
             tap.close(drain=stop.signum is None)
         for s, handler in previous.items():

@@ -39,10 +39,8 @@ def test_a_node_killed_after_its_done_line_is_cut_not_hung(tmp_path: Path) -> No
         "hung_node": _start(tmp_path, "hung_node", "-"),
         "other_line": _start(tmp_path, "other_line", "PSMEID_STOPPED_BY_SIGNAL 2"),
     }
-    killed: list[str] = []
-    cut: dict[str, int] = {}
     t0 = time.monotonic()
-    _stop_all(procs, killed, 0.5, tmp_path, cut)
+    killed, cut = _stop_all(procs, 0.5, tmp_path)
     assert time.monotonic() - t0 < 30  # a bound against hangs, not a speed assertion
     assert cut == {"done_node": 3}
     assert sorted(killed) == ["hung_node", "other_line"]
