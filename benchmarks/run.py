@@ -61,7 +61,8 @@ def _reexec_without_openblas_overrides() -> dict[str, str]:
     return json.loads(os.environ.get("PSMEID_BENCH_REEXEC", "{}")) or removed
 
 
-REMOVED_ENV = _reexec_without_openblas_overrides()
+# only as the command: a module that imports this one (the docs' tests) keeps its process
+REMOVED_ENV = _reexec_without_openblas_overrides() if __name__ == "__main__" else {}
 
 import numpy as np  # noqa: E402
 import scipy  # noqa: E402

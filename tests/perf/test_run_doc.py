@@ -8,6 +8,8 @@ import contextlib
 import importlib.util
 import io
 import json
+import os
+import subprocess
 import sys
 from pathlib import Path
 from typing import Any
@@ -160,3 +162,34 @@ def test_the_lockstep_and_flood_figures_quoted_are_the_committed_results() -> No
     for doc, (text, figures) in quoted.items():
         missing = [q for q in figures if q not in text]
         assert not missing, (doc, missing, FIX)
+
+
+def test_importing_the_benchmark_keeps_the_importing_process(tmp_path: Path) -> None:
+    """With OpenBLAS overrides in the environment the benchmark re-executes itself without
+    them, but only as the command: a process importing it (these tests) is not replaced."""
+    script = REPO / "benchmarks" / "run.py"
+    code = "\n".join(
+        [
+            "import importlib.util, sys",
+            "print('before', flush=True)",
+            f"sys.path.insert(0, {str(script.parent)!r})",
+            f"spec = importlib.util.spec_from_file_location('run_bench', {str(script)!r})",
+            "mod = importlib.util.module_from_spec(spec)",
+            "sys.modules['run_bench'] = mod",
+            "spec.loader.exec_module(mod)",
+            "print('after', mod.REMOVED_ENV, flush=True)",
+        ]
+    )
+    env = {**os.environ, "OPENBLAS_CORETYPE": "Haswell", "OPENBLAS_L2_SIZE": "512"}
+    env.pop("PSMEID_BENCH_REEXEC", None)
+    proc = subprocess.run(
+        [sys.executable, "-c", code],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+        cwd=tmp_path,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.splitlines() == ["before", "after {}"], proc.stdout
