@@ -47,6 +47,7 @@ from psmeid_ros.params.table import LOGGER_NODE, PLANT_NODE, TRIGGER_NODE
 __all__ = [
     "DEFAULT_ENCLAVE",
     "LIVE_TAP_ENV",
+    "NAME_WAIT_S",
     "SUITE_NODES",
     "Endpoint",
     "Peers",
@@ -337,20 +338,45 @@ def _of(peers: Peers, topic: str) -> Peers:
     )
 
 
+#: How long a surplus publisher waits for the graph to name its node, s (wall): the graph
+#: counts a new participant's endpoints before its nodes' names and enclaves arrive (rmw's
+#: discovery data, within milliseconds on one host, up to about a second under load), and
+#: until then another run's plant looks like any second publisher. Named another run's
+#: within this time, the line says so; otherwise the surplus is reported as it is.
+NAME_WAIT_S = 1.0
+
+
 class RunWatch:
     """:class:`~psmeid_ros.integrity.PublisherWatch` with the run check first: another
     run's nodes on the watched topics, then more publishers than the run has.
+
+    A surplus publisher seen while an endpoint's node is not known yet is held up to
+    :data:`NAME_WAIT_S` (never dropped: it is reported then, or by :meth:`settle`), so
+    that another run's is named as another run rather than counted.
 
     Args:
         node: the rclpy node asking.
         expected: topic (as the node resolved it) -> publishers the run has on it.
         period_s: shortest time between two graph queries, s (wall).
+        graph: the graph by run (default: a :class:`RunGraph` of ``node``).
     """
 
-    def __init__(self, node: Any, expected: Mapping[str, int], period_s: float = 0.1) -> None:
-        self.graph = RunGraph(node, expected)
+    def __init__(
+        self,
+        node: Any,
+        expected: Mapping[str, int],
+        period_s: float = 0.1,
+        graph: RunGraph | None = None,
+    ) -> None:
+        self.graph = RunGraph(node, expected) if graph is None else graph
         self.publishers = PublisherWatch(expected, period_s)
         self._next = 0.0
+        self._held: tuple[str, float] | None = None  # a surplus fault and when it was seen
+
+    @property
+    def holding(self) -> bool:
+        """Whether a surplus publisher's fault waits for its node's name."""
+        return self._held is not None
 
     def check(self, count: Callable[[str], int], now: float) -> str | None:
         """A fault line (None: fine, or not checked yet); ``now`` in s."""
@@ -358,5 +384,21 @@ class RunWatch:
             self._next = now + self.publishers.period_s
             fault = self.graph.foreign()
             if fault is not None:
+                self._held = None
                 return fault
-        return self.publishers.check(count, now)
+        fault = self.publishers.check(count, now)
+        if fault is not None and self._held is None and self.graph.peers().unknown:
+            self._held = (fault, now)  # perhaps another run's node, not named yet
+        if self._held is None:
+            return fault
+        if now - self._held[1] < NAME_WAIT_S and self.graph.peers().unknown:
+            return None
+        return self.settle()
+
+    def settle(self) -> str | None:
+        """The held surplus fault now (another run's line if the graph names one by now),
+        or None when nothing is held: for a node whose run is ending."""
+        if self._held is None:
+            return None
+        held, self._held = self._held[0], None
+        return self.graph.foreign() or held

@@ -350,12 +350,24 @@ class LoggerNode(ConfiguredNode):
         if not self.done:
             self.drain()
 
+    def _refuse(self, foreign: str) -> None:
+        """Foreign traffic on the recorded topics: the bag closed on it, and marked."""
+        self.refused = foreign
+        self.fault = f"{foreign}; closing the bag"
+        report_fault(self, self.fault, self.in_launcher)
+        self.exit_code = EXIT_FAULT
+        self.shutdown()
+
     def _on_timer(self) -> None:
         if self.done:
             return
         self.drain()  # what came since the last poll first: the checks below use it
         now = time.monotonic()
         if self.recording.complete(now):
+            held = self._foreign.settle()  # a surplus publisher still waiting for its name
+            if held is not None:
+                self._refuse(held)
+                return
             # a plant or trigger that refused the run stays on the graph a moment, and so
             # does the other run: a bag closed with its nodes on the topics is marked too
             try:
@@ -368,11 +380,7 @@ class LoggerNode(ConfiguredNode):
             return
         foreign = self._foreign.check(self.count_publishers, now)
         if foreign is not None:
-            self.refused = foreign
-            self.fault = f"{foreign}; closing the bag"
-            report_fault(self, self.fault, self.in_launcher)
-            self.exit_code = EXIT_FAULT
-            self.shutdown()
+            self._refuse(foreign)
             return
         idle = self.recording.idle_fault(now, self.writer.message_count)
         if idle is not None:

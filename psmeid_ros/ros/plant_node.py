@@ -396,12 +396,16 @@ class PlantNode(RunNode):
             take_pending(self._release_sub, self._on_release, RELEASE.depth)
             take_pending(self._status_sub, self._on_status, STATUS.depth)
         now = time.monotonic()
+        # a surplus publisher still waiting for its node's name is said as the run ends
+        fault = None
         if not rt.finishing:
             fault = self._foreign.check(self.count_publishers, now)
-            if fault is not None:
-                with rt.lock:
-                    rt.fail(fault, publish=rt.running)
-                return
+        elif self._foreign.holding and rt.fault is None:
+            fault = self._foreign.settle()
+        if fault is not None:
+            with rt.lock:
+                rt.fail(fault, publish=rt.running)
+            return
         if rt.tick(now):
             self._tick.cancel()
 

@@ -317,8 +317,13 @@ class TriggerNode(RunNode):
             take_pending(self._sub, self._on_sample, SAMPLE.depth)
         if self._batch_sub is not None and not rt.done:
             take_pending(self._batch_sub, self._on_batch, SAMPLES.depth)
-        if not rt.done and not rt.ended:
-            fault = self._foreign.check(self.count_publishers, time.monotonic())
+        if not rt.done:
+            # after the last answer, only a surplus publisher still waiting for its node's
+            # name is said
+            if not rt.ended:
+                fault = self._foreign.check(self.count_publishers, time.monotonic())
+            else:
+                fault = self._foreign.settle()
             if fault is not None:
                 rt.fail(fault)
                 return

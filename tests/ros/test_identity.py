@@ -31,13 +31,15 @@ from psmeid_ros.bag import read_run
 from psmeid_ros.bag.check import refusal
 from psmeid_ros.bag.layout import mcap_file
 from psmeid_ros.bag.scan import check_mcap
-from psmeid_ros.integrity import ForeignTrafficError
+from psmeid_ros.integrity import ForeignTrafficError, publisher_fault
 from psmeid_ros.ros.identity import (
     DEFAULT_ENCLAVE,
     FOREIGN_RUN,
     LIVE_TAP_ENV,
+    NAME_WAIT_S,
     RUN_ENCLAVE_PREFIX,
     Endpoint,
+    RunWatch,
     classify,
     counted_readers,
     enclave_of_args,
@@ -144,6 +146,67 @@ def test_counted_readers() -> None:
     assert counted_readers(unknown, matched=3, taps=0) == 0  # whose is it? not yet known
     foreign = classify([*own, _ep("psmeid_trigger", "/x")], [("psmeid_trigger", "/x", B)], A)
     assert counted_readers(foreign, matched=3, taps=0) == 0  # own ones not listed: unknown
+
+
+class _Graph:
+    """A graph by run that the test sets (the real one is a live graph, whose discovery
+    order cannot be made to race on demand): ``eps`` endpoints and ``nodes`` listed."""
+
+    def __init__(self) -> None:
+        self.eps: list[Endpoint] = []
+        self.nodes: list[tuple[str, str, str]] = []
+
+    def peers(self) -> Any:
+        return classify(self.eps, self.nodes, A)
+
+    def foreign(self) -> str | None:
+        return foreign_line(self.peers(), A)
+
+
+def test_a_surplus_publisher_waits_for_its_nodes_name() -> None:
+    """Another run's plant publishing on this run's sample topic is counted before the graph
+    names its node: the surplus waits (at most NAME_WAIT_S) and, once named, is said as
+    another run; a surplus whose node stays unknown, or is a bystander, is said as a
+    surplus publisher; a held one is said by settle() when the run ends first."""
+    pubs = {TOPIC: 1}
+    own = _ep("psmeid_plant", publisher=True)
+    other = _ep("_NODE_NAME_UNKNOWN_", "_NODE_NAMESPACE_UNKNOWN_", publisher=True)
+
+    def watch() -> tuple[RunWatch, _Graph]:
+        graph = _Graph()
+        graph.eps, graph.nodes = [own, other], [("psmeid_plant", "/", A)]
+        return RunWatch(None, pubs, period_s=0.1, graph=graph), graph
+
+    # named another run's within the wait: the line names it
+    w, graph = watch()
+    assert w.check(lambda t: 2, 0.0) is None and w.holding
+    assert w.check(lambda t: 2, 0.2) is None
+    graph.eps = [own, _ep("psmeid_plant", "/boat", publisher=True)]
+    graph.nodes.append(("psmeid_plant", "/boat", B))
+    line = w.check(lambda t: 2, 0.3)
+    assert line is not None and line.startswith(FOREIGN_RUN) and B in line and not w.holding
+    # never named: after NAME_WAIT_S the surplus itself (counted while held or not)
+    w, graph = watch()
+    assert w.check(lambda t: 2, 0.0) is None
+    assert w.check(lambda t: 1, NAME_WAIT_S / 2) is None  # gone again: still held
+    line = w.check(lambda t: 1, NAME_WAIT_S + 0.01)
+    assert line == publisher_fault(TOPIC, 2)
+    # named a bystander: said at once as a surplus publisher
+    w, graph = watch()
+    assert w.check(lambda t: 2, 0.0) is None
+    graph.eps, graph.nodes = (
+        [own, _ep("probe", publisher=True)],
+        [*graph.nodes, ("probe", "/", "/")],
+    )
+    assert w.check(lambda t: 2, 0.1) == publisher_fault(TOPIC, 2)
+    # the run ends while it is held: settle() says it, once
+    w, graph = watch()
+    assert w.check(lambda t: 2, 0.0) is None
+    assert w.settle() == publisher_fault(TOPIC, 2) and w.settle() is None
+    # nothing unknown: a surplus is said at once, as before
+    w, graph = watch()
+    graph.eps = [own]
+    assert w.check(lambda t: 2, 0.0) == publisher_fault(TOPIC, 2) and not w.holding
 
 
 def test_enclave_of_args_reads_what_rcl_reads() -> None:
