@@ -176,9 +176,9 @@ def test_refused_up_front_in_one_line(case: str, ros_env: dict[str, str], tmp_pa
 def test_timeout_stops_a_run_in_one_process(
     mode: str, ros_env: dict[str, str], tmp_path: Path
 ) -> None:
-    # lockstep t_end=2 s (200,001 samples) or paced at a hundredth of real time: minutes
-    # of run; --timeout 3 must end it
-    slow = ["--set", "t_end=2"] if mode == "lockstep" else ["--set", "t_end=1"]
+    # lockstep t_end=50 s (5,000,001 samples: at 200k-500k samples/s, 10 s or more) or
+    # paced at a hundredth of real time (100 s): --timeout 3 must end it
+    slow = ["--set", "t_end=50"] if mode == "lockstep" else ["--set", "t_end=1"]
     slow += ["--mode", mode, *(["--real-time-factor", "0.01"] if mode == "paced" else [])]
     bag = str(tmp_path / "bag")
     proc = subprocess.run(
