@@ -123,8 +123,8 @@ def test_two_runs_forced_onto_one_domain_both_refuse_naming_each_other(
     """Each run has an enclave of its own: its nodes count only its own readers and
     refuse another run's nodes on their topics; a node that found another run stays on
     the graph a moment longer, so the other run sees it too. Both runs end 3 with one
-    line naming the other's enclave, no table, and no bag holding a sample of the other
-    run."""
+    line naming the other's enclave, no table, and no unmarked bag holding a sample of
+    the other run."""
     env = env_without_discovery(ros_env, "LOCALHOST")
     # paced, 5 s of run each: the two runs surely overlap (two lockstep runs are over in
     # about 0.1 s each, and one could end before the other's nodes were up)
@@ -149,8 +149,10 @@ def test_two_runs_forced_onto_one_domain_both_refuse_naming_each_other(
                 mark is not None
             ), (line, mark)
         print(f"\n{damper} ({layout}) bag marked: {mark is not None}")
-        if closed and check_mcap(mcap_file(bag)).message_count:
-            run = read_run(bag)  # what was recorded before the refusal: this run's only
+        if closed and mark is None and check_mcap(mcap_file(bag)).message_count:
+            # an unmarked bag holds this run's messages only (a marked one may hold the
+            # other's: its readers refuse it, tests/reliability/test_refused_bag.py)
+            run = read_run(bag)
             assert run.duplicates == 0
             assert run.sample_index.tolist() == list(range(run.n_samples))
             if run.n_samples and damper == "none":
