@@ -348,10 +348,11 @@ def test_a_launched_run_and_hand_started_nodes_refuse_each_other(
         "logger", ["--params-file", str(PARAMS), "-p", f"bag_path:={hand_bag}"], ros_env
     )
     wait_until(lambda: "recording" in logger.stderr, 30, "the hand-started logger")
-    # 100 ms simulated, about 2 s of run: the run's new participants and the logger's
-    # discover each other within it (a run shorter than the discovery would pass, rightly:
-    # neither would have matched the other's endpoints)
+    # 100 ms simulated, paced to 2 s of wall time whatever the machine's speed: the run's
+    # new participants and the logger's discover each other within it (a run shorter than
+    # the discovery would pass, rightly: neither would have matched the other's endpoints)
     run_args = ["--out", str(tmp_path / "run"), "--domain-id", "env", "--set", "t_end=0.1"]
+    run_args += ["--mode", "paced", "--real-time-factor", "0.05"]
     proc = _run([*run_args, "--processes"], ros_env)
     try:
         out, err = proc.communicate(timeout=120)
