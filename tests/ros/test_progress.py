@@ -23,8 +23,8 @@ LINE = re.compile(
     r"psmeid: sim (\d+\.\d{4}) s of 0\.0500 s, (\d+) of 5001 samples"
     r"(, achieved real-time factor \d+\.\d{4})?$"
 )
-#: The same line of the process-per-node run (t_end 0.03 s).
-LONG_LINE = re.compile(r"psmeid: sim (\d+\.\d{4}) s of 0\.0300 s, (\d+) of 3001 samples")
+#: The same line of the process-per-node run (t_end 0.06 s).
+LONG_LINE = re.compile(r"psmeid: sim (\d+\.\d{4}) s of 0\.0600 s, (\d+) of 6001 samples")
 
 
 def _run_on_pty(argv: list[str], env: dict[str, str]) -> tuple[int, str, list[float]]:
@@ -87,15 +87,15 @@ def test_progress_of_a_run_with_a_process_per_node_follows_its_clock(
     remap: list[str], tmp_path: Path, ros_env
 ):
     """A process per node: the progress comes from the run's /clock (best effort: its
-    reader in the launcher may match the plant's writer up to about a second into the run,
-    so the run is paced to last 3 s of wall time, whatever the machine's speed), remapped
-    as the nodes' is."""
+    reader in the launcher matched the plant's writer up to 3 s into the run here, in half
+    of the runs, so the run is paced to last 6 s of wall time, whatever the machine's
+    speed), remapped as the nodes' is."""
     cli = [sys.executable, "-m", "psmeid_ros.cli", "run", "--processes", "--mode", "paced"]
     cli += ["--real-time-factor", "0.01"]
-    argv = [*cli, "--damper", "psmeid", "--set", "t_end=0.03", "--params", str(PARAMS)]
+    argv = [*cli, "--damper", "psmeid", "--set", "t_end=0.06", "--params", str(PARAMS)]
     code, text, _ = _run_on_pty([*argv, "--out", str(tmp_path / "tty"), *remap], ros_env)
     assert code == 0, text
     lines = [ln for ln in text.splitlines() if ln.startswith("psmeid: sim ")]
     assert lines, text
     samples = [int(LONG_LINE.match(ln).group(2)) for ln in lines]  # type: ignore[union-attr]
-    assert samples == sorted(samples) and 0 < samples[-1] <= 3001
+    assert samples == sorted(samples) and 0 < samples[-1] <= 6001
