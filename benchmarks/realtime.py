@@ -144,6 +144,15 @@ def _launch(
     return plant, bag, wall
 
 
+def _alive(pid: int) -> bool:
+    """Whether process ``pid`` runs (is neither gone nor a zombie waiting to be reaped)."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return False
+    return stat.rsplit(")", 1)[1].split()[0] != "Z"
+
+
 class NodeCpu:
     """Where the CPU goes in a three-process run: a thread that samples every thread of
     the node processes under this one (``/proc``, every 20 ms, at SCHED_FIFO 90 when the
@@ -181,6 +190,8 @@ class NodeCpu:
                 cmd = (p / "cmdline").read_text()
             except (OSError, ValueError):
                 continue
+            if stat.rsplit(")", 1)[1].split()[0] == "Z":
+                continue
             for name in self._NODES:
                 if f"psmeid_ros.ros.{name}_node" in cmd:
                     out[name] = int(p.name)
@@ -194,7 +205,10 @@ class NodeCpu:
             if len(pids) < 3:
                 pids = self._pids()
             snap: dict[tuple[str, int, str], float] = {}
-            for name, pid in pids.items():
+            for name, pid in list(pids.items()):
+                if not _alive(pid):  # a node of the run before: this run's is found next
+                    del pids[name]
+                    continue
                 with contextlib.suppress(OSError, ValueError):
                     for t in Path(f"/proc/{pid}/task").iterdir():
                         st = (t / "stat").read_text()
@@ -224,10 +238,14 @@ class NodeCpu:
         pacing = max(best, key=lambda k: best[k])
         idx = [i for i, (_, sn) in enumerate(series) if pacing in sn]
         vals = [series[i][1][pacing] for i in idx]
-        grow = [i for i, v in zip(idx, vals, strict=True) if vals[0] < v < vals[-1]]
-        if len(grow) < 3:
+        # from the last sample before the pacing thread's first tick to the first after its
+        # last one: the whole span it ran (the counters move in clock ticks, 10 ms, so a
+        # span between ticks alone can be too short for the other nodes' counters to move)
+        first = next((j for j, v in enumerate(vals) if v > vals[0]), None)
+        last = next((j for j, v in enumerate(vals) if v == vals[-1]), None)
+        if first is None or last is None or last - first < 2:
             return None
-        (t0, a), (t1, b) = series[grow[0]], series[grow[-1]]
+        (t0, a), (t1, b) = series[idx[first - 1]], series[idx[last]]
         span = t1 - t0
         per = {k: (v - a[k]) / span for k, v in b.items() if k in a and v > a[k]}
         procs = {n: sum(v for k, v in per.items() if k[0] == n) for n in self._NODES}
