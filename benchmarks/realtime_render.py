@@ -234,8 +234,8 @@ def causal_table(results: dict[str, Any]) -> str:
             "",
             f"Load average {m['load_average_start'][0]:.1f} at the start, "
             f"{m['load_average_end'][0]:.1f} at the end; speed gauge "
-            f"{m['speed_gauge_start_s']:.2f} s and {m['speed_gauge_end_s']:.2f} s (0.07 s "
-            "when the machine is quiet).",
+            f"{m['speed_gauge_start_s']:.2f} s and {m['speed_gauge_end_s']:.2f} s (lower "
+            "is faster; this VM gave 0.04 s and 0.07 s when quiet, at its two speeds).",
         ]
     return "\n".join(lines)
 
