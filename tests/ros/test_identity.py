@@ -342,17 +342,19 @@ def test_a_launched_run_and_hand_started_nodes_refuse_each_other(
 ) -> None:
     """A logger started by hand (rcl's enclave ``/``) is on the domain; a launched run
     there refuses in one line naming it, and the hand-started logger fails naming the
-    launched run's nodes: neither records the other's run."""
+    launched run's nodes; the run's bag holds its own messages only, and the logger's bag
+    (which may hold some of the run's) is marked a refused run's."""
     hand_bag = tmp_path / "hand"
     logger = start_node(
         "logger", ["--params-file", str(PARAMS), "-p", f"bag_path:={hand_bag}"], ros_env
     )
     wait_until(lambda: "recording" in logger.stderr, 30, "the hand-started logger")
-    # 100 ms simulated, paced to 2 s of wall time whatever the machine's speed: the run's
-    # new participants and the logger's discover each other within it (a run shorter than
-    # the discovery would pass, rightly: neither would have matched the other's endpoints)
+    # 100 ms simulated, paced to about 7 s of wall time whatever the machine's speed: the
+    # run's new participants and the logger's discover each other within it (here at once
+    # or up to about 3 s late; a run shorter than the discovery would pass, rightly: neither
+    # would have matched the other's endpoints)
     run_args = ["--out", str(tmp_path / "run"), "--domain-id", "env", "--set", "t_end=0.1"]
-    run_args += ["--mode", "paced", "--real-time-factor", "0.05"]
+    run_args += ["--mode", "paced", "--real-time-factor", "0.015"]
     proc = _run([*run_args, "--processes"], ros_env)
     try:
         out, err = proc.communicate(timeout=120)
@@ -370,9 +372,14 @@ def test_a_launched_run_and_hand_started_nodes_refuse_each_other(
     hand = [ln for ln in logger.stderr.splitlines() if ln.startswith("psmeid_logger: fault:")]
     assert len(hand) == 1 and f"of enclave {RUN_ENCLAVE_PREFIX}" in hand[0], logger.stderr
     assert "(this run: enclave /)" in hand[0]
-    for bag in (hand_bag, tmp_path / "run"):
-        if (bag / "metadata.yaml").is_file():
-            assert check_mcap(mcap_file(bag)).message_count == 0, bag  # nothing of the other
+    # neither records the other's run: the hand-started logger publishes nothing, so the
+    # run's bag holds at most the run's own first samples (recorded before its graph named
+    # the logger); the logger's bag is marked (below) whatever it took of the run's
+    run_bag = tmp_path / "run"
+    if (run_bag / "metadata.yaml").is_file() and check_mcap(mcap_file(run_bag)).message_count:
+        run = read_run(run_bag)
+        assert run.duplicates == 0
+        assert run.sample_index.tolist() == list(range(run.n_samples))
     # the hand-started logger closed its bag on the other run: the bag is marked, and
     # the tools say so (the run's own bag too, where its logger was the one to refuse)
     fault = hand[0].removeprefix("psmeid_logger: fault: ").split("; closing the bag")[0]
