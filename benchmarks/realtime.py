@@ -144,13 +144,17 @@ def _launch(
     return plant, bag, wall
 
 
+def _zombie(stat: str) -> bool:
+    """Whether a ``/proc/PID/stat`` line is a zombie's (gone, not yet reaped)."""
+    return stat.rsplit(")", 1)[1].split(maxsplit=1)[0] == "Z"
+
+
 def _alive(pid: int) -> bool:
     """Whether process ``pid`` runs (is neither gone nor a zombie waiting to be reaped)."""
     try:
-        stat = Path(f"/proc/{pid}/stat").read_text()
+        return not _zombie(Path(f"/proc/{pid}/stat").read_text())
     except OSError:
         return False
-    return stat.rsplit(")", 1)[1].split()[0] != "Z"
 
 
 class NodeCpu:
@@ -190,7 +194,7 @@ class NodeCpu:
                 cmd = (p / "cmdline").read_text()
             except (OSError, ValueError):
                 continue
-            if stat.rsplit(")", 1)[1].split()[0] == "Z":
+            if _zombie(stat):
                 continue
             for name in self._NODES:
                 if f"psmeid_ros.ros.{name}_node" in cmd:

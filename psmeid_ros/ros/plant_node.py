@@ -400,7 +400,7 @@ class PlantNode(RunNode):
         fault = None
         if not rt.finishing:
             fault = self._foreign.check(self.count_publishers, now)
-        elif self._foreign.holding and rt.fault is None:
+        elif rt.fault is None:
             fault = self._foreign.settle()
         if fault is not None:
             with rt.lock:
