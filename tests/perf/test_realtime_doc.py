@@ -106,3 +106,76 @@ def test_the_measurement_cli_renders_through_the_render_module():
     for fn in (bench.render_main, bench.table, bench.plot):
         assert Path(fn.__code__.co_filename) == render, fn
     assert bench.DEFAULT in bench.HUNDRED
+
+
+def test_the_causal_prose_quotes_the_two_committed_runs():
+    """The prose under the causal table quotes figures of the committed run (the VM at its
+    faster speed) and of the run of the same code at its slower speed
+    (``results-realtime-causal-slower.json``): each quoted figure is formatted here from
+    its JSON and must stand in the prose, so neither can drift from the files."""
+    doc = (REPO / "docs" / "performance.md").read_text()
+    prose = doc[doc.index("## Causal pacing") : doc.index("## Known limits")]
+    prose = " ".join(prose.split())  # line breaks of the prose apart
+
+    def load(name: str) -> dict:
+        return json.loads((REPO / "benchmarks" / name).read_text())
+
+    fast, slow = load("results-realtime-causal.json"), load("results-realtime-causal-slower.json")
+
+    def rtf(run: dict, n: int) -> float:
+        row = next(r for r in run["causal_three"] if r["samples_per_message"] == n)
+        return row["achieved_real_time_factor"]
+
+    def cpu(run: dict, n: int = 10) -> list[int]:
+        row = next(r for r in run["causal_three"] if r["samples_per_message"] == n)
+        return [round(row["cpu"]["us_per_message"][k]) for k in ("plant", "trigger", "logger")]
+
+    def conv(run: dict, key: str) -> dict:
+        return run["converged"][key]
+
+    def busy(run: dict, key: str) -> int:
+        return round(conv(run, key)["pacing_us_per_message"]["busy_share"] * 100)
+
+    def us(run: dict, key: str, part: str) -> int:
+        return round(conv(run, key)["pacing_us_per_message"][f"{part}_mean"])
+
+    def r4(run: dict, key: str) -> str:
+        return f"{conv(run, key)['achieved_real_time_factor']:.4f}"
+
+    def r3(run: dict, key: str) -> str:
+        return f"{conv(run, key)['achieved_real_time_factor']:.3f}"
+
+    def cost(run: dict, model: str, what: str) -> str:
+        return f"{conv(run, 'plant_cost')[model][f'us_per_sample_{what}']:.2f}"
+
+    fc, sc = cpu(fast), cpu(slow)
+    quoted = [
+        f"speed gauge {fast['machine']['speed_gauge_start_s']:.2f} s; the plant's cost "
+        f"{cost(fast, 'paper', 'steady')} µs a sample",
+        f"{cost(slow, 'paper', 'steady')} µs a sample) the same code gave RTF "
+        + " / ".join(f"{rtf(slow, n):.3f}" for n in (1, 5, 10, 25)),
+        f"the converged model {r4(slow, 'sustained')} over 1 s and {r3(slow, 'slams')} over "
+        f"the slams with N = 25, {r4(slow, 'sustained_large_n')} and "
+        f"{r3(slow, 'slams_large_n')} with N = 50",
+        f"spend {fc[0]}, {fc[1]} and {fc[2]} µs here (the CPU column), {sc[0]}, {sc[1]} and "
+        f"{sc[2]} µs at the VM's slower speed",
+        f"({rtf(fast, 5):.2f} and {rtf(fast, 10):.2f}) and not at its slower one "
+        f"({rtf(slow, 5):.2f} and {rtf(slow, 10):.2f})",
+        f"reach {rtf(fast, 1):.2f} here",
+        f"RTF of {r4(fast, 'sustained')} here and the 100 slams {r3(fast, 'slams')}, with 50 "
+        f"samples a message {r4(fast, 'sustained_large_n')} and {r3(fast, 'slams_large_n')}",
+        f"At the VM's slower speed: {r4(slow, 'sustained')}",
+        f"and {conv(slow, 'slams')['achieved_real_time_factor']:.2f} with 25, "
+        f"{r4(slow, 'sustained_large_n')} and {r3(slow, 'slams_large_n')} with 50",
+        f"busy {busy(fast, 'sustained')} % of the 1 s run here ({busy(slow, 'sustained')} % "
+        "at the slower speed)",
+        f"about {us(fast, 'sustained', 'compute')} µs integrating and "
+        f"{us(fast, 'sustained', 'publish')} µs publishing ({us(slow, 'sustained', 'compute')} "
+        f"and {us(slow, 'sustained', 'publish')} µs at the slower speed); with 50 (500 µs) "
+        f"{busy(fast, 'sustained_large_n')} %, {us(fast, 'sustained_large_n', 'compute')} and "
+        f"{us(fast, 'sustained_large_n', 'publish')} µs",
+        f"{cost(fast, 'converged', 'steady')} µs in the table's",
+        f"{cost(fast, 'converged', 'whole_run')} µs in the table's",
+    ]
+    missing = [q for q in quoted if q not in prose]
+    assert not missing, missing
